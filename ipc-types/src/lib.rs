@@ -1,0 +1,41 @@
+//! The only contract between ASTREA's processes: fixed-size, `#[repr(C)]`, heap-free message
+//! types sent over iceoryx2 zero-copy publish/subscribe, the service names they travel on, and
+//! the checks every receiver applies before trusting one.
+//!
+//! This crate depends on neither libtorch nor llama.cpp (ARCHITECTURE.md, invariant 2), so the
+//! launcher and any tool can read ASTREA's traffic without linking the learner or the model.
+//!
+//! Every message starts with a `schema_version: u32` equal to [`SCHEMA_VERSION`]; a receiver
+//! drops a message with any other version (see [`validate`]). Layouts are pinned by tests in
+//! each module and documented byte by byte in `ipc-types/README.md`.
+//!
+//! ```
+//! use ipc_types::{AlphaDecision, AlphaTool, AlphaCheck, validate::check_decision};
+//!
+//! let decision = AlphaDecision::new(AlphaTool::Increase, 0.56, 4, 3600.0)
+//!     .with_justification("short episodes, little time near the limit: explore");
+//! let check = AlphaCheck::default();
+//! let accepted = check_decision(&decision, &check).unwrap();
+//! assert_eq!(accepted.alpha, Some(0.56));
+//! ```
+#![deny(missing_docs)]
+
+pub mod decision;
+pub mod fixed_str;
+pub mod heartbeat;
+pub mod services;
+pub mod summary;
+pub mod telemetry;
+pub mod validate;
+
+pub use decision::{AlphaDecision, AlphaTool};
+pub use fixed_str::FixedStr;
+pub use heartbeat::{Heartbeat, ProcessRole, ProcessState};
+pub use services::{ServiceNames, ServicePrefixError};
+pub use summary::EpisodeSummary;
+pub use telemetry::{MAX_CORES, MAX_SENSORS, Telemetry};
+pub use validate::{AlphaCheck, AlphaError, SchemaError};
+
+/// Version of every message layout in this crate. Bump it on any change to a field's meaning,
+/// type, order or size; receivers drop messages with another version.
+pub const SCHEMA_VERSION: u32 = 1;

@@ -1,0 +1,291 @@
+//! Service names under a configurable prefix, and the one place where each service's quality of
+//! service is chosen, so that every process opens a service with the same settings.
+
+use iceoryx2::prelude::*;
+use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateError;
+use iceoryx2::service::port_factory::publish_subscribe::PortFactory;
+
+use crate::{AlphaDecision, EpisodeSummary, Heartbeat, Telemetry};
+
+/// Default prefix of every service name.
+pub const DEFAULT_PREFIX: &str = "astrea";
+
+/// A service prefix that cannot be used.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum ServicePrefixError {
+    /// Empty prefix.
+    #[error("the service prefix is empty; use something like \"astrea\"")]
+    Empty,
+    /// Too long for iceoryx2's service names once a suffix is added.
+    #[error("the service prefix {prefix:?} is {len} bytes long; at most {max} are allowed")]
+    TooLong {
+        /// The prefix.
+        prefix: String,
+        /// Its length in bytes.
+        len: usize,
+        /// The maximum.
+        max: usize,
+    },
+    /// A character outside `[A-Za-z0-9_.-/]`, or a leading/trailing `/`.
+    #[error("the service prefix {prefix:?} may only contain letters, digits, '_', '-', '.' and inner '/'")]
+    BadCharacter {
+        /// The prefix.
+        prefix: String,
+    },
+}
+
+/// A failure to open or create one of ASTREA's services.
+#[derive(Debug, thiserror::Error)]
+pub enum ServiceError {
+    /// iceoryx2 refused the name (should not happen for a validated prefix).
+    #[error("invalid iceoryx2 service name {name:?}: {reason}")]
+    Name {
+        /// The full service name.
+        name: String,
+        /// iceoryx2's reason.
+        reason: String,
+    },
+    /// iceoryx2 could not open or create the service, e.g. because a service of the same name
+    /// exists with another payload type or incompatible settings (another ASTREA version, or a
+    /// stale service: `astrea clean` removes those).
+    #[error("cannot open or create iceoryx2 service {name:?}: {source:?}")]
+    Open {
+        /// The full service name.
+        name: String,
+        /// iceoryx2's error.
+        source: PublishSubscribeOpenOrCreateError,
+    },
+}
+
+/// Longest prefix accepted; iceoryx2 service names are limited in length and we append suffixes.
+pub const MAX_PREFIX_BYTES: usize = 64;
+
+/// The names of ASTREA's services under one prefix.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ServiceNames {
+    prefix: String,
+}
+
+impl ServiceNames {
+    /// Validates `prefix` and builds the names under it.
+    pub fn new(prefix: &str) -> Result<Self, ServicePrefixError> {
+        if prefix.is_empty() {
+            return Err(ServicePrefixError::Empty);
+        }
+        if prefix.len() > MAX_PREFIX_BYTES {
+            return Err(ServicePrefixError::TooLong {
+                prefix: prefix.to_owned(),
+                len: prefix.len(),
+                max: MAX_PREFIX_BYTES,
+            });
+        }
+        let ok_chars = prefix
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.' | '/'));
+        if !ok_chars || prefix.starts_with('/') || prefix.ends_with('/') || prefix.contains("//") {
+            return Err(ServicePrefixError::BadCharacter {
+                prefix: prefix.to_owned(),
+            });
+        }
+        Ok(Self {
+            prefix: prefix.to_owned(),
+        })
+    }
+
+    /// The prefix.
+    pub fn prefix(&self) -> &str {
+        &self.prefix
+    }
+
+    /// `<prefix>/episode-summary`.
+    pub fn episode_summary(&self) -> String {
+        format!("{}/episode-summary", self.prefix)
+    }
+
+    /// `<prefix>/alpha`.
+    pub fn alpha(&self) -> String {
+        format!("{}/alpha", self.prefix)
+    }
+
+    /// `<prefix>/telemetry`.
+    pub fn telemetry(&self) -> String {
+        format!("{}/telemetry", self.prefix)
+    }
+
+    /// `<prefix>/heartbeat`.
+    pub fn heartbeat(&self) -> String {
+        format!("{}/heartbeat", self.prefix)
+    }
+}
+
+impl Default for ServiceNames {
+    fn default() -> Self {
+        Self {
+            prefix: DEFAULT_PREFIX.to_owned(),
+        }
+    }
+}
+
+/// Quality of service of one publish/subscribe service.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Qos {
+    /// Samples a late or restarted subscriber receives from each publisher's history.
+    pub history: usize,
+    /// Largest buffer a subscriber may ask for (the oldest sample is dropped on overflow).
+    pub max_buffer: usize,
+    /// Publishers allowed at once (a restarted process may briefly coexist with its dead self).
+    pub max_publishers: usize,
+    /// Subscribers allowed at once.
+    pub max_subscribers: usize,
+}
+
+/// Episode summaries: a history long enough that a restarted supervisor recovers its current
+/// window (a 90-minute window holds at most a few hundred episodes of the shortest kind).
+pub const EPISODE_SUMMARY_QOS: Qos = Qos {
+    history: 1024,
+    max_buffer: 1024,
+    max_publishers: 4,
+    max_subscribers: 8,
+};
+
+/// α decisions: a small history, so a restarted controller sees the latest few.
+pub const ALPHA_QOS: Qos = Qos {
+    history: 8,
+    max_buffer: 16,
+    max_publishers: 4,
+    max_subscribers: 8,
+};
+
+/// Telemetry: the latest sample matters; a logger may ask for a deeper buffer.
+pub const TELEMETRY_QOS: Qos = Qos {
+    history: 1,
+    max_buffer: 256,
+    max_publishers: 4,
+    max_subscribers: 8,
+};
+
+/// Heartbeats: both processes publish, the launcher listens.
+pub const HEARTBEAT_QOS: Qos = Qos {
+    history: 1,
+    max_buffer: 16,
+    max_publishers: 8,
+    max_subscribers: 8,
+};
+
+/// Opens (or creates) a service with `qos`.
+pub fn open<T>(
+    node: &Node<ipc::Service>,
+    name: &str,
+    qos: Qos,
+) -> Result<PortFactory<ipc::Service, T, ()>, ServiceError>
+where
+    T: std::fmt::Debug + ZeroCopySend + 'static,
+{
+    let service_name: ServiceName = name.try_into().map_err(|e| ServiceError::Name {
+        name: name.to_owned(),
+        reason: format!("{e:?}"),
+    })?;
+    node.service_builder(&service_name)
+        .publish_subscribe::<T>()
+        .history_size(qos.history)
+        .subscriber_max_buffer_size(qos.max_buffer)
+        .max_publishers(qos.max_publishers)
+        .max_subscribers(qos.max_subscribers)
+        .enable_safe_overflow(true)
+        .open_or_create()
+        .map_err(|source| ServiceError::Open {
+            name: name.to_owned(),
+            source,
+        })
+}
+
+/// Opens `<prefix>/episode-summary`.
+pub fn open_episode_summary(
+    node: &Node<ipc::Service>,
+    names: &ServiceNames,
+) -> Result<PortFactory<ipc::Service, EpisodeSummary, ()>, ServiceError> {
+    open(node, &names.episode_summary(), EPISODE_SUMMARY_QOS)
+}
+
+/// Opens `<prefix>/alpha`.
+pub fn open_alpha(
+    node: &Node<ipc::Service>,
+    names: &ServiceNames,
+) -> Result<PortFactory<ipc::Service, AlphaDecision, ()>, ServiceError> {
+    open(node, &names.alpha(), ALPHA_QOS)
+}
+
+/// Opens `<prefix>/telemetry`.
+pub fn open_telemetry(
+    node: &Node<ipc::Service>,
+    names: &ServiceNames,
+) -> Result<PortFactory<ipc::Service, Telemetry, ()>, ServiceError> {
+    open(node, &names.telemetry(), TELEMETRY_QOS)
+}
+
+/// Opens `<prefix>/heartbeat`.
+pub fn open_heartbeat(
+    node: &Node<ipc::Service>,
+    names: &ServiceNames,
+) -> Result<PortFactory<ipc::Service, Heartbeat, ()>, ServiceError> {
+    open(node, &names.heartbeat(), HEARTBEAT_QOS)
+}
+
+/// Removes the resources of every dead iceoryx2 node on this machine (a crashed process that
+/// has been reaped). Returns how many dead nodes were cleaned.
+pub fn clean_dead_nodes() -> usize {
+    let mut cleaned = 0;
+    let _ = Node::<ipc::Service>::list(Config::global_config(), |state| {
+        if let NodeState::Dead(view) = state
+            && view.try_remove_stale_resources().is_ok()
+        {
+            cleaned += 1;
+        }
+        CallbackProgression::Continue
+    });
+    cleaned
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_sit_under_the_prefix() {
+        let n = ServiceNames::new("test/run-1").unwrap();
+        assert_eq!(n.episode_summary(), "test/run-1/episode-summary");
+        assert_eq!(n.alpha(), "test/run-1/alpha");
+        assert_eq!(n.telemetry(), "test/run-1/telemetry");
+        assert_eq!(n.heartbeat(), "test/run-1/heartbeat");
+        assert_eq!(ServiceNames::default().prefix(), "astrea");
+    }
+
+    #[test]
+    fn bad_prefixes_are_rejected_with_their_cause() {
+        assert_eq!(ServiceNames::new(""), Err(ServicePrefixError::Empty));
+        assert!(matches!(
+            ServiceNames::new(&"a".repeat(65)),
+            Err(ServicePrefixError::TooLong { len: 65, .. })
+        ));
+        for bad in ["/a", "a/", "a//b", "a b", "ä"] {
+            assert!(
+                matches!(ServiceNames::new(bad), Err(ServicePrefixError::BadCharacter { .. })),
+                "{bad:?} accepted"
+            );
+        }
+    }
+
+    #[test]
+    fn a_sample_crosses_real_shared_memory() {
+        let node = NodeBuilder::new().create::<ipc::Service>().unwrap();
+        let names = ServiceNames::new(&format!("ipc-types-test/{}", std::process::id())).unwrap();
+        let service = open_episode_summary(&node, &names).unwrap();
+        let publisher = service.publisher_builder().create().unwrap();
+        let subscriber = service.subscriber_builder().create().unwrap();
+        let mut s = EpisodeSummary::empty(11);
+        s.iterations = 42;
+        publisher.send_copy(s).unwrap();
+        let got = subscriber.receive().unwrap().unwrap();
+        assert_eq!(*got, s);
+    }
+}

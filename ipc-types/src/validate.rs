@@ -1,0 +1,249 @@
+//! The checks a receiver applies before trusting a message (ARCHITECTURE.md, invariant 3: the
+//! controller validates every α on its own; the LLM is advisory).
+
+use crate::{AlphaDecision, AlphaTool, EpisodeSummary, SCHEMA_VERSION};
+
+/// A message with a schema version this build does not speak.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[error("message schema version {found}, expected {expected}: sender and receiver come from different ASTREA versions")]
+pub struct SchemaError {
+    /// Version in the message.
+    pub found: u32,
+    /// Version of this build.
+    pub expected: u32,
+}
+
+/// Checks the schema version of a message header.
+pub fn check_schema(found: u32) -> Result<(), SchemaError> {
+    if found == SCHEMA_VERSION {
+        Ok(())
+    } else {
+        Err(SchemaError {
+            found,
+            expected: SCHEMA_VERSION,
+        })
+    }
+}
+
+/// Checks an episode summary's schema version.
+pub fn check_summary(summary: &EpisodeSummary) -> Result<(), SchemaError> {
+    check_schema(summary.schema_version)
+}
+
+/// Why an α decision was refused. One variant per cause, so each can be counted and tested.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum AlphaError {
+    /// Wrong schema version.
+    #[error(transparent)]
+    WrongSchema(#[from] SchemaError),
+    /// The tool code is not one of the five tools.
+    #[error("unknown tool code {0}")]
+    UnknownTool(u32),
+    /// α is NaN or infinite.
+    #[error("α is not a finite number ({0})")]
+    NonFinite(f64),
+    /// α is outside the controller's configured bounds.
+    #[error("α {alpha} is outside the controller's bounds [{min}, {max}]")]
+    OutOfBounds {
+        /// Received α.
+        alpha: f64,
+        /// Lower bound.
+        min: f64,
+        /// Upper bound.
+        max: f64,
+    },
+    /// α is outside the range of the tool that was called.
+    #[error("α {alpha} is outside the range [{min}, {max}] of tool {tool}")]
+    ToolMismatch {
+        /// The tool called.
+        tool: AlphaTool,
+        /// Received α.
+        alpha: f64,
+        /// Lower end of the tool's range.
+        min: f64,
+        /// Upper end of the tool's range.
+        max: f64,
+    },
+    /// A decision for a window already applied (or older).
+    #[error("decision for window {window} is stale: window {last_applied} was already applied")]
+    StaleWindow {
+        /// Window of the decision.
+        window: u64,
+        /// Last window applied.
+        last_applied: u64,
+    },
+}
+
+/// Tolerance when comparing α against a tool's range ends (the LLM writes decimals).
+pub const ALPHA_EPSILON: f64 = 1e-9;
+
+/// What the receiver knows when it checks a decision.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AlphaCheck {
+    /// Smallest α the controller accepts.
+    pub min: f64,
+    /// Largest α the controller accepts.
+    pub max: f64,
+    /// The last window whose decision was applied, if any.
+    pub last_applied_window: Option<u64>,
+}
+
+impl Default for AlphaCheck {
+    /// Bounds [0.01, 1.0], nothing applied yet.
+    fn default() -> Self {
+        Self {
+            min: 0.01,
+            max: 1.0,
+            last_applied_window: None,
+        }
+    }
+}
+
+/// A decision that passed every check.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AcceptedAlpha {
+    /// The tool.
+    pub tool: AlphaTool,
+    /// The α to set, or `None` for [`AlphaTool::Keep`] (nothing changes).
+    pub alpha: Option<f64>,
+    /// The window it answers.
+    pub window: u64,
+}
+
+/// Checks a decision: schema, tool code, finite α, controller bounds, tool range, freshness,
+/// in that order (the first failing check is reported).
+pub fn check_decision(d: &AlphaDecision, check: &AlphaCheck) -> Result<AcceptedAlpha, AlphaError> {
+    check_schema(d.schema_version)?;
+    let tool = d.tool().ok_or(AlphaError::UnknownTool(d.tool))?;
+    if !d.alpha.is_finite() {
+        return Err(AlphaError::NonFinite(d.alpha));
+    }
+    if d.alpha < check.min - ALPHA_EPSILON || d.alpha > check.max + ALPHA_EPSILON {
+        return Err(AlphaError::OutOfBounds {
+            alpha: d.alpha,
+            min: check.min,
+            max: check.max,
+        });
+    }
+    if let Some((min, max)) = tool.alpha_range()
+        && (d.alpha < min - ALPHA_EPSILON || d.alpha > max + ALPHA_EPSILON)
+    {
+        return Err(AlphaError::ToolMismatch {
+            tool,
+            alpha: d.alpha,
+            min,
+            max,
+        });
+    }
+    if let Some(last_applied) = check.last_applied_window
+        && d.window_id <= last_applied
+    {
+        return Err(AlphaError::StaleWindow {
+            window: d.window_id,
+            last_applied,
+        });
+    }
+    let alpha = match tool {
+        AlphaTool::Keep => None,
+        _ => Some(d.alpha),
+    };
+    Ok(AcceptedAlpha {
+        tool,
+        alpha,
+        window: d.window_id,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn decision(tool: AlphaTool, alpha: f64) -> AlphaDecision {
+        AlphaDecision::new(tool, alpha, 3, 100.0)
+    }
+
+    #[test]
+    fn accepts_each_tool_inside_its_range() {
+        let c = AlphaCheck::default();
+        for (tool, alpha) in [
+            (AlphaTool::Increase, 0.4),
+            (AlphaTool::Increase, 0.8),
+            (AlphaTool::Moderate, 0.3),
+            (AlphaTool::Decrease, 0.05),
+            (AlphaTool::Reset, 0.2),
+        ] {
+            let a = check_decision(&decision(tool, alpha), &c).unwrap();
+            assert_eq!((a.tool, a.alpha, a.window), (tool, Some(alpha), 3));
+        }
+        let keep = check_decision(&decision(AlphaTool::Keep, 0.9), &c).unwrap();
+        assert_eq!(keep.alpha, None, "keep must not change α");
+    }
+
+    #[test]
+    fn rejects_nan_and_infinities() {
+        let c = AlphaCheck::default();
+        for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            let err = check_decision(&decision(AlphaTool::Increase, bad), &c).unwrap_err();
+            assert!(matches!(err, AlphaError::NonFinite(_)), "{bad}: {err:?}");
+        }
+    }
+
+    #[test]
+    fn rejects_alpha_outside_controller_bounds() {
+        let c = AlphaCheck::default();
+        let err = check_decision(&decision(AlphaTool::Increase, 1.5), &c).unwrap_err();
+        assert_eq!(err, AlphaError::OutOfBounds { alpha: 1.5, min: 0.01, max: 1.0 });
+        let err = check_decision(&decision(AlphaTool::Keep, -0.1), &c).unwrap_err();
+        assert!(matches!(err, AlphaError::OutOfBounds { .. }));
+        // Tighter bounds than the tool's range win.
+        let tight = AlphaCheck { max: 0.5, ..c };
+        let err = check_decision(&decision(AlphaTool::Increase, 0.7), &tight).unwrap_err();
+        assert!(matches!(err, AlphaError::OutOfBounds { max, .. } if max == 0.5));
+    }
+
+    #[test]
+    fn rejects_tool_alpha_mismatch() {
+        let c = AlphaCheck::default();
+        let err = check_decision(&decision(AlphaTool::Increase, 0.3), &c).unwrap_err();
+        assert_eq!(
+            err,
+            AlphaError::ToolMismatch { tool: AlphaTool::Increase, alpha: 0.3, min: 0.4, max: 0.8 }
+        );
+        let err = check_decision(&decision(AlphaTool::Reset, 0.25), &c).unwrap_err();
+        assert!(matches!(err, AlphaError::ToolMismatch { tool: AlphaTool::Reset, .. }));
+        let err = check_decision(&decision(AlphaTool::Decrease, 0.21), &c).unwrap_err();
+        assert!(matches!(err, AlphaError::ToolMismatch { tool: AlphaTool::Decrease, .. }));
+    }
+
+    #[test]
+    fn rejects_wrong_schema_version() {
+        let mut d = decision(AlphaTool::Moderate, 0.3);
+        d.schema_version = SCHEMA_VERSION + 1;
+        let err = check_decision(&d, &AlphaCheck::default()).unwrap_err();
+        assert_eq!(
+            err,
+            AlphaError::WrongSchema(SchemaError { found: SCHEMA_VERSION + 1, expected: SCHEMA_VERSION })
+        );
+        let mut s = EpisodeSummary::empty(1);
+        s.schema_version = 0;
+        assert!(check_summary(&s).is_err());
+        assert!(check_summary(&EpisodeSummary::empty(1)).is_ok());
+    }
+
+    #[test]
+    fn rejects_unknown_tool_code() {
+        let mut d = decision(AlphaTool::Moderate, 0.3);
+        d.tool = 0;
+        assert_eq!(check_decision(&d, &AlphaCheck::default()), Err(AlphaError::UnknownTool(0)));
+    }
+
+    #[test]
+    fn rejects_stale_windows() {
+        let c = AlphaCheck { last_applied_window: Some(3), ..AlphaCheck::default() };
+        let err = check_decision(&decision(AlphaTool::Moderate, 0.3), &c).unwrap_err();
+        assert_eq!(err, AlphaError::StaleWindow { window: 3, last_applied: 3 });
+        let mut newer = decision(AlphaTool::Moderate, 0.3);
+        newer.window_id = 4;
+        assert!(check_decision(&newer, &c).is_ok());
+    }
+}

@@ -23,6 +23,8 @@
 pub mod decision;
 pub mod fixed_str;
 pub mod heartbeat;
+#[cfg(feature = "logging")]
+pub mod logging;
 pub mod services;
 pub mod summary;
 pub mod telemetry;
@@ -31,7 +33,7 @@ pub mod validate;
 pub use decision::{AlphaDecision, AlphaTool};
 pub use fixed_str::FixedStr;
 pub use heartbeat::{Heartbeat, ProcessRole, ProcessState};
-pub use services::{ServiceNames, ServicePrefixError};
+pub use services::{HeartbeatPublisher, ServiceError, ServiceNames, ServicePrefixError};
 pub use summary::EpisodeSummary;
 pub use telemetry::{MAX_CORES, MAX_SENSORS, Telemetry};
 pub use validate::{AlphaCheck, AlphaError, SchemaError};

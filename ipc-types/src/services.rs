@@ -55,6 +55,15 @@ pub enum ServiceError {
         /// iceoryx2's error.
         source: PublishSubscribeOpenOrCreateError,
     },
+    /// A publisher or subscriber could not be created on an open service (too many ports:
+    /// another process with the same prefix is running, or a dead one was not cleaned up).
+    #[error("cannot create a port on iceoryx2 service {name:?}: {reason}")]
+    Port {
+        /// The full service name.
+        name: String,
+        /// iceoryx2's error.
+        reason: String,
+    },
 }
 
 /// Longest prefix accepted; iceoryx2 service names are limited in length and we append suffixes.
@@ -229,6 +238,54 @@ pub fn open_heartbeat(
     names: &ServiceNames,
 ) -> Result<PortFactory<ipc::Service, Heartbeat, ()>, ServiceError> {
     open(node, &names.heartbeat(), HEARTBEAT_QOS)
+}
+
+/// Maps a port-creation error of service `name` into [`ServiceError::Port`].
+pub fn port_error<E: std::fmt::Debug>(name: String) -> impl FnOnce(E) -> ServiceError {
+    move |e| ServiceError::Port {
+        name,
+        reason: format!("{e:?}"),
+    }
+}
+
+/// Publishes this process's [`Heartbeat`]s with a running sequence number and uptime.
+pub struct HeartbeatPublisher {
+    publisher: iceoryx2::port::publisher::Publisher<ipc::Service, Heartbeat, ()>,
+    role: crate::ProcessRole,
+    seq: u64,
+    started: std::time::Instant,
+}
+
+impl HeartbeatPublisher {
+    /// Opens `<prefix>/heartbeat` and creates a publisher on it.
+    pub fn new(
+        node: &Node<ipc::Service>,
+        names: &ServiceNames,
+        role: crate::ProcessRole,
+    ) -> Result<Self, ServiceError> {
+        let service = open_heartbeat(node, names)?;
+        let publisher = service
+            .publisher_builder()
+            .create()
+            .map_err(port_error(names.heartbeat()))?;
+        Ok(Self {
+            publisher,
+            role,
+            seq: 0,
+            started: std::time::Instant::now(),
+        })
+    }
+
+    /// Sends one beat. A failed send is returned, not fatal: liveness is the launcher's concern.
+    pub fn beat(&mut self, state: crate::ProcessState, mission_time_s: f64) -> Result<(), String> {
+        let uptime_ms = u64::try_from(self.started.elapsed().as_millis()).unwrap_or(u64::MAX);
+        let hb = Heartbeat::new(self.role, state, self.seq, mission_time_s, uptime_ms);
+        self.seq += 1;
+        self.publisher
+            .send_copy(hb)
+            .map(|_| ())
+            .map_err(|e| format!("{e:?}"))
+    }
 }
 
 /// Removes the resources of every dead iceoryx2 node on this machine (a crashed process that

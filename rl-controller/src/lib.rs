@@ -1,1 +1,12 @@
-//! placeholder
+//! rl-controller: ASTREA's flight-critical half. It drives the thermal plant (simulated or a
+//! real Linux machine through sysfs), learns online with Soft Actor-Critic on libtorch, and takes
+//! α advice from the supervisor only after checking it itself.
+//!
+//! The binary is thin ([`cli::run`]); everything is reachable from tests through this library.
+#![deny(missing_docs)]
+
+pub mod alpha_intake;
+pub mod cli;
+pub mod plant;
+pub mod skeleton;
+pub mod torch_check;

@@ -1,0 +1,29 @@
+//! Structured logs on stderr, the same for every ASTREA process: human-readable text by
+//! default, JSON lines (`--log-format json`) for the launcher, the tests and log collectors.
+//! Behind the `logging` feature so that readers of the messages need not pull it in.
+
+use clap::ValueEnum;
+use tracing_subscriber::EnvFilter;
+
+/// How log records are written.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Default)]
+pub enum LogFormat {
+    /// One human-readable line per record.
+    #[default]
+    Text,
+    /// One JSON object per line (`timestamp`, `level`, `fields`, `target`, `span`).
+    Json,
+}
+
+/// Installs the global subscriber. The level comes from `RUST_LOG` (default `info`).
+pub fn init(format: LogFormat) {
+    let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info"));
+    let builder = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr);
+    // A second init (tests) is harmless: the first subscriber stays.
+    let _ = match format {
+        LogFormat::Text => builder.try_init(),
+        LogFormat::Json => builder.json().flatten_event(true).try_init(),
+    };
+}

@@ -15,9 +15,13 @@ pub enum LogFormat {
     Json,
 }
 
-/// Installs the global subscriber. The level comes from `RUST_LOG` (default `info`).
+/// Default filter: ASTREA at `info`; llama.cpp's chatty load-time logs only from `warn`.
+pub const DEFAULT_FILTER: &str = "info,llama-cpp-2=warn,llama_cpp_2=error";
+
+/// Installs the global subscriber. The filter comes from `RUST_LOG` (default [`DEFAULT_FILTER`]).
 pub fn init(format: LogFormat) {
-    let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info"));
+    let filter =
+        EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new(DEFAULT_FILTER));
     let builder = tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr);

@@ -1,1 +1,16 @@
-fn main(){}
+//! `astrea` binary: see [`launcher::cli`].
+
+use std::process::ExitCode;
+
+use clap::Parser;
+
+fn main() -> ExitCode {
+    let cli = launcher::cli::Cli::parse();
+    match launcher::cli::run(cli) {
+        Ok(code) => code,
+        Err(err) => {
+            eprintln!("astrea: error: {err:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

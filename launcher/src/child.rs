@@ -1,0 +1,147 @@
+//! Child processes the launcher owns: spawn with a log file, stop with SIGTERM then SIGKILL,
+//! and always reap (an unreaped child is a zombie that still holds iceoryx2 resources).
+
+use std::fs::File;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::time::{Duration, Instant};
+
+use nix::sys::signal::{Signal, kill};
+use nix::unistd::Pid;
+
+/// A failure to start or stop a child.
+#[derive(Debug, thiserror::Error)]
+pub enum ChildError {
+    /// The executable is not where it should be.
+    #[error("{name} not found at {path}: build it with `cargo build --release` or set ASTREA_BIN_DIR")]
+    NotFound {
+        /// Program name.
+        name: String,
+        /// Where it was looked for.
+        path: PathBuf,
+    },
+    /// The log file cannot be created.
+    #[error("cannot create log file {path}: {source}")]
+    Log {
+        /// Log path.
+        path: PathBuf,
+        /// Cause.
+        source: std::io::Error,
+    },
+    /// `spawn` failed.
+    #[error("cannot start {name}: {source}")]
+    Spawn {
+        /// Program name.
+        name: String,
+        /// Cause.
+        source: std::io::Error,
+    },
+    /// `waitpid` failed.
+    #[error("cannot wait for {name}: {source}")]
+    Wait {
+        /// Program name.
+        name: String,
+        /// Cause.
+        source: std::io::Error,
+    },
+}
+
+/// Directory of ASTREA's binaries: `$ASTREA_BIN_DIR`, or the directory of this executable.
+pub fn bin_dir() -> PathBuf {
+    if let Some(dir) = std::env::var_os("ASTREA_BIN_DIR") {
+        return PathBuf::from(dir);
+    }
+    std::env::current_exe()
+        .ok()
+        .and_then(|p| p.parent().map(Path::to_path_buf))
+        .unwrap_or_else(|| PathBuf::from("."))
+}
+
+/// Path of a sibling binary, checked to exist.
+pub fn sibling(name: &str) -> Result<PathBuf, ChildError> {
+    let path = bin_dir().join(name);
+    if path.is_file() {
+        Ok(path)
+    } else {
+        Err(ChildError::NotFound {
+            name: name.to_owned(),
+            path,
+        })
+    }
+}
+
+/// A running child with its name, for logs.
+#[derive(Debug)]
+pub struct ManagedChild {
+    name: String,
+    child: Child,
+}
+
+impl ManagedChild {
+    /// Starts `program args…` with stdout and stderr appended to `log`.
+    pub fn spawn(name: &str, program: &Path, args: &[String], log: &Path) -> Result<Self, ChildError> {
+        let log_err = |source| ChildError::Log {
+            path: log.to_path_buf(),
+            source,
+        };
+        let out = File::create(log).map_err(log_err)?;
+        let err = out.try_clone().map_err(log_err)?;
+        let child = Command::new(program)
+            .args(args)
+            .stdin(Stdio::null())
+            .stdout(out)
+            .stderr(err)
+            .spawn()
+            .map_err(|source| ChildError::Spawn {
+                name: name.to_owned(),
+                source,
+            })?;
+        Ok(Self {
+            name: name.to_owned(),
+            child,
+        })
+    }
+
+    /// The child's pid.
+    pub fn pid(&self) -> u32 {
+        self.child.id()
+    }
+
+    /// The child's name.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// Reaps the child if it has exited.
+    pub fn try_wait(&mut self) -> Result<Option<ExitStatus>, ChildError> {
+        self.child.try_wait().map_err(|source| ChildError::Wait {
+            name: self.name.clone(),
+            source,
+        })
+    }
+
+    /// Sends SIGTERM, waits up to `grace`, then SIGKILL; always reaps. Returns the exit status
+    /// and whether SIGKILL was needed.
+    pub fn stop(mut self, grace: Duration) -> Result<(ExitStatus, bool), ChildError> {
+        if let Some(status) = self.try_wait()? {
+            return Ok((status, false));
+        }
+        if let Ok(pid) = i32::try_from(self.child.id()) {
+            // The child may exit between try_wait and kill; ESRCH is harmless then.
+            let _ = kill(Pid::from_raw(pid), Signal::SIGTERM);
+        }
+        let deadline = Instant::now() + grace;
+        while Instant::now() < deadline {
+            if let Some(status) = self.try_wait()? {
+                return Ok((status, false));
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let _ = self.child.kill();
+        let status = self.child.wait().map_err(|source| ChildError::Wait {
+            name: self.name.clone(),
+            source,
+        })?;
+        Ok((status, true))
+    }
+}

@@ -1,0 +1,91 @@
+//! Command line of `astrea`.
+
+use std::os::unix::process::CommandExt;
+use std::path::PathBuf;
+use std::process::{Command as Process, ExitCode};
+use std::time::Duration;
+
+use anyhow::Context;
+use clap::{Parser, Subcommand};
+use ipc_types::logging::LogFormat;
+
+use crate::child::sibling;
+use crate::demo::{self, DemoConfig};
+
+/// ASTREA: agentic thermal control. `astrea` starts, watches and stops the RL controller and the
+/// LLM supervisor; commands that need the learner or the model are handed to `rl-controller` or
+/// `llm-supervisor` (the launcher links neither libtorch nor llama.cpp).
+#[derive(Debug, Parser)]
+#[command(name = "astrea", version, about, long_about)]
+pub struct Cli {
+    /// Log format on stderr.
+    #[arg(long, value_enum, default_value_t = LogFormat::Text, env = "ASTREA_LOG_FORMAT", global = true)]
+    pub log_format: LogFormat,
+
+    /// What to do.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// Subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Run the skeleton round trip between the real processes (what `make demo` shows for now).
+    Demo {
+        /// Applied decisions to wait for.
+        #[arg(long, default_value_t = 5)]
+        decisions: u64,
+        /// Supervisor window, seconds of mission time.
+        #[arg(long, default_value_t = 1.0)]
+        window_s: f64,
+        /// Give up after this many seconds.
+        #[arg(long, default_value_t = 60)]
+        timeout_s: u64,
+        /// Directory for the children's logs.
+        #[arg(long, default_value = "target/astrea-demo")]
+        log_dir: PathBuf,
+    },
+    /// Remove the iceoryx2 resources of dead ASTREA processes (after a crash or kill -9).
+    Clean,
+    /// Thermal plant tools (handed to `rl-controller plant`).
+    #[command(disable_help_flag = true)]
+    Plant {
+        /// Arguments for `rl-controller plant`; try `astrea plant --help`.
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<String>,
+    },
+}
+
+/// Runs the command line.
+pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
+    ipc_types::logging::init(cli.log_format);
+    match cli.command {
+        Command::Demo {
+            decisions,
+            window_s,
+            timeout_s,
+            log_dir,
+        } => {
+            demo::run(&DemoConfig {
+                decisions,
+                window_s,
+                timeout: Duration::from_secs(timeout_s),
+                log_dir,
+            })?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Clean => {
+            let n = ipc_types::services::clean_dead_nodes();
+            println!("removed the resources of {n} dead iceoryx2 node(s)");
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Plant { args } => hand_over("rl-controller", "plant", &args),
+    }
+}
+
+/// Replaces this process with `program subcommand args…` (like git hands `git foo` to `git-foo`).
+fn hand_over(program: &str, subcommand: &str, args: &[String]) -> anyhow::Result<ExitCode> {
+    let path = sibling(program)?;
+    let err = Process::new(&path).arg(subcommand).args(args).exec();
+    Err(err).with_context(|| format!("cannot run {}", path.display()))
+}

@@ -1,0 +1,128 @@
+//! `astrea demo`: the skeleton round trip between the real `rl-controller` and `llm-supervisor`
+//! processes over iceoryx2, watched from the launcher. It stands in for `astrea experiment`
+//! until that exists (issue 7), and says so.
+
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, bail};
+use iceoryx2::prelude::*;
+use ipc_types::services::{ALPHA_QOS, open_alpha, open_telemetry, port_error};
+use ipc_types::{ServiceNames, Telemetry};
+
+use crate::child::{ManagedChild, sibling};
+
+/// Settings of the demo.
+#[derive(Debug, Clone)]
+pub struct DemoConfig {
+    /// Decisions to see applied before stopping.
+    pub decisions: u64,
+    /// Window length of the supervisor, s of mission time.
+    pub window_s: f64,
+    /// Give up after this long.
+    pub timeout: Duration,
+    /// Where the children's logs go.
+    pub log_dir: PathBuf,
+}
+
+/// Runs the demo; prints what crossed the process boundary.
+pub fn run(cfg: &DemoConfig) -> anyhow::Result<()> {
+    let prefix = format!("astrea-demo-{}", std::process::id());
+    let names = ServiceNames::new(&prefix)?;
+    std::fs::create_dir_all(&cfg.log_dir)
+        .with_context(|| format!("cannot create {}", cfg.log_dir.display()))?;
+    println!("ASTREA skeleton round trip (`astrea experiment` is not built yet; this shows the two");
+    println!("processes talking over iceoryx2 with synthetic summaries and the mock supervisor)");
+
+    let node = NodeBuilder::new()
+        .create::<ipc::Service>()
+        .context("cannot create the iceoryx2 node (is /dev/shm writable?)")?;
+    let telemetry = open_telemetry(&node, &names)?
+        .subscriber_builder()
+        .create()
+        .map_err(port_error(names.telemetry()))?;
+    let decisions = open_alpha(&node, &names)?
+        .subscriber_builder()
+        .buffer_size(ALPHA_QOS.max_buffer)
+        .create()
+        .map_err(port_error(names.alpha()))?;
+
+    let common = |extra: &[&str]| -> Vec<String> {
+        let mut v = vec!["--prefix".to_owned(), prefix.clone(), "--log-format".into(), "json".into()];
+        v.extend(extra.iter().map(|s| (*s).to_owned()));
+        v
+    };
+    let window = format!("{}", cfg.window_s);
+    let sup_log = cfg.log_dir.join("llm-supervisor.log");
+    let ctl_log = cfg.log_dir.join("rl-controller.log");
+    let supervisor = ManagedChild::spawn(
+        "llm-supervisor",
+        &sibling("llm-supervisor")?,
+        &common(&["--backend", "mock", "--window-s", &window]),
+        &sup_log,
+    )?;
+    let controller = ManagedChild::spawn(
+        "rl-controller",
+        &sibling("rl-controller")?,
+        &common(&["--skeleton"]),
+        &ctl_log,
+    )?;
+    println!(
+        "started llm-supervisor (pid {}) and rl-controller (pid {}) under prefix {prefix}",
+        supervisor.pid(),
+        controller.pid()
+    );
+
+    let started = Instant::now();
+    let mut last: Option<Telemetry> = None;
+    let mut outcome = Ok(());
+    let mut children = [controller, supervisor];
+    while node.wait(Duration::from_millis(50)).is_ok() {
+        while let Some(d) = decisions.receive().context("reading α decisions")? {
+            println!(
+                "  window {:>2}: supervisor sent {:<21} α = {:.3}  ({:.1} ms)",
+                d.window_id,
+                d.tool().map_or("?", |t| t.name()),
+                d.alpha,
+                d.latency_s * 1e3
+            );
+        }
+        while let Some(t) = telemetry.receive().context("reading telemetry")? {
+            last = Some(*t);
+        }
+        if last.is_some_and(|t| t.counters.alpha_accepted >= cfg.decisions) {
+            break;
+        }
+        if let Some((name, status)) = children
+            .iter_mut()
+            .find_map(|c| c.try_wait().ok().flatten().map(|s| (c.name().to_owned(), s)))
+        {
+            outcome = Err(anyhow::anyhow!("{name} exited early ({status}); see {}", cfg.log_dir.display()));
+            break;
+        }
+        if started.elapsed() > cfg.timeout {
+            outcome = Err(anyhow::anyhow!(
+                "no {} applied decisions within {:?}; see the logs in {}",
+                cfg.decisions,
+                cfg.timeout,
+                cfg.log_dir.display()
+            ));
+            break;
+        }
+    }
+    for child in children {
+        let name = child.name().to_owned();
+        let (status, killed) = child.stop(Duration::from_secs(5))?;
+        println!("stopped {name}: {status}{}", if killed { " (killed after 5 s)" } else { "" });
+    }
+    outcome?;
+    let Some(t) = last else {
+        bail!("no telemetry received");
+    };
+    println!(
+        "round trip ok: {} summaries published, {} decisions applied by the controller, {} rejected, α now {:.3}",
+        t.counters.summaries_published, t.counters.alpha_accepted, t.counters.alpha_rejected, t.alpha
+    );
+    println!("logs: {} and {}", ctl_log.display(), sup_log.display());
+    Ok(())
+}

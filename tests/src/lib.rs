@@ -1,1 +1,167 @@
-//! placeholder
+//! Helpers for ASTREA's end-to-end tests: find the real binaries, run them as child processes
+//! with JSON logs in a temporary directory, read those logs back, stop and reap the children.
+//!
+//! The binaries are the release build next to the test executable (`target/release/`), or those
+//! in `$ASTREA_BIN_DIR`. `make test` builds them before running the tests.
+#![deny(missing_docs)]
+// Test support: a panic here is a test failure with its message, which is what we want.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::fs::File;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::sync::atomic::{AtomicU32, Ordering};
+use std::time::{Duration, Instant};
+
+use nix::sys::signal::{Signal, kill};
+use nix::unistd::Pid;
+use serde_json::Value;
+
+/// Directory of the binaries under test.
+pub fn bin_dir() -> PathBuf {
+    if let Some(dir) = std::env::var_os("ASTREA_BIN_DIR") {
+        return PathBuf::from(dir);
+    }
+    // target/release/deps/<test-exe> → target/release
+    let exe = std::env::current_exe().expect("test executable path");
+    exe.parent()
+        .and_then(Path::parent)
+        .expect("test executable lives in target/<profile>/deps")
+        .to_path_buf()
+}
+
+/// Path of one binary, which must exist.
+pub fn bin(name: &str) -> PathBuf {
+    let path = bin_dir().join(name);
+    assert!(
+        path.is_file(),
+        "{} not built: run `cargo build --release --workspace` (or `make test`) first",
+        path.display()
+    );
+    path
+}
+
+/// The repository root.
+pub fn repo_root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("tests/ sits in the repository root")
+        .to_path_buf()
+}
+
+/// A service prefix no other test or run uses.
+pub fn unique_prefix(test: &str) -> String {
+    static N: AtomicU32 = AtomicU32::new(0);
+    format!("e2e-{test}-{}-{}", std::process::id(), N.fetch_add(1, Ordering::Relaxed))
+}
+
+/// A running binary whose stderr (JSON log lines) goes to a file.
+pub struct Proc {
+    name: String,
+    child: Option<Child>,
+    log: PathBuf,
+}
+
+impl Proc {
+    /// Starts `bin(name) args…` with `--log-format json`, logging into `dir/<name>.log`.
+    pub fn start(name: &str, args: &[&str], dir: &Path) -> Self {
+        let log = dir.join(format!("{name}-{}.log", std::process::id()));
+        let out = File::create(&log).expect("create log file");
+        let child = Command::new(bin(name))
+            .args(args)
+            .args(["--log-format", "json"])
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(out)
+            .spawn()
+            .unwrap_or_else(|e| panic!("cannot start {name}: {e}"));
+        Self {
+            name: name.to_owned(),
+            child: Some(child),
+            log,
+        }
+    }
+
+    /// The JSON log records written so far (non-JSON lines are skipped).
+    pub fn records(&self) -> Vec<Value> {
+        let text = std::fs::read_to_string(&self.log).unwrap_or_default();
+        text.lines()
+            .filter_map(|l| serde_json::from_str::<Value>(l).ok())
+            .collect()
+    }
+
+    /// The records whose message is `message`.
+    pub fn events(&self, message: &str) -> Vec<Value> {
+        self.records()
+            .into_iter()
+            .filter(|r| r["message"] == message)
+            .collect()
+    }
+
+    /// Waits until at least `n` records with `message` exist. Panics with the log if the
+    /// process exits or `patience` runs out first (a guard against hanging, not a speed check).
+    pub fn wait_for(&mut self, message: &str, n: usize, patience: Duration) -> Vec<Value> {
+        let deadline = Instant::now() + patience;
+        loop {
+            let found = self.events(message);
+            if found.len() >= n {
+                return found;
+            }
+            if let Some(status) = self.try_wait() {
+                panic!("{} exited ({status}) before logging {n}× {message:?}:\n{}", self.name, self.log_text());
+            }
+            if Instant::now() > deadline {
+                panic!("{} did not log {n}× {message:?} in {patience:?}:\n{}", self.name, self.log_text());
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+
+    /// The whole log.
+    pub fn log_text(&self) -> String {
+        std::fs::read_to_string(&self.log).unwrap_or_default()
+    }
+
+    /// Reaps the process if it exited.
+    pub fn try_wait(&mut self) -> Option<ExitStatus> {
+        self.child.as_mut().and_then(|c| c.try_wait().ok().flatten())
+    }
+
+    /// Waits for the process to exit on its own (bounded by `patience`).
+    pub fn wait_exit(&mut self, patience: Duration) -> ExitStatus {
+        let deadline = Instant::now() + patience;
+        loop {
+            if let Some(s) = self.try_wait() {
+                return s;
+            }
+            if Instant::now() > deadline {
+                panic!("{} did not exit within {patience:?}:\n{}", self.name, self.log_text());
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
+    /// SIGTERM, then SIGKILL after 10 s; reaps. Returns the exit status.
+    pub fn stop(&mut self) -> Option<ExitStatus> {
+        let mut child = self.child.take()?;
+        if let Ok(Some(s)) = child.try_wait() {
+            return Some(s);
+        }
+        let _ = kill(Pid::from_raw(child.id() as i32), Signal::SIGTERM);
+        let deadline = Instant::now() + Duration::from_secs(10);
+        while Instant::now() < deadline {
+            if let Ok(Some(s)) = child.try_wait() {
+                return Some(s);
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let _ = child.kill();
+        child.wait().ok()
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        self.stop();
+    }
+}

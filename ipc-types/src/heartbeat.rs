@@ -87,7 +87,13 @@ pub struct Heartbeat {
 
 impl Heartbeat {
     /// A beat from this process.
-    pub fn new(role: ProcessRole, state: ProcessState, seq: u64, mission_time_s: f64, uptime_ms: u64) -> Self {
+    pub fn new(
+        role: ProcessRole,
+        state: ProcessState,
+        seq: u64,
+        mission_time_s: f64,
+        uptime_ms: u64,
+    ) -> Self {
         Self {
             schema_version: SCHEMA_VERSION,
             role: role as u32,

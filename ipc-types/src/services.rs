@@ -27,7 +27,9 @@ pub enum ServicePrefixError {
         max: usize,
     },
     /// A character outside `[A-Za-z0-9_.-/]`, or a leading/trailing `/`.
-    #[error("the service prefix {prefix:?} may only contain letters, digits, '_', '-', '.' and inner '/'")]
+    #[error(
+        "the service prefix {prefix:?} may only contain letters, digits, '_', '-', '.' and inner '/'"
+    )]
     BadCharacter {
         /// The prefix.
         prefix: String,
@@ -326,7 +328,10 @@ mod tests {
         ));
         for bad in ["/a", "a/", "a//b", "a b", "ä"] {
             assert!(
-                matches!(ServiceNames::new(bad), Err(ServicePrefixError::BadCharacter { .. })),
+                matches!(
+                    ServiceNames::new(bad),
+                    Err(ServicePrefixError::BadCharacter { .. })
+                ),
                 "{bad:?} accepted"
             );
         }

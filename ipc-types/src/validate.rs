@@ -5,7 +5,9 @@ use crate::{AlphaDecision, AlphaTool, EpisodeSummary, SCHEMA_VERSION};
 
 /// A message with a schema version this build does not speak.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
-#[error("message schema version {found}, expected {expected}: sender and receiver come from different ASTREA versions")]
+#[error(
+    "message schema version {found}, expected {expected}: sender and receiver come from different ASTREA versions"
+)]
 pub struct SchemaError {
     /// Version in the message.
     pub found: u32,
@@ -192,7 +194,14 @@ mod tests {
     fn rejects_alpha_outside_controller_bounds() {
         let c = AlphaCheck::default();
         let err = check_decision(&decision(AlphaTool::Increase, 1.5), &c).unwrap_err();
-        assert_eq!(err, AlphaError::OutOfBounds { alpha: 1.5, min: 0.01, max: 1.0 });
+        assert_eq!(
+            err,
+            AlphaError::OutOfBounds {
+                alpha: 1.5,
+                min: 0.01,
+                max: 1.0
+            }
+        );
         let err = check_decision(&decision(AlphaTool::Keep, -0.1), &c).unwrap_err();
         assert!(matches!(err, AlphaError::OutOfBounds { .. }));
         // Tighter bounds than the tool's range win.
@@ -207,12 +216,29 @@ mod tests {
         let err = check_decision(&decision(AlphaTool::Increase, 0.3), &c).unwrap_err();
         assert_eq!(
             err,
-            AlphaError::ToolMismatch { tool: AlphaTool::Increase, alpha: 0.3, min: 0.4, max: 0.8 }
+            AlphaError::ToolMismatch {
+                tool: AlphaTool::Increase,
+                alpha: 0.3,
+                min: 0.4,
+                max: 0.8
+            }
         );
         let err = check_decision(&decision(AlphaTool::Reset, 0.25), &c).unwrap_err();
-        assert!(matches!(err, AlphaError::ToolMismatch { tool: AlphaTool::Reset, .. }));
+        assert!(matches!(
+            err,
+            AlphaError::ToolMismatch {
+                tool: AlphaTool::Reset,
+                ..
+            }
+        ));
         let err = check_decision(&decision(AlphaTool::Decrease, 0.21), &c).unwrap_err();
-        assert!(matches!(err, AlphaError::ToolMismatch { tool: AlphaTool::Decrease, .. }));
+        assert!(matches!(
+            err,
+            AlphaError::ToolMismatch {
+                tool: AlphaTool::Decrease,
+                ..
+            }
+        ));
     }
 
     #[test]
@@ -222,7 +248,10 @@ mod tests {
         let err = check_decision(&d, &AlphaCheck::default()).unwrap_err();
         assert_eq!(
             err,
-            AlphaError::WrongSchema(SchemaError { found: SCHEMA_VERSION + 1, expected: SCHEMA_VERSION })
+            AlphaError::WrongSchema(SchemaError {
+                found: SCHEMA_VERSION + 1,
+                expected: SCHEMA_VERSION
+            })
         );
         let mut s = EpisodeSummary::empty(1);
         s.schema_version = 0;
@@ -234,14 +263,26 @@ mod tests {
     fn rejects_unknown_tool_code() {
         let mut d = decision(AlphaTool::Moderate, 0.3);
         d.tool = 0;
-        assert_eq!(check_decision(&d, &AlphaCheck::default()), Err(AlphaError::UnknownTool(0)));
+        assert_eq!(
+            check_decision(&d, &AlphaCheck::default()),
+            Err(AlphaError::UnknownTool(0))
+        );
     }
 
     #[test]
     fn rejects_stale_windows() {
-        let c = AlphaCheck { last_applied_window: Some(3), ..AlphaCheck::default() };
+        let c = AlphaCheck {
+            last_applied_window: Some(3),
+            ..AlphaCheck::default()
+        };
         let err = check_decision(&decision(AlphaTool::Moderate, 0.3), &c).unwrap_err();
-        assert_eq!(err, AlphaError::StaleWindow { window: 3, last_applied: 3 });
+        assert_eq!(
+            err,
+            AlphaError::StaleWindow {
+                window: 3,
+                last_applied: 3
+            }
+        );
         let mut newer = decision(AlphaTool::Moderate, 0.3);
         newer.window_id = 4;
         assert!(check_decision(&newer, &c).is_ok());

@@ -13,7 +13,9 @@ use nix::unistd::Pid;
 #[derive(Debug, thiserror::Error)]
 pub enum ChildError {
     /// The executable is not where it should be.
-    #[error("{name} not found at {path}: build it with `cargo build --release` or set ASTREA_BIN_DIR")]
+    #[error(
+        "{name} not found at {path}: build it with `cargo build --release` or set ASTREA_BIN_DIR"
+    )]
     NotFound {
         /// Program name.
         name: String,
@@ -79,7 +81,12 @@ pub struct ManagedChild {
 
 impl ManagedChild {
     /// Starts `program args…` with stdout and stderr appended to `log`.
-    pub fn spawn(name: &str, program: &Path, args: &[String], log: &Path) -> Result<Self, ChildError> {
+    pub fn spawn(
+        name: &str,
+        program: &Path,
+        args: &[String],
+        log: &Path,
+    ) -> Result<Self, ChildError> {
         let log_err = |source| ChildError::Log {
             path: log.to_path_buf(),
             source,

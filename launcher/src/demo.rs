@@ -31,7 +31,9 @@ pub fn run(cfg: &DemoConfig) -> anyhow::Result<()> {
     let names = ServiceNames::new(&prefix)?;
     std::fs::create_dir_all(&cfg.log_dir)
         .with_context(|| format!("cannot create {}", cfg.log_dir.display()))?;
-    println!("ASTREA skeleton round trip (`astrea experiment` is not built yet; this shows the two");
+    println!(
+        "ASTREA skeleton round trip (`astrea experiment` is not built yet; this shows the two"
+    );
     println!("processes talking over iceoryx2 with synthetic summaries and the mock supervisor)");
 
     let node = NodeBuilder::new()
@@ -48,7 +50,12 @@ pub fn run(cfg: &DemoConfig) -> anyhow::Result<()> {
         .map_err(port_error(names.alpha()))?;
 
     let common = |extra: &[&str]| -> Vec<String> {
-        let mut v = vec!["--prefix".to_owned(), prefix.clone(), "--log-format".into(), "json".into()];
+        let mut v = vec![
+            "--prefix".to_owned(),
+            prefix.clone(),
+            "--log-format".into(),
+            "json".into(),
+        ];
         v.extend(extra.iter().map(|s| (*s).to_owned()));
         v
     };
@@ -93,11 +100,16 @@ pub fn run(cfg: &DemoConfig) -> anyhow::Result<()> {
         if last.is_some_and(|t| t.counters.alpha_accepted >= cfg.decisions) {
             break;
         }
-        if let Some((name, status)) = children
-            .iter_mut()
-            .find_map(|c| c.try_wait().ok().flatten().map(|s| (c.name().to_owned(), s)))
-        {
-            outcome = Err(anyhow::anyhow!("{name} exited early ({status}); see {}", cfg.log_dir.display()));
+        if let Some((name, status)) = children.iter_mut().find_map(|c| {
+            c.try_wait()
+                .ok()
+                .flatten()
+                .map(|s| (c.name().to_owned(), s))
+        }) {
+            outcome = Err(anyhow::anyhow!(
+                "{name} exited early ({status}); see {}",
+                cfg.log_dir.display()
+            ));
             break;
         }
         if started.elapsed() > cfg.timeout {
@@ -113,7 +125,10 @@ pub fn run(cfg: &DemoConfig) -> anyhow::Result<()> {
     for child in children {
         let name = child.name().to_owned();
         let (status, killed) = child.stop(Duration::from_secs(5))?;
-        println!("stopped {name}: {status}{}", if killed { " (killed after 5 s)" } else { "" });
+        println!(
+            "stopped {name}: {status}{}",
+            if killed { " (killed after 5 s)" } else { "" }
+        );
     }
     outcome?;
     let Some(t) = last else {
@@ -121,7 +136,10 @@ pub fn run(cfg: &DemoConfig) -> anyhow::Result<()> {
     };
     println!(
         "round trip ok: {} summaries published, {} decisions applied by the controller, {} rejected, α now {:.3}",
-        t.counters.summaries_published, t.counters.alpha_accepted, t.counters.alpha_rejected, t.alpha
+        t.counters.summaries_published,
+        t.counters.alpha_accepted,
+        t.counters.alpha_rejected,
+        t.alpha
     );
     println!("logs: {} and {}", ctl_log.display(), sup_log.display());
     Ok(())

@@ -104,7 +104,12 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         threads,
     }) = &cli.command
     {
-        return match llama_check::generate_greedy(model, "The capital of France is", *tokens, *threads) {
+        return match llama_check::generate_greedy(
+            model,
+            "The capital of France is",
+            *tokens,
+            *threads,
+        ) {
             Ok(g) => {
                 println!(
                     "llama.cpp ok: {} prompt tokens, {} generated: {:?}",
@@ -133,7 +138,10 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             m.with_delay(Duration::from_millis(cli.mock_delay_ms))
         }
         BackendKind::Rules | BackendKind::Llama => {
-            bail!("the {:?} backend is not built yet (issue 5); use --backend mock", cli.backend)
+            bail!(
+                "the {:?} backend is not built yet (issue 5); use --backend mock",
+                cli.backend
+            )
         }
     };
     let cfg = SupervisorConfig {

@@ -15,7 +15,9 @@ use llama_cpp_2::sampling::LlamaSampler;
 #[derive(Debug, thiserror::Error)]
 pub enum LlamaCheckError {
     /// No file at the path.
-    #[error("model file {0} does not exist; run scripts/bootstrap to fetch SmolLM2, or give --model PATH")]
+    #[error(
+        "model file {0} does not exist; run scripts/bootstrap to fetch SmolLM2, or give --model PATH"
+    )]
     Missing(String),
     /// llama.cpp refused the file or failed while running it.
     #[error("llama.cpp: {0}")]
@@ -62,7 +64,9 @@ pub fn generate_greedy(
     let vocab = model.vocab();
     let tokens = vocab.tokenize(prompt.as_bytes(), true, true);
     if tokens.is_empty() {
-        return Err(LlamaCheckError::Llama("the prompt tokenized to nothing".into()));
+        return Err(LlamaCheckError::Llama(
+            "the prompt tokenized to nothing".into(),
+        ));
     }
     let mut batch = LlamaBatch::new(512, 1);
     let last = tokens.len() - 1;
@@ -71,7 +75,8 @@ pub fn generate_greedy(
             .add(*t, i as i32, &[0], i == last)
             .map_err(llama("filling the batch"))?;
     }
-    ctx.decode(&mut batch).map_err(llama("decoding the prompt"))?;
+    ctx.decode(&mut batch)
+        .map_err(llama("decoding the prompt"))?;
     let mut sampler = LlamaSampler::greedy();
     let mut pos = tokens.len() as i32;
     let mut bytes = Vec::new();
@@ -85,7 +90,9 @@ pub fn generate_greedy(
         generated += 1;
         bytes.extend(vocab.token_to_piece(token, false, None));
         batch.clear();
-        batch.add(token, pos, &[0], true).map_err(llama("filling the batch"))?;
+        batch
+            .add(token, pos, &[0], true)
+            .map_err(llama("filling the batch"))?;
         pos += 1;
         ctx.decode(&mut batch).map_err(llama("decoding"))?;
     }

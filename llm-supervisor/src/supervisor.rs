@@ -82,7 +82,10 @@ pub fn run(cfg: &SupervisorConfig, backend: &mut dyn Backend) -> anyhow::Result<
                 Offer::Closed(closed) => closed,
                 Offer::Duplicate => continue,
                 Offer::Late => {
-                    warn!(seq = summary.seq, "summary for an already closed window, dropped");
+                    warn!(
+                        seq = summary.seq,
+                        "summary for an already closed window, dropped"
+                    );
                     continue;
                 }
                 Offer::WrongSchema(e) => {
@@ -95,7 +98,10 @@ pub fn run(cfg: &SupervisorConfig, backend: &mut dyn Backend) -> anyhow::Result<
             for window in closed {
                 if window.is_empty() {
                     report.empty_windows += 1;
-                    info!(window = window.window_id, "empty window: no model call, keep");
+                    info!(
+                        window = window.window_id,
+                        "empty window: no model call, keep"
+                    );
                     continue;
                 }
                 let _ = heartbeat.beat(ProcessState::Busy, mission_time_s);
@@ -119,7 +125,10 @@ pub fn run(cfg: &SupervisorConfig, backend: &mut dyn Backend) -> anyhow::Result<
                         warn!(window = window.window_id, error = %e, "no decision for this window");
                     }
                 }
-                if cfg.exit_after_decisions.is_some_and(|n| report.decisions >= n) {
+                if cfg
+                    .exit_after_decisions
+                    .is_some_and(|n| report.decisions >= n)
+                {
                     break 'outer;
                 }
             }

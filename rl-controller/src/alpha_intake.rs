@@ -86,7 +86,10 @@ mod tests {
         let mut intake = AlphaIntake::new(0.01, 1.0);
         let ok = AlphaDecision::new(AlphaTool::Increase, 0.5, 0, 10.0);
         assert!(intake.offer(&ok).is_ok());
-        assert!(matches!(intake.offer(&ok), Err(AlphaError::StaleWindow { .. })));
+        assert!(matches!(
+            intake.offer(&ok),
+            Err(AlphaError::StaleWindow { .. })
+        ));
         let nan = AlphaDecision::new(AlphaTool::Increase, f64::NAN, 1, 10.0);
         assert!(intake.offer(&nan).is_err());
         let mismatch = AlphaDecision::new(AlphaTool::Decrease, 0.5, 1, 10.0);

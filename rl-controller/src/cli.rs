@@ -67,10 +67,17 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     ipc_types::logging::init(cli.log_format);
     if let Some(Command::SelfTest) = cli.command {
         let sum = crate::torch_check::matmul_sum();
-        println!("libtorch ok (MKL: {}): sum of [[1,2],[3,4]]·I = {sum}", tch::utils::has_mkl());
+        println!(
+            "libtorch ok (MKL: {}): sum of [[1,2],[3,4]]·I = {sum}",
+            tch::utils::has_mkl()
+        );
         return Ok(ExitCode::SUCCESS);
     }
-    if !(cli.alpha_min.is_finite() && cli.alpha_max.is_finite() && 0.0 < cli.alpha_min && cli.alpha_min < cli.alpha_max) {
+    if !(cli.alpha_min.is_finite()
+        && cli.alpha_max.is_finite()
+        && 0.0 < cli.alpha_min
+        && cli.alpha_min < cli.alpha_max)
+    {
         bail!(
             "--alpha-min {} and --alpha-max {} must be finite with 0 < min < max",
             cli.alpha_min,

@@ -88,7 +88,10 @@ pub fn run(cfg: &SkeletonConfig) -> anyhow::Result<SkeletonReport> {
         let mission_time_s = start.elapsed().as_secs_f64();
         step += 1;
 
-        while let Some(sample) = alpha_sub.receive().context("receiving from the α service")? {
+        while let Some(sample) = alpha_sub
+            .receive()
+            .context("receiving from the α service")?
+        {
             let decision = *sample;
             match intake.offer(&decision) {
                 Ok(accepted) => {

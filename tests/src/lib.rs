@@ -52,7 +52,11 @@ pub fn repo_root() -> PathBuf {
 /// A service prefix no other test or run uses.
 pub fn unique_prefix(test: &str) -> String {
     static N: AtomicU32 = AtomicU32::new(0);
-    format!("e2e-{test}-{}-{}", std::process::id(), N.fetch_add(1, Ordering::Relaxed))
+    format!(
+        "e2e-{test}-{}-{}",
+        std::process::id(),
+        N.fetch_add(1, Ordering::Relaxed)
+    )
 }
 
 /// A running binary whose stderr (JSON log lines) goes to a file.
@@ -108,10 +112,18 @@ impl Proc {
                 return found;
             }
             if let Some(status) = self.try_wait() {
-                panic!("{} exited ({status}) before logging {n}× {message:?}:\n{}", self.name, self.log_text());
+                panic!(
+                    "{} exited ({status}) before logging {n}× {message:?}:\n{}",
+                    self.name,
+                    self.log_text()
+                );
             }
             if Instant::now() > deadline {
-                panic!("{} did not log {n}× {message:?} in {patience:?}:\n{}", self.name, self.log_text());
+                panic!(
+                    "{} did not log {n}× {message:?} in {patience:?}:\n{}",
+                    self.name,
+                    self.log_text()
+                );
             }
             std::thread::sleep(Duration::from_millis(50));
         }
@@ -124,7 +136,9 @@ impl Proc {
 
     /// Reaps the process if it exited.
     pub fn try_wait(&mut self) -> Option<ExitStatus> {
-        self.child.as_mut().and_then(|c| c.try_wait().ok().flatten())
+        self.child
+            .as_mut()
+            .and_then(|c| c.try_wait().ok().flatten())
     }
 
     /// Waits for the process to exit on its own (bounded by `patience`).
@@ -135,7 +149,11 @@ impl Proc {
                 return s;
             }
             if Instant::now() > deadline {
-                panic!("{} did not exit within {patience:?}:\n{}", self.name, self.log_text());
+                panic!(
+                    "{} did not exit within {patience:?}:\n{}",
+                    self.name,
+                    self.log_text()
+                );
             }
             std::thread::sleep(Duration::from_millis(20));
         }

@@ -19,7 +19,13 @@ const EXPECTED: [(&str, f64); 3] = [
 fn controller(prefix: &str, dir: &std::path::Path) -> Proc {
     Proc::start(
         "rl-controller",
-        &["--prefix", prefix, "--skeleton", "--summary-interval-ms", "100"],
+        &[
+            "--prefix",
+            prefix,
+            "--skeleton",
+            "--summary-interval-ms",
+            "100",
+        ],
         dir,
     )
 }
@@ -27,7 +33,16 @@ fn controller(prefix: &str, dir: &std::path::Path) -> Proc {
 fn supervisor(prefix: &str, script: &str, dir: &std::path::Path) -> Proc {
     Proc::start(
         "llm-supervisor",
-        &["--prefix", prefix, "--backend", "mock", "--window-s", "0.5", "--mock-script", script],
+        &[
+            "--prefix",
+            prefix,
+            "--backend",
+            "mock",
+            "--window-s",
+            "0.5",
+            "--mock-script",
+            script,
+        ],
         dir,
     )
 }
@@ -50,15 +65,31 @@ fn check_round_trip(ctl: &mut Proc, sup: &mut Proc) {
     // Decision i of the mock is script item i mod 3; none lost, none reordered.
     for (i, (tool, alpha, _)) in got.iter().enumerate() {
         let (want_tool, want_alpha) = EXPECTED[i % 3];
-        assert_eq!((tool.as_str(), *alpha), (want_tool, want_alpha), "decision {i}: {got:?}");
+        assert_eq!(
+            (tool.as_str(), *alpha),
+            (want_tool, want_alpha),
+            "decision {i}: {got:?}"
+        );
     }
     // The first window closed is window 0: the supervisor saw the first summaries even when it
     // started after the controller (iceoryx2 history).
     assert_eq!(got[0].2, 0, "first applied window: {got:?}");
-    assert!(got.windows(2).all(|w| w[0].2 < w[1].2), "windows not increasing: {got:?}");
-    assert!(ctl.events("alpha rejected").is_empty(), "{}", ctl.log_text());
+    assert!(
+        got.windows(2).all(|w| w[0].2 < w[1].2),
+        "windows not increasing: {got:?}"
+    );
+    assert!(
+        ctl.events("alpha rejected").is_empty(),
+        "{}",
+        ctl.log_text()
+    );
     let published = sup.events("decision published");
-    assert!(published.len() >= got.len(), "{} published, {} applied", published.len(), got.len());
+    assert!(
+        published.len() >= got.len(),
+        "{} published, {} applied",
+        published.len(),
+        got.len()
+    );
     ctl.stop();
     sup.stop();
 }
@@ -89,7 +120,11 @@ fn the_controller_rejects_invalid_decisions_and_keeps_going() {
     let dir = tempfile::tempdir().unwrap();
     let prefix = unique_prefix("reject");
     // A tool/α mismatch, a NaN, an out-of-bounds α, then a valid decision.
-    let mut sup = supervisor(&prefix, "increase:0.3,decrease:NaN,increase:1.5,moderate:0.3", dir.path());
+    let mut sup = supervisor(
+        &prefix,
+        "increase:0.3,decrease:NaN,increase:1.5,moderate:0.3",
+        dir.path(),
+    );
     sup.wait_for("supervisor started", 1, PATIENCE);
     let mut ctl = controller(&prefix, dir.path());
     let ok = applied(&ctl.wait_for("alpha applied", 1, PATIENCE));
@@ -99,7 +134,12 @@ fn the_controller_rejects_invalid_decisions_and_keeps_going() {
         .iter()
         .map(|r| r["cause"].as_str().unwrap_or("?").to_owned())
         .collect();
-    assert_eq!(causes, ["tool_mismatch", "non_finite", "out_of_bounds"], "{}", ctl.log_text());
+    assert_eq!(
+        causes,
+        ["tool_mismatch", "non_finite", "out_of_bounds"],
+        "{}",
+        ctl.log_text()
+    );
     // The rejected windows were not applied: the first applied window is the fourth one.
     assert_eq!(ok[0].2, 3);
     ctl.stop();
@@ -115,8 +155,16 @@ fn sigterm_stops_both_processes_cleanly() {
     ctl.wait_for("alpha applied", 1, PATIENCE);
     let ctl_status = ctl.stop().unwrap();
     let sup_status = sup.stop().unwrap();
-    assert!(ctl_status.success(), "controller: {ctl_status}\n{}", ctl.log_text());
-    assert!(sup_status.success(), "supervisor: {sup_status}\n{}", sup.log_text());
+    assert!(
+        ctl_status.success(),
+        "controller: {ctl_status}\n{}",
+        ctl.log_text()
+    );
+    assert!(
+        sup_status.success(),
+        "supervisor: {sup_status}\n{}",
+        sup.log_text()
+    );
     assert_eq!(ctl.events("controller stopped").len(), 1);
     assert_eq!(sup.events("supervisor stopped").len(), 1);
 }

@@ -77,7 +77,11 @@ impl MockBackend {
                 "decrease" | "decrease_exploration" => AlphaTool::Decrease,
                 "keep" | "keep_alpha" => AlphaTool::Keep,
                 "reset" | "reset_alpha" => AlphaTool::Reset,
-                _ => return Err(bad("unknown tool; use increase, moderate, decrease, keep or reset")),
+                _ => {
+                    return Err(bad(
+                        "unknown tool; use increase, moderate, decrease, keep or reset",
+                    ));
+                }
             };
             let alpha = match (tool, value) {
                 (_, Some(v)) => v.parse::<f64>().map_err(|_| bad("α is not a number"))?,
@@ -183,9 +187,15 @@ mod tests {
 
     #[test]
     fn bad_scripts_say_what_is_wrong() {
-        assert!(matches!(MockBackend::parse(" , # nothing"), Err(ScriptError::Empty)));
+        assert!(matches!(
+            MockBackend::parse(" , # nothing"),
+            Err(ScriptError::Empty)
+        ));
         let err = MockBackend::parse("increase:0.5,explode:1").unwrap_err();
-        assert!(matches!(err, ScriptError::BadItem { index: 2, .. }), "{err}");
+        assert!(
+            matches!(err, ScriptError::BadItem { index: 2, .. }),
+            "{err}"
+        );
         let err = MockBackend::parse("moderate").unwrap_err();
         assert!(err.to_string().contains("needs an α"), "{err}");
         let err = MockBackend::parse("moderate:abc").unwrap_err();

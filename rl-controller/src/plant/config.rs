@@ -257,11 +257,12 @@ impl SimConfig {
             Some(v) => Scenario::deserialize(v.clone()).map_err(parse_err)?,
             None => base,
         };
-        let mut merged = toml::Table::try_from(SimConfig::preset(scenario))
-            .map_err(|e| ConfigError::Invalid {
+        let mut merged = toml::Table::try_from(SimConfig::preset(scenario)).map_err(|e| {
+            ConfigError::Invalid {
                 field: "scenario",
                 reason: format!("preset does not serialise: {e}"),
-            })?;
+            }
+        })?;
         merge(&mut merged, overrides);
         let cfg = SimConfig::deserialize(toml::Value::Table(merged)).map_err(parse_err)?;
         cfg.validate()?;
@@ -292,7 +293,10 @@ impl SimConfig {
             ("thermal.sink_j_per_k", self.thermal.sink_j_per_k),
             ("thermal.core_die_k_per_w", self.thermal.core_die_k_per_w),
             ("thermal.die_board_k_per_w", self.thermal.die_board_k_per_w),
-            ("thermal.board_sink_k_per_w", self.thermal.board_sink_k_per_w),
+            (
+                "thermal.board_sink_k_per_w",
+                self.thermal.board_sink_k_per_w,
+            ),
             ("thermal.sink_env_k_per_w", self.thermal.sink_env_k_per_w),
         ];
         for (field, v) in positive {
@@ -322,7 +326,10 @@ impl SimConfig {
         }
         let ratio = self.control_period_s / self.substep_s;
         if (ratio - ratio.round()).abs() > 1e-9 {
-            return bad("substep_s", "must divide control_period_s into a whole number of sub-steps");
+            return bad(
+                "substep_s",
+                "must divide control_period_s into a whole number of sub-steps",
+            );
         }
         if self.soc.reserved_cores >= self.soc.num_cores {
             return bad("soc.reserved_cores", "must leave at least one managed core");
@@ -365,7 +372,9 @@ fn merge(base: &mut toml::Table, overrides: toml::Table) {
     for (key, value) in overrides {
         match (base.get_mut(&key), value) {
             (Some(toml::Value::Table(b)), toml::Value::Table(o))
-                if b.get("kind").is_none() || o.get("kind").is_none() || b.get("kind") == o.get("kind") =>
+                if b.get("kind").is_none()
+                    || o.get("kind").is_none()
+                    || b.get("kind") == o.get("kind") =>
             {
                 merge(b, o)
             }
@@ -393,7 +402,9 @@ mod tests {
 
     #[test]
     fn scenario_key_picks_the_base_preset() {
-        let cfg = SimConfig::from_toml_str("scenario = \"iss\"\nlimit_c = 55.0\n", Scenario::Ground).unwrap();
+        let cfg =
+            SimConfig::from_toml_str("scenario = \"iss\"\nlimit_c = 55.0\n", Scenario::Ground)
+                .unwrap();
         assert_eq!(cfg.scenario, Scenario::Iss);
         assert_eq!(cfg.limit_c, 55.0);
         assert_eq!(cfg.environment, EnvironmentConfig::iss_default());
@@ -408,8 +419,18 @@ mod tests {
     #[test]
     fn out_of_range_value_is_an_error_naming_the_field() {
         let err = SimConfig::from_toml_str("substep_s = 0.3\n", Scenario::Ground).unwrap_err();
-        assert!(matches!(err, ConfigError::Invalid { field: "substep_s", .. }), "{err}");
-        let err = SimConfig::from_toml_str("[soc]\nopp_khz = [2000000, 1000000]\n", Scenario::Iss).unwrap_err();
+        assert!(
+            matches!(
+                err,
+                ConfigError::Invalid {
+                    field: "substep_s",
+                    ..
+                }
+            ),
+            "{err}"
+        );
+        let err = SimConfig::from_toml_str("[soc]\nopp_khz = [2000000, 1000000]\n", Scenario::Iss)
+            .unwrap_err();
         assert!(err.to_string().contains("soc.opp_khz"), "{err}");
     }
 
@@ -420,12 +441,16 @@ mod tests {
             Scenario::Iss,
         )
         .unwrap();
-        assert_eq!(cfg.environment, EnvironmentConfig::Constant { temp_c: 30.0 });
+        assert_eq!(
+            cfg.environment,
+            EnvironmentConfig::Constant { temp_c: 30.0 }
+        );
     }
 
     #[test]
     fn missing_file_error_names_the_path() {
-        let err = SimConfig::from_toml_file(Path::new("/nonexistent/plant.toml"), Scenario::Ground).unwrap_err();
+        let err = SimConfig::from_toml_file(Path::new("/nonexistent/plant.toml"), Scenario::Ground)
+            .unwrap_err();
         assert!(err.to_string().contains("/nonexistent/plant.toml"), "{err}");
     }
 }

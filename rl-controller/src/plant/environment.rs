@@ -41,10 +41,10 @@ pub enum EnvironmentConfig {
     },
     /// ISS external payload: heat pipe to a base plate that follows the orbit.
     Iss {
-        /// Base-plate plateau in eclipse, °C. Default 12.
+        /// Base-plate plateau in eclipse, °C. Default 10.
         eclipse_temp_c: f64,
-        /// Base-plate plateau in sun, °C. Default 24: a 12 K orbital swing of an external
-        /// payload interface plate with thermal inertia.
+        /// Base-plate plateau in sun, °C. Default 22: a 12 K orbital swing around 16 °C, an
+        /// external payload interface plate with thermal inertia.
         sun_temp_c: f64,
         /// Orbit period, s. Default 5400 (90 min, the paper).
         orbit_period_s: f64,
@@ -83,8 +83,8 @@ impl EnvironmentConfig {
     /// The ISS preset.
     pub fn iss_default() -> Self {
         EnvironmentConfig::Iss {
-            eclipse_temp_c: 12.0,
-            sun_temp_c: 24.0,
+            eclipse_temp_c: 10.0,
+            sun_temp_c: 22.0,
             orbit_period_s: 5400.0,
             sun_fraction: 0.5,
             transition_sharpness: 4.0,
@@ -186,8 +186,13 @@ impl EnvironmentConfig {
                 if !(0.0..24.0).contains(&day_length_h) {
                     return bad("environment.day_length_h", "must be in [0, 24)");
                 }
-                if !(0.0..24.0).contains(&day_start_h) || !(0.0..24.0).contains(&start_time_of_day_h) {
-                    return bad("environment.day_start_h", "and start_time_of_day_h must be in [0, 24)");
+                if !(0.0..24.0).contains(&day_start_h)
+                    || !(0.0..24.0).contains(&start_time_of_day_h)
+                {
+                    return bad(
+                        "environment.day_start_h",
+                        "and start_time_of_day_h must be in [0, 24)",
+                    );
                 }
             }
             EnvironmentConfig::Iss {
@@ -200,11 +205,20 @@ impl EnvironmentConfig {
                 drift_period_s,
                 start_phase,
             } => {
-                if !(eclipse_temp_c.is_finite() && sun_temp_c.is_finite() && drift_amplitude_c.is_finite()) {
-                    return bad("environment.sun_temp_c", "eclipse_temp_c and drift_amplitude_c must be finite");
+                if !(eclipse_temp_c.is_finite()
+                    && sun_temp_c.is_finite()
+                    && drift_amplitude_c.is_finite())
+                {
+                    return bad(
+                        "environment.sun_temp_c",
+                        "eclipse_temp_c and drift_amplitude_c must be finite",
+                    );
                 }
                 if !(orbit_period_s > 0.0 && drift_period_s > 0.0) {
-                    return bad("environment.orbit_period_s", "and drift_period_s must be > 0");
+                    return bad(
+                        "environment.orbit_period_s",
+                        "and drift_period_s must be > 0",
+                    );
                 }
                 if !(sun_fraction > 0.0 && sun_fraction < 1.0) {
                     return bad("environment.sun_fraction", "must be in (0, 1)");
@@ -256,7 +270,10 @@ mod tests {
         let env = EnvironmentConfig::ground_default();
         for i in 0..86_400 {
             let t = i as f64;
-            assert!((env.temp_c(t + 1.0) - env.temp_c(t)).abs() < 0.01, "jump at {t}");
+            assert!(
+                (env.temp_c(t + 1.0) - env.temp_c(t)).abs() < 0.01,
+                "jump at {t}"
+            );
         }
     }
 
@@ -264,7 +281,7 @@ mod tests {
     fn iss_base_plate_follows_a_90_min_orbit_with_45_min_of_sun() {
         let env = EnvironmentConfig::iss_default();
         let orbit = 5400.0;
-        let (mut sun_s, mut w_prev) = (0.0, env.sun_weight(0.0).unwrap());
+        let (mut sun_s, mut w_prev): (f64, f64) = (0.0, env.sun_weight(0.0).unwrap());
         for i in 0..5400 {
             let t = i as f64 + 0.5;
             let w = env.sun_weight(t).unwrap();
@@ -277,8 +294,8 @@ mod tests {
         }
         assert!((sun_s - 2700.0).abs() <= 1.0, "sun {sun_s} s per orbit");
         // Plateaus reach the configured temperatures (drift is zero at t = 0 and small early on).
-        assert!((env.temp_c(1350.0) - 24.0).abs() < 0.1);
-        assert!((env.temp_c(4050.0) - 12.0).abs() < 0.2);
+        assert!((env.temp_c(1350.0) - 22.0).abs() < 0.1);
+        assert!((env.temp_c(4050.0) - 10.0).abs() < 0.2);
         // Sun first, at sunrise the weight is one half.
         assert!((env.sun_weight(0.0).unwrap() - 0.5).abs() < 1e-9);
     }
@@ -306,7 +323,9 @@ mod tests {
         if let EnvironmentConfig::Iss { sun_fraction, .. } = &mut env {
             *sun_fraction = 0.6;
         }
-        let sun = (0..5400).filter(|i| env.in_sun(*i as f64 + 0.5) == Some(true)).count();
+        let sun = (0..5400)
+            .filter(|i| env.in_sun(*i as f64 + 0.5) == Some(true))
+            .count();
         assert!((sun as f64 - 0.6 * 5400.0).abs() <= 1.0, "{sun}");
     }
 }

@@ -47,7 +47,9 @@ impl PowerModel {
             .collect();
         let leak_prefactor_w = voltage_v
             .iter()
-            .map(|&v| soc.leak_ref_w * v / soc.volt_max_v * (-soc.leak_per_k * soc.leak_ref_temp_c).exp())
+            .map(|&v| {
+                soc.leak_ref_w * v / soc.volt_max_v * (-soc.leak_per_k * soc.leak_ref_temp_c).exp()
+            })
             .collect();
         PowerModel {
             dynamic_w,
@@ -70,13 +72,21 @@ impl PowerModel {
 
     /// Leakage of a core at an operating point and temperature, W.
     pub fn leakage_w(&self, opp_index: usize, online: bool, temp_c: f64) -> f64 {
-        let gate = if online { 1.0 } else { self.offline_leak_fraction };
+        let gate = if online {
+            1.0
+        } else {
+            self.offline_leak_fraction
+        };
         gate * self.leak_prefactor_w[opp_index] * (self.leak_per_k * temp_c).exp()
     }
 
     /// Total power of one core (dynamic when online, plus leakage), W.
     pub fn core_w(&self, opp_index: usize, online: bool, temp_c: f64) -> f64 {
-        let dynamic = if online { self.dynamic_w[opp_index] } else { 0.0 };
+        let dynamic = if online {
+            self.dynamic_w[opp_index]
+        } else {
+            0.0
+        };
         dynamic + self.leakage_w(opp_index, online, temp_c)
     }
 }

@@ -1,0 +1,147 @@
+//! The `plant` command: run a baseline on the simulator and print the paper's metrics.
+//!
+//! `rl-controller plant --scenario ground|iss --policy all-max|all-min|bang-bang|pid --hours H
+//! [--seed S] [--config FILE] [--json]` prints one JSON object (see
+//! [`PolicyReport`](super::PolicyReport)) with `--json`, a table otherwise.
+//! `--print-config` prints the effective plant configuration as TOML and exits.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, bail};
+
+use super::baselines::PolicyKind;
+use super::config::{Scenario, SimConfig};
+use super::runner::{PolicyReport, simulate};
+
+/// Arguments of the `plant` command.
+#[derive(Debug, Clone, clap::Parser)]
+#[command(about = "Run a non-learning baseline on the simulated thermal plant")]
+pub struct Args {
+    /// Environment preset.
+    #[arg(long, value_enum)]
+    pub scenario: Scenario,
+    /// Baseline policy.
+    #[arg(long, value_enum, default_value = "all-max")]
+    pub policy: PolicyKind,
+    /// Simulated hours of mission time.
+    #[arg(long, default_value_t = 24.0)]
+    pub hours: f64,
+    /// Seed of the sensor noise.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// TOML file of overrides on the scenario preset (see docs/plant.md).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Print one JSON object instead of a table.
+    #[arg(long)]
+    pub json: bool,
+    /// Print the effective plant configuration as TOML and exit.
+    #[arg(long)]
+    pub print_config: bool,
+}
+
+/// Runs the command, printing to stdout.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let cfg = match &args.config {
+        Some(path) => SimConfig::from_toml_file(path, args.scenario)?,
+        None => SimConfig::preset(args.scenario),
+    };
+    if args.print_config {
+        print!(
+            "{}",
+            cfg.to_toml_string()
+                .context("serialising the plant configuration")?
+        );
+        return Ok(());
+    }
+    if !(args.hours.is_finite() && args.hours > 0.0) {
+        bail!(
+            "--hours must be a positive number of hours, got {}",
+            args.hours
+        );
+    }
+    let scenario = cfg.scenario;
+    let metrics = simulate(cfg, args.policy, args.hours, args.seed)
+        .context("running the plant simulation")?;
+    let report = PolicyReport::from_metrics(scenario, args.policy, args.hours, &metrics);
+    if args.json {
+        println!(
+            "{}",
+            serde_json::to_string(&report).context("serialising the report")?
+        );
+    } else {
+        let fv = report
+            .first_violation_s
+            .map_or_else(|| "none".to_string(), |s| format!("{s:.0} s"));
+        println!("scenario            {}", report.scenario);
+        println!("policy              {}", report.policy);
+        println!("hours               {}", report.hours);
+        println!("                    {:>10} {:>10}", "full run", "first 4 h");
+        let (f, e) = (&metrics.full, &metrics.first_4h);
+        println!(
+            "violations          {:>10} {:>10}",
+            f.violations, e.violations
+        );
+        println!("episodes            {:>10} {:>10}", f.episodes, e.episodes);
+        println!(
+            "episode steps mean  {:>10.1} {:>10.1}",
+            f.episode_steps_mean(),
+            e.episode_steps_mean()
+        );
+        println!(
+            "cpu util %          {:>10.2} {:>10.2}",
+            f.cpu_util_pct(),
+            e.cpu_util_pct()
+        );
+        println!("peak °C             {:>10.1}", report.peak_c);
+        println!("first violation     {fv:>10}");
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[test]
+    fn parses_the_documented_command_line() {
+        let a = Args::try_parse_from([
+            "plant",
+            "--scenario",
+            "iss",
+            "--policy",
+            "bang-bang",
+            "--hours",
+            "2",
+            "--seed",
+            "3",
+            "--json",
+        ])
+        .unwrap();
+        assert_eq!(a.scenario, Scenario::Iss);
+        assert_eq!(a.policy, PolicyKind::BangBang);
+        assert_eq!((a.hours, a.seed, a.json), (2.0, 3, true));
+        assert!(Args::try_parse_from(["plant", "--scenario", "mars"]).is_err());
+    }
+
+    #[test]
+    fn bad_config_file_is_a_clear_error() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("p.toml");
+        std::fs::write(&path, "limit_celsius = 50\n").unwrap();
+        let a = Args::try_parse_from([
+            "plant",
+            "--scenario",
+            "ground",
+            "--config",
+            path.to_str().unwrap(),
+        ])
+        .unwrap();
+        let err = format!("{:#}", run(a).unwrap_err());
+        assert!(
+            err.contains("limit_celsius") && err.contains("p.toml"),
+            "{err}"
+        );
+    }
+}

@@ -1,0 +1,326 @@
+//! Episodes (our choice; DESIGN §5) and the per-episode summary the supervisor needs.
+//!
+//! - **Cool-down**: between episodes the managed cores are held in the safe state until the
+//!   peak sensor is below `limit − cooldown_margin_c`; then an episode starts. (After a
+//!   truncation the peak is usually already below that, and the next episode starts at once.)
+//! - **Terminated**: a step ends with the peak sensor ≥ limit (a thermal violation). SAC must not
+//!   bootstrap through it.
+//! - **Truncated**: the episode reached `step_cap` steps without a violation. SAC bootstraps.
+//!
+//! ```
+//! use rl_controller::plant::{EpisodeConfig, EpisodeEvent, EpisodeTracker};
+//! let mut t = EpisodeTracker::new(EpisodeConfig::default(), 60.0);
+//! assert!(!t.try_start(58.0, 0.0)); // too hot: keep cooling down
+//! assert!(t.try_start(50.0, 1.0));
+//! assert!(matches!(t.record_step(52.0, 0.8, 2.0), EpisodeEvent::Continuing));
+//! match t.record_step(60.5, 1.0, 3.0) {
+//!     EpisodeEvent::Ended(s) => assert!(s.violated && s.iterations == 2),
+//!     _ => unreachable!(),
+//! }
+//! ```
+
+use serde::{Deserialize, Serialize};
+
+use super::config::ConfigError;
+
+/// Episode rules.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EpisodeConfig {
+    /// An episode starts once the peak sensor is below `limit − cooldown_margin_c`, K.
+    /// Default 3: three times the paper's 1 °C danger band, so an episode never starts in or
+    /// next to it, while the safe state (whose worst steady peak is ≈4.5 K below the limit)
+    /// always reaches it.
+    pub cooldown_margin_c: f64,
+    /// Steps after which an episode is truncated, steps. Default 3600 (one hour at 1 s): above the
+    /// paper's longest mean episodes (1555 ± 824 steps on the ISS).
+    pub step_cap: u64,
+    /// A step is "within 1 °C of the limit" (the paper's danger zone, ≥ 59 °C for 60 °C) when
+    /// `limit − danger_band_c ≤ peak < limit`, K. Default 1 (the paper).
+    pub danger_band_c: f64,
+}
+
+impl Default for EpisodeConfig {
+    fn default() -> Self {
+        EpisodeConfig {
+            cooldown_margin_c: 3.0,
+            step_cap: 3600,
+            danger_band_c: 1.0,
+        }
+    }
+}
+
+impl EpisodeConfig {
+    /// Checks ranges.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if !(self.cooldown_margin_c.is_finite() && self.cooldown_margin_c >= 0.0) {
+            return Err(ConfigError::Invalid {
+                field: "episode.cooldown_margin_c",
+                reason: "must be finite and >= 0".into(),
+            });
+        }
+        if self.step_cap == 0 {
+            return Err(ConfigError::Invalid {
+                field: "episode.step_cap",
+                reason: "must be >= 1".into(),
+            });
+        }
+        if !(self.danger_band_c.is_finite() && self.danger_band_c >= 0.0) {
+            return Err(ConfigError::Invalid {
+                field: "episode.danger_band_c",
+                reason: "must be finite and >= 0".into(),
+            });
+        }
+        Ok(())
+    }
+}
+
+/// How an episode ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum EpisodeEnd {
+    /// A thermal violation (peak ≥ limit): terminal, no bootstrap.
+    Terminated,
+    /// The step cap: not terminal, bootstrap.
+    Truncated,
+    /// The run stopped while the episode was running (counted, not a violation).
+    RunEnded,
+}
+
+/// One finished episode, as the controller publishes it to the supervisor.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeSummary {
+    /// Episode number, from 0.
+    pub index: u64,
+    /// Mission time the episode started, s.
+    pub start_time_s: f64,
+    /// Mission time of its last step, s.
+    pub end_time_s: f64,
+    /// Control steps in the episode (the paper's "iterations").
+    pub iterations: u64,
+    /// Steps whose peak was within `danger_band_c` below the limit.
+    pub near_limit_iterations: u64,
+    /// `near_limit_iterations / iterations`, percent (the paper's "% of steps in danger zone").
+    pub danger_pct: f64,
+    /// Mean |Δ peak| per step, °C/step (the paper's "average thermal gradient").
+    pub avg_gradient_c_per_step: f64,
+    /// Highest peak sensor reading in the episode, °C.
+    pub peak_c: f64,
+    /// Mean CPU utilisation efficiency over the episode, in [0, 1].
+    pub mean_cpu_util: f64,
+    /// Whether it ended on a violation.
+    pub violated: bool,
+    /// How it ended.
+    pub end: EpisodeEnd,
+}
+
+/// What one call to [`EpisodeTracker::record_step`] produced.
+#[derive(Debug, Clone, PartialEq)]
+pub enum EpisodeEvent {
+    /// The episode goes on.
+    Continuing,
+    /// The episode ended (terminated or truncated); the tracker is cooling down again.
+    Ended(EpisodeSummary),
+}
+
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+struct Accumulator {
+    start_time_s: f64,
+    last_time_s: f64,
+    iterations: u64,
+    near_limit: u64,
+    abs_gradient_sum_c: f64,
+    prev_peak_c: f64,
+    peak_c: f64,
+    util_sum: f64,
+}
+
+/// Tracks cool-down and episodes for one run. Serialisable, for checkpoints.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeTracker {
+    cfg: EpisodeConfig,
+    limit_c: f64,
+    running: bool,
+    next_index: u64,
+    acc: Accumulator,
+}
+
+impl EpisodeTracker {
+    /// A tracker that starts in cool-down.
+    pub fn new(cfg: EpisodeConfig, limit_c: f64) -> EpisodeTracker {
+        EpisodeTracker {
+            cfg,
+            limit_c,
+            running: false,
+            next_index: 0,
+            acc: Accumulator::default(),
+        }
+    }
+
+    /// Whether an episode is running (otherwise: cooling down, managed cores in the safe state).
+    pub fn is_running(&self) -> bool {
+        self.running
+    }
+
+    /// The temperature below which a cool-down ends, °C.
+    pub fn start_threshold_c(&self) -> f64 {
+        self.limit_c - self.cfg.cooldown_margin_c
+    }
+
+    /// The index the current (or next) episode has.
+    pub fn episode_index(&self) -> u64 {
+        if self.running {
+            self.next_index - 1
+        } else {
+            self.next_index
+        }
+    }
+
+    /// Steps taken in the running episode (0 when cooling down).
+    pub fn steps_in_episode(&self) -> u64 {
+        if self.running { self.acc.iterations } else { 0 }
+    }
+
+    /// During cool-down: starts an episode if `peak_c` is below the start threshold, returning
+    /// whether one is running now. While running, returns `true` and changes nothing.
+    pub fn try_start(&mut self, peak_c: f64, time_s: f64) -> bool {
+        if !self.running && peak_c < self.start_threshold_c() {
+            self.running = true;
+            self.next_index += 1;
+            self.acc = Accumulator {
+                start_time_s: time_s,
+                last_time_s: time_s,
+                prev_peak_c: peak_c,
+                peak_c,
+                ..Accumulator::default()
+            };
+        }
+        self.running
+    }
+
+    /// Records one control step of the running episode: the peak after the step, the CPU
+    /// utilisation in force during it, and the mission time after it. Ignored (returns
+    /// `Continuing`) during cool-down.
+    pub fn record_step(&mut self, peak_c: f64, cpu_util: f64, time_s: f64) -> EpisodeEvent {
+        if !self.running {
+            return EpisodeEvent::Continuing;
+        }
+        let a = &mut self.acc;
+        a.iterations += 1;
+        a.last_time_s = time_s;
+        a.abs_gradient_sum_c += (peak_c - a.prev_peak_c).abs();
+        a.prev_peak_c = peak_c;
+        a.peak_c = a.peak_c.max(peak_c);
+        a.util_sum += cpu_util;
+        if peak_c < self.limit_c && peak_c >= self.limit_c - self.cfg.danger_band_c {
+            a.near_limit += 1;
+        }
+        if peak_c >= self.limit_c {
+            EpisodeEvent::Ended(self.finish_with(EpisodeEnd::Terminated))
+        } else if a.iterations >= self.cfg.step_cap {
+            EpisodeEvent::Ended(self.finish_with(EpisodeEnd::Truncated))
+        } else {
+            EpisodeEvent::Continuing
+        }
+    }
+
+    /// Ends a running episode because the run stops; `None` if none is running or it has no step.
+    pub fn finish_run(&mut self) -> Option<EpisodeSummary> {
+        (self.running && self.acc.iterations > 0).then(|| self.finish_with(EpisodeEnd::RunEnded))
+    }
+
+    fn finish_with(&mut self, end: EpisodeEnd) -> EpisodeSummary {
+        self.running = false;
+        let a = &self.acc;
+        let n = a.iterations.max(1) as f64;
+        EpisodeSummary {
+            index: self.next_index - 1,
+            start_time_s: a.start_time_s,
+            end_time_s: a.last_time_s,
+            iterations: a.iterations,
+            near_limit_iterations: a.near_limit,
+            danger_pct: 100.0 * a.near_limit as f64 / n,
+            avg_gradient_c_per_step: a.abs_gradient_sum_c / n,
+            peak_c: a.peak_c,
+            mean_cpu_util: a.util_sum / n,
+            violated: end == EpisodeEnd::Terminated,
+            end,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn summary_counts_danger_steps_gradient_and_peak() {
+        let mut t = EpisodeTracker::new(EpisodeConfig::default(), 60.0);
+        assert!(t.try_start(55.0, 10.0));
+        for (k, peak) in [56.0, 59.0, 59.5, 58.0].iter().enumerate() {
+            assert_eq!(
+                t.record_step(*peak, 0.5, 11.0 + k as f64),
+                EpisodeEvent::Continuing
+            );
+        }
+        let EpisodeEvent::Ended(s) = t.record_step(60.0, 1.0, 15.0) else {
+            panic!("a peak at the limit is a violation");
+        };
+        assert_eq!(s.iterations, 5);
+        assert_eq!(s.near_limit_iterations, 2);
+        assert!((s.danger_pct - 40.0).abs() < 1e-12);
+        // |1| + |3| + |0.5| + |1.5| + |2| = 8 over 5 steps.
+        assert!((s.avg_gradient_c_per_step - 1.6).abs() < 1e-12);
+        assert_eq!(s.peak_c, 60.0);
+        assert!((s.mean_cpu_util - 0.6).abs() < 1e-12);
+        assert!(s.violated);
+        assert_eq!(s.end, EpisodeEnd::Terminated);
+        assert_eq!((s.start_time_s, s.end_time_s), (10.0, 15.0));
+        assert!(!t.is_running());
+    }
+
+    #[test]
+    fn cool_down_holds_until_below_limit_minus_margin() {
+        let mut t = EpisodeTracker::new(EpisodeConfig::default(), 57.0);
+        assert!(!t.try_start(54.0, 0.0)); // 57 − 3 = 54 is not below 54
+        assert_eq!(t.record_step(70.0, 1.0, 1.0), EpisodeEvent::Continuing);
+        assert!(t.try_start(53.5, 2.0));
+        assert_eq!(t.episode_index(), 0);
+    }
+
+    #[test]
+    fn step_cap_truncates_without_violation() {
+        let cfg = EpisodeConfig {
+            step_cap: 3,
+            ..EpisodeConfig::default()
+        };
+        let mut t = EpisodeTracker::new(cfg, 60.0);
+        t.try_start(40.0, 0.0);
+        t.record_step(41.0, 1.0, 1.0);
+        t.record_step(41.0, 1.0, 2.0);
+        let EpisodeEvent::Ended(s) = t.record_step(41.0, 1.0, 3.0) else {
+            panic!("cap reached");
+        };
+        assert_eq!(s.end, EpisodeEnd::Truncated);
+        assert!(!s.violated);
+        // The next episode starts at once because the plant is cool.
+        assert!(t.try_start(41.0, 3.0));
+        assert_eq!(t.episode_index(), 1);
+    }
+
+    #[test]
+    fn finishing_a_run_reports_the_open_episode_once() {
+        let mut t = EpisodeTracker::new(EpisodeConfig::default(), 60.0);
+        assert!(t.finish_run().is_none());
+        t.try_start(40.0, 0.0);
+        assert!(
+            t.finish_run().is_none(),
+            "an episode without a step is not reported"
+        );
+        assert!(t.is_running());
+        t.record_step(41.0, 1.0, 1.0);
+        let s = t.finish_run().unwrap();
+        assert_eq!(s.end, EpisodeEnd::RunEnded);
+        assert!(t.finish_run().is_none());
+    }
+}

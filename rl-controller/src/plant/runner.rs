@@ -1,0 +1,228 @@
+//! Runs a baseline policy on the simulator under the episode rules and reports the paper's
+//! metrics.
+//!
+//! Each control step: read the sensors; during cool-down hold the safe state until the peak is
+//! below `limit − margin`, then start an episode (the policy is reset) and let the policy act;
+//! step the plant; record the step and any episode that ended.
+//!
+//! ```
+//! use rl_controller::plant::{run_policy, Scenario};
+//! use rl_controller::plant::baselines::PolicyKind;
+//! let r = run_policy(Scenario::Ground, PolicyKind::AllMin, 0.5, 1).unwrap();
+//! assert_eq!(r.violations, 0);
+//! assert!(serde_json::to_string(&r).unwrap().contains("\"first_violation_s\":null"));
+//! ```
+
+use serde::{Deserialize, Serialize};
+
+use super::baselines::{
+    AllMax, AllMin, BangBang, BangBangConfig, Pid, PidConfig, Policy, PolicyInput, PolicyKind,
+};
+use super::config::{Scenario, SimConfig};
+use super::episode::{EpisodeEvent, EpisodeTracker};
+use super::metrics::{RunMetrics, cpu_utilisation};
+use super::power::PowerModel;
+use super::sim::{SimError, SimPlant};
+use super::{CoreSetting, Plant, PlantError, peak_c};
+
+/// The one-line result of a baseline run (what `astrea plant --json` prints).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PolicyReport {
+    /// `ground` or `iss`.
+    pub scenario: String,
+    /// The policy's name.
+    pub policy: String,
+    /// Simulated hours.
+    pub hours: f64,
+    /// Thermal violations (episodes terminated by peak ≥ limit).
+    pub violations: u64,
+    /// Episodes (finished, plus the one the end of the run cut, if it had a step).
+    pub episodes: u64,
+    /// Average episode duration, steps.
+    pub episode_steps_mean: f64,
+    /// CPU utilisation efficiency over all steps, percent.
+    pub cpu_util_pct: f64,
+    /// Highest peak sensor reading, °C.
+    pub peak_c: f64,
+    /// Mission time of the first violation, s; `null` when none.
+    pub first_violation_s: Option<f64>,
+}
+
+impl PolicyReport {
+    /// The report of a finished run.
+    pub fn from_metrics(
+        scenario: Scenario,
+        policy: PolicyKind,
+        hours: f64,
+        m: &RunMetrics,
+    ) -> PolicyReport {
+        PolicyReport {
+            scenario: scenario.name().to_string(),
+            policy: policy.name().to_string(),
+            hours,
+            violations: m.full.violations,
+            episodes: m.full.episodes,
+            episode_steps_mean: m.full.episode_steps_mean(),
+            cpu_util_pct: m.full.cpu_util_pct(),
+            peak_c: m.peak_c,
+            first_violation_s: m.first_violation_s,
+        }
+    }
+}
+
+/// Builds a baseline for a plant configuration (the PID's power table comes from the SoC power
+/// model, with leakage at the control temperature, like the kernel's energy model).
+pub fn make_policy(kind: PolicyKind, cfg: &SimConfig) -> Box<dyn Policy> {
+    match kind {
+        PolicyKind::AllMax => Box::new(AllMax),
+        PolicyKind::AllMin => Box::new(AllMin),
+        PolicyKind::BangBang => Box::new(BangBang::new(BangBangConfig::default())),
+        PolicyKind::Pid => {
+            let pid_cfg = PidConfig::default();
+            let model = PowerModel::new(&cfg.soc);
+            let control_c = cfg.limit_c - pid_cfg.control_below_limit_c;
+            let table = (0..cfg.soc.opp_khz.len())
+                .map(|i| model.core_w(i, true, control_c))
+                .collect();
+            Box::new(Pid::new(pid_cfg, table, cfg.num_managed_cores()))
+        }
+    }
+}
+
+/// Runs a baseline on a scenario's preset for `hours` of mission time.
+pub fn run_policy(
+    scenario: Scenario,
+    policy: PolicyKind,
+    hours: f64,
+    seed: u64,
+) -> Result<PolicyReport, SimError> {
+    let cfg = SimConfig::preset(scenario);
+    let metrics = simulate(cfg, policy, hours, seed)?;
+    Ok(PolicyReport::from_metrics(
+        scenario, policy, hours, &metrics,
+    ))
+}
+
+/// Runs a baseline on any configuration; returns the full metrics (including the first 4 h).
+pub fn simulate(
+    cfg: SimConfig,
+    policy: PolicyKind,
+    hours: f64,
+    seed: u64,
+) -> Result<RunMetrics, SimError> {
+    let mut policy = make_policy(policy, &cfg);
+    let steps = (hours * 3600.0 / cfg.control_period_s).round().max(0.0) as u64;
+    let mut plant = SimPlant::new(cfg, seed)?;
+    let mut tracker = EpisodeTracker::new(plant.config().episode.clone(), plant.limit_c());
+    let mut metrics = RunMetrics::new();
+    let mut settings = vec![CoreSetting::SAFE; plant.num_managed_cores()];
+    let table = plant.opp_table_khz().to_vec();
+    let limit_c = plant.limit_c();
+    let mut temps = plant.read_sensors_c().map_err(sim_error)?;
+    for _ in 0..steps {
+        let was_running = tracker.is_running();
+        if tracker.try_start(peak_c(&temps), plant.mission_time_s()) {
+            if !was_running {
+                policy.reset();
+            }
+            let input = PolicyInput {
+                temps_c: &temps,
+                limit_c,
+                num_opps: table.len(),
+            };
+            policy.act(&input, &mut settings);
+            plant.apply(&settings).map_err(sim_error)?;
+        } else {
+            plant.enter_safe_state().map_err(sim_error)?;
+        }
+        let util = cpu_utilisation(plant.settings(), &table);
+        plant.step().map_err(sim_error)?;
+        temps = plant.read_sensors_c().map_err(sim_error)?;
+        let (t, peak) = (plant.mission_time_s(), peak_c(&temps));
+        metrics.record_step(t, util, peak);
+        if let EpisodeEvent::Ended(summary) = tracker.record_step(peak, util, t) {
+            metrics.record_episode(&summary);
+        }
+    }
+    if let Some(summary) = tracker.finish_run() {
+        metrics.record_episode(&summary);
+    }
+    Ok(metrics)
+}
+
+fn sim_error(e: PlantError) -> SimError {
+    match e {
+        PlantError::Sim(e) => e,
+        // A SimPlant only ever returns simulator errors.
+        other => SimError::BadState(other.to_string()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn report_serialises_to_exactly_the_documented_keys() {
+        let r = run_policy(Scenario::Iss, PolicyKind::AllMax, 0.25, 2).unwrap();
+        let text = serde_json::to_string(&r).unwrap();
+        let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+        let mut keys: Vec<(usize, &str)> = v
+            .as_object()
+            .unwrap()
+            .keys()
+            .map(|k| (text.find(&format!("\"{k}\":")).unwrap(), k.as_str()))
+            .collect();
+        keys.sort();
+        let keys: Vec<&str> = keys.into_iter().map(|(_, k)| k).collect();
+        assert_eq!(
+            keys,
+            [
+                "scenario",
+                "policy",
+                "hours",
+                "violations",
+                "episodes",
+                "episode_steps_mean",
+                "cpu_util_pct",
+                "peak_c",
+                "first_violation_s"
+            ]
+        );
+        assert_eq!(v["scenario"], "iss");
+        assert_eq!(v["policy"], "all-max");
+        assert!(r.violations >= 1);
+        assert!(v["first_violation_s"].is_number());
+    }
+
+    #[test]
+    fn same_seed_same_report() {
+        let a = run_policy(Scenario::Ground, PolicyKind::BangBang, 1.0, 9).unwrap();
+        let b = run_policy(Scenario::Ground, PolicyKind::BangBang, 1.0, 9).unwrap();
+        assert_eq!(a, b);
+    }
+
+    #[test]
+    fn baselines_over_24_h_rank_as_physics_says() {
+        for scenario in [Scenario::Ground, Scenario::Iss] {
+            let run = |p| run_policy(scenario, p, 24.0, 0).unwrap();
+            let (max, min, bang, pid) = (
+                run(PolicyKind::AllMax),
+                run(PolicyKind::AllMin),
+                run(PolicyKind::BangBang),
+                run(PolicyKind::Pid),
+            );
+            for r in [&max, &min, &bang, &pid] {
+                eprintln!("calibration: {}", serde_json::to_string(r).unwrap());
+            }
+            assert_eq!(min.violations, 0);
+            assert!(min.first_violation_s.is_none());
+            assert!(max.violations > 50, "{max:?}");
+            // The feedback baselines beat all-max on violations and all-min on utilisation.
+            for r in [&bang, &pid] {
+                assert!(r.violations < max.violations / 2, "{r:?}");
+                assert!(r.cpu_util_pct > min.cpu_util_pct, "{r:?}");
+            }
+        }
+    }
+}

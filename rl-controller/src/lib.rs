@@ -6,7 +6,9 @@
 #![deny(missing_docs)]
 
 pub mod alpha_intake;
+pub mod bench;
 pub mod cli;
 pub mod plant;
+pub mod sac;
 pub mod skeleton;
 pub mod torch_check;

@@ -1,0 +1,157 @@
+//! `rl-controller bench …` (also reached as `astrea bench …`): the learner's benchmarks.
+//!
+//! - `pendulum`: proof that SAC learns (Gymnasium's Pendulum-v1, 20k steps by default).
+//! - `sac`: training steps per second and batch-1 decision latency on one thread at given
+//!   shapes, with the GFLOP/s the update achieves.
+
+use std::time::Instant;
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+use tch::{Device, Kind, Tensor};
+
+use crate::sac::{AlphaMode, Batch, Sac, SacConfig, pendulum};
+
+/// What `bench sac --json` prints.
+#[derive(Debug, Clone, Serialize)]
+pub struct SacBenchReport {
+    /// Observation dimensions.
+    pub obs: usize,
+    /// Action dimensions.
+    pub act: usize,
+    /// Minibatch size.
+    pub batch: usize,
+    /// Full SAC updates (actor, twin critics, α, Polyak) per second, plus one decision each.
+    pub train_steps_per_s: f64,
+    /// Median batch-1 stochastic decision, µs.
+    pub decision_us_p50: f64,
+    /// 99th percentile decision, µs.
+    pub decision_us_p99: f64,
+    /// Resident set size at the end, MB.
+    pub rss_mb: f64,
+    /// Intra-op threads.
+    pub threads: usize,
+    /// Matmul GFLOP per update (forward and backward, as counted in the docs).
+    pub gflop_per_update: f64,
+    /// Achieved GFLOP/s.
+    pub gflops: f64,
+}
+
+/// Resident set size of this process, MB (0 when /proc is unavailable).
+pub fn rss_mb() -> f64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("VmRSS:"))
+                .and_then(|l| l.split_whitespace().nth(1))
+                .and_then(|kb| kb.parse::<f64>().ok())
+        })
+        .map_or(0.0, |kb| kb / 1024.0)
+}
+
+/// Multiply-accumulate count of one forward pass of an MLP with these widths, per sample.
+fn macs(widths: &[usize]) -> f64 {
+    widths.windows(2).map(|w| (w[0] * w[1]) as f64).sum()
+}
+
+/// Matmul FLOP of one update: target (actor fwd + 2 critics fwd on next obs), critic step
+/// (2 critics fwd + bwd with weight and input gradients), actor step (actor fwd + bwd, 2
+/// critics fwd + input-only bwd). Backward with weight and input gradients costs 2× forward.
+pub fn update_flop(obs: usize, act: usize, hidden: &[usize], batch: usize) -> f64 {
+    let actor: Vec<usize> = std::iter::once(obs)
+        .chain(hidden.iter().copied())
+        .chain([2 * act])
+        .collect();
+    let critic: Vec<usize> = std::iter::once(obs + act)
+        .chain(hidden.iter().copied())
+        .chain([1])
+        .collect();
+    let (a, c) = (macs(&actor), 2.0 * macs(&critic));
+    let per_sample = (a + c) + (c + 2.0 * c) + (a + 2.0 * a + c + c);
+    2.0 * per_sample * batch as f64
+}
+
+fn percentile(sorted: &[f64], p: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    let i = ((sorted.len() - 1) as f64 * p).round() as usize;
+    sorted[i]
+}
+
+/// Times `updates` SAC updates and `decisions` batch-1 decisions at the given shapes.
+pub fn sac(
+    obs: usize,
+    act: usize,
+    cfg: &SacConfig,
+    updates: usize,
+    decisions: usize,
+) -> SacBenchReport {
+    tch::set_num_threads(cfg.threads as i32);
+    tch::manual_seed(0);
+    let mut sac = Sac::new(cfg, obs, act, AlphaMode::Auto);
+    let b = cfg.batch_size as i64;
+    let opts = (Kind::Float, Device::Cpu);
+    let batch = Batch {
+        obs: Tensor::randn([b, obs as i64], opts),
+        act: Tensor::rand([b, act as i64], opts) * 2.0 - 1.0,
+        reward: Tensor::randn([b, 1], opts),
+        next_obs: Tensor::randn([b, obs as i64], opts),
+        terminated: Tensor::zeros([b, 1], opts),
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(0);
+    let mut replay = crate::sac::ReplayBuffer::new(cfg.buffer_size.min(100_000), obs, act);
+    let o = vec![0.1f32; obs];
+    let a = vec![0.0f32; act];
+    for _ in 0..(cfg.batch_size * 4) {
+        replay.push(&o, &a, 0.0, &o, false, false);
+    }
+    // Warm up allocator and kernels.
+    for _ in 0..5 {
+        sac.update(&batch);
+    }
+    // A training step as the control loop runs it: decide, store, sample a batch, update.
+    let started = Instant::now();
+    for _ in 0..updates {
+        let action = sac.act(&o, false);
+        replay.push(&o, &action, 0.0, &o, false, false);
+        let batch = replay.sample(cfg.batch_size, &mut rng);
+        sac.update(&batch);
+    }
+    let train_s = started.elapsed().as_secs_f64();
+    let mut lat: Vec<f64> = (0..decisions)
+        .map(|_| {
+            let t = Instant::now();
+            let _ = sac.act(&o, false);
+            t.elapsed().as_secs_f64() * 1e6
+        })
+        .collect();
+    lat.sort_by(f64::total_cmp);
+    let train_steps_per_s = updates as f64 / train_s;
+    let gflop = update_flop(obs, act, &cfg.hidden, cfg.batch_size) / 1e9;
+    SacBenchReport {
+        obs,
+        act,
+        batch: cfg.batch_size,
+        train_steps_per_s,
+        decision_us_p50: percentile(&lat, 0.5),
+        decision_us_p99: percentile(&lat, 0.99),
+        rss_mb: rss_mb(),
+        threads: cfg.threads,
+        gflop_per_update: gflop,
+        gflops: gflop * train_steps_per_s,
+    }
+}
+
+/// Runs the pendulum proof.
+pub fn pendulum(
+    cfg: &SacConfig,
+    steps: usize,
+    seed: u64,
+    progress: impl FnMut(usize, f64),
+) -> pendulum::PendulumReport {
+    tch::set_num_threads(cfg.threads as i32);
+    pendulum::train(cfg, steps, seed, progress)
+}

@@ -1,0 +1,177 @@
+//! [`SacConfig`]: every hyper-parameter of the learner in one place, defaulting to
+//! Stable-Baselines3's SAC (the baseline the paper used).
+
+use serde::{Deserialize, Serialize};
+
+/// How α is governed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum AlphaMode {
+    /// Automatic entropy tuning on log α for the whole run (the paper's RL-only baseline).
+    Auto,
+    /// Starts as `auto`; each applied supervisor decision sets α and freezes the tuning.
+    Supervised,
+}
+
+/// Hyper-parameters of SAC. Defaults follow Stable-Baselines3 2.x `SAC` unless noted.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SacConfig {
+    /// Adam learning rate for actor, critics and log α (SB3: 3e-4).
+    pub learning_rate: f64,
+    /// Replay buffer capacity in transitions (SB3: 1e6).
+    pub buffer_size: usize,
+    /// Transitions collected with random actions before learning starts (SB3: 100).
+    pub learning_starts: usize,
+    /// Minibatch size (SB3: 256).
+    pub batch_size: usize,
+    /// Polyak coefficient of the target critics (SB3: 0.005).
+    pub tau: f64,
+    /// Discount factor (SB3: 0.99).
+    pub gamma: f64,
+    /// Environment steps between gradient phases (SB3: 1).
+    pub train_freq: usize,
+    /// Gradient steps per phase (SB3: 1).
+    pub gradient_steps: usize,
+    /// Hidden layer widths of actor and critics, ReLU (SB3: [256, 256]).
+    pub hidden: Vec<usize>,
+    /// Initial α in auto mode (SB3 `ent_coef="auto"` starts at 1.0).
+    pub initial_alpha: f64,
+    /// Target entropy; `None` means −|A| (SB3's default).
+    pub target_entropy: Option<f64>,
+    /// Lower clamp of the actor's log standard deviation (SB3: −20).
+    pub log_std_min: f64,
+    /// Upper clamp of the actor's log standard deviation (SB3: 2).
+    pub log_std_max: f64,
+    /// Smallest α the supervisor may set (ours: 0.01, DESIGN §6).
+    pub alpha_min: f64,
+    /// Largest α the supervisor may set (ours: 1.0).
+    pub alpha_max: f64,
+    /// α of the reset tool (the paper: 0.2).
+    pub reset_alpha: f64,
+    /// Intra-op threads for libtorch (ours: 1; the paper pins ASTREA to one core).
+    pub threads: usize,
+}
+
+impl Default for SacConfig {
+    fn default() -> Self {
+        Self {
+            learning_rate: 3e-4,
+            buffer_size: 1_000_000,
+            learning_starts: 100,
+            batch_size: 256,
+            tau: 0.005,
+            gamma: 0.99,
+            train_freq: 1,
+            gradient_steps: 1,
+            hidden: vec![256, 256],
+            initial_alpha: 1.0,
+            target_entropy: None,
+            log_std_min: -20.0,
+            log_std_max: 2.0,
+            alpha_min: 0.01,
+            alpha_max: 1.0,
+            reset_alpha: 0.2,
+            threads: 1,
+        }
+    }
+}
+
+/// A hyper-parameter that cannot work.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("invalid SAC setting {field}: {reason}")]
+pub struct SacConfigError {
+    /// Field name.
+    pub field: &'static str,
+    /// What is wrong.
+    pub reason: String,
+}
+
+impl SacConfig {
+    /// Checks ranges, so a bad config fails at start with the field's name.
+    pub fn validate(&self) -> Result<(), SacConfigError> {
+        let bad = |field, reason: &str| {
+            Err(SacConfigError {
+                field,
+                reason: reason.to_owned(),
+            })
+        };
+        if !(self.learning_rate.is_finite() && self.learning_rate > 0.0) {
+            return bad("learning_rate", "must be a positive number");
+        }
+        if self.batch_size == 0 || self.buffer_size < self.batch_size {
+            return bad("batch_size", "must be at least 1 and at most buffer_size");
+        }
+        if !(0.0..=1.0).contains(&self.tau) || !(0.0..=1.0).contains(&self.gamma) {
+            return bad("tau/gamma", "must lie in [0, 1]");
+        }
+        if self.train_freq == 0 {
+            return bad("train_freq", "must be at least 1");
+        }
+        if self.hidden.contains(&0) {
+            return bad("hidden", "layer widths must be positive");
+        }
+        if !(self.initial_alpha.is_finite() && self.initial_alpha > 0.0) {
+            return bad("initial_alpha", "must be a positive number");
+        }
+        if !(self.alpha_min > 0.0 && self.alpha_min < self.alpha_max && self.alpha_max.is_finite())
+        {
+            return bad("alpha_min/alpha_max", "need 0 < alpha_min < alpha_max");
+        }
+        if !(self.alpha_min..=self.alpha_max).contains(&self.reset_alpha) {
+            return bad("reset_alpha", "must lie inside [alpha_min, alpha_max]");
+        }
+        if self.log_std_min >= self.log_std_max {
+            return bad("log_std_min", "must be below log_std_max");
+        }
+        if self.threads == 0 {
+            return bad("threads", "must be at least 1");
+        }
+        Ok(())
+    }
+
+    /// The target entropy for an action space of `act_dim` dimensions.
+    pub fn target_entropy_for(&self, act_dim: usize) -> f64 {
+        self.target_entropy.unwrap_or(-(act_dim as f64))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_sb3s() {
+        let c = SacConfig::default();
+        assert_eq!(
+            (
+                c.learning_rate,
+                c.batch_size,
+                c.tau,
+                c.gamma,
+                c.learning_starts,
+                c.buffer_size
+            ),
+            (3e-4, 256, 0.005, 0.99, 100, 1_000_000)
+        );
+        assert_eq!(c.hidden, vec![256, 256]);
+        assert_eq!(c.target_entropy_for(15), -15.0);
+        assert!(c.validate().is_ok());
+    }
+
+    #[test]
+    fn bad_settings_name_their_field() {
+        let c = SacConfig {
+            tau: 2.0,
+            ..SacConfig::default()
+        };
+        assert_eq!(c.validate().unwrap_err().field, "tau/gamma");
+        let c = SacConfig {
+            reset_alpha: 5.0,
+            ..SacConfig::default()
+        };
+        assert_eq!(c.validate().unwrap_err().field, "reset_alpha");
+        let toml_err = toml::from_str::<SacConfig>("learning_rat = 1.0").unwrap_err();
+        assert!(toml_err.to_string().contains("learning_rat"), "{toml_err}");
+    }
+}

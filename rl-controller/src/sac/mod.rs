@@ -1,0 +1,14 @@
+//! Soft Actor-Critic on libtorch, with Stable-Baselines3's defaults and an externally settable α.
+
+pub mod actor;
+pub mod adam;
+pub mod agent;
+pub mod config;
+pub mod critic;
+pub mod flat;
+pub mod pendulum;
+pub mod replay;
+
+pub use agent::{Sac, UpdateStats};
+pub use config::{AlphaMode, SacConfig};
+pub use replay::{Batch, ReplayBuffer};

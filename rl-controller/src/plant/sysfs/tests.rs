@@ -1,0 +1,304 @@
+//! `SysfsPlant` against a fake sysfs tree in a temporary directory. Tests run as root, so
+//! "not writable" is made real by mode bits the backend checks, or by a directory in place of a
+//! file, never by relying on the kernel refusing root.
+
+use std::fs;
+use std::os::unix::fs::PermissionsExt;
+use std::path::PathBuf;
+
+use super::*;
+
+const FREQS: [u32; 11] = [
+    1_000_000, 1_100_000, 1_200_000, 1_300_000, 1_400_000, 1_500_000, 1_600_000, 1_700_000,
+    1_800_000, 1_900_000, 2_000_000,
+];
+
+struct Fake {
+    dir: tempfile::TempDir,
+}
+
+impl Fake {
+    /// 16 CPUs, each its own policy with the full table, two thermal zones.
+    fn new() -> Fake {
+        let fake = Fake {
+            dir: tempfile::tempdir().unwrap(),
+        };
+        let list = FREQS.map(|f| f.to_string()).join(" ");
+        for cpu in 0..16 {
+            fake.put(&format!("sys/devices/system/cpu/cpu{cpu}/online"), "1\n");
+            let freq = format!("sys/devices/system/cpu/cpu{cpu}/cpufreq");
+            fake.put(&format!("{freq}/scaling_max_freq"), "2000000\n");
+            fake.put(
+                &format!("{freq}/scaling_available_frequencies"),
+                &format!("{list} \n"),
+            );
+            fake.put(&format!("{freq}/related_cpus"), &format!("{cpu}\n"));
+        }
+        fake.put("sys/class/thermal/thermal_zone0/temp", "45500\n");
+        fake.put("sys/class/thermal/thermal_zone1/temp", "51000\n");
+        fake
+    }
+
+    fn path(&self, rel: &str) -> PathBuf {
+        self.dir.path().join(rel)
+    }
+
+    fn put(&self, rel: &str, text: &str) {
+        let p = self.path(rel);
+        fs::create_dir_all(p.parent().unwrap()).unwrap();
+        fs::write(p, text).unwrap();
+    }
+
+    fn get(&self, rel: &str) -> String {
+        fs::read_to_string(self.path(rel))
+            .unwrap()
+            .trim()
+            .to_string()
+    }
+
+    fn cpu(&self, cpu: usize, file: &str) -> String {
+        self.get(&format!("sys/devices/system/cpu/cpu{cpu}/{file}"))
+    }
+
+    fn config(&self) -> SysfsConfig {
+        SysfsConfig {
+            root: self.dir.path().to_path_buf(),
+            ..SysfsConfig::default()
+        }
+    }
+
+    /// Managed CPUs online at the lowest frequency, except those listed as offline.
+    fn assert_safe(&self, offline: &[usize]) {
+        for cpu in 1..16 {
+            if offline.contains(&cpu) {
+                assert_eq!(self.cpu(cpu, "online"), "0", "cpu{cpu} should be offline");
+            } else {
+                assert_eq!(self.cpu(cpu, "online"), "1", "cpu{cpu} online");
+                assert_eq!(
+                    self.cpu(cpu, "cpufreq/scaling_max_freq"),
+                    "1000000",
+                    "cpu{cpu} at min"
+                );
+            }
+        }
+        assert_eq!(
+            self.cpu(0, "cpufreq/scaling_max_freq"),
+            "2000000",
+            "core 0 untouched"
+        );
+    }
+}
+
+fn setting(online: bool, opp_index: usize) -> CoreSetting {
+    CoreSetting { online, opp_index }
+}
+
+#[test]
+fn opens_in_the_safe_state_and_applies_settings() {
+    let fake = Fake::new();
+    let mut plant = SysfsPlant::open(fake.config()).unwrap();
+    fake.assert_safe(&[]);
+    assert_eq!(plant.num_managed_cores(), 15);
+    assert_eq!(plant.opp_table_khz(), &FREQS);
+    assert_eq!(plant.read_sensors_c().unwrap(), vec![45.5, 51.0]);
+    let mut s = vec![setting(true, 10); 15];
+    s[2] = setting(false, 4); // cpu3
+    s[6] = setting(true, 3); // cpu7
+    plant.apply(&s).unwrap();
+    assert_eq!(fake.cpu(3, "online"), "0");
+    assert_eq!(fake.cpu(7, "cpufreq/scaling_max_freq"), "1300000");
+    assert_eq!(fake.cpu(15, "cpufreq/scaling_max_freq"), "2000000");
+    assert_eq!(plant.settings(), &s[..]);
+    plant.apply(&vec![setting(true, 0); 15]).unwrap();
+    assert_eq!(fake.cpu(3, "online"), "1");
+    fake.assert_safe(&[]);
+    plant.step().unwrap();
+}
+
+#[test]
+fn missing_thermal_zone_is_an_error_with_its_path_and_leaves_the_safe_state() {
+    let fake = Fake::new();
+    let cfg = SysfsConfig {
+        thermal_zones: vec![0, 3],
+        ..fake.config()
+    };
+    let err = SysfsPlant::open(cfg).unwrap_err();
+    assert!(
+        matches!(&err, SysfsError::MissingFile { path } if path.ends_with("thermal_zone3/temp")),
+        "{err}"
+    );
+    assert!(err.to_string().contains("thermal_zone3/temp"));
+    fake.assert_safe(&[]);
+}
+
+#[test]
+fn no_thermal_zone_at_all_is_an_error() {
+    let fake = Fake::new();
+    fs::remove_dir_all(fake.path("sys/class/thermal/thermal_zone0")).unwrap();
+    fs::remove_dir_all(fake.path("sys/class/thermal/thermal_zone1")).unwrap();
+    let err = SysfsPlant::open(fake.config()).unwrap_err();
+    assert!(matches!(err, SysfsError::NoThermalZones { .. }), "{err}");
+}
+
+#[test]
+fn read_only_file_is_an_error_with_its_path_and_the_core_goes_offline_instead() {
+    let fake = Fake::new();
+    let rel = "sys/devices/system/cpu/cpu5/cpufreq/scaling_max_freq";
+    fs::set_permissions(fake.path(rel), fs::Permissions::from_mode(0o444)).unwrap();
+    let err = SysfsPlant::open(fake.config()).unwrap_err();
+    assert!(
+        matches!(&err, SysfsError::NotWritable { path, .. } if path == &fake.path(rel)),
+        "{err}"
+    );
+    assert!(err.to_string().contains(rel), "{err}");
+    // The cap could not be written, so the safe state for cpu5 is offline.
+    fake.assert_safe(&[5]);
+    assert_eq!(
+        fake.cpu(5, "cpufreq/scaling_max_freq"),
+        "2000000",
+        "the read-only file was not written"
+    );
+}
+
+#[test]
+fn file_replaced_by_a_directory_is_not_writable() {
+    let fake = Fake::new();
+    let rel = "sys/devices/system/cpu/cpu9/online";
+    fs::remove_file(fake.path(rel)).unwrap();
+    fs::create_dir(fake.path(rel)).unwrap();
+    let err = SysfsPlant::open(fake.config()).unwrap_err();
+    assert!(
+        matches!(&err, SysfsError::NotWritable { path, .. } if path.ends_with("cpu9/online")),
+        "{err}"
+    );
+    // cpu9 cannot be hotplugged, but its cap can be written: it is capped.
+    assert_eq!(fake.cpu(9, "cpufreq/scaling_max_freq"), "1000000");
+    for cpu in (1..16).filter(|&c| c != 9) {
+        assert_eq!(fake.cpu(cpu, "online"), "1");
+        assert_eq!(fake.cpu(cpu, "cpufreq/scaling_max_freq"), "1000000");
+    }
+}
+
+#[test]
+fn file_made_read_only_after_open_fails_apply_and_leaves_the_safe_state() {
+    let fake = Fake::new();
+    let mut plant = SysfsPlant::open(fake.config()).unwrap();
+    plant.apply(&vec![setting(true, 10); 15]).unwrap();
+    let rel = "sys/devices/system/cpu/cpu12/cpufreq/scaling_max_freq";
+    fs::set_permissions(fake.path(rel), fs::Permissions::from_mode(0o444)).unwrap();
+    let err = plant.apply(&vec![setting(true, 5); 15]).unwrap_err();
+    assert!(err.to_string().contains(rel), "{err}");
+    // cpu12 is stuck at its last cap, so the safe state takes it offline.
+    fake.assert_safe(&[12]);
+    assert!(!plant.settings()[11].online);
+    assert!(
+        plant
+            .settings()
+            .iter()
+            .enumerate()
+            .all(|(i, s)| i == 11 || *s == CoreSetting::SAFE)
+    );
+}
+
+#[test]
+fn core_that_refuses_to_go_offline_is_an_error_with_its_path_and_leaves_the_safe_state() {
+    let fake = Fake::new();
+    // The kernel's online mask says every CPU stays online, whatever is written.
+    fake.put("sys/devices/system/cpu/online", "0-15\n");
+    let mut plant = SysfsPlant::open(fake.config()).unwrap();
+    let mut s = vec![setting(true, 8); 15];
+    s[3] = setting(false, 0); // cpu4
+    let err = plant.apply(&s).unwrap_err();
+    assert!(
+        matches!(&err, PlantError::Sysfs(SysfsError::HotplugRefused { path, wanted_online: false }) if path.ends_with("cpu4/online")),
+        "{err}"
+    );
+    assert!(err.to_string().contains("cpu4/online") && err.to_string().contains("refused"));
+    fake.assert_safe(&[]);
+    assert!(plant.settings().iter().all(|s| *s == CoreSetting::SAFE));
+}
+
+#[test]
+fn frequency_not_in_the_table_is_an_error_with_its_path_and_leaves_the_safe_state() {
+    let fake = Fake::new();
+    let rel = "sys/devices/system/cpu/cpu7/cpufreq/scaling_available_frequencies";
+    fake.put(
+        rel,
+        "1000000 1100000 1200000 1400000 1500000 1600000 1700000 1800000 1900000 2000000\n",
+    );
+    let cfg = SysfsConfig {
+        opp_khz: FREQS.to_vec(),
+        ..fake.config()
+    };
+    let err = SysfsPlant::open(cfg).unwrap_err();
+    assert!(
+        matches!(&err, SysfsError::FrequencyNotInTable { path, freq_khz: 1_300_000 } if path == &fake.path(rel)),
+        "{err}"
+    );
+    assert!(err.to_string().contains(rel) && err.to_string().contains("1300000"));
+    fake.assert_safe(&[]);
+}
+
+#[test]
+fn cap_file_turned_into_a_device_symlink_fails_apply_and_the_core_goes_offline() {
+    let fake = Fake::new();
+    let mut plant = SysfsPlant::open(fake.config()).unwrap();
+    let rel = "sys/devices/system/cpu/cpu2/cpufreq/scaling_max_freq";
+    fs::remove_file(fake.path(rel)).unwrap();
+    std::os::unix::fs::symlink("/dev/null", fake.path(rel)).unwrap();
+    let err = plant.apply(&vec![setting(true, 6); 15]).unwrap_err();
+    assert!(
+        matches!(&err, PlantError::Sysfs(SysfsError::NotWritable { path, .. }) if path.ends_with("cpu2/cpufreq/scaling_max_freq")),
+        "{err}"
+    );
+    assert!(
+        !plant.settings()[1].online,
+        "cpu2 cannot be capped, so it is offline"
+    );
+    assert_eq!(fake.cpu(2, "online"), "0");
+}
+
+#[test]
+fn shared_policy_with_core_0_is_held_at_the_top() {
+    let fake = Fake::new();
+    fake.put("sys/devices/system/cpu/cpu0/cpufreq/related_cpus", "0 1\n");
+    fake.put("sys/devices/system/cpu/cpu1/cpufreq/related_cpus", "0 1\n");
+    fake.put("sys/devices/system/cpu/cpu2/cpufreq/related_cpus", "2 3\n");
+    fake.put("sys/devices/system/cpu/cpu3/cpufreq/related_cpus", "2 3\n");
+    let mut plant = SysfsPlant::open(fake.config()).unwrap();
+    // Even the safe state does not throttle core 0's policy.
+    assert_eq!(fake.cpu(1, "cpufreq/scaling_max_freq"), "2000000");
+    let mut s = vec![setting(true, 0); 15];
+    s[2] = setting(true, 7); // cpu3 raises its policy (cpu2, cpu3)
+    plant.apply(&s).unwrap();
+    assert_eq!(fake.cpu(2, "cpufreq/scaling_max_freq"), "1700000");
+    assert_eq!(fake.cpu(3, "cpufreq/scaling_max_freq"), "1700000");
+    assert_eq!(fake.cpu(4, "cpufreq/scaling_max_freq"), "1000000");
+}
+
+#[test]
+fn bad_sensor_content_is_a_parse_error_with_its_path() {
+    let fake = Fake::new();
+    let plant = SysfsPlant::open(fake.config()).unwrap();
+    fake.put("sys/class/thermal/thermal_zone1/temp", "hot\n");
+    let err = plant.read_sensors_c().unwrap_err();
+    assert!(
+        err.to_string().contains("thermal_zone1/temp") && err.to_string().contains("hot"),
+        "{err}"
+    );
+}
+
+#[test]
+fn cpulists_parse_both_kernel_formats() {
+    let p = Path::new("x");
+    assert_eq!(
+        parse_cpulist(p, "0-3,8,10-11\n").unwrap(),
+        BTreeSet::from([0, 1, 2, 3, 8, 10, 11])
+    );
+    assert_eq!(
+        parse_cpulist(p, "4 5 6 7\n").unwrap(),
+        BTreeSet::from([4, 5, 6, 7])
+    );
+    assert!(parse_cpulist(p, "3-1").is_err());
+    assert!(parse_cpulist(p, "a").is_err());
+}

@@ -40,6 +40,11 @@ impl AlphaIntake {
         }
     }
 
+    /// Continues after a restart: windows up to `last_applied` count as applied.
+    pub fn resume(&mut self, last_applied: Option<u64>) {
+        self.check.last_applied_window = last_applied;
+    }
+
     /// Checks `decision`; on success the window counts as applied, so a repeat is stale.
     pub fn offer(&mut self, decision: &AlphaDecision) -> Result<AcceptedAlpha, AlphaError> {
         match check_decision(decision, &self.check) {

@@ -8,15 +8,35 @@ use clap::{Parser, Subcommand};
 use ipc_types::ServiceNames;
 use ipc_types::logging::LogFormat;
 
+use std::path::PathBuf;
+
+use crate::control::{
+    self, AlphaTiming, ControlConfig, FileConfig, LatencyModel, PlantSpec, Speed,
+};
+use crate::plant::{Scenario, SimConfig};
+use crate::sac::AlphaMode;
 use crate::skeleton;
 
 /// ASTREA's RL controller: keeps the SoC under its thermal limit while using as much CPU as it
-/// can, and takes α advice from the LLM supervisor over iceoryx2 without ever waiting for it.
+/// can (Soft Actor-Critic on libtorch, learning online), and takes α advice from the LLM
+/// supervisor over iceoryx2 without ever waiting for it in real time.
 ///
-/// Until the control loop lands, the only runnable mode is `--skeleton`: the inter-process round
-/// trip with synthetic episode summaries.
+/// Typical uses:
+///
+///   rl-controller --plant sim --scenario iss --mode auto --speed max --hours 24 --json
+///
+///   rl-controller --plant sysfs --config /etc/astrea/controller.toml --checkpoint-dir /var/lib/astrea
+///
+/// On SIGTERM or SIGINT it finishes the current period, writes a checkpoint and exits 0.
+/// Exit codes: 0 stopped cleanly, 1 error (message on stderr), 2 bad command line.
 #[derive(Debug, Parser)]
-#[command(name = "rl-controller", version, about, long_about)]
+#[command(
+    name = "rl-controller",
+    version,
+    about,
+    long_about,
+    verbatim_doc_comment
+)]
 pub struct Cli {
     /// Prefix of every iceoryx2 service name; processes talk only under the same prefix.
     #[arg(long, default_value = ipc_types::services::DEFAULT_PREFIX, env = "ASTREA_PREFIX")]
@@ -26,7 +46,54 @@ pub struct Cli {
     #[arg(long, value_enum, default_value_t = LogFormat::Text, env = "ASTREA_LOG_FORMAT")]
     pub log_format: LogFormat,
 
-    /// Run the skeleton round trip: synthetic summaries, α intake, telemetry; no plant, no SAC.
+    /// The plant: the RC simulator, or this Linux machine through sysfs.
+    #[arg(long, value_enum, default_value_t = PlantKind::Sim)]
+    pub plant: PlantKind,
+
+    /// Simulated environment: ground lab (60 °C) or ISS orbit (57 °C).
+    #[arg(long, value_enum, default_value_t = ScenarioArg::Iss)]
+    pub scenario: ScenarioArg,
+
+    /// α mode: `auto` tunes α itself (the paper's baseline); `supervised` starts as auto and
+    /// takes each validated supervisor decision (which freezes the tuning).
+    #[arg(long, value_enum, default_value_t = AlphaMode::Auto)]
+    pub mode: AlphaMode,
+
+    /// Simulation speed: `max`, or simulated seconds per wall second (1 = real time).
+    #[arg(long, default_value = "1")]
+    pub speed: Speed,
+
+    /// Simulated hours to run, then stop (default: until SIGTERM).
+    #[arg(long)]
+    pub hours: Option<f64>,
+
+    /// Seed for libtorch, the replay sampler and the simulator.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+
+    /// Directory for checkpoints (resumed at start, written every N steps and on SIGTERM).
+    #[arg(long)]
+    pub checkpoint_dir: Option<PathBuf>,
+
+    /// When an accepted α takes effect: real, fixed:<s>, scale:<k> or paper (DESIGN §4).
+    #[arg(long, default_value = "real")]
+    pub latency: LatencyModel,
+
+    /// The supervisor's window in minutes of mission time; at `--speed max` the controller then
+    /// waits (bounded) at each window's end for the decision it expects, so runs are reproducible.
+    #[arg(long)]
+    pub window_min: Option<f64>,
+
+    /// TOML file with SAC, reward, action, loop and sysfs settings
+    /// (example: rl-controller/config/controller.toml).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+
+    /// Print the run's report as one JSON object on stdout when it stops.
+    #[arg(long)]
+    pub json: bool,
+
+    /// The inter-process round trip only: synthetic summaries, α intake, telemetry; no plant.
     #[arg(long)]
     pub skeleton: bool,
 
@@ -34,19 +101,11 @@ pub struct Cli {
     #[arg(long, default_value_t = 200, value_parser = clap::value_parser!(u64).range(1..))]
     pub summary_interval_ms: u64,
 
-    /// Loop period, in ms.
+    /// Skeleton: loop period, in ms.
     #[arg(long, default_value_t = 20, value_parser = clap::value_parser!(u64).range(1..))]
     pub period_ms: u64,
 
-    /// Smallest α accepted from the supervisor.
-    #[arg(long, default_value_t = 0.01)]
-    pub alpha_min: f64,
-
-    /// Largest α accepted from the supervisor.
-    #[arg(long, default_value_t = 1.0)]
-    pub alpha_max: f64,
-
-    /// Stop after this many applied α decisions (for demos and tests).
+    /// Skeleton: stop after this many applied α decisions.
     #[arg(long)]
     pub exit_after_decisions: Option<u64>,
 
@@ -55,11 +114,31 @@ pub struct Cli {
     pub command: Option<Command>,
 }
 
+/// Plants.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum PlantKind {
+    /// The RC simulator.
+    Sim,
+    /// This Linux machine (cpufreq, hotplug, thermal zones).
+    Sysfs,
+}
+
+/// Scenarios of the simulator.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ScenarioArg {
+    /// Fan-cooled ground lab, 60 °C.
+    Ground,
+    /// ISS external payload, 90-minute orbit, 57 °C.
+    Iss,
+}
+
 /// Subcommands.
 #[derive(Debug, Subcommand)]
 pub enum Command {
     /// Check that libtorch loads and computes (prints the result of a small matmul).
     SelfTest,
+    /// Run the thermal plant under a non-learning policy and report the paper's metrics.
+    Plant(crate::plant::cli::Args),
     /// Benchmarks of the learner.
     #[command(subcommand)]
     Bench(BenchCommand),
@@ -112,38 +191,80 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             );
             return Ok(ExitCode::SUCCESS);
         }
+        Some(Command::Plant(args)) => {
+            crate::plant::cli::run(args)?;
+            return Ok(ExitCode::SUCCESS);
+        }
         Some(Command::Bench(b)) => {
             run_bench(b)?;
             return Ok(ExitCode::SUCCESS);
         }
         None => {}
     }
-    if !(cli.alpha_min.is_finite()
-        && cli.alpha_max.is_finite()
-        && 0.0 < cli.alpha_min
-        && cli.alpha_min < cli.alpha_max)
-    {
-        bail!(
-            "--alpha-min {} and --alpha-max {} must be finite with 0 < min < max",
-            cli.alpha_min,
-            cli.alpha_max
-        );
-    }
     let names = ServiceNames::new(&cli.prefix)?;
-    if !cli.skeleton {
-        bail!(
-            "the SAC control loop is not built yet (issue 4); run with --skeleton for the inter-process round trip"
-        );
-    }
-    let cfg = skeleton::SkeletonConfig {
-        names,
-        summary_interval: Duration::from_millis(cli.summary_interval_ms),
-        period: Duration::from_millis(cli.period_ms),
-        alpha_min: cli.alpha_min,
-        alpha_max: cli.alpha_max,
-        exit_after_decisions: cli.exit_after_decisions,
+    let file = match &cli.config {
+        Some(path) => FileConfig::load(path)?,
+        None => FileConfig::default(),
     };
-    skeleton::run(&cfg)?;
+    if cli.skeleton {
+        let cfg = skeleton::SkeletonConfig {
+            names,
+            summary_interval: Duration::from_millis(cli.summary_interval_ms),
+            period: Duration::from_millis(cli.period_ms),
+            alpha_min: file.sac.alpha_min,
+            alpha_max: file.sac.alpha_max,
+            exit_after_decisions: cli.exit_after_decisions,
+        };
+        skeleton::run(&cfg)?;
+        return Ok(ExitCode::SUCCESS);
+    }
+    let spec = match cli.plant {
+        PlantKind::Sim => {
+            let scenario = match cli.scenario {
+                ScenarioArg::Ground => Scenario::Ground,
+                ScenarioArg::Iss => Scenario::Iss,
+            };
+            let sim = match &file.plant_config {
+                Some(path) => SimConfig::from_toml_file(path, scenario)?,
+                None => SimConfig::preset(scenario),
+            };
+            PlantSpec::Sim(Box::new(sim))
+        }
+        PlantKind::Sysfs => PlantSpec::Sysfs(file.sysfs.clone().ok_or_else(|| {
+            anyhow::anyhow!("--plant sysfs needs a [sysfs] section in --config (see rl-controller/config/controller.toml)")
+        })?),
+    };
+    let period_s = match &spec {
+        PlantSpec::Sim(c) => c.control_period_s,
+        PlantSpec::Sysfs(c) => c.control_period_s,
+    };
+    if let Some(h) = cli.hours
+        && !(h.is_finite() && h > 0.0)
+    {
+        bail!("--hours must be a positive number (got {h})");
+    }
+    if let Some(w) = cli.window_min
+        && !(w.is_finite() && w > 0.0)
+    {
+        bail!("--window-min must be a positive number (got {w})");
+    }
+    let cfg = ControlConfig {
+        names,
+        mode: cli.mode,
+        speed: cli.speed,
+        seed: cli.seed,
+        checkpoint_dir: cli.checkpoint_dir.clone(),
+        max_steps: cli.hours.map(|h| (h * 3600.0 / period_s).round() as u64),
+        timing: AlphaTiming {
+            latency: cli.latency,
+            window_s: cli.window_min.map(|m| m * 60.0),
+        },
+        file,
+    };
+    let report = control::run(&cfg, &spec)?;
+    if cli.json {
+        println!("{}", serde_json::to_string(&report)?);
+    }
     Ok(ExitCode::SUCCESS)
 }
 

@@ -7,7 +7,9 @@
 
 pub mod alpha_intake;
 pub mod bench;
+pub mod checkpoint;
 pub mod cli;
+pub mod control;
 pub mod plant;
 pub mod sac;
 pub mod skeleton;

@@ -5,22 +5,34 @@ use std::process::ExitCode;
 use std::time::Duration;
 
 use anyhow::bail;
-use clap::{Parser, Subcommand, ValueEnum};
+use clap::{Args, Parser, Subcommand, ValueEnum};
 use ipc_types::ServiceNames;
 use ipc_types::logging::LogFormat;
 
+use crate::backend::BackendError;
+use crate::backend::llama::{LlamaConfig, LlamaEngine};
 use crate::backend::mock::{DEFAULT_SCRIPT, MockBackend};
+use crate::backend::rules::RulesBackend;
+use crate::eval::{self, EvalConfig};
 use crate::llama_check::{self, LlamaCheckError};
+use crate::prompt::PromptSet;
 use crate::supervisor::{self, SupervisorConfig};
+use crate::worker::{DecisionWorker, WorkerError};
 
 /// Exit code when the model file is missing or cannot be loaded, so that a launcher backs off
 /// instead of restarting in a loop.
 pub const EXIT_MODEL_UNAVAILABLE: u8 = 3;
 
+const EXIT_CODES: &str = "Exit codes:
+  0  stopped normally (signal, --exit-after-decisions, or the subcommand succeeded)
+  1  error (iceoryx2, bad settings, a failed evaluation)
+  2  bad command line
+  3  the model file is missing or llama.cpp cannot load it (a launcher should back off)";
+
 /// ASTREA's LLM supervisor: collects episode summaries over a window of mission time and
 /// recommends the SAC entropy coefficient α for the controller through one of five tools.
 #[derive(Debug, Parser)]
-#[command(name = "llm-supervisor", version, about, long_about)]
+#[command(name = "llm-supervisor", version, about, long_about, after_help = EXIT_CODES)]
 pub struct Cli {
     /// Prefix of every iceoryx2 service name; processes talk only under the same prefix.
     #[arg(long, default_value = ipc_types::services::DEFAULT_PREFIX, env = "ASTREA_PREFIX")]
@@ -62,6 +74,10 @@ pub struct Cli {
     #[arg(long)]
     pub exit_after_decisions: Option<u64>,
 
+    /// llama backend settings.
+    #[command(flatten)]
+    pub llama: LlamaArgs,
+
     /// A subcommand instead of the supervisor itself.
     #[command(subcommand)]
     pub command: Option<Command>,
@@ -72,10 +88,52 @@ pub struct Cli {
 pub enum BackendKind {
     /// Scripted decisions (CI, fault injection).
     Mock,
-    /// The system prompt's rules as code (issue 5, not built yet).
+    /// The system prompt's rules as code.
     Rules,
-    /// A local GGUF model through llama.cpp (issue 5, not built yet).
+    /// A local GGUF model through llama.cpp, answer forced by the tool grammar.
     Llama,
+}
+
+/// Settings of the llama backend (shared by the supervisor and `eval`).
+#[derive(Debug, Clone, Args)]
+pub struct LlamaArgs {
+    /// GGUF model file (any model with a chat template; SmolLM2 here, Qwen2.5 on the board).
+    #[arg(long, default_value = "models/SmolLM2-135M-Instruct.Q4_1.gguf")]
+    pub model: PathBuf,
+    /// CPU threads for llama.cpp.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(i32).range(1..))]
+    pub threads: i32,
+    /// Base seed of the sampler; a decision's seed is this XOR its window id.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u32,
+    /// Sampling temperature.
+    #[arg(long, default_value_t = 0.7)]
+    pub temperature: f32,
+    /// Context length, tokens.
+    #[arg(long, default_value_t = 1024)]
+    pub ctx_size: u32,
+    /// Most tokens in an answer.
+    #[arg(long, default_value_t = 128)]
+    pub max_tokens: u32,
+    /// Thermal limit whose system prompt is cached at start, °C (a window reporting another
+    /// limit gets its own prompt, cached then).
+    #[arg(long, default_value_t = 60.0)]
+    pub limit_c: f64,
+}
+
+impl LlamaArgs {
+    /// The backend configuration.
+    pub fn config(&self) -> LlamaConfig {
+        LlamaConfig {
+            model: self.model.clone(),
+            threads: self.threads,
+            n_ctx: self.ctx_size,
+            seed: self.seed,
+            temperature: self.temperature,
+            max_tokens: self.max_tokens,
+            limit_c: self.limit_c,
+        }
+    }
 }
 
 /// Subcommands.
@@ -93,6 +151,43 @@ pub enum Command {
         #[arg(long, default_value_t = 1)]
         threads: i32,
     },
+    /// Evaluate a backend on generated windows spanning the utilisation regimes.
+    Eval(EvalArgs),
+}
+
+/// `llm-supervisor eval`.
+#[derive(Debug, Clone, Args)]
+pub struct EvalArgs {
+    /// Backend to evaluate.
+    #[arg(long, value_enum, default_value_t = EvalBackend::Llama)]
+    pub backend: EvalBackend,
+    /// Windows to generate.
+    #[arg(long, default_value_t = 200)]
+    pub cases: usize,
+    /// Seed of the generator and the sampler.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u32,
+    /// Of the cases, how many are also answered without the cached prefix.
+    #[arg(long, default_value_t = 20)]
+    pub uncached_cases: usize,
+    /// Print the result as one JSON object (otherwise pretty-printed JSON).
+    #[arg(long)]
+    pub json: bool,
+    /// GGUF model file.
+    #[arg(long, default_value = "models/SmolLM2-135M-Instruct.Q4_1.gguf")]
+    pub model: PathBuf,
+    /// CPU threads for llama.cpp.
+    #[arg(long, default_value_t = 1)]
+    pub threads: i32,
+}
+
+/// Backends `eval` can evaluate.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum EvalBackend {
+    /// The rules as code.
+    Rules,
+    /// The llama backend.
+    Llama,
 }
 
 /// Runs the command line.
@@ -124,32 +219,98 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             Err(e) => Err(e.into()),
         };
     }
+    if let Some(Command::Eval(args)) = &cli.command {
+        return run_eval(args, &cli.llama);
+    }
     let window_s = cli.window_s.unwrap_or(cli.window_min * 60.0);
     if !(window_s.is_finite() && window_s > 0.0) {
         bail!("the window must be a positive number of seconds (got {window_s})");
     }
     let names = ServiceNames::new(&cli.prefix)?;
-    let mut backend = match cli.backend {
+    let worker = match cli.backend {
         BackendKind::Mock => {
             let m = match &cli.mock_file {
                 Some(path) => MockBackend::from_file(path)?,
                 None => MockBackend::parse(&cli.mock_script)?,
             };
-            m.with_delay(Duration::from_millis(cli.mock_delay_ms))
+            let mut m = m.with_delay(Duration::from_millis(cli.mock_delay_ms));
+            DecisionWorker::spawn(move |serve| {
+                serve.run(&mut m);
+                Ok(())
+            })
         }
-        BackendKind::Rules | BackendKind::Llama => {
-            bail!(
-                "the {:?} backend is not built yet (issue 5); use --backend mock",
-                cli.backend
-            )
+        BackendKind::Rules => DecisionWorker::spawn(|serve| {
+            serve.run(&mut RulesBackend);
+            Ok(())
+        }),
+        BackendKind::Llama => {
+            let cfg = cli.llama.config();
+            // The model is loaded and the system prompt cached on the worker thread, before
+            // the loop starts; a failure there ends the process with its own exit code.
+            DecisionWorker::spawn(move |serve| {
+                let prompts = PromptSet::v1().map_err(|e| BackendError::Failed(e.to_string()))?;
+                let engine = LlamaEngine::load(cfg)?;
+                let mut session = engine.session(prompts)?;
+                serve.run(&mut session);
+                Ok(())
+            })
         }
+    };
+    let worker = match worker {
+        Ok(w) => w,
+        Err(WorkerError::Init(e @ BackendError::ModelUnavailable(_))) => {
+            tracing::error!(error = %e, "cannot start: model unavailable");
+            eprintln!("llm-supervisor: error: {e}");
+            return Ok(ExitCode::from(EXIT_MODEL_UNAVAILABLE));
+        }
+        Err(e) => return Err(e.into()),
     };
     let cfg = SupervisorConfig {
         names,
         window_s,
         period: Duration::from_millis(cli.period_ms),
         exit_after_decisions: cli.exit_after_decisions,
+        startup_wait: Duration::from_millis(100),
     };
-    supervisor::run(&cfg, &mut backend)?;
+    let name = match cli.backend {
+        BackendKind::Mock => "mock",
+        BackendKind::Rules => "rules",
+        BackendKind::Llama => "llama",
+    };
+    supervisor::run(&cfg, name, worker)?;
+    Ok(ExitCode::SUCCESS)
+}
+
+fn run_eval(args: &EvalArgs, llama: &LlamaArgs) -> anyhow::Result<ExitCode> {
+    let cfg = EvalConfig {
+        cases: args.cases,
+        seed: args.seed,
+        uncached_cases: args.uncached_cases,
+    };
+    let result = match args.backend {
+        EvalBackend::Rules => eval::run(&cfg, &mut RulesBackend)?,
+        EvalBackend::Llama => {
+            let mut lc = llama.config();
+            lc.model = args.model.clone();
+            lc.threads = args.threads;
+            lc.seed = args.seed;
+            let engine = match LlamaEngine::load(lc) {
+                Ok(e) => e,
+                Err(e @ BackendError::ModelUnavailable(_)) => {
+                    eprintln!("llm-supervisor: error: {e}");
+                    return Ok(ExitCode::from(EXIT_MODEL_UNAVAILABLE));
+                }
+                Err(e) => return Err(e.into()),
+            };
+            let mut session = engine.session(PromptSet::v1()?)?;
+            eval::run(&cfg, &mut session)?
+        }
+    };
+    let text = if args.json {
+        serde_json::to_string(&result)?
+    } else {
+        serde_json::to_string_pretty(&result)?
+    };
+    println!("{text}");
     Ok(ExitCode::SUCCESS)
 }

@@ -5,7 +5,6 @@ use std::num::NonZeroU32;
 use std::path::Path;
 
 use llama_cpp_2::context::params::LlamaContextParams;
-use llama_cpp_2::llama_backend::LlamaBackend;
 use llama_cpp_2::llama_batch::LlamaBatch;
 use llama_cpp_2::model::LlamaModel;
 use llama_cpp_2::model::params::LlamaModelParams;
@@ -49,17 +48,15 @@ pub fn generate_greedy(
     if !model_path.is_file() {
         return Err(LlamaCheckError::Missing(model_path.display().to_string()));
     }
-    // llama.cpp's own logging goes through tracing (quiet below warn, see ipc_types::logging).
-    llama_cpp_2::send_logs_to_tracing(llama_cpp_2::LogOptions::default());
-    let backend = LlamaBackend::init().map_err(llama("backend init"))?;
-    let model = LlamaModel::load_from_file(&backend, model_path, &LlamaModelParams::default())
+    let backend = crate::backend::llama::runtime().map_err(llama("backend init"))?;
+    let model = LlamaModel::load_from_file(backend, model_path, &LlamaModelParams::default())
         .map_err(llama("loading the model"))?;
     let params = LlamaContextParams::default()
         .with_n_ctx(NonZeroU32::new(512))
         .with_n_threads(threads)
         .with_n_threads_batch(threads);
     let mut ctx = model
-        .new_context(&backend, params)
+        .new_context(backend, params)
         .map_err(llama("creating a context"))?;
     let vocab = model.vocab();
     let tokens = vocab.tokenize(prompt.as_bytes(), true, true);

@@ -1,19 +1,27 @@
-//! The supervisor loop: drain `<prefix>/episode-summary` into the window collector, and when a
-//! window closes ask the backend and publish one [`AlphaDecision`] on `<prefix>/alpha`.
+//! The supervisor loop: follow the controller's mission time (`<prefix>/telemetry` and its
+//! heartbeats), drain `<prefix>/episode-summary` into windows, hand each closed window to the
+//! inference worker, and publish one [`AlphaDecision`] per decided window on `<prefix>/alpha`.
 //!
-//! An empty window makes no backend call and is logged as keep. A backend failure is logged and
-//! the next window starts normally. SIGTERM or SIGINT ends the loop.
+//! Which windows are decided is [`crate::schedule`]'s business (restart recovery, empty windows,
+//! no pile-up). The loop never waits on the model: the backend runs on the worker thread, and
+//! while it is busy the loop keeps draining, closing windows and beating `Busy`. An answer that
+//! outlasted its window is published marked [`AlphaDecision::FLAG_LATE`]. A backend failure is
+//! logged and the next window starts normally. SIGTERM or SIGINT ends the loop.
 
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use iceoryx2::prelude::*;
-use ipc_types::services::{EPISODE_SUMMARY_QOS, open_alpha, open_episode_summary, port_error};
+use ipc_types::services::{
+    ALPHA_QOS, EPISODE_SUMMARY_QOS, HEARTBEAT_QOS, open_alpha, open_episode_summary,
+    open_heartbeat, open_telemetry, port_error,
+};
 use ipc_types::{AlphaDecision, HeartbeatPublisher, ProcessRole, ProcessState, ServiceNames};
 use tracing::{info, warn};
 
-use crate::backend::Backend;
-use crate::window::{Offer, WindowCollector, WindowStats};
+use crate::schedule::{Closed, Schedule, is_late};
+use crate::window::Offer;
+use crate::worker::{DecisionWorker, Finished};
 
 /// Settings of the supervisor loop.
 #[derive(Debug, Clone)]
@@ -26,6 +34,9 @@ pub struct SupervisorConfig {
     pub period: Duration,
     /// Stop after publishing this many decisions (None: until signalled).
     pub exit_after_decisions: Option<u64>,
+    /// At start-up, how long to wait for the controller's clock before taking summaries
+    /// (default 100 ms; it arrives within one controller period when the controller runs).
+    pub startup_wait: Duration,
 }
 
 /// Counts of what the loop did.
@@ -33,16 +44,29 @@ pub struct SupervisorConfig {
 pub struct SupervisorReport {
     /// Decisions published.
     pub decisions: u64,
+    /// Of which marked late.
+    pub late: u64,
     /// Empty windows (no backend call).
     pub empty_windows: u64,
     /// Backend failures.
     pub failures: u64,
     /// Summaries received and accepted into a window.
     pub summaries: u64,
+    /// Windows closed before start-up or already decided (not decided again).
+    pub past_windows: u64,
+    /// Windows skipped because a newer one closed while the model was busy.
+    pub skipped_busy: u64,
+    /// Summaries dropped for their schema version.
+    pub wrong_schema: u64,
 }
 
-/// Runs the loop until a termination signal or `exit_after_decisions`.
-pub fn run(cfg: &SupervisorConfig, backend: &mut dyn Backend) -> anyhow::Result<SupervisorReport> {
+/// Runs the loop until a termination signal or `exit_after_decisions`. `backend` names the
+/// backend in the logs; `worker` holds it, ready.
+pub fn run(
+    cfg: &SupervisorConfig,
+    backend: &str,
+    mut worker: DecisionWorker,
+) -> anyhow::Result<SupervisorReport> {
     let node = NodeBuilder::new()
         .name(&"llm-supervisor".try_into().context("node name")?)
         .create::<ipc::Service>()
@@ -53,109 +77,210 @@ pub fn run(cfg: &SupervisorConfig, backend: &mut dyn Backend) -> anyhow::Result<
         .buffer_size(EPISODE_SUMMARY_QOS.max_buffer)
         .create()
         .map_err(port_error(names.episode_summary()))?;
-    let alpha_pub = open_alpha(&node, names)?
+    let alpha_service = open_alpha(&node, names)?;
+    let alpha_sub = alpha_service
+        .subscriber_builder()
+        .buffer_size(ALPHA_QOS.max_buffer)
+        .create()
+        .map_err(port_error(names.alpha()))?;
+    let alpha_pub = alpha_service
         .publisher_builder()
         .create()
         .map_err(port_error(names.alpha()))?;
+    let telemetry_sub = open_telemetry(&node, names)?
+        .subscriber_builder()
+        .buffer_size(16)
+        .create()
+        .map_err(port_error(names.telemetry()))?;
+    let heartbeat_sub = open_heartbeat(&node, names)?
+        .subscriber_builder()
+        .buffer_size(HEARTBEAT_QOS.max_buffer)
+        .create()
+        .map_err(port_error(names.heartbeat()))?;
     let mut heartbeat = HeartbeatPublisher::new(&node, names, ProcessRole::Supervisor)?;
     info!(
         prefix = names.prefix(),
-        backend = backend.name(),
+        backend,
         window_s = cfg.window_s,
+        prompt_version = crate::prompt::PROMPT_VERSION,
         "supervisor started"
     );
 
-    let mut collector = WindowCollector::new(cfg.window_s);
+    let mut sched = Schedule::new(cfg.window_s);
     let mut report = SupervisorReport::default();
-    let mut mission_time_s = 0.0_f64;
+    let started = Instant::now();
+    // Mission time at which the job in flight was asked.
+    let mut asked_at_s = 0.0_f64;
 
     'outer: while node.wait(cfg.period).is_ok() {
-        let _ = heartbeat.beat(ProcessState::Running, mission_time_s);
+        let state = if worker.busy() {
+            ProcessState::Busy
+        } else {
+            ProcessState::Running
+        };
+        let _ = heartbeat.beat(state, sched.now_s());
+
+        // Clocks first, so that a summary published before a clock sample is always seen
+        // before that sample closes its window.
+        while let Some(t) = telemetry_sub.receive().context("receiving telemetry")? {
+            if t.schema_version == ipc_types::SCHEMA_VERSION {
+                sched.observe_time(t.mission_time_s);
+            }
+        }
+        while let Some(hb) = heartbeat_sub.receive().context("receiving heartbeats")? {
+            if hb.schema_version == ipc_types::SCHEMA_VERSION
+                && hb.role() == Some(ProcessRole::Controller)
+            {
+                sched.observe_time(hb.mission_time_s);
+            }
+        }
+        while let Some(d) = alpha_sub.receive().context("receiving α decisions")? {
+            if d.schema_version == ipc_types::SCHEMA_VERSION {
+                sched.observe_decision(d.window_id);
+            }
+        }
+        if !sched.settled() {
+            if sched.start_s().is_none() && started.elapsed() < cfg.startup_wait {
+                continue;
+            }
+            sched.settle();
+            info!(
+                start_mission_time_s = sched.start_s(),
+                "start-up: windows that ended before this are not decided"
+            );
+        }
+
         while let Some(sample) = summary_sub
             .receive()
             .context("receiving from the episode-summary service")?
         {
             let summary = *sample;
             drop(sample);
-            let closed = match collector.offer(summary) {
-                Offer::Added => Vec::new(),
-                Offer::Closed(closed) => closed,
-                Offer::Duplicate => continue,
-                Offer::Late => {
-                    warn!(
-                        seq = summary.seq,
-                        "summary for an already closed window, dropped"
-                    );
-                    continue;
-                }
-                Offer::WrongSchema(e) => {
-                    warn!(seq = summary.seq, error = %e, dropped = collector.wrong_schema, "summary dropped");
-                    continue;
-                }
-            };
-            report.summaries += 1;
-            mission_time_s = mission_time_s.max(summary.mission_time_end_s);
-            for window in closed {
-                if window.is_empty() {
-                    report.empty_windows += 1;
-                    info!(
-                        window = window.window_id,
-                        "empty window: no model call, keep"
-                    );
-                    continue;
-                }
-                let _ = heartbeat.beat(ProcessState::Busy, mission_time_s);
-                match decide(backend, &window) {
-                    Ok(decision) => {
-                        alpha_pub
-                            .send_copy(decision)
-                            .context("publishing an α decision")?;
-                        report.decisions += 1;
-                        info!(
-                            window = window.window_id,
-                            episodes = window.episodes,
-                            tool = decision.tool().map_or("?", |t| t.name()),
-                            alpha = decision.alpha,
-                            latency_s = decision.latency_s,
-                            "decision published"
-                        );
-                    }
-                    Err(e) => {
-                        report.failures += 1;
-                        warn!(window = window.window_id, error = %e, "no decision for this window");
-                    }
-                }
-                if cfg
-                    .exit_after_decisions
-                    .is_some_and(|n| report.decisions >= n)
-                {
-                    break 'outer;
-                }
+            let (offer, closed) = sched.offer(summary);
+            match offer {
+                Offer::Added | Offer::Closed(_) => report.summaries += 1,
+                Offer::Duplicate => {}
+                Offer::Late => warn!(
+                    seq = summary.seq,
+                    "summary for an already closed window, dropped"
+                ),
+                Offer::WrongSchema(e) => warn!(
+                    seq = summary.seq,
+                    error = %e,
+                    dropped = sched.collector().wrong_schema,
+                    "summary dropped"
+                ),
+            }
+            log_closed(&closed);
+        }
+        log_closed(&sched.tick());
+
+        if let Some(finished) = worker.poll()? {
+            if let Some(d) = publish(&alpha_pub, finished, asked_at_s, &sched, cfg, &mut report)? {
+                sched.observe_decision(d.window_id);
+            }
+            if cfg
+                .exit_after_decisions
+                .is_some_and(|n| report.decisions >= n)
+            {
+                break 'outer;
             }
         }
+        if !worker.busy()
+            && let Some(window) = sched.take_queued()
+        {
+            asked_at_s = sched.now_s().max(window.end_s);
+            info!(
+                window = window.window_id,
+                episodes = window.episodes,
+                asked_at_s,
+                "window closed, asking the model"
+            );
+            worker.submit(window)?;
+        }
     }
-    let _ = heartbeat.beat(ProcessState::Stopping, mission_time_s);
+    let _ = heartbeat.beat(ProcessState::Stopping, sched.now_s());
+    report.empty_windows = sched.counts.empty;
+    report.past_windows = sched.counts.past;
+    report.skipped_busy = sched.counts.skipped_busy;
+    report.wrong_schema = sched.collector().wrong_schema;
     info!(
         decisions = report.decisions,
+        late = report.late,
         empty_windows = report.empty_windows,
         failures = report.failures,
-        duplicates = collector.duplicates,
-        wrong_schema = collector.wrong_schema,
+        past_windows = report.past_windows,
+        skipped_busy = report.skipped_busy,
+        duplicates = sched.collector().duplicates,
+        wrong_schema = report.wrong_schema,
         "supervisor stopped"
     );
     Ok(report)
 }
 
-/// Asks the backend about one window and stamps the answer with the window and the latency.
-fn decide(backend: &mut dyn Backend, window: &WindowStats) -> anyhow::Result<AlphaDecision> {
-    let started = Instant::now();
-    let r = backend.recommend(window)?;
-    let mut d = AlphaDecision::new(r.tool, r.alpha, window.window_id, window.end_s)
+fn log_closed(events: &[Closed]) {
+    for e in events {
+        match *e {
+            Closed::Empty(window) => info!(window, "empty window: no model call, keep"),
+            Closed::Past(window) => info!(
+                window,
+                "window closed before start-up or already decided: not decided again"
+            ),
+            Closed::Skipped(window) => warn!(
+                window,
+                "window skipped: a newer one closed while the model was busy"
+            ),
+            Closed::Queued(_) => {}
+        }
+    }
+}
+
+/// Stamps a finished answer and publishes it; returns the decision if there was one.
+fn publish(
+    alpha_pub: &iceoryx2::port::publisher::Publisher<ipc::Service, AlphaDecision, ()>,
+    f: Finished,
+    asked_at_s: f64,
+    sched: &Schedule,
+    cfg: &SupervisorConfig,
+    report: &mut SupervisorReport,
+) -> anyhow::Result<Option<AlphaDecision>> {
+    let w = &f.window;
+    let r = match f.result {
+        Ok(r) => r,
+        Err(e) => {
+            report.failures += 1;
+            warn!(window = w.window_id, error = %e, "no decision for this window");
+            return Ok(None);
+        }
+    };
+    let mut d = AlphaDecision::new(r.tool, r.alpha, w.window_id, asked_at_s)
         .with_justification(&r.justification);
-    d.latency_s = started.elapsed().as_secs_f64();
+    d.latency_s = f.elapsed.as_secs_f64();
     d.prompt_tokens = r.prompt_tokens;
     d.generated_tokens = r.generated_tokens;
     d.prompt_tokens_per_s = r.prompt_tokens_per_s;
     d.gen_tokens_per_s = r.gen_tokens_per_s;
-    Ok(d)
+    let late = is_late(asked_at_s, sched.now_s(), d.latency_s, cfg.window_s);
+    if late {
+        d.flags |= AlphaDecision::FLAG_LATE;
+        report.late += 1;
+    }
+    alpha_pub.send_copy(d).context("publishing an α decision")?;
+    report.decisions += 1;
+    info!(
+        window = w.window_id,
+        episodes = w.episodes,
+        tool = r.tool.name(),
+        alpha = d.alpha,
+        latency_s = d.latency_s,
+        late,
+        prompt_tokens = r.prompt_tokens,
+        generated_tokens = r.generated_tokens,
+        forced_tokens = r.forced_tokens,
+        prompt_tps = r.prompt_tokens_per_s,
+        gen_tps = r.gen_tokens_per_s,
+        justification = r.justification,
+        "decision published"
+    );
+    Ok(Some(d))
 }

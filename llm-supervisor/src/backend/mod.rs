@@ -1,6 +1,14 @@
 //! Decision backends: given a closed window, recommend α through one of the five tools.
+//!
+//! - [`llama`]: a local GGUF model through llama.cpp, its answer forced by a grammar;
+//! - [`rules`]: the system prompt's rules as code;
+//! - [`mock`]: scripted decisions, for CI and fault tests.
+//!
+//! Backends run on the supervisor's worker thread ([`crate::worker`]), never in its main loop.
 
+pub mod llama;
 pub mod mock;
+pub mod rules;
 
 use ipc_types::AlphaTool;
 
@@ -15,13 +23,17 @@ pub struct Recommendation {
     pub alpha: f64,
     /// One line of justification.
     pub justification: String,
-    /// Prompt tokens processed (LLM backends only).
+    /// Prompt tokens processed for this decision (LLM backends only; with the cached prefix,
+    /// only the tokens after it).
     pub prompt_tokens: u32,
-    /// Tokens generated (LLM backends only).
+    /// Tokens the model sampled one by one (LLM backends only).
     pub generated_tokens: u32,
+    /// Tokens the grammar forced (the only possible continuation), evaluated in one batch
+    /// without sampling (LLM backends only).
+    pub forced_tokens: u32,
     /// Prompt processing rate, tokens/s.
     pub prompt_tokens_per_s: f32,
-    /// Generation rate, tokens/s.
+    /// Generation rate (sampled tokens over the time of their decode and sampling), tokens/s.
     pub gen_tokens_per_s: f32,
 }
 
@@ -34,15 +46,20 @@ impl Recommendation {
             justification: justification.into(),
             prompt_tokens: 0,
             generated_tokens: 0,
+            forced_tokens: 0,
             prompt_tokens_per_s: 0.0,
             gen_tokens_per_s: 0.0,
         }
     }
 }
 
-/// A failure of a backend to produce a recommendation for one window.
+/// A failure of a backend.
 #[derive(Debug, thiserror::Error)]
 pub enum BackendError {
+    /// The model file is missing or llama.cpp cannot load it: fatal at start (exit code
+    /// [`crate::cli::EXIT_MODEL_UNAVAILABLE`]).
+    #[error("model unavailable: {0}")]
+    ModelUnavailable(String),
     /// The backend failed for this window; the supervisor logs it and carries on.
     #[error("backend failed: {0}")]
     Failed(String),
@@ -54,4 +71,9 @@ pub trait Backend {
     fn name(&self) -> &'static str;
     /// Recommends α for a closed, non-empty window.
     fn recommend(&mut self, window: &WindowStats) -> Result<Recommendation, BackendError>;
+    /// The same decision with nothing reused from earlier decisions (for `eval`'s uncached
+    /// latency); backends that cache nothing answer as [`Backend::recommend`].
+    fn recommend_uncached(&mut self, window: &WindowStats) -> Result<Recommendation, BackendError> {
+        self.recommend(window)
+    }
 }

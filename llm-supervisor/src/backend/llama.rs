@@ -1,0 +1,463 @@
+//! The `llama` backend: any GGUF model through llama.cpp (llama-cpp-2), prompted with the
+//! model's own chat template, its answer forced by the grammar into one valid tool call.
+//!
+//! **The cached prefix.** The chat-formatted prompt is `prefix + suffix`, where the prefix is
+//! everything before the user message's content (the system prompt with the tools, and the
+//! template's user header) and the suffix is the user message and the assistant header. The
+//! prefix only changes with the thermal limit, so its KV state is computed once (at start, for
+//! the configured limit) and every decision only trims the KV cache back to the prefix length
+//! and decodes the ~90 suffix tokens. The split is found by rendering the template twice with
+//! two different user contents and taking the common beginning, so it works for any template.
+//!
+//! **Sampling.** A seeded chain (top-k 40, top-p 0.95, min-p 0.05, temperature, then a seeded
+//! draw), seeded per decision with `seed ⊕ window_id`, so a decision is reproducible. The
+//! grammar is a check on the sampled token and a fallback when it is rejected, and forced
+//! stretches are fed in one batch (see [`crate::grammar`]).
+
+use std::num::NonZeroU32;
+use std::path::PathBuf;
+use std::sync::OnceLock;
+use std::time::{Duration, Instant};
+
+use llama_cpp_2::context::LlamaContext;
+use llama_cpp_2::context::params::LlamaContextParams;
+use llama_cpp_2::llama_backend::LlamaBackend;
+use llama_cpp_2::llama_batch::LlamaBatch;
+use llama_cpp_2::model::params::LlamaModelParams;
+use llama_cpp_2::model::{LlamaChatMessage, LlamaChatTemplate, LlamaModel};
+use llama_cpp_2::sampling::LlamaSampler;
+use llama_cpp_2::token::LlamaToken;
+use tracing::{debug, info, warn};
+
+use super::{Backend, BackendError, Recommendation};
+use crate::grammar::ToolGrammar;
+use crate::prompt::PromptSet;
+use crate::tool_call::parse_answer;
+use crate::window::WindowStats;
+
+/// Settings of the llama backend.
+#[derive(Debug, Clone)]
+pub struct LlamaConfig {
+    /// GGUF model file.
+    pub model: PathBuf,
+    /// CPU threads for llama.cpp (default 1: the paper's single core 0).
+    pub threads: i32,
+    /// Context length, tokens (default 1024: prompt ≈ 560 + answer ≤ 128).
+    pub n_ctx: u32,
+    /// Base seed of the sampler (default 0).
+    pub seed: u32,
+    /// Sampling temperature (default 0.7).
+    pub temperature: f32,
+    /// Most tokens an answer may take, sampled and forced (default 128).
+    pub max_tokens: u32,
+    /// Thermal limit the system prompt is cached for at start, °C (default 60).
+    pub limit_c: f64,
+}
+
+impl Default for LlamaConfig {
+    fn default() -> Self {
+        Self {
+            model: PathBuf::from("models/SmolLM2-135M-Instruct.Q4_1.gguf"),
+            threads: 1,
+            n_ctx: 1024,
+            seed: 0,
+            temperature: 0.7,
+            max_tokens: 128,
+            limit_c: 60.0,
+        }
+    }
+}
+
+/// llama.cpp's process-wide backend: initialised once, shared by every engine in the process.
+pub fn runtime() -> Result<&'static LlamaBackend, BackendError> {
+    static RUNTIME: OnceLock<Result<LlamaBackend, String>> = OnceLock::new();
+    RUNTIME
+        .get_or_init(|| {
+            // llama.cpp's logs go through tracing (quiet below warn, see ipc_types::logging).
+            llama_cpp_2::send_logs_to_tracing(llama_cpp_2::LogOptions::default());
+            LlamaBackend::init().map_err(|e| e.to_string())
+        })
+        .as_ref()
+        .map_err(|e| BackendError::Failed(format!("llama.cpp backend init: {e}")))
+}
+
+fn failed<E: std::fmt::Display>(what: &'static str) -> impl FnOnce(E) -> BackendError {
+    move |e| BackendError::Failed(format!("{what}: {e}"))
+}
+
+/// A loaded model and its chat template.
+pub struct LlamaEngine {
+    model: LlamaModel,
+    template: LlamaChatTemplate,
+    cfg: LlamaConfig,
+}
+
+impl std::fmt::Debug for LlamaEngine {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("LlamaEngine")
+            .field("cfg", &self.cfg)
+            .finish_non_exhaustive()
+    }
+}
+
+impl LlamaEngine {
+    /// Loads the model. A missing or unloadable file is [`BackendError::ModelUnavailable`].
+    pub fn load(cfg: LlamaConfig) -> Result<Self, BackendError> {
+        let path = &cfg.model;
+        if !path.is_file() {
+            return Err(BackendError::ModelUnavailable(format!(
+                "model file {} does not exist; run scripts/bootstrap to fetch SmolLM2, or give --model PATH",
+                path.display()
+            )));
+        }
+        let backend = runtime()?;
+        let model = LlamaModel::load_from_file(backend, path, &LlamaModelParams::default())
+            .map_err(|e| {
+                BackendError::ModelUnavailable(format!(
+                    "llama.cpp cannot load {} ({e}); is it a complete GGUF file?",
+                    path.display()
+                ))
+            })?;
+        let template = match model.chat_template(None) {
+            Ok(t) => t,
+            Err(e) => {
+                warn!(error = %e, "the model has no chat template; using chatml");
+                LlamaChatTemplate::new("chatml").map_err(failed("chat template"))?
+            }
+        };
+        info!(model = %path.display(), params = model.n_params(), threads = cfg.threads, "model loaded");
+        Ok(Self {
+            model,
+            template,
+            cfg,
+        })
+    }
+
+    /// The model.
+    pub fn model(&self) -> &LlamaModel {
+        &self.model
+    }
+
+    /// A session: a context, the grammar, and the system prompt's KV state computed now.
+    pub fn session(&self, prompts: PromptSet) -> Result<LlamaSession<'_>, BackendError> {
+        let threads = self.cfg.threads.max(1);
+        let params = LlamaContextParams::default()
+            .with_n_ctx(NonZeroU32::new(self.cfg.n_ctx))
+            .with_n_batch(self.cfg.n_ctx)
+            .with_n_threads(threads)
+            .with_n_threads_batch(threads);
+        let ctx = self
+            .model
+            .new_context(runtime()?, params)
+            .map_err(failed("creating a llama.cpp context"))?;
+        let grammar =
+            ToolGrammar::new(&self.model, prompts.grammar()).map_err(failed("grammar"))?;
+        let mut s = LlamaSession {
+            engine: self,
+            ctx,
+            grammar,
+            prompts,
+            prefix: None,
+            batch: LlamaBatch::new(self.cfg.n_ctx as usize, 1),
+        };
+        let started = Instant::now();
+        s.ensure_prefix(self.cfg.limit_c)?;
+        let n = s.prefix.as_ref().map_or(0, |p| p.tokens.len());
+        info!(
+            prefix_tokens = n,
+            elapsed_s = started.elapsed().as_secs_f64(),
+            "system prompt cached"
+        );
+        Ok(s)
+    }
+
+    fn chat(&self, system: &str, user: &str) -> Result<String, BackendError> {
+        let msgs = [
+            LlamaChatMessage::new("system".into(), system.into()).map_err(failed("message"))?,
+            LlamaChatMessage::new("user".into(), user.into()).map_err(failed("message"))?,
+        ];
+        self.model
+            .apply_chat_template(&self.template, &msgs, true)
+            .map_err(failed("applying the chat template"))
+    }
+}
+
+/// The cached static part of the prompt for one thermal limit.
+#[derive(Debug, Clone)]
+struct Prefix {
+    limit_c: f64,
+    text: String,
+    tokens: Vec<LlamaToken>,
+    /// Whether the KV cache holds these tokens at positions `0..tokens.len()`.
+    in_kv: bool,
+}
+
+/// Timings of one answer.
+#[derive(Debug, Clone, Copy, Default)]
+struct Timing {
+    prompt_tokens: u32,
+    prompt: Duration,
+    sampled: u32,
+    sampling: Duration,
+    forced: u32,
+}
+
+/// A context with the cached prefix; answers windows one at a time.
+pub struct LlamaSession<'m> {
+    engine: &'m LlamaEngine,
+    ctx: LlamaContext<'m>,
+    grammar: ToolGrammar,
+    prompts: PromptSet,
+    prefix: Option<Prefix>,
+    batch: LlamaBatch<'static>,
+}
+
+impl std::fmt::Debug for LlamaSession<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("LlamaSession")
+            .field(
+                "prefix_tokens",
+                &self.prefix.as_ref().map(|p| p.tokens.len()),
+            )
+            .finish_non_exhaustive()
+    }
+}
+
+impl LlamaSession<'_> {
+    /// Tokens in the cached prefix (0 before the first one is computed).
+    pub fn prefix_tokens(&self) -> usize {
+        self.prefix.as_ref().map_or(0, |p| p.tokens.len())
+    }
+
+    /// Answers a window. `cached`: reuse the prefix's KV state; otherwise decode the whole
+    /// prompt from position 0 (the same tokens, so the same answer up to float rounding).
+    pub fn answer(
+        &mut self,
+        w: &WindowStats,
+        cached: bool,
+    ) -> Result<(String, Recommendation), BackendError> {
+        let limit_c = if w.limit_c.is_finite() {
+            w.limit_c
+        } else {
+            self.engine.cfg.limit_c
+        };
+        if cached {
+            self.ensure_prefix(limit_c)?;
+        } else {
+            self.split_prefix(limit_c)?;
+        }
+        let Some(prefix) = self.prefix.clone() else {
+            return Err(BackendError::Failed("no prompt prefix".into()));
+        };
+        let system = self.prompts.system(limit_c).map_err(failed("prompt"))?;
+        let user = self.prompts.user(w).map_err(failed("prompt"))?;
+        let full = self.engine.chat(&system, &user)?;
+        let suffix = full.strip_prefix(prefix.text.as_str()).ok_or_else(|| {
+            BackendError::Failed("the chat template does not start with its cached prefix".into())
+        })?;
+        let vocab = self.engine.model.vocab();
+        let suffix_tokens = vocab.tokenize(suffix.as_bytes(), false, true);
+        let mut timing = Timing::default();
+        let started = Instant::now();
+        let (idx, pos) = if cached {
+            let n = u32::try_from(prefix.tokens.len()).map_err(failed("prefix length"))?;
+            self.ctx
+                .clear_kv_cache_seq(Some(0), Some(n), None)
+                .map_err(failed("trimming the KV cache"))?;
+            self.feed(&suffix_tokens, prefix.tokens.len())?
+        } else {
+            self.ctx.clear_kv_cache();
+            let all: Vec<LlamaToken> = prefix
+                .tokens
+                .iter()
+                .chain(&suffix_tokens)
+                .copied()
+                .collect();
+            let r = self.feed(&all, 0)?;
+            // The KV cache now holds the prefix again at 0..n.
+            if let Some(p) = self.prefix.as_mut() {
+                p.in_kv = true;
+            }
+            r
+        };
+        timing.prompt = started.elapsed();
+        timing.prompt_tokens = u32::try_from(if cached {
+            suffix_tokens.len()
+        } else {
+            prefix.tokens.len() + suffix_tokens.len()
+        })
+        .unwrap_or(u32::MAX);
+        let seed = self.engine.cfg.seed ^ (w.window_id as u32);
+        let text = self.generate(idx, pos, seed, &mut timing)?;
+        debug!(window = w.window_id, cached, answer = text, "model answer");
+        let a = parse_answer(&text, w.current_alpha).map_err(failed("the model's answer"))?;
+        let rate = |n: u32, d: Duration| {
+            if d.is_zero() {
+                0.0
+            } else {
+                (f64::from(n) / d.as_secs_f64()) as f32
+            }
+        };
+        let r = Recommendation {
+            tool: a.tool,
+            alpha: a.alpha,
+            justification: a.justification,
+            prompt_tokens: timing.prompt_tokens,
+            generated_tokens: timing.sampled,
+            forced_tokens: timing.forced,
+            prompt_tokens_per_s: rate(timing.prompt_tokens, timing.prompt),
+            gen_tokens_per_s: rate(timing.sampled, timing.sampling),
+        };
+        Ok((text, r))
+    }
+
+    /// Renders the chat for `limit_c` twice and keeps the common beginning as the prefix
+    /// (text and tokens), without touching the KV cache.
+    fn split_prefix(&mut self, limit_c: f64) -> Result<(), BackendError> {
+        if self.prefix.as_ref().is_some_and(|p| p.limit_c == limit_c) {
+            return Ok(());
+        }
+        let system = self.prompts.system(limit_c).map_err(failed("prompt"))?;
+        let a = self.engine.chat(&system, "A")?;
+        let b = self.engine.chat(&system, "B")?;
+        let mut n = a.bytes().zip(b.bytes()).take_while(|(x, y)| x == y).count();
+        while !a.is_char_boundary(n) {
+            n -= 1;
+        }
+        let text = a[..n].to_owned();
+        let tokens = self
+            .engine
+            .model
+            .vocab()
+            .tokenize(text.as_bytes(), true, true);
+        self.prefix = Some(Prefix {
+            limit_c,
+            text,
+            tokens,
+            in_kv: false,
+        });
+        Ok(())
+    }
+
+    /// Makes sure the KV cache holds the prefix for `limit_c`.
+    fn ensure_prefix(&mut self, limit_c: f64) -> Result<(), BackendError> {
+        self.split_prefix(limit_c)?;
+        let Some(p) = self.prefix.as_ref() else {
+            return Err(BackendError::Failed("no prompt prefix".into()));
+        };
+        if p.in_kv {
+            return Ok(());
+        }
+        let tokens = p.tokens.clone();
+        self.ctx.clear_kv_cache();
+        self.feed(&tokens, 0)?;
+        if let Some(p) = self.prefix.as_mut() {
+            p.in_kv = true;
+        }
+        Ok(())
+    }
+
+    /// Decodes `tokens` at positions `pos0..`, in batches; returns the logits index of the last
+    /// token and the next position.
+    fn feed(&mut self, tokens: &[LlamaToken], pos0: usize) -> Result<(i32, usize), BackendError> {
+        if tokens.is_empty() {
+            return Err(BackendError::Failed("nothing to decode".into()));
+        }
+        if pos0 + tokens.len() > self.engine.cfg.n_ctx as usize {
+            return Err(BackendError::Failed(format!(
+                "the prompt needs {} tokens, the context has {} (raise --ctx-size)",
+                pos0 + tokens.len(),
+                self.engine.cfg.n_ctx
+            )));
+        }
+        let chunk = self.ctx.n_batch().max(1) as usize;
+        let mut pos = pos0;
+        for part in tokens.chunks(chunk) {
+            self.batch.clear();
+            for (i, t) in part.iter().enumerate() {
+                let last = pos + i + 1 == pos0 + tokens.len();
+                self.batch
+                    .add(*t, (pos + i) as i32, &[0], last)
+                    .map_err(failed("filling the batch"))?;
+            }
+            self.ctx
+                .decode(&mut self.batch)
+                .map_err(failed("llama.cpp decode"))?;
+            pos += part.len();
+        }
+        Ok((self.batch.n_tokens() - 1, pos))
+    }
+
+    /// Generates the answer after the prompt: sampled tokens checked by the grammar, forced
+    /// stretches fed in one batch, until the grammar allows only the end.
+    fn generate(
+        &mut self,
+        mut idx: i32,
+        mut pos: usize,
+        seed: u32,
+        timing: &mut Timing,
+    ) -> Result<String, BackendError> {
+        let cfg = &self.engine.cfg;
+        let mut chain = LlamaSampler::chain_simple([
+            LlamaSampler::top_k(40),
+            LlamaSampler::top_p(0.95, 1),
+            LlamaSampler::min_p(0.05, 1),
+            LlamaSampler::temp(cfg.temperature),
+            LlamaSampler::dist(seed),
+        ]);
+        self.grammar.reset();
+        let max_tokens = cfg.max_tokens;
+        let vocab = self.engine.model.vocab();
+        let mut bytes = Vec::new();
+        while timing.sampled + timing.forced < max_tokens {
+            let forced = self.grammar.forced().map_err(failed("grammar"))?;
+            if !forced.text.is_empty() {
+                bytes.extend_from_slice(forced.text.as_bytes());
+                if forced.complete {
+                    break;
+                }
+                let toks = vocab.tokenize(forced.text.as_bytes(), false, false);
+                timing.forced += u32::try_from(toks.len()).unwrap_or(u32::MAX);
+                (idx, pos) = self.feed(&toks, pos)?;
+                continue;
+            }
+            if forced.complete {
+                break;
+            }
+            let t0 = Instant::now();
+            let mut token = chain.sample(&self.ctx, idx);
+            if !self.grammar.allows(token) {
+                // Resample with the grammar over the whole vocabulary (the slow path).
+                let mut cands = self.ctx.token_data_array_ith(idx);
+                self.grammar.constrain(&mut cands);
+                chain.apply(&mut cands);
+                token = cands
+                    .selected_token()
+                    .ok_or_else(|| BackendError::Failed("the grammar allows no token".into()))?;
+            }
+            if vocab.is_eog(token) {
+                break;
+            }
+            self.grammar.accept(token).map_err(failed("grammar"))?;
+            bytes.extend(vocab.token_to_piece(token, false, None));
+            (idx, pos) = self.feed(&[token], pos)?;
+            timing.sampled += 1;
+            timing.sampling += t0.elapsed();
+        }
+        String::from_utf8(bytes).map_err(failed("the answer is not UTF-8"))
+    }
+}
+
+impl Backend for LlamaSession<'_> {
+    fn name(&self) -> &'static str {
+        "llama"
+    }
+
+    fn recommend(&mut self, w: &WindowStats) -> Result<Recommendation, BackendError> {
+        self.answer(w, true).map(|(_, r)| r)
+    }
+
+    fn recommend_uncached(&mut self, w: &WindowStats) -> Result<Recommendation, BackendError> {
+        self.answer(w, false).map(|(_, r)| r)
+    }
+}

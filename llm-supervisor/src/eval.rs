@@ -1,0 +1,265 @@
+//! `llm-supervisor eval`: decision quality and speed of a backend on generated windows.
+//!
+//! Cases cycle through the nine combinations of the prompt's duration class and danger class
+//! (low, medium, high each), so every utilisation regime and every "mixed" case is covered;
+//! within a class the values, the gradient (0.01–0.3 °C/step, both sides of the prompt's 0.1),
+//! the current α (0.05–0.8) and the episode count (1–30) are drawn from a seeded generator.
+//!
+//! Reported (one JSON object): `valid_rate` (answers that parse into a valid call),
+//! `agreement_with_rules` (same tool as [`crate::backend::rules`]), `alpha_in_range_rate`,
+//! `latency_s` of each decision (wall time of the backend call, the cached prefix reused),
+//! `uncached_latency_s` (the same decision with the whole prompt decoded, on a spread subset),
+//! `prompt_tps` and `gen_tps` (total tokens over total time, cached decisions), and `rss_mb`
+//! (the process's peak resident memory).
+
+use std::time::Instant;
+
+use indicatif::{ProgressBar, ProgressStyle};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+use tracing::warn;
+
+use crate::backend::Backend;
+use crate::backend::rules;
+use crate::tool_call::in_range;
+use crate::window::WindowStats;
+
+/// Settings of one evaluation.
+#[derive(Debug, Clone, Copy)]
+pub struct EvalConfig {
+    /// Windows to generate.
+    pub cases: usize,
+    /// Seed of the generator.
+    pub seed: u32,
+    /// How many of the cases are also answered without the cached prefix.
+    pub uncached_cases: usize,
+}
+
+/// Percentiles of a latency, s.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct Latency {
+    /// Median.
+    pub p50: f64,
+    /// 90th percentile.
+    pub p90: f64,
+    /// Maximum.
+    pub max: f64,
+}
+
+/// Median of the uncached latency, s.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct Median {
+    /// Median.
+    pub p50: f64,
+}
+
+/// The evaluation's result, printed as JSON.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct EvalResult {
+    /// Cases run.
+    pub cases: usize,
+    /// Share of answers that are a valid call.
+    pub valid_rate: f64,
+    /// Share of cases where the backend called the same tool as the rules.
+    pub agreement_with_rules: f64,
+    /// Share of cases whose α is inside the called tool's range.
+    pub alpha_in_range_rate: f64,
+    /// Decision latency with the cached prefix.
+    pub latency_s: Latency,
+    /// Decision latency without it.
+    pub uncached_latency_s: Median,
+    /// Prompt processing, tokens/s.
+    pub prompt_tps: f64,
+    /// Generation, tokens/s.
+    pub gen_tps: f64,
+    /// Peak resident memory, MB.
+    pub rss_mb: f64,
+}
+
+/// The generated window of case `i`.
+pub fn case(i: usize, rng: &mut ChaCha8Rng) -> WindowStats {
+    let duration = match i % 3 {
+        0 => rng.random_range(1.0..10.0),
+        1 => rng.random_range(10.0..=60.0),
+        _ => rng.random_range(60.5..300.0),
+    };
+    let danger = match (i / 3) % 3 {
+        0 => rng.random_range(0.0..20.0),
+        1 => rng.random_range(20.0..=60.0),
+        _ => rng.random_range(60.5..100.0),
+    };
+    let round = |x: f64, d: i32| (x * 10f64.powi(d)).round() / 10f64.powi(d);
+    WindowStats {
+        window_id: i as u64,
+        end_s: (i as f64 + 1.0) * 3600.0,
+        episodes: rng.random_range(1..=30),
+        avg_duration_steps: round(duration, 1),
+        avg_gradient: round(rng.random_range(0.01..0.3), 4),
+        avg_danger_pct: round(danger, 1),
+        current_alpha: round(rng.random_range(0.05..0.8), 3),
+        limit_c: 60.0,
+    }
+}
+
+/// Runs the evaluation.
+pub fn run(cfg: &EvalConfig, backend: &mut dyn Backend) -> anyhow::Result<EvalResult> {
+    anyhow::ensure!(cfg.cases > 0, "--cases must be at least 1");
+    let mut rng = ChaCha8Rng::seed_from_u64(u64::from(cfg.seed));
+    let bar = ProgressBar::new(cfg.cases as u64);
+    bar.set_style(
+        ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} {elapsed} (eta {eta}) {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    bar.set_prefix(backend.name());
+    let uncached_every = cfg
+        .cases
+        .checked_div(cfg.uncached_cases)
+        .map_or(usize::MAX, |k| k.max(1));
+    let (mut valid, mut agree, mut in_range_n) = (0_usize, 0_usize, 0_usize);
+    let mut latencies = Vec::with_capacity(cfg.cases);
+    let mut uncached = Vec::new();
+    let (mut p_tok, mut p_time, mut g_tok, mut g_time) = (0.0, 0.0, 0.0, 0.0);
+    for i in 0..cfg.cases {
+        let w = case(i, &mut rng);
+        let started = Instant::now();
+        let result = backend.recommend(&w);
+        latencies.push(started.elapsed().as_secs_f64());
+        match result {
+            Ok(r) => {
+                valid += 1;
+                if r.tool == rules::decide(&w).0 {
+                    agree += 1;
+                }
+                if in_range(r.tool, r.alpha) {
+                    in_range_n += 1;
+                }
+                if r.prompt_tokens_per_s > 0.0 {
+                    p_tok += f64::from(r.prompt_tokens);
+                    p_time += f64::from(r.prompt_tokens) / f64::from(r.prompt_tokens_per_s);
+                }
+                if r.gen_tokens_per_s > 0.0 {
+                    g_tok += f64::from(r.generated_tokens);
+                    g_time += f64::from(r.generated_tokens) / f64::from(r.gen_tokens_per_s);
+                }
+                bar.set_message(format!("{} {:.2}", r.tool, r.alpha));
+            }
+            Err(e) => warn!(case = i, error = %e, "invalid answer"),
+        }
+        if i % uncached_every == 0 && uncached.len() < cfg.uncached_cases {
+            let started = Instant::now();
+            if let Err(e) = backend.recommend_uncached(&w) {
+                warn!(case = i, error = %e, "invalid answer (uncached)");
+            }
+            uncached.push(started.elapsed().as_secs_f64());
+        }
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    let n = cfg.cases as f64;
+    let rate = |tok: f64, time: f64| if time > 0.0 { tok / time } else { 0.0 };
+    Ok(EvalResult {
+        cases: cfg.cases,
+        valid_rate: valid as f64 / n,
+        agreement_with_rules: agree as f64 / n,
+        alpha_in_range_rate: in_range_n as f64 / n,
+        latency_s: Latency {
+            p50: percentile(&mut latencies, 0.5),
+            p90: percentile(&mut latencies, 0.9),
+            max: percentile(&mut latencies, 1.0),
+        },
+        uncached_latency_s: Median {
+            p50: percentile(&mut uncached, 0.5),
+        },
+        prompt_tps: rate(p_tok, p_time),
+        gen_tps: rate(g_tok, g_time),
+        rss_mb: peak_rss_mb(),
+    })
+}
+
+/// The `q` quantile (nearest rank) of `xs`; 0 for none.
+pub fn percentile(xs: &mut [f64], q: f64) -> f64 {
+    if xs.is_empty() {
+        return 0.0;
+    }
+    xs.sort_by(f64::total_cmp);
+    let rank = ((q * xs.len() as f64).ceil() as usize).clamp(1, xs.len());
+    xs[rank - 1]
+}
+
+/// Peak resident memory of this process (`VmHWM`), MB; 0 where `/proc` has none.
+pub fn peak_rss_mb() -> f64 {
+    let Ok(status) = std::fs::read_to_string("/proc/self/status") else {
+        return 0.0;
+    };
+    status
+        .lines()
+        .find_map(|l| l.strip_prefix("VmHWM:"))
+        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<f64>().ok())
+        .map_or(0.0, |kb| kb / 1024.0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::backend::rules::{RulesBackend, Utilisation, classify};
+
+    #[test]
+    fn cases_span_every_regime() {
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let classes: Vec<Utilisation> = (0..9).map(|i| classify(&case(i, &mut rng))).collect();
+        for c in [
+            Utilisation::Low,
+            Utilisation::Medium,
+            Utilisation::High,
+            Utilisation::Mixed,
+        ] {
+            assert!(classes.contains(&c), "{c:?} missing: {classes:?}");
+        }
+    }
+
+    #[test]
+    fn rules_agree_with_themselves_and_report_the_fields() {
+        let cfg = EvalConfig {
+            cases: 200,
+            seed: 3,
+            uncached_cases: 5,
+        };
+        let r = run(&cfg, &mut RulesBackend).unwrap();
+        assert_eq!(r.cases, 200);
+        assert_eq!(
+            (r.valid_rate, r.agreement_with_rules, r.alpha_in_range_rate),
+            (1.0, 1.0, 1.0)
+        );
+        let text = serde_json::to_string(&r).unwrap();
+        let keys = [
+            "cases",
+            "valid_rate",
+            "agreement_with_rules",
+            "alpha_in_range_rate",
+            "latency_s",
+            "uncached_latency_s",
+            "prompt_tps",
+            "gen_tps",
+            "rss_mb",
+        ];
+        let at: Vec<usize> = keys
+            .iter()
+            .map(|k| text.find(&format!("\"{k}\":")).unwrap())
+            .collect();
+        assert!(at.windows(2).all(|w| w[0] < w[1]), "{text}");
+        let json: serde_json::Value = serde_json::from_str(&text).unwrap();
+        assert_eq!(json.as_object().unwrap().len(), keys.len(), "{text}");
+        assert!(json["latency_s"]["p90"].is_number());
+        assert!(json["uncached_latency_s"]["p50"].is_number());
+    }
+
+    #[test]
+    fn percentiles_by_nearest_rank() {
+        let mut xs = vec![5.0, 1.0, 3.0, 2.0, 4.0];
+        assert_eq!(percentile(&mut xs, 0.5), 3.0);
+        assert_eq!(percentile(&mut xs, 0.9), 5.0);
+        assert_eq!(percentile(&mut xs, 1.0), 5.0);
+        assert_eq!(percentile(&mut [], 0.5), 0.0);
+    }
+}

@@ -1,0 +1,202 @@
+//! The llama backend and the answer grammar against the real SmolLM2 model (fetched by
+//! scripts/bootstrap). The model is loaded once for the whole file (llama.cpp's backend can be
+//! initialised once per process) and the tests are kept few and short.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::path::PathBuf;
+use std::sync::{Mutex, OnceLock};
+
+use ipc_types::AlphaTool;
+use llm_supervisor::backend::BackendError;
+use llm_supervisor::backend::llama::{LlamaConfig, LlamaEngine};
+use llm_supervisor::grammar::ToolGrammar;
+use llm_supervisor::prompt::PromptSet;
+use llm_supervisor::tool_call::in_range;
+use llm_supervisor::window::WindowStats;
+
+fn model_path() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../models/SmolLM2-135M-Instruct.Q4_1.gguf")
+}
+
+fn engine() -> &'static LlamaEngine {
+    static ENGINE: OnceLock<LlamaEngine> = OnceLock::new();
+    ENGINE.get_or_init(|| {
+        let path = model_path();
+        assert!(
+            path.is_file(),
+            "{} missing: run scripts/bootstrap",
+            path.display()
+        );
+        LlamaEngine::load(LlamaConfig {
+            model: path,
+            ..LlamaConfig::default()
+        })
+        .unwrap()
+    })
+}
+
+/// Serialises the tests that run the model (one core's worth of work at a time).
+fn lock() -> std::sync::MutexGuard<'static, ()> {
+    static LOCK: Mutex<()> = Mutex::new(());
+    LOCK.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+fn call(name: &str, args: &str) -> String {
+    format!("Short episodes, explore more.\n{{\"name\": \"{name}\", \"arguments\": {args}}}")
+}
+
+fn alpha(name: &str, a: &str) -> String {
+    call(name, &format!("{{\"alpha\": {a}}}"))
+}
+
+#[test]
+fn the_grammar_accepts_every_tool_and_both_ends_of_every_range() {
+    let _g = lock();
+    let model = engine().model();
+    let mut g = ToolGrammar::new(model, PromptSet::v1().unwrap().grammar()).unwrap();
+    let good = [
+        alpha("increase_exploration", "0.4"),
+        alpha("increase_exploration", "0.40"),
+        alpha("increase_exploration", "0.56"),
+        alpha("increase_exploration", "0.8"),
+        alpha("increase_exploration", "0.80"),
+        alpha("moderate_exploration", "0.2"),
+        alpha("moderate_exploration", "0.20"),
+        alpha("moderate_exploration", "0.33"),
+        alpha("moderate_exploration", "0.4"),
+        alpha("moderate_exploration", "0.40"),
+        alpha("decrease_exploration", "0.05"),
+        alpha("decrease_exploration", "0.1"),
+        alpha("decrease_exploration", "0.19"),
+        alpha("decrease_exploration", "0.2"),
+        alpha("decrease_exploration", "0.20"),
+        call("keep_alpha", "{}"),
+        call("reset_alpha", "{}"),
+    ];
+    for text in &good {
+        assert!(g.accepts(model, text), "should accept: {text:?}");
+        // What the grammar accepts, the parser accepts, inside the tool's range.
+        let a = llm_supervisor::tool_call::parse_answer(text, 0.3).unwrap();
+        assert!(in_range(a.tool, a.alpha), "{text}");
+    }
+}
+
+#[test]
+fn the_grammar_rejects_everything_outside() {
+    let _g = lock();
+    let model = engine().model();
+    let mut g = ToolGrammar::new(model, PromptSet::v1().unwrap().grammar()).unwrap();
+    let long_line = "x".repeat(81);
+    let bad = [
+        // α just outside each range, or malformed.
+        alpha("increase_exploration", "0.39"),
+        alpha("increase_exploration", "0.81"),
+        alpha("increase_exploration", "0.9"),
+        alpha("increase_exploration", "1.0"),
+        alpha("increase_exploration", "0.405"),
+        alpha("moderate_exploration", "0.19"),
+        alpha("moderate_exploration", "0.41"),
+        alpha("moderate_exploration", "0.5"),
+        alpha("decrease_exploration", "0.04"),
+        alpha("decrease_exploration", "0.0"),
+        alpha("decrease_exploration", "0.21"),
+        alpha("decrease_exploration", "0.3"),
+        alpha("increase_exploration", "-0.5"),
+        alpha("increase_exploration", ".5"),
+        alpha("increase_exploration", "\"0.5\""),
+        // Wrong arguments, unknown tools.
+        call("increase_exploration", "{}"),
+        alpha("keep_alpha", "0.3"),
+        alpha("reset_alpha", "0.2"),
+        alpha("explode", "0.5"),
+        // Wrong shape.
+        "{\"name\": \"keep_alpha\", \"arguments\": {}}".to_owned(),
+        "Why.\nStill why.\n{\"name\": \"keep_alpha\", \"arguments\": {}}".to_owned(),
+        format!(
+            "{}\n{{\"name\": \"keep_alpha\", \"arguments\": {{}}}}",
+            long_line
+        ),
+        format!("{} and more", call("keep_alpha", "{}")),
+        format!("{}\n", call("keep_alpha", "{}")),
+        "Keep it {\"name\": \"keep_alpha\", \"arguments\": {}}".to_owned(),
+        // Incomplete: the end is not allowed before the call is closed.
+        "Short episodes.\n{\"name\": \"keep_alpha\", \"arguments\": {}".to_owned(),
+        "Short episodes.".to_owned(),
+    ];
+    for text in &bad {
+        assert!(!g.accepts(model, text), "should reject: {text:?}");
+    }
+}
+
+#[test]
+fn window_4_gets_a_valid_reproducible_decision_with_its_measurements() {
+    let _g = lock();
+    let mut s = engine().session(PromptSet::v1().unwrap()).unwrap();
+    assert!(s.prefix_tokens() > 300, "prefix {}", s.prefix_tokens());
+    let w = WindowStats {
+        window_id: 3,
+        end_s: 4.0 * 3600.0,
+        episodes: 5,
+        avg_duration_steps: 5.6,
+        avg_gradient: 0.1553,
+        avg_danger_pct: 0.7,
+        current_alpha: 0.56,
+        limit_c: 60.0,
+    };
+    let (text, r) = s.answer(&w, true).unwrap();
+    assert!(in_range(r.tool, r.alpha), "{text}");
+    assert!(!r.justification.is_empty() && !r.justification.contains('\n'));
+    assert!(
+        r.prompt_tokens > 50 && (r.prompt_tokens as usize) < s.prefix_tokens(),
+        "only the suffix is decoded: {} tokens",
+        r.prompt_tokens
+    );
+    assert!(r.generated_tokens >= 1 && r.prompt_tokens_per_s > 0.0 && r.gen_tokens_per_s > 0.0);
+    // Same window, same seed: the same answer, and again after another window.
+    let (again, _) = s.answer(&w, true).unwrap();
+    assert_eq!(again, text);
+    let mut other = w.clone();
+    other.window_id = 9;
+    other.avg_duration_steps = 120.0;
+    other.avg_danger_pct = 80.0;
+    s.answer(&other, true).unwrap();
+    assert_eq!(s.answer(&w, true).unwrap().0, text);
+    // Without the cache, the whole prompt is decoded.
+    let (_, u) = s.answer(&w, false).unwrap();
+    assert_eq!(
+        u.prompt_tokens as usize,
+        s.prefix_tokens() + r.prompt_tokens as usize
+    );
+    assert!(in_range(u.tool, u.alpha));
+    // Another limit gets its own prompt (57 °C, ISS) and still a valid call.
+    let mut iss = w.clone();
+    iss.limit_c = 57.0;
+    let (_, r57) = s.answer(&iss, true).unwrap();
+    assert!(in_range(r57.tool, r57.alpha));
+    assert!(AlphaTool::ALL.contains(&r57.tool));
+}
+
+#[test]
+fn a_missing_or_corrupt_model_is_model_unavailable() {
+    let missing = LlamaEngine::load(LlamaConfig {
+        model: PathBuf::from("/nonexistent/model.gguf"),
+        ..LlamaConfig::default()
+    })
+    .unwrap_err();
+    assert!(
+        matches!(missing, BackendError::ModelUnavailable(ref m) if m.contains("does not exist")),
+        "{missing}"
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let corrupt = dir.path().join("corrupt.gguf");
+    std::fs::write(&corrupt, b"GGUF this is not a model").unwrap();
+    let err = LlamaEngine::load(LlamaConfig {
+        model: corrupt,
+        ..LlamaConfig::default()
+    })
+    .unwrap_err();
+    assert!(
+        matches!(err, BackendError::ModelUnavailable(ref m) if m.contains("cannot load")),
+        "{err}"
+    );
+}

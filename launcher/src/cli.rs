@@ -47,6 +47,14 @@ pub enum Command {
     },
     /// Remove the iceoryx2 resources of dead ASTREA processes (after a crash or kill -9).
     Clean,
+    /// Benchmarks of the learner (handed to `rl-controller bench`): `astrea bench sac --json`,
+    /// `astrea bench pendulum --steps 20000 --json`.
+    #[command(disable_help_flag = true)]
+    Bench {
+        /// Arguments for `rl-controller bench`; try `astrea bench --help`.
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<String>,
+    },
     /// Thermal plant tools (handed to `rl-controller plant`).
     #[command(disable_help_flag = true)]
     Plant {
@@ -80,6 +88,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Plant { args } => hand_over("rl-controller", "plant", &args),
+        Command::Bench { args } => hand_over("rl-controller", "bench", &args),
     }
 }
 

@@ -101,6 +101,16 @@ mod tests {
     use super::*;
 
     #[test]
+    fn the_shipped_example_config_loads() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/controller.toml");
+        let cfg = FileConfig::load(&path).unwrap();
+        assert_eq!(cfg.sac, SacConfig::default());
+        assert_eq!(cfg.control, LoopConfig::default());
+        assert_eq!(cfg.reward, RewardConfig::default());
+        assert_eq!(cfg.action, ActionMap::default());
+    }
+
+    #[test]
     fn speeds_parse() {
         assert_eq!("max".parse(), Ok(Speed::Max));
         assert_eq!("60".parse(), Ok(Speed::Factor(60.0)));

@@ -522,6 +522,12 @@ mod tests {
             online_w - offline_w > 15.0 * 0.48,
             "{online_w} vs {offline_w}"
         );
+        p.apply(&all(&p, true, 10)).unwrap();
+        let max_w = p.total_power_w();
+        eprintln!(
+            "calibration: power all-min {online_w:.1} W, all-max {max_w:.1} W at the safe steady state"
+        );
+        assert!(max_w > 2.0 * online_w - 2.0, "{max_w}");
     }
 
     #[test]

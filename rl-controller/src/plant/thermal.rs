@@ -241,6 +241,7 @@ mod tests {
         }
         let die = die_63_s.unwrap();
         let sink = sink_63_s.unwrap();
+        eprintln!("calibration: 63 % rise, die over board {die} s, sink {sink} s");
         assert!((0.5..30.0).contains(&die), "die–board rise time {die} s");
         assert!((120.0..3600.0).contains(&sink), "sink rise time {sink} s");
     }

@@ -16,15 +16,20 @@ fn step(c: &mut Criterion) {
                 opp_index: i % 11,
             })
             .collect();
-        c.bench_function(&format!("plant step ({}, 1 simulated s)", scenario.name()), |b| {
-            b.iter(|| {
-                plant.step().unwrap_or_else(|e| panic!("step: {e}"));
-                std::hint::black_box(plant.read_sensors_c().ok());
-            })
-        });
+        c.bench_function(
+            &format!("plant step ({}, 1 simulated s)", scenario.name()),
+            |b| {
+                b.iter(|| {
+                    plant.step().unwrap_or_else(|e| panic!("step: {e}"));
+                    std::hint::black_box(plant.read_sensors_c().ok());
+                })
+            },
+        );
         c.bench_function(&format!("plant apply+step ({})", scenario.name()), |b| {
             b.iter(|| {
-                plant.apply(&settings).unwrap_or_else(|e| panic!("apply: {e}"));
+                plant
+                    .apply(&settings)
+                    .unwrap_or_else(|e| panic!("apply: {e}"));
                 plant.step().unwrap_or_else(|e| panic!("step: {e}"));
             })
         });

@@ -1,0 +1,74 @@
+//! The binary's command line: exit codes and the `eval` output.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::process::Command;
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_llm-supervisor"))
+}
+
+#[test]
+fn a_missing_model_exits_with_its_own_code_before_the_loop() {
+    let prefix = format!("cli-missing-{}", std::process::id());
+    let out = bin()
+        .args(["--prefix", &prefix, "--backend", "llama", "--model"])
+        .arg("/nonexistent/model.gguf")
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(3), "{out:?}");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("does not exist"), "{stderr}");
+    assert!(!stderr.contains("supervisor started"), "{stderr}");
+}
+
+#[test]
+fn a_corrupt_model_exits_with_the_same_code() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("corrupt.gguf");
+    std::fs::write(&path, vec![0_u8; 4096]).unwrap();
+    let prefix = format!("cli-corrupt-{}", std::process::id());
+    let out = bin()
+        .args(["--prefix", &prefix, "--backend", "llama", "--model"])
+        .arg(&path)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(3), "{out:?}");
+    assert!(String::from_utf8_lossy(&out.stderr).contains("cannot load"));
+}
+
+#[test]
+fn help_documents_the_exit_codes() {
+    let out = bin().arg("--help").output().unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        text.contains("Exit codes:") && text.contains("3  the model file"),
+        "{text}"
+    );
+}
+
+#[test]
+fn eval_of_the_rules_prints_the_documented_json() {
+    let out = bin()
+        .args([
+            "eval",
+            "--backend",
+            "rules",
+            "--cases",
+            "200",
+            "--seed",
+            "7",
+            "--json",
+        ])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{out:?}");
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["cases"], 200);
+    assert_eq!(v["valid_rate"], 1.0);
+    assert_eq!(v["agreement_with_rules"], 1.0);
+    for k in ["p50", "p90", "max"] {
+        assert!(v["latency_s"][k].is_number(), "{v}");
+    }
+    assert!(v["uncached_latency_s"]["p50"].is_number());
+    assert!(v["rss_mb"].as_f64().unwrap() > 0.0);
+}

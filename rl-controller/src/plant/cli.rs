@@ -2,7 +2,7 @@
 //!
 //! `rl-controller plant --scenario ground|iss --policy all-max|all-min|bang-bang|pid --hours H
 //! [--seed S] [--config FILE] [--json]` prints one JSON object (see
-//! [`PolicyReport`](super::PolicyReport)) with `--json`, a table otherwise.
+//! [`PolicyReport`]) with `--json`, a table otherwise.
 //! `--print-config` prints the effective plant configuration as TOML and exits.
 
 use std::path::PathBuf;

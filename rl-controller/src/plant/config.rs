@@ -417,6 +417,13 @@ mod tests {
     }
 
     #[test]
+    fn unknown_environment_field_is_an_error_naming_it() {
+        let err = SimConfig::from_toml_str("[environment]\nsun_temp = 30.0\n", Scenario::Iss)
+            .unwrap_err();
+        assert!(err.to_string().contains("sun_temp"), "{err}");
+    }
+
+    #[test]
     fn out_of_range_value_is_an_error_naming_the_field() {
         let err = SimConfig::from_toml_str("substep_s = 0.3\n", Scenario::Ground).unwrap_err();
         assert!(

@@ -4,6 +4,9 @@
 //!
 //! `cargo bench -p rl-controller --bench plant`
 
+// criterion's `criterion_group!` generates an undocumented `pub fn`.
+#![allow(missing_docs)]
+
 use criterion::{Criterion, criterion_group, criterion_main};
 use rl_controller::plant::{CoreSetting, Plant, Scenario, SimPlant};
 

@@ -191,6 +191,8 @@ pub fn run(cfg: &ControlConfig, spec: &PlantSpec) -> anyhow::Result<RunReport> {
     let obs_dim = observation_dim(n_sensors, n_cores);
     let act_dim = n_cores;
 
+    // Seed before building the networks: their initial weights come from libtorch's generator.
+    tch::manual_seed(cfg.seed as i64);
     let mut sac = Sac::new(sac_cfg, obs_dim, act_dim, cfg.mode);
     let mut replay = ReplayBuffer::new(sac_cfg.buffer_size, obs_dim, act_dim);
     let episode_cfg = plant
@@ -437,6 +439,11 @@ pub fn run(cfg: &ControlConfig, spec: &PlantSpec) -> anyhow::Result<RunReport> {
             if now > next_deadline {
                 counters.deadline_overruns += 1;
                 next_deadline = now + p;
+                // No time left to sleep, but a stop request must still be seen: iceoryx2
+                // reports SIGTERM/SIGINT only through `wait`.
+                if node.wait(Duration::ZERO).is_err() {
+                    stop_requested = true;
+                }
             } else {
                 if node.wait(next_deadline - now).is_err() {
                     stop_requested = true;

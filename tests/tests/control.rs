@@ -1,0 +1,215 @@
+//! The real control loop: the simulated plant, SAC, iceoryx2, and (where it matters) the mock
+//! supervisor as a separate process.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::process::Command;
+use std::time::Duration;
+
+use astrea_e2e::{Proc, bin, unique_prefix};
+use serde_json::Value;
+
+const PATIENCE: Duration = Duration::from_secs(300);
+
+/// Runs the controller to completion and returns its JSON report without the wall time.
+fn run_to_end(args: &[&str]) -> Value {
+    let out = Command::new(bin("rl-controller"))
+        .args(args)
+        .args(["--json", "--log-format", "json"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "rl-controller failed:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let mut v: Value = serde_json::from_slice(&out.stdout).unwrap();
+    v.as_object_mut().unwrap().remove("wall_s");
+    v
+}
+
+#[test]
+fn an_auto_run_is_reproducible_for_a_seed() {
+    let prefix = unique_prefix("repro");
+    let args = [
+        "--prefix",
+        &prefix,
+        "--plant",
+        "sim",
+        "--scenario",
+        "iss",
+        "--mode",
+        "auto",
+        "--speed",
+        "max",
+        "--hours",
+        "0.2",
+        "--seed",
+        "7",
+    ];
+    let a = run_to_end(&args);
+    let b = run_to_end(&args);
+    assert_eq!(a, b);
+    assert_eq!(a["steps"], 720);
+    assert!(a["episodes"].as_u64().unwrap() >= 1, "{a}");
+}
+
+#[test]
+fn sigterm_writes_a_checkpoint_and_a_restart_resumes_from_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let ckpt = dir.path().join("ckpt");
+    let prefix = unique_prefix("resume");
+    let args = [
+        "--prefix",
+        &prefix,
+        "--plant",
+        "sim",
+        "--scenario",
+        "ground",
+        "--speed",
+        "500",
+        "--checkpoint-dir",
+        ckpt.to_str().unwrap(),
+    ];
+    let mut first = Proc::start("rl-controller", &args, dir.path());
+    first.wait_for("episode ended", 1, PATIENCE);
+    let status = first.stop().unwrap();
+    assert!(status.success(), "{status}\n{}", first.log_text());
+    let stopped = first.events("controller stopped");
+    let steps = stopped[0]["steps"].as_u64().unwrap();
+    assert!(steps > 0);
+    assert!(ckpt.join("controller.ckpt").is_file());
+
+    let mut second = Proc::start("rl-controller", &args, dir.path());
+    let resumed = second.wait_for("resumed from checkpoint", 1, PATIENCE);
+    assert_eq!(
+        resumed[0]["step"].as_u64(),
+        Some(steps),
+        "{}",
+        second.log_text()
+    );
+    second.stop();
+}
+
+#[test]
+fn a_corrupt_checkpoint_is_set_aside_and_the_controller_starts_fresh() {
+    let dir = tempfile::tempdir().unwrap();
+    let ckpt = dir.path().join("ckpt");
+    std::fs::create_dir_all(&ckpt).unwrap();
+    std::fs::write(ckpt.join("controller.ckpt"), b"ASTRCKPT not really").unwrap();
+    let prefix = unique_prefix("corrupt");
+    let mut p = Proc::start(
+        "rl-controller",
+        &[
+            "--prefix",
+            &prefix,
+            "--plant",
+            "sim",
+            "--speed",
+            "max",
+            "--hours",
+            "0.01",
+            "--checkpoint-dir",
+            ckpt.to_str().unwrap(),
+        ],
+        dir.path(),
+    );
+    let status = p.wait_exit(PATIENCE);
+    assert!(status.success(), "{status}\n{}", p.log_text());
+    assert_eq!(
+        p.events("corrupt checkpoint set aside: fresh start").len(),
+        1,
+        "{}",
+        p.log_text()
+    );
+    let aside: Vec<_> = std::fs::read_dir(&ckpt)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with("controller.ckpt.corrupt-"))
+        .collect();
+    assert_eq!(aside.len(), 1, "{aside:?}");
+    // A fresh, valid checkpoint was written at the end.
+    assert!(ckpt.join("controller.ckpt").is_file());
+}
+
+/// With a modelled latency at full speed, each α applies exactly at the first step at or after
+/// `asked_at + latency`, and two runs with the same seed apply the same α at the same times.
+#[test]
+fn supervised_alpha_applies_at_the_modelled_mission_time_reproducibly() {
+    let run = || {
+        let dir = tempfile::tempdir().unwrap();
+        let prefix = unique_prefix("latency");
+        let mut sup = Proc::start(
+            "llm-supervisor",
+            &[
+                "--prefix",
+                &prefix,
+                "--backend",
+                "mock",
+                "--window-min",
+                "5",
+                "--mock-script",
+                "increase:0.5,moderate:0.3,decrease:0.1",
+            ],
+            dir.path(),
+        );
+        sup.wait_for("supervisor started", 1, PATIENCE);
+        let mut ctl = Proc::start(
+            "rl-controller",
+            &[
+                "--prefix",
+                &prefix,
+                "--plant",
+                "sim",
+                "--scenario",
+                "ground",
+                "--mode",
+                "supervised",
+                "--speed",
+                "max",
+                "--hours",
+                "0.5",
+                "--seed",
+                "3",
+                "--latency",
+                "fixed:60",
+                "--window-min",
+                "5",
+            ],
+            dir.path(),
+        );
+        assert!(ctl.wait_exit(PATIENCE).success(), "{}", ctl.log_text());
+        sup.stop();
+        let applied: Vec<(u64, f64, f64, f64)> = ctl
+            .events("alpha applied")
+            .iter()
+            .map(|r| {
+                (
+                    r["window"].as_u64().unwrap(),
+                    r["alpha"].as_f64().unwrap(),
+                    r["asked_at_s"].as_f64().unwrap(),
+                    r["applied_at_s"].as_f64().unwrap(),
+                )
+            })
+            .collect();
+        (
+            applied,
+            ctl.events("controller stopped")[0]["violations"].clone(),
+        )
+    };
+    let (a, violations_a) = run();
+    assert!(a.len() >= 3, "only {} decisions applied: {a:?}", a.len());
+    for (window, _, asked, applied) in &a {
+        assert_eq!(
+            *asked,
+            (*window + 1) as f64 * 300.0,
+            "asked at the window's end"
+        );
+        assert!(
+            *applied >= asked + 60.0 && *applied < asked + 61.0,
+            "window {window}: applied at {applied}"
+        );
+    }
+    let (b, violations_b) = run();
+    assert_eq!(a, b, "two runs with the same seed differ");
+    assert_eq!(violations_a, violations_b);
+}

@@ -528,9 +528,9 @@ pub fn run(cfg: &ControlConfig, spec: &PlantSpec) -> anyhow::Result<RunReport> {
         let mut t = Telemetry::empty();
         t.n_sensors = n_sensors.min(MAX_SENSORS) as u32;
         t.n_cores = n_cores.min(MAX_CORES) as u32;
-        t.flags = u32::from(!tracker.is_running()) * Telemetry::FLAG_COOLDOWN
-            | u32::from(new_peak >= limit_c) * Telemetry::FLAG_GUARD
-            | u32::from(supervised) * Telemetry::FLAG_SUPERVISED;
+        t.flags = (u32::from(!tracker.is_running()) * Telemetry::FLAG_COOLDOWN)
+            | (u32::from(new_peak >= limit_c) * Telemetry::FLAG_GUARD)
+            | (u32::from(supervised) * Telemetry::FLAG_SUPERVISED);
         t.step = step;
         t.episode = tracker.episode_index();
         t.episode_step = u32::try_from(tracker.steps_in_episode()).unwrap_or(u32::MAX);

@@ -200,6 +200,7 @@ struct Timing {
     sampled: u32,
     sampling: Duration,
     forced: u32,
+    forced_time: Duration,
 }
 
 /// A context with the cached prefix; answers windows one at a time.
@@ -289,7 +290,18 @@ impl LlamaSession<'_> {
         .unwrap_or(u32::MAX);
         let seed = self.engine.cfg.seed ^ (w.window_id as u32);
         let text = self.generate(idx, pos, seed, &mut timing)?;
-        debug!(window = w.window_id, cached, answer = text, "model answer");
+        debug!(
+            window = w.window_id,
+            cached,
+            answer = text,
+            prompt_tokens = timing.prompt_tokens,
+            prompt_s = timing.prompt.as_secs_f64(),
+            sampled = timing.sampled,
+            sampling_s = timing.sampling.as_secs_f64(),
+            forced = timing.forced,
+            forced_s = timing.forced_time.as_secs_f64(),
+            "model answer"
+        );
         let a = parse_answer(&text, w.current_alpha).map_err(failed("the model's answer"))?;
         let rate = |n: u32, d: Duration| {
             if d.is_zero() {
@@ -416,9 +428,11 @@ impl LlamaSession<'_> {
                 if forced.complete {
                     break;
                 }
+                let t0 = Instant::now();
                 let toks = vocab.tokenize(forced.text.as_bytes(), false, false);
                 timing.forced += u32::try_from(toks.len()).unwrap_or(u32::MAX);
                 (idx, pos) = self.feed(&toks, pos)?;
+                timing.forced_time += t0.elapsed();
                 continue;
             }
             if forced.complete {

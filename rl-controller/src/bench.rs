@@ -32,9 +32,12 @@ pub struct SacBenchReport {
     pub rss_mb: f64,
     /// Intra-op threads.
     pub threads: usize,
-    /// Matmul GFLOP per update (forward and backward, as counted in the docs).
+    /// Matmul GFLOP per update (forward and backward, see [`update_flop`]); printed in the
+    /// text report, not in the JSON, whose keys are fixed.
+    #[serde(skip)]
     pub gflop_per_update: f64,
-    /// Achieved GFLOP/s.
+    /// Achieved GFLOP/s (text report only).
+    #[serde(skip)]
     pub gflops: f64,
 }
 
@@ -73,7 +76,8 @@ pub fn update_flop(obs: usize, act: usize, hidden: &[usize], batch: usize) -> f6
     2.0 * per_sample * batch as f64
 }
 
-fn percentile(sorted: &[f64], p: f64) -> f64 {
+/// The value at quantile `p` of an ascending slice (nearest rank).
+pub fn percentile(sorted: &[f64], p: f64) -> f64 {
     if sorted.is_empty() {
         return f64::NAN;
     }
@@ -154,4 +158,58 @@ pub fn pendulum(
 ) -> pendulum::PendulumReport {
     tch::set_num_threads(cfg.threads as i32);
     pendulum::train(cfg, steps, seed, progress)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn flop_count_matches_a_hand_count() {
+        // obs 1, act 1, no hidden layer: actor 1→2 (2 MACs), critics 2× 2→1 (4 MACs).
+        // target 2+4, critic step 4+8, actor step 2+4+4+4 → 32 MACs = 64 FLOP per sample.
+        assert_eq!(update_flop(1, 1, &[], 1), 64.0);
+        assert_eq!(update_flop(1, 1, &[], 256), 64.0 * 256.0);
+    }
+
+    #[test]
+    fn json_has_exactly_the_documented_keys() {
+        let cfg = SacConfig {
+            hidden: vec![8],
+            batch_size: 8,
+            ..SacConfig::default()
+        };
+        let r = sac(3, 2, &cfg, 3, 5);
+        let v = serde_json::to_value(&r).unwrap();
+        let mut keys: Vec<&str> = v.as_object().unwrap().keys().map(String::as_str).collect();
+        keys.sort_unstable();
+        assert_eq!(
+            keys,
+            [
+                "act",
+                "batch",
+                "decision_us_p50",
+                "decision_us_p99",
+                "obs",
+                "rss_mb",
+                "threads",
+                "train_steps_per_s"
+            ]
+        );
+        assert_eq!(v["threads"], 1);
+        assert!(r.train_steps_per_s > 0.0 && r.decision_us_p50 <= r.decision_us_p99);
+    }
+
+    #[test]
+    fn percentile_is_nearest_rank() {
+        let v = [1.0, 2.0, 3.0, 4.0, 5.0];
+        assert_eq!(
+            (
+                percentile(&v, 0.5),
+                percentile(&v, 0.99),
+                percentile(&v, 0.0)
+            ),
+            (3.0, 5.0, 1.0)
+        );
+    }
 }

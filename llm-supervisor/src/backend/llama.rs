@@ -27,6 +27,8 @@ use llama_cpp_2::model::params::LlamaModelParams;
 use llama_cpp_2::model::{LlamaChatMessage, LlamaChatTemplate, LlamaModel};
 use llama_cpp_2::sampling::LlamaSampler;
 use llama_cpp_2::token::LlamaToken;
+use llama_cpp_2::token::data::LlamaTokenData;
+use llama_cpp_2::token::data_array::LlamaTokenDataArray;
 use tracing::{debug, info, warn};
 
 use super::{Backend, BackendError, Recommendation};
@@ -198,9 +200,13 @@ struct Timing {
     prompt_tokens: u32,
     prompt: Duration,
     sampled: u32,
+    /// Time of the generation steps: sampling plus the decode of the token alone.
     sampling: Duration,
     forced: u32,
     forced_time: Duration,
+    rejected: u32,
+    /// Sampled tokens decoded alone (their time is `sampling`).
+    gen_steps: u32,
 }
 
 /// A context with the cached prefix; answers windows one at a time.
@@ -300,6 +306,7 @@ impl LlamaSession<'_> {
             sampling_s = timing.sampling.as_secs_f64(),
             forced = timing.forced,
             forced_s = timing.forced_time.as_secs_f64(),
+            rejected = timing.rejected,
             "model answer"
         );
         let a = parse_answer(&text, w.current_alpha).map_err(failed("the model's answer"))?;
@@ -318,7 +325,7 @@ impl LlamaSession<'_> {
             generated_tokens: timing.sampled,
             forced_tokens: timing.forced,
             prompt_tokens_per_s: rate(timing.prompt_tokens, timing.prompt),
-            gen_tokens_per_s: rate(timing.sampled, timing.sampling),
+            gen_tokens_per_s: rate(timing.gen_steps, timing.sampling),
         };
         Ok((text, r))
     }
@@ -421,46 +428,99 @@ impl LlamaSession<'_> {
         let max_tokens = cfg.max_tokens;
         let vocab = self.engine.model.vocab();
         let mut bytes = Vec::new();
-        while timing.sampled + timing.forced < max_tokens {
+        // Tokens to decode next: a sampled token and the forced text after it go together in
+        // one batch (a batch of k tokens costs far less than k single decodes).
+        let mut pending: Vec<LlamaToken> = Vec::new();
+        // Sampling time of the sampled token in `pending`, if there is one.
+        let mut sampled_in_pending: Option<Duration> = None;
+        loop {
             let forced = self.grammar.forced().map_err(failed("grammar"))?;
-            if !forced.text.is_empty() {
-                bytes.extend_from_slice(forced.text.as_bytes());
-                if forced.complete {
-                    break;
-                }
-                let t0 = Instant::now();
-                let toks = vocab.tokenize(forced.text.as_bytes(), false, false);
-                timing.forced += u32::try_from(toks.len()).unwrap_or(u32::MAX);
-                (idx, pos) = self.feed(&toks, pos)?;
-                timing.forced_time += t0.elapsed();
-                continue;
-            }
+            bytes.extend_from_slice(forced.text.as_bytes());
             if forced.complete {
                 break;
             }
-            let t0 = Instant::now();
-            let mut token = chain.sample(&self.ctx, idx);
-            if !self.grammar.allows(token) {
-                // Resample with the grammar over the whole vocabulary (the slow path).
-                let mut cands = self.ctx.token_data_array_ith(idx);
-                self.grammar.constrain(&mut cands);
-                chain.apply(&mut cands);
-                token = cands
-                    .selected_token()
-                    .ok_or_else(|| BackendError::Failed("the grammar allows no token".into()))?;
+            let n_forced = if forced.text.is_empty() {
+                0
+            } else {
+                let toks = vocab.tokenize(forced.text.as_bytes(), false, false);
+                pending.extend(&toks);
+                toks.len()
+            };
+            timing.forced += u32::try_from(n_forced).unwrap_or(u32::MAX);
+            if !pending.is_empty() {
+                let t0 = Instant::now();
+                (idx, pos) = self.feed(&pending, pos)?;
+                // A step that decoded one sampled token alone is a generation step, as in
+                // llama-bench's tg; a batch with forced tokens is counted apart.
+                match sampled_in_pending.take() {
+                    Some(sampling) if n_forced == 0 => {
+                        timing.gen_steps += 1;
+                        timing.sampling += sampling + t0.elapsed();
+                    }
+                    Some(sampling) => timing.forced_time += sampling + t0.elapsed(),
+                    None => timing.forced_time += t0.elapsed(),
+                }
+                pending.clear();
             }
+            if timing.sampled + timing.forced >= max_tokens {
+                break;
+            }
+            let t0 = Instant::now();
+            let token = self.sample(&mut chain, idx, timing)?;
             if vocab.is_eog(token) {
                 break;
             }
             self.grammar.accept(token).map_err(failed("grammar"))?;
             bytes.extend(vocab.token_to_piece(token, false, None));
-            (idx, pos) = self.feed(&[token], pos)?;
+            pending.push(token);
+            sampled_in_pending = Some(t0.elapsed());
             timing.sampled += 1;
-            timing.sampling += t0.elapsed();
         }
         String::from_utf8(bytes).map_err(failed("the answer is not UTF-8"))
     }
 }
+
+impl LlamaSession<'_> {
+    /// One token: sampled without the grammar, checked by it, and only if rejected resampled
+    /// under it, first among the 512 likeliest candidates, else over the whole vocabulary.
+    fn sample(
+        &mut self,
+        chain: &mut LlamaSampler,
+        idx: i32,
+        timing: &mut Timing,
+    ) -> Result<LlamaToken, BackendError> {
+        let token = chain.sample(&self.ctx, idx);
+        if self.grammar.allows(token) {
+            return Ok(token);
+        }
+        timing.rejected += 1;
+        let logits = self.ctx.get_logits_ith(idx);
+        let mut top: Vec<(f32, i32)> = (0_i32..).zip(logits).map(|(i, l)| (*l, i)).collect();
+        let k = RESAMPLE_TOP.min(top.len());
+        if k < top.len() {
+            top.select_nth_unstable_by(k, |a, b| b.0.total_cmp(&a.0));
+            top.truncate(k);
+        }
+        let mut cands = LlamaTokenDataArray::from_iter(
+            top.into_iter()
+                .map(|(l, i)| LlamaTokenData::new(LlamaToken(i), l, 0.0)),
+            false,
+        );
+        self.grammar.constrain(&mut cands);
+        if !cands.data.iter().any(|d| d.logit() != f32::NEG_INFINITY) {
+            // Nothing likely is allowed: the slow path over every token.
+            cands = self.ctx.token_data_array_ith(idx);
+            self.grammar.constrain(&mut cands);
+        }
+        chain.apply(&mut cands);
+        cands
+            .selected_token()
+            .ok_or_else(|| BackendError::Failed("the grammar allows no token".into()))
+    }
+}
+
+/// On a rejected token, the grammar is first applied to this many likeliest candidates.
+const RESAMPLE_TOP: usize = 512;
 
 impl Backend for LlamaSession<'_> {
     fn name(&self) -> &'static str {

@@ -199,12 +199,16 @@ mod tests {
 
     /// A small budget that still fails if learning is broken: a random policy scores about
     /// −1200 per episode; with SB3's defaults this run reached −201 at 5000 steps (seed 3)
-    /// when measured, −110 at 8000 and −179 at 20k (seed 0). Other tests share libtorch's
+    /// when measured, −110 at 8000 (seed 3) and −179 at 20k (seed 0). Other tests share libtorch's
     /// generator in this process, so the exact figure varies; the margin is wide.
     #[test]
     fn sac_learns_the_pendulum() {
         tch::set_num_threads(1);
         let r = train(&SacConfig::default(), 5000, 3, |_, _| {});
-        assert!(r.final_return > -500.0, "final return {} after 5000 steps", r.final_return);
+        assert!(
+            r.final_return > -500.0,
+            "final return {} after 5000 steps",
+            r.final_return
+        );
     }
 }

@@ -80,32 +80,61 @@ pub struct ManagedChild {
 }
 
 impl ManagedChild {
-    /// Starts `program args…` with stdout and stderr appended to `log`.
+    /// Starts `program args…` with stdout and stderr written to `log` (truncated).
     pub fn spawn(
         name: &str,
         program: &Path,
         args: &[String],
         log: &Path,
     ) -> Result<Self, ChildError> {
+        Self::spawn_with(name, program, args, log, false, |_| {})
+    }
+
+    /// Starts `program args…` with stdout and stderr going to `log` (appended when `append`,
+    /// so a restarted child continues the same file), after `configure` has set up the
+    /// command (environment, a pre-exec hook).
+    pub fn spawn_with(
+        name: &str,
+        program: &Path,
+        args: &[String],
+        log: &Path,
+        append: bool,
+        configure: impl FnOnce(&mut Command),
+    ) -> Result<Self, ChildError> {
         let log_err = |source| ChildError::Log {
             path: log.to_path_buf(),
             source,
         };
-        let out = File::create(log).map_err(log_err)?;
+        let out = if append {
+            File::options().create(true).append(true).open(log)
+        } else {
+            File::create(log)
+        }
+        .map_err(log_err)?;
         let err = out.try_clone().map_err(log_err)?;
-        let child = Command::new(program)
-            .args(args)
-            .stdin(Stdio::null())
-            .stdout(out)
-            .stderr(err)
-            .spawn()
-            .map_err(|source| ChildError::Spawn {
-                name: name.to_owned(),
-                source,
-            })?;
+        let mut cmd = Command::new(program);
+        cmd.args(args).stdin(Stdio::null()).stdout(out).stderr(err);
+        configure(&mut cmd);
+        let child = cmd.spawn().map_err(|source| ChildError::Spawn {
+            name: name.to_owned(),
+            source,
+        })?;
         Ok(Self {
             name: name.to_owned(),
             child,
+        })
+    }
+
+    /// SIGKILL (works on a stopped process too) and reap.
+    pub fn kill(mut self) -> Result<ExitStatus, ChildError> {
+        if let Some(status) = self.try_wait()? {
+            return Ok(status);
+        }
+        // ESRCH if it exited meanwhile: the wait below reaps it either way.
+        let _ = self.child.kill();
+        self.child.wait().map_err(|source| ChildError::Wait {
+            name: self.name.clone(),
+            source,
         })
     }
 

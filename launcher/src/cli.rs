@@ -30,6 +30,16 @@ pub struct Cli {
 /// Subcommands.
 #[derive(Debug, Subcommand)]
 pub enum Command {
+    /// Start and supervise the controller and the supervisor until SIGTERM or SIGINT (the
+    /// payload's entry point; see launcher/config/*.toml).
+    ///
+    /// Exit codes: 0 stopped on SIGTERM/SIGINT, every child stopped and reaped; 1 runtime error
+    /// (message on stderr); 2 bad command line; 3 unusable config file (nothing was started).
+    Run {
+        /// The TOML config file (examples: launcher/config/sim.toml, launcher/config/payload.toml).
+        #[arg(long)]
+        config: PathBuf,
+    },
     /// Run the skeleton round trip between the real processes (what `make demo` shows for now).
     Demo {
         /// Applied decisions to wait for.
@@ -68,6 +78,14 @@ pub enum Command {
 pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     ipc_types::logging::init(cli.log_format);
     match cli.command {
+        Command::Run { config } => match crate::run::run(&config) {
+            Ok(code) => Ok(ExitCode::from(code)),
+            Err(e) => {
+                tracing::error!(error = %e, "astrea run failed");
+                eprintln!("astrea: error: {e}");
+                Ok(ExitCode::from(e.exit_code()))
+            }
+        },
         Command::Demo {
             decisions,
             window_s,

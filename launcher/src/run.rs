@@ -1,0 +1,367 @@
+//! `astrea run --config FILE`: starts the controller and the supervisor, pinned and prioritised
+//! as configured, and keeps them running until SIGTERM or SIGINT.
+//!
+//! One timed loop (`node.wait(TICK)`), every tick:
+//! 1. drain heartbeats and credit them to the child with that role and pid;
+//! 2. reap every child that exited (a zombie would hold its pid and block iceoryx2's dead-node
+//!    cleanup) and kill (SIGKILL, reap) every child whose heartbeat stopped;
+//! 3. for a dead child: on the controller with the sysfs plant, write the fail-safe state first;
+//!    clean dead iceoryx2 nodes; schedule the restart by [`crate::restart`];
+//! 4. start the children whose restart time has come.
+//!
+//! On SIGTERM/SIGINT: SIGTERM to the controller (it writes a checkpoint), then to the
+//! supervisor (so it drains the controller's last summaries), each given `shutdown.grace_s`
+//! before SIGKILL; every child is reaped, dead nodes cleaned.
+//!
+//! Exit codes: [`EXIT_OK`], [`EXIT_ERROR`], 2 (bad command line, from clap), [`EXIT_CONFIG`].
+
+use std::path::{Path, PathBuf};
+use std::process::ExitStatus;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use iceoryx2::prelude::*;
+use ipc_types::{ProcessRole, ServiceNames};
+use std::os::unix::process::ExitStatusExt;
+use tracing::{error, info, warn};
+
+use crate::affinity;
+use crate::child::{ChildError, ManagedChild};
+use crate::config::{Config, ConfigError, Placement, PlantKind};
+use crate::failsafe;
+use crate::liveness::{Heartbeats, Silence, Watch};
+use crate::restart::{RestartTracker, secs};
+
+/// Stopped on SIGTERM/SIGINT; every child stopped and reaped.
+pub const EXIT_OK: u8 = 0;
+/// A runtime error (iceoryx2 unusable, log directory not writable); message on stderr.
+pub const EXIT_ERROR: u8 = 1;
+/// The configuration is unusable; nothing was started.
+pub const EXIT_CONFIG: u8 = 3;
+
+/// Period of the supervision loop.
+const TICK: Duration = Duration::from_millis(20);
+
+/// A failure of `astrea run`.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// The config file is unusable (exit code [`EXIT_CONFIG`]).
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// The log directory cannot be created.
+    #[error("cannot create the log directory {path}: {source}")]
+    LogDir {
+        /// The directory.
+        path: PathBuf,
+        /// Cause.
+        source: std::io::Error,
+    },
+    /// iceoryx2 cannot be used.
+    #[error("iceoryx2: {0}")]
+    Ipc(String),
+    /// The signal handlers cannot be installed.
+    #[error("cannot install the SIGTERM/SIGINT handlers: {0}")]
+    Signals(std::io::Error),
+    /// A child could not be stopped or reaped.
+    #[error(transparent)]
+    Child(#[from] ChildError),
+}
+
+impl RunError {
+    /// The process exit code for this error.
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            Self::Config(_) => EXIT_CONFIG,
+            _ => EXIT_ERROR,
+        }
+    }
+}
+
+/// One supervised child: how to start it, its current incarnation, its restart history.
+struct Slot {
+    name: &'static str,
+    role: ProcessRole,
+    program: PathBuf,
+    args: Vec<String>,
+    placement: Placement,
+    log: PathBuf,
+    child: Option<ManagedChild>,
+    watch: Option<Watch>,
+    started_at: Duration,
+    restart_at: Option<Duration>,
+    tracker: RestartTracker,
+    starts: u64,
+    /// Write the fail-safe state when this child dies.
+    failsafe: bool,
+}
+
+/// Loads and checks the config, then supervises until a signal. Returns the exit code.
+pub fn run(config_path: &Path) -> Result<u8, RunError> {
+    let cfg = Config::load(config_path)?;
+    let bin_dir = cfg.bin_dir.clone().unwrap_or_else(crate::child::bin_dir);
+    cfg.validate(&affinity::available_cpus(), &bin_dir)?;
+    let names = ServiceNames::new(&cfg.prefix).map_err(ConfigError::from)?;
+    std::fs::create_dir_all(&cfg.log_dir).map_err(|source| RunError::LogDir {
+        path: cfg.log_dir.clone(),
+        source,
+    })?;
+
+    // Stale resources of processes killed before this start (a previous launcher's children).
+    let cleaned = ipc_types::services::clean_dead_nodes();
+    let node = NodeBuilder::new().create::<ipc::Service>().map_err(|e| {
+        RunError::Ipc(format!(
+            "cannot create a node (is /dev/shm writable?): {e:?}"
+        ))
+    })?;
+    let heartbeats = Heartbeats::new(&node, &names).map_err(|e| RunError::Ipc(e.to_string()))?;
+    // Registered after the node, so that iceoryx2's own handler (if any) is chained, not lost.
+    let term = Arc::new(AtomicBool::new(false));
+    let int = Arc::new(AtomicBool::new(false));
+    signal_hook::flag::register(signal_hook::consts::SIGTERM, Arc::clone(&term))
+        .map_err(RunError::Signals)?;
+    signal_hook::flag::register(signal_hook::consts::SIGINT, Arc::clone(&int))
+        .map_err(RunError::Signals)?;
+
+    let common = |args: Vec<String>| -> Vec<String> {
+        let mut v = vec![
+            "--prefix".to_owned(),
+            cfg.prefix.clone(),
+            "--log-format".to_owned(),
+            "json".to_owned(),
+        ];
+        v.extend(args);
+        v
+    };
+    let mut slots = vec![Slot {
+        name: "rl-controller",
+        role: ProcessRole::Controller,
+        program: bin_dir.join("rl-controller"),
+        args: common(cfg.controller.args()),
+        placement: cfg.controller.placement(),
+        log: cfg.log_dir.join("rl-controller.log"),
+        child: None,
+        watch: None,
+        started_at: Duration::ZERO,
+        restart_at: Some(Duration::ZERO),
+        tracker: RestartTracker::new(cfg.restart.clone()),
+        starts: 0,
+        failsafe: cfg.controller.plant == PlantKind::Sysfs,
+    }];
+    if cfg.supervisor.enabled {
+        slots.push(Slot {
+            name: "llm-supervisor",
+            role: ProcessRole::Supervisor,
+            program: bin_dir.join("llm-supervisor"),
+            args: common(cfg.supervisor.args()),
+            placement: cfg.supervisor.placement(),
+            log: cfg.log_dir.join("llm-supervisor.log"),
+            child: None,
+            watch: None,
+            started_at: Duration::ZERO,
+            restart_at: Some(Duration::ZERO),
+            tracker: RestartTracker::new(cfg.restart.clone()),
+            starts: 0,
+            failsafe: false,
+        });
+    }
+    info!(
+        config = %config_path.display(),
+        prefix = cfg.prefix,
+        log_dir = %cfg.log_dir.display(),
+        stale_nodes_cleaned = cleaned,
+        pid = std::process::id(),
+        "launcher started"
+    );
+
+    let origin = Instant::now();
+    // iceoryx2's wait also ends on a termination request.
+    while node.wait(TICK).is_ok() {
+        if term.load(Ordering::Relaxed) || int.load(Ordering::Relaxed) {
+            break;
+        }
+        let now = origin.elapsed();
+        match heartbeats.drain() {
+            Ok(beats) => {
+                for (role, pid) in beats {
+                    for s in slots.iter_mut().filter(|s| s.role == role) {
+                        if let Some(w) = s.watch.as_mut() {
+                            w.beat(pid, now);
+                        }
+                    }
+                }
+            }
+            Err(e) => warn!(error = e, "cannot read heartbeats"),
+        }
+        for slot in &mut slots {
+            supervise(slot, now, &cfg)?;
+        }
+    }
+    let signal = if int.load(Ordering::Relaxed) {
+        "SIGINT"
+    } else {
+        "SIGTERM"
+    };
+    info!(signal, "stopping");
+    let grace = secs(cfg.shutdown.grace_s);
+    // Controller first: it writes its checkpoint, and its last summaries reach the supervisor.
+    for slot in &mut slots {
+        if let Some(child) = slot.child.take() {
+            let pid = child.pid();
+            let (status, killed) = child.stop(grace)?;
+            info!(
+                name = slot.name,
+                pid,
+                status = %status,
+                killed,
+                "child stopped"
+            );
+        }
+    }
+    let cleaned = ipc_types::services::clean_dead_nodes();
+    info!(stale_nodes_cleaned = cleaned, "launcher stopped");
+    Ok(EXIT_OK)
+}
+
+/// One tick for one child: reap or kill it if dead, restart it when due.
+fn supervise(slot: &mut Slot, now: Duration, cfg: &Config) -> Result<(), RunError> {
+    if let Some(child) = slot.child.as_mut() {
+        let exited = child.try_wait()?;
+        let silence = match exited {
+            Some(_) => None,
+            None => slot.watch.as_ref().and_then(|w| w.verdict(now)),
+        };
+        let status = match (exited, silence) {
+            (Some(status), _) => Some(status),
+            (None, Some(silence)) => {
+                let (silent_s, never) = match silence {
+                    Silence::NeverBeat { waited } => (waited.as_secs_f64(), true),
+                    Silence::Stopped { silent } => (silent.as_secs_f64(), false),
+                };
+                warn!(
+                    name = slot.name,
+                    pid = child.pid(),
+                    silent_s,
+                    never_beat = never,
+                    "heartbeat lost"
+                );
+                match slot.child.take() {
+                    Some(c) => Some(c.kill()?),
+                    None => None,
+                }
+            }
+            (None, None) => None,
+        };
+        if let Some(status) = status {
+            let pid = slot.watch.as_ref().map_or(0, Watch::pid);
+            slot.child = None;
+            slot.watch = None;
+            on_death(slot, now, pid, status, cfg);
+        }
+    }
+    if slot.child.is_none() && slot.restart_at.is_some_and(|t| now >= t) {
+        slot.restart_at = None;
+        start(slot, now);
+    }
+    Ok(())
+}
+
+fn on_death(slot: &mut Slot, now: Duration, pid: u32, status: ExitStatus, cfg: &Config) {
+    let ran_for = now.saturating_sub(slot.started_at);
+    info!(
+        name = slot.name,
+        pid,
+        status = %status,
+        code = status.code(),
+        signal = status.signal(),
+        ran_s = ran_for.as_secs_f64(),
+        "child exited"
+    );
+    if slot.failsafe {
+        let (done, errors) = failsafe::apply(&cfg.failsafe.sysfs_root, &cfg.failsafe.managed_cpus);
+        for e in &errors {
+            error!(error = %e, "fail-safe state not written");
+        }
+        info!(
+            cpus = ?done.iter().map(|c| c.cpu).collect::<Vec<_>>(),
+            freq_khz = ?done.iter().map(|c| c.freq_khz).collect::<Vec<_>>(),
+            errors = errors.len(),
+            "failsafe applied"
+        );
+    }
+    // The child is reaped: its node can now be recognised as dead and removed.
+    let cleaned = ipc_types::services::clean_dead_nodes();
+    let d = slot.tracker.on_death(now, ran_for, status.code());
+    info!(
+        name = slot.name,
+        delay_s = d.delay.as_secs_f64(),
+        reason = d.reason.name(),
+        restarts_in_period = d.restarts_in_period,
+        stale_nodes_cleaned = cleaned,
+        "restart scheduled"
+    );
+    slot.restart_at = Some(now + d.delay);
+}
+
+fn start(slot: &mut Slot, now: Duration) {
+    let placement = slot.placement.clone();
+    let spawned = ManagedChild::spawn_with(
+        slot.name,
+        &slot.program,
+        &slot.args,
+        &slot.log,
+        true,
+        |cmd| {
+            cmd.envs(&placement.env);
+            affinity::apply_on_exec(cmd, &placement);
+        },
+    );
+    slot.started_at = now;
+    slot.starts += 1;
+    match spawned {
+        Ok(child) => {
+            let pid = child.pid();
+            let (applied, warnings) = affinity::check(pid, &placement);
+            info!(
+                name = slot.name,
+                pid,
+                start = slot.starts,
+                cpus = applied.as_ref().map(|a| cpu_list(&a.cpus)),
+                nice = applied.as_ref().map(|a| a.nice),
+                fifo = applied.as_ref().map(|a| a.fifo),
+                log = %slot.log.display(),
+                "child started"
+            );
+            for w in warnings {
+                warn!(name = slot.name, pid, warning = w, "placement not applied");
+            }
+            slot.watch = Some(Watch::new(
+                pid,
+                now,
+                secs(placement.heartbeat_timeout_s),
+                secs(placement.startup_timeout_s),
+            ));
+            slot.child = Some(child);
+        }
+        Err(e) => {
+            error!(name = slot.name, error = %e, "cannot start child");
+            let d = slot.tracker.on_death(now, Duration::ZERO, None);
+            info!(
+                name = slot.name,
+                delay_s = d.delay.as_secs_f64(),
+                reason = d.reason.name(),
+                restarts_in_period = d.restarts_in_period,
+                "restart scheduled"
+            );
+            slot.restart_at = Some(now + d.delay);
+        }
+    }
+}
+
+/// `[0, 1, 3]` as `"0,1,3"`, for logs.
+fn cpu_list(cpus: &[usize]) -> String {
+    cpus.iter()
+        .map(ToString::to_string)
+        .collect::<Vec<_>>()
+        .join(",")
+}

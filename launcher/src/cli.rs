@@ -39,6 +39,10 @@ pub enum Command {
         /// The TOML config file (examples: launcher/config/sim.toml, launcher/config/payload.toml).
         #[arg(long)]
         config: PathBuf,
+        /// Only check the config against this machine (CPUs, model, binaries) and exit: 0 if
+        /// usable, 3 if not.
+        #[arg(long)]
+        check: bool,
     },
     /// Run the skeleton round trip between the real processes (what `make demo` shows for now).
     Demo {
@@ -78,10 +82,13 @@ pub enum Command {
 pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     ipc_types::logging::init(cli.log_format);
     match cli.command {
-        Command::Run { config } => match crate::run::run(&config) {
+        Command::Run { config, check } => match if check {
+            crate::run::check(&config)
+        } else {
+            crate::run::run(&config)
+        } {
             Ok(code) => Ok(ExitCode::from(code)),
             Err(e) => {
-                tracing::error!(error = %e, "astrea run failed");
                 eprintln!("astrea: error: {e}");
                 Ok(ExitCode::from(e.exit_code()))
             }

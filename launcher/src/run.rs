@@ -96,11 +96,24 @@ struct Slot {
     failsafe: bool,
 }
 
-/// Loads and checks the config, then supervises until a signal. Returns the exit code.
-pub fn run(config_path: &Path) -> Result<u8, RunError> {
+/// Loads the config and checks it against this machine; returns it with the binaries' directory.
+fn load(config_path: &Path) -> Result<(Config, PathBuf), RunError> {
     let cfg = Config::load(config_path)?;
     let bin_dir = cfg.bin_dir.clone().unwrap_or_else(crate::child::bin_dir);
     cfg.validate(&affinity::available_cpus(), &bin_dir)?;
+    Ok((cfg, bin_dir))
+}
+
+/// `astrea run --check`: loads and checks the config, starts nothing.
+pub fn check(config_path: &Path) -> Result<u8, RunError> {
+    load(config_path)?;
+    println!("{}: ok", config_path.display());
+    Ok(EXIT_OK)
+}
+
+/// Loads and checks the config, then supervises until a signal. Returns the exit code.
+pub fn run(config_path: &Path) -> Result<u8, RunError> {
+    let (cfg, bin_dir) = load(config_path)?;
     let names = ServiceNames::new(&cfg.prefix).map_err(ConfigError::from)?;
     std::fs::create_dir_all(&cfg.log_dir).map_err(|source| RunError::LogDir {
         path: cfg.log_dir.clone(),

@@ -129,6 +129,18 @@ impl Proc {
         }
     }
 
+    /// The process id (0 once it has been stopped).
+    pub fn pid(&self) -> u32 {
+        self.child.as_ref().map_or(0, Child::id)
+    }
+
+    /// Sends `signal` to the process.
+    pub fn signal(&self, signal: Signal) {
+        if let Some(c) = &self.child {
+            let _ = kill(Pid::from_raw(c.id() as i32), signal);
+        }
+    }
+
     /// The whole log.
     pub fn log_text(&self) -> String {
         std::fs::read_to_string(&self.log).unwrap_or_default()
@@ -176,6 +188,42 @@ impl Proc {
         let _ = child.kill();
         child.wait().ok()
     }
+}
+
+/// The JSON records of a log file written by someone else (a child of the launcher).
+pub fn records_in(path: &Path) -> Vec<Value> {
+    let text = std::fs::read_to_string(path).unwrap_or_default();
+    text.lines()
+        .filter_map(|l| serde_json::from_str::<Value>(l).ok())
+        .collect()
+}
+
+/// The records of `path` whose message is `message`.
+pub fn events_in(path: &Path, message: &str) -> Vec<Value> {
+    records_in(path)
+        .into_iter()
+        .filter(|r| r["message"] == message)
+        .collect()
+}
+
+/// Polls `done` every 50 ms until it returns `Some`; panics with `what` after `patience` (a guard
+/// against hanging, not a speed check).
+pub fn wait_until<T>(patience: Duration, what: &str, mut done: impl FnMut() -> Option<T>) -> T {
+    let deadline = Instant::now() + patience;
+    loop {
+        if let Some(v) = done() {
+            return v;
+        }
+        if Instant::now() > deadline {
+            panic!("gave up after {patience:?} waiting for {what}");
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+/// Whether a process with this pid exists (a zombie counts).
+pub fn pid_exists(pid: u32) -> bool {
+    kill(Pid::from_raw(pid as i32), None).is_ok()
 }
 
 impl Drop for Proc {

@@ -1,0 +1,606 @@
+//! Fault injection on `astrea run`: the real launcher supervising the real controller (simulated
+//! ISS plant, short episodes, faster than real time) and the mock supervisor, under a unique
+//! iceoryx2 prefix per test. The tests kill, stop and break the children and assert on counts and
+//! orderings in the logs, never on how fast anything happened.
+//!
+//! The tests run one at a time (a lock): each runs a learning controller, and CI has 2 cores.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, ExitStatus};
+use std::sync::Mutex;
+use std::time::Duration;
+
+use astrea_e2e::{
+    Proc, bin, bin_dir, events_in, pid_exists, records_in, unique_prefix, wait_until,
+};
+use nix::sys::signal::Signal;
+use serde_json::Value;
+
+const PATIENCE: Duration = Duration::from_secs(120);
+static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
+
+/// Controller speed, simulated seconds per wall second.
+const SPEED: &str = "40";
+
+struct Run {
+    dir: tempfile::TempDir,
+    prefix: String,
+    launcher: Proc,
+}
+
+impl Run {
+    /// Writes the config (`supervisor` and `restart` are TOML table bodies) and starts
+    /// `astrea run`.
+    fn start(test: &str, supervisor: &str, restart: &str) -> Self {
+        Self::start_with(test, "cpus = []\n", supervisor, restart)
+    }
+
+    fn start_with(test: &str, controller: &str, supervisor: &str, restart: &str) -> Self {
+        let dir = tempfile::tempdir().unwrap();
+        let d = dir.path().display();
+        // Short episodes (a step cap of 15) so that summaries flow; a checkpoint every 50 steps
+        // so that a controller killed with -9 has one to resume from.
+        std::fs::write(dir.path().join("plant.toml"), "[episode]\nstep_cap = 15\n").unwrap();
+        let file =
+            format!("plant_config = \"{d}/plant.toml\"\n[control]\ncheckpoint_every_steps = 50\n");
+        Self::start_in(dir, test, controller, &file, supervisor, restart)
+    }
+
+    /// As [`Run::start_with`], with the controller's own config file `controller_file`.
+    fn start_in(
+        dir: tempfile::TempDir,
+        test: &str,
+        controller: &str,
+        controller_file: &str,
+        supervisor: &str,
+        restart: &str,
+    ) -> Self {
+        let prefix = unique_prefix(test);
+        let d = dir.path().display();
+        std::fs::write(dir.path().join("controller.toml"), controller_file).unwrap();
+        let config = format!(
+            r#"prefix = "{prefix}"
+log_dir = "{d}/logs"
+bin_dir = "{bins}"
+[controller]
+scenario = "iss"
+speed = "{SPEED}"
+checkpoint_dir = "{d}/ckpt"
+config = "{d}/controller.toml"
+extra_args = ["--json"]
+nice = 0
+heartbeat_timeout_s = 10.0
+{controller}
+[supervisor]
+cpus = []
+nice = 0
+{supervisor}
+[restart]
+{restart}
+[shutdown]
+grace_s = 20.0
+"#,
+            bins = bin_dir().display()
+        );
+        let path = dir.path().join("astrea.toml");
+        std::fs::write(&path, config).unwrap();
+        let launcher = Proc::start(
+            "astrea",
+            &["run", "--config", path.to_str().unwrap()],
+            dir.path(),
+        );
+        Self {
+            dir,
+            prefix,
+            launcher,
+        }
+    }
+
+    fn log(&self, name: &str) -> PathBuf {
+        self.dir.path().join("logs").join(format!("{name}.log"))
+    }
+
+    /// The launcher's events `message` about child `name`.
+    fn about(&self, message: &str, name: &str) -> Vec<Value> {
+        self.launcher
+            .events(message)
+            .into_iter()
+            .filter(|r| r["name"] == name)
+            .collect()
+    }
+
+    /// Waits until the launcher has logged `n` events `message` about `name`.
+    fn wait_about(&mut self, message: &str, name: &str, n: usize) -> Vec<Value> {
+        wait_until(PATIENCE, &format!("{n}× {message:?} for {name}"), || {
+            if let Some(s) = self.launcher.try_wait() {
+                panic!("launcher exited ({s}):\n{}", self.launcher.log_text());
+            }
+            let found = self.about(message, name);
+            (found.len() >= n).then_some(found)
+        })
+    }
+
+    /// Waits until the child log `name` holds `n` records `message`.
+    fn wait_child(&mut self, name: &str, message: &str, n: usize) -> Vec<Value> {
+        let log = self.log(name);
+        wait_until(
+            PATIENCE,
+            &format!("{n}× {message:?} in {name}'s log"),
+            || {
+                if let Some(s) = self.launcher.try_wait() {
+                    panic!("launcher exited ({s}):\n{}", self.launcher.log_text());
+                }
+                let found = events_in(&log, message);
+                (found.len() >= n).then_some(found)
+            },
+        )
+    }
+
+    /// The pid of the newest incarnation of `name`.
+    fn pid(&self, name: &str) -> u32 {
+        let started = self.about("child started", name);
+        started.last().unwrap()["pid"].as_u64().unwrap() as u32
+    }
+
+    fn episodes(&self) -> usize {
+        events_in(&self.log("rl-controller"), "episode ended").len()
+    }
+
+    /// SIGTERM to the launcher; waits for it.
+    fn stop(&mut self) -> ExitStatus {
+        self.launcher.signal(Signal::SIGTERM);
+        self.launcher.wait_exit(PATIENCE)
+    }
+
+    /// The controller's final report (`--json` on its stdout, which goes to its log).
+    fn controller_report(&self) -> Value {
+        records_in(&self.log("rl-controller"))
+            .into_iter()
+            .rfind(|r| r.get("deadline_overruns").is_some())
+            .expect("the controller printed its report")
+    }
+}
+
+fn kill9(pid: u32) {
+    nix::sys::signal::kill(nix::unistd::Pid::from_raw(pid as i32), Signal::SIGKILL).unwrap();
+}
+
+/// Seconds of a log record's RFC 3339 timestamp (monotonic within a run, enough for ordering).
+fn ts(r: &Value) -> f64 {
+    let t = r["timestamp"].as_str().unwrap();
+    let (date, time) = t.trim_end_matches('Z').split_once('T').unwrap();
+    let d: Vec<f64> = date.split('-').map(|x| x.parse().unwrap()).collect();
+    let h: Vec<f64> = time.split(':').map(|x| x.parse().unwrap()).collect();
+    ((d[0] * 372.0 + d[1] * 31.0 + d[2]) * 24.0 + h[0]) * 3600.0 + h[1] * 60.0 + h[2]
+}
+
+fn u64_of(r: &Value, key: &str) -> u64 {
+    r[key].as_u64().unwrap_or_else(|| panic!("no {key} in {r}"))
+}
+
+/// kill -9 the supervisor three times while a window fills, then once while it infers: the
+/// controller runs on (one incarnation, episodes keep ending), the window open during the kills
+/// is decided with every summary published while the supervisor was down, no window is decided
+/// twice, and decisions resume after the kill during inference.
+#[test]
+fn supervisor_killed_repeatedly_controller_unaffected_summaries_recovered_decisions_resume() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let mut run = Run::start(
+        "sup-kill",
+        // 8-minute windows: 12 s of wall time at 40×; 1.5 s per decision: killable while
+        // inferring.
+        "backend = \"mock\"\nwindow_min = 8.0\nextra_args = [\"--mock-delay-ms\", \"1500\"]\n",
+        "initial_delay_s = 1.5\nmultiplier = 1.0\nintensity = 20\n",
+    );
+    let sup = "llm-supervisor";
+    let sup_log = run.log(sup);
+    run.wait_child(sup, "supervisor started", 1);
+    run.wait_child("rl-controller", "episode ended", 1);
+
+    // Phase A: three kills inside window 0, each followed by 1.5 s of restart delay.
+    for k in 1..=3 {
+        kill9(run.pid(sup));
+        run.wait_about("child started", sup, k + 1);
+        run.wait_child(sup, "supervisor started", k + 1);
+    }
+    let last_a_pid = run.pid(sup);
+
+    // Window 0 is decided by the incarnation started after the last kill.
+    let closed = run.wait_child(sup, "window closed, asking the model", 1);
+    let close0 = closed
+        .iter()
+        .find(|r| r["window"] == 0)
+        .expect("window 0 was asked (the kills all happened inside it)")
+        .clone();
+    let decided0 = run
+        .wait_child(sup, "decision published", 1)
+        .into_iter()
+        .find(|r| r["window"] == 0)
+        .expect("window 0 decided");
+    assert_eq!(run.pid(sup), last_a_pid, "no restart during phase B");
+    // Every episode that ended clearly before window 0 closed (1 s of wall time, 40 s of mission
+    // time, before) is in the window's statistics, those of the down times included; none
+    // after its close.
+    let episodes = events_in(&run.log("rl-controller"), "episode ended");
+    let at_close = ts(&close0);
+    let surely_in = episodes.iter().filter(|e| ts(e) < at_close - 1.0).count() as u64;
+    let at_most = episodes.iter().filter(|e| ts(e) <= at_close).count() as u64;
+    let counted = u64_of(&decided0, "episodes");
+    assert!(
+        surely_in <= counted && counted <= at_most,
+        "window 0 counted {counted} episodes; the controller ended {surely_in}..={at_most} in it"
+    );
+    assert!(
+        surely_in >= 3,
+        "too few episodes to mean anything: {surely_in}"
+    );
+
+    // Phase C: kill while inferring the next window, then decisions resume.
+    let asked = wait_until(PATIENCE, "window 1 asked", || {
+        events_in(&sup_log, "window closed, asking the model")
+            .into_iter()
+            .find(|r| u64_of(r, "window") >= 1)
+    });
+    let inferring = u64_of(&asked, "window");
+    kill9(run.pid(sup));
+    run.wait_about("child started", sup, 5);
+    let resumed = wait_until(
+        PATIENCE,
+        "a decision after the kill during inference",
+        || {
+            events_in(&sup_log, "decision published")
+                .into_iter()
+                .find(|r| u64_of(r, "window") > inferring)
+        },
+    );
+    let _ = resumed;
+
+    let status = run.stop();
+    assert!(status.success(), "{status}\n{}", run.launcher.log_text());
+
+    // No window decided twice across the five incarnations; the one killed while inferring was
+    // not decided (its answer died with it, and the restart does not re-decide the past).
+    let windows: Vec<u64> = events_in(&sup_log, "decision published")
+        .iter()
+        .map(|r| u64_of(r, "window"))
+        .collect();
+    assert!(
+        windows.windows(2).all(|w| w[0] < w[1]),
+        "decided twice or out of order: {windows:?}"
+    );
+    assert!(!windows.contains(&inferring), "{windows:?}");
+
+    // The controller: one incarnation throughout, and it went on ending episodes while no
+    // supervisor ran (between each death and the next start). Its deadline overruns are not
+    // asserted: on a loaded 2-core CI machine they depend on the neighbours, not on the kills.
+    assert_eq!(run.about("child started", "rl-controller").len(), 1);
+    let exited = run.about("child exited", sup);
+    let started = run.about("child started", sup);
+    let episodes = events_in(&run.log("rl-controller"), "episode ended");
+    let while_down = exited
+        .iter()
+        .zip(&started[1..])
+        .map(|(e, s)| {
+            episodes
+                .iter()
+                .filter(|x| ts(e) < ts(x) && ts(x) < ts(s))
+                .count()
+        })
+        .sum::<usize>();
+    assert!(
+        while_down >= 1,
+        "no episode ended while the supervisor was down"
+    );
+    let report = run.controller_report();
+    assert!(u64_of(&report, "steps") > 0);
+    eprintln!(
+        "controller: {} steps, {} deadline overruns, {while_down} episodes while the supervisor was down",
+        report["steps"], report["deadline_overruns"]
+    );
+    assert_eq!(run.about("heartbeat lost", sup).len(), 0);
+    assert_eq!(run.about("child exited", sup).len(), 4);
+}
+
+/// kill -9 the controller: the launcher reaps and restarts it, it resumes from its last
+/// periodic checkpoint, and mission time goes on from there.
+#[test]
+fn controller_killed_is_restarted_and_resumes_from_its_checkpoint() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let mut run = Run::start(
+        "ctl-kill",
+        "backend = \"mock\"\nwindow_min = 2.0\n",
+        "initial_delay_s = 0.2\n",
+    );
+    let ctl = "rl-controller";
+    run.wait_child(ctl, "checkpoint written", 2);
+    let first = run.pid(ctl);
+    kill9(first);
+    run.wait_about("child started", ctl, 2);
+    let resumed = run.wait_child(ctl, "resumed from checkpoint", 1);
+    let step = u64_of(&resumed[0], "step");
+    // The checkpoint it resumed from is one the first incarnation wrote.
+    let written: Vec<u64> = events_in(&run.log(ctl), "checkpoint written")
+        .iter()
+        .map(|r| u64_of(r, "step"))
+        .collect();
+    assert!(
+        written.contains(&step),
+        "resumed at {step}, written {written:?}"
+    );
+    assert!(step >= 100, "resumed at {step}");
+    let started = run.wait_child(ctl, "controller started", 2);
+    assert_eq!(u64_of(&started[1], "step"), step);
+    let episodes = run.episodes();
+    wait_until(PATIENCE, "an episode after the restart", || {
+        (run.episodes() > episodes).then_some(())
+    });
+
+    let exited = run.about("child exited", ctl);
+    assert_eq!(exited.len(), 1);
+    assert_eq!(exited[0]["signal"], 9);
+    assert_eq!(u64_of(&exited[0], "pid") as u32, first);
+    assert!(!pid_exists(first), "the killed controller was not reaped");
+    // Simulated plant: no fail-safe writes.
+    assert!(run.launcher.events("failsafe applied").is_empty());
+
+    let status = run.stop();
+    assert!(status.success(), "{status}\n{}", run.launcher.log_text());
+    let report = run.controller_report();
+    assert!(u64_of(&report, "steps") > step, "{report}");
+    assert!(
+        report["mission_time_s"].as_f64().unwrap() > step as f64,
+        "{report}"
+    );
+}
+
+/// SIGSTOP the supervisor: its heartbeat stops, the launcher treats it as dead (SIGKILL, reap)
+/// and starts a new one; the controller is untouched.
+#[test]
+fn a_stopped_supervisor_is_detected_by_its_heartbeat_and_replaced() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let mut run = Run::start(
+        "sup-stop",
+        "backend = \"mock\"\nwindow_min = 2.0\nheartbeat_timeout_s = 1.0\n",
+        "initial_delay_s = 0.2\n",
+    );
+    let sup = "llm-supervisor";
+    run.wait_child(sup, "supervisor started", 1);
+    run.wait_child("rl-controller", "episode ended", 1);
+    let stopped = run.pid(sup);
+    nix::sys::signal::kill(nix::unistd::Pid::from_raw(stopped as i32), Signal::SIGSTOP).unwrap();
+    let lost = run.wait_about("heartbeat lost", sup, 1);
+    assert_eq!(u64_of(&lost[0], "pid") as u32, stopped);
+    run.wait_about("child started", sup, 2);
+    run.wait_child(sup, "supervisor started", 2);
+    let exited = run.about("child exited", sup);
+    assert_eq!(exited[0]["signal"], 9, "{}", exited[0]);
+    assert!(
+        !pid_exists(stopped),
+        "the stopped supervisor was not killed and reaped"
+    );
+    // Ordering: lost → exited → started again.
+    let started = run.about("child started", sup);
+    assert!(ts(&lost[0]) <= ts(&exited[0]) && ts(&exited[0]) <= ts(&started[1]));
+    assert_eq!(run.about("child started", "rl-controller").len(), 1);
+    assert!(run.about("heartbeat lost", "rl-controller").is_empty());
+    assert!(run.stop().success());
+}
+
+/// A supervisor that exits at once with code 3 (its model cannot be loaded): the restarts wait
+/// the model-unavailable delay, then the intensity cap slows them down; never sooner than
+/// scheduled; the controller is unaffected.
+#[test]
+fn a_supervisor_without_a_model_backs_off_and_the_controller_runs_on() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    // Exists (the config check passes) but is no GGUF: llama.cpp refuses it, exit code 3.
+    let model = dir.path().join("broken.gguf");
+    std::fs::write(&model, b"not a model").unwrap();
+    let mut run = Run::start(
+        "sup-nomodel",
+        &format!(
+            "backend = \"llama\"\nmodel = \"{}\"\nwindow_min = 2.0\n",
+            model.display()
+        ),
+        "initial_delay_s = 0.1\nmultiplier = 2.0\nmax_delay_s = 0.4\nintensity = 3\n\
+         period_s = 60.0\nslow_delay_s = 2.0\nmodel_unavailable_delay_s = 0.8\n",
+    );
+    let sup = "llm-supervisor";
+    run.wait_about("child exited", sup, 5);
+    let episodes = run.episodes();
+    wait_until(PATIENCE, "an episode while the supervisor is down", || {
+        (run.episodes() > episodes).then_some(())
+    });
+    assert!(run.stop().success());
+
+    let exited = run.about("child exited", sup);
+    let scheduled = run.about("restart scheduled", sup);
+    let started = run.about("child started", sup);
+    for e in &exited {
+        assert_eq!(e["code"], 3, "{e}");
+    }
+    let reasons: Vec<&str> = scheduled
+        .iter()
+        .map(|r| r["reason"].as_str().unwrap())
+        .collect();
+    assert_eq!(
+        &reasons[..5],
+        [
+            "model unavailable",
+            "model unavailable",
+            "model unavailable",
+            "intensity cap",
+            "intensity cap"
+        ],
+        "{reasons:?}"
+    );
+    // Each restart came no sooner than its delay after the death before it.
+    for (i, s) in scheduled.iter().enumerate() {
+        let Some(next) = started.get(i + 1) else {
+            break;
+        };
+        let delay = s["delay_s"].as_f64().unwrap();
+        let gap = ts(next) - ts(&exited[i]);
+        assert!(
+            gap + 0.05 >= delay,
+            "restart {i}: {gap:.3} s after death, delay {delay}"
+        );
+    }
+    assert!(started.len() <= exited.len() + 1);
+    assert_eq!(run.about("child started", "rl-controller").len(), 1);
+    assert!(run.about("child exited", "rl-controller").is_empty());
+}
+
+/// SIGTERM to the launcher: both children are stopped (the controller writes its checkpoint),
+/// reaped, and no iceoryx2 service of the prefix is left behind. The children ran where they
+/// were pinned.
+#[test]
+fn sigterm_stops_every_child_and_leaves_no_shared_memory() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let mut run = Run::start_with(
+        "sigterm",
+        "cpus = [0]\n",
+        "backend = \"mock\"\nwindow_min = 1.0\n",
+        "",
+    );
+    run.wait_child("llm-supervisor", "supervisor started", 1);
+    run.wait_child("rl-controller", "episode ended", 1);
+    let pids = [run.pid("rl-controller"), run.pid("llm-supervisor")];
+    assert_eq!(run.about("child started", "rl-controller")[0]["cpus"], "0");
+    let status = run.stop();
+    assert_eq!(status.code(), Some(0), "{}", run.launcher.log_text());
+    for pid in pids {
+        assert!(!pid_exists(pid), "child {pid} still exists");
+    }
+    let stopped = run.launcher.events("child stopped");
+    assert_eq!(stopped.len(), 2);
+    for s in &stopped {
+        assert_eq!(s["killed"], false, "{s}");
+    }
+    assert_eq!(
+        events_in(&run.log("rl-controller"), "controller stopped").len(),
+        1
+    );
+    assert_eq!(
+        events_in(&run.log("llm-supervisor"), "supervisor stopped").len(),
+        1
+    );
+    let leftovers = services_of(&run.prefix);
+    assert!(
+        leftovers.is_empty(),
+        "iceoryx2 services left: {leftovers:?}"
+    );
+}
+
+/// The controller dies on the sysfs plant (here: a fake tree without thermal zones, so it exits
+/// at start): before each restart the launcher puts the managed cores online at their lowest
+/// frequency.
+#[test]
+fn a_dead_sysfs_controller_gets_the_failsafe_state_before_its_restart() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let fake = dir.path().join("fake");
+    let cpu1 = fake.join("sys/devices/system/cpu/cpu1");
+    std::fs::create_dir_all(cpu1.join("cpufreq")).unwrap();
+    std::fs::write(cpu1.join("online"), "0\n").unwrap();
+    std::fs::write(cpu1.join("cpufreq/scaling_max_freq"), "2000000\n").unwrap();
+    std::fs::write(
+        cpu1.join("cpufreq/scaling_available_frequencies"),
+        "2000000 1500000 1000000\n",
+    )
+    .unwrap();
+    // The controller itself is pointed at the fake tree too: it must never touch this machine.
+    let controller_file = format!(
+        "[sysfs]\nroot = \"{}\"\nmanaged_cpus = [1]\nthermal_zones = [0]\n",
+        fake.display()
+    );
+    let failsafe = format!(
+        "[failsafe]\nsysfs_root = \"{}\"\nmanaged_cpus = [1]\n",
+        fake.display()
+    );
+    let mut run = Run::start_in(
+        dir,
+        "failsafe",
+        "plant = \"sysfs\"\ncpus = []\n",
+        &controller_file,
+        "enabled = false\n",
+        &format!("initial_delay_s = 0.2\n{failsafe}"),
+    );
+    let ctl = "rl-controller";
+    run.wait_about("child started", ctl, 2);
+    let applied = run.launcher.events("failsafe applied");
+    assert!(!applied.is_empty(), "{}", run.launcher.log_text());
+    assert_eq!(applied[0]["errors"], 0, "{}", applied[0]);
+    assert_eq!(applied[0]["freq_khz"], "[1000000]", "{}", applied[0]);
+    assert_eq!(
+        std::fs::read_to_string(cpu1.join("cpufreq/scaling_max_freq"))
+            .unwrap()
+            .trim(),
+        "1000000"
+    );
+    assert_eq!(
+        std::fs::read_to_string(cpu1.join("online")).unwrap().trim(),
+        "1"
+    );
+    // Order: the death, the fail-safe state, then the restart.
+    let exited = run.about("child exited", ctl);
+    let scheduled = run.about("restart scheduled", ctl);
+    let started = run.about("child started", ctl);
+    assert!(ts(&exited[0]) <= ts(&applied[0]));
+    assert!(ts(&applied[0]) <= ts(&scheduled[0]));
+    assert!(ts(&scheduled[0]) <= ts(&started[1]));
+    assert!(run.stop().success());
+}
+
+/// The iceoryx2 service files that name a service under `prefix`.
+fn services_of(prefix: &str) -> Vec<PathBuf> {
+    let needle = format!("service_name = \"{prefix}/");
+    std::fs::read_dir(Path::new("/tmp/iceoryx2/services"))
+        .map(|d| {
+            d.filter_map(Result::ok)
+                .map(|e| e.path())
+                .filter(|p| {
+                    std::fs::read(p)
+                        .map(|b| String::from_utf8_lossy(&b).contains(&needle))
+                        .unwrap_or(false)
+                })
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+/// A bad config file: one clear error, exit code 3, nothing started.
+#[test]
+fn a_bad_config_is_one_error_before_anything_starts() {
+    let dir = tempfile::tempdir().unwrap();
+    let cases = [
+        ("[controller]\nnicenes = 1\n", "nicenes"),
+        ("[controller]\ncpus = [4000]\n", "CPU 4000"),
+        (
+            "[supervisor]\nbackend = \"llama\"\nmodel = \"/nonexistent/m.gguf\"\n",
+            "/nonexistent/m.gguf",
+        ),
+    ];
+    for (i, (body, needle)) in cases.iter().enumerate() {
+        let logs = dir.path().join(format!("logs-{i}"));
+        let path = dir.path().join(format!("bad-{i}.toml"));
+        std::fs::write(
+            &path,
+            format!(
+                "log_dir = \"{}\"\nbin_dir = \"{}\"\n{body}",
+                logs.display(),
+                bin_dir().display()
+            ),
+        )
+        .unwrap();
+        let out = Command::new(bin("astrea"))
+            .args(["run", "--config", path.to_str().unwrap()])
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(3), "{body}: {stderr}");
+        assert!(stderr.contains(needle), "{body}: {stderr}");
+        assert!(!logs.exists(), "{body}: something was started");
+    }
+}

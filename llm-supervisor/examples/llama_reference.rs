@@ -7,7 +7,8 @@
 //!     [MODEL] [THREADS] [PP_TOKENS,...] [TG_TOKENS] [REPS]
 //! ```
 //! Defaults: SmolLM2, 1 thread, pp 90 and 640 (the suffix and the whole prompt of a decision),
-//! tg 45 from an empty context and after 640 tokens, 3 repetitions. Prints medians as JSON.
+//! each from an empty context and after the 547-token cached prefix; tg 45 from an empty
+//! context and after 640 tokens; 3 repetitions. Prints medians as JSON.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::num::NonZeroU32;
@@ -43,27 +44,40 @@ fn main() {
     let n_vocab = model.n_vocab();
     let params = || {
         LlamaContextParams::default()
-            .with_n_ctx(NonZeroU32::new(1024))
-            .with_n_batch(1024)
+            .with_n_ctx(NonZeroU32::new(2048))
+            .with_n_batch(2048)
             .with_n_threads(threads)
             .with_n_threads_batch(threads)
     };
     // Arbitrary but fixed tokens, as llama-bench uses.
     let token = |i: usize| LlamaToken((1000 + (i * 7919) % (n_vocab as usize - 2000)) as i32);
     let mut out = serde_json::Map::new();
+    // Prompt processing from an empty context (llama-bench's pp) and, for the decision's
+    // suffix, after the cached prefix (547 tokens for SmolLM2 and prompts v1).
     for &pp in &pps {
-        let mut rates = Vec::new();
-        for _ in 0..reps {
-            let mut ctx = model.new_context(backend, params()).unwrap();
-            let mut batch = LlamaBatch::new(pp, 1);
-            for i in 0..pp {
-                batch.add(token(i), i as i32, &[0], i + 1 == pp).unwrap();
+        for depth in [0_usize, 547] {
+            let mut rates = Vec::new();
+            for _ in 0..reps {
+                let mut ctx = model.new_context(backend, params()).unwrap();
+                if depth > 0 {
+                    let mut batch = LlamaBatch::new(depth, 1);
+                    for i in 0..depth {
+                        batch.add(token(i), i as i32, &[0], i + 1 == depth).unwrap();
+                    }
+                    ctx.decode(&mut batch).unwrap();
+                }
+                let mut batch = LlamaBatch::new(pp, 1);
+                for i in 0..pp {
+                    batch
+                        .add(token(depth + i), (depth + i) as i32, &[0], i + 1 == pp)
+                        .unwrap();
+                }
+                let t0 = Instant::now();
+                ctx.decode(&mut batch).unwrap();
+                rates.push(pp as f64 / t0.elapsed().as_secs_f64());
             }
-            let t0 = Instant::now();
-            ctx.decode(&mut batch).unwrap();
-            rates.push(pp as f64 / t0.elapsed().as_secs_f64());
+            out.insert(format!("pp{pp}_at_depth{depth}_tps"), median(rates).into());
         }
-        out.insert(format!("pp{pp}_tps"), median(rates).into());
     }
     // Generation from an empty context (llama-bench's tg) and after a decision's prompt.
     for depth in [0_usize, 640] {

@@ -199,10 +199,11 @@ fn supervised_alpha_applies_at_the_modelled_mission_time_reproducibly() {
     let (a, violations_a) = run();
     assert!(a.len() >= 3, "only {} decisions applied: {a:?}", a.len());
     for (window, _, asked, applied) in &a {
-        assert_eq!(
-            *asked,
-            (*window + 1) as f64 * 300.0,
-            "asked at the window's end"
+        let end = (*window + 1) as f64 * 300.0;
+        // The supervisor asks when it sees the window closed: at its end, or the next step.
+        assert!(
+            *asked >= end && *asked <= end + 1.0,
+            "window {window} asked at {asked}"
         );
         assert!(
             *applied >= asked + 60.0 && *applied < asked + 61.0,

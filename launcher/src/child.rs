@@ -165,6 +165,8 @@ impl ManagedChild {
         if let Ok(pid) = i32::try_from(self.child.id()) {
             // The child may exit between try_wait and kill; ESRCH is harmless then.
             let _ = kill(Pid::from_raw(pid), Signal::SIGTERM);
+            // A stopped (SIGSTOP) child acts on SIGTERM only once continued.
+            let _ = kill(Pid::from_raw(pid), Signal::SIGCONT);
         }
         let deadline = Instant::now() + grace;
         while Instant::now() < deadline {

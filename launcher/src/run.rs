@@ -128,6 +128,13 @@ pub fn run(config_path: &Path) -> Result<u8, RunError> {
         ))
     })?;
     let heartbeats = Heartbeats::new(&node, &names).map_err(|e| RunError::Ipc(e.to_string()))?;
+    let telemetry = ipc_types::services::open_telemetry(&node, &names)
+        .map_err(|e| RunError::Ipc(e.to_string()))?
+        .subscriber_builder()
+        .buffer_size(16)
+        .create()
+        .map_err(|e| RunError::Ipc(format!("telemetry subscriber: {e:?}")))?;
+    let mut seen = Seen::default();
     // Registered after the node, so that iceoryx2's own handler (if any) is chained, not lost.
     let term = Arc::new(AtomicBool::new(false));
     let int = Arc::new(AtomicBool::new(false));
@@ -206,6 +213,9 @@ pub fn run(config_path: &Path) -> Result<u8, RunError> {
             }
             Err(e) => warn!(error = e, "cannot read heartbeats"),
         }
+        while let Ok(Some(t)) = telemetry.receive() {
+            seen.observe(&t);
+        }
         for slot in &mut slots {
             supervise(slot, now, &cfg)?;
         }
@@ -232,8 +242,41 @@ pub fn run(config_path: &Path) -> Result<u8, RunError> {
         }
     }
     let cleaned = ipc_types::services::clean_dead_nodes();
-    info!(stale_nodes_cleaned = cleaned, "launcher stopped");
+    info!(
+        stale_nodes_cleaned = cleaned,
+        controller_step = seen.step,
+        controller_mission_time_s = seen.mission_time_s,
+        controller_worst_period_ms = seen.worst_period_ms,
+        controller_deadline_overruns = seen.deadline_overruns,
+        "launcher stopped"
+    );
     Ok(EXIT_OK)
+}
+
+/// What the launcher saw of the controller's telemetry, over all its incarnations (for the
+/// shutdown record: the worst control period while faults happened).
+#[derive(Debug, Default)]
+struct Seen {
+    step: u64,
+    mission_time_s: f64,
+    /// Worst compute time of one control period, ms.
+    worst_period_ms: f32,
+    /// The latest incarnation's deadline overruns.
+    deadline_overruns: u64,
+}
+
+impl Seen {
+    fn observe(&mut self, t: &ipc_types::Telemetry) {
+        if t.schema_version != ipc_types::SCHEMA_VERSION {
+            return;
+        }
+        self.step = t.step;
+        self.mission_time_s = t.mission_time_s;
+        if t.worst_period_ms.is_finite() {
+            self.worst_period_ms = self.worst_period_ms.max(t.worst_period_ms);
+        }
+        self.deadline_overruns = t.counters.deadline_overruns;
+    }
 }
 
 /// One tick for one child: reap or kill it if dead, restart it when due.

@@ -15,13 +15,14 @@ DURATION=${DURATION:-300}
 KILL_EVERY=${KILL_EVERY:-20}
 SPEED=${SPEED:-60}
 WINDOW_MIN=${WINDOW_MIN:-15}
+STEP_CAP=${STEP_CAP:-600}
 CTL_NICE=${CTL_NICE:--10}
 SUP_NICE=${SUP_NICE:-10}
 ROOT=$(pwd)
 BIN=${ASTREA_BIN_DIR:-$ROOT/target/release}
 DIR=$(mktemp -d /tmp/astrea-soak.XXXXXX)
 PREFIX="soak-$$"
-printf '[episode]\nstep_cap = 600\n' >"$DIR/plant.toml"
+printf '[episode]\nstep_cap = %s\n' "$STEP_CAP" >"$DIR/plant.toml"
 printf 'plant_config = "%s/plant.toml"\n' "$DIR" >"$DIR/controller.toml"
 cat >"$DIR/astrea.toml" <<TOML
 prefix = "$PREFIX"

@@ -16,6 +16,7 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
+use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 use ipc_types::services::{
     ALPHA_QOS, HEARTBEAT_QOS, open_alpha, open_episode_summary, open_heartbeat, open_telemetry,
@@ -506,6 +507,8 @@ pub fn run(cfg: &ControlConfig, spec: &PlantSpec) -> anyhow::Result<RunReport> {
                     episode = s.index,
                     steps = s.iterations,
                     violated = s.violated,
+                    start_time_s = s.start_time_s,
+                    end_time_s = s.end_time_s,
                     peak_c = s.peak_c,
                     cpu_util_pct = 100.0 * s.mean_cpu_util,
                     alpha = sac.alpha(),
@@ -559,6 +562,11 @@ pub fn run(cfg: &ControlConfig, spec: &PlantSpec) -> anyhow::Result<RunReport> {
             warn!(error = ?e, "telemetry not sent");
         }
         let _ = heartbeat.beat(ProcessState::Running, t_s);
+        // Deliver the summary history to a (re)started supervisor now, not only at the next
+        // episode's end (iceoryx2 sends history on the next send or update_connections).
+        if let Err(e) = summary_pub.update_connections() {
+            warn!(error = ?e, "summary publisher could not update its connections");
+        }
         if let Some(dir) = &cfg.checkpoint_dir
             && loop_cfg.checkpoint_every_steps > 0
             && step % loop_cfg.checkpoint_every_steps == 0

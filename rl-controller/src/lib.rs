@@ -11,6 +11,7 @@ pub mod checkpoint;
 pub mod cli;
 pub mod control;
 pub mod plant;
+pub mod ports;
 pub mod sac;
 pub mod skeleton;
 pub mod torch_check;

@@ -10,12 +10,7 @@
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use iceoryx2::prelude::*;
-use ipc_types::services::{open_alpha, open_episode_summary, open_telemetry, port_error};
-use ipc_types::{
-    EpisodeSummary, HeartbeatPublisher, ProcessRole, ProcessState, ServiceNames, Telemetry,
-    validate::check_schema,
-};
+use ipc_types::{EpisodeSummary, ProcessState, ServiceNames, Telemetry, validate::check_schema};
 use tracing::{info, warn};
 
 use crate::alpha_intake::{AlphaIntake, cause_name};
@@ -50,25 +45,15 @@ pub struct SkeletonReport {
 
 /// Runs the skeleton loop until a termination signal or `exit_after_decisions`.
 pub fn run(cfg: &SkeletonConfig) -> anyhow::Result<SkeletonReport> {
-    let node = NodeBuilder::new()
-        .name(&"rl-controller".try_into().context("node name")?)
-        .create::<ipc::Service>()
-        .context("cannot create the iceoryx2 node (is /dev/shm writable?)")?;
     let names = &cfg.names;
-    let summary_pub = open_episode_summary(&node, names)?
-        .publisher_builder()
-        .create()
-        .map_err(port_error(names.episode_summary()))?;
-    let telemetry_pub = open_telemetry(&node, names)?
-        .publisher_builder()
-        .create()
-        .map_err(port_error(names.telemetry()))?;
-    let alpha_sub = open_alpha(&node, names)?
-        .subscriber_builder()
-        .buffer_size(ipc_types::services::ALPHA_QOS.max_buffer)
-        .create()
-        .map_err(port_error(names.alpha()))?;
-    let mut heartbeat = HeartbeatPublisher::new(&node, names, ProcessRole::Controller)?;
+    let crate::ports::ControllerPorts {
+        node,
+        summary: summary_pub,
+        telemetry: telemetry_pub,
+        alpha: alpha_sub,
+        mut heartbeat,
+        ..
+    } = crate::ports::ControllerPorts::open(names)?;
 
     info!(
         prefix = names.prefix(),

@@ -17,14 +17,9 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use iceoryx2::port::update_connections::UpdateConnections;
-use iceoryx2::prelude::*;
-use ipc_types::services::{
-    ALPHA_QOS, HEARTBEAT_QOS, open_alpha, open_episode_summary, open_heartbeat, open_telemetry,
-    port_error,
-};
 use ipc_types::{
-    AlphaTool, EpisodeSummary as WireSummary, HeartbeatPublisher, MAX_CORES, MAX_SENSORS,
-    ProcessRole, ProcessState, ServiceNames, Telemetry,
+    AlphaTool, EpisodeSummary as WireSummary, MAX_CORES, MAX_SENSORS, ProcessRole, ProcessState,
+    ServiceNames, Telemetry,
 };
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -231,30 +226,15 @@ pub fn run(cfg: &ControlConfig, spec: &PlantSpec) -> anyhow::Result<RunReport> {
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x5eed ^ step);
 
     // iceoryx2 ports.
-    let node = NodeBuilder::new()
-        .name(&"rl-controller".try_into().context("node name")?)
-        .create::<ipc::Service>()
-        .context("cannot create the iceoryx2 node (is /dev/shm writable?)")?;
     let names = &cfg.names;
-    let summary_pub = open_episode_summary(&node, names)?
-        .publisher_builder()
-        .create()
-        .map_err(port_error(names.episode_summary()))?;
-    let telemetry_pub = open_telemetry(&node, names)?
-        .publisher_builder()
-        .create()
-        .map_err(port_error(names.telemetry()))?;
-    let alpha_sub = open_alpha(&node, names)?
-        .subscriber_builder()
-        .buffer_size(ALPHA_QOS.max_buffer)
-        .create()
-        .map_err(port_error(names.alpha()))?;
-    let heartbeat_sub = open_heartbeat(&node, names)?
-        .subscriber_builder()
-        .buffer_size(HEARTBEAT_QOS.max_buffer)
-        .create()
-        .map_err(port_error(names.heartbeat()))?;
-    let mut heartbeat = HeartbeatPublisher::new(&node, names, ProcessRole::Controller)?;
+    let crate::ports::ControllerPorts {
+        node,
+        summary: summary_pub,
+        telemetry: telemetry_pub,
+        alpha: alpha_sub,
+        heartbeats: heartbeat_sub,
+        mut heartbeat,
+    } = crate::ports::ControllerPorts::open(names)?;
 
     let speed_factor = match (spec, cfg.speed) {
         (PlantSpec::Sysfs(_), _) => 1.0,

@@ -11,7 +11,7 @@ use ipc_types::logging::LogFormat;
 use std::path::PathBuf;
 
 use crate::control::{
-    self, AlphaTiming, ControlConfig, FileConfig, LatencyModel, PlantSpec, Speed,
+    self, AlphaTiming, ControlConfig, FileConfig, LatencyModel, PlantSpec, RecordConfig, Speed,
 };
 use crate::plant::{Scenario, SimConfig};
 use crate::sac::AlphaMode;
@@ -92,6 +92,15 @@ pub struct Cli {
     /// Print the run's report as one JSON object on stdout when it stops.
     #[arg(long)]
     pub json: bool,
+
+    /// Record the run for an experiment in this directory: episodes.csv, alpha.csv,
+    /// telemetry.csv and, when it stops, run.json (see `astrea experiment`).
+    #[arg(long)]
+    pub record: Option<PathBuf>,
+
+    /// With --record: seconds of mission time between telemetry rows.
+    #[arg(long, default_value_t = 60.0)]
+    pub record_every_s: f64,
 
     /// The inter-process round trip only: synthetic summaries, α intake, telemetry; no plant.
     #[arg(long)]
@@ -243,6 +252,12 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     {
         bail!("--hours must be a positive number (got {h})");
     }
+    if !(cli.record_every_s.is_finite() && cli.record_every_s > 0.0) {
+        bail!(
+            "--record-every-s must be a positive number (got {})",
+            cli.record_every_s
+        );
+    }
     if let Some(w) = cli.window_min
         && !(w.is_finite() && w > 0.0)
     {
@@ -260,6 +275,10 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             window_s: cli.window_min.map(|m| m * 60.0),
         },
         file,
+        record: cli.record.clone().map(|dir| RecordConfig {
+            dir,
+            telemetry_every_s: cli.record_every_s,
+        }),
     };
     let report = control::run(&cfg, &spec)?;
     if cli.json {

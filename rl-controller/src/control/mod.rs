@@ -4,8 +4,9 @@
 pub mod config;
 pub mod latency;
 mod pending;
+pub mod record;
 mod run;
 
 pub use config::{AlphaTiming, FileConfig, LoopConfig, Speed};
 pub use latency::LatencyModel;
-pub use run::{ControlConfig, PlantSpec, RunReport, run};
+pub use run::{ControlConfig, PlantSpec, RecordConfig, RunReport, run};

@@ -28,6 +28,7 @@ use tracing::{info, info_span, warn};
 
 use super::config::{AlphaTiming, FileConfig, Speed};
 use super::pending::{Pending, PendingQueue};
+use super::record::{AlphaRow, EpisodeRow, Recorder, TelemetryRow};
 use crate::alpha_intake::{AlphaIntake, cause_name};
 use crate::checkpoint::{self, Checkpoint, CheckpointRef, CountersState, LearnerState, Loaded};
 use crate::plant::episode::EpisodeEnd;
@@ -65,6 +66,17 @@ pub struct ControlConfig {
     pub timing: AlphaTiming,
     /// The file part of the configuration.
     pub file: FileConfig,
+    /// Where to record episodes, decisions and telemetry for an experiment (None: nowhere).
+    pub record: Option<RecordConfig>,
+}
+
+/// `--record DIR`: see [`super::record`].
+#[derive(Debug, Clone)]
+pub struct RecordConfig {
+    /// The directory.
+    pub dir: PathBuf,
+    /// Seconds of mission time between telemetry rows.
+    pub telemetry_every_s: f64,
 }
 
 /// What the loop reports when it stops.
@@ -94,6 +106,8 @@ pub struct RunReport {
     pub final_alpha: f64,
     /// Wall time of this invocation, s.
     pub wall_s: f64,
+    /// Whether the run reached its step budget (`--hours`), rather than being stopped.
+    pub completed: bool,
 }
 
 /// Metrics over the first 4 h of mission time.
@@ -258,6 +272,11 @@ pub fn run(cfg: &ControlConfig, spec: &PlantSpec) -> anyhow::Result<RunReport> {
     let mut worst_period_ms = 0.0_f32;
     let mut next_deadline = Instant::now() + wall_period.unwrap_or_default();
     let mut stop_requested = false;
+    let mut recorder = match &cfg.record {
+        Some(r) => Some(Recorder::create(&r.dir, r.telemetry_every_s)?),
+        None => None,
+    };
+    let mut rejected_rows: Vec<AlphaRow> = Vec::new();
     let span = info_span!("control", prefix = names.prefix(), mode = ?cfg.mode);
     let _enter = span.enter();
     info!(
@@ -277,7 +296,8 @@ pub fn run(cfg: &ControlConfig, spec: &PlantSpec) -> anyhow::Result<RunReport> {
         let drain = |pending: &mut PendingQueue,
                      intake: &mut AlphaIntake,
                      answered: &mut BTreeSet<u64>,
-                     counters: &mut CountersState|
+                     counters: &mut CountersState,
+                     rejected_rows: &mut Vec<AlphaRow>|
          -> anyhow::Result<()> {
             while let Some(sample) = alpha_sub
                 .receive()
@@ -301,13 +321,32 @@ pub fn run(cfg: &ControlConfig, spec: &PlantSpec) -> anyhow::Result<RunReport> {
                     }
                     Err(err) => {
                         counters.alpha_rejected += 1;
+                        rejected_rows.push(AlphaRow {
+                            window: d.window_id,
+                            asked_at_s: d.asked_at_s,
+                            applied_at_s: None,
+                            tool: d.tool().map_or_else(
+                                || format!("code {}", d.tool),
+                                |t| t.name().to_owned(),
+                            ),
+                            alpha: None,
+                            latency_s: None,
+                            inference_s: d.latency_s,
+                            status: format!("rejected:{}", cause_name(&err)),
+                        });
                         warn!(window = d.window_id, cause = cause_name(&err), error = %err, "alpha rejected");
                     }
                 }
             }
             Ok(())
         };
-        drain(&mut pending, &mut intake, &mut answered, &mut counters)?;
+        drain(
+            &mut pending,
+            &mut intake,
+            &mut answered,
+            &mut counters,
+            &mut rejected_rows,
+        )?;
         while let Some(hb) = heartbeat_sub.receive().context("receiving heartbeats")? {
             if hb.role() == Some(ProcessRole::Supervisor) {
                 supervisor_seen = Some(Instant::now());
@@ -346,7 +385,13 @@ pub fn run(cfg: &ControlConfig, spec: &PlantSpec) -> anyhow::Result<RunReport> {
                     if node.wait(Duration::from_millis(2)).is_err() {
                         stop_requested = true;
                     }
-                    drain(&mut pending, &mut intake, &mut answered, &mut counters)?;
+                    drain(
+                        &mut pending,
+                        &mut intake,
+                        &mut answered,
+                        &mut counters,
+                        &mut rejected_rows,
+                    )?;
                     while let Some(hb) = heartbeat_sub.receive().context("receiving heartbeats")? {
                         if hb.role() == Some(ProcessRole::Supervisor) {
                             supervisor_seen = Some(Instant::now());
@@ -354,6 +399,11 @@ pub fn run(cfg: &ControlConfig, spec: &PlantSpec) -> anyhow::Result<RunReport> {
                     }
                 }
                 expected.remove(&k);
+            }
+        }
+        if let Some(r) = recorder.as_mut() {
+            for row in rejected_rows.drain(..) {
+                r.alpha(&row)?;
             }
         }
         if stop_requested {
@@ -366,6 +416,18 @@ pub fn run(cfg: &ControlConfig, spec: &PlantSpec) -> anyhow::Result<RunReport> {
                 (AlphaTool::Reset, _) => sac.set_alpha(sac_cfg.reset_alpha),
                 (_, Some(a)) => sac.set_alpha(a),
                 (_, None) => {}
+            }
+            if let Some(r) = recorder.as_mut() {
+                r.alpha(&AlphaRow {
+                    window: p.accepted.window,
+                    asked_at_s: p.decision.asked_at_s,
+                    applied_at_s: Some(now_s),
+                    tool: p.accepted.tool.name().to_owned(),
+                    alpha: Some(sac.alpha()),
+                    latency_s: Some(now_s - p.decision.asked_at_s),
+                    inference_s: p.decision.latency_s,
+                    status: "applied".to_owned(),
+                })?;
             }
             info!(
                 window = p.accepted.window,
@@ -475,6 +537,9 @@ pub fn run(cfg: &ControlConfig, spec: &PlantSpec) -> anyhow::Result<RunReport> {
                 if s.violated {
                     counters.violations += 1;
                 }
+                if let Some(r) = recorder.as_mut() {
+                    r.episode(&EpisodeRow::new(&s, sac.alpha(), ep_reward))?;
+                }
                 let w = wire_summary(&s, limit_c, sac.alpha(), ep_reward);
                 summary_pub
                     .send_copy(w)
@@ -541,6 +606,34 @@ pub fn run(cfg: &ControlConfig, spec: &PlantSpec) -> anyhow::Result<RunReport> {
         if let Err(e) = telemetry_pub.send_copy(t) {
             warn!(error = ?e, "telemetry not sent");
         }
+        if let Some(r) = recorder.as_mut()
+            && r.telemetry_due(t_s)
+        {
+            let online: Vec<u32> = plant
+                .settings()
+                .iter()
+                .filter(|s| s.online)
+                .map(|s| table[s.opp_index])
+                .collect();
+            let sim = plant.as_sim();
+            r.telemetry(&TelemetryRow {
+                time_s: t_s,
+                peak_c: new_peak,
+                mean_c: temps.iter().sum::<f64>() / temps.len().max(1) as f64,
+                env_c: sim.map(SimPlant::environment_temp_c),
+                sun: sim.and_then(|p| p.config().environment.sun_weight(t_s)),
+                cpu_util_pct: 100.0 * util,
+                alpha: sac.alpha(),
+                online_cores: online.len(),
+                mean_freq_mhz: if online.is_empty() {
+                    0.0
+                } else {
+                    online.iter().map(|&f| f64::from(f)).sum::<f64>() / online.len() as f64 / 1e3
+                },
+                episodes: metrics.full.episodes,
+                violations: counters.violations,
+            })?;
+        }
         let _ = heartbeat.beat(ProcessState::Running, t_s);
         // Deliver the summary history to a (re)started supervisor now, not only at the next
         // episode's end (iceoryx2 sends history on the next send or update_connections).
@@ -592,6 +685,9 @@ pub fn run(cfg: &ControlConfig, spec: &PlantSpec) -> anyhow::Result<RunReport> {
     let mut final_tracker = tracker.clone();
     if let Some(s) = final_tracker.finish_run() {
         final_metrics.record_episode(&s);
+        if let Some(r) = recorder.as_mut() {
+            r.episode(&EpisodeRow::new(&s, sac.alpha(), ep_reward))?;
+        }
     }
     let report = RunReport {
         steps: step,
@@ -610,6 +706,7 @@ pub fn run(cfg: &ControlConfig, spec: &PlantSpec) -> anyhow::Result<RunReport> {
         deadline_overruns: counters.deadline_overruns,
         final_alpha: sac.alpha(),
         wall_s: started.elapsed().as_secs_f64(),
+        completed: cfg.max_steps.is_some_and(|m| step >= m),
     };
     info!(
         steps = report.steps,
@@ -620,6 +717,10 @@ pub fn run(cfg: &ControlConfig, spec: &PlantSpec) -> anyhow::Result<RunReport> {
         wall_s = report.wall_s,
         "controller stopped"
     );
+    if let Some(r) = recorder {
+        let path = r.finish(&report)?;
+        info!(path = %path.display(), completed = report.completed, "run recorded");
+    }
     Ok(report)
 }
 

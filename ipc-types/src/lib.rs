@@ -23,6 +23,7 @@
 pub mod decision;
 pub mod fixed_str;
 pub mod heartbeat;
+pub mod latency;
 #[cfg(feature = "logging")]
 pub mod logging;
 pub mod services;

@@ -10,7 +10,8 @@ use clap::{Parser, Subcommand};
 use ipc_types::logging::LogFormat;
 
 use crate::child::sibling;
-use crate::demo::{self, DemoConfig};
+use crate::experiment::{self, ExperimentArgs};
+use crate::round_trip::{self, DemoConfig};
 
 /// ASTREA: agentic thermal control. `astrea` starts, watches and stops the RL controller and the
 /// LLM supervisor; commands that need the learner or the model are handed to `rl-controller` or
@@ -44,8 +45,31 @@ pub enum Command {
         #[arg(long)]
         check: bool,
     },
-    /// Run the skeleton round trip between the real processes (what `make demo` shows for now).
+    /// The paper's experiments: baseline (controller alone) against agentic (controller plus
+    /// supervisor), real processes over iceoryx2, runs in parallel, resumable with the same
+    /// --out; writes results.json, CSVs, report.md and figures.
+    ///
+    /// Exit codes: 0 every run finished; 1 a run failed (the others are reported); 2 bad
+    /// command line; 130 interrupted (finished runs kept: run the same command to resume).
+    Experiment(ExperimentArgs),
+    /// Re-render results.json, report.md and the figures of an experiment from its CSVs.
+    Report {
+        /// The experiment's --out directory.
+        dir: PathBuf,
+    },
+    /// What `make demo` runs: `astrea experiment --scenario iss-orbital --hours 6
+    /// --repetitions 1 --supervisor llm --latency paper --speed max --out results/demo`.
     Demo {
+        /// Output directory.
+        #[arg(long, default_value = "results/demo")]
+        out: PathBuf,
+        /// The GGUF model.
+        #[arg(long, default_value = "models/SmolLM2-135M-Instruct.Q4_1.gguf")]
+        model: PathBuf,
+    },
+    /// Quick check that the two processes talk: the skeleton round trip (synthetic summaries,
+    /// mock supervisor) over iceoryx2.
+    RoundTrip {
         /// Applied decisions to wait for.
         #[arg(long, default_value_t = 5)]
         decisions: u64,
@@ -56,7 +80,7 @@ pub enum Command {
         #[arg(long, default_value_t = 60)]
         timeout_s: u64,
         /// Directory for the children's logs.
-        #[arg(long, default_value = "target/astrea-demo")]
+        #[arg(long, default_value = "target/astrea-round-trip")]
         log_dir: PathBuf,
     },
     /// Remove the iceoryx2 resources of dead ASTREA processes (after a crash or kill -9).
@@ -93,13 +117,35 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 Ok(ExitCode::from(e.exit_code()))
             }
         },
-        Command::Demo {
+        Command::Experiment(args) => experiment::run(&args),
+        Command::Report { dir } => {
+            experiment::report_dir(&dir)?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Demo { out, model } => {
+            let args = ExperimentArgs {
+                scenario: experiment::spec::ExpScenario::IssOrbital,
+                hours: 6.0,
+                repetitions: 1,
+                supervisor: experiment::spec::SupervisorKind::Llm,
+                model,
+                latency: "paper".into(),
+                window: None,
+                speed: "max".into(),
+                seed: 0,
+                jobs: None,
+                out: Some(out),
+                runs_dir: None,
+            };
+            experiment::run(&args)
+        }
+        Command::RoundTrip {
             decisions,
             window_s,
             timeout_s,
             log_dir,
         } => {
-            demo::run(&DemoConfig {
+            round_trip::run(&DemoConfig {
                 decisions,
                 window_s,
                 timeout: Duration::from_secs(timeout_s),

@@ -1,6 +1,6 @@
-//! `astrea demo`: the skeleton round trip between the real `rl-controller` and `llm-supervisor`
-//! processes over iceoryx2, watched from the launcher. It stands in for `astrea experiment`
-//! until that exists (issue 7), and says so.
+//! `astrea round-trip`: the skeleton round trip between the real `rl-controller` and
+//! `llm-supervisor` processes over iceoryx2 (synthetic summaries, the mock supervisor), watched
+//! from the launcher: a quick check that the two processes talk on this machine.
 
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -27,14 +27,11 @@ pub struct DemoConfig {
 
 /// Runs the demo; prints what crossed the process boundary.
 pub fn run(cfg: &DemoConfig) -> anyhow::Result<()> {
-    let prefix = format!("astrea-demo-{}", std::process::id());
+    let prefix = format!("astrea-round-trip-{}", std::process::id());
     let names = ServiceNames::new(&prefix)?;
     std::fs::create_dir_all(&cfg.log_dir)
         .with_context(|| format!("cannot create {}", cfg.log_dir.display()))?;
-    println!(
-        "ASTREA skeleton round trip (`astrea experiment` is not built yet; this shows the two"
-    );
-    println!("processes talking over iceoryx2 with synthetic summaries and the mock supervisor)");
+    println!("ASTREA round trip: rl-controller (skeleton) and llm-supervisor (mock) over iceoryx2");
 
     let node = NodeBuilder::new()
         .create::<ipc::Service>()

@@ -1,0 +1,117 @@
+//! When an accepted α takes effect, in mission time (DESIGN §4): `asked_at + latency`, with the
+//! latency chosen by a model, so that simulations can stand in for slower flight hardware.
+//! It lives here because both the controller (which applies it) and the launcher (which checks
+//! an experiment's command line before starting anything) need it.
+
+use std::str::FromStr;
+
+use crate::AlphaDecision;
+
+/// The 13 decision latencies the paper measured on the flight board (its latency figure), s.
+pub const PAPER_LATENCIES_S: [f64; 13] = [
+    142.166_52, 503.938_77, 67.042_44, 45.084_23, 158.521_38, 150.725_53, 133.599_47, 182.307_7,
+    223.620_77, 319.048_48, 234.883_1, 260.199_35, 461.657_09,
+];
+
+/// How the latency of a decision is modelled.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum LatencyModel {
+    /// The measured wall latency times the simulation speed (real time: as measured).
+    Real,
+    /// A fixed latency, s of mission time.
+    Fixed(f64),
+    /// The measured wall latency times `k` (a slower board).
+    Scale(f64),
+    /// The paper's 13 measured latencies, cycled by window index.
+    Paper,
+}
+
+/// A latency model that does not parse.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("bad latency model {0:?}: use real, fixed:<seconds>, scale:<factor> or paper")]
+pub struct LatencyParseError(pub String);
+
+impl FromStr for LatencyModel {
+    type Err = LatencyParseError;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let bad = || LatencyParseError(s.to_owned());
+        let number = |v: &str| {
+            v.parse::<f64>()
+                .ok()
+                .filter(|x| x.is_finite() && *x >= 0.0)
+                .ok_or_else(bad)
+        };
+        match s.split_once(':') {
+            None if s == "real" => Ok(Self::Real),
+            None if s == "paper" => Ok(Self::Paper),
+            Some(("fixed", v)) => Ok(Self::Fixed(number(v)?)),
+            Some(("scale", v)) => Ok(Self::Scale(number(v)?)),
+            _ => Err(bad()),
+        }
+    }
+}
+
+impl std::fmt::Display for LatencyModel {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Real => write!(f, "real"),
+            Self::Fixed(s) => write!(f, "fixed:{s}"),
+            Self::Scale(k) => write!(f, "scale:{k}"),
+            Self::Paper => write!(f, "paper"),
+        }
+    }
+}
+
+impl LatencyModel {
+    /// The modelled latency of `d` in mission seconds; `speed` is simulated seconds per wall
+    /// second (1 in real time).
+    pub fn latency_s(&self, d: &AlphaDecision, speed: f64) -> f64 {
+        match *self {
+            Self::Real => d.latency_s * speed,
+            Self::Fixed(s) => s,
+            Self::Scale(k) => d.latency_s * k,
+            Self::Paper => {
+                PAPER_LATENCIES_S[(d.window_id % PAPER_LATENCIES_S.len() as u64) as usize]
+            }
+        }
+    }
+
+    /// The mission time at which `d` takes effect.
+    pub fn due_s(&self, d: &AlphaDecision, speed: f64) -> f64 {
+        d.asked_at_s + self.latency_s(d, speed)
+    }
+
+    /// Whether the latency is known before the decision arrives (then a simulation at full
+    /// speed is deterministic for a seed).
+    pub fn is_modelled(&self) -> bool {
+        matches!(self, Self::Fixed(_) | Self::Paper)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::AlphaTool;
+
+    #[test]
+    fn parses_every_form_and_rejects_the_rest() {
+        assert_eq!("real".parse(), Ok(LatencyModel::Real));
+        assert_eq!("paper".parse(), Ok(LatencyModel::Paper));
+        assert_eq!("fixed:45".parse(), Ok(LatencyModel::Fixed(45.0)));
+        assert_eq!("scale:100".parse(), Ok(LatencyModel::Scale(100.0)));
+        for bad in ["", "fixed", "fixed:-1", "scale:x", "fast", "fixed:NaN"] {
+            assert!(bad.parse::<LatencyModel>().is_err(), "{bad:?} accepted");
+        }
+    }
+
+    #[test]
+    fn due_times_follow_the_model() {
+        let mut d = AlphaDecision::new(AlphaTool::Increase, 0.5, 14, 1000.0);
+        d.latency_s = 2.0;
+        assert_eq!(LatencyModel::Real.due_s(&d, 10.0), 1020.0);
+        assert_eq!(LatencyModel::Fixed(45.0).due_s(&d, 10.0), 1045.0);
+        assert_eq!(LatencyModel::Scale(100.0).due_s(&d, 10.0), 1200.0);
+        // Window 14 → the paper's second latency (14 mod 13 = 1).
+        assert_eq!(LatencyModel::Paper.due_s(&d, 1.0), 1000.0 + 503.938_77);
+    }
+}

@@ -1,0 +1,521 @@
+//! From finished runs to the experiment's files: `runs.csv` (one row per run), `episodes.csv`,
+//! `alpha.csv`, `telemetry.csv` (each run's rows with arm, repetition and seed in front) and
+//! `results.json` (means and standard deviations over repetitions). `astrea report` rebuilds
+//! the tables and figures from these CSVs alone.
+
+use std::path::Path;
+
+use anyhow::Context;
+use serde::{Deserialize, Serialize};
+
+use super::spec::{Arm, RunSpec};
+
+/// One run's figures, as `runs.csv` stores them.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunRow {
+    /// `baseline` or `agentic`.
+    pub arm: Arm,
+    /// Repetition, from 0.
+    pub rep: u32,
+    /// Seed.
+    pub seed: u64,
+    /// Thermal violations over the run.
+    pub violations: u64,
+    /// Episodes.
+    pub episodes: u64,
+    /// Mean episode duration, steps.
+    pub episode_steps: f64,
+    /// CPU utilisation efficiency, %.
+    pub cpu_util_pct: f64,
+    /// Violations in the first 4 h.
+    pub violations_4h: u64,
+    /// Mean episode duration in the first 4 h, steps.
+    pub episode_steps_4h: f64,
+    /// CPU utilisation efficiency in the first 4 h, %.
+    pub cpu_util_pct_4h: f64,
+    /// Decisions accepted by the controller.
+    pub alpha_accepted: u64,
+    /// Decisions rejected by the controller.
+    pub alpha_rejected: u64,
+    /// Control steps.
+    pub steps: u64,
+    /// Wall time of the run, s.
+    pub wall_s: f64,
+    /// The run's directory in the store.
+    pub run_dir: String,
+}
+
+/// The subset of the controller's `run.json` read here.
+#[derive(Debug, Deserialize)]
+struct RunJson {
+    steps: u64,
+    violations: u64,
+    episodes: u64,
+    episode_steps_mean: f64,
+    cpu_util_pct: f64,
+    first_4h: First4h,
+    alpha_accepted: u64,
+    alpha_rejected: u64,
+    wall_s: f64,
+}
+
+#[derive(Debug, Deserialize)]
+struct First4h {
+    violations: u64,
+    episode_steps_mean: f64,
+    cpu_util_pct: f64,
+}
+
+/// Reads one finished run's summary row.
+pub fn run_row(spec: &RunSpec) -> anyhow::Result<RunRow> {
+    let path = spec.dir.join("run.json");
+    let text = std::fs::read_to_string(&path)
+        .with_context(|| format!("cannot read {}", path.display()))?;
+    let r: RunJson =
+        serde_json::from_str(&text).with_context(|| format!("malformed {}", path.display()))?;
+    Ok(RunRow {
+        arm: spec.key.arm,
+        rep: spec.rep,
+        seed: spec.key.seed,
+        violations: r.violations,
+        episodes: r.episodes,
+        episode_steps: r.episode_steps_mean,
+        cpu_util_pct: r.cpu_util_pct,
+        violations_4h: r.first_4h.violations,
+        episode_steps_4h: r.first_4h.episode_steps_mean,
+        cpu_util_pct_4h: r.first_4h.cpu_util_pct,
+        alpha_accepted: r.alpha_accepted,
+        alpha_rejected: r.alpha_rejected,
+        steps: r.steps,
+        wall_s: r.wall_s,
+        run_dir: spec.dir.to_string_lossy().into_owned(),
+    })
+}
+
+/// Concatenates `name` of every run into `out/name`, with `arm,rep,seed` in front of each row.
+/// Runs whose file is empty (no rows, e.g. a baseline's alpha.csv) add nothing.
+fn merge_csv(out: &Path, name: &str, specs: &[&RunSpec]) -> anyhow::Result<()> {
+    let path = out.join(name);
+    let mut w = csv::Writer::from_path(&path)
+        .with_context(|| format!("cannot create {}", path.display()))?;
+    let mut header_written = false;
+    for spec in specs {
+        let src = spec.dir.join(name);
+        let mut r = csv::Reader::from_path(&src)
+            .with_context(|| format!("cannot read {}", src.display()))?;
+        let headers = r.headers()?.clone();
+        if headers.is_empty() {
+            continue;
+        }
+        if !header_written {
+            let mut h = csv::StringRecord::from(vec!["arm", "rep", "seed"]);
+            h.extend(headers.iter());
+            w.write_record(&h)?;
+            header_written = true;
+        }
+        let (arm, rep, seed) = (
+            spec.key.arm.name().to_owned(),
+            spec.rep.to_string(),
+            spec.key.seed.to_string(),
+        );
+        for rec in r.records() {
+            let rec = rec.with_context(|| format!("malformed {}", src.display()))?;
+            let mut row = csv::StringRecord::from(vec![arm.as_str(), rep.as_str(), seed.as_str()]);
+            row.extend(rec.iter());
+            w.write_record(&row)?;
+        }
+    }
+    w.flush()
+        .with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}
+
+/// Writes `runs.csv` and the merged CSVs for the finished runs.
+pub fn write_csvs(out: &Path, finished: &[&RunSpec]) -> anyhow::Result<Vec<RunRow>> {
+    let rows: Vec<RunRow> = finished
+        .iter()
+        .map(|s| run_row(s))
+        .collect::<anyhow::Result<_>>()?;
+    let path = out.join("runs.csv");
+    let mut w = csv::Writer::from_path(&path)
+        .with_context(|| format!("cannot create {}", path.display()))?;
+    for r in &rows {
+        w.serialize(r)?;
+    }
+    w.flush()?;
+    for name in ["episodes.csv", "telemetry.csv"] {
+        merge_csv(out, name, finished)?;
+    }
+    let agentic: Vec<&RunSpec> = finished
+        .iter()
+        .copied()
+        .filter(|s| s.key.arm == Arm::Agentic)
+        .collect();
+    merge_csv(out, "alpha.csv", &agentic)?;
+    Ok(rows)
+}
+
+/// Reads `runs.csv`.
+pub fn read_runs(dir: &Path) -> anyhow::Result<Vec<RunRow>> {
+    read_csv(&dir.join("runs.csv"))
+}
+
+/// Reads a CSV of `T` rows; an empty file is no rows.
+pub fn read_csv<T: for<'de> Deserialize<'de>>(path: &Path) -> anyhow::Result<Vec<T>> {
+    let mut r =
+        csv::Reader::from_path(path).with_context(|| format!("cannot read {}", path.display()))?;
+    r.deserialize()
+        .map(|row| row.with_context(|| format!("malformed row in {}", path.display())))
+        .collect()
+}
+
+/// One row of the merged `alpha.csv`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+pub struct AlphaRow {
+    /// Always `agentic`.
+    pub arm: Arm,
+    /// Repetition.
+    pub rep: u32,
+    /// Seed.
+    pub seed: u64,
+    /// Window.
+    pub window: u64,
+    /// Asked at, mission s.
+    pub asked_at_s: f64,
+    /// Applied at, mission s (empty if rejected).
+    pub applied_at_s: Option<f64>,
+    /// Tool.
+    pub tool: String,
+    /// α after it.
+    pub alpha: Option<f64>,
+    /// Modelled latency as it played out, mission s.
+    pub latency_s: Option<f64>,
+    /// The supervisor's wall latency, s.
+    pub inference_s: f64,
+    /// `applied` or `rejected:<cause>`.
+    pub status: String,
+}
+
+/// One row of the merged `episodes.csv`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+pub struct EpisodeRow {
+    /// Arm.
+    pub arm: Arm,
+    /// Repetition.
+    pub rep: u32,
+    /// Seed.
+    pub seed: u64,
+    /// Episode number.
+    pub episode: u64,
+    /// Start, mission s.
+    pub start_time_s: f64,
+    /// End, mission s.
+    pub end_time_s: f64,
+    /// Steps.
+    pub steps: u64,
+    /// Violation.
+    pub violated: bool,
+    /// α at its end.
+    pub alpha: f64,
+}
+
+/// One row of the merged `telemetry.csv`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+pub struct TelemetryRow {
+    /// Arm.
+    pub arm: Arm,
+    /// Repetition.
+    pub rep: u32,
+    /// Seed.
+    pub seed: u64,
+    /// Mission time, s.
+    pub time_s: f64,
+    /// Peak reading, °C.
+    pub peak_c: f64,
+    /// Environment, °C.
+    pub env_c: Option<f64>,
+    /// ISS sun weight.
+    pub sun: Option<f64>,
+    /// CPU utilisation, %.
+    pub cpu_util_pct: f64,
+    /// α.
+    pub alpha: f64,
+}
+
+/// Mean and sample standard deviation.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct MeanStd {
+    /// Mean.
+    pub mean: f64,
+    /// Sample standard deviation (n − 1; 0 for one value).
+    pub std: f64,
+}
+
+impl MeanStd {
+    /// Of `xs` (NaN mean for none).
+    pub fn of(xs: &[f64]) -> Self {
+        let n = xs.len() as f64;
+        let mean = xs.iter().sum::<f64>() / n;
+        let std = if xs.len() > 1 {
+            (xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt()
+        } else {
+            0.0
+        };
+        Self { mean, std }
+    }
+}
+
+/// One arm's three metrics.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ArmStats {
+    /// Thermal violations.
+    pub violations: MeanStd,
+    /// Mean episode duration, steps.
+    pub episode_steps: MeanStd,
+    /// CPU utilisation efficiency, %.
+    pub cpu_util_pct: MeanStd,
+}
+
+impl ArmStats {
+    /// Over `rows` of one arm; `first_4h` picks the first-4-hours columns.
+    pub fn of(rows: &[&RunRow], first_4h: bool) -> Self {
+        let pick =
+            |f: fn(&RunRow) -> f64| MeanStd::of(&rows.iter().map(|r| f(r)).collect::<Vec<_>>());
+        if first_4h {
+            Self {
+                violations: pick(|r| r.violations_4h as f64),
+                episode_steps: pick(|r| r.episode_steps_4h),
+                cpu_util_pct: pick(|r| r.cpu_util_pct_4h),
+            }
+        } else {
+            Self {
+                violations: pick(|r| r.violations as f64),
+                episode_steps: pick(|r| r.episode_steps),
+                cpu_util_pct: pick(|r| r.cpu_util_pct),
+            }
+        }
+    }
+}
+
+/// Percentiles of the supervisor's decisions.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Percentiles {
+    /// Median.
+    pub p50: Option<f64>,
+    /// 90th percentile.
+    pub p90: Option<f64>,
+    /// Maximum.
+    pub max: Option<f64>,
+}
+
+/// Nearest-rank percentile of sorted values.
+pub fn percentile(sorted: &[f64], q: f64) -> Option<f64> {
+    if sorted.is_empty() {
+        return None;
+    }
+    let rank = ((q * sorted.len() as f64).ceil() as usize).clamp(1, sorted.len());
+    Some(sorted[rank - 1])
+}
+
+/// The supervisor's side of `results.json`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct LlmStats {
+    /// Decisions the controller received.
+    pub decisions: u64,
+    /// Decisions it accepted.
+    pub valid: u64,
+    /// Latency from asked to applied, mission s (the modelled latency as it played out).
+    pub latency_s: Percentiles,
+}
+
+impl LlmStats {
+    /// Over the merged alpha rows.
+    pub fn of(rows: &[AlphaRow]) -> Self {
+        let mut lat: Vec<f64> = rows.iter().filter_map(|r| r.latency_s).collect();
+        lat.sort_by(f64::total_cmp);
+        Self {
+            decisions: rows.len() as u64,
+            valid: rows.iter().filter(|r| r.status == "applied").count() as u64,
+            latency_s: Percentiles {
+                p50: percentile(&lat, 0.5),
+                p90: percentile(&lat, 0.9),
+                max: lat.last().copied(),
+            },
+        }
+    }
+}
+
+/// `results.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Results {
+    /// Scenario name.
+    pub scenario: String,
+    /// Simulated hours per run.
+    pub hours: f64,
+    /// Repetitions asked for.
+    pub repetitions: u32,
+    /// Supervisor window, minutes.
+    pub window_min: f64,
+    /// Thermal limit, °C.
+    pub limit_c: f64,
+    /// `llm`, `rules` or `mock`.
+    pub supervisor: String,
+    /// The latency model.
+    pub latency_model: String,
+    /// The controller alone.
+    pub baseline: ArmStats,
+    /// Controller plus supervisor.
+    pub agentic: ArmStats,
+    /// The supervisor's decisions, all repetitions.
+    pub llm: LlmStats,
+    /// Sum of the runs' wall times, s (elapsed time is about this over `--jobs`).
+    pub wall_s: f64,
+    /// The same metrics over the first 4 h of each run.
+    pub first_4h: FirstHours,
+    /// Finished repetitions per arm (fewer than `repetitions` while a protocol is in parts).
+    pub finished: Finished,
+    /// The model file (LLM only).
+    pub model: Option<String>,
+    /// First seed.
+    pub seed: u64,
+}
+
+/// First-4-hours statistics of both arms.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct FirstHours {
+    /// Baseline.
+    pub baseline: ArmStats,
+    /// Agentic.
+    pub agentic: ArmStats,
+}
+
+/// Finished repetitions.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Finished {
+    /// Baseline runs.
+    pub baseline: u32,
+    /// Agentic runs.
+    pub agentic: u32,
+}
+
+/// The parts of `results.json` that do not come from the runs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Meta {
+    /// Scenario name.
+    pub scenario: String,
+    /// Hours.
+    pub hours: f64,
+    /// Repetitions.
+    pub repetitions: u32,
+    /// Window, minutes.
+    pub window_min: f64,
+    /// Limit, °C.
+    pub limit_c: f64,
+    /// Supervisor name.
+    pub supervisor: String,
+    /// Latency model.
+    pub latency_model: String,
+    /// Model.
+    pub model: Option<String>,
+    /// First seed.
+    pub seed: u64,
+}
+
+impl Results {
+    /// Aggregates the run rows and decisions.
+    pub fn new(meta: Meta, runs: &[RunRow], alpha: &[AlphaRow]) -> Self {
+        let arm = |a: Arm| -> Vec<&RunRow> { runs.iter().filter(|r| r.arm == a).collect() };
+        let (b, g) = (arm(Arm::Baseline), arm(Arm::Agentic));
+        Self {
+            scenario: meta.scenario,
+            hours: meta.hours,
+            repetitions: meta.repetitions,
+            window_min: meta.window_min,
+            limit_c: meta.limit_c,
+            supervisor: meta.supervisor,
+            latency_model: meta.latency_model,
+            baseline: ArmStats::of(&b, false),
+            agentic: ArmStats::of(&g, false),
+            llm: LlmStats::of(alpha),
+            wall_s: runs.iter().map(|r| r.wall_s).sum(),
+            first_4h: FirstHours {
+                baseline: ArmStats::of(&b, true),
+                agentic: ArmStats::of(&g, true),
+            },
+            finished: Finished {
+                baseline: b.len() as u32,
+                agentic: g.len() as u32,
+            },
+            model: meta.model,
+            seed: meta.seed,
+        }
+    }
+
+    /// The metadata back (for `astrea report`).
+    pub fn meta(&self) -> Meta {
+        Meta {
+            scenario: self.scenario.clone(),
+            hours: self.hours,
+            repetitions: self.repetitions,
+            window_min: self.window_min,
+            limit_c: self.limit_c,
+            supervisor: self.supervisor.clone(),
+            latency_model: self.latency_model.clone(),
+            model: self.model.clone(),
+            seed: self.seed,
+        }
+    }
+}
+
+/// Welch's two-sided t-test: the p-value that two samples have the same mean (None with fewer
+/// than two values on a side or no variance at all).
+pub fn welch_p(a: &[f64], b: &[f64]) -> Option<f64> {
+    use statrs::distribution::{ContinuousCDF, StudentsT};
+    if a.len() < 2 || b.len() < 2 {
+        return None;
+    }
+    let (ma, mb) = (MeanStd::of(a), MeanStd::of(b));
+    let (va, vb) = (
+        ma.std.powi(2) / a.len() as f64,
+        mb.std.powi(2) / b.len() as f64,
+    );
+    if va + vb == 0.0 {
+        return None;
+    }
+    let t = (ma.mean - mb.mean) / (va + vb).sqrt();
+    let df = (va + vb).powi(2)
+        / (va.powi(2) / (a.len() as f64 - 1.0) + vb.powi(2) / (b.len() as f64 - 1.0));
+    let dist = StudentsT::new(0.0, 1.0, df).ok()?;
+    Some(2.0 * (1.0 - dist.cdf(t.abs())))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn mean_and_sample_std() {
+        let m = MeanStd::of(&[2.0, 4.0, 4.0, 4.0, 5.0, 5.0, 7.0, 9.0]);
+        assert_eq!(m.mean, 5.0);
+        assert!((m.std - 2.138_089_935).abs() < 1e-9);
+        assert_eq!(MeanStd::of(&[3.0]).std, 0.0);
+    }
+
+    #[test]
+    fn welch_matches_a_hand_computed_case() {
+        // a: mean 2, var 1; b: mean 5, var 1; n 3 each → t = -3/sqrt(2/3) = -3.674, df = 4,
+        // two-sided p = 0.02131 (Student's t table).
+        let p = welch_p(&[1.0, 2.0, 3.0], &[4.0, 5.0, 6.0]).unwrap();
+        assert!((p - 0.021_311).abs() < 1e-4, "{p}");
+        assert!(welch_p(&[1.0], &[2.0, 3.0]).is_none());
+        assert!(welch_p(&[1.0, 1.0], &[1.0, 1.0]).is_none());
+    }
+
+    #[test]
+    fn nearest_rank_percentiles() {
+        let v = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0, 10.0];
+        assert_eq!(percentile(&v, 0.5), Some(5.0));
+        assert_eq!(percentile(&v, 0.9), Some(9.0));
+        assert_eq!(percentile(&[], 0.5), None);
+    }
+}

@@ -1,0 +1,411 @@
+//! Running the runs: up to `jobs` at once, each as real processes (the controller, and for the
+//! agentic arm the supervisor first) under its own iceoryx2 prefix, watched through their
+//! telemetry and heartbeats; a progress bar per run; every child stopped and reaped on a signal.
+
+use std::path::Path;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use iceoryx2::prelude::*;
+use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
+use ipc_types::services::{
+    HEARTBEAT_QOS, TELEMETRY_QOS, open_heartbeat, open_telemetry, port_error,
+};
+use ipc_types::{Heartbeat, ProcessRole, ProcessState, ServiceNames, Telemetry};
+use tracing::{info, warn};
+
+use super::spec::{Arm, Plan, RunSpec, SupervisorKind};
+use crate::child::{ManagedChild, sibling};
+
+/// How long a supervisor may take to load its model and beat `Running`.
+const SUPERVISOR_START: Duration = Duration::from_secs(300);
+/// How long a child gets between SIGTERM and SIGKILL.
+const GRACE: Duration = Duration::from_secs(15);
+
+/// What became of a run.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Outcome {
+    /// Finished earlier, found in the store.
+    Found,
+    /// Finished now.
+    Done,
+    /// Stopped by a signal; it will be run again next time.
+    Interrupted,
+    /// Failed, with the reason.
+    Failed(String),
+}
+
+/// Whether `spec` finished earlier: its key matches and `run.json` says completed.
+pub fn finished(spec: &RunSpec) -> bool {
+    let key_ok = std::fs::read_to_string(spec.dir.join("key.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str::<super::spec::RunKey>(&t).ok())
+        .is_some_and(|k| k == spec.key);
+    let completed = std::fs::read_to_string(spec.dir.join("run.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .is_some_and(|v| v["completed"] == serde_json::Value::Bool(true));
+    key_ok && completed
+}
+
+type Sub<T> = iceoryx2::port::subscriber::Subscriber<ipc::Service, T, ()>;
+
+enum Phase {
+    /// The supervisor is loading; the controller starts once it beats `Running`.
+    WaitingForSupervisor { since: Instant },
+    /// The controller runs.
+    Running,
+}
+
+struct Active {
+    spec: RunSpec,
+    phase: Phase,
+    names: ServiceNames,
+    supervisor: Option<ManagedChild>,
+    controller: Option<ManagedChild>,
+    telemetry: Sub<Telemetry>,
+    heartbeats: Sub<Heartbeat>,
+    bar: ProgressBar,
+    mission_s: f64,
+    violations: u64,
+}
+
+fn tail(path: &Path, lines: usize) -> String {
+    let text = std::fs::read_to_string(path).unwrap_or_default();
+    let v: Vec<&str> = text.lines().collect();
+    v[v.len().saturating_sub(lines)..].join("\n")
+}
+
+fn args(v: &[&str]) -> Vec<String> {
+    v.iter().map(|s| (*s).to_owned()).collect()
+}
+
+/// Runs every spec that has not finished, `jobs` at a time, until all are done or `stop` is
+/// set. Returns each spec's outcome, in the order given.
+pub fn execute(
+    plan: &Plan,
+    specs: &[RunSpec],
+    jobs: usize,
+    stop: &AtomicBool,
+) -> anyhow::Result<Vec<Outcome>> {
+    let controller_bin = sibling("rl-controller")?;
+    let supervisor_bin = if specs.iter().any(|s| s.key.arm == Arm::Agentic) {
+        Some(sibling("llm-supervisor")?)
+    } else {
+        None
+    };
+    let node = NodeBuilder::new()
+        .create::<ipc::Service>()
+        .context("cannot create the iceoryx2 node (is /dev/shm writable?)")?;
+    let multi = MultiProgress::with_draw_target(ProgressDrawTarget::stderr());
+    let mut outcomes: Vec<Option<Outcome>> = specs
+        .iter()
+        .map(|s| finished(s).then_some(Outcome::Found))
+        .collect();
+    let todo: Vec<usize> = (0..specs.len())
+        .filter(|&i| outcomes[i].is_none())
+        .collect();
+    for (i, s) in specs.iter().enumerate() {
+        if outcomes[i].is_some() {
+            info!(run = %s.label(), dir = %s.dir.display(), "finished earlier: skipped");
+        }
+    }
+    let overall = multi.add(ProgressBar::new(todo.len() as u64));
+    overall.set_style(ProgressStyle::with_template(
+        "runs {pos}/{len} finished [{elapsed_precise}]",
+    )?);
+    let total_s = plan.hours * 3600.0;
+    let style =
+        ProgressStyle::with_template("{prefix:28} {bar:30} {msg} [{elapsed_precise} < {eta}]")?;
+    let mut queue = todo.into_iter();
+    let mut active: Vec<(usize, Active)> = Vec::new();
+    let pid = std::process::id();
+
+    loop {
+        // Start runs while there are free slots.
+        while active.len() < jobs.max(1) && !stop.load(Ordering::Relaxed) {
+            let Some(i) = queue.next() else { break };
+            let spec = &specs[i];
+            match start(
+                plan,
+                spec,
+                &format!("astrea-exp-{pid}-{i}"),
+                &node,
+                &controller_bin,
+                supervisor_bin.as_deref(),
+            ) {
+                Ok(mut a) => {
+                    a.bar = multi.insert_before(&overall, ProgressBar::new(total_s as u64));
+                    a.bar.set_style(style.clone());
+                    a.bar.set_prefix(spec.label());
+                    a.bar.set_message(format!("0/{} h", plan.hours));
+                    info!(run = %spec.label(), dir = %spec.dir.display(), "run started");
+                    active.push((i, a));
+                }
+                Err(e) => {
+                    warn!(run = %spec.label(), error = %format!("{e:#}"), "run could not start");
+                    outcomes[i] = Some(Outcome::Failed(format!("{e:#}")));
+                }
+            }
+        }
+        if active.is_empty() {
+            break;
+        }
+        if stop.load(Ordering::Relaxed) {
+            for (i, a) in active.drain(..) {
+                a.bar.abandon_with_message("interrupted");
+                stop_children(a);
+                outcomes[i] = Some(Outcome::Interrupted);
+            }
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+        let mut k = 0;
+        while k < active.len() {
+            let (i, a) = &mut active[k];
+            match poll(a, &controller_bin, plan) {
+                Ok(None) => k += 1,
+                Ok(Some(outcome)) => {
+                    let (i, a) = (*i, active.swap_remove(k).1);
+                    match &outcome {
+                        Outcome::Done => {
+                            a.bar
+                                .finish_with_message(format!("done, {} violations", a.violations));
+                            info!(run = %a.spec.label(), violations = a.violations, "run finished");
+                        }
+                        other => {
+                            a.bar.abandon_with_message(format!("{other:?}"));
+                            warn!(run = %a.spec.label(), outcome = ?other, "run did not finish");
+                        }
+                    }
+                    overall.inc(1);
+                    stop_children(a);
+                    outcomes[i] = Some(outcome);
+                }
+                Err(e) => {
+                    let (i, a) = (*i, active.swap_remove(k).1);
+                    a.bar.abandon_with_message("failed");
+                    warn!(run = %a.spec.label(), error = %format!("{e:#}"), "run failed");
+                    stop_children(a);
+                    outcomes[i] = Some(Outcome::Failed(format!("{e:#}")));
+                }
+            }
+        }
+    }
+    overall.finish_and_clear();
+    Ok(outcomes
+        .into_iter()
+        .map(|o| o.unwrap_or(Outcome::Interrupted))
+        .collect())
+}
+
+fn start(
+    plan: &Plan,
+    spec: &RunSpec,
+    prefix: &str,
+    node: &Node<ipc::Service>,
+    controller_bin: &Path,
+    supervisor_bin: Option<&Path>,
+) -> anyhow::Result<Active> {
+    if spec.dir.exists() {
+        std::fs::remove_dir_all(&spec.dir)
+            .with_context(|| format!("cannot clear the unfinished run {}", spec.dir.display()))?;
+    }
+    std::fs::create_dir_all(&spec.dir)
+        .with_context(|| format!("cannot create {}", spec.dir.display()))?;
+    std::fs::write(
+        spec.dir.join("key.json"),
+        serde_json::to_string_pretty(&spec.key)? + "\n",
+    )
+    .context("writing key.json")?;
+    let names = ServiceNames::new(prefix)?;
+    let telemetry = open_telemetry(node, &names)?
+        .subscriber_builder()
+        .buffer_size(TELEMETRY_QOS.max_buffer)
+        .create()
+        .map_err(port_error(names.telemetry()))?;
+    let heartbeats = open_heartbeat(node, &names)?
+        .subscriber_builder()
+        .buffer_size(HEARTBEAT_QOS.max_buffer)
+        .create()
+        .map_err(port_error(names.heartbeat()))?;
+    let mut a = Active {
+        spec: spec.clone(),
+        phase: Phase::Running,
+        names,
+        supervisor: None,
+        controller: None,
+        telemetry,
+        heartbeats,
+        bar: ProgressBar::hidden(),
+        mission_s: 0.0,
+        violations: 0,
+    };
+    match (spec.key.arm, spec.key.supervisor, supervisor_bin) {
+        (Arm::Agentic, Some(kind), Some(bin)) => {
+            let window = plan.window_min.to_string();
+            let seed = spec.key.seed.to_string();
+            let mut v = args(&[
+                "--prefix",
+                prefix,
+                "--log-format",
+                "json",
+                "--backend",
+                kind.backend(),
+                "--window-min",
+                &window,
+                "--seed",
+                &seed,
+            ]);
+            if kind == SupervisorKind::Llm {
+                let model = plan
+                    .model
+                    .as_ref()
+                    .context("the llm supervisor needs --model")?;
+                v.extend(args(&[
+                    "--model",
+                    &model.to_string_lossy(),
+                    "--threads",
+                    "1",
+                ]));
+            }
+            a.supervisor = Some(ManagedChild::spawn(
+                "llm-supervisor",
+                bin,
+                &v,
+                &spec.dir.join("supervisor.log"),
+            )?);
+            a.phase = Phase::WaitingForSupervisor {
+                since: Instant::now(),
+            };
+        }
+        _ => a.controller = Some(spawn_controller(plan, spec, &a.names, controller_bin)?),
+    }
+    Ok(a)
+}
+
+fn spawn_controller(
+    plan: &Plan,
+    spec: &RunSpec,
+    names: &ServiceNames,
+    bin: &Path,
+) -> anyhow::Result<ManagedChild> {
+    let hours = spec.key.hours.to_string();
+    let seed = spec.key.seed.to_string();
+    let dir = spec.dir.to_string_lossy().into_owned();
+    let mut v = args(&[
+        "--prefix",
+        names.prefix(),
+        "--log-format",
+        "json",
+        "--plant",
+        "sim",
+        "--scenario",
+        &spec.key.plant,
+        "--speed",
+        &spec.key.speed,
+        "--hours",
+        &hours,
+        "--seed",
+        &seed,
+        "--record",
+        &dir,
+    ]);
+    match spec.key.arm {
+        Arm::Baseline => v.extend(args(&["--mode", "auto"])),
+        Arm::Agentic => {
+            let window = plan.window_min.to_string();
+            v.extend(args(&[
+                "--mode",
+                "supervised",
+                "--latency",
+                &plan.latency,
+                "--window-min",
+                &window,
+            ]));
+        }
+    }
+    Ok(ManagedChild::spawn(
+        "rl-controller",
+        bin,
+        &v,
+        &spec.dir.join("controller.log"),
+    )?)
+}
+
+/// One look at a run: `Some(outcome)` when it is over.
+fn poll(a: &mut Active, controller_bin: &Path, plan: &Plan) -> anyhow::Result<Option<Outcome>> {
+    if let Some(s) = a.supervisor.as_mut()
+        && let Some(status) = s.try_wait()?
+    {
+        let log = a.spec.dir.join("supervisor.log");
+        return Ok(Some(Outcome::Failed(format!(
+            "the supervisor exited ({status}) during the run; its log {} ends with:\n{}",
+            log.display(),
+            tail(&log, 5)
+        ))));
+    }
+    let mut supervisor_running = false;
+    while let Some(hb) = a.heartbeats.receive().context("receiving heartbeats")? {
+        if hb.role() == Some(ProcessRole::Supervisor)
+            && matches!(hb.state(), Some(ProcessState::Running | ProcessState::Busy))
+        {
+            supervisor_running = true;
+        }
+    }
+    if let Phase::WaitingForSupervisor { since } = a.phase {
+        if supervisor_running {
+            a.controller = Some(spawn_controller(plan, &a.spec, &a.names, controller_bin)?);
+            a.phase = Phase::Running;
+        } else if since.elapsed() > SUPERVISOR_START {
+            anyhow::bail!(
+                "the supervisor did not start within {} s (log: {})",
+                SUPERVISOR_START.as_secs(),
+                a.spec.dir.join("supervisor.log").display()
+            );
+        }
+        return Ok(None);
+    }
+    while let Some(t) = a.telemetry.receive().context("receiving telemetry")? {
+        a.mission_s = t.mission_time_s;
+        a.violations = t.counters.violations;
+    }
+    a.bar.set_position(a.mission_s as u64);
+    a.bar.set_message(format!(
+        "{:.1}/{} h, {} violations",
+        a.mission_s / 3600.0,
+        plan.hours,
+        a.violations
+    ));
+    let Some(c) = a.controller.as_mut() else {
+        return Ok(None);
+    };
+    let Some(status) = c.try_wait()? else {
+        return Ok(None);
+    };
+    let log = a.spec.dir.join("controller.log");
+    if !status.success() {
+        return Ok(Some(Outcome::Failed(format!(
+            "the controller exited ({status}); its log {} ends with:\n{}",
+            log.display(),
+            tail(&log, 5)
+        ))));
+    }
+    if finished(&a.spec) {
+        Ok(Some(Outcome::Done))
+    } else {
+        Ok(Some(Outcome::Interrupted))
+    }
+}
+
+fn stop_children(a: Active) {
+    for child in [a.controller, a.supervisor].into_iter().flatten() {
+        let name = child.name().to_owned();
+        match child.stop(GRACE) {
+            Ok((_, true)) => warn!(child = name, "did not stop on SIGTERM: killed"),
+            Ok(_) => {}
+            Err(e) => warn!(child = name, error = %e, "could not be stopped"),
+        }
+    }
+}

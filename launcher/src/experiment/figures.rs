@@ -1,0 +1,488 @@
+//! The experiment's figures, each as PNG and SVG (plotters): episode length against iteration
+//! with the α updates as dashed lines (the paper's figure), temperature with the orbit phase,
+//! α over time, and the decision latencies (the paper's bar chart).
+//!
+//! Text needs a TrueType font: DejaVu Sans from Debian's `fonts-dejavu-core` (installed by
+//! `scripts/bootstrap`), or the file named by `ASTREA_FONT`.
+
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+use anyhow::{Context, anyhow};
+use plotters::coord::Shift;
+use plotters::prelude::*;
+
+use super::collect::{AlphaRow, EpisodeRow, TelemetryRow};
+use super::spec::Arm;
+
+const FONT_PATHS: [&str; 3] = [
+    "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
+    "/usr/share/fonts/TTF/DejaVuSans.ttf",
+    "/usr/share/fonts/dejavu/DejaVuSans.ttf",
+];
+const SIZE: (u32, u32) = (1000, 500);
+const BASELINE: RGBColor = RGBColor(31, 119, 180);
+const AGENTIC: RGBColor = RGBColor(214, 39, 40);
+
+fn font_path() -> Option<PathBuf> {
+    if let Some(p) = std::env::var_os("ASTREA_FONT") {
+        return Some(PathBuf::from(p));
+    }
+    FONT_PATHS.iter().map(PathBuf::from).find(|p| p.is_file())
+}
+
+/// Registers the font once; an error says how to get one.
+fn ensure_font() -> anyhow::Result<()> {
+    static DONE: OnceLock<Result<(), String>> = OnceLock::new();
+    DONE.get_or_init(|| {
+        let path = font_path().ok_or_else(|| {
+            "no TrueType font for the figures: install fonts-dejavu-core \
+             (apt-get install fonts-dejavu-core) or set ASTREA_FONT to a .ttf file"
+                .to_owned()
+        })?;
+        let bytes =
+            std::fs::read(&path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+        let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
+        plotters::style::register_font("sans-serif", FontStyle::Normal, bytes)
+            .map_err(|_| format!("{} is not a usable TrueType font", path.display()))
+    })
+    .clone()
+    .map_err(|e| anyhow!(e))
+}
+
+/// What the figures are drawn from.
+#[derive(Debug, Clone)]
+pub struct FigureData<'a> {
+    /// Scenario name, for titles.
+    pub scenario: &'a str,
+    /// Thermal limit, °C.
+    pub limit_c: f64,
+    /// Window, minutes.
+    pub window_min: f64,
+    /// Merged episodes.
+    pub episodes: &'a [EpisodeRow],
+    /// Merged decisions.
+    pub alpha: &'a [AlphaRow],
+    /// Merged telemetry.
+    pub telemetry: &'a [TelemetryRow],
+}
+
+fn err<E: std::fmt::Debug>(e: E) -> anyhow::Error {
+    anyhow!("drawing: {e:?}")
+}
+
+fn range(values: impl Iterator<Item = f64>, pad: f64) -> (f64, f64) {
+    let (lo, hi) = values.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+        (lo.min(v), hi.max(v))
+    });
+    if !lo.is_finite() {
+        return (0.0, 1.0);
+    }
+    let span = (hi - lo).max(1e-9);
+    (lo - pad * span, hi + pad * span)
+}
+
+/// Mean episode length at each episode index over the repetitions that reached it.
+pub fn mean_length_by_index(episodes: &[EpisodeRow], arm: Arm) -> Vec<(f64, f64)> {
+    let mut sums: Vec<(f64, u32)> = Vec::new();
+    for e in episodes.iter().filter(|e| e.arm == arm) {
+        let i = e.episode as usize;
+        if sums.len() <= i {
+            sums.resize(i + 1, (0.0, 0));
+        }
+        sums[i].0 += e.steps as f64;
+        sums[i].1 += 1;
+    }
+    sums.iter()
+        .enumerate()
+        .filter(|(_, (_, n))| *n > 0)
+        .map(|(i, (s, n))| (i as f64, s / f64::from(*n)))
+        .collect()
+}
+
+/// The episode index (of the agentic arm's first repetition) at which each applied decision
+/// took effect.
+pub fn alpha_update_indices(episodes: &[EpisodeRow], alpha: &[AlphaRow]) -> Vec<f64> {
+    let Some(rep) = alpha.iter().map(|a| a.rep).min() else {
+        return Vec::new();
+    };
+    let ends: Vec<f64> = episodes
+        .iter()
+        .filter(|e| e.arm == Arm::Agentic && e.rep == rep)
+        .map(|e| e.end_time_s)
+        .collect();
+    alpha
+        .iter()
+        .filter(|a| a.rep == rep)
+        .filter_map(|a| a.applied_at_s)
+        .map(|t| ends.iter().filter(|&&e| e <= t).count() as f64)
+        .collect()
+}
+
+fn episode_length<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    d: &FigureData,
+) -> anyhow::Result<()> {
+    root.fill(&WHITE).map_err(err)?;
+    let base = mean_length_by_index(d.episodes, Arm::Baseline);
+    let agentic = mean_length_by_index(d.episodes, Arm::Agentic);
+    let updates = alpha_update_indices(d.episodes, d.alpha);
+    let x_max = base.iter().chain(&agentic).map(|p| p.0).fold(1.0, f64::max);
+    let y_max = base.iter().chain(&agentic).map(|p| p.1).fold(1.0, f64::max) * 1.05;
+    let mut chart = ChartBuilder::on(root)
+        .caption(
+            format!(
+                "{}: episode length per iteration (mean over repetitions)",
+                d.scenario
+            ),
+            ("sans-serif", 20),
+        )
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0.0..x_max, 0.0..y_max)
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .x_desc("episode (iteration)")
+        .y_desc("episode length, steps")
+        .draw()
+        .map_err(err)?;
+    for (i, x) in updates.iter().enumerate() {
+        let s = chart
+            .draw_series(DashedLineSeries::new(
+                [(*x, 0.0), (*x, y_max)],
+                6,
+                4,
+                RGBColor(120, 120, 120).stroke_width(1),
+            ))
+            .map_err(err)?;
+        if i == 0 {
+            s.label("α update (agentic, first repetition)")
+                .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], RGBColor(120, 120, 120)));
+        }
+    }
+    for (pts, colour, name) in [
+        (&base, BASELINE, "baseline"),
+        (&agentic, AGENTIC, "agentic"),
+    ] {
+        chart
+            .draw_series(LineSeries::new(pts.iter().copied(), colour.stroke_width(2)))
+            .map_err(err)?
+            .label(name)
+            .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], colour.stroke_width(2)));
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(err)?;
+    root.present().map_err(err)
+}
+
+fn temperature<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    d: &FigureData,
+) -> anyhow::Result<()> {
+    root.fill(&WHITE).map_err(err)?;
+    let rep = d.telemetry.iter().map(|t| t.rep).min().unwrap_or(0);
+    let rows = |arm: Arm| -> Vec<&TelemetryRow> {
+        d.telemetry
+            .iter()
+            .filter(|t| t.arm == arm && t.rep == rep)
+            .collect()
+    };
+    let (base, agentic) = (rows(Arm::Baseline), rows(Arm::Agentic));
+    let x_max = base
+        .iter()
+        .chain(&agentic)
+        .map(|t| t.time_s / 3600.0)
+        .fold(0.1, f64::max);
+    let (y_lo, y_hi) = range(
+        base.iter()
+            .chain(&agentic)
+            .flat_map(|t| [Some(t.peak_c), t.env_c])
+            .flatten()
+            .chain([d.limit_c]),
+        0.05,
+    );
+    let mut chart = ChartBuilder::on(root)
+        .caption(
+            format!(
+                "{}: peak temperature (repetition {rep}); grey = eclipse",
+                d.scenario
+            ),
+            ("sans-serif", 20),
+        )
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0.0..x_max, y_lo..y_hi)
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .x_desc("mission time, h")
+        .y_desc("°C")
+        .draw()
+        .map_err(err)?;
+    let phase = if base.is_empty() { &agentic } else { &base };
+    let eclipse = phase
+        .windows(2)
+        .filter(|w| w[0].sun.is_some_and(|s| s < 0.5));
+    chart
+        .draw_series(eclipse.map(|w| {
+            Rectangle::new(
+                [(w[0].time_s / 3600.0, y_lo), (w[1].time_s / 3600.0, y_hi)],
+                RGBColor(225, 225, 225).filled(),
+            )
+        }))
+        .map_err(err)?;
+    if phase.iter().any(|t| t.env_c.is_some()) {
+        chart
+            .draw_series(LineSeries::new(
+                phase
+                    .iter()
+                    .filter_map(|t| t.env_c.map(|e| (t.time_s / 3600.0, e))),
+                RGBColor(44, 160, 44).stroke_width(1),
+            ))
+            .map_err(err)?
+            .label("environment")
+            .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], RGBColor(44, 160, 44)));
+    }
+    for (pts, colour, name) in [
+        (&base, BASELINE, "baseline"),
+        (&agentic, AGENTIC, "agentic"),
+    ] {
+        chart
+            .draw_series(LineSeries::new(
+                pts.iter().map(|t| (t.time_s / 3600.0, t.peak_c)),
+                colour.stroke_width(1),
+            ))
+            .map_err(err)?
+            .label(name)
+            .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], colour.stroke_width(2)));
+    }
+    chart
+        .draw_series(DashedLineSeries::new(
+            [(0.0, d.limit_c), (x_max, d.limit_c)],
+            8,
+            4,
+            BLACK.stroke_width(1),
+        ))
+        .map_err(err)?
+        .label("limit")
+        .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], BLACK));
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(err)?;
+    root.present().map_err(err)
+}
+
+fn alpha_over_time<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    d: &FigureData,
+) -> anyhow::Result<()> {
+    root.fill(&WHITE).map_err(err)?;
+    let x_max = d
+        .telemetry
+        .iter()
+        .map(|t| t.time_s / 3600.0)
+        .fold(0.1, f64::max);
+    let y_max = d.telemetry.iter().map(|t| t.alpha).fold(0.1, f64::max) * 1.05;
+    let mut chart = ChartBuilder::on(root)
+        .caption(
+            format!("{}: entropy coefficient α", d.scenario),
+            ("sans-serif", 20),
+        )
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0.0..x_max, 0.0..y_max)
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .x_desc("mission time, h")
+        .y_desc("α")
+        .draw()
+        .map_err(err)?;
+    let mut reps: Vec<u32> = d.telemetry.iter().map(|t| t.rep).collect();
+    reps.sort_unstable();
+    reps.dedup();
+    for (arm, colour, name) in [
+        (Arm::Baseline, BASELINE, "baseline (SAC auto-tuning)"),
+        (Arm::Agentic, AGENTIC, "agentic (supervisor)"),
+    ] {
+        for (k, rep) in reps.iter().enumerate() {
+            let s = chart
+                .draw_series(LineSeries::new(
+                    d.telemetry
+                        .iter()
+                        .filter(|t| t.arm == arm && t.rep == *rep)
+                        .map(|t| (t.time_s / 3600.0, t.alpha)),
+                    colour.stroke_width(1),
+                ))
+                .map_err(err)?;
+            if k == 0 {
+                s.label(name)
+                    .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], colour));
+            }
+        }
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(err)?;
+    root.present().map_err(err)
+}
+
+fn latency<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    d: &FigureData,
+) -> anyhow::Result<()> {
+    root.fill(&WHITE).map_err(err)?;
+    let rep = d.alpha.iter().map(|a| a.rep).min().unwrap_or(0);
+    let bars: Vec<f64> = d
+        .alpha
+        .iter()
+        .filter(|a| a.rep == rep)
+        .filter_map(|a| a.latency_s)
+        .collect();
+    let window_s = d.window_min * 60.0;
+    let y_max = bars.iter().copied().fold(window_s, f64::max) * 1.1;
+    let n = bars.len().max(1) as f64;
+    let mut chart = ChartBuilder::on(root)
+        .caption(
+            format!(
+                "{}: decision latency, asked → applied (repetition {rep})",
+                d.scenario
+            ),
+            ("sans-serif", 20),
+        )
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0.0..n, 0.0..y_max)
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .x_desc("decision")
+        .y_desc("latency, mission s")
+        .draw()
+        .map_err(err)?;
+    chart
+        .draw_series(bars.iter().enumerate().map(|(i, v)| {
+            let x = i as f64;
+            Rectangle::new([(x + 0.15, 0.0), (x + 0.85, *v)], AGENTIC.mix(0.8).filled())
+        }))
+        .map_err(err)?
+        .label("latency")
+        .legend(|(x, y)| Rectangle::new([(x, y - 5), (x + 15, y + 5)], AGENTIC.filled()));
+    chart
+        .draw_series(DashedLineSeries::new(
+            [(0.0, window_s), (n, window_s)],
+            8,
+            4,
+            BLACK.stroke_width(1),
+        ))
+        .map_err(err)?
+        .label("window length")
+        .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], BLACK));
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(err)?;
+    root.present().map_err(err)
+}
+
+macro_rules! both {
+    ($dir:expr, $name:expr, $f:ident, $data:expr) => {{
+        let png = $dir.join(format!("{}.png", $name));
+        let svg = $dir.join(format!("{}.svg", $name));
+        $f(&BitMapBackend::new(&png, SIZE).into_drawing_area(), $data)
+            .with_context(|| format!("drawing {}", png.display()))?;
+        $f(&SVGBackend::new(&svg, SIZE).into_drawing_area(), $data)
+            .with_context(|| format!("drawing {}", svg.display()))?;
+    }};
+}
+
+/// Draws every figure into `dir`; returns their names (without extension).
+pub fn draw_all(dir: &Path, d: &FigureData) -> anyhow::Result<Vec<String>> {
+    ensure_font()?;
+    both!(dir, "episode_length", episode_length, d);
+    both!(dir, "temperature", temperature, d);
+    both!(dir, "alpha", alpha_over_time, d);
+    let mut names = vec![
+        "episode_length".to_owned(),
+        "temperature".to_owned(),
+        "alpha".to_owned(),
+    ];
+    if d.alpha.iter().any(|a| a.latency_s.is_some()) {
+        both!(dir, "latency", latency, d);
+        names.push("latency".to_owned());
+    }
+    Ok(names)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ep(arm: Arm, rep: u32, episode: u64, steps: u64, end: f64) -> EpisodeRow {
+        EpisodeRow {
+            arm,
+            rep,
+            seed: u64::from(rep),
+            episode,
+            start_time_s: end - steps as f64,
+            end_time_s: end,
+            steps,
+            violated: true,
+            alpha: 0.2,
+        }
+    }
+
+    #[test]
+    fn episode_lengths_are_averaged_over_the_repetitions_that_reached_an_index() {
+        let e = [
+            ep(Arm::Baseline, 0, 0, 10, 10.0),
+            ep(Arm::Baseline, 1, 0, 30, 30.0),
+            ep(Arm::Baseline, 1, 1, 50, 90.0),
+            ep(Arm::Agentic, 0, 0, 99, 99.0),
+        ];
+        assert_eq!(
+            mean_length_by_index(&e, Arm::Baseline),
+            vec![(0.0, 20.0), (1.0, 50.0)]
+        );
+    }
+
+    #[test]
+    fn alpha_updates_land_after_the_episodes_that_ended_before_them() {
+        let e = [
+            ep(Arm::Agentic, 0, 0, 10, 10.0),
+            ep(Arm::Agentic, 0, 1, 10, 25.0),
+            ep(Arm::Agentic, 0, 2, 10, 40.0),
+        ];
+        let a = AlphaRow {
+            arm: Arm::Agentic,
+            rep: 0,
+            seed: 0,
+            window: 0,
+            asked_at_s: 20.0,
+            applied_at_s: Some(30.0),
+            tool: "increase".into(),
+            alpha: Some(0.5),
+            latency_s: Some(10.0),
+            inference_s: 0.1,
+            status: "applied".into(),
+        };
+        assert_eq!(alpha_update_indices(&e, &[a]), vec![2.0]);
+    }
+}

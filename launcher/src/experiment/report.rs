@@ -1,0 +1,222 @@
+//! `report.md`: the paper-style table (mean ± std over repetitions; ground also over the first
+//! 4 h), Welch's t-test per metric, the paper's own figures next to ours, the supervisor's
+//! decisions, and one line per run.
+
+use std::fmt::Write as _;
+
+use super::collect::{AlphaRow, ArmStats, MeanStd, Results, RunRow, welch_p};
+use super::spec::{Arm, fmt_num};
+
+/// The paper's table for a scenario: (metric, duration, baseline, agentic) as (mean, std).
+type PaperRow = (&'static str, &'static str, (f64, f64), (f64, f64));
+
+/// The paper's Tables (ground: "Experiment results on ground…"; ISS: short-cycle and
+/// orbital-cycle tables; both ISS tables share one baseline).
+pub fn paper_table(scenario: &str) -> &'static [PaperRow] {
+    match scenario {
+        "ground" => &[
+            ("episode steps", "first 4 h", (47.17, 18.15), (78.83, 11.33)),
+            ("episode steps", "24 h", (135.24, 32.94), (142.29, 8.06)),
+            ("violations", "first 4 h", (39.33, 9.29), (16.33, 2.08)),
+            ("violations", "24 h", (88.67, 20.50), (51.33, 4.04)),
+            ("CPU %", "first 4 h", (25.81, 5.00), (26.30, 2.56)),
+            ("CPU %", "24 h", (16.49, 5.57), (16.24, 4.46)),
+        ],
+        "iss-short" => &[
+            ("episode steps", "24 h", (449.77, 295.69), (363.76, 190.23)),
+            ("violations", "24 h", (66.0, 24.25), (82.0, 32.74)),
+            ("CPU %", "24 h", (40.17, 17.70), (22.86, 3.05)),
+        ],
+        "iss-orbital" => &[
+            ("episode steps", "24 h", (449.77, 295.69), (1555.09, 823.57)),
+            ("violations", "24 h", (66.0, 24.25), (22.33, 9.07)),
+            ("CPU %", "24 h", (40.17, 17.70), (48.27, 11.49)),
+        ],
+        _ => &[],
+    }
+}
+
+fn pm(m: MeanStd) -> String {
+    if m.mean.is_nan() {
+        "–".to_owned()
+    } else {
+        format!("{:.2} ± {:.2}", m.mean, m.std)
+    }
+}
+
+fn change(base: f64, agentic: f64) -> String {
+    if base == 0.0 || base.is_nan() || agentic.is_nan() {
+        "–".to_owned()
+    } else {
+        format!("{:+.1} %", 100.0 * (agentic - base) / base)
+    }
+}
+
+fn p_text(p: Option<f64>) -> String {
+    p.map_or_else(|| "–".to_owned(), |p| format!("{p:.3}"))
+}
+
+/// The markdown report.
+pub fn render(r: &Results, runs: &[RunRow], alpha: &[AlphaRow], figures: &[String]) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "# ASTREA experiment: {} — baseline against agentic ({} supervisor)\n",
+        r.scenario, r.supervisor
+    );
+    let _ = writeln!(
+        s,
+        "{} h per run, {} repetition(s) asked, {} baseline and {} agentic finished; seeds from {}; \
+         window {} min; limit {} °C; latency model `{}`{}.\n",
+        fmt_num(r.hours),
+        r.repetitions,
+        r.finished.baseline,
+        r.finished.agentic,
+        r.seed,
+        fmt_num(r.window_min),
+        fmt_num(r.limit_c),
+        r.latency_model,
+        r.model
+            .as_ref()
+            .map(|m| format!("; model {m}"))
+            .unwrap_or_default()
+    );
+    let _ = writeln!(
+        s,
+        "Mean ± sample standard deviation over repetitions; p: Welch's two-sided t-test, \
+         baseline against agentic (– with fewer than two runs per arm or no variance).\n"
+    );
+    let _ = writeln!(
+        s,
+        "| metric | duration | baseline | agentic | change | p |\n|---|---|---|---|---|---|"
+    );
+    let by_arm = |a: Arm| -> Vec<&RunRow> { runs.iter().filter(|x| x.arm == a).collect() };
+    let (b, g) = (by_arm(Arm::Baseline), by_arm(Arm::Agentic));
+    let mut durations: Vec<(&str, ArmStats, ArmStats, bool)> = Vec::new();
+    if r.scenario == "ground" && r.hours > 4.0 {
+        durations.push(("first 4 h", r.first_4h.baseline, r.first_4h.agentic, true));
+    }
+    let full = format!("{} h", fmt_num(r.hours));
+    durations.push((&full, r.baseline, r.agentic, false));
+    type Metric = (
+        &'static str,
+        fn(&ArmStats) -> MeanStd,
+        fn(&RunRow, bool) -> f64,
+    );
+    let metrics: [Metric; 3] = [
+        (
+            "episode steps",
+            |a| a.episode_steps,
+            |x, h4| {
+                if h4 {
+                    x.episode_steps_4h
+                } else {
+                    x.episode_steps
+                }
+            },
+        ),
+        (
+            "violations",
+            |a| a.violations,
+            |x, h4| {
+                if h4 {
+                    x.violations_4h as f64
+                } else {
+                    x.violations as f64
+                }
+            },
+        ),
+        (
+            "CPU %",
+            |a| a.cpu_util_pct,
+            |x, h4| {
+                if h4 {
+                    x.cpu_util_pct_4h
+                } else {
+                    x.cpu_util_pct
+                }
+            },
+        ),
+    ];
+    for (name, get, raw) in metrics {
+        for (dur, base, agentic, h4) in &durations {
+            let xs: Vec<f64> = b.iter().map(|x| raw(x, *h4)).collect();
+            let ys: Vec<f64> = g.iter().map(|x| raw(x, *h4)).collect();
+            let _ = writeln!(
+                s,
+                "| {name} | {dur} | {} | {} | {} | {} |",
+                pm(get(base)),
+                pm(get(agentic)),
+                change(get(base).mean, get(agentic).mean),
+                p_text(welch_p(&xs, &ys))
+            );
+        }
+    }
+    let paper = paper_table(&r.scenario);
+    if !paper.is_empty() {
+        let _ = writeln!(
+            s,
+            "\nThe paper's figures for this experiment (flight hardware, 24 h, 3 runs):\n\n\
+             | metric | duration | baseline | agentic | change |\n|---|---|---|---|---|"
+        );
+        for (m, d, (bm, bs), (am, as_)) in paper {
+            let _ = writeln!(
+                s,
+                "| {m} | {d} | {bm:.2} ± {bs:.2} | {am:.2} ± {as_:.2} | {} |",
+                change(*bm, *am)
+            );
+        }
+    }
+    let _ = writeln!(s, "\n## Supervisor decisions\n");
+    let lat = r.llm.latency_s;
+    let f = |x: Option<f64>| x.map_or_else(|| "–".to_owned(), |v| format!("{v:.1}"));
+    let mut inference: Vec<f64> = alpha.iter().map(|a| a.inference_s).collect();
+    inference.sort_by(f64::total_cmp);
+    let _ = writeln!(
+        s,
+        "{} decisions received, {} accepted by the controller. Asked → applied (mission s): \
+         p50 {}, p90 {}, max {}. Inference wall time (s): p50 {}, max {}.\n",
+        r.llm.decisions,
+        r.llm.valid,
+        f(lat.p50),
+        f(lat.p90),
+        f(lat.max),
+        f(super::collect::percentile(&inference, 0.5)),
+        f(inference.last().copied()),
+    );
+    let mut tools: std::collections::BTreeMap<&str, u64> = std::collections::BTreeMap::new();
+    for a in alpha {
+        *tools.entry(a.tool.as_str()).or_default() += 1;
+    }
+    if !tools.is_empty() {
+        let list: Vec<String> = tools.iter().map(|(t, n)| format!("{t} {n}")).collect();
+        let _ = writeln!(s, "Tools: {}.\n", list.join(", "));
+    }
+    let _ = writeln!(s, "## Runs\n");
+    let _ = writeln!(
+        s,
+        "| arm | rep | seed | violations | episodes | episode steps | CPU % | α decisions accepted | wall s |\n|---|---|---|---|---|---|---|---|---|"
+    );
+    for x in runs {
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {} | {} | {:.1} | {:.2} | {} | {:.0} |",
+            x.arm.name(),
+            x.rep,
+            x.seed,
+            x.violations,
+            x.episodes,
+            x.episode_steps,
+            x.cpu_util_pct,
+            x.alpha_accepted,
+            x.wall_s
+        );
+    }
+    if !figures.is_empty() {
+        let _ = writeln!(s, "\n## Figures\n");
+        for fig in figures {
+            let _ = writeln!(s, "![{fig}]({fig}.png) ([SVG]({fig}.svg))\n");
+        }
+    }
+    s
+}

@@ -1,0 +1,337 @@
+//! What an experiment is made of: the paper's three scenarios, the supervisors, and the runs
+//! (one per arm and repetition), each with a key that names its directory in the run store so
+//! that a finished run is found again (resume) and shared (the baseline does not depend on the
+//! supervisor, and the two ISS experiments fly the same plant).
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+/// The paper's experiments.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum ExpScenario {
+    /// Ground lab: fan-cooled rack, 60 °C limit, 60 min window.
+    Ground,
+    /// ISS, short cycle: 57 °C limit, 15 min window.
+    IssShort,
+    /// ISS, orbital cycle: 57 °C limit, 90 min window (one orbit).
+    IssOrbital,
+}
+
+impl ExpScenario {
+    /// The name used in files and directories.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Ground => "ground",
+            Self::IssShort => "iss-short",
+            Self::IssOrbital => "iss-orbital",
+        }
+    }
+
+    /// The simulated plant (`rl-controller --scenario`).
+    pub fn plant(self) -> &'static str {
+        match self {
+            Self::Ground => "ground",
+            Self::IssShort | Self::IssOrbital => "iss",
+        }
+    }
+
+    /// The paper's supervisor window, minutes.
+    pub fn default_window_min(self) -> f64 {
+        match self {
+            Self::Ground => 60.0,
+            Self::IssShort => 15.0,
+            Self::IssOrbital => 90.0,
+        }
+    }
+
+    /// The thermal limit of the plant preset, °C (docs/plant.md).
+    pub fn limit_c(self) -> f64 {
+        match self {
+            Self::Ground => 60.0,
+            Self::IssShort | Self::IssOrbital => 57.0,
+        }
+    }
+}
+
+/// Who supervises the agentic arm.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum SupervisorKind {
+    /// The LLM (llama.cpp, `--model`).
+    Llm,
+    /// The system prompt's rules written as code.
+    Rules,
+    /// Scripted decisions (CI).
+    Mock,
+}
+
+impl SupervisorKind {
+    /// The name used in files and directories.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Llm => "llm",
+            Self::Rules => "rules",
+            Self::Mock => "mock",
+        }
+    }
+
+    /// `llm-supervisor --backend`.
+    pub fn backend(self) -> &'static str {
+        match self {
+            Self::Llm => "llama",
+            Self::Rules => "rules",
+            Self::Mock => "mock",
+        }
+    }
+}
+
+/// The two arms of a comparison.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, PartialOrd, Ord)]
+#[serde(rename_all = "lowercase")]
+pub enum Arm {
+    /// The controller alone, α tuned by SAC (`--mode auto`).
+    Baseline,
+    /// The controller in `--mode supervised` plus the supervisor.
+    Agentic,
+}
+
+impl Arm {
+    /// The name used in files.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Baseline => "baseline",
+            Self::Agentic => "agentic",
+        }
+    }
+}
+
+/// Everything that decides the outcome of one run. Two runs with equal keys are the same run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunKey {
+    /// Bumped when the meaning of a key changes.
+    pub key_version: u32,
+    /// ASTREA's version (a new version re-runs).
+    pub astrea_version: String,
+    /// The plant (`ground` or `iss`).
+    pub plant: String,
+    /// Simulated hours.
+    pub hours: f64,
+    /// Seed of the controller (and of the LLM's sampler).
+    pub seed: u64,
+    /// The arm.
+    pub arm: Arm,
+    /// Agentic only: the supervisor.
+    pub supervisor: Option<SupervisorKind>,
+    /// Agentic only: the model file (name and size).
+    pub model: Option<String>,
+    /// Agentic only: the latency model.
+    pub latency: Option<String>,
+    /// Agentic only: the window, minutes.
+    pub window_min: Option<f64>,
+    /// Simulation speed (`max` or a factor).
+    pub speed: String,
+}
+
+impl RunKey {
+    /// The directory name in the run store: readable, plus a hash of the whole key.
+    pub fn dir_name(&self) -> String {
+        let json = serde_json::to_string(self).unwrap_or_default();
+        let hash = crc32fast::hash(json.as_bytes());
+        let hours = fmt_num(self.hours);
+        match (self.arm, self.supervisor) {
+            (Arm::Agentic, Some(s)) => format!(
+                "{}-{hours}h-seed{}-{}-w{}-{hash:08x}",
+                self.plant,
+                self.seed,
+                s.name(),
+                fmt_num(self.window_min.unwrap_or_default())
+            ),
+            _ => format!(
+                "{}-{hours}h-seed{}-baseline-{hash:08x}",
+                self.plant, self.seed
+            ),
+        }
+    }
+}
+
+/// A number without a trailing `.0`.
+pub fn fmt_num(x: f64) -> String {
+    if x.fract() == 0.0 && x.abs() < 1e15 {
+        format!("{}", x as i64)
+    } else {
+        format!("{x}")
+    }
+}
+
+/// One run of the experiment.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunSpec {
+    /// Its key.
+    pub key: RunKey,
+    /// Repetition index, from 0.
+    pub rep: u32,
+    /// Its directory in the run store.
+    pub dir: PathBuf,
+}
+
+impl RunSpec {
+    /// A short label for progress bars and logs.
+    pub fn label(&self) -> String {
+        format!(
+            "{} rep {} (seed {})",
+            match self.key.supervisor {
+                Some(s) => format!("agentic/{}", s.name()),
+                None => "baseline".to_owned(),
+            },
+            self.rep,
+            self.key.seed
+        )
+    }
+}
+
+/// The settings of one experiment, resolved.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Plan {
+    /// The scenario.
+    pub scenario: ExpScenario,
+    /// Simulated hours per run.
+    pub hours: f64,
+    /// Repetitions (seeds `seed`, `seed + 1`, …).
+    pub repetitions: u32,
+    /// The supervisor of the agentic arm.
+    pub supervisor: SupervisorKind,
+    /// The model (LLM only).
+    pub model: Option<PathBuf>,
+    /// Latency model (`rl-controller --latency`).
+    pub latency: String,
+    /// Window, minutes.
+    pub window_min: f64,
+    /// Simulation speed.
+    pub speed: String,
+    /// First seed.
+    pub seed: u64,
+}
+
+/// How a model file enters a key: its name and size (hashing 100 MB–1 GB at every start would
+/// cost more than it buys; the bootstrap script checks the SHA-256).
+pub fn model_id(path: &Path) -> String {
+    let size = std::fs::metadata(path).map(|m| m.len()).unwrap_or(0);
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    format!("{name} ({size} bytes)")
+}
+
+impl Plan {
+    /// Every run, baseline and agentic for each repetition, with directories under `store`.
+    pub fn runs(&self, store: &Path) -> Vec<RunSpec> {
+        let mut out = Vec::new();
+        for rep in 0..self.repetitions {
+            let seed = self.seed + u64::from(rep);
+            let base = RunKey {
+                key_version: 1,
+                astrea_version: env!("CARGO_PKG_VERSION").to_owned(),
+                plant: self.scenario.plant().to_owned(),
+                hours: self.hours,
+                seed,
+                arm: Arm::Baseline,
+                supervisor: None,
+                model: None,
+                latency: None,
+                window_min: None,
+                speed: self.speed.clone(),
+            };
+            let agentic = RunKey {
+                arm: Arm::Agentic,
+                supervisor: Some(self.supervisor),
+                model: (self.supervisor == SupervisorKind::Llm)
+                    .then(|| self.model.as_deref().map(model_id))
+                    .flatten(),
+                latency: Some(self.latency.clone()),
+                window_min: Some(self.window_min),
+                ..base.clone()
+            };
+            for key in [base, agentic] {
+                out.push(RunSpec {
+                    dir: store.join(key.dir_name()),
+                    key,
+                    rep,
+                });
+            }
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn plan(scenario: ExpScenario, supervisor: SupervisorKind) -> Plan {
+        Plan {
+            scenario,
+            hours: 24.0,
+            repetitions: 3,
+            supervisor,
+            model: None,
+            latency: "paper".into(),
+            window_min: scenario.default_window_min(),
+            speed: "max".into(),
+            seed: 0,
+        }
+    }
+
+    #[test]
+    fn baselines_are_shared_between_supervisors_and_between_the_iss_experiments() {
+        let store = Path::new("/store");
+        let a = plan(ExpScenario::IssShort, SupervisorKind::Rules).runs(store);
+        let b = plan(ExpScenario::IssOrbital, SupervisorKind::Mock).runs(store);
+        assert_eq!(a.len(), 6);
+        let base = |v: &[RunSpec]| -> Vec<PathBuf> {
+            v.iter()
+                .filter(|r| r.key.arm == Arm::Baseline)
+                .map(|r| r.dir.clone())
+                .collect()
+        };
+        assert_eq!(base(&a), base(&b));
+        let agentic = |v: &[RunSpec]| -> Vec<PathBuf> {
+            v.iter()
+                .filter(|r| r.key.arm == Arm::Agentic)
+                .map(|r| r.dir.clone())
+                .collect()
+        };
+        assert!(agentic(&a).iter().all(|d| !agentic(&b).contains(d)));
+        let g = plan(ExpScenario::Ground, SupervisorKind::Rules).runs(store);
+        assert!(base(&g).iter().all(|d| !base(&a).contains(d)));
+    }
+
+    #[test]
+    fn repetitions_get_consecutive_seeds_and_distinct_directories() {
+        let runs = plan(ExpScenario::Ground, SupervisorKind::Llm).runs(Path::new("/s"));
+        let seeds: Vec<u64> = runs.iter().map(|r| r.key.seed).collect();
+        assert_eq!(seeds, vec![0, 0, 1, 1, 2, 2]);
+        let mut dirs: Vec<&PathBuf> = runs.iter().map(|r| &r.dir).collect();
+        dirs.sort();
+        dirs.dedup();
+        assert_eq!(dirs.len(), 6);
+        assert!(
+            runs[1]
+                .dir
+                .to_string_lossy()
+                .contains("ground-24h-seed0-llm-w60-")
+        );
+    }
+
+    #[test]
+    fn a_different_latency_model_is_a_different_agentic_run() {
+        let mut p = plan(ExpScenario::IssOrbital, SupervisorKind::Rules);
+        let a = p.runs(Path::new("/s"));
+        p.latency = "fixed:60".into();
+        let b = p.runs(Path::new("/s"));
+        assert_eq!(a[0].dir, b[0].dir);
+        assert_ne!(a[1].dir, b[1].dir);
+    }
+}

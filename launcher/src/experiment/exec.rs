@@ -108,7 +108,9 @@ pub fn execute(
         .collect();
     for (i, s) in specs.iter().enumerate() {
         if outcomes[i].is_some() {
-            info!(run = %s.label(), dir = %s.dir.display(), "finished earlier: skipped");
+            multi.suspend(
+                || info!(run = %s.label(), dir = %s.dir.display(), "finished earlier: skipped"),
+            );
         }
     }
     let overall = multi.add(ProgressBar::new(todo.len() as u64));
@@ -140,11 +142,13 @@ pub fn execute(
                     a.bar.set_style(style.clone());
                     a.bar.set_prefix(spec.label());
                     a.bar.set_message(format!("0/{} h", plan.hours));
-                    info!(run = %spec.label(), dir = %spec.dir.display(), "run started");
+                    multi.suspend(
+                        || info!(run = %spec.label(), dir = %spec.dir.display(), "run started"),
+                    );
                     active.push((i, a));
                 }
                 Err(e) => {
-                    warn!(run = %spec.label(), error = %format!("{e:#}"), "run could not start");
+                    multi.suspend(|| warn!(run = %spec.label(), error = %format!("{e:#}"), "run could not start"));
                     outcomes[i] = Some(Outcome::Failed(format!("{e:#}")));
                 }
             }
@@ -172,11 +176,11 @@ pub fn execute(
                         Outcome::Done => {
                             a.bar
                                 .finish_with_message(format!("done, {} violations", a.violations));
-                            info!(run = %a.spec.label(), violations = a.violations, "run finished");
+                            multi.suspend(|| info!(run = %a.spec.label(), violations = a.violations, "run finished"));
                         }
                         other => {
                             a.bar.abandon_with_message(format!("{other:?}"));
-                            warn!(run = %a.spec.label(), outcome = ?other, "run did not finish");
+                            multi.suspend(|| warn!(run = %a.spec.label(), outcome = ?other, "run did not finish"));
                         }
                     }
                     overall.inc(1);
@@ -186,7 +190,9 @@ pub fn execute(
                 Err(e) => {
                     let (i, a) = (*i, active.swap_remove(k).1);
                     a.bar.abandon_with_message("failed");
-                    warn!(run = %a.spec.label(), error = %format!("{e:#}"), "run failed");
+                    multi.suspend(
+                        || warn!(run = %a.spec.label(), error = %format!("{e:#}"), "run failed"),
+                    );
                     stop_children(a);
                     outcomes[i] = Some(Outcome::Failed(format!("{e:#}")));
                 }

@@ -1,0 +1,291 @@
+//! `astrea experiment` end to end: the real launcher running the real controller and the mock
+//! supervisor over iceoryx2, a short ISS short-cycle experiment (0.4 simulated hours, so one
+//! 15-minute window is decided per repetition). Checks the files and `results.json`'s schema,
+//! that a fixed seed with a modelled latency gives the same results twice, resume, Ctrl-C, and
+//! `astrea report`.
+//!
+//! The tests run one at a time (a lock): each runs learning controllers, and CI has 2 cores.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::path::Path;
+use std::process::{Command, Output, Stdio};
+use std::sync::Mutex;
+use std::time::Duration;
+
+use astrea_e2e::{bin, wait_until};
+use nix::sys::signal::{Signal, kill};
+use nix::unistd::Pid;
+use serde_json::Value;
+
+static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
+const PATIENCE: Duration = Duration::from_secs(600);
+
+fn experiment_args(out: &Path, extra: &[&str]) -> Vec<String> {
+    let mut v: Vec<String> = [
+        "experiment",
+        "--scenario",
+        "iss-short",
+        "--hours",
+        "0.4",
+        "--supervisor",
+        "mock",
+        "--latency",
+        "paper",
+        "--speed",
+        "max",
+        "--seed",
+        "7",
+        "--log-format",
+        "json",
+        "--out",
+    ]
+    .iter()
+    .map(|s| (*s).to_owned())
+    .collect();
+    v.push(out.to_string_lossy().into_owned());
+    v.extend(extra.iter().map(|s| (*s).to_owned()));
+    v
+}
+
+fn experiment(out: &Path, extra: &[&str]) -> Output {
+    let out = Command::new(bin("astrea"))
+        .args(experiment_args(out, extra))
+        .stdin(Stdio::null())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "astrea experiment failed ({}):\nstdout:\n{}\nstderr:\n{}",
+        out.status,
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+fn results(dir: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("results.json")).unwrap()).unwrap()
+}
+
+fn keys(v: &Value) -> Vec<String> {
+    let mut k: Vec<String> = v.as_object().unwrap().keys().cloned().collect();
+    k.sort();
+    k
+}
+
+fn csv_rows(path: &Path) -> Vec<csv::StringRecord> {
+    csv::Reader::from_path(path)
+        .unwrap()
+        .records()
+        .map(Result::unwrap)
+        .collect()
+}
+
+fn check_schema(r: &Value, repetitions: u64) {
+    for key in [
+        "scenario",
+        "hours",
+        "repetitions",
+        "window_min",
+        "limit_c",
+        "supervisor",
+        "latency_model",
+        "baseline",
+        "agentic",
+        "llm",
+        "wall_s",
+    ] {
+        assert!(r.get(key).is_some(), "results.json lacks {key}: {r}");
+    }
+    assert_eq!(r["scenario"], "iss-short");
+    assert_eq!(r["hours"], 0.4);
+    assert_eq!(r["repetitions"], repetitions);
+    assert_eq!(r["window_min"], 15.0);
+    assert_eq!(r["limit_c"], 57.0);
+    assert_eq!(r["supervisor"], "mock");
+    assert_eq!(r["latency_model"], "paper");
+    for arm in ["baseline", "agentic"] {
+        assert_eq!(
+            keys(&r[arm]),
+            ["cpu_util_pct", "episode_steps", "violations"],
+            "{arm}"
+        );
+        for metric in ["violations", "episode_steps", "cpu_util_pct"] {
+            assert_eq!(keys(&r[arm][metric]), ["mean", "std"], "{arm}.{metric}");
+            assert!(r[arm][metric]["mean"].as_f64().unwrap() >= 0.0);
+        }
+        // 0.4 h of ISS at full load: the plant violates within minutes (docs/plant.md).
+        assert!(
+            r[arm]["violations"]["mean"].as_f64().unwrap() > 0.0,
+            "{arm}"
+        );
+    }
+    assert_eq!(keys(&r["llm"]), ["decisions", "latency_s", "valid"]);
+    assert_eq!(keys(&r["llm"]["latency_s"]), ["max", "p50", "p90"]);
+    // One decided window (0–15 min) per repetition; the mock's decisions are valid.
+    assert_eq!(r["llm"]["decisions"], repetitions);
+    assert_eq!(r["llm"]["valid"], repetitions);
+    // The paper's first latency, 142.2 s, applied at the next control step.
+    assert_eq!(r["llm"]["latency_s"]["p50"], 143.0);
+    assert!(r["wall_s"].as_f64().unwrap() > 0.0);
+}
+
+#[test]
+fn an_experiment_writes_its_files_reproducibly_resumes_and_re_renders() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let root = tempfile::tempdir().unwrap();
+    let a = root.path().join("a/out");
+    let b = root.path().join("b/out");
+    let first = experiment(&a, &["--repetitions", "2", "--jobs", "2"]);
+    let stdout = String::from_utf8_lossy(&first.stdout);
+    assert!(
+        stdout.contains("| violations |"),
+        "no table printed:\n{stdout}"
+    );
+    assert!(stdout.contains("4 of 4 runs finished (4 now)"), "{stdout}");
+
+    // Files.
+    for f in [
+        "results.json",
+        "runs.csv",
+        "episodes.csv",
+        "alpha.csv",
+        "telemetry.csv",
+        "report.md",
+    ] {
+        assert!(a.join(f).is_file(), "{f} missing");
+    }
+    for fig in ["episode_length", "temperature", "alpha", "latency"] {
+        let png = std::fs::read(a.join(format!("{fig}.png"))).unwrap();
+        assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n", "{fig}.png is not a PNG");
+        let svg = std::fs::read_to_string(a.join(format!("{fig}.svg"))).unwrap();
+        assert!(svg.contains("<svg"), "{fig}.svg is not an SVG");
+    }
+    let r = results(&a);
+    check_schema(&r, 2);
+    let runs = csv_rows(&a.join("runs.csv"));
+    assert_eq!(runs.len(), 4);
+    let alpha = csv_rows(&a.join("alpha.csv"));
+    assert_eq!(alpha.len(), 2);
+    // The run store sits next to --out, one directory per run, baseline shared by key.
+    let store: Vec<String> = std::fs::read_dir(root.path().join("a/runs"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(store.len(), 4, "{store:?}");
+    assert_eq!(store.iter().filter(|n| n.contains("baseline")).count(), 2);
+    let report = std::fs::read_to_string(a.join("report.md")).unwrap();
+    assert!(report.contains("The paper's figures"), "{report}");
+
+    // Same command, another store: identical results apart from wall time.
+    experiment(&b, &["--repetitions", "2", "--jobs", "2"]);
+    let (mut ra, mut rb) = (r.clone(), results(&b));
+    ra.as_object_mut().unwrap().remove("wall_s");
+    rb.as_object_mut().unwrap().remove("wall_s");
+    assert_eq!(
+        ra, rb,
+        "a fixed seed with a modelled latency must reproduce results.json"
+    );
+    assert_eq!(
+        std::fs::read(a.join("episodes.csv")).unwrap(),
+        std::fs::read(b.join("episodes.csv")).unwrap()
+    );
+
+    // Again with the same --out: everything is found, nothing runs.
+    let again = experiment(&a, &["--repetitions", "2"]);
+    let stdout = String::from_utf8_lossy(&again.stdout);
+    assert!(stdout.contains("4 of 4 runs finished (0 now)"), "{stdout}");
+
+    // More repetitions: only the new ones run.
+    let more = experiment(&b, &["--repetitions", "3", "--jobs", "2"]);
+    let stdout = String::from_utf8_lossy(&more.stdout);
+    assert!(stdout.contains("6 of 6 runs finished (2 now)"), "{stdout}");
+    assert_eq!(results(&b)["finished"]["agentic"], 3);
+
+    // `astrea report` rebuilds report, figures and results.json from the CSVs.
+    for f in [
+        "report.md",
+        "temperature.png",
+        "latency.svg",
+        "results.json",
+    ] {
+        std::fs::remove_file(a.join(f)).ok();
+    }
+    std::fs::write(a.join("results.json"), serde_json::to_string(&r).unwrap()).unwrap();
+    let rep = Command::new(bin("astrea"))
+        .arg("report")
+        .arg(&a)
+        .output()
+        .unwrap();
+    assert!(
+        rep.status.success(),
+        "{}",
+        String::from_utf8_lossy(&rep.stderr)
+    );
+    assert!(a.join("report.md").is_file() && a.join("temperature.png").is_file());
+    assert!(a.join("latency.svg").is_file());
+    assert_eq!(results(&a), r);
+}
+
+#[test]
+fn ctrl_c_keeps_the_finished_runs_and_the_next_invocation_does_the_rest() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let root = tempfile::tempdir().unwrap();
+    let out = root.path().join("out");
+    let store = root.path().join("runs");
+    let mut child = Command::new(bin("astrea"))
+        .args(experiment_args(
+            &out,
+            &["--repetitions", "1", "--jobs", "1"],
+        ))
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    // With one job the baseline runs first; interrupt once it has finished.
+    let done_baseline = || {
+        std::fs::read_dir(&store).ok()?.find_map(|e| {
+            let p = e.ok()?.path();
+            let run: Value =
+                serde_json::from_str(&std::fs::read_to_string(p.join("run.json")).ok()?).ok()?;
+            (p.to_string_lossy().contains("baseline") && run["completed"] == true).then_some(p)
+        })
+    };
+    let baseline = wait_until(PATIENCE, "the baseline run to finish", || {
+        assert!(child.try_wait().unwrap().is_none(), "astrea exited early");
+        done_baseline()
+    });
+    // The agentic run is under way once its directory exists.
+    wait_until(PATIENCE, "the agentic run to start", || {
+        std::fs::read_dir(&store)
+            .ok()?
+            .filter_map(Result::ok)
+            .any(|e| e.file_name().to_string_lossy().contains("mock"))
+            .then_some(())
+    });
+    kill(Pid::from_raw(child.id() as i32), Signal::SIGINT).unwrap();
+    let status = wait_until(PATIENCE, "astrea to stop", || child.try_wait().unwrap());
+    assert_eq!(status.code(), Some(130), "interrupted runs exit with 130");
+    assert!(
+        baseline.join("run.json").is_file(),
+        "the finished run was kept"
+    );
+    // A stopped controller records its run as not completed (or never got to write it).
+    let agentic_done = std::fs::read_dir(&store)
+        .unwrap()
+        .filter_map(Result::ok)
+        .filter(|e| e.file_name().to_string_lossy().contains("mock"))
+        .any(|e| {
+            std::fs::read_to_string(e.path().join("run.json"))
+                .ok()
+                .and_then(|t| serde_json::from_str::<Value>(&t).ok())
+                .is_some_and(|v| v["completed"] == true)
+        });
+    assert!(!agentic_done, "the interrupted run must not look finished");
+
+    let rest = experiment(&out, &["--repetitions", "1", "--jobs", "1"]);
+    let stdout = String::from_utf8_lossy(&rest.stdout);
+    assert!(stdout.contains("2 of 2 runs finished (1 now)"), "{stdout}");
+    assert_eq!(results(&out)["finished"]["agentic"], 1);
+}

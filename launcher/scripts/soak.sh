@@ -70,10 +70,11 @@ rss=$(ps -o rss= -p "$LAUNCHER" | tr -d ' ')
 [ "${rss:-0}" -gt "$rss_max" ] && rss_max=$rss
 kill -TERM "$LAUNCHER"
 wait "$LAUNCHER" || true
-python3 - "$DIR" "$n" "$rss_max" "$DURATION" <<'PY'
+python3 - "$DIR" "$n" "$rss_max" "$DURATION" "$WINDOW_MIN" <<'PY'
 import json, sys
 from datetime import datetime
 d, faults, rss, duration = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), sys.argv[4]
+window_s = float(sys.argv[5]) * 60.0
 def recs(p):
     out = []
     for l in open(p, errors="replace"):
@@ -92,6 +93,13 @@ for e in deaths:
 stopped = ev(L, "launcher stopped")[-1]
 report = [r for r in C if "deadline_overruns" in r][-1]
 closes = ev(S, "window closed, asking the model")
+# Summaries lost: for every window the supervisor asked about, the episodes the controller
+# ended in it (by end time, as the supervisor assigns them) against the episodes it counted.
+ended = [r for r in ev(C, "episode ended")]
+lost = extra = 0
+for c in closes:
+    want = sum(1 for r in ended if int(r["end_time_s"] // window_s) == c["window"])
+    lost += max(0, want - c["episodes"]); extra += max(0, c["episodes"] - want)
 print(json.dumps({
     "duration_s": int(duration), "faults": faults,
     "kill9": (faults + 1) // 2, "sigstop": faults // 2,
@@ -102,6 +110,7 @@ print(json.dumps({
     "controller_deadline_overruns": report["deadline_overruns"],
     "controller_worst_period_ms": stopped.get("controller_worst_period_ms"),
     "decisions": len(decisions), "windows_asked": len(closes),
+    "summaries_lost": lost, "summaries_duplicated": extra,
     "death_to_next_decision_s": {"n": len(gaps), "min": min(gaps, default=None),
         "median": sorted(gaps)[len(gaps)//2] if gaps else None, "max": max(gaps, default=None)},
     "launcher_rss_kb_max": rss,

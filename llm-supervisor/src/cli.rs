@@ -15,7 +15,7 @@ use crate::backend::mock::{DEFAULT_SCRIPT, MockBackend};
 use crate::backend::rules::RulesBackend;
 use crate::eval::{self, EvalConfig};
 use crate::llama_check::{self, LlamaCheckError};
-use crate::prompt::PromptSet;
+use crate::prompt::{PromptSet, PromptVersion};
 use crate::supervisor::{self, SupervisorConfig};
 use crate::worker::{DecisionWorker, WorkerError};
 
@@ -119,6 +119,10 @@ pub struct LlamaArgs {
     /// limit gets its own prompt, cached then).
     #[arg(long, default_value_t = 60.0)]
     pub limit_c: f64,
+    /// Prompt version (`prompts/<version>/`): v1 is the paper's prompts as printed, v2 the same
+    /// content with fewer tokens to process and generate per decision.
+    #[arg(long, value_enum, default_value_t = PromptVersion::default())]
+    pub prompt_version: PromptVersion,
 }
 
 impl LlamaArgs {
@@ -179,6 +183,9 @@ pub struct EvalArgs {
     /// CPU threads for llama.cpp.
     #[arg(long, default_value_t = 1)]
     pub threads: i32,
+    /// Prompt version of the llama backend (see the supervisor's `--prompt-version`).
+    #[arg(long, value_enum, default_value_t = PromptVersion::default())]
+    pub prompt_version: PromptVersion,
 }
 
 /// Backends `eval` can evaluate.
@@ -245,10 +252,12 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         }),
         BackendKind::Llama => {
             let cfg = cli.llama.config();
+            let version = cli.llama.prompt_version;
             // The model is loaded and the system prompt cached on the worker thread, before
             // the loop starts; a failure there ends the process with its own exit code.
             DecisionWorker::spawn(move |serve| {
-                let prompts = PromptSet::v1().map_err(|e| BackendError::Failed(e.to_string()))?;
+                let prompts =
+                    PromptSet::new(version).map_err(|e| BackendError::Failed(e.to_string()))?;
                 let engine = LlamaEngine::load(cfg)?;
                 let mut session = engine.session(prompts)?;
                 serve.run(&mut session);
@@ -302,7 +311,7 @@ fn run_eval(args: &EvalArgs, llama: &LlamaArgs) -> anyhow::Result<ExitCode> {
                 }
                 Err(e) => return Err(e.into()),
             };
-            let mut session = engine.session(PromptSet::v1()?)?;
+            let mut session = engine.session(PromptSet::new(args.prompt_version)?)?;
             eval::run(&cfg, &mut session)?
         }
     };

@@ -1,4 +1,4 @@
-//! The answer grammar (`prompts/v1/tool_call.gbnf`) as llama.cpp's grammar sampler, used three
+//! The answer grammar (`prompts/vN/tool_call.gbnf`) as llama.cpp's grammar sampler, used three
 //! ways:
 //!
 //! - **as a check** ([`ToolGrammar::allows`]): the token sampled without the grammar is tested

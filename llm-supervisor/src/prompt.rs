@@ -2,9 +2,14 @@
 //! build time, so the binary is self-contained and the log's `prompt_version` names exactly what
 //! was shown).
 //!
+//! Two versions ship: [`PromptVersion::V1`], the paper's prompts as the paper prints them, and
+//! [`PromptVersion::V2`] (the default), the same content made cheaper to answer: the user
+//! prompt's one static sentence comes first (so it is part of the cached prefix), the answer's
+//! justification line is at most 48 characters (v1: 80) and the tool call is compact JSON.
+//!
 //! ```
-//! use llm_supervisor::prompt::PromptSet;
-//! let prompts = PromptSet::v1().unwrap();
+//! use llm_supervisor::prompt::{PromptSet, PromptVersion};
+//! let prompts = PromptSet::new(PromptVersion::V1).unwrap();
 //! let system = prompts.system(60.0).unwrap();
 //! assert!(system.contains("THERMAL LIMIT: 60°C"));
 //! assert!(system.contains("danger zone (≥59°C)"));
@@ -16,13 +21,52 @@ use ipc_types::decision::RESET_ALPHA;
 
 use crate::window::WindowStats;
 
-/// The prompt version this build embeds (the directory under `prompts/`).
-pub const PROMPT_VERSION: &str = "v1";
+/// A prompt version: a directory under `prompts/`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, clap::ValueEnum)]
+pub enum PromptVersion {
+    /// The paper's prompts (`prompts/v1/`).
+    V1,
+    /// The paper's content, fewer tokens per decision (`prompts/v2/`); the default.
+    #[default]
+    V2,
+}
 
-const SYSTEM_V1: &str = include_str!("../../prompts/v1/system.j2");
-const USER_V1: &str = include_str!("../../prompts/v1/user.j2");
-const TOOLS_V1: &str = include_str!("../../prompts/v1/tools.json");
-const GRAMMAR_V1: &str = include_str!("../../prompts/v1/tool_call.gbnf");
+impl PromptVersion {
+    /// Every shipped version, oldest first.
+    pub const ALL: [Self; 2] = [Self::V1, Self::V2];
+
+    /// The directory name under `prompts/` (`"v1"`, `"v2"`), as logged.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::V1 => "v1",
+            Self::V2 => "v2",
+        }
+    }
+
+    /// The embedded files: system template, user template, tools, grammar.
+    fn sources(self) -> [&'static str; 4] {
+        match self {
+            Self::V1 => [
+                include_str!("../../prompts/v1/system.j2"),
+                include_str!("../../prompts/v1/user.j2"),
+                include_str!("../../prompts/v1/tools.json"),
+                include_str!("../../prompts/v1/tool_call.gbnf"),
+            ],
+            Self::V2 => [
+                include_str!("../../prompts/v2/system.j2"),
+                include_str!("../../prompts/v2/user.j2"),
+                include_str!("../../prompts/v2/tools.json"),
+                include_str!("../../prompts/v2/tool_call.gbnf"),
+            ],
+        }
+    }
+}
+
+impl std::fmt::Display for PromptVersion {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
 
 /// The danger zone starts this far below the thermal limit, °C (the paper: 60 °C → 59 °C).
 pub const DANGER_MARGIN_C: f64 = 1.0;
@@ -39,8 +83,13 @@ pub enum PromptError {
         source: minijinja::Error,
     },
     /// `tools.json` is not valid JSON.
-    #[error("prompts/{PROMPT_VERSION}/tools.json: {0}")]
-    Tools(#[from] serde_json::Error),
+    #[error("prompts/{version}/tools.json: {source}")]
+    Tools {
+        /// The version.
+        version: PromptVersion,
+        /// Cause.
+        source: serde_json::Error,
+    },
     /// A value the prompt needs is not a finite number.
     #[error("cannot render the prompt: {what} is {value}")]
     NotFinite {
@@ -53,6 +102,7 @@ pub enum PromptError {
 
 /// The templates, tool definitions and grammar of one prompt version.
 pub struct PromptSet {
+    version: PromptVersion,
     env: Environment<'static>,
     tools: serde_json::Value,
     grammar: &'static str,
@@ -61,7 +111,7 @@ pub struct PromptSet {
 impl std::fmt::Debug for PromptSet {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("PromptSet")
-            .field("version", &PROMPT_VERSION)
+            .field("version", &self.version)
             .finish_non_exhaustive()
     }
 }
@@ -72,19 +122,37 @@ fn fixed(value: f64, decimals: u32) -> String {
 }
 
 impl PromptSet {
-    /// The `v1` prompts: the paper's.
-    pub fn v1() -> Result<Self, PromptError> {
+    /// The prompts of `version`.
+    pub fn new(version: PromptVersion) -> Result<Self, PromptError> {
+        let [system, user, tools, grammar] = version.sources();
         let mut env = Environment::new();
         env.add_filter("fixed", fixed);
-        for (name, src) in [("system", SYSTEM_V1), ("user", USER_V1)] {
+        for (name, src) in [("system", system), ("user", user)] {
             env.add_template(name, src)
                 .map_err(|source| PromptError::Template { name, source })?;
         }
         Ok(Self {
+            version,
             env,
-            tools: serde_json::from_str(TOOLS_V1)?,
-            grammar: GRAMMAR_V1,
+            tools: serde_json::from_str(tools)
+                .map_err(|source| PromptError::Tools { version, source })?,
+            grammar,
         })
+    }
+
+    /// The `v1` prompts: the paper's.
+    pub fn v1() -> Result<Self, PromptError> {
+        Self::new(PromptVersion::V1)
+    }
+
+    /// The `v2` prompts: the paper's content, fewer tokens per decision.
+    pub fn v2() -> Result<Self, PromptError> {
+        Self::new(PromptVersion::V2)
+    }
+
+    /// Which version this is.
+    pub fn version(&self) -> PromptVersion {
+        self.version
     }
 
     /// The system prompt for a thermal limit (the danger zone starts 1 °C below it).
@@ -119,6 +187,28 @@ impl PromptSet {
                 current_alpha => w.current_alpha,
             },
         )
+    }
+
+    /// The beginning of every user prompt, the same whatever the window: the common beginning
+    /// of two renders whose every value differs, cut after its last newline (a line boundary,
+    /// so the cached and the per-window text are tokenized the way the whole would be). Empty
+    /// for v1, whose user prompt starts with the window number; v2's static sentence for v2.
+    /// The llama backend caches it with the system prompt.
+    pub fn user_static_lead(&self) -> Result<String, PromptError> {
+        let probe = |k: u32| WindowStats {
+            window_id: u64::from(k),
+            end_s: f64::from(k + 1),
+            episodes: k + 1,
+            avg_duration_steps: f64::from(k + 1),
+            avg_gradient: 0.1 * f64::from(k + 1),
+            avg_danger_pct: f64::from(k + 1),
+            current_alpha: 0.1 * f64::from(k + 1),
+            limit_c: 60.0,
+        };
+        let (a, b) = (self.user(&probe(0))?, self.user(&probe(1))?);
+        let common = a.bytes().zip(b.bytes()).take_while(|(x, y)| x == y).count();
+        let cut = a[..common].rfind('\n').map_or(0, |i| i + 1);
+        Ok(a[..cut].to_owned())
     }
 
     /// The tool definitions (OpenAI function-calling form).
@@ -165,9 +255,9 @@ mod tests {
         }
     }
 
-    fn expected(name: &str) -> String {
+    fn expected(v: PromptVersion, name: &str) -> String {
         let path = format!(
-            "{}/../prompts/{PROMPT_VERSION}/expected/{name}",
+            "{}/../prompts/{v}/expected/{name}",
             env!("CARGO_MANIFEST_DIR")
         );
         std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"))
@@ -175,26 +265,78 @@ mod tests {
 
     #[test]
     fn system_prompt_snapshot_matches_the_paper_sample() {
-        let got = PromptSet::v1().unwrap().system(60.0).unwrap();
-        assert_eq!(got.trim_end(), expected("system_60c.txt").trim_end());
+        for v in PromptVersion::ALL {
+            let got = PromptSet::new(v).unwrap().system(60.0).unwrap();
+            assert_eq!(
+                got.trim_end(),
+                expected(v, "system_60c.txt").trim_end(),
+                "{v}"
+            );
+        }
     }
 
     #[test]
     fn user_prompt_snapshot_matches_the_paper_window_4() {
-        let got = PromptSet::v1().unwrap().user(&window4()).unwrap();
-        assert_eq!(got.trim_end(), expected("user_window4.txt").trim_end());
+        for v in PromptVersion::ALL {
+            let got = PromptSet::new(v).unwrap().user(&window4()).unwrap();
+            assert_eq!(
+                got.trim_end(),
+                expected(v, "user_window4.txt").trim_end(),
+                "{v}"
+            );
+        }
+    }
+
+    #[test]
+    fn v2_says_what_v1_says_in_another_order() {
+        let (v1, v2) = (PromptSet::v1().unwrap(), PromptSet::v2().unwrap());
+        let lines = |s: String| {
+            let mut l: Vec<String> = s.lines().map(str::to_owned).collect();
+            l.sort();
+            l
+        };
+        assert_eq!(
+            lines(v1.user(&window4()).unwrap()),
+            lines(v2.user(&window4()).unwrap())
+        );
+        // The system prompt differs only in the line that gives the call's form.
+        let (s1, s2) = (v1.system(60.0).unwrap(), v2.system(60.0).unwrap());
+        let differ: Vec<(&str, &str)> =
+            s1.lines().zip(s2.lines()).filter(|(a, b)| a != b).collect();
+        assert_eq!(differ.len(), 1, "{differ:?}");
+        assert!(
+            differ[0].1.starts_with("Call a tool as one JSON line"),
+            "{differ:?}"
+        );
+    }
+
+    #[test]
+    fn the_static_lead_of_the_user_prompt_is_its_window_independent_beginning() {
+        assert_eq!(PromptSet::v1().unwrap().user_static_lead().unwrap(), "");
+        let v2 = PromptSet::v2().unwrap();
+        let lead = v2.user_static_lead().unwrap();
+        assert!(lead.starts_with("Optimize for maximum CPU usage") && lead.ends_with('\n'));
+        assert!(!lead.contains("Window"), "{lead:?}");
+        assert!(v2.user(&window4()).unwrap().starts_with(&lead));
     }
 
     #[test]
     fn the_limit_and_danger_zone_follow_the_configured_limit() {
-        let got = PromptSet::v1().unwrap().system(57.0).unwrap();
-        assert!(got.contains("THERMAL LIMIT: 57°C"), "{got}");
-        assert!(got.contains("(≥56°C)"), "{got}");
+        for v in PromptVersion::ALL {
+            let got = PromptSet::new(v).unwrap().system(57.0).unwrap();
+            assert!(got.contains("THERMAL LIMIT: 57°C"), "{got}");
+            assert!(got.contains("(≥56°C)"), "{got}");
+        }
     }
 
     #[test]
     fn every_tool_is_defined_and_in_the_grammar() {
-        let p = PromptSet::v1().unwrap();
+        for v in PromptVersion::ALL {
+            tools_and_grammar_agree(&PromptSet::new(v).unwrap());
+        }
+    }
+
+    fn tools_and_grammar_agree(p: &PromptSet) {
         let names: Vec<&str> = p
             .tools()
             .as_array()

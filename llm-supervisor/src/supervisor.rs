@@ -102,7 +102,6 @@ pub fn run(
         prefix = names.prefix(),
         backend,
         window_s = cfg.window_s,
-        prompt_version = crate::prompt::PROMPT_VERSION,
         "supervisor started"
     );
 

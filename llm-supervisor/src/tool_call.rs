@@ -1,5 +1,5 @@
 //! The model's answer: one justification line, then one tool call as a JSON line (the form the
-//! grammar `prompts/v1/tool_call.gbnf` forces), parsed with serde_json into a tool and an α.
+//! grammars `prompts/vN/tool_call.gbnf` force), parsed with serde_json into a tool and an α.
 //!
 //! The grammar already makes an invalid answer impossible; this parser checks again anyway,
 //! because a grammar edit or another backend must not be able to slip an invalid action through.
@@ -134,6 +134,16 @@ mod tests {
         for (text, alpha) in cases {
             assert_eq!(parse_answer(&text, 0.33).unwrap().alpha, alpha, "{text}");
         }
+    }
+
+    #[test]
+    fn the_compact_form_of_prompts_v2_parses_the_same() {
+        let compact =
+            "Long episodes.\n{\"name\":\"decrease_exploration\",\"arguments\":{\"alpha\":0.05}}";
+        let a = parse_answer(compact, 0.3).unwrap();
+        assert_eq!((a.tool, a.alpha), (AlphaTool::Decrease, 0.05));
+        let keep = "Mixed.\n{\"name\":\"keep_alpha\",\"arguments\":{}}";
+        assert_eq!(parse_answer(keep, 0.31).unwrap().alpha, 0.31);
     }
 
     #[test]

@@ -10,7 +10,7 @@ use ipc_types::AlphaTool;
 use llm_supervisor::backend::BackendError;
 use llm_supervisor::backend::llama::{LlamaConfig, LlamaEngine};
 use llm_supervisor::grammar::ToolGrammar;
-use llm_supervisor::prompt::PromptSet;
+use llm_supervisor::prompt::{PromptSet, PromptVersion};
 use llm_supervisor::tool_call::in_range;
 use llm_supervisor::window::WindowStats;
 
@@ -41,43 +41,65 @@ fn lock() -> std::sync::MutexGuard<'static, ()> {
     LOCK.lock().unwrap_or_else(|e| e.into_inner())
 }
 
-fn call(name: &str, args: &str) -> String {
-    format!("Short episodes, explore more.\n{{\"name\": \"{name}\", \"arguments\": {args}}}")
+/// An answer in the form of `v`: v1 writes JSON with a space after `:` and `,`, v2 none.
+fn call(v: PromptVersion, name: &str, args: &str) -> String {
+    let json = format!("{{\"name\": \"{name}\", \"arguments\": {args}}}");
+    let json = match v {
+        PromptVersion::V1 => json,
+        PromptVersion::V2 => json.replace(": ", ":").replace(", ", ","),
+    };
+    format!("Short episodes, explore more.\n{json}")
 }
 
-fn alpha(name: &str, a: &str) -> String {
-    call(name, &format!("{{\"alpha\": {a}}}"))
+fn alpha(v: PromptVersion, name: &str, a: &str) -> String {
+    call(v, name, &format!("{{\"alpha\": {a}}}"))
+}
+
+/// The longest justification line each version allows.
+fn max_line(v: PromptVersion) -> usize {
+    match v {
+        PromptVersion::V1 => 80,
+        PromptVersion::V2 => 48,
+    }
 }
 
 #[test]
 fn the_grammar_accepts_every_tool_and_both_ends_of_every_range() {
     let _g = lock();
     let model = engine().model();
-    let mut g = ToolGrammar::new(model, PromptSet::v1().unwrap().grammar()).unwrap();
-    let good = [
-        alpha("increase_exploration", "0.4"),
-        alpha("increase_exploration", "0.40"),
-        alpha("increase_exploration", "0.56"),
-        alpha("increase_exploration", "0.8"),
-        alpha("increase_exploration", "0.80"),
-        alpha("moderate_exploration", "0.2"),
-        alpha("moderate_exploration", "0.20"),
-        alpha("moderate_exploration", "0.33"),
-        alpha("moderate_exploration", "0.4"),
-        alpha("moderate_exploration", "0.40"),
-        alpha("decrease_exploration", "0.05"),
-        alpha("decrease_exploration", "0.1"),
-        alpha("decrease_exploration", "0.19"),
-        alpha("decrease_exploration", "0.2"),
-        alpha("decrease_exploration", "0.20"),
-        call("keep_alpha", "{}"),
-        call("reset_alpha", "{}"),
-    ];
-    for text in &good {
-        assert!(g.accepts(model, text), "should accept: {text:?}");
-        // What the grammar accepts, the parser accepts, inside the tool's range.
-        let a = llm_supervisor::tool_call::parse_answer(text, 0.3).unwrap();
-        assert!(in_range(a.tool, a.alpha), "{text}");
+    for v in PromptVersion::ALL {
+        let mut g = ToolGrammar::new(model, PromptSet::new(v).unwrap().grammar()).unwrap();
+        let longest = format!(
+            "{}\n{}",
+            "x".repeat(max_line(v)),
+            call(v, "keep_alpha", "{}").split_once('\n').unwrap().1
+        );
+        let good = [
+            alpha(v, "increase_exploration", "0.4"),
+            alpha(v, "increase_exploration", "0.40"),
+            alpha(v, "increase_exploration", "0.56"),
+            alpha(v, "increase_exploration", "0.8"),
+            alpha(v, "increase_exploration", "0.80"),
+            alpha(v, "moderate_exploration", "0.2"),
+            alpha(v, "moderate_exploration", "0.20"),
+            alpha(v, "moderate_exploration", "0.33"),
+            alpha(v, "moderate_exploration", "0.4"),
+            alpha(v, "moderate_exploration", "0.40"),
+            alpha(v, "decrease_exploration", "0.05"),
+            alpha(v, "decrease_exploration", "0.1"),
+            alpha(v, "decrease_exploration", "0.19"),
+            alpha(v, "decrease_exploration", "0.2"),
+            alpha(v, "decrease_exploration", "0.20"),
+            call(v, "keep_alpha", "{}"),
+            call(v, "reset_alpha", "{}"),
+            longest,
+        ];
+        for text in &good {
+            assert!(g.accepts(model, text), "{v} should accept: {text:?}");
+            // What the grammar accepts, the parser accepts, inside the tool's range.
+            let a = llm_supervisor::tool_call::parse_answer(text, 0.3).unwrap();
+            assert!(in_range(a.tool, a.alpha), "{text}");
+        }
     }
 }
 
@@ -85,53 +107,66 @@ fn the_grammar_accepts_every_tool_and_both_ends_of_every_range() {
 fn the_grammar_rejects_everything_outside() {
     let _g = lock();
     let model = engine().model();
-    let mut g = ToolGrammar::new(model, PromptSet::v1().unwrap().grammar()).unwrap();
-    let long_line = "x".repeat(81);
-    let bad = [
-        // α just outside each range, or malformed.
-        alpha("increase_exploration", "0.39"),
-        alpha("increase_exploration", "0.81"),
-        alpha("increase_exploration", "0.9"),
-        alpha("increase_exploration", "1.0"),
-        alpha("increase_exploration", "0.405"),
-        alpha("moderate_exploration", "0.19"),
-        alpha("moderate_exploration", "0.41"),
-        alpha("moderate_exploration", "0.5"),
-        alpha("decrease_exploration", "0.04"),
-        alpha("decrease_exploration", "0.0"),
-        alpha("decrease_exploration", "0.21"),
-        alpha("decrease_exploration", "0.3"),
-        alpha("increase_exploration", "-0.5"),
-        alpha("increase_exploration", ".5"),
-        alpha("increase_exploration", "\"0.5\""),
-        // Wrong arguments, unknown tools.
-        call("increase_exploration", "{}"),
-        alpha("keep_alpha", "0.3"),
-        alpha("reset_alpha", "0.2"),
-        alpha("explode", "0.5"),
-        // Wrong shape.
-        "{\"name\": \"keep_alpha\", \"arguments\": {}}".to_owned(),
-        "Why.\nStill why.\n{\"name\": \"keep_alpha\", \"arguments\": {}}".to_owned(),
-        format!(
-            "{}\n{{\"name\": \"keep_alpha\", \"arguments\": {{}}}}",
-            long_line
-        ),
-        format!("{} and more", call("keep_alpha", "{}")),
-        format!("{}\n", call("keep_alpha", "{}")),
-        "Keep it {\"name\": \"keep_alpha\", \"arguments\": {}}".to_owned(),
-        // Incomplete: the end is not allowed before the call is closed.
-        "Short episodes.\n{\"name\": \"keep_alpha\", \"arguments\": {}".to_owned(),
-        "Short episodes.".to_owned(),
-    ];
-    for text in &bad {
-        assert!(!g.accepts(model, text), "should reject: {text:?}");
+    for v in PromptVersion::ALL {
+        let mut g = ToolGrammar::new(model, PromptSet::new(v).unwrap().grammar()).unwrap();
+        let keep = call(v, "keep_alpha", "{}");
+        let keep_json = keep.split_once('\n').unwrap().1.to_owned();
+        let other = match v {
+            PromptVersion::V1 => PromptVersion::V2,
+            PromptVersion::V2 => PromptVersion::V1,
+        };
+        let bad = [
+            // α just outside each range, or malformed.
+            alpha(v, "increase_exploration", "0.39"),
+            alpha(v, "increase_exploration", "0.81"),
+            alpha(v, "increase_exploration", "0.9"),
+            alpha(v, "increase_exploration", "1.0"),
+            alpha(v, "increase_exploration", "0.405"),
+            alpha(v, "moderate_exploration", "0.19"),
+            alpha(v, "moderate_exploration", "0.41"),
+            alpha(v, "moderate_exploration", "0.5"),
+            alpha(v, "decrease_exploration", "0.04"),
+            alpha(v, "decrease_exploration", "0.0"),
+            alpha(v, "decrease_exploration", "0.21"),
+            alpha(v, "decrease_exploration", "0.3"),
+            alpha(v, "increase_exploration", "-0.5"),
+            alpha(v, "increase_exploration", ".5"),
+            alpha(v, "increase_exploration", "\"0.5\""),
+            // Wrong arguments, unknown tools.
+            call(v, "increase_exploration", "{}"),
+            alpha(v, "keep_alpha", "0.3"),
+            alpha(v, "reset_alpha", "0.2"),
+            alpha(v, "explode", "0.5"),
+            // The other version's JSON spacing.
+            call(other, "keep_alpha", "{}"),
+            alpha(other, "moderate_exploration", "0.3"),
+            // Wrong shape.
+            keep_json.clone(),
+            format!("Why.\nStill why.\n{keep_json}"),
+            format!("{}\n{keep_json}", "x".repeat(max_line(v) + 1)),
+            format!("{keep} and more"),
+            format!("{keep}\n"),
+            format!("Keep it {keep_json}"),
+            // Incomplete: the end is not allowed before the call is closed.
+            keep.trim_end_matches('}').to_owned() + "}",
+            "Short episodes.".to_owned(),
+        ];
+        for text in &bad {
+            assert!(!g.accepts(model, text), "{v} should reject: {text:?}");
+        }
     }
 }
 
 #[test]
 fn window_4_gets_a_valid_reproducible_decision_with_its_measurements() {
     let _g = lock();
-    let mut s = engine().session(PromptSet::v1().unwrap()).unwrap();
+    for v in PromptVersion::ALL {
+        window_4_with(v);
+    }
+}
+
+fn window_4_with(v: PromptVersion) {
+    let mut s = engine().session(PromptSet::new(v).unwrap()).unwrap();
     assert!(s.prefix_tokens() > 300, "prefix {}", s.prefix_tokens());
     let w = WindowStats {
         window_id: 3,
@@ -146,6 +181,7 @@ fn window_4_gets_a_valid_reproducible_decision_with_its_measurements() {
     let (text, r) = s.answer(&w, true).unwrap();
     assert!(in_range(r.tool, r.alpha), "{text}");
     assert!(!r.justification.is_empty() && !r.justification.contains('\n'));
+    assert!(r.justification.chars().count() <= max_line(v), "{text}");
     assert!(
         r.prompt_tokens > 50 && (r.prompt_tokens as usize) < s.prefix_tokens(),
         "only the suffix is decoded: {} tokens",

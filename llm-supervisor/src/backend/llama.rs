@@ -2,12 +2,14 @@
 //! model's own chat template, its answer forced by the grammar into one valid tool call.
 //!
 //! **The cached prefix.** The chat-formatted prompt is `prefix + suffix`, where the prefix is
-//! everything before the user message's content (the system prompt with the tools, and the
-//! template's user header) and the suffix is the user message and the assistant header. The
-//! prefix only changes with the thermal limit, so its KV state is computed once (at start, for
-//! the configured limit) and every decision only trims the KV cache back to the prefix length
-//! and decodes the ~90 suffix tokens. The split is found by rendering the template twice with
-//! two different user contents and taking the common beginning, so it works for any template.
+//! everything before the user message's window-dependent content (the system prompt with the
+//! tools, the template's user header, and the user prompt's static beginning, which v2 has and
+//! v1 has not: [`PromptSet::user_static_lead`]) and the suffix is the rest of the user message
+//! and the assistant header. The prefix only changes with the thermal limit, so its KV state is
+//! computed once (at start, for the configured limit) and every decision only trims the KV cache
+//! back to the prefix length and decodes the suffix (~90 tokens with v1, ~65 with v2). The split
+//! is found by rendering the template twice with two different user contents and taking the
+//! common beginning, so it works for any template.
 //!
 //! **Sampling.** A seeded chain (top-k 40, top-p 0.95, min-p 0.05, temperature, then a seeded
 //! draw), seeded per decision with `seed ⊕ window_id`, so a decision is reproducible. The
@@ -166,6 +168,7 @@ impl LlamaEngine {
         s.ensure_prefix(self.cfg.limit_c)?;
         let n = s.prefix.as_ref().map_or(0, |p| p.tokens.len());
         info!(
+            prompt_version = s.prompts.version().name(),
             prefix_tokens = n,
             elapsed_s = started.elapsed().as_secs_f64(),
             "system prompt cached"
@@ -337,8 +340,10 @@ impl LlamaSession<'_> {
             return Ok(());
         }
         let system = self.prompts.system(limit_c).map_err(failed("prompt"))?;
-        let a = self.engine.chat(&system, "A")?;
-        let b = self.engine.chat(&system, "B")?;
+        // The user prompt's window-independent beginning (v2's static sentence) is cached too.
+        let lead = self.prompts.user_static_lead().map_err(failed("prompt"))?;
+        let a = self.engine.chat(&system, &format!("{lead}A"))?;
+        let b = self.engine.chat(&system, &format!("{lead}B"))?;
         let mut n = a.bytes().zip(b.bytes()).take_while(|(x, y)| x == y).count();
         while !a.is_char_boundary(n) {
             n -= 1;

@@ -3,6 +3,13 @@
 //! `<prefix>/heartbeat` carries the sender's role and pid, so a beat from a previous incarnation
 //! (history) or another process never counts for the current child.
 //!
+//! A beat counts whatever its state: `Starting` included. The supervisor beats `Starting` from
+//! its main thread while a worker thread loads the model and computes the cached prompt prefix,
+//! so once its first beat has arrived a supervisor stopped or hung while loading is caught by
+//! the heartbeat timeout, like one stopped later; the start-up timeout only covers the time to
+//! that first beat (exec, iceoryx2 node). (A loader thread that hangs while the main thread
+//! keeps beating is not caught here: that would need a deadline on leaving `Starting`.)
+//!
 //! [`Watch`] is the rule without I/O, tested with a fake clock; [`Heartbeats`] drains the
 //! service.
 

@@ -66,6 +66,10 @@ pub struct Cli {
     #[arg(long, default_value_t = 0)]
     pub mock_delay_ms: u64,
 
+    /// Mock backend: time its start-up takes, ms (stands in for loading a model; fault tests).
+    #[arg(long, default_value_t = 0)]
+    pub mock_load_ms: u64,
+
     /// Loop period, ms.
     #[arg(long, default_value_t = 20, value_parser = clap::value_parser!(u64).range(1..))]
     pub period_ms: u64,
@@ -241,12 +245,14 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 None => MockBackend::parse(&cli.mock_script)?,
             };
             let mut m = m.with_delay(Duration::from_millis(cli.mock_delay_ms));
-            DecisionWorker::spawn(move |serve| {
+            let load = Duration::from_millis(cli.mock_load_ms);
+            DecisionWorker::start(move |serve| {
+                std::thread::sleep(load);
                 serve.run(&mut m);
                 Ok(())
             })
         }
-        BackendKind::Rules => DecisionWorker::spawn(|serve| {
+        BackendKind::Rules => DecisionWorker::start(|serve| {
             serve.run(&mut RulesBackend);
             Ok(())
         }),
@@ -254,8 +260,9 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             let cfg = cli.llama.config();
             let version = cli.llama.prompt_version;
             // The model is loaded and the system prompt cached on the worker thread, before
-            // the loop starts; a failure there ends the process with its own exit code.
-            DecisionWorker::spawn(move |serve| {
+            // the loop starts, while the main thread beats `Starting`; a failure there ends the
+            // process with its own exit code.
+            DecisionWorker::start(move |serve| {
                 let prompts =
                     PromptSet::new(version).map_err(|e| BackendError::Failed(e.to_string()))?;
                 let engine = LlamaEngine::load(cfg)?;
@@ -265,15 +272,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             })
         }
     };
-    let worker = match worker {
-        Ok(w) => w,
-        Err(WorkerError::Init(e @ BackendError::ModelUnavailable(_))) => {
-            tracing::error!(error = %e, "cannot start: model unavailable");
-            eprintln!("llm-supervisor: error: {e}");
-            return Ok(ExitCode::from(EXIT_MODEL_UNAVAILABLE));
-        }
-        Err(e) => return Err(e.into()),
-    };
+    let worker = worker?;
     let cfg = SupervisorConfig {
         names,
         window_s,
@@ -286,8 +285,17 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         BackendKind::Rules => "rules",
         BackendKind::Llama => "llama",
     };
-    supervisor::run(&cfg, name, worker)?;
-    Ok(ExitCode::SUCCESS)
+    match supervisor::run(&cfg, name, worker) {
+        Ok(_) => Ok(ExitCode::SUCCESS),
+        Err(err) => match err.downcast_ref::<WorkerError>() {
+            Some(WorkerError::Init(e @ BackendError::ModelUnavailable(_))) => {
+                tracing::error!(error = %e, "cannot start: model unavailable");
+                eprintln!("llm-supervisor: error: {e}");
+                Ok(ExitCode::from(EXIT_MODEL_UNAVAILABLE))
+            }
+            _ => Err(err),
+        },
+    }
 }
 
 fn run_eval(args: &EvalArgs, llama: &LlamaArgs) -> anyhow::Result<ExitCode> {

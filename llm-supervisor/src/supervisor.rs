@@ -7,6 +7,10 @@
 //! while it is busy the loop keeps draining, closing windows and beating `Busy`. An answer that
 //! outlasted its window is published marked [`AlphaDecision::FLAG_LATE`]. A backend failure is
 //! logged and the next window starts normally. SIGTERM or SIGINT ends the loop.
+//!
+//! Before the loop, while the worker loads the backend (a model and its cached prompt prefix
+//! take seconds), the main thread already beats, with state `Starting`; a signal then stops the
+//! process without waiting for the load.
 
 use std::time::{Duration, Instant};
 
@@ -72,6 +76,15 @@ pub fn run(
         .create::<ipc::Service>()
         .context("cannot create the iceoryx2 node (is /dev/shm writable?)")?;
     let names = &cfg.names;
+    let mut heartbeat = HeartbeatPublisher::new(&node, names, ProcessRole::Supervisor)?;
+    if !wait_for_backend(&node, &mut heartbeat, &mut worker, backend, cfg.period)? {
+        let _ = heartbeat.beat(ProcessState::Stopping, 0.0);
+        info!(backend, "supervisor stopped while its backend was loading");
+        return Ok(SupervisorReport::default());
+    }
+    // The ports are opened once the backend is ready, so a restarted supervisor receives the
+    // summary history at that moment, as if it had loaded instantly (a summary buffer filling
+    // during a long load would drop the oldest).
     let summary_sub = open_episode_summary(&node, names)?
         .subscriber_builder()
         .buffer_size(EPISODE_SUMMARY_QOS.max_buffer)
@@ -97,7 +110,6 @@ pub fn run(
         .buffer_size(HEARTBEAT_QOS.max_buffer)
         .create()
         .map_err(port_error(names.heartbeat()))?;
-    let mut heartbeat = HeartbeatPublisher::new(&node, names, ProcessRole::Supervisor)?;
     info!(
         prefix = names.prefix(),
         backend,
@@ -215,6 +227,40 @@ pub fn run(
         "supervisor stopped"
     );
     Ok(report)
+}
+
+/// While the worker builds its backend (loading a model, computing the cached prompt prefix),
+/// beats `Starting` every `period`, so that the launcher's heartbeat timeout, not only its
+/// start-up timeout, covers the load: a supervisor stopped or hung while loading stops beating
+/// like one stopped later. Returns `false` when a termination signal came first; the init's
+/// failure (e.g. [`crate::backend::BackendError::ModelUnavailable`]) is the error.
+fn wait_for_backend(
+    node: &Node<ipc::Service>,
+    heartbeat: &mut HeartbeatPublisher,
+    worker: &mut DecisionWorker,
+    backend: &str,
+    period: Duration,
+) -> anyhow::Result<bool> {
+    if worker.is_ready() {
+        return Ok(true);
+    }
+    let started = Instant::now();
+    info!(backend, "backend loading");
+    loop {
+        // Mission time is not followed yet (the ports open after the load): 0.
+        let _ = heartbeat.beat(ProcessState::Starting, 0.0);
+        if worker.wait_ready(period)? {
+            info!(
+                backend,
+                elapsed_s = started.elapsed().as_secs_f64(),
+                "backend ready"
+            );
+            return Ok(true);
+        }
+        if node.wait(Duration::ZERO).is_err() {
+            return Ok(false);
+        }
+    }
 }
 
 fn log_closed(events: &[Closed]) {

@@ -4,8 +4,10 @@
 //! while one is in flight, and the loop keeps only the newest waiting window.
 //!
 //! The backend is built *on* the worker thread by an init closure (a llama.cpp context borrows
-//! its model, so the two are made and kept together there), and [`DecisionWorker::spawn`]
-//! returns only once it is ready, or with the init error (e.g. the model cannot be loaded).
+//! its model, so the two are made and kept together there). [`DecisionWorker::start`] returns at
+//! once and [`DecisionWorker::wait_ready`] reports when the init is done or how it failed (e.g.
+//! the model cannot be loaded), so the caller can beat `Starting` heartbeats meanwhile;
+//! [`DecisionWorker::spawn`] is the blocking form.
 //!
 //! ```
 //! use llm_supervisor::backend::rules::RulesBackend;
@@ -85,6 +87,8 @@ impl Serve {
 pub struct DecisionWorker {
     jobs: Option<Sender<(WindowStats, Instant)>>,
     done: Receiver<Finished>,
+    /// The init's outcome, until it has been received (`None`: ready).
+    starting: Option<Receiver<Result<(), BackendError>>>,
     in_flight: Option<u64>,
     handle: Option<JoinHandle<()>>,
 }
@@ -93,6 +97,17 @@ impl DecisionWorker {
     /// Starts the worker thread, runs `init` there, and waits until it calls [`Serve::run`]
     /// (ready) or returns an error.
     pub fn spawn<F>(init: F) -> Result<Self, WorkerError>
+    where
+        F: FnOnce(Serve) -> Result<(), BackendError> + Send + 'static,
+    {
+        let mut w = Self::start(init)?;
+        while !w.wait_ready(Duration::from_secs(3600))? {}
+        Ok(w)
+    }
+
+    /// Starts the worker thread and runs `init` there; returns at once. Jobs submitted before
+    /// the init is done wait for it; [`DecisionWorker::wait_ready`] tells when it is.
+    pub fn start<F>(init: F) -> Result<Self, WorkerError>
     where
         F: FnOnce(Serve) -> Result<(), BackendError> + Send + 'static,
     {
@@ -112,22 +127,41 @@ impl DecisionWorker {
                 }
             })
             .map_err(WorkerError::Spawn)?;
-        match ready_rx.recv() {
-            Ok(Ok(())) => Ok(Self {
-                jobs: Some(jobs_tx),
-                done: done_rx,
-                in_flight: None,
-                handle: Some(handle),
-            }),
-            Ok(Err(e)) => {
-                let _ = handle.join();
-                Err(WorkerError::Init(e))
-            }
-            Err(_) => {
-                let _ = handle.join();
-                Err(WorkerError::Gone)
+        Ok(Self {
+            jobs: Some(jobs_tx),
+            done: done_rx,
+            starting: Some(ready_rx),
+            in_flight: None,
+            handle: Some(handle),
+        })
+    }
+
+    /// Waits up to `timeout` for the init: `true` once the backend is ready (at once when it
+    /// already was), `false` while it is still being built, the init's error if it failed.
+    pub fn wait_ready(&mut self, timeout: Duration) -> Result<bool, WorkerError> {
+        let Some(rx) = self.starting.as_ref() else {
+            return Ok(true);
+        };
+        let outcome = match rx.recv_timeout(timeout) {
+            Ok(Ok(())) => Ok(true),
+            Ok(Err(e)) => Err(WorkerError::Init(e)),
+            Err(RecvTimeoutError::Timeout) => return Ok(false),
+            Err(RecvTimeoutError::Disconnected) => Err(WorkerError::Gone),
+        };
+        self.starting = None;
+        if outcome.is_err() {
+            self.jobs = None;
+            if let Some(h) = self.handle.take() {
+                let _ = h.join();
             }
         }
+        outcome
+    }
+
+    /// Whether the backend is ready (the init's success has been seen by
+    /// [`DecisionWorker::wait_ready`]).
+    pub fn is_ready(&self) -> bool {
+        self.starting.is_none() && self.handle.is_some()
     }
 
     /// Whether a job is in flight.
@@ -183,9 +217,11 @@ impl DecisionWorker {
 impl Drop for DecisionWorker {
     fn drop(&mut self) {
         // Closing the job channel ends the worker's loop after its current job. A job in flight
-        // is not waited for: the process is stopping and the answer would be discarded.
+        // is not waited for, nor an init still running (a model half loaded): the process is
+        // stopping and the answer would be discarded.
         self.jobs = None;
         if !self.busy()
+            && self.starting.is_none()
             && let Some(h) = self.handle.take()
         {
             let _ = h.join();
@@ -229,6 +265,48 @@ mod tests {
         assert_eq!(f.window.window_id, 7);
         assert!(f.elapsed >= Duration::from_millis(200));
         assert!(!w.busy());
+    }
+
+    #[test]
+    fn start_returns_before_the_init_is_done_and_wait_ready_tells_when() {
+        let (go_tx, go_rx) = mpsc::channel::<()>();
+        let mut w = DecisionWorker::start(move |serve| {
+            // The init blocks until the test lets it finish (a model being loaded).
+            let _ = go_rx.recv();
+            serve.run(&mut MockBackend::parse("keep").unwrap());
+            Ok(())
+        })
+        .unwrap();
+        assert!(!w.is_ready());
+        assert!(!w.wait_ready(Duration::from_millis(20)).unwrap());
+        // A job submitted now waits for the init.
+        w.submit(window(1)).unwrap();
+        go_tx.send(()).unwrap();
+        while !w.wait_ready(Duration::from_millis(20)).unwrap() {}
+        assert!(w.is_ready() && w.wait_ready(Duration::ZERO).unwrap());
+        let f = w.wait(Duration::from_secs(30)).unwrap().unwrap();
+        assert_eq!(f.window.window_id, 1);
+    }
+
+    #[test]
+    fn an_init_failure_is_returned_by_wait_ready() {
+        let mut w = DecisionWorker::start(|_serve| {
+            std::thread::sleep(Duration::from_millis(50));
+            Err(BackendError::ModelUnavailable("no such file".into()))
+        })
+        .unwrap();
+        let err = loop {
+            match w.wait_ready(Duration::from_millis(10)) {
+                Ok(false) => {}
+                Ok(true) => panic!("the init failed"),
+                Err(e) => break e,
+            }
+        };
+        assert!(
+            matches!(err, WorkerError::Init(BackendError::ModelUnavailable(_))),
+            "{err}"
+        );
+        assert!(!w.is_ready());
     }
 
     #[test]

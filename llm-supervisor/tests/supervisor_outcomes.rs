@@ -129,9 +129,21 @@ fn start(
     delay: Duration,
     exit_after: u64,
 ) -> (Arc<AtomicUsize>, JoinHandle<SupervisorReport>) {
+    start_loading(names, window_s, delay, exit_after, Duration::ZERO)
+}
+
+/// As [`start`], with a backend that takes `load` to build (a model being loaded).
+fn start_loading(
+    names: &ServiceNames,
+    window_s: f64,
+    delay: Duration,
+    exit_after: u64,
+    load: Duration,
+) -> (Arc<AtomicUsize>, JoinHandle<SupervisorReport>) {
     let calls = Arc::new(AtomicUsize::new(0));
     let c = calls.clone();
-    let worker = DecisionWorker::spawn(move |serve| {
+    let worker = DecisionWorker::start(move |serve| {
+        std::thread::sleep(load);
         let mock = MockBackend::parse("moderate:0.3")
             .unwrap()
             .with_delay(delay);
@@ -253,4 +265,39 @@ fn after_a_restart_past_windows_are_not_decided_again() {
     assert_eq!(calls.load(Ordering::SeqCst), 1);
     // The episodes of the open window were recovered from the history.
     assert_eq!(report.summaries, 5, "{report:?}");
+}
+
+/// While the backend loads (here 1.5 s), the supervisor already beats, `Starting`, so that a
+/// supervisor stopped or hung while loading its model is caught by the launcher's heartbeat
+/// timeout; then `Running`, and decisions as usual.
+#[test]
+fn the_supervisor_beats_starting_while_its_backend_loads() {
+    let names = prefix("loading");
+    let mut ctl = FakeController::new(&names);
+    let (calls, h) = start_loading(&names, 1.0, Duration::ZERO, 1, Duration::from_millis(1500));
+    // Windows closed before the load ended are past (not decided): summaries keep coming.
+    let mut next_s = 0.2;
+    let (decisions, states) = drive(&mut ctl, &h, 0.0, 0.02, |c, t| {
+        if t > next_s {
+            c.summary(t, ipc_types::SCHEMA_VERSION);
+            next_s += 0.25;
+        }
+    });
+    h.join().unwrap();
+    let starting = states
+        .iter()
+        .take_while(|s| **s == ProcessState::Starting)
+        .count();
+    // One beat per 5 ms period over 1.5 s: many; at least a few whatever the machine's load.
+    assert!(starting >= 3, "{starting} Starting beats before {states:?}");
+    assert!(
+        states[starting..].contains(&ProcessState::Running),
+        "{states:?}"
+    );
+    assert!(
+        !states[starting..].contains(&ProcessState::Starting),
+        "{states:?}"
+    );
+    assert_eq!(calls.load(Ordering::SeqCst), 1);
+    assert_eq!(decisions.len(), 1);
 }

@@ -387,6 +387,56 @@ fn a_stopped_supervisor_is_detected_by_its_heartbeat_and_replaced() {
     assert!(run.stop().success());
 }
 
+/// SIGSTOP the supervisor while its backend is still loading (a mock whose start-up takes ten
+/// minutes stands in for a model and its cached prompt prefix): it beats `Starting` while it
+/// loads, so the launcher notices the silence by the heartbeat timeout (1 s), not the start-up
+/// timeout (600 s, longer than this test waits), kills and replaces it; SIGTERM then stops the
+/// replacement, still loading, cleanly.
+#[test]
+fn a_supervisor_stopped_while_loading_is_detected_by_its_heartbeat() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let mut run = Run::start(
+        "sup-stop-loading",
+        "backend = \"mock\"\nwindow_min = 2.0\nheartbeat_timeout_s = 1.0\n\
+         startup_timeout_s = 600.0\nextra_args = [\"--mock-load-ms\", \"600000\"]\n",
+        "initial_delay_s = 0.2\n",
+    );
+    let sup = "llm-supervisor";
+    run.wait_child(sup, "backend loading", 1);
+    // Loading for several heartbeat timeouts is alive, not silence.
+    std::thread::sleep(Duration::from_secs(3));
+    assert!(run.about("heartbeat lost", sup).is_empty());
+    assert_eq!(run.about("child started", sup).len(), 1);
+    let loading = run.pid(sup);
+    nix::sys::signal::kill(nix::unistd::Pid::from_raw(loading as i32), Signal::SIGSTOP).unwrap();
+    let lost = run.wait_about("heartbeat lost", sup, 1);
+    assert_eq!(u64_of(&lost[0], "pid") as u32, loading);
+    assert_eq!(lost[0]["never_beat"], false, "{}", lost[0]);
+    run.wait_about("child started", sup, 2);
+    run.wait_child(sup, "backend loading", 2);
+    let exited = run.about("child exited", sup);
+    assert_eq!(exited[0]["signal"], 9, "{}", exited[0]);
+    assert!(
+        !pid_exists(loading),
+        "the stopped supervisor was not killed and reaped"
+    );
+    assert!(events_in(&run.log(sup), "supervisor started").is_empty());
+    assert_eq!(run.about("child started", "rl-controller").len(), 1);
+    assert!(run.stop().success(), "{}", run.launcher.log_text());
+    // The replacement, still loading, stopped on SIGTERM, not killed after the grace time.
+    let stopped = run.about("child stopped", sup);
+    assert_eq!(stopped.len(), 1, "{stopped:?}");
+    assert_eq!(stopped[0]["killed"], false, "{}", stopped[0]);
+    assert!(
+        events_in(
+            &run.log(sup),
+            "supervisor stopped while its backend was loading"
+        )
+        .len()
+            == 1
+    );
+}
+
 /// A supervisor that exits at once with code 3 (its model cannot be loaded): the restarts wait
 /// the model-unavailable delay, then the intensity cap slows them down; never sooner than
 /// scheduled; the controller is unaffected.

@@ -15,7 +15,7 @@ use crate::backend::mock::{DEFAULT_SCRIPT, MockBackend};
 use crate::backend::rules::RulesBackend;
 use crate::eval::{self, EvalConfig};
 use crate::llama_check::{self, LlamaCheckError};
-use crate::prompt::PromptSet;
+use crate::prompt::{PromptSet, PromptVersion};
 use crate::supervisor::{self, SupervisorConfig};
 use crate::worker::{DecisionWorker, WorkerError};
 
@@ -65,6 +65,10 @@ pub struct Cli {
     /// Mock backend: time each decision takes, ms (stands in for inference).
     #[arg(long, default_value_t = 0)]
     pub mock_delay_ms: u64,
+
+    /// Mock backend: time its start-up takes, ms (stands in for loading a model; fault tests).
+    #[arg(long, default_value_t = 0)]
+    pub mock_load_ms: u64,
 
     /// Loop period, ms.
     #[arg(long, default_value_t = 20, value_parser = clap::value_parser!(u64).range(1..))]
@@ -119,6 +123,10 @@ pub struct LlamaArgs {
     /// limit gets its own prompt, cached then).
     #[arg(long, default_value_t = 60.0)]
     pub limit_c: f64,
+    /// Prompt version (`prompts/<version>/`): v1 is the paper's prompts as printed, v2 the same
+    /// content with fewer tokens to process and generate per decision.
+    #[arg(long, value_enum, default_value_t = PromptVersion::default())]
+    pub prompt_version: PromptVersion,
 }
 
 impl LlamaArgs {
@@ -179,6 +187,9 @@ pub struct EvalArgs {
     /// CPU threads for llama.cpp.
     #[arg(long, default_value_t = 1)]
     pub threads: i32,
+    /// Prompt version of the llama backend (see the supervisor's `--prompt-version`).
+    #[arg(long, value_enum, default_value_t = PromptVersion::default())]
+    pub prompt_version: PromptVersion,
 }
 
 /// Backends `eval` can evaluate.
@@ -234,21 +245,26 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 None => MockBackend::parse(&cli.mock_script)?,
             };
             let mut m = m.with_delay(Duration::from_millis(cli.mock_delay_ms));
-            DecisionWorker::spawn(move |serve| {
+            let load = Duration::from_millis(cli.mock_load_ms);
+            DecisionWorker::start(move |serve| {
+                std::thread::sleep(load);
                 serve.run(&mut m);
                 Ok(())
             })
         }
-        BackendKind::Rules => DecisionWorker::spawn(|serve| {
+        BackendKind::Rules => DecisionWorker::start(|serve| {
             serve.run(&mut RulesBackend);
             Ok(())
         }),
         BackendKind::Llama => {
             let cfg = cli.llama.config();
+            let version = cli.llama.prompt_version;
             // The model is loaded and the system prompt cached on the worker thread, before
-            // the loop starts; a failure there ends the process with its own exit code.
-            DecisionWorker::spawn(move |serve| {
-                let prompts = PromptSet::v1().map_err(|e| BackendError::Failed(e.to_string()))?;
+            // the loop starts, while the main thread beats `Starting`; a failure there ends the
+            // process with its own exit code.
+            DecisionWorker::start(move |serve| {
+                let prompts =
+                    PromptSet::new(version).map_err(|e| BackendError::Failed(e.to_string()))?;
                 let engine = LlamaEngine::load(cfg)?;
                 let mut session = engine.session(prompts)?;
                 serve.run(&mut session);
@@ -256,15 +272,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             })
         }
     };
-    let worker = match worker {
-        Ok(w) => w,
-        Err(WorkerError::Init(e @ BackendError::ModelUnavailable(_))) => {
-            tracing::error!(error = %e, "cannot start: model unavailable");
-            eprintln!("llm-supervisor: error: {e}");
-            return Ok(ExitCode::from(EXIT_MODEL_UNAVAILABLE));
-        }
-        Err(e) => return Err(e.into()),
-    };
+    let worker = worker?;
     let cfg = SupervisorConfig {
         names,
         window_s,
@@ -277,8 +285,17 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         BackendKind::Rules => "rules",
         BackendKind::Llama => "llama",
     };
-    supervisor::run(&cfg, name, worker)?;
-    Ok(ExitCode::SUCCESS)
+    match supervisor::run(&cfg, name, worker) {
+        Ok(_) => Ok(ExitCode::SUCCESS),
+        Err(err) => match err.downcast_ref::<WorkerError>() {
+            Some(WorkerError::Init(e @ BackendError::ModelUnavailable(_))) => {
+                tracing::error!(error = %e, "cannot start: model unavailable");
+                eprintln!("llm-supervisor: error: {e}");
+                Ok(ExitCode::from(EXIT_MODEL_UNAVAILABLE))
+            }
+            _ => Err(err),
+        },
+    }
 }
 
 fn run_eval(args: &EvalArgs, llama: &LlamaArgs) -> anyhow::Result<ExitCode> {
@@ -302,7 +319,7 @@ fn run_eval(args: &EvalArgs, llama: &LlamaArgs) -> anyhow::Result<ExitCode> {
                 }
                 Err(e) => return Err(e.into()),
             };
-            let mut session = engine.session(PromptSet::v1()?)?;
+            let mut session = engine.session(PromptSet::new(args.prompt_version)?)?;
             eval::run(&cfg, &mut session)?
         }
     };

@@ -230,7 +230,8 @@ pub struct SupervisorConfig {
     /// Heartbeat timeout, s (it beats while inferring, from its main loop). Default 5.
     #[serde(default = "default_heartbeat_timeout_s")]
     pub heartbeat_timeout_s: f64,
-    /// First-heartbeat timeout, s (loading the model). Default 60.
+    /// Time from spawn to the first heartbeat, s (the supervisor beats `Starting` while it loads
+    /// the model, so the heartbeat timeout covers the load itself). Default 60.
     #[serde(default = "default_startup_timeout_s")]
     pub startup_timeout_s: f64,
 }

@@ -55,7 +55,9 @@ impl Actor {
         let p = self.params.views();
         let mut x = obs.shallow_clone();
         for l in 0..self.n_hidden {
-            x = p[2 * l + 1].addmm(&x, &p[2 * l]).relu();
+            x = p[2 * l + 1].addmm(&x, &p[2 * l]);
+            // In place: ReLU's backward needs only its output.
+            let _ = x.relu_();
         }
         let head = p[2 * self.n_hidden + 1].addmm(&x, &p[2 * self.n_hidden]);
         let mean = head.narrow(1, 0, self.act_dim);
@@ -79,6 +81,12 @@ impl Actor {
             .log()
             .sum_dim_intlist(1, false, Kind::Float);
         (action, gauss - squash)
+    }
+
+    /// A sample `tanh(mean + std·eps)` without its log-probability (acting, not learning).
+    pub fn sample_action(&self, obs: &Tensor, eps: &Tensor) -> Tensor {
+        let (mean, log_std) = self.forward(obs);
+        (mean + log_std.exp() * eps).tanh()
     }
 
     /// The deterministic action `tanh(mean)`.

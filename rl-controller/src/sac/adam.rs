@@ -44,30 +44,24 @@ impl Adam {
         }
     }
 
-    /// One update of `params` from its accumulated gradient, which is then zeroed.
-    /// A buffer without a gradient (no backward reached it) is left alone.
-    pub fn step(&mut self, params: &mut Tensor) {
-        let grad = params.grad();
-        if !grad.defined() {
-            return;
-        }
+    /// One update of `params` (in place) from its gradient `grad`, laid out alike.
+    pub fn step(&mut self, params: &mut Tensor, grad: &Tensor) {
         self.step += 1;
         let t = self.step as f64;
         let bc1 = 1.0 - BETA1.powf(t);
         let bc2 = 1.0 - BETA2.powf(t);
         tch::no_grad(|| {
-            // m ← β1 m + (1−β1) g ;  v ← β2 v + (1−β2) g²
-            let _ = self.m.lerp_(&grad, 1.0 - BETA1);
-            let _ = self.v.g_mul_scalar_(BETA2);
-            let _ = self.v.addcmul_(&(&grad * (1.0 - BETA2)), &grad);
-            // p ← p − lr/bc1 · m / (√(v/bc2) + ε), as p + m / denom with a negative denom.
+            // m ← β1 m + (1−β1) g ;  v ← β2 v + (1−β2) g² = lerp(v, g², 1−β2)
+            let _ = self.m.lerp_(grad, 1.0 - BETA1);
+            let _ = self.v.lerp_(&grad.square(), 1.0 - BETA2);
+            // p ← p − lr/bc1 · m / (√v/√bc2 + ε), as p + m / denom with
+            // denom = −(bc1/lr)(√v/√bc2 + ε): the sign and scale folded into two scalar ops.
+            let k = -bc1 / self.lr;
             let mut denom = self.v.sqrt();
-            let _ = denom.g_mul_scalar_(1.0 / bc2.sqrt());
-            let _ = denom.g_add_scalar_(EPS);
-            let _ = denom.g_mul_scalar_(-bc1 / self.lr);
+            let _ = denom.g_mul_scalar_(k / bc2.sqrt());
+            let _ = denom.g_add_scalar_(k * EPS);
             let _ = params.addcdiv_(&self.m, &denom);
         });
-        params.zero_grad();
     }
 
     /// Steps taken.
@@ -96,31 +90,28 @@ impl Adam {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use tch::Kind;
 
     #[test]
     fn first_step_moves_each_parameter_by_lr_against_its_gradient() {
-        let mut p = Tensor::from_slice(&[1.0f32, -1.0, 0.5]).set_requires_grad(true);
+        let mut p = Tensor::from_slice(&[1.0f32, -1.0, 0.5]);
         let mut adam = Adam::new(&p, 0.1);
         // loss = 3 p0 − 2 p1 + 0 p2
-        let loss = (&p * Tensor::from_slice(&[3.0f32, -2.0, 0.0])).sum(Kind::Float);
-        loss.backward();
-        adam.step(&mut p);
+        let g = Tensor::from_slice(&[3.0f32, -2.0, 0.0]);
+        adam.step(&mut p, &g);
         let got = tensor_to_vec(&p);
         assert!((got[0] - 0.9).abs() < 1e-6, "{got:?}");
         assert!((got[1] - -0.9).abs() < 1e-6, "{got:?}");
         assert_eq!(got[2], 0.5, "zero gradient, no move");
-        assert_eq!(tensor_to_vec(&p.grad()), vec![0.0; 3], "gradient zeroed");
     }
 
     #[test]
     fn matches_the_textbook_update_over_several_steps() {
-        let mut p = Tensor::from_slice(&[2.0f32]).set_requires_grad(true);
+        let mut p = Tensor::from_slice(&[2.0f32]);
         let mut adam = Adam::new(&p, 0.01);
         let (mut x, mut m, mut v) = (2.0f64, 0.0f64, 0.0f64);
         for t in 1..=5 {
-            (&p * &p).sum(Kind::Float).backward(); // g = 2p
-            adam.step(&mut p);
+            let g = &p * 2.0;
+            adam.step(&mut p, &g);
             let g = 2.0 * x;
             m = BETA1 * m + (1.0 - BETA1) * g;
             v = BETA2 * v + (1.0 - BETA2) * g * g;

@@ -10,7 +10,7 @@
 //! Setting α ([`Sac::set_alpha`]) writes log α itself, the tensor both losses read, and freezes
 //! tuning: assigning an "α field" would change nothing (the trap SB3 users hit, FACTS).
 
-use tch::{Device, Kind, Tensor};
+use tch::{Device, Kind, Reduction, Tensor};
 
 use super::actor::Actor;
 use super::adam::Adam;
@@ -41,7 +41,7 @@ pub struct Sac {
     pub actor: Actor,
     /// The twin critics and their targets.
     pub critic: TwinCritic,
-    /// log α, a one-element leaf.
+    /// log α, a one-element tensor (its gradient is written out in [`Sac::update`]).
     pub log_alpha: Tensor,
     pub(crate) opt_actor: Adam,
     pub(crate) opt_critic: Adam,
@@ -55,6 +55,7 @@ pub struct Sac {
 impl Sac {
     /// A fresh learner. `cfg` should have passed [`SacConfig::validate`].
     pub fn new(cfg: &SacConfig, obs_dim: usize, act_dim: usize, mode: AlphaMode) -> Self {
+        super::alloc::retain_freed_memory();
         let actor = Actor::new(
             obs_dim,
             act_dim,
@@ -62,8 +63,7 @@ impl Sac {
             (cfg.log_std_min, cfg.log_std_max),
         );
         let critic = TwinCritic::new(obs_dim, act_dim, &cfg.hidden);
-        let log_alpha =
-            Tensor::from_slice(&[cfg.initial_alpha.ln() as f32]).set_requires_grad(true);
+        let log_alpha = Tensor::from_slice(&[cfg.initial_alpha.ln() as f32]);
         let lr = cfg.learning_rate;
         Self {
             opt_actor: Adam::new(&actor.params.flat, lr),
@@ -136,7 +136,7 @@ impl Sac {
                 self.actor.deterministic(&o)
             } else {
                 let eps = Tensor::randn([1, self.act_dim as i64], (Kind::Float, Device::Cpu));
-                self.actor.sample(&o, &eps).0
+                self.actor.sample_action(&o, &eps)
             };
             Vec::<f32>::try_from(a.view([-1])).unwrap_or_else(|_| vec![0.0; self.act_dim])
         })
@@ -159,48 +159,45 @@ impl Sac {
         eps_next: &Tensor,
     ) -> UpdateStats {
         let tuning = self.mode == AlphaMode::Auto || !self.tuning_frozen;
-        let alpha_t = self.log_alpha.detach().exp();
-        let alpha = alpha_t.double_value(&[0]);
+        // α from before this update's own α step, in both losses (SB3's order). A plain
+        // scalar: the losses never differentiate through it.
+        let log_alpha = self.log_alpha.double_value(&[0]);
+        let alpha = log_alpha.exp();
 
         let (a_pi, logp_pi) = self.actor.sample(&batch.obs, eps_pi);
 
+        // α loss −log α · mean(log π + H̄): its gradient −mean(log π + H̄) is written out,
+        // so no graph is built for a one-element parameter.
         let alpha_loss = if tuning {
-            let loss =
-                -(&self.log_alpha * (logp_pi.detach() + self.target_entropy)).mean(Kind::Float);
-            loss.backward();
-            self.opt_alpha.step(&mut self.log_alpha);
-            Some(loss.double_value(&[]))
+            let grad = (logp_pi.detach().mean(Kind::Float) + self.target_entropy).neg();
+            let g = grad.double_value(&[]);
+            self.opt_alpha.step(&mut self.log_alpha, &grad.view([1]));
+            Some(log_alpha * g)
         } else {
             None
         };
 
         let y = tch::no_grad(|| {
             let (a_next, logp_next) = self.actor.sample(&batch.next_obs, eps_next);
-            let q_next = self
-                .critic
-                .q_target(&batch.next_obs, &a_next)
-                .amin(0, false);
-            let soft = q_next - &alpha_t * logp_next.unsqueeze(1);
-            &batch.reward + (-&batch.terminated + 1.0) * soft * self.cfg.gamma
+            let (q1, q2) = self.critic.q_target(&batch.next_obs, &a_next);
+            let soft = q1.min_other(&q2) - logp_next.unsqueeze(1) * alpha;
+            // y = r + γ (1 − terminated) soft
+            let not_done = (-&batch.terminated + 1.0) * self.cfg.gamma;
+            soft * not_done + &batch.reward
         });
 
-        let q = self.critic.q(&batch.obs, &batch.act);
-        let critic_loss = (q - y.unsqueeze(0))
-            .square()
-            .mean_dim(1, false, Kind::Float)
-            .sum(Kind::Float)
-            * 0.5;
-        critic_loss.backward();
-        self.opt_critic.step(&mut self.critic.params.flat);
+        // ½ Σᵢ MSE(Qᵢ, y)
+        let (q1, q2) = self.critic.q(&batch.obs, &batch.act);
+        let critic_loss =
+            (q1.mse_loss(&y, Reduction::Mean) + q2.mse_loss(&y, Reduction::Mean)) * 0.5;
+        let grad = self.critic.params.grad(&critic_loss);
+        self.opt_critic.step(&mut self.critic.params.flat, &grad);
 
-        let q_pi = self
-            .critic
-            .q_input_grad_only(&batch.obs, &a_pi)
-            .amin(0, false)
-            .squeeze_dim(1);
-        let actor_loss = (&alpha_t * &logp_pi - q_pi).mean(Kind::Float);
-        actor_loss.backward();
-        self.opt_actor.step(&mut self.actor.params.flat);
+        let (q1, q2) = self.critic.q_input_grad_only(&batch.obs, &a_pi);
+        let q_pi = q1.min_other(&q2).squeeze_dim(1);
+        let actor_loss = (logp_pi * alpha - q_pi).mean(Kind::Float);
+        let grad = self.actor.params.grad(&actor_loss);
+        self.opt_actor.step(&mut self.actor.params.flat, &grad);
 
         self.critic.update_target(self.cfg.tau);
         self.updates += 1;

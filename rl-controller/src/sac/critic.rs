@@ -1,5 +1,16 @@
-//! Twin Q critics, fused: both networks' weights are stacked (`[2, in, out]`) and evaluated
-//! with one batched matmul per layer, so the pair costs one kernel per layer instead of two.
+//! Twin Q critics in one flat buffer, evaluated as two plain matmul chains.
+//!
+//! Layout of the buffer, per layer: critic 1's weight `[in, out]`, critic 2's, critic 1's bias
+//! `[out]`, critic 2's (the same bytes as a stacked `[2, in, out]` weight and `[2, 1, out]`
+//! bias, which is how checkpoints of format 1 hold them). Each critic's weights are their own
+//! autograd leaves, so a backward writes each gradient once, straight into its place.
+//!
+//! Why not one batched matmul (`baddbmm`) per layer over stacked weights, as before: measured
+//! (thread CPU time, `benches/sac_parts.rs`) at obs 48 / act 15 / [256, 256] / batch 256, the
+//! forward costs the same and forward + backward was 2.84 ms fused against 2.4 ms for two
+//! `addmm` chains; with per-weight leaves a fused variant (one wide first layer, `baddbmm`
+//! after) only drew level (2.41 ms). The pair is "fused" where it pays: one buffer, one Adam
+//! step, one Polyak step, one concatenated input.
 //! The target critics are a Polyak-averaged copy of the same buffer.
 
 use tch::Tensor;
@@ -9,11 +20,13 @@ use super::flat::{FlatParams, Layout};
 /// The pair of Q networks and their targets.
 #[derive(Debug)]
 pub struct TwinCritic {
-    /// Online parameters: per layer (w `[2, in, out]`, b `[2, 1, out]`).
+    /// Online parameters, per layer `[w₁, w₂, b₁, b₂]` (see the module doc).
     pub params: FlatParams,
     /// Target parameters (no gradients), same layout.
     pub target: FlatParams,
     n_layers: usize,
+    obs_dim: i64,
+    act_dim: i64,
 }
 
 impl TwinCritic {
@@ -25,11 +38,13 @@ impl TwinCritic {
             .collect();
         let mut layout = Layout::default();
         for w in widths.windows(2) {
-            layout.add(&[2, w[0], w[1]]);
-            layout.add(&[2, 1, w[1]]);
+            layout.add(&[w[0], w[1]]);
+            layout.add(&[w[0], w[1]]);
+            layout.add(&[w[1]]);
+            layout.add(&[w[1]]);
         }
         let params = layout.build(|i, _| {
-            let bound = 1.0 / (widths[i / 2] as f64).sqrt();
+            let bound = 1.0 / (widths[i / 4] as f64).sqrt();
             (-bound, bound)
         });
         let target = params.frozen_copy();
@@ -37,35 +52,51 @@ impl TwinCritic {
             params,
             target,
             n_layers: widths.len() - 1,
+            obs_dim: obs_dim as i64,
+            act_dim: act_dim as i64,
         }
     }
 
-    fn run(&self, p: &[Tensor], obs: &Tensor, act: &Tensor) -> Tensor {
-        let x = Tensor::cat(&[obs, act], 1);
-        let (b, d) = (x.size()[0], x.size()[1]);
-        let mut h = x.unsqueeze(0).expand([2, b, d], false);
-        for l in 0..self.n_layers {
-            h = p[2 * l + 1].baddbmm(&h, &p[2 * l], 1.0, 1.0);
-            if l + 1 < self.n_layers {
-                h = h.relu();
-            }
+    /// Critic `c`'s layers after the first, from its first pre-activation `h`.
+    fn rest(&self, p: &[Tensor], c: usize, mut h: Tensor) -> Tensor {
+        for l in 1..self.n_layers {
+            // In place: ReLU's backward needs only its output, which the next matmul keeps.
+            let _ = h.relu_();
+            h = p[4 * l + 2 + c].addmm(&h, &p[4 * l + c]);
         }
         h
     }
 
-    /// Q values of both critics, `[2, B, 1]`, with gradients to the online weights.
-    pub fn q(&self, obs: &Tensor, act: &Tensor) -> Tensor {
+    /// Both critics on the concatenated input: one matmul of width `obs + act` per critic
+    /// for the first layer.
+    fn run(&self, p: &[Tensor], obs: &Tensor, act: &Tensor) -> (Tensor, Tensor) {
+        let x = Tensor::cat(&[obs, act], 1);
+        let q = |c: usize| self.rest(p, c, p[2 + c].addmm(&x, &p[c]));
+        (q(0), q(1))
+    }
+
+    /// Q values of both critics, each `[B, 1]`, with gradients to the online weights.
+    pub fn q(&self, obs: &Tensor, act: &Tensor) -> (Tensor, Tensor) {
         self.run(&self.params.views(), obs, act)
     }
 
     /// Q values through weights cut off from autograd: gradients reach the action (and so the
-    /// actor) but no critic weight gradient is computed and thrown away.
-    pub fn q_input_grad_only(&self, obs: &Tensor, act: &Tensor) -> Tensor {
-        self.run(&self.params.detached_views(), obs, act)
+    /// actor) but no critic weight gradient is computed and thrown away. The first layer is
+    /// split into its observation rows and its action rows, so that the backward computes the
+    /// input gradient for the 15 action columns only, not for the 48 observation columns.
+    pub fn q_input_grad_only(&self, obs: &Tensor, act: &Tensor) -> (Tensor, Tensor) {
+        let p = self.params.detached_views();
+        let q = |c: usize| {
+            let w = &p[c];
+            let mut h = p[2 + c].addmm(obs, &w.narrow(0, 0, self.obs_dim));
+            let _ = h.addmm_(act, &w.narrow(0, self.obs_dim, self.act_dim));
+            self.rest(&p, c, h)
+        };
+        (q(0), q(1))
     }
 
     /// Q values of the target critics.
-    pub fn q_target(&self, obs: &Tensor, act: &Tensor) -> Tensor {
+    pub fn q_target(&self, obs: &Tensor, act: &Tensor) -> (Tensor, Tensor) {
         self.run(&self.target.views(), obs, act)
     }
 
@@ -74,5 +105,34 @@ impl TwinCritic {
         tch::no_grad(|| {
             let _ = self.target.flat.lerp_(&self.params.flat, tau);
         });
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use tch::{Device, Kind};
+
+    #[test]
+    fn the_split_first_layer_gives_the_same_q_and_action_gradient() {
+        tch::manual_seed(1);
+        let critic = TwinCritic::new(3, 2, &[8, 8]);
+        let opts = (Kind::Float, Device::Cpu);
+        let obs = Tensor::randn([4, 3], opts);
+        let act = Tensor::randn([4, 2], opts);
+        let grads = |split: bool| {
+            let a = act.copy().set_requires_grad(true);
+            let (q1, q2) = if split {
+                critic.q_input_grad_only(&obs, &a)
+            } else {
+                critic.q(&obs, &a)
+            };
+            let q = q1.min_other(&q2);
+            let g = Tensor::run_backward(&[q.sum(Kind::Float)], &[&a], false, false);
+            (q.detach(), g[0].shallow_clone())
+        };
+        let ((q_full, g_full), (q_split, g_split)) = (grads(false), grads(true));
+        assert!(q_full.allclose(&q_split, 1e-5, 1e-6, false));
+        assert!(g_full.allclose(&g_split, 1e-5, 1e-6, false));
     }
 }

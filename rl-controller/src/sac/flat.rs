@@ -1,7 +1,13 @@
-//! Parameters of one network kept in a single flat leaf tensor, with each weight a view into it.
+//! Parameters of one network kept in a single flat buffer, with each weight a view into it.
 //!
-//! One leaf per network means one gradient buffer, one Adam update, one Polyak update and one
-//! zeroing per step instead of one per layer, and a checkpoint is one `Vec<f32>` per network.
+//! One buffer per network means one Adam update and one Polyak update per step instead of one
+//! per layer, and a checkpoint is one `Vec<f32>` per network.
+//!
+//! Each weight is its own autograd leaf that shares the buffer's storage. Gradients are taken
+//! with [`FlatParams::grad`] (autograd's `grad`, nothing accumulated into `.grad`) and
+//! concatenated into one flat gradient. Were the weights views of a single gradient-tracking
+//! leaf instead, every backward would build one zero-filled buffer-sized gradient per weight
+//! (the backward of a slice) and add them up, and every step would zero `.grad` again.
 
 use tch::{Device, Kind, Tensor};
 
@@ -20,12 +26,16 @@ impl Slot {
     }
 }
 
-/// A flat, gradient-tracking parameter buffer and the layout of its views.
+/// A flat parameter buffer and the layout of its views.
 #[derive(Debug)]
 pub struct FlatParams {
-    /// The leaf tensor (1-D, f32).
+    /// The buffer (1-D, f32, not itself tracked by autograd): written in place by Adam,
+    /// Polyak averaging and checkpoint loads.
     pub flat: Tensor,
     slots: Vec<Slot>,
+    /// Per parameter, a view of `flat`: a gradient-tracking leaf for online networks, a plain
+    /// view for frozen copies.
+    leaves: Vec<Tensor>,
 }
 
 /// Builds the layout of a [`FlatParams`].
@@ -60,35 +70,70 @@ impl Layout {
             let (lo, hi) = init(i, &s.shape);
             let _ = flat.narrow(0, s.offset, s.numel()).uniform_(lo, hi);
         }
-        FlatParams {
-            flat: flat.set_requires_grad(true),
-            slots: self.slots,
-        }
+        FlatParams::with_views(flat, self.slots, true)
     }
 }
 
 impl FlatParams {
-    /// A view of parameter `i`, part of the autograd graph of the flat leaf.
-    pub fn view(&self, i: usize) -> Tensor {
-        let s = &self.slots[i];
-        self.flat
-            .narrow(0, s.offset, s.numel())
-            .view(s.shape.as_slice())
+    fn with_views(flat: Tensor, slots: Vec<Slot>, track: bool) -> FlatParams {
+        let leaves = slots
+            .iter()
+            .map(|s| {
+                // `detach` keeps the storage: Adam's in-place writes to `flat` are seen here.
+                let v = flat
+                    .narrow(0, s.offset, s.numel())
+                    .view(s.shape.as_slice())
+                    .detach();
+                if track { v.set_requires_grad(true) } else { v }
+            })
+            .collect();
+        FlatParams {
+            flat,
+            slots,
+            leaves,
+        }
     }
 
-    /// Views of every parameter, in insertion order.
+    /// Parameter `i` (a gradient-tracking leaf in an online network).
+    pub fn view(&self, i: usize) -> Tensor {
+        self.leaves[i].shallow_clone()
+    }
+
+    /// Every parameter, in insertion order.
     pub fn views(&self) -> Vec<Tensor> {
-        (0..self.slots.len()).map(|i| self.view(i)).collect()
+        self.leaves.iter().map(Tensor::shallow_clone).collect()
     }
 
     /// Views of every parameter cut off from autograd (no weight gradients are computed
     /// through them: used where only input gradients are wanted).
     pub fn detached_views(&self) -> Vec<Tensor> {
-        let flat = self.flat.detach();
         self.slots
             .iter()
-            .map(|s| flat.narrow(0, s.offset, s.numel()).view(s.shape.as_slice()))
+            .map(|s| {
+                self.flat
+                    .narrow(0, s.offset, s.numel())
+                    .view(s.shape.as_slice())
+            })
             .collect()
+    }
+
+    /// The gradient of the scalar `loss` with respect to every parameter, as one flat tensor
+    /// laid out like [`FlatParams::flat`]. Nothing is accumulated anywhere and the graph is
+    /// freed; a parameter the loss does not reach gets zeros.
+    pub fn grad(&self, loss: &Tensor) -> Tensor {
+        let grads = Tensor::run_backward(&[loss], &self.leaves, false, false);
+        let parts: Vec<Tensor> = grads
+            .iter()
+            .zip(&self.leaves)
+            .map(|(g, p)| {
+                if g.defined() {
+                    g.view([-1])
+                } else {
+                    p.detach().zeros_like().view([-1])
+                }
+            })
+            .collect();
+        Tensor::cat(&parts, 0)
     }
 
     /// Number of scalar parameters.
@@ -98,10 +143,7 @@ impl FlatParams {
 
     /// An independent copy with gradients off (for target networks).
     pub fn frozen_copy(&self) -> FlatParams {
-        FlatParams {
-            flat: self.flat.detach().copy(),
-            slots: self.slots.clone(),
-        }
+        FlatParams::with_views(self.flat.copy(), self.slots.clone(), false)
     }
 
     /// The values, for checkpoints.
@@ -151,20 +193,24 @@ mod tests {
     use super::*;
 
     #[test]
-    fn views_share_the_flat_buffer_and_its_gradient() {
+    fn views_share_the_flat_buffer_and_the_gradient_is_flat() {
         let mut layout = Layout::default();
         let w = layout.add(&[2, 3]);
         let b = layout.add(&[3]);
-        let p = layout.build(|_, _| (1.0, 1.0));
-        assert_eq!(p.numel(), 9);
+        let unused = layout.add(&[1]);
+        let mut p = layout.build(|_, _| (1.0, 1.0));
+        assert_eq!(p.numel(), 10);
         let x = Tensor::from_slice(&[1.0f32, 2.0]).view([1, 2]);
         let y = x.matmul(&p.view(w)) + p.view(b);
-        y.sum(Kind::Float).backward();
-        // d/dw = x broadcast, d/db = 1.
+        // d/dw = x broadcast, d/db = 1, the unused parameter 0.
         assert_eq!(
-            tensor_to_vec(&p.flat.grad()),
-            vec![1., 1., 1., 2., 2., 2., 1., 1., 1.]
+            tensor_to_vec(&p.grad(&y.sum(Kind::Float))),
+            vec![1., 1., 1., 2., 2., 2., 1., 1., 1., 0.]
         );
+        assert!(!p.view(w).grad().defined(), "nothing accumulated");
+        // An in-place write to the buffer is seen through the views.
+        p.load(&[3.0; 10]).unwrap();
+        assert_eq!(tensor_to_vec(&p.view(unused)), vec![3.0]);
     }
 
     #[test]
@@ -175,7 +221,7 @@ mod tests {
         let x = Tensor::from_slice(&[3.0f32]).set_requires_grad(true);
         let y = &x * &p.detached_views()[w];
         y.sum(Kind::Float).backward();
-        assert!(!p.flat.grad().defined());
+        assert!(!p.view(w).grad().defined());
         assert_eq!(tensor_to_vec(&x.grad()), vec![2.0]);
     }
 

@@ -3,6 +3,7 @@
 pub mod actor;
 pub mod adam;
 pub mod agent;
+pub mod alloc;
 pub mod config;
 pub mod critic;
 pub mod flat;

@@ -1,5 +1,12 @@
 //! Adam (Kingma & Ba, with PyTorch's defaults β = (0.9, 0.999), ε = 1e-8) on one flat buffer,
 //! written out so that its state can be checkpointed (tch's optimiser state is opaque).
+//!
+//! The step is one fused pass over parameters, gradient and both moments (tch exposes neither
+//! `_fused_adam_` nor the `_foreach_` ops): as separate tensor ops it reads and writes the
+//! 164 k critic values seven times, allocates two temporaries and costs ≈ 200 µs; fused, it
+//! touches each value once. It computes what the tensor ops in `Coeffs::ops` compute (the
+//! fallback for tensors that are not contiguous CPU f32), to the last bit or so: libtorch's
+//! vectorised `lerp` rounds once through an FMA, the plain loop twice.
 
 use serde::{Deserialize, Serialize};
 use tch::Tensor;
@@ -46,21 +53,32 @@ impl Adam {
 
     /// One update of `params` (in place) from its gradient `grad`, laid out alike.
     pub fn step(&mut self, params: &mut Tensor, grad: &Tensor) {
+        self.step_parts(params, std::slice::from_ref(grad));
+    }
+
+    /// One update of `params` from its gradient given in consecutive pieces (one per weight,
+    /// as [`super::flat::FlatParams::grads`] returns them), so it need not be concatenated.
+    ///
+    /// # Panics
+    /// If the pieces do not add up to the length of `params` (a programming error).
+    pub fn step_parts(&mut self, params: &mut Tensor, grads: &[Tensor]) {
+        let total: usize = grads.iter().map(Tensor::numel).sum();
+        assert_eq!(total, params.numel(), "gradient length");
         self.step += 1;
-        let t = self.step as f64;
-        let bc1 = 1.0 - BETA1.powf(t);
-        let bc2 = 1.0 - BETA2.powf(t);
+        let c = Coeffs::at(self.step, self.lr);
         tch::no_grad(|| {
-            // m ← β1 m + (1−β1) g ;  v ← β2 v + (1−β2) g² = lerp(v, g², 1−β2)
-            let _ = self.m.lerp_(grad, 1.0 - BETA1);
-            let _ = self.v.lerp_(&grad.square(), 1.0 - BETA2);
-            // p ← p − lr/bc1 · m / (√v/√bc2 + ε), as p + m / denom with
-            // denom = −(bc1/lr)(√v/√bc2 + ε): the sign and scale folded into two scalar ops.
-            let k = -bc1 / self.lr;
-            let mut denom = self.v.sqrt();
-            let _ = denom.g_mul_scalar_(k / bc2.sqrt());
-            let _ = denom.g_add_scalar_(k * EPS);
-            let _ = params.addcdiv_(&self.m, &denom);
+            let mut offset = 0i64;
+            for g in grads {
+                let n = g.numel() as i64;
+                let g = g.contiguous().view([-1]);
+                let mut p = params.narrow(0, offset, n);
+                let mut m = self.m.narrow(0, offset, n);
+                let mut v = self.v.narrow(0, offset, n);
+                if !fused(&mut p, &g, &mut m, &mut v, c) {
+                    c.ops(&mut p, &g, &mut m, &mut v);
+                }
+                offset += n;
+            }
         });
     }
 
@@ -85,6 +103,117 @@ impl Adam {
         self.step = s.step;
         Ok(())
     }
+}
+
+/// The f32 coefficients of one step.
+#[derive(Debug, Clone, Copy)]
+struct Coeffs {
+    /// 1 − β1 (lerp weight of m).
+    w1: f32,
+    /// 1 − β2 (lerp weight of v).
+    w2: f32,
+    /// −(bc1/lr)/√bc2.
+    scale: f32,
+    /// −(bc1/lr)·ε.
+    shift: f32,
+}
+
+impl Coeffs {
+    /// The coefficients of step `t` (1-based).
+    fn at(t: u64, lr: f64) -> Self {
+        let t = t as f64;
+        let bc1 = 1.0 - BETA1.powf(t);
+        let bc2 = 1.0 - BETA2.powf(t);
+        // p ← p − lr/bc1 · m / (√v/√bc2 + ε), as p + m / denom with
+        // denom = −(bc1/lr)(√v/√bc2 + ε): the sign and scale folded into two scalar ops.
+        let k = -bc1 / lr;
+        Coeffs {
+            w1: (1.0 - BETA1) as f32,
+            w2: (1.0 - BETA2) as f32,
+            scale: (k / bc2.sqrt()) as f32,
+            shift: (k * EPS) as f32,
+        }
+    }
+
+    /// The step as tensor ops. `lerp` with a weight below ½ is `a + w (b − a)` in libtorch.
+    fn ops(self, p: &mut Tensor, g: &Tensor, m: &mut Tensor, v: &mut Tensor) {
+        let _ = m.lerp_(g, f64::from(self.w1));
+        let _ = v.lerp_(&g.square(), f64::from(self.w2));
+        let mut denom = v.sqrt();
+        let _ = denom.g_mul_scalar_(f64::from(self.scale));
+        let _ = denom.g_add_scalar_(f64::from(self.shift));
+        let _ = p.addcdiv_(m, &denom);
+    }
+
+    /// The same step on slices of equal length.
+    #[inline(always)]
+    fn run(self, p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32]) {
+        let n = p.len();
+        let (g, m, v) = (&g[..n], &mut m[..n], &mut v[..n]);
+        for i in 0..n {
+            m[i] += self.w1 * (g[i] - m[i]);
+            v[i] += self.w2 * (g[i] * g[i] - v[i]);
+            p[i] += m[i] / (v[i].sqrt() * self.scale + self.shift);
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f")]
+    fn run_avx512(self, p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32]) {
+        self.run(p, g, m, v);
+    }
+
+    fn run_best(self, p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32]) {
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU has AVX-512F, checked just above.
+            return unsafe { self.run_avx512(p, g, m, v) };
+        }
+        self.run(p, g, m, v);
+    }
+}
+
+/// The memory of a contiguous CPU f32 tensor, if it is one.
+fn f32_span(t: &Tensor) -> Option<(*mut f32, usize)> {
+    let ok = t.defined()
+        && t.kind() == tch::Kind::Float
+        && t.device() == tch::Device::Cpu
+        && t.is_contiguous();
+    ok.then(|| (t.data_ptr().cast::<f32>(), t.numel()))
+}
+
+/// Runs the fused step when all four tensors are contiguous CPU f32 of one length in four
+/// disjoint memory ranges; `false` (nothing done) otherwise.
+fn fused(p: &mut Tensor, g: &Tensor, m: &mut Tensor, v: &mut Tensor, c: Coeffs) -> bool {
+    let (Some(ps), Some(gs), Some(ms), Some(vs)) =
+        (f32_span(p), f32_span(g), f32_span(m), f32_span(v))
+    else {
+        return false;
+    };
+    let spans = [ps, gs, ms, vs];
+    let n = ps.1;
+    let range = |(ptr, len): (*mut f32, usize)| (ptr as usize, ptr as usize + 4 * len);
+    for (i, &a) in spans.iter().enumerate() {
+        for &b in &spans[i + 1..] {
+            let ((a0, a1), (b0, b1)) = (range(a), range(b));
+            if a.1 != n || b.1 != n || (a0 < b1 && b0 < a1) {
+                return false;
+            }
+        }
+    }
+    // SAFETY: each pointer addresses `n` initialised f32s owned by a live tensor borrowed for
+    // this call (contiguous CPU f32, checked by `f32_span`); the four ranges are disjoint
+    // (checked above), so the one shared and three exclusive slices do not alias. Other
+    // handles to the same storage (the parameter views) are not touched while the slices
+    // live: libtorch runs nothing concurrently on these tensors.
+    unsafe {
+        let p = std::slice::from_raw_parts_mut(ps.0, n);
+        let g = std::slice::from_raw_parts(gs.0, n);
+        let m = std::slice::from_raw_parts_mut(ms.0, n);
+        let v = std::slice::from_raw_parts_mut(vs.0, n);
+        c.run_best(p, g, m, v);
+    }
+    true
 }
 
 #[cfg(test)]
@@ -121,5 +250,27 @@ mod tests {
         }
         assert!((f64::from(tensor_to_vec(&p)[0]) - x).abs() < 1e-6);
         assert_eq!(adam.steps(), 5);
+    }
+
+    #[test]
+    fn the_fused_pass_matches_the_tensor_ops() {
+        tch::manual_seed(3);
+        let opts = (tch::Kind::Float, tch::Device::Cpu);
+        // 1000 values: vector bodies and scalar tails.
+        let start = Tensor::randn([1000], opts);
+        let (mut p1, mut p2) = (start.copy(), start.copy());
+        let mut adam = Adam::new(&p1, 3e-4);
+        let (mut m2, mut v2) = (start.zeros_like(), start.zeros_like());
+        for t in 1..=3 {
+            let g = Tensor::randn([1000], opts) * 0.1;
+            // In pieces, as the flat gradients come.
+            let parts = [g.narrow(0, 0, 600).copy(), g.narrow(0, 600, 400).copy()];
+            adam.step_parts(&mut p1, &parts);
+            Coeffs::at(t, 3e-4).ops(&mut p2, &g, &mut m2, &mut v2);
+        }
+        for (fused, ops) in [(&adam.m, &m2), (&adam.v, &v2), (&p1, &p2)] {
+            // A few ulps, more where m nearly cancels.
+            assert!(fused.allclose(ops, 1e-6, 1e-9, false));
+        }
     }
 }

@@ -190,14 +190,16 @@ impl Sac {
         let (q1, q2) = self.critic.q(&batch.obs, &batch.act);
         let critic_loss =
             (q1.mse_loss(&y, Reduction::Mean) + q2.mse_loss(&y, Reduction::Mean)) * 0.5;
-        let grad = self.critic.params.grad(&critic_loss);
-        self.opt_critic.step(&mut self.critic.params.flat, &grad);
+        let grads = self.critic.params.grads(&critic_loss);
+        self.opt_critic
+            .step_parts(&mut self.critic.params.flat, &grads);
 
         let (q1, q2) = self.critic.q_input_grad_only(&batch.obs, &a_pi);
         let q_pi = q1.min_other(&q2).squeeze_dim(1);
         let actor_loss = (logp_pi * alpha - q_pi).mean(Kind::Float);
-        let grad = self.actor.params.grad(&actor_loss);
-        self.opt_actor.step(&mut self.actor.params.flat, &grad);
+        let grads = self.actor.params.grads(&actor_loss);
+        self.opt_actor
+            .step_parts(&mut self.actor.params.flat, &grads);
 
         self.critic.update_target(self.cfg.tau);
         self.updates += 1;

@@ -121,19 +121,24 @@ impl FlatParams {
     /// laid out like [`FlatParams::flat`]. Nothing is accumulated anywhere and the graph is
     /// freed; a parameter the loss does not reach gets zeros.
     pub fn grad(&self, loss: &Tensor) -> Tensor {
+        Tensor::cat(&self.grads(loss), 0)
+    }
+
+    /// The same gradient as one 1-D piece per parameter, in layout order (what
+    /// [`super::adam::Adam::step_parts`] takes, saving the concatenation).
+    pub fn grads(&self, loss: &Tensor) -> Vec<Tensor> {
         let grads = Tensor::run_backward(&[loss], &self.leaves, false, false);
-        let parts: Vec<Tensor> = grads
+        grads
             .iter()
             .zip(&self.leaves)
             .map(|(g, p)| {
                 if g.defined() {
-                    g.view([-1])
+                    g.reshape([-1])
                 } else {
                     p.detach().zeros_like().view([-1])
                 }
             })
-            .collect();
-        Tensor::cat(&parts, 0)
+            .collect()
     }
 
     /// Number of scalar parameters.

@@ -62,6 +62,16 @@ fn main() {
             .params
             .grad(&(a.sum(Kind::Float) + lp.sum(Kind::Float)));
     });
+    time("actor forward (graph)", 200, || {
+        let _ = sac.actor.forward(&batch.obs);
+    });
+    time("actor forward + grad of mean.sum", 100, || {
+        let (m, _) = sac.actor.forward(&batch.obs);
+        let _ = sac.actor.params.grads(&m.sum(Kind::Float));
+    });
+    time("actor sample (graph)", 200, || {
+        let _ = sac.actor.sample(&batch.obs, &eps);
+    });
     time("critic q_target (no_grad)", 200, || {
         tch::no_grad(|| {
             let _ = sac.critic.q_target(&batch.next_obs, &batch.act);
@@ -293,6 +303,45 @@ fn main() {
         time("  empty 164k", 500, || {
             let _ = g.empty_like();
         });
+    }
+    {
+        let r = |a: i64, b: i64| Tensor::randn([a, b], opts);
+        let (h2, wh, g) = (r(256, 256), r(256, 30), r(256, 30));
+        let (o, g1, w2) = (r(256, 48), r(256, 256), r(256, 256));
+        let f = |m: f64, k: f64, n: f64, us: f64| 2.0 * m * k * n / us / 1e3;
+        let t = time("  mm h2[256x256] @ Wh[256x30]", 500, || {
+            let _ = h2.mm(&wh);
+        });
+        println!("      {:.0} GFLOP/s", f(256., 256., 30., t));
+        let t = time("  mm h2^T @ g[256x30] (W grad)", 500, || {
+            let _ = h2.tr().mm(&g);
+        });
+        println!("      {:.0} GFLOP/s", f(256., 256., 30., t));
+        let t = time("  mm g[256x30] @ Wh^T (input grad)", 500, || {
+            let _ = g.mm(&wh.tr());
+        });
+        println!("      {:.0} GFLOP/s", f(256., 30., 256., t));
+        let t = time("  mm obs^T[48x256] @ g1 (W1 grad)", 500, || {
+            let _ = o.tr().mm(&g1);
+        });
+        println!("      {:.0} GFLOP/s", f(48., 256., 256., t));
+        let t = time("  mm obs @ W1[48x256]", 500, || {
+            let _ = o.mm(&g1.narrow(0, 0, 48));
+        });
+        println!("      {:.0} GFLOP/s", f(256., 48., 256., t));
+        let t = time("  mm g1 @ W2^T (input grad)", 500, || {
+            let _ = g1.mm(&w2.tr());
+        });
+        println!("      {:.0} GFLOP/s", f(256., 256., 256., t));
+        let t = time("  mm h^T @ g1 (W2 grad)", 500, || {
+            let _ = h2.tr().mm(&g1);
+        });
+        println!("      {:.0} GFLOP/s", f(256., 256., 256., t));
+        let w2t = w2.tr().contiguous();
+        let t = time("  mm g1 @ W2^T (W2^T contiguous)", 500, || {
+            let _ = g1.mm(&w2t);
+        });
+        println!("      {:.0} GFLOP/s", f(256., 256., 256., t));
     }
     // raw matmul rates
     let a256 = Tensor::randn([256, 256], opts);

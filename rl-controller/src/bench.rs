@@ -59,9 +59,15 @@ fn macs(widths: &[usize]) -> f64 {
     widths.windows(2).map(|w| (w[0] * w[1]) as f64).sum()
 }
 
-/// Matmul FLOP of one update: target (actor fwd + 2 critics fwd on next obs), critic step
-/// (2 critics fwd + bwd with weight and input gradients), actor step (actor fwd + bwd, 2
-/// critics fwd + input-only bwd). Backward with weight and input gradients costs 2× forward.
+/// Matmul FLOP of one update, counting the products [`Sac::update`] actually computes (2 FLOP
+/// per multiply-accumulate), per sample of the batch:
+/// - actor: forward on obs (with graph) and on next obs (target), weight gradients, input
+///   gradients of every layer but the first (the observations need none);
+/// - critics (both): target forward on next obs; critic step forward, weight gradients, input
+///   gradients of every layer but the first; actor step forward through detached weights and
+///   input gradients only, of the first layer only for its action rows.
+///
+/// Element-wise work (activations, losses, Adam, Polyak) is not counted.
 pub fn update_flop(obs: usize, act: usize, hidden: &[usize], batch: usize) -> f64 {
     let actor: Vec<usize> = std::iter::once(obs)
         .chain(hidden.iter().copied())
@@ -71,9 +77,13 @@ pub fn update_flop(obs: usize, act: usize, hidden: &[usize], batch: usize) -> f6
         .chain(hidden.iter().copied())
         .chain([1])
         .collect();
-    let (a, c) = (macs(&actor), 2.0 * macs(&critic));
-    let per_sample = (a + c) + (c + 2.0 * c) + (a + 2.0 * a + c + c);
-    2.0 * per_sample * batch as f64
+    let (a, a_first) = (macs(&actor), (actor[0] * actor[1]) as f64);
+    // Both critics.
+    let (c, c_first) = (2.0 * macs(&critic), 2.0 * (critic[0] * critic[1]) as f64);
+    let c_first_act = 2.0 * (act * critic[1]) as f64;
+    let actor_work = 2.0 * a + a + (a - a_first);
+    let critic_work = c + (c + c + (c - c_first)) + (c + (c - c_first + c_first_act));
+    2.0 * (actor_work + critic_work) * batch as f64
 }
 
 /// The value at quantile `p` of an ascending slice (nearest rank).
@@ -166,10 +176,14 @@ mod tests {
 
     #[test]
     fn flop_count_matches_a_hand_count() {
-        // obs 1, act 1, no hidden layer: actor 1→2 (2 MACs), critics 2× 2→1 (4 MACs).
-        // target 2+4, critic step 4+8, actor step 2+4+4+4 → 32 MACs = 64 FLOP per sample.
-        assert_eq!(update_flop(1, 1, &[], 1), 64.0);
-        assert_eq!(update_flop(1, 1, &[], 256), 64.0 * 256.0);
+        // obs 1, act 1, no hidden layer: actor 1→2 (2 MACs), critics 2× 2→1 (4 MACs, of
+        // which 2 on the action input). Actor: 2 forwards + weight gradients = 6 (its only
+        // layer is the first: no input gradient). Critics: target 4, step 4 + 4 (weights,
+        // no input gradient), actor step 4 + 2 (action input only) → 18. 24 MACs = 48 FLOP.
+        assert_eq!(update_flop(1, 1, &[], 1), 48.0);
+        assert_eq!(update_flop(1, 1, &[], 256), 48.0 * 256.0);
+        // The benchmark's shapes: 1 255 936 MACs per sample.
+        assert_eq!(update_flop(48, 15, &[256, 256], 1), 2.0 * 1_255_936.0);
     }
 
     #[test]

@@ -254,15 +254,17 @@ mod tests {
 
     #[test]
     fn the_fused_pass_matches_the_tensor_ops() {
-        tch::manual_seed(3);
-        let opts = (tch::Kind::Float, tch::Device::Cpu);
-        // 1000 values: vector bodies and scalar tails.
-        let start = Tensor::randn([1000], opts);
+        // Deterministic data (the global generator is shared with tests running alongside):
+        // 1000 values, vector bodies and scalar tails.
+        let wave = |phase: f64| {
+            (Tensor::arange(1000, (tch::Kind::Float, tch::Device::Cpu)) * 0.37 + phase).sin()
+        };
+        let start = wave(0.0);
         let (mut p1, mut p2) = (start.copy(), start.copy());
         let mut adam = Adam::new(&p1, 3e-4);
         let (mut m2, mut v2) = (start.zeros_like(), start.zeros_like());
         for t in 1..=3 {
-            let g = Tensor::randn([1000], opts) * 0.1;
+            let g = wave(t as f64) * 0.1;
             // In pieces, as the flat gradients come.
             let parts = [g.narrow(0, 0, 600).copy(), g.narrow(0, 600, 400).copy()];
             adam.step_parts(&mut p1, &parts);

@@ -5,7 +5,7 @@
 //! Two versions ship: [`PromptVersion::V1`], the paper's prompts as the paper prints them, and
 //! [`PromptVersion::V2`] (the default), the same content made cheaper to answer: the user
 //! prompt's one static sentence comes first (so it is part of the cached prefix), the answer's
-//! justification line is at most 48 characters (v1: 80) and the tool call is compact JSON.
+//! justification line is at most 32 characters (v1: 80) and the tool call is compact JSON.
 //!
 //! ```
 //! use llm_supervisor::prompt::{PromptSet, PromptVersion};

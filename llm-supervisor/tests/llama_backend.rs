@@ -59,7 +59,7 @@ fn alpha(v: PromptVersion, name: &str, a: &str) -> String {
 fn max_line(v: PromptVersion) -> usize {
     match v {
         PromptVersion::V1 => 80,
-        PromptVersion::V2 => 48,
+        PromptVersion::V2 => 32,
     }
 }
 

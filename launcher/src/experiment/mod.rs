@@ -181,7 +181,7 @@ pub fn run(a: &ExperimentArgs) -> anyhow::Result<ExitCode> {
             _ => None,
         })
         .collect();
-    let interrupted = outcomes.iter().any(|o| *o == Outcome::Interrupted);
+    let interrupted = outcomes.contains(&Outcome::Interrupted);
     if done.is_empty() {
         warn!("no run finished: nothing to report");
     } else {

@@ -10,6 +10,7 @@ use std::sync::OnceLock;
 
 use anyhow::{Context, anyhow};
 use plotters::coord::Shift;
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
 use super::collect::{AlphaRow, EpisodeRow, TelemetryRow};
@@ -71,6 +72,45 @@ fn err<E: std::fmt::Debug>(e: E) -> anyhow::Error {
     anyhow!("drawing: {e:?}")
 }
 
+type Chart<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// A chart with the house style: white background, caption, margins, labelled axes.
+fn chart<'a, DB: DrawingBackend + 'a>(
+    root: &'a DrawingArea<DB, Shift>,
+    caption: String,
+    x: std::ops::Range<f64>,
+    y: std::ops::Range<f64>,
+    (x_desc, y_desc): (&str, &str),
+) -> anyhow::Result<Chart<'a, DB>> {
+    root.fill(&WHITE).map_err(err)?;
+    let mut c = ChartBuilder::on(root)
+        .caption(caption, ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d(x, y)
+        .map_err(err)?;
+    c.configure_mesh()
+        .x_desc(x_desc)
+        .y_desc(y_desc)
+        .draw()
+        .map_err(err)?;
+    Ok(c)
+}
+
+/// Draws the legend and writes the file.
+fn finish<'a, DB: DrawingBackend + 'a>(
+    c: &mut Chart<'a, DB>,
+    root: &DrawingArea<DB, Shift>,
+) -> anyhow::Result<()> {
+    c.configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(err)?;
+    root.present().map_err(err)
+}
+
 fn range(values: impl Iterator<Item = f64>, pad: f64) -> (f64, f64) {
     let (lo, hi) = values.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
         (lo.min(v), hi.max(v))
@@ -123,31 +163,21 @@ fn episode_length<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     d: &FigureData,
 ) -> anyhow::Result<()> {
-    root.fill(&WHITE).map_err(err)?;
     let base = mean_length_by_index(d.episodes, Arm::Baseline);
     let agentic = mean_length_by_index(d.episodes, Arm::Agentic);
     let updates = alpha_update_indices(d.episodes, d.alpha);
     let x_max = base.iter().chain(&agentic).map(|p| p.0).fold(1.0, f64::max);
     let y_max = base.iter().chain(&agentic).map(|p| p.1).fold(1.0, f64::max) * 1.05;
-    let mut chart = ChartBuilder::on(root)
-        .caption(
-            format!(
-                "{}: episode length per iteration (mean over repetitions)",
-                d.scenario
-            ),
-            ("sans-serif", 20),
-        )
-        .margin(12)
-        .x_label_area_size(40)
-        .y_label_area_size(60)
-        .build_cartesian_2d(0.0..x_max, 0.0..y_max)
-        .map_err(err)?;
-    chart
-        .configure_mesh()
-        .x_desc("episode (iteration)")
-        .y_desc("episode length, steps")
-        .draw()
-        .map_err(err)?;
+    let mut chart = chart(
+        root,
+        format!(
+            "{}: episode length per iteration (mean over repetitions)",
+            d.scenario
+        ),
+        0.0..x_max,
+        0.0..y_max,
+        ("episode (iteration)", "episode length, steps"),
+    )?;
     for (i, x) in updates.iter().enumerate() {
         let s = chart
             .draw_series(DashedLineSeries::new(
@@ -172,20 +202,13 @@ fn episode_length<DB: DrawingBackend>(
             .label(name)
             .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], colour.stroke_width(2)));
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .draw()
-        .map_err(err)?;
-    root.present().map_err(err)
+    finish(&mut chart, root)
 }
 
 fn temperature<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     d: &FigureData,
 ) -> anyhow::Result<()> {
-    root.fill(&WHITE).map_err(err)?;
     let rep = d.telemetry.iter().map(|t| t.rep).min().unwrap_or(0);
     let rows = |arm: Arm| -> Vec<&TelemetryRow> {
         d.telemetry
@@ -207,25 +230,16 @@ fn temperature<DB: DrawingBackend>(
             .chain([d.limit_c]),
         0.05,
     );
-    let mut chart = ChartBuilder::on(root)
-        .caption(
-            format!(
-                "{}: peak temperature (repetition {rep}); grey = eclipse",
-                d.scenario
-            ),
-            ("sans-serif", 20),
-        )
-        .margin(12)
-        .x_label_area_size(40)
-        .y_label_area_size(60)
-        .build_cartesian_2d(0.0..x_max, y_lo..y_hi)
-        .map_err(err)?;
-    chart
-        .configure_mesh()
-        .x_desc("mission time, h")
-        .y_desc("°C")
-        .draw()
-        .map_err(err)?;
+    let mut chart = chart(
+        root,
+        format!(
+            "{}: peak temperature (repetition {rep}); grey = eclipse",
+            d.scenario
+        ),
+        0.0..x_max,
+        y_lo..y_hi,
+        ("mission time, h", "°C"),
+    )?;
     let phase = if base.is_empty() { &agentic } else { &base };
     let eclipse = phase
         .windows(2)
@@ -273,42 +287,26 @@ fn temperature<DB: DrawingBackend>(
         .map_err(err)?
         .label("limit")
         .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], BLACK));
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .draw()
-        .map_err(err)?;
-    root.present().map_err(err)
+    finish(&mut chart, root)
 }
 
 fn alpha_over_time<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     d: &FigureData,
 ) -> anyhow::Result<()> {
-    root.fill(&WHITE).map_err(err)?;
     let x_max = d
         .telemetry
         .iter()
         .map(|t| t.time_s / 3600.0)
         .fold(0.1, f64::max);
     let y_max = d.telemetry.iter().map(|t| t.alpha).fold(0.1, f64::max) * 1.05;
-    let mut chart = ChartBuilder::on(root)
-        .caption(
-            format!("{}: entropy coefficient α", d.scenario),
-            ("sans-serif", 20),
-        )
-        .margin(12)
-        .x_label_area_size(40)
-        .y_label_area_size(60)
-        .build_cartesian_2d(0.0..x_max, 0.0..y_max)
-        .map_err(err)?;
-    chart
-        .configure_mesh()
-        .x_desc("mission time, h")
-        .y_desc("α")
-        .draw()
-        .map_err(err)?;
+    let mut chart = chart(
+        root,
+        format!("{}: entropy coefficient α", d.scenario),
+        0.0..x_max,
+        0.0..y_max,
+        ("mission time, h", "α"),
+    )?;
     let mut reps: Vec<u32> = d.telemetry.iter().map(|t| t.rep).collect();
     reps.sort_unstable();
     reps.dedup();
@@ -332,20 +330,13 @@ fn alpha_over_time<DB: DrawingBackend>(
             }
         }
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .draw()
-        .map_err(err)?;
-    root.present().map_err(err)
+    finish(&mut chart, root)
 }
 
 fn latency<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     d: &FigureData,
 ) -> anyhow::Result<()> {
-    root.fill(&WHITE).map_err(err)?;
     let rep = d.alpha.iter().map(|a| a.rep).min().unwrap_or(0);
     let bars: Vec<f64> = d
         .alpha
@@ -356,25 +347,16 @@ fn latency<DB: DrawingBackend>(
     let window_s = d.window_min * 60.0;
     let y_max = bars.iter().copied().fold(window_s, f64::max) * 1.1;
     let n = bars.len().max(1) as f64;
-    let mut chart = ChartBuilder::on(root)
-        .caption(
-            format!(
-                "{}: decision latency, asked → applied (repetition {rep})",
-                d.scenario
-            ),
-            ("sans-serif", 20),
-        )
-        .margin(12)
-        .x_label_area_size(40)
-        .y_label_area_size(60)
-        .build_cartesian_2d(0.0..n, 0.0..y_max)
-        .map_err(err)?;
-    chart
-        .configure_mesh()
-        .x_desc("decision")
-        .y_desc("latency, mission s")
-        .draw()
-        .map_err(err)?;
+    let mut chart = chart(
+        root,
+        format!(
+            "{}: decision latency, asked → applied (repetition {rep})",
+            d.scenario
+        ),
+        0.0..n,
+        0.0..y_max,
+        ("decision", "latency, mission s"),
+    )?;
     chart
         .draw_series(bars.iter().enumerate().map(|(i, v)| {
             let x = i as f64;
@@ -393,13 +375,7 @@ fn latency<DB: DrawingBackend>(
         .map_err(err)?
         .label("window length")
         .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], BLACK));
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .draw()
-        .map_err(err)?;
-    root.present().map_err(err)
+    finish(&mut chart, root)
 }
 
 macro_rules! both {

@@ -61,8 +61,8 @@ pub struct ExperimentArgs {
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Runs at once (default: the number of cores).
-    #[arg(long)]
-    pub jobs: Option<usize>,
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..256))]
+    pub jobs: Option<u64>,
     /// Output directory (default: results/<scenario>-<supervisor>).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -150,9 +150,10 @@ pub fn run(a: &ExperimentArgs) -> anyhow::Result<ExitCode> {
             .context("cannot install the SIGINT/SIGTERM handlers")?;
     }
     let specs = plan.runs(&runs_dir);
-    let jobs = a
-        .jobs
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, usize::from));
+    let jobs = a.jobs.map_or_else(
+        || std::thread::available_parallelism().map_or(1, usize::from),
+        |j| j as usize,
+    );
     info!(
         scenario = plan.scenario.name(),
         hours = plan.hours,

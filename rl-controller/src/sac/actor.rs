@@ -6,9 +6,9 @@ use tch::{Kind, Tensor};
 use super::flat::{FlatParams, Layout};
 
 /// ln(2π)/2.
-const HALF_LN_2PI: f64 = 0.918_938_533_204_672_8;
+pub(crate) const HALF_LN_2PI: f64 = 0.918_938_533_204_672_8;
 /// SB3's guard inside log(1 − tanh²(u) + ε).
-const SQUASH_EPS: f64 = 1e-6;
+pub(crate) const SQUASH_EPS: f64 = 1e-6;
 
 /// Squashed-Gaussian policy network.
 #[derive(Debug)]
@@ -92,6 +92,16 @@ impl Actor {
     /// The deterministic action `tanh(mean)`.
     pub fn deterministic(&self, obs: &Tensor) -> Tensor {
         self.forward(obs).0.tanh()
+    }
+
+    /// Hidden layers.
+    pub fn hidden_layers(&self) -> usize {
+        self.n_hidden
+    }
+
+    /// The clamp on the log standard deviation.
+    pub fn log_std_bounds(&self) -> (f64, f64) {
+        (self.log_std_min, self.log_std_max)
     }
 
     /// Action dimensions.

@@ -12,6 +12,7 @@ use serde::{Deserialize, Serialize};
 use tch::Tensor;
 
 use super::flat::{LengthMismatch, copy_into, tensor_to_vec};
+use super::span::f32_span;
 
 /// First moment decay.
 pub const BETA1: f64 = 0.9;
@@ -171,15 +172,6 @@ impl Coeffs {
         }
         self.run(p, g, m, v);
     }
-}
-
-/// The memory of a contiguous CPU f32 tensor, if it is one.
-fn f32_span(t: &Tensor) -> Option<(*mut f32, usize)> {
-    let ok = t.defined()
-        && t.kind() == tch::Kind::Float
-        && t.device() == tch::Device::Cpu
-        && t.is_contiguous();
-    ok.then(|| (t.data_ptr().cast::<f32>(), t.numel()))
 }
 
 /// Runs the fused step when all four tensors are contiguous CPU f32 of one length in four

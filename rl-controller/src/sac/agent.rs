@@ -10,10 +10,11 @@
 //! Setting α ([`Sac::set_alpha`]) writes log α itself, the tensor both losses read, and freezes
 //! tuning: assigning an "α field" would change nothing (the trap SB3 users hit, FACTS).
 
-use tch::{Device, Kind, Reduction, Tensor};
+use tch::{Device, Kind, Tensor};
 
 use super::actor::Actor;
 use super::adam::Adam;
+use super::backprop::Backprop;
 use super::config::{AlphaMode, SacConfig};
 use super::critic::TwinCritic;
 use super::replay::Batch;
@@ -50,6 +51,9 @@ pub struct Sac {
     tuning_frozen: bool,
     target_entropy: f64,
     updates: u64,
+    /// Buffers of the written-out update, built at the first update (and again if the batch
+    /// size changes).
+    backprop: Option<Backprop>,
 }
 
 impl Sac {
@@ -79,6 +83,7 @@ impl Sac {
             tuning_frozen: false,
             target_entropy: cfg.target_entropy_for(act_dim),
             updates: 0,
+            backprop: None,
         }
     }
 
@@ -144,20 +149,87 @@ impl Sac {
 
     /// One gradient step on `batch`, with fresh noise.
     pub fn update(&mut self, batch: &Batch) -> UpdateStats {
-        let shape = [batch.obs.size()[0], self.act_dim as i64];
-        let eps_pi = Tensor::randn(shape, (Kind::Float, Device::Cpu));
-        let eps_next = Tensor::randn(shape, (Kind::Float, Device::Cpu));
+        let n = batch.obs.size()[0] as usize;
+        let bp = scratch(
+            &mut self.backprop,
+            &self.actor,
+            &self.critic,
+            &self.cfg,
+            self.obs_dim,
+            n,
+        );
+        let _ = bp.eps_pi.normal_(0.0, 1.0);
+        let _ = bp.eps_next.normal_(0.0, 1.0);
+        let (eps_pi, eps_next) = (bp.eps_pi.shallow_clone(), bp.eps_next.shallow_clone());
         self.update_with_noise(batch, &eps_pi, &eps_next)
     }
 
     /// One gradient step with the given policy noise (for the batch and for the next states):
-    /// deterministic, so tests can check it against hand-computed numbers.
+    /// deterministic, so tests can check it against hand-computed numbers. The gradients are
+    /// written out ([`super::backprop`]); what it computes is what autograd computes on the
+    /// losses below (checked by the tests).
     pub fn update_with_noise(
         &mut self,
         batch: &Batch,
         eps_pi: &Tensor,
         eps_next: &Tensor,
     ) -> UpdateStats {
+        let tuning = self.mode == AlphaMode::Auto || !self.tuning_frozen;
+        // α from before this update's own α step, in both losses (SB3's order).
+        let log_alpha = self.log_alpha.double_value(&[0]);
+        let alpha = log_alpha.exp();
+        let n = batch.obs.size()[0] as usize;
+        let bp = scratch(
+            &mut self.backprop,
+            &self.actor,
+            &self.critic,
+            &self.cfg,
+            self.obs_dim,
+            n,
+        );
+
+        let mean_logp = bp.policy(&batch.obs, eps_pi);
+        // α loss −log α · mean(log π + H̄): its gradient is −mean(log π + H̄).
+        let alpha_loss = if tuning {
+            let g = -(mean_logp + self.target_entropy);
+            self.opt_alpha
+                .step(&mut self.log_alpha, &Tensor::from_slice(&[g as f32]));
+            Some(log_alpha * g)
+        } else {
+            None
+        };
+
+        // ½ Σᵢ MSE(Qᵢ, y), y = r + γ (1 − terminated)(minᵢ Q̄ᵢ − α log π′)
+        bp.target(batch, eps_next, alpha as f32, self.cfg.gamma as f32);
+        let critic_loss = bp.critic_grad(batch);
+        self.opt_critic
+            .step(&mut self.critic.params.flat, &bp.critic_grad_flat);
+
+        // mean(α log π − minᵢ Qᵢ) through the freshly updated critics
+        let actor_loss = bp.actor_grad(&batch.obs, alpha as f32);
+        self.opt_actor
+            .step(&mut self.actor.params.flat, &bp.actor_grad_flat);
+
+        self.critic.update_target(self.cfg.tau);
+        self.updates += 1;
+        UpdateStats {
+            critic_loss,
+            actor_loss,
+            alpha_loss,
+            alpha,
+        }
+    }
+
+    /// The same update through autograd: the reference the written-out gradients are
+    /// tested against; also returns the critic and actor gradients.
+    #[cfg(test)]
+    fn update_autograd(
+        &mut self,
+        batch: &Batch,
+        eps_pi: &Tensor,
+        eps_next: &Tensor,
+    ) -> (UpdateStats, Tensor, Tensor) {
+        use tch::Reduction;
         let tuning = self.mode == AlphaMode::Auto || !self.tuning_frozen;
         // α from before this update's own α step, in both losses (SB3's order). A plain
         // scalar: the losses never differentiate through it.
@@ -191,6 +263,7 @@ impl Sac {
         let critic_loss =
             (q1.mse_loss(&y, Reduction::Mean) + q2.mse_loss(&y, Reduction::Mean)) * 0.5;
         let grads = self.critic.params.grads(&critic_loss);
+        let critic_grad = Tensor::cat(&grads, 0);
         self.opt_critic
             .step_parts(&mut self.critic.params.flat, &grads);
 
@@ -198,18 +271,35 @@ impl Sac {
         let q_pi = q1.min_other(&q2).squeeze_dim(1);
         let actor_loss = (logp_pi * alpha - q_pi).mean(Kind::Float);
         let grads = self.actor.params.grads(&actor_loss);
+        let actor_grad = Tensor::cat(&grads, 0);
         self.opt_actor
             .step_parts(&mut self.actor.params.flat, &grads);
 
         self.critic.update_target(self.cfg.tau);
         self.updates += 1;
-        UpdateStats {
+        let stats = UpdateStats {
             critic_loss: critic_loss.double_value(&[]),
             actor_loss: actor_loss.double_value(&[]),
             alpha_loss,
             alpha,
-        }
+        };
+        (stats, critic_grad, actor_grad)
     }
+}
+
+/// The update buffers for batch size `n`, built if missing or sized for another batch.
+fn scratch<'a>(
+    slot: &'a mut Option<Backprop>,
+    actor: &Actor,
+    critic: &TwinCritic,
+    cfg: &SacConfig,
+    obs: usize,
+    n: usize,
+) -> &'a mut Backprop {
+    if slot.as_ref().is_some_and(|b| b.batch() != n) {
+        *slot = None;
+    }
+    slot.get_or_insert_with(|| Backprop::new(actor, critic, obs, &cfg.hidden, n))
 }
 
 #[cfg(test)]
@@ -255,6 +345,136 @@ mod tests {
 
     fn close(a: f64, b: f64, tol: f64) -> bool {
         (a - b).abs() <= tol
+    }
+
+    /// A smooth deterministic `[rows, cols]` tensor (the global generator is shared with the
+    /// tests running alongside).
+    fn wave(rows: i64, cols: i64, phase: f64, scale: f64) -> Tensor {
+        let opts = (Kind::Float, Device::Cpu);
+        ((Tensor::arange(rows * cols, opts) * 0.71 + phase).sin() * scale).view([rows, cols])
+    }
+
+    /// Two learners with equal parameters: obs 3, act 2, [8, 8]; one log σ column's bias set
+    /// below its clamp so the clamp's gradient mask is exercised (below, not above: a σ of e²
+    /// saturates tanh, where the two compute 1 − a² with different roundings).
+    fn twins(mode: AlphaMode) -> (Sac, Sac) {
+        let cfg = SacConfig {
+            hidden: vec![8, 8],
+            ..SacConfig::default()
+        };
+        let mut a = Sac::new(&cfg, 3, 2, mode);
+        let mut actor = a.actor.params.to_vec();
+        let n = actor.len();
+        actor[n - 2] = -25.0;
+        a.actor.params.load(&actor).unwrap();
+        let mut b = Sac::new(&cfg, 3, 2, mode);
+        b.actor.params.load(&actor).unwrap();
+        b.critic.params.load(&a.critic.params.to_vec()).unwrap();
+        b.critic.target.load(&a.critic.target.to_vec()).unwrap();
+        (a, b)
+    }
+
+    fn wave_batch(n: i64, step: f64) -> Batch {
+        Batch {
+            obs: wave(n, 3, step, 1.0),
+            act: wave(n, 2, step + 1.0, 0.9),
+            reward: wave(n, 1, step + 2.0, 1.0),
+            next_obs: wave(n, 3, step + 3.0, 1.0),
+            terminated: (wave(n, 1, step + 4.0, 1.0).gt(0.6)).to_kind(Kind::Float),
+        }
+    }
+
+    /// `a` equals `b` to `rel` of `b`'s largest magnitude.
+    fn assert_same(what: &str, a: &Tensor, b: &Tensor, rel: f64) {
+        let diff = (a - b).abs().max().double_value(&[]);
+        let scale = b.abs().max().double_value(&[]);
+        assert!(
+            diff <= rel * scale + 1e-9,
+            "{what}: written-out and autograd differ by {diff} (largest {scale})"
+        );
+    }
+
+    #[test]
+    fn the_written_out_gradients_equal_autograd() {
+        for (mode, alpha) in [(AlphaMode::Auto, None), (AlphaMode::Supervised, Some(0.3))] {
+            let (mut manual, mut reference) = twins(mode);
+            if let Some(alpha) = alpha {
+                manual.set_alpha(alpha);
+                reference.set_alpha(alpha);
+            }
+            let rel = |x: f64, y: f64| (x - y).abs() <= 1e-5 * (1.0 + y.abs());
+            for step in 0..4 {
+                let batch = wave_batch(7, f64::from(step));
+                let eps_pi = wave(7, 2, 5.0 + f64::from(step), 1.2);
+                let eps_next = wave(7, 2, 6.0 + f64::from(step), 1.2);
+                let m = manual.update_with_noise(&batch, &eps_pi, &eps_next);
+                let (r, critic_grad, actor_grad) =
+                    reference.update_autograd(&batch, &eps_pi, &eps_next);
+                assert!(rel(m.critic_loss, r.critic_loss), "{m:?} vs {r:?}");
+                assert!(rel(m.actor_loss, r.actor_loss), "{m:?} vs {r:?}");
+                assert_eq!(m.alpha_loss.is_some(), r.alpha_loss.is_some());
+                if let (Some(x), Some(y)) = (m.alpha_loss, r.alpha_loss) {
+                    assert!(rel(x, y), "{m:?} vs {r:?}");
+                }
+                assert!(rel(m.alpha, r.alpha));
+                let bp = manual.backprop.as_ref().unwrap();
+                assert_same("critic gradient", &bp.critic_grad_flat, &critic_grad, 1e-5);
+                assert_same("actor gradient", &bp.actor_grad_flat, &actor_grad, 1e-5);
+                // Adam magnifies rounding where a gradient is near zero: parameters agree to a
+                // small fraction of one step (lr 3e-4), not to the last bit.
+                for (what, a, b) in [
+                    (
+                        "actor",
+                        &manual.actor.params.flat,
+                        &reference.actor.params.flat,
+                    ),
+                    (
+                        "critics",
+                        &manual.critic.params.flat,
+                        &reference.critic.params.flat,
+                    ),
+                    (
+                        "targets",
+                        &manual.critic.target.flat,
+                        &reference.critic.target.flat,
+                    ),
+                ] {
+                    let diff = (a - b).abs().max().double_value(&[]);
+                    assert!(diff < 3e-5, "{what} after step {step}: {diff}");
+                }
+            }
+            // The log σ column pushed past its clamp gets no gradient, in both.
+            let (_, fresh) = twins(mode);
+            let n = fresh.actor.params.numel();
+            let last = |t: &Tensor| t.double_value(&[n - 2]);
+            assert_eq!(
+                last(&manual.actor.params.flat),
+                last(&fresh.actor.params.flat)
+            );
+            // The parameters did move: the comparison is not between two untouched nets.
+            let moved = (&manual.actor.params.flat - &fresh.actor.params.flat)
+                .abs()
+                .max()
+                .double_value(&[]);
+            assert!(moved > 1e-4, "actor moved by {moved}");
+        }
+    }
+
+    #[test]
+    fn a_new_batch_size_gets_new_buffers() {
+        let (mut sac, _) = twins(AlphaMode::Auto);
+        for n in [5, 9, 5] {
+            let s = sac.update_with_noise(
+                &wave_batch(n, 0.0),
+                &wave(n, 2, 1.0, 1.0),
+                &wave(n, 2, 2.0, 1.0),
+            );
+            assert!(
+                s.critic_loss.is_finite() && s.actor_loss.is_finite(),
+                "{s:?}"
+            );
+        }
+        assert_eq!(sac.updates(), 3);
     }
 
     #[test]

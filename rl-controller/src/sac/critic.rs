@@ -100,6 +100,11 @@ impl TwinCritic {
         self.run(&self.target.views(), obs, act)
     }
 
+    /// Layers per critic (hidden layers + 1).
+    pub fn layers(&self) -> usize {
+        self.n_layers
+    }
+
     /// Polyak update: target ← (1 − τ) target + τ online, one fused op on the flat buffers.
     pub fn update_target(&mut self, tau: f64) {
         tch::no_grad(|| {

@@ -107,13 +107,15 @@ impl FlatParams {
     /// Views of every parameter cut off from autograd (no weight gradients are computed
     /// through them: used where only input gradients are wanted).
     pub fn detached_views(&self) -> Vec<Tensor> {
+        self.views_of(&self.flat)
+    }
+
+    /// Views, shaped like the parameters, of another buffer laid out like this one (a flat
+    /// gradient, say).
+    pub fn views_of(&self, buf: &Tensor) -> Vec<Tensor> {
         self.slots
             .iter()
-            .map(|s| {
-                self.flat
-                    .narrow(0, s.offset, s.numel())
-                    .view(s.shape.as_slice())
-            })
+            .map(|s| buf.narrow(0, s.offset, s.numel()).view(s.shape.as_slice()))
             .collect()
     }
 

@@ -4,11 +4,13 @@ pub mod actor;
 pub mod adam;
 pub mod agent;
 pub mod alloc;
+mod backprop;
 pub mod config;
 pub mod critic;
 pub mod flat;
 pub mod pendulum;
 pub mod replay;
+mod span;
 
 pub use agent::{Sac, UpdateStats};
 pub use config::{AlphaMode, SacConfig};

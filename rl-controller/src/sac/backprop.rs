@@ -1,0 +1,536 @@
+//! [`Backprop`]: the gradients of one SAC update written out, into buffers allocated once.
+//!
+//! Through autograd an update recorded a graph of some sixty nodes, allocated every activation
+//! and gradient afresh, copied the transposed weight gradients into place and dispatched one
+//! libtorch op per elementwise step. Written out, an update is its matmuls (MKL, straight into
+//! preallocated outputs: the weight gradients land in one flat buffer per network, ready for
+//! Adam) plus a few fused loops; the transcendental functions stay libtorch's vectorised ones.
+//! The tests in `agent.rs` check it against autograd: same losses, same parameters after a step.
+//!
+//! Conventions: a network is a chain of `x·W + b` layers (`W` is `[in, out]`), ReLU between
+//! them; the loss gradient of an output `[B, out]` is back-propagated layer by layer: weight
+//! gradient `inputᵀ·g`, bias gradient `1ᵀ·g`, input gradient `g·Wᵀ` masked where the input's
+//! ReLU was off (libtorch's `threshold_backward`).
+
+use tch::{Device, Kind, Tensor};
+
+use super::actor::{Actor, HALF_LN_2PI, SQUASH_EPS};
+use super::critic::TwinCritic;
+use super::flat::FlatParams;
+use super::replay::Batch;
+use super::span::{slice, slice_mut};
+
+/// One network's parameters (or gradients) inside a flat buffer: the weight and bias (as a
+/// `[1, out]` row) of each layer, and the first layer's weight split into row blocks, one per
+/// input piece (the critics take observation and action as two pieces).
+#[derive(Debug)]
+struct Net {
+    w: Vec<Tensor>,
+    b: Vec<Tensor>,
+    first: Vec<Tensor>,
+}
+
+impl Net {
+    /// From per-slot views of a buffer: layer `l`'s weight is `views[w_at(l)]`, its bias
+    /// `views[w_at(l) + bias_after]`; the first layer's rows split by `pieces` (widths).
+    fn new(
+        views: &[Tensor],
+        layers: usize,
+        w_at: impl Fn(usize) -> usize,
+        bias_after: usize,
+        pieces: &[i64],
+    ) -> Self {
+        let w: Vec<Tensor> = (0..layers)
+            .map(|l| views[w_at(l)].shallow_clone())
+            .collect();
+        let b = (0..layers)
+            .map(|l| {
+                let v = &views[w_at(l) + bias_after];
+                v.view([1, v.size()[0]])
+            })
+            .collect();
+        let mut first = Vec::with_capacity(pieces.len());
+        let mut row = 0;
+        for &p in pieces {
+            first.push(w[0].narrow(0, row, p));
+            row += p;
+        }
+        Net { w, b, first }
+    }
+
+    fn actor(views: &[Tensor], layers: usize, obs: i64) -> Self {
+        Net::new(views, layers, |l| 2 * l, 1, &[obs])
+    }
+
+    fn critic(views: &[Tensor], c: usize, layers: usize, obs: i64, act: i64) -> Self {
+        Net::new(views, layers, |l| 4 * l + c, 2, &[obs, act])
+    }
+
+    fn layers(&self) -> usize {
+        self.w.len()
+    }
+}
+
+/// The activations of one pass through a network: each hidden layer's output after ReLU,
+/// and the output layer's.
+#[derive(Debug)]
+struct Pass {
+    hidden: Vec<Tensor>,
+    out: Tensor,
+}
+
+impl Pass {
+    fn new(batch: i64, hidden: &[i64], out: i64) -> Self {
+        Pass {
+            hidden: hidden.iter().map(|&h| zeros([batch, h])).collect(),
+            out: zeros([batch, out]),
+        }
+    }
+}
+
+/// A squashed Gaussian sample and what its gradient needs, each `[B, A]`, and log π.
+#[derive(Debug)]
+struct Squash {
+    log_std: Tensor,
+    std: Tensor,
+    action: Tensor,
+    /// ln(1 − a² + ε).
+    log_t: Tensor,
+    logp: Vec<f32>,
+    act: usize,
+}
+
+impl Squash {
+    fn new(batch: i64, act: i64) -> Self {
+        Squash {
+            log_std: zeros([batch, act]),
+            std: zeros([batch, act]),
+            action: zeros([batch, act]),
+            log_t: zeros([batch, act]),
+            logp: vec![0.0; batch as usize],
+            act: act as usize,
+        }
+    }
+}
+
+fn zeros(shape: [i64; 2]) -> Tensor {
+    Tensor::zeros(shape, (Kind::Float, Device::Cpu))
+}
+
+/// Scratch for the updates of one learner at one batch size.
+#[derive(Debug)]
+pub(crate) struct Backprop {
+    batch: i64,
+    act: usize,
+    log_std_bounds: (f32, f32),
+    actor: Net,
+    actor_grad: Net,
+    /// The actor's loss gradient, laid out like its parameters.
+    pub(crate) actor_grad_flat: Tensor,
+    critic: [Net; 2],
+    target: [Net; 2],
+    critic_grad: [Net; 2],
+    /// The critics' loss gradient, laid out like their parameters.
+    pub(crate) critic_grad_flat: Tensor,
+    ones: Tensor,
+    pi: Pass,
+    pi_sample: Squash,
+    next: Pass,
+    next_sample: Squash,
+    q: [Pass; 2],
+    g_hidden: Vec<Tensor>,
+    g_q: Tensor,
+    g_act: Tensor,
+    g_head: Tensor,
+    y: Vec<f32>,
+    /// The noise of the last [`Backprop::policy`] (a handle, not a copy).
+    pi_eps: Tensor,
+    /// Policy noise for the batch (refilled by [`super::agent::Sac::update`]).
+    pub(crate) eps_pi: Tensor,
+    /// Policy noise for the next states.
+    pub(crate) eps_next: Tensor,
+}
+
+fn grad_buffer(p: &FlatParams) -> (Tensor, Vec<Tensor>) {
+    let flat = p.flat.detach().zeros_like();
+    let views = p.views_of(&flat);
+    (flat, views)
+}
+
+impl Backprop {
+    /// Buffers for `actor` and `critic` (and views of their parameters, which stay valid: the
+    /// parameters are only ever written in place) at batch size `batch`.
+    pub(crate) fn new(
+        actor: &Actor,
+        critic: &TwinCritic,
+        obs: usize,
+        hidden: &[usize],
+        batch: usize,
+    ) -> Self {
+        let (o, a, b) = (obs as i64, actor.act_dim() as i64, batch as i64);
+        let hidden: Vec<i64> = hidden.iter().map(|&h| h as i64).collect();
+        let layers = critic.layers();
+        let (actor_grad_flat, actor_grad_views) = grad_buffer(&actor.params);
+        let (critic_grad_flat, critic_grad_views) = grad_buffer(&critic.params);
+        let (online, target) = (
+            critic.params.detached_views(),
+            critic.target.detached_views(),
+        );
+        let twin = |views: &[Tensor]| [0, 1].map(|c| Net::critic(views, c, layers, o, a));
+        let (lo, hi) = actor.log_std_bounds();
+        Backprop {
+            batch: b,
+            act: a as usize,
+            log_std_bounds: (lo as f32, hi as f32),
+            actor: Net::actor(&actor.params.detached_views(), layers, o),
+            actor_grad: Net::actor(&actor_grad_views, layers, o),
+            actor_grad_flat,
+            critic: twin(&online),
+            target: twin(&target),
+            critic_grad: twin(&critic_grad_views),
+            critic_grad_flat,
+            ones: Tensor::ones([1, b], (Kind::Float, Device::Cpu)),
+            pi: Pass::new(b, &hidden, 2 * a),
+            pi_sample: Squash::new(b, a),
+            next: Pass::new(b, &hidden, 2 * a),
+            next_sample: Squash::new(b, a),
+            q: [Pass::new(b, &hidden, 1), Pass::new(b, &hidden, 1)],
+            g_hidden: hidden.iter().map(|&h| zeros([b, h])).collect(),
+            g_q: zeros([b, 1]),
+            g_act: zeros([b, a]),
+            g_head: zeros([b, 2 * a]),
+            y: vec![0.0; batch],
+            pi_eps: zeros([b, a]),
+            eps_pi: zeros([b, a]),
+            eps_next: zeros([b, a]),
+        }
+    }
+
+    /// The batch size these buffers are for.
+    pub(crate) fn batch(&self) -> usize {
+        self.batch as usize
+    }
+
+    /// Samples the policy at the batch's observations with noise `eps` (kept for the actor's
+    /// gradient); returns mean log π.
+    pub(crate) fn policy(&mut self, obs: &Tensor, eps: &Tensor) -> f64 {
+        self.pi_eps = eps.shallow_clone();
+        forward(&self.actor, &[obs], &mut self.pi);
+        squash(&self.pi.out, eps, self.log_std_bounds, &mut self.pi_sample);
+        mean(&self.pi_sample.logp)
+    }
+
+    /// The critic target `y = r + γ (1 − terminated)(minᵢ Q̄ᵢ(s′, a′) − α log π(a′|s′))`, with
+    /// `a′` drawn with noise `eps`.
+    pub(crate) fn target(&mut self, batch: &Batch, eps: &Tensor, alpha: f32, gamma: f32) {
+        forward(&self.actor, &[&batch.next_obs], &mut self.next);
+        squash(
+            &self.next.out,
+            eps,
+            self.log_std_bounds,
+            &mut self.next_sample,
+        );
+        let a_next = &self.next_sample.action;
+        for (net, pass) in self.target.iter().zip(&mut self.q) {
+            forward(net, &[&batch.next_obs, a_next], pass);
+        }
+        let (q1, q2) = (slice(&self.q[0].out), slice(&self.q[1].out));
+        let (r, done) = (slice(&batch.reward), slice(&batch.terminated));
+        for (i, y) in self.y.iter_mut().enumerate() {
+            let soft = q1[i].min(q2[i]) - alpha * self.next_sample.logp[i];
+            *y = r[i] + (1.0 - done[i]) * gamma * soft;
+        }
+    }
+
+    /// The gradient of `½ Σᵢ mean (Qᵢ(s, a) − y)²` into [`Backprop::critic_grad_flat`];
+    /// returns the loss. Call [`Backprop::target`] first.
+    pub(crate) fn critic_grad(&mut self, batch: &Batch) -> f64 {
+        let inv_b = 1.0 / self.batch as f32;
+        let mut loss = 0.0f64;
+        for c in 0..2 {
+            let xs = [&batch.obs, &batch.act];
+            forward(&self.critic[c], &xs, &mut self.q[c]);
+            let q = slice(&self.q[c].out);
+            let g = slice_mut(&mut self.g_q);
+            for ((g, &q), &y) in g.iter_mut().zip(q).zip(&self.y) {
+                let d = q - y;
+                loss += f64::from(d) * f64::from(d);
+                *g = d * inv_b;
+            }
+            let grads = Grads {
+                weights: Some(&self.critic_grad[c]),
+                input: None,
+            };
+            backward(
+                &self.critic[c],
+                &xs,
+                &self.q[c],
+                &self.g_q,
+                &mut self.g_hidden,
+                &self.ones,
+                grads,
+            );
+        }
+        0.5 * loss / f64::from(self.batch as f32)
+    }
+
+    /// The gradient of `mean(α log π − minᵢ Qᵢ(s, ã))` with respect to the actor's
+    /// parameters into [`Backprop::actor_grad_flat`] (through the critics as they are now,
+    /// no critic weight gradient); returns the loss. Call [`Backprop::policy`] first.
+    pub(crate) fn actor_grad(&mut self, obs: &Tensor, alpha: f32) -> f64 {
+        let inv_b = 1.0 / self.batch as f32;
+        let xs = [obs, &self.pi_sample.action];
+        for c in 0..2 {
+            forward(&self.critic[c], &xs, &mut self.q[c]);
+        }
+        let mut loss = 0.0f64;
+        {
+            let (q1, q2) = (slice(&self.q[0].out), slice(&self.q[1].out));
+            for (i, &lp) in self.pi_sample.logp.iter().enumerate() {
+                loss += f64::from(alpha * lp - q1[i].min(q2[i]));
+            }
+        }
+        // ∂/∂a of −mean minᵢ Qᵢ: critic by critic, the samples where it is the minimum
+        // (a tie splits the gradient in half, as libtorch's `minimum` does).
+        for c in 0..2 {
+            {
+                let (q1, q2) = (slice(&self.q[0].out), slice(&self.q[1].out));
+                let g = slice_mut(&mut self.g_q);
+                for (i, g) in g.iter_mut().enumerate() {
+                    let (mine, other) = if c == 0 {
+                        (q1[i], q2[i])
+                    } else {
+                        (q2[i], q1[i])
+                    };
+                    let share = if mine < other {
+                        1.0
+                    } else if mine == other {
+                        0.5
+                    } else {
+                        0.0
+                    };
+                    *g = -share * inv_b;
+                }
+            }
+            let grads = Grads {
+                weights: None,
+                input: Some((1, &mut self.g_act, c == 1)),
+            };
+            backward(
+                &self.critic[c],
+                &xs,
+                &self.q[c],
+                &self.g_q,
+                &mut self.g_hidden,
+                &self.ones,
+                grads,
+            );
+        }
+        self.head_grad(alpha * inv_b);
+        let grads = Grads {
+            weights: Some(&self.actor_grad),
+            input: None,
+        };
+        backward(
+            &self.actor,
+            &[obs],
+            &self.pi,
+            &self.g_head,
+            &mut self.g_hidden,
+            &self.ones,
+            grads,
+        );
+        loss / f64::from(self.batch as f32)
+    }
+
+    /// The gradient at the actor's head `[mean | log std]` from the action gradient through
+    /// the critics (`g_act`) and from `k·log π` (`k = α/B`).
+    fn head_grad(&mut self, k: f32) {
+        let a_dim = self.act;
+        let s = &self.pi_sample;
+        let (act, std, eps) = (slice(&s.action), slice(&s.std), slice(&self.pi_eps));
+        let (raw, g_act) = (slice(&self.pi.out), slice(&self.g_act));
+        let (lo, hi) = self.log_std_bounds;
+        let g_head = slice_mut(&mut self.g_head);
+        for i in 0..self.batch as usize {
+            for j in 0..a_dim {
+                let n = i * a_dim + j;
+                let (h_mean, h_std) = (i * 2 * a_dim + j, i * 2 * a_dim + a_dim + j);
+                let (a, a2) = (act[n], act[n] * act[n]);
+                // log π = Σ (−ε²/2 − log σ − ln 2π/2) − Σ ln(1 − a² + ε_sq); a = tanh(μ + σ ε).
+                let g_a = g_act[n] + k * 2.0 * a / (1.0 - a2 + SQUASH_EPS as f32);
+                let g_u = g_a * (1.0 - a2);
+                g_head[h_mean] = g_u;
+                let inside = raw[h_std] >= lo && raw[h_std] <= hi;
+                g_head[h_std] = if inside {
+                    g_u * eps[n] * std[n] - k
+                } else {
+                    0.0
+                };
+            }
+        }
+    }
+}
+
+/// What a backward pass writes: weight gradients into a gradient [`Net`], and the gradient
+/// at one input piece into a tensor (`(piece, tensor, accumulate)`).
+struct Grads<'a> {
+    weights: Option<&'a Net>,
+    input: Option<(usize, &'a mut Tensor, bool)>,
+}
+
+/// `net` on the input pieces `xs` (concatenated along columns), activations into `pass`.
+/// Each layer is a plain matmul into its buffer, then one pass adding the bias and applying
+/// ReLU (`addmm` would first copy the broadcast bias into the output, and ReLU be another pass).
+fn forward(net: &Net, xs: &[&Tensor], pass: &mut Pass) {
+    let n = net.layers();
+    for l in 0..n {
+        let (done, rest) = pass.hidden.split_at_mut(l);
+        let dst = if l + 1 == n {
+            &mut pass.out
+        } else {
+            &mut rest[0]
+        };
+        if l == 0 {
+            let _ = xs[0].mm_out(dst, &net.first[0]);
+            for (x, w) in xs.iter().zip(&net.first).skip(1) {
+                let _ = dst.addmm_(x, w);
+            }
+        } else {
+            let _ = done[l - 1].mm_out(dst, &net.w[l]);
+        }
+        add_bias(slice_mut(dst), slice(&net.b[l]), l + 1 < n);
+    }
+}
+
+/// Back-propagates `g_out`, the loss gradient at `net`'s output, through the pass that
+/// [`forward`] left in `pass` for inputs `xs`; `g_hidden` is scratch, one per hidden layer.
+fn backward(
+    net: &Net,
+    xs: &[&Tensor],
+    pass: &Pass,
+    g_out: &Tensor,
+    g_hidden: &mut [Tensor],
+    ones: &Tensor,
+    grads: Grads<'_>,
+) {
+    let n = net.layers();
+    for l in (0..n).rev() {
+        let (below, at) = g_hidden.split_at_mut(l);
+        let g = if l + 1 == n { g_out } else { &at[0] };
+        if let Some(gw) = grads.weights {
+            if l == 0 {
+                for (x, dst) in xs.iter().zip(&gw.first) {
+                    let _ = x.tr().mm_out(dst, g);
+                }
+            } else {
+                let _ = pass.hidden[l - 1].tr().mm_out(&gw.w[l], g);
+            }
+            let _ = ones.mm_out(&gw.b[l], g);
+        }
+        if l > 0 {
+            let dst = &mut below[l - 1];
+            let _ = g.mm_out(dst, &net.w[l].tr());
+            relu_mask(slice_mut(dst), slice(&pass.hidden[l - 1]));
+        }
+    }
+    if let Some((piece, dst, accumulate)) = grads.input {
+        let g0 = if n == 1 { g_out } else { &g_hidden[0] };
+        let w = net.first[piece].tr();
+        if accumulate {
+            let _ = dst.addmm_(g0, &w);
+        } else {
+            let _ = g0.mm_out(dst, &w);
+        }
+    }
+}
+
+/// `tanh(μ + σ ε)` and its log-probability from an actor head `[B, 2A]` (`[μ | log σ]`,
+/// log σ clamped to `bounds`), as [`Actor::sample`] computes them.
+fn squash(head: &Tensor, eps: &Tensor, bounds: (f32, f32), s: &mut Squash) {
+    let a_dim = s.act;
+    let (h, e) = (slice(head), slice(eps));
+    {
+        let ls = slice_mut(&mut s.log_std);
+        for (n, ls) in ls.iter_mut().enumerate() {
+            let (i, j) = (n / a_dim, n % a_dim);
+            *ls = h[i * 2 * a_dim + a_dim + j].clamp(bounds.0, bounds.1);
+        }
+    }
+    let _ = s.log_std.exp_out(&s.std);
+    {
+        let (std, u) = (slice(&s.std), slice_mut(&mut s.action));
+        for (n, u) in u.iter_mut().enumerate() {
+            let (i, j) = (n / a_dim, n % a_dim);
+            *u = h[i * 2 * a_dim + j] + std[n] * e[n];
+        }
+    }
+    let _ = s.action.tanh_();
+    {
+        let (a, t) = (slice(&s.action), slice_mut(&mut s.log_t));
+        for (t, &a) in t.iter_mut().zip(a) {
+            *t = -(a * a) + (1.0 + SQUASH_EPS) as f32;
+        }
+    }
+    let _ = s.log_t.log_();
+    let (ls, log_t) = (slice(&s.log_std), slice(&s.log_t));
+    for (i, lp) in s.logp.iter_mut().enumerate() {
+        let row = i * a_dim..(i + 1) * a_dim;
+        let mut gauss = 0.0f32;
+        let mut jac = 0.0f32;
+        for n in row {
+            gauss += e[n] * e[n] * -0.5 - ls[n] - HALF_LN_2PI as f32;
+            jac += log_t[n];
+        }
+        *lp = gauss - jac;
+    }
+}
+
+fn mean(v: &[f32]) -> f64 {
+    v.iter().map(|&x| f64::from(x)).sum::<f64>() / v.len() as f64
+}
+
+/// Zeroes `g` where the ReLU output `act` is not positive.
+fn relu_mask(g: &mut [f32], act: &[f32]) {
+    #[inline(always)]
+    fn body(g: &mut [f32], act: &[f32]) {
+        for (g, &a) in g.iter_mut().zip(act) {
+            *g = if a > 0.0 { *g } else { 0.0 };
+        }
+    }
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f")]
+    fn avx512(g: &mut [f32], act: &[f32]) {
+        body(g, act);
+    }
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("avx512f") {
+        // SAFETY: the CPU has AVX-512F, checked just above.
+        return unsafe { avx512(g, act) };
+    }
+    body(g, act);
+}
+
+/// Adds `bias` to every row of `out` (rows of `bias.len()`), then applies ReLU if `relu`.
+fn add_bias(out: &mut [f32], bias: &[f32], relu: bool) {
+    #[inline(always)]
+    fn body(out: &mut [f32], bias: &[f32], relu: bool) {
+        for row in out.chunks_exact_mut(bias.len()) {
+            for (x, &b) in row.iter_mut().zip(bias) {
+                let v = *x + b;
+                *x = if relu && v < 0.0 { 0.0 } else { v };
+            }
+        }
+    }
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f")]
+    fn avx512(out: &mut [f32], bias: &[f32], relu: bool) {
+        body(out, bias, relu);
+    }
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("avx512f") {
+        // SAFETY: the CPU has AVX-512F, checked just above.
+        return unsafe { avx512(out, bias, relu) };
+    }
+    body(out, bias, relu);
+}

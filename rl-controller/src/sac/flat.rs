@@ -3,9 +3,10 @@
 //! One buffer per network means one Adam update and one Polyak update per step instead of one
 //! per layer, and a checkpoint is one `Vec<f32>` per network.
 //!
-//! Each weight is its own autograd leaf that shares the buffer's storage. Gradients are taken
-//! with [`FlatParams::grad`] (autograd's `grad`, nothing accumulated into `.grad`) and
-//! concatenated into one flat gradient. Were the weights views of a single gradient-tracking
+//! Each weight is its own autograd leaf that shares the buffer's storage. The learner's update
+//! writes its gradients out (`backprop.rs`) into a buffer laid out alike ([`FlatParams::views_of`]);
+//! autograd, through [`FlatParams::grad`] (autograd's `grad`, nothing accumulated into `.grad`),
+//! is the reference it is tested against. Were the weights views of a single gradient-tracking
 //! leaf instead, every backward would build one zero-filled buffer-sized gradient per weight
 //! (the backward of a slice) and add them up, and every step would zero `.grad` again.
 

@@ -65,20 +65,34 @@ impl Adam {
     pub fn step_parts(&mut self, params: &mut Tensor, grads: &[Tensor]) {
         let total: usize = grads.iter().map(Tensor::numel).sum();
         assert_eq!(total, params.numel(), "gradient length");
+        let step = self.begin();
+        let mut offset = 0i64;
+        for g in grads {
+            self.apply(step, params, offset, g);
+            offset += g.numel() as i64;
+        }
+    }
+
+    /// Starts one step to be applied piece by piece: call [`Adam::apply`] once for every
+    /// piece of the buffer. (The learner updates each layer as soon as its gradient is
+    /// written and its weights are no longer needed, while both are still in cache.)
+    pub fn begin(&mut self) -> Step {
         self.step += 1;
-        let c = Coeffs::at(self.step, self.lr);
+        Step(Coeffs::at(self.step, self.lr))
+    }
+
+    /// Applies `step` to the values of `params` (the whole buffer) from `offset` on, as many
+    /// as `grad` (their gradient) holds.
+    pub fn apply(&mut self, step: Step, params: &Tensor, offset: i64, grad: &Tensor) {
+        let c = step.0;
+        let n = grad.numel() as i64;
         tch::no_grad(|| {
-            let mut offset = 0i64;
-            for g in grads {
-                let n = g.numel() as i64;
-                let g = g.contiguous().view([-1]);
-                let mut p = params.narrow(0, offset, n);
-                let mut m = self.m.narrow(0, offset, n);
-                let mut v = self.v.narrow(0, offset, n);
-                if !fused(&mut p, &g, &mut m, &mut v, c) {
-                    c.ops(&mut p, &g, &mut m, &mut v);
-                }
-                offset += n;
+            let g = grad.contiguous().view([-1]);
+            let mut p = params.narrow(0, offset, n);
+            let mut m = self.m.narrow(0, offset, n);
+            let mut v = self.v.narrow(0, offset, n);
+            if !fused(&mut p, &g, &mut m, &mut v, c) {
+                c.ops(&mut p, &g, &mut m, &mut v);
             }
         });
     }
@@ -105,6 +119,10 @@ impl Adam {
         Ok(())
     }
 }
+
+/// One step begun by [`Adam::begin`].
+#[derive(Debug, Clone, Copy)]
+pub struct Step(Coeffs);
 
 /// The f32 coefficients of one step.
 #[derive(Debug, Clone, Copy)]

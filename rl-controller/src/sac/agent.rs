@@ -174,6 +174,10 @@ impl Sac {
         eps_pi: &Tensor,
         eps_next: &Tensor,
     ) -> UpdateStats {
+        super::fpu::without_denormals(|| self.update_flushed(batch, eps_pi, eps_next))
+    }
+
+    fn update_flushed(&mut self, batch: &Batch, eps_pi: &Tensor, eps_next: &Tensor) -> UpdateStats {
         let tuning = self.mode == AlphaMode::Auto || !self.tuning_frozen;
         // α from before this update's own α step, in both losses (SB3's order).
         let log_alpha = self.log_alpha.double_value(&[0]);
@@ -201,14 +205,10 @@ impl Sac {
 
         // ½ Σᵢ MSE(Qᵢ, y), y = r + γ (1 − terminated)(minᵢ Q̄ᵢ − α log π′)
         bp.target(batch, eps_next, alpha as f32, self.cfg.gamma as f32);
-        let critic_loss = bp.critic_grad(batch);
-        self.opt_critic
-            .step(&mut self.critic.params.flat, &bp.critic_grad_flat);
+        let critic_loss = bp.critic_step(batch, &mut self.opt_critic);
 
         // mean(α log π − minᵢ Qᵢ) through the freshly updated critics
-        let actor_loss = bp.actor_grad(&batch.obs, alpha as f32);
-        self.opt_actor
-            .step(&mut self.actor.params.flat, &bp.actor_grad_flat);
+        let actor_loss = bp.actor_step(&batch.obs, alpha as f32, &mut self.opt_actor);
 
         self.critic.update_target(self.cfg.tau);
         self.updates += 1;
@@ -417,9 +417,9 @@ mod tests {
                     assert!(rel(x, y), "{m:?} vs {r:?}");
                 }
                 assert!(rel(m.alpha, r.alpha));
-                let bp = manual.backprop.as_ref().unwrap();
-                assert_same("critic gradient", &bp.critic_grad_flat, &critic_grad, 1e-5);
-                assert_same("actor gradient", &bp.actor_grad_flat, &actor_grad, 1e-5);
+                let (critic, actor) = manual.backprop.as_ref().unwrap().gradients();
+                assert_same("critic gradient", critic, &critic_grad, 1e-5);
+                assert_same("actor gradient", actor, &actor_grad, 1e-5);
                 // Adam magnifies rounding where a gradient is near zero: parameters agree to a
                 // small fraction of one step (lr 3e-4), not to the last bit.
                 for (what, a, b) in [

@@ -15,31 +15,38 @@
 use tch::{Device, Kind, Tensor};
 
 use super::actor::{Actor, HALF_LN_2PI, SQUASH_EPS};
+use super::adam::{Adam, Step};
 use super::critic::TwinCritic;
 use super::flat::FlatParams;
 use super::replay::Batch;
 use super::span::{slice, slice_mut};
 
 /// One network's parameters (or gradients) inside a flat buffer: the weight and bias (as a
-/// `[1, out]` row) of each layer, and the first layer's weight split into row blocks, one per
-/// input piece (the critics take observation and action as two pieces).
+/// `[1, out]` row) of each layer with their offsets in the buffer, and the first layer's
+/// weight split into row blocks, one per input piece (the critics take observation and action
+/// as two pieces).
 #[derive(Debug)]
 struct Net {
+    flat: Tensor,
     w: Vec<Tensor>,
     b: Vec<Tensor>,
+    w_offset: Vec<i64>,
+    b_offset: Vec<i64>,
     first: Vec<Tensor>,
 }
 
 impl Net {
-    /// From per-slot views of a buffer: layer `l`'s weight is `views[w_at(l)]`, its bias
-    /// `views[w_at(l) + bias_after]`; the first layer's rows split by `pieces` (widths).
+    /// Views of `buf`, a buffer laid out like `p`: layer `l`'s weight is slot `w_at(l)`, its
+    /// bias slot `w_at(l) + bias_after`; the first layer's rows split by `pieces` (widths).
     fn new(
-        views: &[Tensor],
+        p: &FlatParams,
+        buf: &Tensor,
         layers: usize,
         w_at: impl Fn(usize) -> usize,
         bias_after: usize,
         pieces: &[i64],
     ) -> Self {
+        let views = p.views_of(buf);
         let w: Vec<Tensor> = (0..layers)
             .map(|l| views[w_at(l)].shallow_clone())
             .collect();
@@ -51,19 +58,29 @@ impl Net {
             .collect();
         let mut first = Vec::with_capacity(pieces.len());
         let mut row = 0;
-        for &p in pieces {
-            first.push(w[0].narrow(0, row, p));
-            row += p;
+        for &piece in pieces {
+            first.push(w[0].narrow(0, row, piece));
+            row += piece;
         }
-        Net { w, b, first }
+        Net {
+            flat: buf.shallow_clone(),
+            w,
+            b,
+            w_offset: (0..layers).map(|l| p.offset(w_at(l))).collect(),
+            b_offset: (0..layers)
+                .map(|l| p.offset(w_at(l) + bias_after))
+                .collect(),
+            first,
+        }
     }
 
-    fn actor(views: &[Tensor], layers: usize, obs: i64) -> Self {
-        Net::new(views, layers, |l| 2 * l, 1, &[obs])
+    fn actor(p: &FlatParams, buf: &Tensor, layers: usize, obs: i64) -> Self {
+        Net::new(p, buf, layers, |l| 2 * l, 1, &[obs])
     }
 
-    fn critic(views: &[Tensor], c: usize, layers: usize, obs: i64, act: i64) -> Self {
-        Net::new(views, layers, |l| 4 * l + c, 2, &[obs, act])
+    fn critic(p: &FlatParams, buf: &Tensor, c: usize, obs: i64, act: i64) -> Self {
+        let layers = p.tensor_count() / 4;
+        Net::new(p, buf, layers, |l| 4 * l + c, 2, &[obs, act])
     }
 
     fn layers(&self) -> usize {
@@ -125,13 +142,9 @@ pub(crate) struct Backprop {
     log_std_bounds: (f32, f32),
     actor: Net,
     actor_grad: Net,
-    /// The actor's loss gradient, laid out like its parameters.
-    pub(crate) actor_grad_flat: Tensor,
     critic: [Net; 2],
     target: [Net; 2],
     critic_grad: [Net; 2],
-    /// The critics' loss gradient, laid out like their parameters.
-    pub(crate) critic_grad_flat: Tensor,
     ones: Tensor,
     pi: Pass,
     pi_sample: Squash,
@@ -151,12 +164,6 @@ pub(crate) struct Backprop {
     pub(crate) eps_next: Tensor,
 }
 
-fn grad_buffer(p: &FlatParams) -> (Tensor, Vec<Tensor>) {
-    let flat = p.flat.detach().zeros_like();
-    let views = p.views_of(&flat);
-    (flat, views)
-}
-
 impl Backprop {
     /// Buffers for `actor` and `critic` (and views of their parameters, which stay valid: the
     /// parameters are only ever written in place) at batch size `batch`.
@@ -170,25 +177,19 @@ impl Backprop {
         let (o, a, b) = (obs as i64, actor.act_dim() as i64, batch as i64);
         let hidden: Vec<i64> = hidden.iter().map(|&h| h as i64).collect();
         let layers = critic.layers();
-        let (actor_grad_flat, actor_grad_views) = grad_buffer(&actor.params);
-        let (critic_grad_flat, critic_grad_views) = grad_buffer(&critic.params);
-        let (online, target) = (
-            critic.params.detached_views(),
-            critic.target.detached_views(),
-        );
-        let twin = |views: &[Tensor]| [0, 1].map(|c| Net::critic(views, c, layers, o, a));
+        let actor_grad_flat = actor.params.flat.detach().zeros_like();
+        let critic_grad_flat = critic.params.flat.detach().zeros_like();
+        let twin = |buf: &Tensor| [0, 1].map(|c| Net::critic(&critic.params, buf, c, o, a));
         let (lo, hi) = actor.log_std_bounds();
         Backprop {
             batch: b,
             act: a as usize,
             log_std_bounds: (lo as f32, hi as f32),
-            actor: Net::actor(&actor.params.detached_views(), layers, o),
-            actor_grad: Net::actor(&actor_grad_views, layers, o),
-            actor_grad_flat,
-            critic: twin(&online),
-            target: twin(&target),
-            critic_grad: twin(&critic_grad_views),
-            critic_grad_flat,
+            actor: Net::actor(&actor.params, &actor.params.flat, layers, o),
+            actor_grad: Net::actor(&actor.params, &actor_grad_flat, layers, o),
+            critic: twin(&critic.params.flat),
+            target: twin(&critic.target.flat),
+            critic_grad: twin(&critic_grad_flat),
             ones: Tensor::ones([1, b], (Kind::Float, Device::Cpu)),
             pi: Pass::new(b, &hidden, 2 * a),
             pi_sample: Squash::new(b, a),
@@ -204,6 +205,12 @@ impl Backprop {
             eps_pi: zeros([b, a]),
             eps_next: zeros([b, a]),
         }
+    }
+
+    /// The last update's critic and actor gradients, laid out like their parameters.
+    #[cfg(test)]
+    pub(crate) fn gradients(&self) -> (&Tensor, &Tensor) {
+        (&self.critic_grad[0].flat, &self.actor_grad.flat)
     }
 
     /// The batch size these buffers are for.
@@ -242,9 +249,11 @@ impl Backprop {
         }
     }
 
-    /// The gradient of `½ Σᵢ mean (Qᵢ(s, a) − y)²` into [`Backprop::critic_grad_flat`];
-    /// returns the loss. Call [`Backprop::target`] first.
-    pub(crate) fn critic_grad(&mut self, batch: &Batch) -> f64 {
+    /// The gradient of `½ Σᵢ mean (Qᵢ(s, a) − y)²` into the critics' gradient buffer, and
+    /// one step of `adam` on the critics from it; returns the loss. Call [`Backprop::target`]
+    /// first.
+    pub(crate) fn critic_step(&mut self, batch: &Batch, adam: &mut Adam) -> f64 {
+        let step = adam.begin();
         let inv_b = 1.0 / self.batch as f32;
         let mut loss = 0.0f64;
         for c in 0..2 {
@@ -258,7 +267,7 @@ impl Backprop {
                 *g = d * inv_b;
             }
             let grads = Grads {
-                weights: Some(&self.critic_grad[c]),
+                weights: Some((&self.critic_grad[c], Some((&mut *adam, step)))),
                 input: None,
             };
             backward(
@@ -275,9 +284,10 @@ impl Backprop {
     }
 
     /// The gradient of `mean(α log π − minᵢ Qᵢ(s, ã))` with respect to the actor's
-    /// parameters into [`Backprop::actor_grad_flat`] (through the critics as they are now,
-    /// no critic weight gradient); returns the loss. Call [`Backprop::policy`] first.
-    pub(crate) fn actor_grad(&mut self, obs: &Tensor, alpha: f32) -> f64 {
+    /// parameters into the actor's gradient buffer (through the critics as they are now,
+    /// no critic weight gradient), and one step of `adam` on the actor from it; returns the
+    /// loss. Call [`Backprop::policy`] first.
+    pub(crate) fn actor_step(&mut self, obs: &Tensor, alpha: f32, adam: &mut Adam) -> f64 {
         let inv_b = 1.0 / self.batch as f32;
         let xs = [obs, &self.pi_sample.action];
         for c in 0..2 {
@@ -327,8 +337,9 @@ impl Backprop {
             );
         }
         self.head_grad(alpha * inv_b);
+        let step = adam.begin();
         let grads = Grads {
-            weights: Some(&self.actor_grad),
+            weights: Some((&self.actor_grad, Some((adam, step)))),
             input: None,
         };
         backward(
@@ -372,10 +383,11 @@ impl Backprop {
     }
 }
 
-/// What a backward pass writes: weight gradients into a gradient [`Net`], and the gradient
-/// at one input piece into a tensor (`(piece, tensor, accumulate)`).
+/// What a backward pass writes: weight gradients into a gradient [`Net`] (and, with an Adam
+/// step, the network's own parameters updated from them layer by layer), and the gradient at
+/// one input piece into a tensor (`(piece, tensor, accumulate)`).
 struct Grads<'a> {
-    weights: Option<&'a Net>,
+    weights: Option<(&'a Net, Option<(&'a mut Adam, Step)>)>,
     input: Option<(usize, &'a mut Tensor, bool)>,
 }
 
@@ -412,13 +424,13 @@ fn backward(
     g_out: &Tensor,
     g_hidden: &mut [Tensor],
     ones: &Tensor,
-    grads: Grads<'_>,
+    mut grads: Grads<'_>,
 ) {
     let n = net.layers();
     for l in (0..n).rev() {
         let (below, at) = g_hidden.split_at_mut(l);
         let g = if l + 1 == n { g_out } else { &at[0] };
-        if let Some(gw) = grads.weights {
+        if let Some((gw, _)) = &grads.weights {
             if l == 0 {
                 for (x, dst) in xs.iter().zip(&gw.first) {
                     let _ = x.tr().mm_out(dst, g);
@@ -432,15 +444,19 @@ fn backward(
             let dst = &mut below[l - 1];
             let _ = g.mm_out(dst, &net.w[l].tr());
             relu_mask(slice_mut(dst), slice(&pass.hidden[l - 1]));
+        } else if let Some((piece, dst, accumulate)) = grads.input.take() {
+            let w = net.first[piece].tr();
+            if accumulate {
+                let _ = dst.addmm_(g, &w);
+            } else {
+                let _ = g.mm_out(dst, &w);
+            }
         }
-    }
-    if let Some((piece, dst, accumulate)) = grads.input {
-        let g0 = if n == 1 { g_out } else { &g_hidden[0] };
-        let w = net.first[piece].tr();
-        if accumulate {
-            let _ = dst.addmm_(g0, &w);
-        } else {
-            let _ = g0.mm_out(dst, &w);
+        // Layer l's weights are no longer needed below: update them now, while they and
+        // their fresh gradient are still in cache.
+        if let Some((gw, Some((adam, step)))) = &mut grads.weights {
+            adam.apply(*step, &net.flat, net.w_offset[l], &gw.w[l]);
+            adam.apply(*step, &net.flat, net.b_offset[l], &gw.b[l]);
         }
     }
 }

@@ -144,6 +144,16 @@ impl FlatParams {
             .collect()
     }
 
+    /// Number of parameters (weights and biases).
+    pub fn tensor_count(&self) -> usize {
+        self.slots.len()
+    }
+
+    /// Offset of parameter `i` in the buffer, in elements.
+    pub fn offset(&self, i: usize) -> i64 {
+        self.slots[i].offset
+    }
+
     /// Number of scalar parameters.
     pub fn numel(&self) -> i64 {
         self.flat.numel() as i64

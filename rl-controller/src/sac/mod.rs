@@ -8,6 +8,7 @@ mod backprop;
 pub mod config;
 pub mod critic;
 pub mod flat;
+mod fpu;
 pub mod pendulum;
 pub mod replay;
 mod span;

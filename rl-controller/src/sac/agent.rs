@@ -4,8 +4,11 @@
 //! One [`Sac::update`] does, in SB3's order: sample actions for the batch's observations; in
 //! auto mode step log α on `−log α · (log π + H̄)`; build the critic target under no-grad with
 //! the α from *before* that step; step the critics on `½ Σᵢ MSE(Qᵢ, y)`; step the actor on
-//! `α log π − minᵢ Qᵢ` with the freshly updated critics (through detached weights, so no critic
-//! weight gradient is computed); Polyak-average the targets.
+//! `α log π − minᵢ Qᵢ` with the freshly updated critics (no critic weight gradient is
+//! computed); Polyak-average the targets. The gradients are written out (`backprop.rs`), each
+//! layer updated by Adam as soon as its gradient is ready, with denormals flushed to zero for
+//! the duration (`fpu.rs`); the same losses through autograd are kept in the tests as the
+//! reference.
 //!
 //! Setting α ([`Sac::set_alpha`]) writes log α itself, the tensor both losses read, and freezes
 //! tuning: assigning an "α field" would change nothing (the trap SB3 users hit, FACTS).

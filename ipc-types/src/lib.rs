@@ -6,7 +6,8 @@
 //! launcher and any tool can read ASTREA's traffic without linking the learner or the model.
 //!
 //! Every message starts with a `schema_version: u32` equal to [`SCHEMA_VERSION`]; a receiver
-//! drops a message with any other version (see [`validate`]). Layouts are pinned by tests in
+//! drops a message with any other version: every receiver takes samples through an
+//! [`Inbox`], which drops and counts them (see [`receive`] and [`validate`]). Layouts are pinned by tests in
 //! each module and documented byte by byte in `ipc-types/README.md`.
 //!
 //! ```
@@ -26,6 +27,7 @@ pub mod heartbeat;
 pub mod latency;
 #[cfg(feature = "logging")]
 pub mod logging;
+pub mod receive;
 pub mod services;
 pub mod summary;
 pub mod telemetry;
@@ -34,6 +36,7 @@ pub mod validate;
 pub use decision::{AlphaDecision, AlphaTool};
 pub use fixed_str::FixedStr;
 pub use heartbeat::{Heartbeat, ProcessRole, ProcessState};
+pub use receive::{Inbox, Message, ReceiveError};
 pub use services::{HeartbeatPublisher, ServiceError, ServiceNames, ServicePrefixError};
 pub use summary::EpisodeSummary;
 pub use telemetry::{MAX_CORES, MAX_SENSORS, Telemetry};

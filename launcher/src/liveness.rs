@@ -15,10 +15,9 @@
 
 use std::time::Duration;
 
-use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use ipc_types::services::{HEARTBEAT_QOS, ServiceError, open_heartbeat, port_error};
-use ipc_types::{Heartbeat, ProcessRole, ServiceNames};
+use ipc_types::{Heartbeat, Inbox, ProcessRole, ServiceNames};
 
 /// Why a child is considered dead although its process exists.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -96,7 +95,7 @@ impl Watch {
 
 /// A subscriber on `<prefix>/heartbeat`.
 pub struct Heartbeats {
-    sub: Subscriber<ipc::Service, Heartbeat, ()>,
+    sub: Inbox<Heartbeat>,
 }
 
 impl Heartbeats {
@@ -107,21 +106,26 @@ impl Heartbeats {
             .buffer_size(HEARTBEAT_QOS.max_buffer)
             .create()
             .map_err(port_error(names.heartbeat()))?;
-        Ok(Self { sub })
+        Ok(Self {
+            sub: Inbox::new(sub, names.heartbeat()),
+        })
     }
 
     /// Every beat received since the last call, as (role, pid); beats of another schema version
-    /// or an unknown role are skipped.
-    pub fn drain(&self) -> Result<Vec<(ProcessRole, u32)>, String> {
+    /// (dropped and counted by the [`Inbox`]) or an unknown role are skipped.
+    pub fn drain(&mut self) -> Result<Vec<(ProcessRole, u32)>, String> {
         let mut out = Vec::new();
-        while let Some(hb) = self.sub.receive().map_err(|e| format!("{e:?}"))? {
-            if hb.schema_version == ipc_types::SCHEMA_VERSION
-                && let Some(role) = hb.role()
-            {
+        while let Some(hb) = self.sub.receive().map_err(|e| e.to_string())? {
+            if let Some(role) = hb.role() {
                 out.push((role, hb.pid));
             }
         }
         Ok(out)
+    }
+
+    /// Beats dropped so far for another schema version.
+    pub fn wrong_schema(&self) -> u64 {
+        self.sub.wrong_schema()
     }
 }
 

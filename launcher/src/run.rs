@@ -127,7 +127,8 @@ pub fn run(config_path: &Path) -> Result<u8, RunError> {
             "cannot create a node (is /dev/shm writable?): {e:?}"
         ))
     })?;
-    let heartbeats = Heartbeats::new(&node, &names).map_err(|e| RunError::Ipc(e.to_string()))?;
+    let mut heartbeats =
+        Heartbeats::new(&node, &names).map_err(|e| RunError::Ipc(e.to_string()))?;
     let telemetry = ipc_types::services::open_telemetry(&node, &names)
         .map_err(|e| RunError::Ipc(e.to_string()))?
         .subscriber_builder()

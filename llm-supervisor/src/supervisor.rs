@@ -20,7 +20,9 @@ use ipc_types::services::{
     ALPHA_QOS, EPISODE_SUMMARY_QOS, HEARTBEAT_QOS, open_alpha, open_episode_summary,
     open_heartbeat, open_telemetry, port_error,
 };
-use ipc_types::{AlphaDecision, HeartbeatPublisher, ProcessRole, ProcessState, ServiceNames};
+use ipc_types::{
+    AlphaDecision, HeartbeatPublisher, Inbox, ProcessRole, ProcessState, ServiceNames,
+};
 use tracing::{info, warn};
 
 use crate::schedule::{Closed, Schedule, is_late};
@@ -85,31 +87,43 @@ pub fn run(
     // The ports are opened once the backend is ready, so a restarted supervisor receives the
     // summary history at that moment, as if it had loaded instantly (a summary buffer filling
     // during a long load would drop the oldest).
-    let summary_sub = open_episode_summary(&node, names)?
-        .subscriber_builder()
-        .buffer_size(EPISODE_SUMMARY_QOS.max_buffer)
-        .create()
-        .map_err(port_error(names.episode_summary()))?;
+    let mut summary_sub = Inbox::new(
+        open_episode_summary(&node, names)?
+            .subscriber_builder()
+            .buffer_size(EPISODE_SUMMARY_QOS.max_buffer)
+            .create()
+            .map_err(port_error(names.episode_summary()))?,
+        names.episode_summary(),
+    );
     let alpha_service = open_alpha(&node, names)?;
-    let alpha_sub = alpha_service
-        .subscriber_builder()
-        .buffer_size(ALPHA_QOS.max_buffer)
-        .create()
-        .map_err(port_error(names.alpha()))?;
+    let mut alpha_sub = Inbox::new(
+        alpha_service
+            .subscriber_builder()
+            .buffer_size(ALPHA_QOS.max_buffer)
+            .create()
+            .map_err(port_error(names.alpha()))?,
+        names.alpha(),
+    );
     let alpha_pub = alpha_service
         .publisher_builder()
         .create()
         .map_err(port_error(names.alpha()))?;
-    let telemetry_sub = open_telemetry(&node, names)?
-        .subscriber_builder()
-        .buffer_size(16)
-        .create()
-        .map_err(port_error(names.telemetry()))?;
-    let heartbeat_sub = open_heartbeat(&node, names)?
-        .subscriber_builder()
-        .buffer_size(HEARTBEAT_QOS.max_buffer)
-        .create()
-        .map_err(port_error(names.heartbeat()))?;
+    let mut telemetry_sub = Inbox::new(
+        open_telemetry(&node, names)?
+            .subscriber_builder()
+            .buffer_size(16)
+            .create()
+            .map_err(port_error(names.telemetry()))?,
+        names.telemetry(),
+    );
+    let mut heartbeat_sub = Inbox::new(
+        open_heartbeat(&node, names)?
+            .subscriber_builder()
+            .buffer_size(HEARTBEAT_QOS.max_buffer)
+            .create()
+            .map_err(port_error(names.heartbeat()))?,
+        names.heartbeat(),
+    );
     info!(
         prefix = names.prefix(),
         backend,
@@ -133,22 +147,16 @@ pub fn run(
 
         // Clocks first, so that a summary published before a clock sample is always seen
         // before that sample closes its window.
-        while let Some(t) = telemetry_sub.receive().context("receiving telemetry")? {
-            if t.schema_version == ipc_types::SCHEMA_VERSION {
-                sched.observe_time(t.mission_time_s);
-            }
+        while let Some(t) = telemetry_sub.receive()? {
+            sched.observe_time(t.mission_time_s);
         }
-        while let Some(hb) = heartbeat_sub.receive().context("receiving heartbeats")? {
-            if hb.schema_version == ipc_types::SCHEMA_VERSION
-                && hb.role() == Some(ProcessRole::Controller)
-            {
+        while let Some(hb) = heartbeat_sub.receive()? {
+            if hb.role() == Some(ProcessRole::Controller) {
                 sched.observe_time(hb.mission_time_s);
             }
         }
-        while let Some(d) = alpha_sub.receive().context("receiving α decisions")? {
-            if d.schema_version == ipc_types::SCHEMA_VERSION {
-                sched.observe_decision(d.window_id);
-            }
+        while let Some(d) = alpha_sub.receive()? {
+            sched.observe_decision(d.window_id);
         }
         if !sched.settled() {
             if sched.start_s().is_none() && started.elapsed() < cfg.startup_wait {
@@ -161,12 +169,8 @@ pub fn run(
             );
         }
 
-        while let Some(sample) = summary_sub
-            .receive()
-            .context("receiving from the episode-summary service")?
-        {
-            let summary = *sample;
-            drop(sample);
+        let dropped_before = summary_sub.wrong_schema();
+        while let Some(summary) = summary_sub.receive()? {
             let (offer, closed) = sched.offer(summary);
             match offer {
                 Offer::Added | Offer::Closed(_) => report.summaries += 1,
@@ -183,6 +187,13 @@ pub fn run(
                 ),
             }
             log_closed(&closed);
+        }
+        if summary_sub.wrong_schema() > dropped_before {
+            warn!(
+                error = ?summary_sub.last_wrong_schema(),
+                dropped = summary_sub.wrong_schema(),
+                "summary of another schema version dropped"
+            );
         }
         log_closed(&sched.tick());
 
@@ -214,7 +225,7 @@ pub fn run(
     report.empty_windows = sched.counts.empty;
     report.past_windows = sched.counts.past;
     report.skipped_busy = sched.counts.skipped_busy;
-    report.wrong_schema = sched.collector().wrong_schema;
+    report.wrong_schema = summary_sub.wrong_schema() + sched.collector().wrong_schema;
     info!(
         decisions = report.decisions,
         late = report.late,

@@ -3,14 +3,13 @@
 
 use anyhow::Context;
 use iceoryx2::port::publisher::Publisher;
-use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use ipc_types::services::{
     ALPHA_QOS, HEARTBEAT_QOS, open_alpha, open_episode_summary, open_heartbeat, open_telemetry,
     port_error,
 };
 use ipc_types::{
-    AlphaDecision, EpisodeSummary, Heartbeat, HeartbeatPublisher, ProcessRole, ServiceNames,
+    AlphaDecision, EpisodeSummary, Heartbeat, HeartbeatPublisher, Inbox, ProcessRole, ServiceNames,
     Telemetry,
 };
 
@@ -22,10 +21,10 @@ pub struct ControllerPorts {
     pub summary: Publisher<ipc::Service, EpisodeSummary, ()>,
     /// `<prefix>/telemetry`.
     pub telemetry: Publisher<ipc::Service, Telemetry, ()>,
-    /// `<prefix>/alpha`.
-    pub alpha: Subscriber<ipc::Service, AlphaDecision, ()>,
+    /// `<prefix>/alpha` (samples of another schema version dropped and counted).
+    pub alpha: Inbox<AlphaDecision>,
     /// `<prefix>/heartbeat`, to see whether a supervisor is alive.
-    pub heartbeats: Subscriber<ipc::Service, Heartbeat, ()>,
+    pub heartbeats: Inbox<Heartbeat>,
     /// This process's own heartbeat.
     pub heartbeat: HeartbeatPublisher,
 }
@@ -60,8 +59,8 @@ impl ControllerPorts {
             node,
             summary,
             telemetry,
-            alpha,
-            heartbeats,
+            alpha: Inbox::new(alpha, names.alpha()),
+            heartbeats: Inbox::new(heartbeats, names.heartbeat()),
             heartbeat,
         })
     }

@@ -50,7 +50,7 @@ pub fn run(cfg: &SkeletonConfig) -> anyhow::Result<SkeletonReport> {
         node,
         summary: summary_pub,
         telemetry: telemetry_pub,
-        alpha: alpha_sub,
+        alpha: mut alpha_sub,
         mut heartbeat,
         ..
     } = crate::ports::ControllerPorts::open(names)?;
@@ -73,11 +73,7 @@ pub fn run(cfg: &SkeletonConfig) -> anyhow::Result<SkeletonReport> {
         let mission_time_s = start.elapsed().as_secs_f64();
         step += 1;
 
-        while let Some(sample) = alpha_sub
-            .receive()
-            .context("receiving from the α service")?
-        {
-            let decision = *sample;
+        while let Some(decision) = alpha_sub.receive()? {
             match intake.offer(&decision) {
                 Ok(accepted) => {
                     if let Some(a) = accepted.alpha {

@@ -241,8 +241,10 @@ impl Backprop {
         for (net, pass) in self.target.iter().zip(&mut self.q) {
             forward(net, &[&batch.next_obs, a_next], pass);
         }
-        let (q1, q2) = (slice(&self.q[0].out), slice(&self.q[1].out));
-        let (r, done) = (slice(&batch.reward), slice(&batch.terminated));
+        // SAFETY: distinct allocations of the learner (span.rs), no libtorch op while these slices live.
+        let (q1, q2) = unsafe { (slice(&self.q[0].out), slice(&self.q[1].out)) };
+        // SAFETY: distinct allocations of the learner (span.rs), no libtorch op while these slices live.
+        let (r, done) = unsafe { (slice(&batch.reward), slice(&batch.terminated)) };
         for (i, y) in self.y.iter_mut().enumerate() {
             let soft = q1[i].min(q2[i]) - alpha * self.next_sample.logp[i];
             *y = r[i] + (1.0 - done[i]) * gamma * soft;
@@ -259,8 +261,10 @@ impl Backprop {
         for c in 0..2 {
             let xs = [&batch.obs, &batch.act];
             forward(&self.critic[c], &xs, &mut self.q[c]);
-            let q = slice(&self.q[c].out);
-            let g = slice_mut(&mut self.g_q);
+            // SAFETY: distinct allocations of the learner (span.rs), no libtorch op while these slices live.
+            let q = unsafe { slice(&self.q[c].out) };
+            // SAFETY: distinct allocations of the learner (span.rs), no libtorch op while these slices live.
+            let g = unsafe { slice_mut(&mut self.g_q) };
             for ((g, &q), &y) in g.iter_mut().zip(q).zip(&self.y) {
                 let d = q - y;
                 loss += f64::from(d) * f64::from(d);
@@ -295,7 +299,8 @@ impl Backprop {
         }
         let mut loss = 0.0f64;
         {
-            let (q1, q2) = (slice(&self.q[0].out), slice(&self.q[1].out));
+            // SAFETY: distinct allocations of the learner (span.rs), no libtorch op while these slices live.
+            let (q1, q2) = unsafe { (slice(&self.q[0].out), slice(&self.q[1].out)) };
             for (i, &lp) in self.pi_sample.logp.iter().enumerate() {
                 loss += f64::from(alpha * lp - q1[i].min(q2[i]));
             }
@@ -304,8 +309,10 @@ impl Backprop {
         // (a tie splits the gradient in half, as libtorch's `minimum` does).
         for c in 0..2 {
             {
-                let (q1, q2) = (slice(&self.q[0].out), slice(&self.q[1].out));
-                let g = slice_mut(&mut self.g_q);
+                // SAFETY: distinct allocations of the learner (span.rs), no libtorch op while these slices live.
+                let (q1, q2) = unsafe { (slice(&self.q[0].out), slice(&self.q[1].out)) };
+                // SAFETY: distinct allocations of the learner (span.rs), no libtorch op while these slices live.
+                let g = unsafe { slice_mut(&mut self.g_q) };
                 for (i, g) in g.iter_mut().enumerate() {
                     let (mine, other) = if c == 0 {
                         (q1[i], q2[i])
@@ -359,10 +366,13 @@ impl Backprop {
     fn head_grad(&mut self, k: f32) {
         let a_dim = self.act;
         let s = &self.pi_sample;
-        let (act, std, eps) = (slice(&s.action), slice(&s.std), slice(&self.pi_eps));
-        let (raw, g_act) = (slice(&self.pi.out), slice(&self.g_act));
+        // SAFETY: distinct allocations of the learner (span.rs), no libtorch op while these slices live.
+        let (act, std, eps) = unsafe { (slice(&s.action), slice(&s.std), slice(&self.pi_eps)) };
+        // SAFETY: distinct allocations of the learner (span.rs), no libtorch op while these slices live.
+        let (raw, g_act) = unsafe { (slice(&self.pi.out), slice(&self.g_act)) };
         let (lo, hi) = self.log_std_bounds;
-        let g_head = slice_mut(&mut self.g_head);
+        // SAFETY: distinct allocations of the learner (span.rs), no libtorch op while these slices live.
+        let g_head = unsafe { slice_mut(&mut self.g_head) };
         for i in 0..self.batch as usize {
             for j in 0..a_dim {
                 let n = i * a_dim + j;
@@ -411,7 +421,8 @@ fn forward(net: &Net, xs: &[&Tensor], pass: &mut Pass) {
         } else {
             let _ = done[l - 1].mm_out(dst, &net.w[l]);
         }
-        add_bias(slice_mut(dst), slice(&net.b[l]), l + 1 < n);
+        // SAFETY: distinct allocations of the learner (span.rs), no libtorch op while these slices live.
+        unsafe { add_bias(slice_mut(dst), slice(&net.b[l]), l + 1 < n) };
     }
 }
 
@@ -443,7 +454,8 @@ fn backward(
         if l > 0 {
             let dst = &mut below[l - 1];
             let _ = g.mm_out(dst, &net.w[l].tr());
-            relu_mask(slice_mut(dst), slice(&pass.hidden[l - 1]));
+            // SAFETY: distinct allocations of the learner (span.rs), no libtorch op while these slices live.
+            unsafe { relu_mask(slice_mut(dst), slice(&pass.hidden[l - 1])) };
         } else if let Some((piece, dst, accumulate)) = grads.input.take() {
             let w = net.first[piece].tr();
             if accumulate {
@@ -465,9 +477,11 @@ fn backward(
 /// log σ clamped to `bounds`), as [`Actor::sample`] computes them.
 fn squash(head: &Tensor, eps: &Tensor, bounds: (f32, f32), s: &mut Squash) {
     let a_dim = s.act;
-    let (h, e) = (slice(head), slice(eps));
+    // SAFETY: distinct allocations of the learner (span.rs), no libtorch op while these slices live.
+    let (h, e) = unsafe { (slice(head), slice(eps)) };
     {
-        let ls = slice_mut(&mut s.log_std);
+        // SAFETY: distinct allocations of the learner (span.rs), no libtorch op while these slices live.
+        let ls = unsafe { slice_mut(&mut s.log_std) };
         for (n, ls) in ls.iter_mut().enumerate() {
             let (i, j) = (n / a_dim, n % a_dim);
             *ls = h[i * 2 * a_dim + a_dim + j].clamp(bounds.0, bounds.1);
@@ -475,7 +489,8 @@ fn squash(head: &Tensor, eps: &Tensor, bounds: (f32, f32), s: &mut Squash) {
     }
     let _ = s.log_std.exp_out(&s.std);
     {
-        let (std, u) = (slice(&s.std), slice_mut(&mut s.action));
+        // SAFETY: distinct allocations of the learner (span.rs), no libtorch op while these slices live.
+        let (std, u) = unsafe { (slice(&s.std), slice_mut(&mut s.action)) };
         for (n, u) in u.iter_mut().enumerate() {
             let (i, j) = (n / a_dim, n % a_dim);
             *u = h[i * 2 * a_dim + j] + std[n] * e[n];
@@ -483,13 +498,15 @@ fn squash(head: &Tensor, eps: &Tensor, bounds: (f32, f32), s: &mut Squash) {
     }
     let _ = s.action.tanh_();
     {
-        let (a, t) = (slice(&s.action), slice_mut(&mut s.log_t));
+        // SAFETY: distinct allocations of the learner (span.rs), no libtorch op while these slices live.
+        let (a, t) = unsafe { (slice(&s.action), slice_mut(&mut s.log_t)) };
         for (t, &a) in t.iter_mut().zip(a) {
             *t = -(a * a) + (1.0 + SQUASH_EPS) as f32;
         }
     }
     let _ = s.log_t.log_();
-    let (ls, log_t) = (slice(&s.log_std), slice(&s.log_t));
+    // SAFETY: distinct allocations of the learner (span.rs), no libtorch op while these slices live.
+    let (ls, log_t) = unsafe { (slice(&s.log_std), slice(&s.log_t)) };
     for (i, lp) in s.logp.iter_mut().enumerate() {
         let row = i * a_dim..(i + 1) * a_dim;
         let mut gauss = 0.0f32;

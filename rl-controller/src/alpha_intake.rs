@@ -5,13 +5,17 @@ use std::collections::BTreeMap;
 
 use ipc_types::validate::{AcceptedAlpha, check_decision};
 use ipc_types::{AlphaCheck, AlphaDecision, AlphaError};
+use serde::{Deserialize, Serialize};
 
-/// Checks incoming decisions and remembers which window was applied last.
-#[derive(Debug, Clone)]
+/// Checks incoming decisions and remembers which window was applied last. Plain data, so it is
+/// part of the controller's checkpoint.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct AlphaIntake {
-    check: AlphaCheck,
+    min: f64,
+    max: f64,
+    last_applied_window: Option<u64>,
     accepted: u64,
-    rejected: BTreeMap<&'static str, u64>,
+    rejected: BTreeMap<String, u64>,
 }
 
 /// A short, stable name per rejection cause, used as a counter key and a log field.
@@ -30,33 +34,39 @@ impl AlphaIntake {
     /// An intake accepting α in `[min, max]`, with nothing applied yet.
     pub fn new(min: f64, max: f64) -> Self {
         Self {
-            check: AlphaCheck {
-                min,
-                max,
-                last_applied_window: None,
-            },
+            min,
+            max,
+            last_applied_window: None,
             accepted: 0,
             rejected: BTreeMap::new(),
         }
     }
 
-    /// Continues after a restart: windows up to `last_applied` count as applied.
-    pub fn resume(&mut self, last_applied: Option<u64>) {
-        self.check.last_applied_window = last_applied;
-    }
-
     /// Checks `decision`; on success the window counts as applied, so a repeat is stale.
     pub fn offer(&mut self, decision: &AlphaDecision) -> Result<AcceptedAlpha, AlphaError> {
-        match check_decision(decision, &self.check) {
+        let check = AlphaCheck {
+            min: self.min,
+            max: self.max,
+            last_applied_window: self.last_applied_window,
+        };
+        match check_decision(decision, &check) {
             Ok(accepted) => {
-                self.check.last_applied_window = Some(accepted.window);
+                self.last_applied_window = Some(accepted.window);
                 self.accepted += 1;
                 Ok(accepted)
             }
             Err(err) => {
-                *self.rejected.entry(cause_name(&err)).or_insert(0) += 1;
+                self.count_rejection(cause_name(&err), 1);
                 Err(err)
             }
+        }
+    }
+
+    /// Counts `n` rejections for `cause` that were refused before they reached
+    /// [`AlphaIntake::offer`] (samples of another schema version, dropped on receipt).
+    pub fn count_rejection(&mut self, cause: &str, n: u64) {
+        if n > 0 {
+            *self.rejected.entry(cause.to_owned()).or_insert(0) += n;
         }
     }
 
@@ -77,7 +87,7 @@ impl AlphaIntake {
 
     /// The last window applied.
     pub fn last_applied_window(&self) -> Option<u64> {
-        self.check.last_applied_window
+        self.last_applied_window
     }
 }
 

@@ -1,5 +1,5 @@
-//! Checkpoints: the learner, its optimisers, the replay buffer, the episode tracker and, in
-//! simulation, the plant, in one file written atomically (temporary file, fsync, rename, fsync
+//! Checkpoints: the learner, its optimisers, the control core's whole state (replay buffer,
+//! episode tracker, counters, pending decisions, …) and, in simulation, the plant, in one file written atomically (temporary file, fsync, rename, fsync
 //! of the directory), so a crash at any instant leaves either the old or the new checkpoint.
 //!
 //! File format: `b"ASTRCKPT"`, format version (u32 LE), payload length (u64 LE), CRC-32 of the
@@ -13,14 +13,15 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::plant::{EpisodeTracker, RunMetrics, SimPlant};
+use crate::control::CoreState;
+use crate::plant::SimPlant;
 use crate::sac::adam::AdamState;
-use crate::sac::{ReplayBuffer, Sac, SacConfig};
+use crate::sac::{Sac, SacConfig};
 
 /// File magic.
 pub const MAGIC: &[u8; 8] = b"ASTRCKPT";
 /// Version of the file layout and of [`Checkpoint`].
-pub const FORMAT_VERSION: u32 = 1;
+pub const FORMAT_VERSION: u32 = 2;
 /// File name inside the checkpoint directory.
 pub const FILE_NAME: &str = "controller.ckpt";
 const HEADER_BYTES: usize = 8 + 4 + 8 + 4;
@@ -54,51 +55,33 @@ pub struct LearnerState {
     pub updates: u64,
 }
 
-/// Everything the controller needs to resume.
+/// Everything the controller needs to resume: the learner's tensors, the control core's state
+/// whole ([`CoreState`]: nothing of it can be forgotten here), and in simulation the plant.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Checkpoint {
     /// The learner.
     pub learner: LearnerState,
-    /// The replay buffer.
-    pub replay: ReplayBuffer,
-    /// Episode bookkeeping.
-    pub tracker: EpisodeTracker,
-    /// Run metrics so far.
-    pub metrics: RunMetrics,
+    /// The control core: replay buffer, episode tracker, metrics, counters, α intake, pending
+    /// decisions, the running episode's reward sum, step count, random stream.
+    pub core: CoreState,
     /// The simulated plant as JSON (None on hardware). JSON rather than bincode because the
     /// plant's configuration uses internally tagged enums, which bincode cannot decode;
     /// serde_json's `float_roundtrip` keeps every f64 bit-exact.
     pub plant_json: Option<String>,
-    /// Control steps done.
-    pub step: u64,
-    /// Monotonic counters.
-    pub counters: CountersState,
-    /// Last α window applied.
-    pub last_applied_window: Option<u64>,
-    /// Seed of the run (the resumed run re-seeds from it and the step).
+    /// Seed of the run (libtorch's generator is re-seeded from it and the step).
     pub seed: u64,
 }
 
-/// The same fields as [`Checkpoint`], borrowed, so that saving does not copy the replay
-/// buffer; it encodes to exactly the bytes a [`Checkpoint`] decodes from.
+/// The same fields as [`Checkpoint`], the core borrowed, so that saving does not copy the
+/// replay buffer; it encodes to exactly the bytes a [`Checkpoint`] decodes from.
 #[derive(Debug, Serialize)]
 pub struct CheckpointRef<'a> {
     /// See [`Checkpoint::learner`].
     pub learner: LearnerState,
-    /// See [`Checkpoint::replay`].
-    pub replay: &'a ReplayBuffer,
-    /// See [`Checkpoint::tracker`].
-    pub tracker: &'a EpisodeTracker,
-    /// See [`Checkpoint::metrics`].
-    pub metrics: &'a RunMetrics,
+    /// See [`Checkpoint::core`].
+    pub core: &'a CoreState,
     /// See [`Checkpoint::plant_json`].
     pub plant_json: Option<String>,
-    /// See [`Checkpoint::step`].
-    pub step: u64,
-    /// See [`Checkpoint::counters`].
-    pub counters: CountersState,
-    /// See [`Checkpoint::last_applied_window`].
-    pub last_applied_window: Option<u64>,
     /// See [`Checkpoint::seed`].
     pub seed: u64,
 }
@@ -350,8 +333,9 @@ pub fn load(dir: &Path) -> Result<Loaded, CheckpointError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::plant::{EpisodeConfig, Scenario, SimConfig};
-    use crate::sac::{AlphaMode, Batch};
+    use crate::alpha_intake::AlphaIntake;
+    use crate::plant::{EpisodeConfig, EpisodeTracker, RunMetrics, Scenario, SimConfig};
+    use crate::sac::{AlphaMode, Batch, ReplayBuffer};
     use tch::{Device, Kind, Tensor};
 
     fn small_sac() -> Sac {
@@ -380,21 +364,33 @@ mod tests {
         // Built as an owned value, saved through its borrowed form.
         let mut replay = ReplayBuffer::new(10, 3, 2);
         replay.push(&[1., 2., 3.], &[0.5, -0.5], 1.0, &[2., 3., 4.], true, false);
+        let mut intake = AlphaIntake::new(0.01, 1.0);
+        let d = ipc_types::AlphaDecision::new(ipc_types::AlphaTool::Moderate, 0.3, 7, 10.0);
+        intake.offer(&d).unwrap();
         Checkpoint {
             learner: LearnerState::capture(sac),
-            replay,
-            tracker: EpisodeTracker::new(EpisodeConfig::default(), 57.0),
-            metrics: RunMetrics::new(),
+            core: CoreState {
+                step: 42,
+                replay,
+                tracker: EpisodeTracker::new(EpisodeConfig::default(), 57.0),
+                metrics: RunMetrics::new(),
+                counters: CountersState {
+                    alpha_accepted: 3,
+                    ..CountersState::default()
+                },
+                intake,
+                pending: Default::default(),
+                answered: [7].into(),
+                expected: [7, 8].into(),
+                episode_reward: -12.5,
+                prev_peak_c: Some(50.25),
+                worst_period_ms: 3.5,
+                rng: rand::SeedableRng::seed_from_u64(9),
+            },
             plant_json: Some(
                 plant_to_json(&SimPlant::new(SimConfig::preset(Scenario::Iss), 5).unwrap())
                     .unwrap(),
             ),
-            step: 42,
-            counters: CountersState {
-                alpha_accepted: 3,
-                ..CountersState::default()
-            },
-            last_applied_window: Some(7),
             seed: 5,
         }
     }
@@ -402,13 +398,8 @@ mod tests {
     fn borrowed(c: &Checkpoint) -> CheckpointRef<'_> {
         CheckpointRef {
             learner: c.learner.clone(),
-            replay: &c.replay,
-            tracker: &c.tracker,
-            metrics: &c.metrics,
+            core: &c.core,
             plant_json: c.plant_json.clone(),
-            step: c.step,
-            counters: c.counters,
-            last_applied_window: c.last_applied_window,
             seed: c.seed,
         }
     }
@@ -436,11 +427,9 @@ mod tests {
         assert_eq!(after.log_alpha.to_bits(), before.log_alpha.to_bits());
         assert_eq!(after, before);
         assert!(fresh.tuning_frozen());
-        assert_eq!(back.replay, ckpt.replay);
-        assert_eq!(
-            (back.step, back.last_applied_window, back.counters),
-            (42, Some(7), ckpt.counters)
-        );
+        // The core's state comes back whole.
+        assert_eq!(back.core, ckpt.core);
+        assert_eq!(back.core.intake.last_applied_window(), Some(7));
         // The same action for the same observation and the same plant state.
         assert_eq!(
             fresh.act(&[0.1, 0.2, 0.3], true),

@@ -1,12 +1,17 @@
-//! The control loop (issue 4): observe → act (batch 1, no gradients) → apply → step → learn,
-//! one decision per control period, never waiting on the supervisor in real time.
+//! The control loop: a core without I/O ([`machine`]: guard → act → learn, one decision per
+//! control period) inside a thin shell (`run.rs`: ports, plant, timing, signals, files) that
+//! never waits on the supervisor in real time.
 
 pub mod config;
 pub mod latency;
+pub mod machine;
 mod pending;
 pub mod record;
+mod report;
 mod run;
 
 pub use config::{AlphaTiming, FileConfig, LoopConfig, Speed};
 pub use latency::LatencyModel;
-pub use run::{ControlConfig, PlantSpec, RecordConfig, RunReport, run};
+pub use machine::{ControllerCore, CoreState};
+pub use report::{FirstHours, RunReport};
+pub use run::{ControlConfig, PlantSpec, RecordConfig, run};

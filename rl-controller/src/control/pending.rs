@@ -1,21 +1,60 @@
 //! Accepted α decisions waiting for their mission time (`asked_at + modelled latency`).
 
-use ipc_types::AlphaDecision;
 use ipc_types::validate::AcceptedAlpha;
+use ipc_types::{AlphaDecision, AlphaTool};
+use serde::{Deserialize, Serialize};
 
-/// One accepted decision and when it applies.
-#[derive(Debug, Clone, Copy)]
+/// One accepted decision and when it applies: what the loop needs of it, as plain data so that
+/// the queue is part of the checkpoint.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Pending {
     /// Mission time it takes effect, s.
     pub due_s: f64,
-    /// The validated content.
-    pub accepted: AcceptedAlpha,
-    /// The message as received.
-    pub decision: AlphaDecision,
+    /// The window it answers.
+    pub window: u64,
+    /// The tool called.
+    #[serde(with = "tool_by_name")]
+    pub tool: AlphaTool,
+    /// The α it sets (None for keep).
+    pub alpha: Option<f64>,
+    /// Mission time it was asked at, s.
+    pub asked_at_s: f64,
+    /// The supervisor's measured wall latency, s.
+    pub inference_s: f64,
+}
+
+impl Pending {
+    /// The pending form of `decision`, checked into `accepted`, due at `due_s`.
+    pub fn new(due_s: f64, accepted: AcceptedAlpha, decision: &AlphaDecision) -> Self {
+        Self {
+            due_s,
+            window: accepted.window,
+            tool: accepted.tool,
+            alpha: accepted.alpha,
+            asked_at_s: decision.asked_at_s,
+            inference_s: decision.latency_s,
+        }
+    }
+}
+
+/// Tools by their stable names (the wire codes stay in `ipc-types`).
+mod tool_by_name {
+    use ipc_types::AlphaTool;
+    use serde::{Deserialize, Deserializer, Serializer, de::Error};
+
+    pub fn serialize<S: Serializer>(tool: &AlphaTool, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(tool.name())
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<AlphaTool, D::Error> {
+        let name = String::deserialize(d)?;
+        AlphaTool::from_name(&name)
+            .ok_or_else(|| D::Error::custom(format!("unknown tool {name:?}")))
+    }
 }
 
 /// Decisions ordered by due time.
-#[derive(Debug, Default)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct PendingQueue {
     items: Vec<Pending>,
 }
@@ -32,24 +71,30 @@ impl PendingQueue {
         let n = self.items.partition_point(|q| q.due_s <= now_s);
         self.items.drain(..n).collect()
     }
+
+    /// Decisions waiting.
+    pub fn len(&self) -> usize {
+        self.items.len()
+    }
+
+    /// Whether none is waiting.
+    pub fn is_empty(&self) -> bool {
+        self.items.is_empty()
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use ipc_types::AlphaTool;
 
     fn p(due_s: f64, window: u64) -> Pending {
         let d = AlphaDecision::new(AlphaTool::Moderate, 0.3, window, 0.0);
-        Pending {
-            due_s,
-            accepted: AcceptedAlpha {
-                tool: AlphaTool::Moderate,
-                alpha: Some(0.3),
-                window,
-            },
-            decision: d,
-        }
+        let accepted = AcceptedAlpha {
+            tool: AlphaTool::Moderate,
+            alpha: Some(0.3),
+            window,
+        };
+        Pending::new(due_s, accepted, &d)
     }
 
     #[test]
@@ -59,8 +104,20 @@ mod tests {
         q.push(p(10.0, 1));
         q.push(p(50.0, 3));
         assert!(q.take_due(5.0).is_empty());
-        let got: Vec<u64> = q.take_due(30.0).iter().map(|x| x.accepted.window).collect();
+        let got: Vec<u64> = q.take_due(30.0).iter().map(|x| x.window).collect();
         assert_eq!(got, [1, 2]);
         assert_eq!(q.take_due(f64::INFINITY).len(), 1);
+    }
+
+    #[test]
+    fn the_queue_survives_serialisation() {
+        let mut q = PendingQueue::default();
+        q.push(p(30.0, 2));
+        let json = serde_json::to_string(&q).unwrap();
+        assert!(json.contains("\"moderate_exploration\""), "{json}");
+        let back: PendingQueue = serde_json::from_str(&json).unwrap();
+        assert_eq!(back, q);
+        let bad = json.replace(AlphaTool::Moderate.name(), "explode");
+        assert!(serde_json::from_str::<PendingQueue>(&bad).is_err());
     }
 }

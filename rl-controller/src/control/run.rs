@@ -1,42 +1,33 @@
-//! The loop itself. One iteration, in this order, so that the decision path stays short:
+//! The I/O shell around [`ControllerCore`]: ports, the plant, wall time, signals, files. One
+//! iteration, in this order, so that the decision path stays short:
 //!
-//! 1. drain `<prefix>/alpha` (non-blocking), validate, queue for its mission time;
-//!    at full speed with a known window, wait (bounded) for a decision that is due;
-//! 2. apply queued decisions that are due (set α, freeze tuning);
-//! 3. the hard thermal guard: peak ≥ limit → safe state, whatever the policy says;
-//!    otherwise in an episode: observe → act (batch 1, no gradients) → apply; in cool-down:
-//!    safe state;
-//! 4. advance the plant one period (simulation) or sleep to the next deadline (hardware);
-//! 5. read sensors, reward, episode bookkeeping, replay, summary at episode end;
-//! 6. one SAC update (after the decision has been applied);
-//! 7. telemetry and heartbeat; a checkpoint every N steps and on SIGTERM.
+//! 1. drain `<prefix>/alpha` (non-blocking) into the core; at full speed with a known window,
+//!    wait (bounded) for a decision the core expects;
+//! 2. [`ControllerCore::begin_period`]: due decisions applied, then the hard thermal guard, or
+//!    the policy's action, or the cool-down; the shell applies the answer to the plant;
+//! 3. advance the plant one period (simulation) or sleep to the next deadline (hardware);
+//! 4. read the sensors; [`ControllerCore::end_period`]: reward, episode, replay, summary, then
+//!    one SAC update (after the decision has been applied);
+//! 5. telemetry and heartbeat; a checkpoint every N steps and on SIGTERM.
 
-use std::collections::BTreeSet;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use iceoryx2::port::update_connections::UpdateConnections;
-use ipc_types::{
-    AlphaTool, EpisodeSummary as WireSummary, MAX_CORES, MAX_SENSORS, ProcessRole, ProcessState,
-    ServiceNames, Telemetry,
-};
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
-use serde::Serialize;
+use ipc_types::{ProcessRole, ProcessState, ServiceNames};
 use tracing::{info, info_span, warn};
 
+use super::RunReport;
 use super::config::{AlphaTiming, FileConfig, Speed};
-use super::pending::{Pending, PendingQueue};
-use super::record::{AlphaRow, EpisodeRow, Recorder, TelemetryRow};
-use crate::alpha_intake::{AlphaIntake, cause_name};
-use crate::checkpoint::{self, Checkpoint, CheckpointRef, CountersState, LearnerState, Loaded};
-use crate::plant::episode::EpisodeEnd;
-use crate::plant::{
-    CoreSetting, EpisodeEvent, EpisodeSummary, EpisodeTracker, Plant, RunMetrics, SimConfig,
-    SimPlant, SysfsConfig, SysfsPlant, cpu_utilisation, observation, observation_dim, peak_c,
+use super::machine::{
+    Actuation, ControllerCore, CoreConfig, Offer, PeriodEnd, PeriodStart, PlantShape,
 };
-use crate::sac::{AlphaMode, ReplayBuffer, Sac};
+use super::record::Recorder;
+use crate::checkpoint::{self, CheckpointRef, LearnerState, Loaded};
+use crate::plant::{Plant, SimConfig, SimPlant, SysfsConfig, SysfsPlant};
+use crate::ports::ControllerPorts;
+use crate::sac::AlphaMode;
 
 /// Which plant to drive.
 #[derive(Debug, Clone)]
@@ -79,69 +70,6 @@ pub struct RecordConfig {
     pub telemetry_every_s: f64,
 }
 
-/// What the loop reports when it stops.
-#[derive(Debug, Clone, Serialize)]
-pub struct RunReport {
-    /// Control steps done (including those before a resume).
-    pub steps: u64,
-    /// Mission time reached, s.
-    pub mission_time_s: f64,
-    /// Thermal violations.
-    pub violations: u64,
-    /// Episodes finished.
-    pub episodes: u64,
-    /// Mean episode duration, steps.
-    pub episode_steps_mean: f64,
-    /// CPU utilisation efficiency, %.
-    pub cpu_util_pct: f64,
-    /// The same three over the first 4 h.
-    pub first_4h: Window4h,
-    /// Decisions applied / rejected.
-    pub alpha_accepted: u64,
-    /// Decisions rejected.
-    pub alpha_rejected: u64,
-    /// Deadline overruns.
-    pub deadline_overruns: u64,
-    /// α at the end.
-    pub final_alpha: f64,
-    /// Wall time of this invocation, s.
-    pub wall_s: f64,
-    /// Whether the run reached its step budget (`--hours`), rather than being stopped.
-    pub completed: bool,
-}
-
-/// Metrics over the first 4 h of mission time.
-#[derive(Debug, Clone, Serialize)]
-pub struct Window4h {
-    /// Violations.
-    pub violations: u64,
-    /// Mean episode duration, steps.
-    pub episode_steps_mean: f64,
-    /// CPU utilisation efficiency, %.
-    pub cpu_util_pct: f64,
-}
-
-fn wire_summary(s: &EpisodeSummary, limit_c: f64, alpha: f64, reward_sum: f64) -> WireSummary {
-    let mut w = WireSummary::empty(s.index);
-    w.flags = match s.end {
-        EpisodeEnd::Terminated => WireSummary::FLAG_TERMINATED,
-        EpisodeEnd::Truncated => WireSummary::FLAG_TRUNCATED,
-        EpisodeEnd::RunEnded => 0,
-    };
-    w.mission_time_start_s = s.start_time_s;
-    w.mission_time_end_s = s.end_time_s;
-    w.iterations = u32::try_from(s.iterations).unwrap_or(u32::MAX);
-    w.near_limit_iterations = u32::try_from(s.near_limit_iterations).unwrap_or(u32::MAX);
-    w.danger_zone_pct = s.danger_pct;
-    w.avg_gradient_c_per_step = s.avg_gradient_c_per_step;
-    w.peak_temp_c = s.peak_c;
-    w.cpu_util_pct = 100.0 * s.mean_cpu_util;
-    w.limit_c = limit_c;
-    w.alpha = alpha;
-    w.reward_sum = reward_sum;
-    w
-}
-
 /// Builds the plant, from a checkpoint's snapshot when there is one.
 fn make_plant(
     spec: &PlantSpec,
@@ -161,16 +89,13 @@ fn make_plant(
     })
 }
 
-/// Runs the control loop until SIGTERM/SIGINT or `max_steps`.
-pub fn run(cfg: &ControlConfig, spec: &PlantSpec) -> anyhow::Result<RunReport> {
-    let started = Instant::now();
-    let sac_cfg = &cfg.file.sac;
-    sac_cfg.validate()?;
-    tch::set_num_threads(sac_cfg.threads as i32);
-    info!(config = ?sac_cfg, mode = ?cfg.mode, "SAC hyper-parameters");
-
-    // Resume, or set aside a corrupt checkpoint and start fresh.
-    let mut resumed: Option<Box<Checkpoint>> = None;
+/// The plant and the core, fresh or from the checkpoint in `cfg.checkpoint_dir`. A corrupt
+/// checkpoint is set aside and the run starts fresh; so does one made for other shapes.
+fn start(
+    cfg: &ControlConfig,
+    spec: &PlantSpec,
+) -> anyhow::Result<(Box<dyn Plant>, ControllerCore)> {
+    let mut resumed = None;
     if let Some(dir) = &cfg.checkpoint_dir {
         match checkpoint::load(dir)? {
             Loaded::None => info!(dir = %dir.display(), "no checkpoint: fresh start"),
@@ -192,522 +117,299 @@ pub fn run(cfg: &ControlConfig, spec: &PlantSpec) -> anyhow::Result<RunReport> {
         },
         _ => None,
     };
-    let mut plant = make_plant(spec, cfg.seed, resumed_plant)?;
-    let n_cores = plant.num_managed_cores();
-    let n_sensors = plant.num_sensors();
-    let table = plant.opp_table_khz().to_vec();
-    let limit_c = plant.limit_c();
-    let period_s = plant.control_period_s();
-    let obs_dim = observation_dim(n_sensors, n_cores);
-    let act_dim = n_cores;
-
-    // Seed before building the networks: their initial weights come from libtorch's generator.
-    tch::manual_seed(cfg.seed as i64);
-    let mut sac = Sac::new(sac_cfg, obs_dim, act_dim, cfg.mode);
-    let mut replay = ReplayBuffer::new(sac_cfg.buffer_size, obs_dim, act_dim);
-    let episode_cfg = plant
-        .as_sim()
-        .map(|s| s.config().episode.clone())
-        .unwrap_or_default();
-    let mut tracker = EpisodeTracker::new(episode_cfg, limit_c);
-    let mut counters = CountersState::default();
-    let mut metrics = RunMetrics::new();
-    let mut step: u64 = 0;
-    let mut intake = AlphaIntake::new(sac_cfg.alpha_min, sac_cfg.alpha_max);
-    if let Some(c) = resumed.take() {
-        match c.learner.restore(&mut sac) {
-            Ok(()) => {
-                replay = c.replay;
-                tracker = c.tracker;
-                counters = c.counters;
-                metrics = c.metrics;
-                step = c.step;
-                intake.resume(c.last_applied_window);
-                info!(
-                    step,
-                    updates = sac.updates(),
-                    alpha = sac.alpha(),
-                    "resumed from checkpoint"
-                );
-            }
-            Err(reason) => warn!(
-                reason,
-                "checkpoint does not fit this controller: fresh start"
-            ),
-        }
-    }
-    tch::manual_seed((cfg.seed ^ step.wrapping_mul(0x9e37_79b9)) as i64);
-    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x5eed ^ step);
-
-    // iceoryx2 ports.
-    let names = &cfg.names;
-    let crate::ports::ControllerPorts {
-        node,
-        summary: summary_pub,
-        telemetry: telemetry_pub,
-        alpha: alpha_sub,
-        heartbeats: heartbeat_sub,
-        mut heartbeat,
-    } = crate::ports::ControllerPorts::open(names)?;
-
+    let plant = make_plant(spec, cfg.seed, resumed_plant)?;
+    let shape = PlantShape::of(plant.as_ref());
     let speed_factor = match (spec, cfg.speed) {
         (PlantSpec::Sysfs(_), _) => 1.0,
         (_, Speed::Factor(x)) => x,
         (_, Speed::Max) => f64::INFINITY,
     };
-    let wall_period =
-        (speed_factor.is_finite()).then(|| Duration::from_secs_f64(period_s / speed_factor));
-    let loop_cfg = &cfg.file.control;
-    let supervised = cfg.mode == AlphaMode::Supervised;
-    let mut pending = PendingQueue::default();
-    let mut answered: BTreeSet<u64> = BTreeSet::new();
-    let mut expected: BTreeSet<u64> = BTreeSet::new();
-    let mut supervisor_seen: Option<Instant> = None;
-    let mut settings = vec![CoreSetting::SAFE; n_cores];
-    let mut obs = Vec::with_capacity(obs_dim);
-    let mut next_obs = Vec::with_capacity(obs_dim);
-    let mut temps = plant.read_sensors_c()?;
-    let mut prev_peak = peak_c(&temps);
-    let mut ep_reward = 0.0;
-    let mut worst_period_ms = 0.0_f32;
-    let mut next_deadline = Instant::now() + wall_period.unwrap_or_default();
-    let mut stop_requested = false;
-    let mut recorder = match &cfg.record {
+    let core_cfg = CoreConfig {
+        mode: cfg.mode,
+        seed: cfg.seed,
+        sac: cfg.file.sac.clone(),
+        reward: cfg.file.reward.clone(),
+        action: cfg.file.action.clone(),
+        episode: plant
+            .as_sim()
+            .map(|s| s.config().episode.clone())
+            .unwrap_or_default(),
+        timing: cfg.timing,
+        speed_factor,
+    };
+    let core = match resumed {
+        Some(c) => {
+            match ControllerCore::resume(core_cfg.clone(), shape.clone(), &c.learner, c.core) {
+                Ok(core) => {
+                    info!(
+                        step = core.step(),
+                        updates = core.sac().updates(),
+                        alpha = core.sac().alpha(),
+                        "resumed from checkpoint"
+                    );
+                    core
+                }
+                Err(reason) => {
+                    warn!(
+                        reason,
+                        "checkpoint does not fit this controller: fresh start"
+                    );
+                    ControllerCore::new(core_cfg, shape)
+                }
+            }
+        }
+        None => ControllerCore::new(core_cfg, shape),
+    };
+    Ok((plant, core))
+}
+
+/// The loop's I/O: ports, plant, recorder, and where it stands in wall time.
+struct Shell<'a> {
+    cfg: &'a ControlConfig,
+    ports: ControllerPorts,
+    plant: Box<dyn Plant>,
+    recorder: Option<Recorder>,
+    supervisor_seen: Option<Instant>,
+    /// α decisions of another schema version dropped so far (counted into the core).
+    alpha_wrong_schema: u64,
+    stop_requested: bool,
+}
+
+impl Shell<'_> {
+    /// Drains `<prefix>/alpha` into the core; rejections go to the record at once.
+    fn drain_alpha(&mut self, core: &mut ControllerCore) -> anyhow::Result<()> {
+        while let Some(d) = self.ports.alpha.receive()? {
+            if let Offer::Rejected(row) = core.offer(&d)
+                && let Some(r) = self.recorder.as_mut()
+            {
+                r.alpha(&row)?;
+            }
+        }
+        let dropped = self.ports.alpha.wrong_schema();
+        core.reject_wrong_schema(dropped - self.alpha_wrong_schema);
+        self.alpha_wrong_schema = dropped;
+        while let Some(hb) = self.ports.heartbeats.receive()? {
+            if hb.role() == Some(ProcessRole::Supervisor) {
+                self.supervisor_seen = Some(Instant::now());
+            }
+        }
+        Ok(())
+    }
+
+    /// At full speed, waits (bounded, and only while the supervisor beats) for the decisions
+    /// the core expects, publishing the last telemetry with live counters meanwhile.
+    fn await_decisions(&mut self, core: &mut ControllerCore, now_s: f64) -> anyhow::Result<()> {
+        let loop_cfg = &self.cfg.file.control;
+        for k in core.windows_to_await(now_s) {
+            let wait_started = Instant::now();
+            loop {
+                let alive = self
+                    .supervisor_seen
+                    .is_some_and(|t| t.elapsed().as_secs_f64() < loop_cfg.supervisor_stale_s);
+                if core.is_answered(k) || !alive || self.stop_requested {
+                    break;
+                }
+                if wait_started.elapsed().as_secs_f64() > loop_cfg.alpha_wait_max_s {
+                    warn!(
+                        window = k,
+                        waited_s = loop_cfg.alpha_wait_max_s,
+                        "no decision for this window: going on without it"
+                    );
+                    break;
+                }
+                let _ = self.ports.telemetry.send_copy(core.waiting_telemetry());
+                let _ = self.ports.heartbeat.beat(ProcessState::Running, now_s);
+                if self.ports.node.wait(Duration::from_millis(2)).is_err() {
+                    self.stop_requested = true;
+                }
+                self.drain_alpha(core)?;
+            }
+            core.stop_awaiting(k);
+        }
+        Ok(())
+    }
+
+    /// Writes a checkpoint of the core (and, in simulation, the plant).
+    fn save(&self, core: &ControllerCore) -> anyhow::Result<()> {
+        let Some(dir) = &self.cfg.checkpoint_dir else {
+            return Ok(());
+        };
+        let ckpt = CheckpointRef {
+            learner: LearnerState::capture(core.sac()),
+            core: core.state(),
+            plant_json: self
+                .plant
+                .as_sim()
+                .map(checkpoint::plant_to_json)
+                .transpose()?,
+            seed: self.cfg.seed,
+        };
+        let path = checkpoint::save(dir, &ckpt)?;
+        info!(path = %path.display(), step = core.step(), "checkpoint written");
+        Ok(())
+    }
+}
+
+/// Runs the control loop until SIGTERM/SIGINT or `max_steps`.
+pub fn run(cfg: &ControlConfig, spec: &PlantSpec) -> anyhow::Result<RunReport> {
+    let started = Instant::now();
+    cfg.file.sac.validate()?;
+    tch::set_num_threads(cfg.file.sac.threads as i32);
+    info!(config = ?cfg.file.sac, mode = ?cfg.mode, "SAC hyper-parameters");
+    let (plant, mut core) = start(cfg, spec)?;
+    let shape = core.shape().clone();
+    let recorder = match &cfg.record {
         Some(r) => Some(Recorder::create(&r.dir, r.telemetry_every_s)?),
         None => None,
     };
-    let mut rejected_rows: Vec<AlphaRow> = Vec::new();
-    let span = info_span!("control", prefix = names.prefix(), mode = ?cfg.mode);
+    let mut shell = Shell {
+        cfg,
+        ports: ControllerPorts::open(&cfg.names)?,
+        plant,
+        recorder,
+        supervisor_seen: None,
+        alpha_wrong_schema: 0,
+        stop_requested: false,
+    };
+    let speed_factor = match (spec, cfg.speed) {
+        (PlantSpec::Sysfs(_), _) => 1.0,
+        (_, Speed::Factor(x)) => x,
+        (_, Speed::Max) => f64::INFINITY,
+    };
+    let wall_period = speed_factor
+        .is_finite()
+        .then(|| Duration::from_secs_f64(shape.period_s / speed_factor));
+    let mut temps = shell.plant.read_sensors_c()?;
+    let mut next_deadline = Instant::now() + wall_period.unwrap_or_default();
+    let span = info_span!("control", prefix = cfg.names.prefix(), mode = ?cfg.mode);
     let _enter = span.enter();
     info!(
-        obs_dim, act_dim, n_cores, limit_c, period_s, speed = ?cfg.speed,
-        latency = %cfg.timing.latency, window_s = ?cfg.timing.window_s, step,
+        obs_dim = core.state().replay.dims().0,
+        act_dim = shape.n_cores,
+        n_cores = shape.n_cores,
+        limit_c = shape.limit_c,
+        period_s = shape.period_s,
+        speed = ?cfg.speed,
+        latency = %cfg.timing.latency, window_s = ?cfg.timing.window_s, step = core.step(),
         "controller started"
     );
 
     loop {
-        if cfg.max_steps.is_some_and(|m| step >= m) {
+        if cfg.max_steps.is_some_and(|m| core.step() >= m) {
             break;
         }
         let period_started = Instant::now();
-        let now_s = plant.mission_time_s();
+        let now_s = shell.plant.mission_time_s();
 
         // 1. α intake, never blocking in real time.
-        let drain = |pending: &mut PendingQueue,
-                     intake: &mut AlphaIntake,
-                     answered: &mut BTreeSet<u64>,
-                     counters: &mut CountersState,
-                     rejected_rows: &mut Vec<AlphaRow>|
-         -> anyhow::Result<()> {
-            while let Some(sample) = alpha_sub
-                .receive()
-                .context("receiving from the α service")?
-            {
-                let d = *sample;
-                answered.insert(d.window_id);
-                if !supervised {
-                    info!(window = d.window_id, "alpha ignored: auto mode");
-                    continue;
-                }
-                match intake.offer(&d) {
-                    Ok(accepted) => {
-                        counters.alpha_accepted += 1;
-                        let due_s = cfg.timing.latency.due_s(&d, speed_factor.min(1e9));
-                        pending.push(Pending {
-                            due_s,
-                            accepted,
-                            decision: d,
-                        });
-                    }
-                    Err(err) => {
-                        counters.alpha_rejected += 1;
-                        rejected_rows.push(AlphaRow {
-                            window: d.window_id,
-                            asked_at_s: d.asked_at_s,
-                            applied_at_s: None,
-                            tool: d.tool().map_or_else(
-                                || format!("code {}", d.tool),
-                                |t| t.name().to_owned(),
-                            ),
-                            alpha: None,
-                            latency_s: None,
-                            inference_s: d.latency_s,
-                            status: format!("rejected:{}", cause_name(&err)),
-                        });
-                        warn!(window = d.window_id, cause = cause_name(&err), error = %err, "alpha rejected");
-                    }
-                }
-            }
-            Ok(())
-        };
-        drain(
-            &mut pending,
-            &mut intake,
-            &mut answered,
-            &mut counters,
-            &mut rejected_rows,
-        )?;
-        while let Some(hb) = heartbeat_sub.receive().context("receiving heartbeats")? {
-            if hb.role() == Some(ProcessRole::Supervisor) {
-                supervisor_seen = Some(Instant::now());
-            }
-        }
-        // At full speed, wait (bounded) for the decisions of windows that have closed.
-        if let (Some(window_s), true, false) =
-            (cfg.timing.window_s, supervised, speed_factor.is_finite())
-        {
-            let due: Vec<u64> = expected
-                .iter()
-                .copied()
-                .filter(|&k| (k + 1) as f64 * window_s <= now_s && !answered.contains(&k))
-                .collect();
-            for k in due {
-                let wait_started = Instant::now();
-                loop {
-                    let alive = supervisor_seen
-                        .is_some_and(|t| t.elapsed().as_secs_f64() < loop_cfg.supervisor_stale_s);
-                    if answered.contains(&k) || !alive || stop_requested {
-                        break;
-                    }
-                    if wait_started.elapsed().as_secs_f64() > loop_cfg.alpha_wait_max_s {
-                        warn!(
-                            window = k,
-                            waited_s = loop_cfg.alpha_wait_max_s,
-                            "no decision for this window: going on without it"
-                        );
-                        break;
-                    }
-                    let mut t = Telemetry::empty();
-                    t.mission_time_s = now_s;
-                    t.step = step;
-                    let _ = telemetry_pub.send_copy(t);
-                    let _ = heartbeat.beat(ProcessState::Running, now_s);
-                    if node.wait(Duration::from_millis(2)).is_err() {
-                        stop_requested = true;
-                    }
-                    drain(
-                        &mut pending,
-                        &mut intake,
-                        &mut answered,
-                        &mut counters,
-                        &mut rejected_rows,
-                    )?;
-                    while let Some(hb) = heartbeat_sub.receive().context("receiving heartbeats")? {
-                        if hb.role() == Some(ProcessRole::Supervisor) {
-                            supervisor_seen = Some(Instant::now());
-                        }
-                    }
-                }
-                expected.remove(&k);
-            }
-        }
-        if let Some(r) = recorder.as_mut() {
-            for row in rejected_rows.drain(..) {
-                r.alpha(&row)?;
-            }
-        }
-        if stop_requested {
+        shell.drain_alpha(&mut core)?;
+        shell.await_decisions(&mut core, now_s)?;
+        if shell.stop_requested {
             break;
         }
 
-        // 2. Apply the decisions that are due.
-        for p in pending.take_due(now_s) {
-            match (p.accepted.tool, p.accepted.alpha) {
-                (AlphaTool::Reset, _) => sac.set_alpha(sac_cfg.reset_alpha),
-                (_, Some(a)) => sac.set_alpha(a),
-                (_, None) => {}
+        // 2. Due decisions, then guard, act or cool down.
+        let begin = core.begin_period(&PeriodStart {
+            now_s,
+            temps_c: &temps,
+            settings: shell.plant.settings(),
+        });
+        if let Some(r) = shell.recorder.as_mut() {
+            for row in &begin.applied {
+                r.alpha(row)?;
             }
-            if let Some(r) = recorder.as_mut() {
-                r.alpha(&AlphaRow {
-                    window: p.accepted.window,
-                    asked_at_s: p.decision.asked_at_s,
-                    applied_at_s: Some(now_s),
-                    tool: p.accepted.tool.name().to_owned(),
-                    alpha: Some(sac.alpha()),
-                    latency_s: Some(now_s - p.decision.asked_at_s),
-                    inference_s: p.decision.latency_s,
-                    status: "applied".to_owned(),
-                })?;
-            }
-            info!(
-                window = p.accepted.window,
-                tool = p.accepted.tool.name(),
-                alpha = sac.alpha(),
-                asked_at_s = p.decision.asked_at_s,
-                applied_at_s = now_s,
-                latency_s = p.decision.latency_s,
-                "alpha applied"
-            );
+        }
+        match &begin.actuation {
+            Actuation::Safe => shell.plant.enter_safe_state()?,
+            Actuation::Apply(settings) => shell.plant.apply(settings)?,
         }
 
-        // 3. Guard, or act, or cool down.
-        let peak = peak_c(&temps);
-        let mut acted: Option<Vec<f32>> = None;
-        if peak >= limit_c {
-            plant.enter_safe_state()?;
-            counters.guard_trips += 1;
-        } else if tracker.try_start(peak, now_s) {
-            if tracker.steps_in_episode() == 0 {
-                ep_reward = 0.0;
-            }
-            observation(
-                &temps,
-                plant.settings(),
-                table.len(),
-                limit_c,
-                peak - prev_peak,
-                &mut obs,
-            );
-            let action: Vec<f32> = if replay.len() < sac_cfg.learning_starts && sac.updates() == 0 {
-                (0..act_dim)
-                    .map(|_| rng.random_range(-1.0f32..=1.0))
-                    .collect()
-            } else {
-                sac.act(&obs, false)
-            };
-            cfg.file
-                .action
-                .to_settings(&action, table.len(), &mut settings);
-            plant.apply(&settings)?;
-            acted = Some(action);
-        } else {
-            plant.enter_safe_state()?;
-        }
-        let util = cpu_utilisation(plant.settings(), &table);
-
-        // 4. Advance.
-        plant.step()?;
+        // 3. Advance.
+        shell.plant.step()?;
+        let node = &shell.ports.node;
         if let Some(p) = wall_period {
             let now = Instant::now();
             if now > next_deadline {
-                counters.deadline_overruns += 1;
+                core.count_deadline_overrun();
                 next_deadline = now + p;
                 // No time left to sleep, but a stop request must still be seen: iceoryx2
                 // reports SIGTERM/SIGINT only through `wait`.
                 if node.wait(Duration::ZERO).is_err() {
-                    stop_requested = true;
+                    shell.stop_requested = true;
                 }
             } else {
                 if node.wait(next_deadline - now).is_err() {
-                    stop_requested = true;
+                    shell.stop_requested = true;
                 }
                 next_deadline += p;
             }
         } else if node.wait(Duration::ZERO).is_err() {
-            stop_requested = true;
+            shell.stop_requested = true;
         }
 
-        // 5. Observe the outcome.
-        prev_peak = peak;
-        temps = plant.read_sensors_c()?;
-        let t_s = plant.mission_time_s();
-        let new_peak = peak_c(&temps);
-        metrics.record_step(t_s, util, new_peak);
-        step += 1;
-        let mut reward = 0.0;
-        if let Some(action) = acted {
-            reward = cfg.file.reward.reward(new_peak, limit_c, util);
-            ep_reward += reward;
-            let event = tracker.record_step(new_peak, util, t_s);
-            let (terminated, truncated) = match &event {
-                EpisodeEvent::Ended(s) => (
-                    s.end == EpisodeEnd::Terminated,
-                    s.end == EpisodeEnd::Truncated,
-                ),
-                EpisodeEvent::Continuing => (false, false),
-            };
-            observation(
-                &temps,
-                plant.settings(),
-                table.len(),
-                limit_c,
-                new_peak - peak,
-                &mut next_obs,
-            );
-            replay.push(
-                &obs,
-                &action,
-                reward as f32,
-                &next_obs,
-                terminated,
-                truncated,
-            );
-            if let EpisodeEvent::Ended(s) = event {
-                metrics.record_episode(&s);
-                if s.violated {
-                    counters.violations += 1;
-                }
-                if let Some(r) = recorder.as_mut() {
-                    r.episode(&EpisodeRow::new(&s, sac.alpha(), ep_reward))?;
-                }
-                let w = wire_summary(&s, limit_c, sac.alpha(), ep_reward);
-                summary_pub
-                    .send_copy(w)
-                    .context("publishing an episode summary")?;
-                counters.summaries_published += 1;
-                if let Some(window_s) = cfg.timing.window_s {
-                    expected.insert((s.end_time_s / window_s).floor() as u64);
-                }
-                info!(
-                    episode = s.index,
-                    steps = s.iterations,
-                    violated = s.violated,
-                    start_time_s = s.start_time_s,
-                    end_time_s = s.end_time_s,
-                    peak_c = s.peak_c,
-                    cpu_util_pct = 100.0 * s.mean_cpu_util,
-                    alpha = sac.alpha(),
-                    "episode ended"
-                );
-            }
-        }
-
-        // 6. Learn, after the decision has been applied.
-        if replay.len() >= sac_cfg.learning_starts.max(1) && step % sac_cfg.train_freq as u64 == 0 {
-            for _ in 0..sac_cfg.gradient_steps {
-                let batch = replay.sample(sac_cfg.batch_size, &mut rng);
-                sac.update(&batch);
-            }
-        }
-
-        // 7. Telemetry, heartbeat, checkpoint.
-        let period_ms = period_started.elapsed().as_secs_f32() * 1e3;
-        worst_period_ms = worst_period_ms.max(period_ms);
-        let mut t = Telemetry::empty();
-        t.n_sensors = n_sensors.min(MAX_SENSORS) as u32;
-        t.n_cores = n_cores.min(MAX_CORES) as u32;
-        t.flags = (u32::from(!tracker.is_running()) * Telemetry::FLAG_COOLDOWN)
-            | (u32::from(new_peak >= limit_c) * Telemetry::FLAG_GUARD)
-            | (u32::from(supervised) * Telemetry::FLAG_SUPERVISED);
-        t.step = step;
-        t.episode = tracker.episode_index();
-        t.episode_step = u32::try_from(tracker.steps_in_episode()).unwrap_or(u32::MAX);
-        t.mission_time_s = t_s;
-        t.alpha = sac.alpha();
-        t.reward = reward;
-        for (slot, v) in t.sensor_temp_c.iter_mut().zip(&temps) {
-            *slot = *v as f32;
-        }
-        for (i, s) in plant.settings().iter().take(MAX_CORES).enumerate() {
-            t.core_online[i] = u8::from(s.online);
-            t.core_freq_khz[i] = if s.online { table[s.opp_index] } else { 0 };
-        }
-        t.counters = ipc_types::telemetry::Counters {
-            deadline_overruns: counters.deadline_overruns,
-            alpha_accepted: counters.alpha_accepted,
-            alpha_rejected: counters.alpha_rejected,
-            violations: counters.violations,
-            guard_trips: counters.guard_trips,
-            summaries_published: counters.summaries_published,
+        // 4. The outcome, then learning.
+        temps = shell.plant.read_sensors_c()?;
+        let t_s = shell.plant.mission_time_s();
+        let end = PeriodEnd {
+            time_s: t_s,
+            temps_c: &temps,
+            settings: shell.plant.settings(),
         };
-        t.period_ms = period_ms;
-        t.worst_period_ms = worst_period_ms;
-        t.cpu_util_pct = 100.0 * util;
-        if let Err(e) = telemetry_pub.send_copy(t) {
+        if let Some(ended) = core.end_period(&end) {
+            if let Some(r) = shell.recorder.as_mut() {
+                r.episode(&ended.row)?;
+            }
+            shell
+                .ports
+                .summary
+                .send_copy(ended.wire)
+                .context("publishing an episode summary")?;
+        }
+
+        // 5. Telemetry, heartbeat, checkpoint.
+        let period_ms = period_started.elapsed().as_secs_f32() * 1e3;
+        let t = core.telemetry(&end, period_ms);
+        if let Err(e) = shell.ports.telemetry.send_copy(t) {
             warn!(error = ?e, "telemetry not sent");
         }
-        if let Some(r) = recorder.as_mut()
+        if let Some(r) = shell.recorder.as_mut()
             && r.telemetry_due(t_s)
         {
-            let online: Vec<u32> = plant
-                .settings()
-                .iter()
-                .filter(|s| s.online)
-                .map(|s| table[s.opp_index])
-                .collect();
-            let sim = plant.as_sim();
-            r.telemetry(&TelemetryRow {
-                time_s: t_s,
-                peak_c: new_peak,
-                mean_c: temps.iter().sum::<f64>() / temps.len().max(1) as f64,
-                env_c: sim.map(SimPlant::environment_temp_c),
-                sun: sim.and_then(|p| p.config().environment.sun_weight(t_s)),
-                cpu_util_pct: 100.0 * util,
-                alpha: sac.alpha(),
-                online_cores: online.len(),
-                mean_freq_mhz: if online.is_empty() {
-                    0.0
-                } else {
-                    online.iter().map(|&f| f64::from(f)).sum::<f64>() / online.len() as f64 / 1e3
-                },
-                episodes: metrics.full.episodes,
-                violations: counters.violations,
-            })?;
+            let sim = shell.plant.as_sim();
+            r.telemetry(&core.telemetry_row(
+                &end,
+                sim.map(SimPlant::environment_temp_c),
+                sim.and_then(|p| p.config().environment.sun_weight(t_s)),
+            ))?;
         }
-        let _ = heartbeat.beat(ProcessState::Running, t_s);
+        let _ = shell.ports.heartbeat.beat(ProcessState::Running, t_s);
         // Deliver the summary history to a (re)started supervisor now, not only at the next
         // episode's end (iceoryx2 sends history on the next send or update_connections).
-        if let Err(e) = summary_pub.update_connections() {
+        if let Err(e) = shell.ports.summary.update_connections() {
             warn!(error = ?e, "summary publisher could not update its connections");
         }
-        if let Some(dir) = &cfg.checkpoint_dir
-            && loop_cfg.checkpoint_every_steps > 0
-            && step % loop_cfg.checkpoint_every_steps == 0
-        {
-            save(
-                dir,
-                &sac,
-                &replay,
-                &tracker,
-                &metrics,
-                plant.as_sim(),
-                step,
-                counters,
-                &intake,
-                cfg.seed,
-            )?;
+        let every = cfg.file.control.checkpoint_every_steps;
+        if every > 0 && core.step() % every == 0 {
+            shell.save(&core)?;
         }
-        if stop_requested {
+        if shell.stop_requested {
             break;
         }
     }
 
-    let _ = heartbeat.beat(ProcessState::Stopping, plant.mission_time_s());
-    if let Some(dir) = &cfg.checkpoint_dir {
-        save(
-            dir,
-            &sac,
-            &replay,
-            &tracker,
-            &metrics,
-            plant.as_sim(),
-            step,
-            counters,
-            &intake,
-            cfg.seed,
-        )?;
-    }
+    let mission_time_s = shell.plant.mission_time_s();
+    let _ = shell
+        .ports
+        .heartbeat
+        .beat(ProcessState::Stopping, mission_time_s);
+    shell.save(&core)?;
     // On hardware, leave the cores in the safe state.
-    if plant.as_sim().is_none() {
-        plant.enter_safe_state()?;
+    if shell.plant.as_sim().is_none() {
+        shell.plant.enter_safe_state()?;
     }
-    let mut final_metrics = metrics.clone();
-    let mut final_tracker = tracker.clone();
-    if let Some(s) = final_tracker.finish_run() {
-        final_metrics.record_episode(&s);
-        if let Some(r) = recorder.as_mut() {
-            r.episode(&EpisodeRow::new(&s, sac.alpha(), ep_reward))?;
-        }
-    }
-    let report = RunReport {
-        steps: step,
-        mission_time_s: plant.mission_time_s(),
-        violations: final_metrics.full.violations,
-        episodes: final_metrics.full.episodes,
-        episode_steps_mean: final_metrics.full.episode_steps_mean(),
-        cpu_util_pct: final_metrics.full.cpu_util_pct(),
-        first_4h: Window4h {
-            violations: final_metrics.first_4h.violations,
-            episode_steps_mean: final_metrics.first_4h.episode_steps_mean(),
-            cpu_util_pct: final_metrics.first_4h.cpu_util_pct(),
-        },
-        alpha_accepted: counters.alpha_accepted,
-        alpha_rejected: counters.alpha_rejected,
-        deadline_overruns: counters.deadline_overruns,
-        final_alpha: sac.alpha(),
-        wall_s: started.elapsed().as_secs_f64(),
-        completed: cfg.max_steps.is_some_and(|m| step >= m),
-    };
+    let completed = cfg.max_steps.is_some_and(|m| core.step() >= m);
+    let (report, open_episode) =
+        core.finish(mission_time_s, started.elapsed().as_secs_f64(), completed);
     info!(
         steps = report.steps,
         violations = report.violations,
@@ -717,38 +419,12 @@ pub fn run(cfg: &ControlConfig, spec: &PlantSpec) -> anyhow::Result<RunReport> {
         wall_s = report.wall_s,
         "controller stopped"
     );
-    if let Some(r) = recorder {
+    if let Some(mut r) = shell.recorder.take() {
+        if let Some(row) = &open_episode {
+            r.episode(row)?;
+        }
         let path = r.finish(&report)?;
         info!(path = %path.display(), completed = report.completed, "run recorded");
     }
     Ok(report)
-}
-
-#[allow(clippy::too_many_arguments)]
-fn save(
-    dir: &std::path::Path,
-    sac: &Sac,
-    replay: &ReplayBuffer,
-    tracker: &EpisodeTracker,
-    metrics: &RunMetrics,
-    plant: Option<&SimPlant>,
-    step: u64,
-    counters: CountersState,
-    intake: &AlphaIntake,
-    seed: u64,
-) -> anyhow::Result<()> {
-    let ckpt = CheckpointRef {
-        learner: LearnerState::capture(sac),
-        replay,
-        tracker,
-        metrics,
-        plant_json: plant.map(checkpoint::plant_to_json).transpose()?,
-        step,
-        counters,
-        last_applied_window: intake.last_applied_window(),
-        seed,
-    };
-    let path = checkpoint::save(dir, &ckpt)?;
-    info!(path = %path.display(), step, "checkpoint written");
-    Ok(())
 }

@@ -1,0 +1,411 @@
+//! The controller's core: one control period as a state machine without I/O.
+//!
+//! [`ControllerCore`] owns everything that changes from one period to the next (the learner,
+//! and in [`CoreState`] the replay buffer, the episode tracker, the metrics, the counters, the
+//! α intake, the decisions waiting for their mission time, the episode's reward sum, the step
+//! count and the random stream). It never touches a port, a file, a clock or the plant: the
+//! shell in `run.rs` reads the sensors, receives decisions, measures time, and hands the core
+//! what it got; the core answers with what to do (core settings) and what to tell (episode
+//! summaries, telemetry, record rows).
+//!
+//! A control period is two calls, because the plant advances between them:
+//!
+//! 1. [`ControllerCore::begin_period`]: applies the decisions that are due, then the hard
+//!    thermal guard (peak ≥ limit → safe state, before the policy is even asked), else in an
+//!    episode observe → act (batch 1, no gradients), else cool down in the safe state;
+//! 2. the shell applies the [`Actuation`] and advances the plant one period;
+//! 3. [`ControllerCore::end_period`]: reward, episode bookkeeping, replay, the episode's
+//!    summary when it ends, and then (decide first, learn after) the SAC update.
+//!
+//! Decisions arrive in between through [`ControllerCore::offer`], which checks them
+//! (`crate::alpha_intake`) and queues the accepted ones for `asked_at + latency`.
+//!
+//! The checkpoint is [`CoreState`] serialised next to the learner's tensors, so a field added
+//! to the state cannot be forgotten in it.
+
+use std::collections::BTreeSet;
+
+use ipc_types::{AlphaDecision, AlphaTool, Telemetry};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use tracing::{info, warn};
+
+use super::pending::{Pending, PendingQueue};
+use super::record::{AlphaRow, EpisodeRow};
+use crate::alpha_intake::{AlphaIntake, cause_name};
+use crate::checkpoint::{CountersState, LearnerState};
+use crate::plant::episode::EpisodeEnd;
+use crate::plant::{
+    EpisodeEvent, EpisodeTracker, RunMetrics, cpu_utilisation, observation, observation_dim, peak_c,
+};
+use crate::sac::{AlphaMode, ReplayBuffer, Sac};
+
+mod outputs;
+#[cfg(test)]
+mod tests;
+mod types;
+
+pub use types::{
+    Actuation, Begin, CoreConfig, CoreState, EndedEpisode, Offer, PeriodEnd, PeriodStart,
+    PlantShape,
+};
+
+/// State of one period between its two calls (never in a checkpoint: checkpoints are taken
+/// between periods).
+#[derive(Debug, Clone)]
+struct OpenPeriod {
+    peak_c: f64,
+    action: Option<Vec<f32>>,
+}
+
+/// The controller without I/O. See the module documentation.
+pub struct ControllerCore {
+    cfg: CoreConfig,
+    shape: PlantShape,
+    sac: Sac,
+    state: CoreState,
+    open: Option<OpenPeriod>,
+    obs: Vec<f32>,
+    next_obs: Vec<f32>,
+    reward: f64,
+    util: f64,
+    last_telemetry: Telemetry,
+}
+
+impl ControllerCore {
+    /// A fresh core. Seeds libtorch before the networks are built (their initial weights come
+    /// from its generator) and again after, as a resumed core does.
+    pub fn new(cfg: CoreConfig, shape: PlantShape) -> Self {
+        let obs_dim = observation_dim(shape.n_sensors, shape.n_cores);
+        tch::manual_seed(cfg.seed as i64);
+        let sac = Sac::new(&cfg.sac, obs_dim, shape.n_cores, cfg.mode);
+        let state = CoreState {
+            step: 0,
+            replay: ReplayBuffer::new(cfg.sac.buffer_size, obs_dim, shape.n_cores),
+            tracker: EpisodeTracker::new(cfg.episode.clone(), shape.limit_c),
+            metrics: RunMetrics::new(),
+            counters: CountersState::default(),
+            intake: AlphaIntake::new(cfg.sac.alpha_min, cfg.sac.alpha_max),
+            pending: PendingQueue::default(),
+            answered: BTreeSet::new(),
+            expected: BTreeSet::new(),
+            episode_reward: 0.0,
+            prev_peak_c: None,
+            worst_period_ms: 0.0,
+            rng: ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x5eed),
+        };
+        Self::assemble(cfg, shape, sac, state)
+    }
+
+    /// A core continuing from a checkpoint's learner and state. Refused (with the reason) when
+    /// the checkpoint was made for other shapes.
+    pub fn resume(
+        cfg: CoreConfig,
+        shape: PlantShape,
+        learner: &LearnerState,
+        state: CoreState,
+    ) -> Result<Self, String> {
+        let obs_dim = observation_dim(shape.n_sensors, shape.n_cores);
+        if state.replay.dims() != (obs_dim, shape.n_cores) {
+            return Err(format!(
+                "replay buffer is for obs/act {:?}, the controller has ({obs_dim}, {})",
+                state.replay.dims(),
+                shape.n_cores
+            ));
+        }
+        tch::manual_seed(cfg.seed as i64);
+        let mut sac = Sac::new(&cfg.sac, obs_dim, shape.n_cores, cfg.mode);
+        learner.restore(&mut sac)?;
+        Ok(Self::assemble(cfg, shape, sac, state))
+    }
+
+    fn assemble(cfg: CoreConfig, shape: PlantShape, sac: Sac, state: CoreState) -> Self {
+        // libtorch's generator (the policy's sampling noise) cannot be saved: it is re-seeded
+        // from the seed and the step, so a fresh run and a resumed one are each reproducible.
+        tch::manual_seed((cfg.seed ^ state.step.wrapping_mul(0x9e37_79b9)) as i64);
+        let obs_dim = observation_dim(shape.n_sensors, shape.n_cores);
+        Self {
+            cfg,
+            shape,
+            sac,
+            state,
+            open: None,
+            obs: Vec::with_capacity(obs_dim),
+            next_obs: Vec::with_capacity(obs_dim),
+            reward: 0.0,
+            util: 0.0,
+            last_telemetry: Telemetry::empty(),
+        }
+    }
+
+    /// The state a checkpoint stores.
+    pub fn state(&self) -> &CoreState {
+        &self.state
+    }
+
+    /// The learner.
+    pub fn sac(&self) -> &Sac {
+        &self.sac
+    }
+
+    /// The plant's shape.
+    pub fn shape(&self) -> &PlantShape {
+        &self.shape
+    }
+
+    /// Control periods done.
+    pub fn step(&self) -> u64 {
+        self.state.step
+    }
+
+    fn supervised(&self) -> bool {
+        self.cfg.mode == AlphaMode::Supervised
+    }
+
+    /// Takes one decision from the supervisor: in supervised mode it is checked and, if
+    /// accepted, queued for `asked_at + latency`; a rejection is counted and returned as a row.
+    pub fn offer(&mut self, d: &AlphaDecision) -> Offer {
+        self.state.answered.insert(d.window_id);
+        if !self.supervised() {
+            info!(window = d.window_id, "alpha ignored: auto mode");
+            return Offer::Ignored;
+        }
+        match self.state.intake.offer(d) {
+            Ok(accepted) => {
+                self.state.counters.alpha_accepted += 1;
+                let due_s = self
+                    .cfg
+                    .timing
+                    .latency
+                    .due_s(d, self.cfg.speed_factor.min(1e9));
+                self.state.pending.push(Pending::new(due_s, accepted, d));
+                Offer::Queued
+            }
+            Err(err) => {
+                self.state.counters.alpha_rejected += 1;
+                warn!(window = d.window_id, cause = cause_name(&err), error = %err, "alpha rejected");
+                Offer::Rejected(AlphaRow {
+                    window: d.window_id,
+                    asked_at_s: d.asked_at_s,
+                    applied_at_s: None,
+                    tool: d
+                        .tool()
+                        .map_or_else(|| format!("code {}", d.tool), |t| t.name().to_owned()),
+                    alpha: None,
+                    latency_s: None,
+                    inference_s: d.latency_s,
+                    status: format!("rejected:{}", cause_name(&err)),
+                })
+            }
+        }
+    }
+
+    /// Counts `n` decisions that were dropped on receipt for another schema version (by the
+    /// shell's [`ipc_types::Inbox`]) as rejections with cause `wrong_schema`.
+    pub fn reject_wrong_schema(&mut self, n: u64) {
+        if n > 0 {
+            self.state.counters.alpha_rejected += n;
+            self.state.intake.count_rejection("wrong_schema", n);
+            warn!(dropped = n, cause = "wrong_schema", "alpha rejected");
+        }
+    }
+
+    /// The windows whose decision the shell should wait for now (bounded, and only while the
+    /// supervisor is alive): only at full speed, in supervised mode, with a known window, for
+    /// windows that have closed, had an episode summary and got no decision yet. Empty in
+    /// real time: the controller never waits on the supervisor there.
+    pub fn windows_to_await(&self, now_s: f64) -> Vec<u64> {
+        match self.cfg.timing.window_s {
+            Some(window_s) if self.supervised() && !self.cfg.speed_factor.is_finite() => self
+                .state
+                .expected
+                .iter()
+                .copied()
+                .filter(|&k| {
+                    (k + 1) as f64 * window_s <= now_s && !self.state.answered.contains(&k)
+                })
+                .collect(),
+            _ => Vec::new(),
+        }
+    }
+
+    /// Whether some decision arrived for `window`.
+    pub fn is_answered(&self, window: u64) -> bool {
+        self.state.answered.contains(&window)
+    }
+
+    /// Stops expecting a decision for `window` (it arrived, or the wait gave up).
+    pub fn stop_awaiting(&mut self, window: u64) {
+        self.state.expected.remove(&window);
+    }
+
+    /// The first half of a period: due decisions, then guard, act or cool down.
+    pub fn begin_period(&mut self, input: &PeriodStart<'_>) -> Begin {
+        let now_s = input.now_s;
+        let mut applied = Vec::new();
+        for p in self.state.pending.take_due(now_s) {
+            match (p.tool, p.alpha) {
+                (AlphaTool::Reset, _) => self.sac.set_alpha(self.cfg.sac.reset_alpha),
+                (_, Some(a)) => self.sac.set_alpha(a),
+                (_, None) => {}
+            }
+            info!(
+                window = p.window,
+                tool = p.tool.name(),
+                alpha = self.sac.alpha(),
+                asked_at_s = p.asked_at_s,
+                applied_at_s = now_s,
+                latency_s = p.inference_s,
+                "alpha applied"
+            );
+            applied.push(AlphaRow {
+                window: p.window,
+                asked_at_s: p.asked_at_s,
+                applied_at_s: Some(now_s),
+                tool: p.tool.name().to_owned(),
+                alpha: Some(self.sac.alpha()),
+                latency_s: Some(now_s - p.asked_at_s),
+                inference_s: p.inference_s,
+                status: "applied".to_owned(),
+            });
+        }
+
+        let peak = peak_c(input.temps_c);
+        let prev_peak = self.state.prev_peak_c.unwrap_or(peak);
+        let n_opps = self.shape.opp_table_khz.len();
+        let mut action = None;
+        let guard = peak >= self.shape.limit_c;
+        let actuation = if guard {
+            self.state.counters.guard_trips += 1;
+            Actuation::Safe
+        } else if self.state.tracker.try_start(peak, now_s) {
+            if self.state.tracker.steps_in_episode() == 0 {
+                self.state.episode_reward = 0.0;
+            }
+            observation(
+                input.temps_c,
+                input.settings,
+                n_opps,
+                self.shape.limit_c,
+                peak - prev_peak,
+                &mut self.obs,
+            );
+            let warm_up =
+                self.state.replay.len() < self.cfg.sac.learning_starts && self.sac.updates() == 0;
+            let a: Vec<f32> = if warm_up {
+                (0..self.shape.n_cores)
+                    .map(|_| self.state.rng.random_range(-1.0f32..=1.0))
+                    .collect()
+            } else {
+                self.sac.act(&self.obs, false)
+            };
+            let mut settings = Vec::with_capacity(self.shape.n_cores);
+            self.cfg.action.to_settings(&a, n_opps, &mut settings);
+            action = Some(a);
+            Actuation::Apply(settings)
+        } else {
+            Actuation::Safe
+        };
+        self.open = Some(OpenPeriod {
+            peak_c: peak,
+            action,
+        });
+        Begin {
+            actuation,
+            applied,
+            guard,
+        }
+    }
+
+    /// The second half of a period: the outcome, the episode's end if it ended, then one SAC
+    /// update (after the decision has been applied). Returns the episode that ended, if any.
+    pub fn end_period(&mut self, end: &PeriodEnd<'_>) -> Option<EndedEpisode> {
+        let open = self.open.take().unwrap_or(OpenPeriod {
+            peak_c: peak_c(end.temps_c),
+            action: None,
+        });
+        let limit_c = self.shape.limit_c;
+        let n_opps = self.shape.opp_table_khz.len();
+        let util = cpu_utilisation(end.settings, &self.shape.opp_table_khz);
+        let t_s = end.time_s;
+        let new_peak = peak_c(end.temps_c);
+        let st = &mut self.state;
+        st.prev_peak_c = Some(open.peak_c);
+        st.metrics.record_step(t_s, util, new_peak);
+        st.step += 1;
+        let mut reward = 0.0;
+        let mut ended = None;
+        if let Some(action) = open.action {
+            reward = self.cfg.reward.reward(new_peak, limit_c, util);
+            st.episode_reward += reward;
+            let event = st.tracker.record_step(new_peak, util, t_s);
+            let (terminated, truncated) = match &event {
+                EpisodeEvent::Ended(s) => (
+                    s.end == EpisodeEnd::Terminated,
+                    s.end == EpisodeEnd::Truncated,
+                ),
+                EpisodeEvent::Continuing => (false, false),
+            };
+            observation(
+                end.temps_c,
+                end.settings,
+                n_opps,
+                limit_c,
+                new_peak - open.peak_c,
+                &mut self.next_obs,
+            );
+            st.replay.push(
+                &self.obs,
+                &action,
+                reward as f32,
+                &self.next_obs,
+                terminated,
+                truncated,
+            );
+            if let EpisodeEvent::Ended(s) = event {
+                st.metrics.record_episode(&s);
+                if s.violated {
+                    st.counters.violations += 1;
+                }
+                let alpha = self.sac.alpha();
+                let row = EpisodeRow::new(&s, alpha, st.episode_reward);
+                let wire = outputs::wire_summary(&s, limit_c, alpha, st.episode_reward);
+                st.counters.summaries_published += 1;
+                if let Some(window_s) = self.cfg.timing.window_s {
+                    st.expected.insert((s.end_time_s / window_s).floor() as u64);
+                }
+                info!(
+                    episode = s.index,
+                    steps = s.iterations,
+                    violated = s.violated,
+                    start_time_s = s.start_time_s,
+                    end_time_s = s.end_time_s,
+                    peak_c = s.peak_c,
+                    cpu_util_pct = 100.0 * s.mean_cpu_util,
+                    alpha,
+                    "episode ended"
+                );
+                ended = Some(EndedEpisode { row, wire });
+            }
+        }
+        self.reward = reward;
+        self.util = util;
+
+        // Learn, after the decision has been applied.
+        let sac_cfg = &self.cfg.sac;
+        if st.replay.len() >= sac_cfg.learning_starts.max(1)
+            && st.step % sac_cfg.train_freq as u64 == 0
+        {
+            for _ in 0..sac_cfg.gradient_steps {
+                let batch = st.replay.sample(sac_cfg.batch_size, &mut st.rng);
+                self.sac.update(&batch);
+            }
+        }
+        ended
+    }
+
+    /// Counts a period that overran its wall deadline (measured by the shell).
+    pub fn count_deadline_overrun(&mut self) {
+        self.state.counters.deadline_overruns += 1;
+    }
+}

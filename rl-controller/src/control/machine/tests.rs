@@ -1,0 +1,301 @@
+//! The core without processes: invariants 1 (never waits), 4 (guard before policy) and 8
+//! (decide before learn), and the two bugs the old loop had (telemetry during the decision
+//! wait; the episode's reward sum across a resume).
+
+use super::*;
+use crate::checkpoint::{self, CheckpointRef, Loaded};
+use crate::control::{AlphaTiming, LatencyModel};
+use crate::plant::{ActionMap, EpisodeConfig, Plant, RewardConfig, Scenario, SimConfig, SimPlant};
+use crate::sac::SacConfig;
+use ipc_types::MAX_SENSORS;
+
+fn config(mode: AlphaMode, speed_factor: f64) -> CoreConfig {
+    CoreConfig {
+        mode,
+        seed: 3,
+        sac: SacConfig {
+            hidden: vec![16, 16],
+            batch_size: 8,
+            learning_starts: 20,
+            buffer_size: 2000,
+            ..SacConfig::default()
+        },
+        reward: RewardConfig::default(),
+        action: ActionMap::default(),
+        episode: EpisodeConfig {
+            step_cap: 40,
+            ..EpisodeConfig::default()
+        },
+        timing: AlphaTiming {
+            latency: LatencyModel::Fixed(5.0),
+            window_s: Some(60.0),
+        },
+        speed_factor,
+    }
+}
+
+fn plant() -> SimPlant {
+    SimPlant::new(SimConfig::preset(Scenario::Iss), 11).unwrap()
+}
+
+/// One period as the shell runs it, without ports.
+fn period(
+    core: &mut ControllerCore,
+    plant: &mut SimPlant,
+    temps: &mut Vec<f64>,
+) -> (Telemetry, Option<EndedEpisode>) {
+    let now_s = plant.mission_time_s();
+    let begin = core.begin_period(&PeriodStart {
+        now_s,
+        temps_c: temps,
+        settings: plant.settings(),
+    });
+    match &begin.actuation {
+        Actuation::Safe => plant.enter_safe_state().unwrap(),
+        Actuation::Apply(s) => plant.apply(s).unwrap(),
+    }
+    plant.step().unwrap();
+    *temps = plant.read_sensors_c().unwrap();
+    let end = PeriodEnd {
+        time_s: plant.mission_time_s(),
+        temps_c: temps,
+        settings: plant.settings(),
+    };
+    let ended = core.end_period(&end);
+    (core.telemetry(&end, 1.0), ended)
+}
+
+fn hot(shape: &PlantShape) -> Vec<f64> {
+    vec![shape.limit_c + 0.5; shape.n_sensors]
+}
+
+#[test]
+fn the_guard_puts_the_cores_in_the_safe_state_before_the_policy_is_asked() {
+    let p = plant();
+    let mut core = ControllerCore::new(config(AlphaMode::Auto, 1.0), PlantShape::of(&p));
+    let rng_before = core.state().rng.clone();
+    let temps = hot(core.shape());
+    let begin = core.begin_period(&PeriodStart {
+        now_s: 0.0,
+        temps_c: &temps,
+        settings: p.settings(),
+    });
+    assert_eq!(begin.actuation, Actuation::Safe);
+    assert!(begin.guard);
+    assert_eq!(core.state().counters.guard_trips, 1);
+    // In warm-up the policy's action is a draw from the random stream: none was drawn.
+    assert_eq!(core.state().rng, rng_before);
+    assert!(!core.state().tracker.is_running());
+    core.end_period(&PeriodEnd {
+        time_s: 1.0,
+        temps_c: &temps,
+        settings: p.settings(),
+    });
+    assert_eq!(
+        core.state().replay.len(),
+        0,
+        "a guarded period is no transition"
+    );
+}
+
+#[test]
+fn the_action_is_decided_before_the_update_of_its_period() {
+    let mut p = plant();
+    let mut core = ControllerCore::new(config(AlphaMode::Auto, f64::INFINITY), PlantShape::of(&p));
+    let mut temps = p.read_sensors_c().unwrap();
+    while core.sac().updates() < 3 {
+        period(&mut core, &mut p, &mut temps);
+    }
+    // Find a period in which the policy acts (not a guard or cool-down period).
+    for _ in 0..200 {
+        let before = LearnerState::capture(core.sac());
+        let begin = core.begin_period(&PeriodStart {
+            now_s: p.mission_time_s(),
+            temps_c: &temps,
+            settings: p.settings(),
+        });
+        let after_begin = LearnerState::capture(core.sac());
+        assert_eq!(
+            after_begin.actor, before.actor,
+            "begin_period must not learn"
+        );
+        assert_eq!(after_begin.updates, before.updates);
+        let acted = matches!(begin.actuation, Actuation::Apply(_));
+        match &begin.actuation {
+            Actuation::Safe => p.enter_safe_state().unwrap(),
+            Actuation::Apply(s) => p.apply(s).unwrap(),
+        }
+        p.step().unwrap();
+        temps = p.read_sensors_c().unwrap();
+        core.end_period(&PeriodEnd {
+            time_s: p.mission_time_s(),
+            temps_c: &temps,
+            settings: p.settings(),
+        });
+        let after_end = LearnerState::capture(core.sac());
+        assert_eq!(
+            after_end.updates,
+            before.updates + 1,
+            "one update per period"
+        );
+        if acted {
+            assert_ne!(
+                after_end.actor, before.actor,
+                "the update comes after the action"
+            );
+            return;
+        }
+    }
+    panic!("the policy never acted in 200 periods");
+}
+
+#[test]
+fn the_core_never_asks_to_wait_in_real_time_and_only_for_closed_windows_at_full_speed() {
+    for (speed, waits) in [(1.0, false), (60.0, false), (f64::INFINITY, true)] {
+        let mut p = plant();
+        let mut core =
+            ControllerCore::new(config(AlphaMode::Supervised, speed), PlantShape::of(&p));
+        let mut temps = p.read_sensors_c().unwrap();
+        let mut asked = Vec::new();
+        for _ in 0..150 {
+            asked.extend(core.windows_to_await(p.mission_time_s()));
+            period(&mut core, &mut p, &mut temps);
+        }
+        assert!(core.state().counters.summaries_published > 0);
+        if waits {
+            assert!(
+                asked.contains(&0),
+                "window 0 closed at 60 s with summaries: {asked:?}"
+            );
+            let d = AlphaDecision::new(AlphaTool::Moderate, 0.3, 0, 60.0);
+            assert!(matches!(core.offer(&d), Offer::Queued));
+            assert!(core.is_answered(0));
+            assert!(!core.windows_to_await(p.mission_time_s()).contains(&0));
+        } else {
+            assert!(
+                asked.is_empty(),
+                "speed {speed}: asked to wait for {asked:?}"
+            );
+        }
+    }
+}
+
+#[test]
+fn telemetry_during_the_decision_wait_carries_the_real_counters() {
+    let p = plant();
+    let mut core = ControllerCore::new(
+        config(AlphaMode::Supervised, f64::INFINITY),
+        PlantShape::of(&p),
+    );
+    let temps = hot(core.shape());
+    for i in 0..3 {
+        core.begin_period(&PeriodStart {
+            now_s: f64::from(i),
+            temps_c: &temps,
+            settings: p.settings(),
+        });
+        let end = PeriodEnd {
+            time_s: f64::from(i + 1),
+            temps_c: &temps,
+            settings: p.settings(),
+        };
+        core.end_period(&end);
+        core.telemetry(&end, 2.5);
+    }
+    core.count_deadline_overrun();
+    let bad = AlphaDecision::new(AlphaTool::Increase, 5.0, 0, 1.0);
+    assert!(matches!(core.offer(&bad), Offer::Rejected(_)));
+    let t = core.waiting_telemetry();
+    assert_eq!(t.step, 3);
+    assert_eq!(t.mission_time_s, 3.0);
+    assert_eq!(t.counters.guard_trips, 3);
+    assert_eq!(t.counters.deadline_overruns, 1);
+    assert_eq!(t.counters.alpha_rejected, 1);
+    assert_eq!(t.worst_period_ms, 2.5);
+    assert_eq!(
+        t.n_sensors as usize,
+        core.shape().n_sensors.min(MAX_SENSORS)
+    );
+    assert!(t.flags & Telemetry::FLAG_GUARD != 0);
+    assert_eq!(t.sensor_temp_c[0], temps[0] as f32);
+}
+
+#[test]
+fn a_resumed_episode_reward_sum_counts_the_steps_before_the_checkpoint() {
+    let cfg = config(AlphaMode::Auto, f64::INFINITY);
+    let mut p = plant();
+    let mut core = ControllerCore::new(cfg.clone(), PlantShape::of(&p));
+    let mut temps = p.read_sensors_c().unwrap();
+    // Run into the middle of an episode, adding up its rewards from the telemetry.
+    let mut episode = None;
+    let mut sum = 0.0;
+    loop {
+        let (t, _) = period(&mut core, &mut p, &mut temps);
+        if core.state().tracker.is_running() {
+            if episode != Some(t.episode) {
+                episode = Some(t.episode);
+                sum = 0.0;
+            }
+            sum += t.reward;
+            if core.state().tracker.steps_in_episode() >= 10 {
+                break;
+            }
+        }
+    }
+    // Checkpoint to a file, as the shell does, and resume from it with a restored plant.
+    let dir = tempfile::tempdir().unwrap();
+    checkpoint::save(
+        dir.path(),
+        &CheckpointRef {
+            learner: LearnerState::capture(core.sac()),
+            core: core.state(),
+            plant_json: Some(checkpoint::plant_to_json(&p).unwrap()),
+            seed: cfg.seed,
+        },
+    )
+    .unwrap();
+    let saved = core.state().clone();
+    drop(core);
+    let Loaded::Found(c) = checkpoint::load(dir.path()).unwrap() else {
+        panic!("no checkpoint");
+    };
+    let mut p = checkpoint::plant_from_json(c.plant_json.as_deref().unwrap(), dir.path()).unwrap();
+    let mut core = ControllerCore::resume(cfg, PlantShape::of(&p), &c.learner, c.core).unwrap();
+    assert_eq!(
+        core.state(),
+        &saved,
+        "the checkpoint is the core's state, whole"
+    );
+    let ended = loop {
+        let (t, ended) = period(&mut core, &mut p, &mut temps);
+        assert_eq!(
+            Some(t.episode),
+            episode.map(|e| e + u64::from(ended.is_some()))
+        );
+        sum += t.reward;
+        if let Some(e) = ended {
+            break e;
+        }
+    };
+    assert!(
+        (ended.row.reward - sum).abs() < 1e-9 * sum.abs().max(1.0),
+        "episode reward {} but its steps sum to {sum}",
+        ended.row.reward
+    );
+    assert_eq!(ended.wire.reward_sum, ended.row.reward);
+}
+
+#[test]
+fn a_checkpoint_for_other_shapes_is_refused() {
+    let p = plant();
+    let shape = PlantShape::of(&p);
+    let core = ControllerCore::new(config(AlphaMode::Auto, 1.0), shape.clone());
+    let learner = LearnerState::capture(core.sac());
+    let state = core.state().clone();
+    let mut other = shape;
+    other.n_cores -= 1;
+    let err = ControllerCore::resume(config(AlphaMode::Auto, 1.0), other, &learner, state)
+        .err()
+        .unwrap();
+    assert!(err.contains("replay buffer"), "{err}");
+}

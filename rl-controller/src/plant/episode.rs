@@ -1,4 +1,4 @@
-//! Episodes (our choice; DESIGN §5) and the per-episode summary the supervisor needs.
+//! Episodes (our choice: the paper does not define them) and the per-episode summary the supervisor needs.
 //!
 //! - **Cool-down**: between episodes the managed cores are held in the safe state until the
 //!   peak sensor is below `limit − cooldown_margin_c`; then an episode starts. (After a

@@ -11,7 +11,7 @@
 //! reference.
 //!
 //! Setting α ([`Sac::set_alpha`]) writes log α itself, the tensor both losses read, and freezes
-//! tuning: assigning an "α field" would change nothing (the trap SB3 users hit, FACTS).
+//! tuning: assigning an "α field" would change nothing (the trap Stable-Baselines3 users hit: with `ent_coef="auto"` one must write log α).
 
 use tch::{Device, Kind, Tensor};
 

@@ -43,7 +43,7 @@ pub struct SacConfig {
     pub log_std_min: f64,
     /// Upper clamp of the actor's log standard deviation (SB3: 2).
     pub log_std_max: f64,
-    /// Smallest α the supervisor may set (ours: 0.01, DESIGN §6).
+    /// Smallest α the supervisor may set (ours: 0.01, below every tool's range, so the bound never hides a tool).
     pub alpha_min: f64,
     /// Largest α the supervisor may set (ours: 1.0).
     pub alpha_max: f64,

@@ -6,6 +6,9 @@
 //! pinned CPUs exist, the model file and the binaries are there), so a bad file gives one clear
 //! error before anything is spawned. Relative paths are taken from the working directory, like
 //! every other ASTREA command (the systemd unit sets `WorkingDirectory=`).
+//!
+//! Each table has one `Default` impl, which is where its defaults live (`#[serde(default)]`
+//! fills every key the file leaves out from it).
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -75,35 +78,44 @@ pub enum ConfigError {
 }
 
 /// The whole file.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct Config {
     /// Prefix of every iceoryx2 service name. Default `"astrea"`.
-    #[serde(default = "default_prefix")]
     pub prefix: String,
     /// Directory for the children's log files (`rl-controller.log`, `llm-supervisor.log`,
     /// appended across restarts). Default `"target/astrea-run"`.
-    #[serde(default = "default_log_dir")]
     pub log_dir: PathBuf,
-    /// Directory of the `rl-controller` and `llm-supervisor` binaries. Default: `$ASTREA_BIN_DIR`,
-    /// else the directory of the `astrea` executable.
-    #[serde(default)]
+    /// Directory of the `rl-controller` and `llm-supervisor` binaries. Default: none, meaning
+    /// `$ASTREA_BIN_DIR`, else the directory of the `astrea` executable.
     pub bin_dir: Option<PathBuf>,
-    /// The RL controller.
-    #[serde(default)]
+    /// The RL controller. Default: every default of [`ControllerConfig`].
     pub controller: ControllerConfig,
-    /// The LLM supervisor.
-    #[serde(default)]
+    /// The LLM supervisor. Default: every default of [`SupervisorConfig`].
     pub supervisor: SupervisorConfig,
-    /// Restart policy, the same for both children (each keeps its own count).
-    #[serde(default)]
+    /// Restart policy, the same for both children (each keeps its own count). Default: every
+    /// default of [`RestartConfig`].
     pub restart: RestartConfig,
     /// The state the managed cores are put in when the controller dies on real hardware.
-    #[serde(default)]
+    /// Default: every default of [`FailsafeConfig`].
     pub failsafe: FailsafeConfig,
-    /// Shutdown on SIGTERM/SIGINT.
-    #[serde(default)]
+    /// Shutdown on SIGTERM/SIGINT. Default: every default of [`ShutdownConfig`].
     pub shutdown: ShutdownConfig,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Self {
+            prefix: ipc_types::services::DEFAULT_PREFIX.to_owned(),
+            log_dir: PathBuf::from("target/astrea-run"),
+            bin_dir: None,
+            controller: ControllerConfig::default(),
+            supervisor: SupervisorConfig::default(),
+            restart: RestartConfig::default(),
+            failsafe: FailsafeConfig::default(),
+            shutdown: ShutdownConfig::default(),
+        }
+    }
 }
 
 /// Where and how a child runs: CPUs, priority, environment, liveness.
@@ -143,304 +155,183 @@ impl PlantKind {
 }
 
 /// `[controller]`.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct ControllerConfig {
     /// `"sim"` or `"sysfs"`. Default `"sim"`.
-    #[serde(default = "default_plant")]
     pub plant: PlantKind,
     /// Simulated environment, `"iss"` or `"ground"` (sim only). Default `"iss"`.
-    #[serde(default = "default_scenario")]
     pub scenario: String,
     /// `"auto"` or `"supervised"`. Default `"supervised"`.
-    #[serde(default = "default_mode")]
     pub mode: String,
     /// `"max"` or simulated seconds per wall second (sim only). Default `"1"` (real time).
-    #[serde(default = "default_speed")]
     pub speed: String,
     /// Seed. Default 0.
-    #[serde(default)]
     pub seed: u64,
     /// Checkpoint directory: a restarted controller resumes from it. Default
     /// `"target/astrea-run/checkpoint"`.
-    #[serde(default = "default_checkpoint_dir")]
     pub checkpoint_dir: PathBuf,
     /// The controller's own TOML file (`--config`), e.g. `rl-controller/config/controller.toml`.
     /// Default: none.
-    #[serde(default)]
     pub config: Option<PathBuf>,
     /// When an accepted α takes effect (`--latency`). Default: none (the controller's `real`).
-    #[serde(default)]
     pub latency: Option<String>,
     /// Further arguments passed verbatim. Default `[]`.
-    #[serde(default)]
     pub extra_args: Vec<String>,
     /// CPUs to pin to. Default `[0]` (the paper pins ASTREA to core 0).
-    #[serde(default = "default_cpus")]
     pub cpus: Vec<usize>,
     /// Nice value. Default -10 (wins core 0 against the supervisor).
-    #[serde(default = "default_controller_nice")]
     pub nice: i32,
     /// SCHED_FIFO priority (1–99) where permitted, 0 for none. Default 0.
-    #[serde(default)]
     pub fifo_priority: i32,
     /// Extra environment. Default `{}`.
-    #[serde(default)]
     pub env: BTreeMap<String, String>,
     /// Heartbeat timeout, s. Default 5.
-    #[serde(default = "default_heartbeat_timeout_s")]
     pub heartbeat_timeout_s: f64,
     /// First-heartbeat timeout, s (loading libtorch, a checkpoint). Default 60.
-    #[serde(default = "default_startup_timeout_s")]
     pub startup_timeout_s: f64,
-}
-
-/// `[supervisor]`.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct SupervisorConfig {
-    /// Start the supervisor at all (false: the RL-only baseline). Default true.
-    #[serde(default = "default_true")]
-    pub enabled: bool,
-    /// `"llama"`, `"rules"` or `"mock"`. Default `"llama"`.
-    #[serde(default = "default_backend")]
-    pub backend: String,
-    /// GGUF file (llama only; checked to exist). Default
-    /// `"models/SmolLM2-135M-Instruct.Q4_1.gguf"`.
-    #[serde(default = "default_model")]
-    pub model: PathBuf,
-    /// Window, minutes of mission time. Default 15 (the ISS short cycle).
-    #[serde(default = "default_window_min")]
-    pub window_min: f64,
-    /// Further arguments passed verbatim (e.g. `["--mock-script", "increase:0.5"]`). Default `[]`.
-    #[serde(default)]
-    pub extra_args: Vec<String>,
-    /// CPUs to pin to. Default `[0]`.
-    #[serde(default = "default_cpus")]
-    pub cpus: Vec<usize>,
-    /// Nice value. Default 10 (yields core 0 to the controller).
-    #[serde(default = "default_supervisor_nice")]
-    pub nice: i32,
-    /// SCHED_FIFO priority (1–99) where permitted, 0 for none. Default 0.
-    #[serde(default)]
-    pub fifo_priority: i32,
-    /// Extra environment. Default `{}`.
-    #[serde(default)]
-    pub env: BTreeMap<String, String>,
-    /// Heartbeat timeout, s (it beats while inferring, from its main loop). Default 5.
-    #[serde(default = "default_heartbeat_timeout_s")]
-    pub heartbeat_timeout_s: f64,
-    /// Time from spawn to the first heartbeat, s (the supervisor beats `Starting` while it loads
-    /// the model, so the heartbeat timeout covers the load itself). Default 60.
-    #[serde(default = "default_startup_timeout_s")]
-    pub startup_timeout_s: f64,
-}
-
-/// `[restart]`: exponential backoff with an intensity cap (see [`crate::restart`]).
-#[derive(Debug, Clone, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct RestartConfig {
-    /// First restart delay, s. Default 0.5.
-    #[serde(default = "default_initial_delay_s")]
-    pub initial_delay_s: f64,
-    /// Each further quick death multiplies the delay by this. Default 2.
-    #[serde(default = "default_multiplier")]
-    pub multiplier: f64,
-    /// Largest backoff delay, s. Default 30.
-    #[serde(default = "default_max_delay_s")]
-    pub max_delay_s: f64,
-    /// More than this many restarts within `period_s`… Default 5 (systemd's burst).
-    #[serde(default = "default_intensity")]
-    pub intensity: u32,
-    /// …seconds… Default 60.
-    #[serde(default = "default_period_s")]
-    pub period_s: f64,
-    /// …and the next restart waits this long, s (never a busy loop). Default 300.
-    #[serde(default = "default_slow_delay_s")]
-    pub slow_delay_s: f64,
-    /// A child that ran this long resets its backoff, s. Default 60.
-    #[serde(default = "default_stable_after_s")]
-    pub stable_after_s: f64,
-    /// Least delay after the supervisor exits with code 3 (model unavailable), s. Default 60.
-    #[serde(default = "default_model_unavailable_delay_s")]
-    pub model_unavailable_delay_s: f64,
-}
-
-/// `[failsafe]`: on the controller's death with the sysfs plant, every managed CPU is set online
-/// at its lowest available frequency before the controller is restarted.
-#[derive(Debug, Clone, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct FailsafeConfig {
-    /// Root under which `sys/devices/system/cpu` is found. Default `"/"` (a test uses a fake
-    /// tree in a temporary directory).
-    #[serde(default = "default_sysfs_root")]
-    pub sysfs_root: PathBuf,
-    /// The managed CPUs. Default 1–15 (core 0 runs ASTREA).
-    #[serde(default = "default_managed_cpus")]
-    pub managed_cpus: Vec<usize>,
-}
-
-/// `[shutdown]`.
-#[derive(Debug, Clone, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct ShutdownConfig {
-    /// How long each child may take after SIGTERM before SIGKILL, s. Default 10 (the controller
-    /// writes a checkpoint).
-    #[serde(default = "default_grace_s")]
-    pub grace_s: f64,
-}
-
-fn default_prefix() -> String {
-    ipc_types::services::DEFAULT_PREFIX.to_owned()
-}
-fn default_log_dir() -> PathBuf {
-    PathBuf::from("target/astrea-run")
-}
-fn default_plant() -> PlantKind {
-    PlantKind::Sim
-}
-fn default_scenario() -> String {
-    "iss".to_owned()
-}
-fn default_mode() -> String {
-    "supervised".to_owned()
-}
-fn default_speed() -> String {
-    "1".to_owned()
-}
-fn default_checkpoint_dir() -> PathBuf {
-    PathBuf::from("target/astrea-run/checkpoint")
-}
-fn default_cpus() -> Vec<usize> {
-    vec![0]
-}
-fn default_controller_nice() -> i32 {
-    -10
-}
-fn default_supervisor_nice() -> i32 {
-    10
-}
-fn default_heartbeat_timeout_s() -> f64 {
-    5.0
-}
-fn default_startup_timeout_s() -> f64 {
-    60.0
-}
-fn default_true() -> bool {
-    true
-}
-fn default_backend() -> String {
-    "llama".to_owned()
-}
-fn default_model() -> PathBuf {
-    PathBuf::from("models/SmolLM2-135M-Instruct.Q4_1.gguf")
-}
-fn default_window_min() -> f64 {
-    15.0
-}
-fn default_initial_delay_s() -> f64 {
-    0.5
-}
-fn default_multiplier() -> f64 {
-    2.0
-}
-fn default_max_delay_s() -> f64 {
-    30.0
-}
-fn default_intensity() -> u32 {
-    5
-}
-fn default_period_s() -> f64 {
-    60.0
-}
-fn default_slow_delay_s() -> f64 {
-    300.0
-}
-fn default_stable_after_s() -> f64 {
-    60.0
-}
-fn default_model_unavailable_delay_s() -> f64 {
-    60.0
-}
-fn default_sysfs_root() -> PathBuf {
-    PathBuf::from("/")
-}
-fn default_managed_cpus() -> Vec<usize> {
-    (1..16).collect()
-}
-fn default_grace_s() -> f64 {
-    10.0
 }
 
 impl Default for ControllerConfig {
     fn default() -> Self {
         Self {
-            plant: default_plant(),
-            scenario: default_scenario(),
-            mode: default_mode(),
-            speed: default_speed(),
+            plant: PlantKind::Sim,
+            scenario: "iss".to_owned(),
+            mode: "supervised".to_owned(),
+            speed: "1".to_owned(),
             seed: 0,
-            checkpoint_dir: default_checkpoint_dir(),
+            checkpoint_dir: PathBuf::from("target/astrea-run/checkpoint"),
             config: None,
             latency: None,
             extra_args: Vec::new(),
-            cpus: default_cpus(),
-            nice: default_controller_nice(),
+            cpus: vec![0],
+            nice: -10,
             fifo_priority: 0,
             env: BTreeMap::new(),
-            heartbeat_timeout_s: default_heartbeat_timeout_s(),
-            startup_timeout_s: default_startup_timeout_s(),
+            heartbeat_timeout_s: 5.0,
+            startup_timeout_s: 60.0,
         }
     }
+}
+
+/// `[supervisor]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SupervisorConfig {
+    /// Start the supervisor at all (false: the RL-only baseline). Default true.
+    pub enabled: bool,
+    /// `"llama"`, `"rules"` or `"mock"`. Default `"llama"`.
+    pub backend: String,
+    /// GGUF file (llama only; checked to exist). Default
+    /// `"models/SmolLM2-135M-Instruct.Q4_1.gguf"`.
+    pub model: PathBuf,
+    /// Window, minutes of mission time. Default 15 (the ISS short cycle).
+    pub window_min: f64,
+    /// Further arguments passed verbatim (e.g. `["--mock-script", "increase:0.5"]`). Default `[]`.
+    pub extra_args: Vec<String>,
+    /// CPUs to pin to. Default `[0]`.
+    pub cpus: Vec<usize>,
+    /// Nice value. Default 10 (yields core 0 to the controller).
+    pub nice: i32,
+    /// SCHED_FIFO priority (1–99) where permitted, 0 for none. Default 0.
+    pub fifo_priority: i32,
+    /// Extra environment. Default `{}`.
+    pub env: BTreeMap<String, String>,
+    /// Heartbeat timeout, s (it beats while inferring, from its main loop). Default 5.
+    pub heartbeat_timeout_s: f64,
+    /// Time from spawn to the first heartbeat, s (the supervisor beats `Starting` while it loads
+    /// the model, so the heartbeat timeout covers the load itself). Default 60.
+    pub startup_timeout_s: f64,
 }
 
 impl Default for SupervisorConfig {
     fn default() -> Self {
         Self {
             enabled: true,
-            backend: default_backend(),
-            model: default_model(),
-            window_min: default_window_min(),
+            backend: "llama".to_owned(),
+            model: PathBuf::from("models/SmolLM2-135M-Instruct.Q4_1.gguf"),
+            window_min: 15.0,
             extra_args: Vec::new(),
-            cpus: default_cpus(),
-            nice: default_supervisor_nice(),
+            cpus: vec![0],
+            nice: 10,
             fifo_priority: 0,
             env: BTreeMap::new(),
-            heartbeat_timeout_s: default_heartbeat_timeout_s(),
-            startup_timeout_s: default_startup_timeout_s(),
+            heartbeat_timeout_s: 5.0,
+            startup_timeout_s: 60.0,
         }
     }
+}
+
+/// `[restart]`: exponential backoff with an intensity cap (see [`crate::restart`]).
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct RestartConfig {
+    /// First restart delay, s. Default 0.5.
+    pub initial_delay_s: f64,
+    /// Each further quick death multiplies the delay by this. Default 2.
+    pub multiplier: f64,
+    /// Largest backoff delay, s. Default 30.
+    pub max_delay_s: f64,
+    /// More than this many restarts within `period_s`… Default 5 (systemd's burst).
+    pub intensity: u32,
+    /// …seconds… Default 60.
+    pub period_s: f64,
+    /// …and the next restart waits this long, s (never a busy loop). Default 300.
+    pub slow_delay_s: f64,
+    /// A child that ran this long resets its backoff, s. Default 60.
+    pub stable_after_s: f64,
+    /// Least delay after the supervisor exits with code 3 (model unavailable), s. Default 60.
+    pub model_unavailable_delay_s: f64,
 }
 
 impl Default for RestartConfig {
     fn default() -> Self {
         Self {
-            initial_delay_s: default_initial_delay_s(),
-            multiplier: default_multiplier(),
-            max_delay_s: default_max_delay_s(),
-            intensity: default_intensity(),
-            period_s: default_period_s(),
-            slow_delay_s: default_slow_delay_s(),
-            stable_after_s: default_stable_after_s(),
-            model_unavailable_delay_s: default_model_unavailable_delay_s(),
+            initial_delay_s: 0.5,
+            multiplier: 2.0,
+            max_delay_s: 30.0,
+            intensity: 5,
+            period_s: 60.0,
+            slow_delay_s: 300.0,
+            stable_after_s: 60.0,
+            model_unavailable_delay_s: 60.0,
         }
     }
+}
+
+/// `[failsafe]`: on the controller's death with the sysfs plant, every managed CPU is set online
+/// at its lowest available frequency before the controller is restarted.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct FailsafeConfig {
+    /// Root under which `sys/devices/system/cpu` is found. Default `"/"` (a test uses a fake
+    /// tree in a temporary directory).
+    pub sysfs_root: PathBuf,
+    /// The managed CPUs. Default 1–15 (core 0 runs ASTREA).
+    pub managed_cpus: Vec<usize>,
 }
 
 impl Default for FailsafeConfig {
     fn default() -> Self {
         Self {
-            sysfs_root: default_sysfs_root(),
-            managed_cpus: default_managed_cpus(),
+            sysfs_root: PathBuf::from("/"),
+            managed_cpus: (1..16).collect(),
         }
     }
 }
 
+/// `[shutdown]`.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct ShutdownConfig {
+    /// How long each child may take after SIGTERM before SIGKILL, s. Default 10 (the controller
+    /// writes a checkpoint).
+    pub grace_s: f64,
+}
+
 impl Default for ShutdownConfig {
     fn default() -> Self {
-        Self {
-            grace_s: default_grace_s(),
-        }
+        Self { grace_s: 10.0 }
     }
 }
 
@@ -660,6 +551,7 @@ mod tests {
     #[test]
     fn an_empty_file_is_all_defaults() {
         let c = parse("").unwrap();
+        assert_eq!(c, Config::default());
         assert_eq!(c.prefix, "astrea");
         assert_eq!(c.controller.cpus, vec![0]);
         assert!(
@@ -668,6 +560,25 @@ mod tests {
         );
         assert_eq!(c.restart, RestartConfig::default());
         assert_eq!(c.failsafe.managed_cpus.len(), 15);
+    }
+
+    #[test]
+    fn a_table_left_half_empty_takes_the_rest_from_its_default() {
+        let c = parse("[controller]\nseed = 7\n[restart]\nintensity = 9\n").unwrap();
+        assert_eq!(
+            c.controller,
+            ControllerConfig {
+                seed: 7,
+                ..ControllerConfig::default()
+            }
+        );
+        assert_eq!(
+            c.restart,
+            RestartConfig {
+                intensity: 9,
+                ..RestartConfig::default()
+            }
+        );
     }
 
     #[test]
@@ -724,6 +635,15 @@ mod tests {
         assert_eq!(sim.controller.plant, PlantKind::Sim);
         let payload = Config::load(&dir.join("payload.toml")).unwrap();
         assert_eq!(payload.controller.plant, PlantKind::Sysfs);
+    }
+
+    /// sim.toml says every value it shows is the default: it is the documentation of
+    /// the defaults, so it must agree with the `Default` impls.
+    #[test]
+    fn sim_toml_shows_the_defaults() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("config");
+        let sim = Config::load(&dir.join("sim.toml")).unwrap();
+        assert_eq!(sim, Config::default());
     }
 
     #[test]

@@ -67,8 +67,8 @@ pub enum ConfigError {
     /// A value out of its range.
     #[error("{field}: {message}")]
     Invalid {
-        /// The setting.
-        field: &'static str,
+        /// The setting, as its dotted TOML path.
+        field: String,
         /// What is wrong with it.
         message: String,
     },
@@ -411,9 +411,9 @@ impl Config {
     }
 }
 
-fn invalid(field: &'static str, message: &str) -> ConfigError {
+fn invalid(field: impl Into<String>, message: &str) -> ConfigError {
     ConfigError::Invalid {
-        field,
+        field: field.into(),
         message: message.to_owned(),
     }
 }
@@ -430,28 +430,29 @@ fn check_binary(bin_dir: &Path, name: &str) -> Result<(), ConfigError> {
     }
 }
 
-fn check_placement(child: &'static str, p: &Placement) -> Result<(), ConfigError> {
-    let field = |f: &str| -> &'static str {
-        match (child, f) {
-            ("controller", "nice") => "controller.nice",
-            ("controller", "fifo") => "controller.fifo_priority",
-            ("controller", _) => "controller.heartbeat_timeout_s",
-            (_, "nice") => "supervisor.nice",
-            (_, "fifo") => "supervisor.fifo_priority",
-            _ => "supervisor.heartbeat_timeout_s",
-        }
-    };
+/// The placement of the child configured in table `table` (`controller` or `supervisor`);
+/// errors name the key.
+fn check_placement(table: &str, p: &Placement) -> Result<(), ConfigError> {
     if !(-20..=19).contains(&p.nice) {
-        return Err(invalid(field("nice"), "must be between -20 and 19"));
+        return Err(invalid(
+            format!("{table}.nice"),
+            "must be between -20 and 19",
+        ));
     }
     if !(0..=99).contains(&p.fifo_priority) {
-        return Err(invalid(field("fifo"), "must be 0 (none) or 1 to 99"));
+        return Err(invalid(
+            format!("{table}.fifo_priority"),
+            "must be 0 (none) or 1 to 99",
+        ));
     }
-    for v in [p.heartbeat_timeout_s, p.startup_timeout_s] {
+    for (key, v) in [
+        ("heartbeat_timeout_s", p.heartbeat_timeout_s),
+        ("startup_timeout_s", p.startup_timeout_s),
+    ] {
         if !(v.is_finite() && v > 0.0) {
             return Err(invalid(
-                field("timeout"),
-                "heartbeat and startup timeouts must be > 0 s",
+                format!("{table}.{key}"),
+                "must be a number of seconds > 0",
             ));
         }
     }
@@ -622,7 +623,29 @@ mod tests {
         let c = parse("[supervisor]\nbackend = \"mock\"\nmodel = \"/nonexistent\"\n").unwrap();
         c.validate(&[0], b.path()).unwrap();
         let c = parse("[supervisor]\nbackend = \"mock\"\nnice = 40\n").unwrap();
-        assert!(c.validate(&[0], b.path()).is_err());
+        let err = c.validate(&[0], b.path()).unwrap_err();
+        assert!(err.to_string().starts_with("supervisor.nice: "), "{err}");
+    }
+
+    #[test]
+    fn a_zero_timeout_is_refused_under_its_own_key() {
+        let b = bins();
+        for (table, text) in [
+            (
+                "controller",
+                "[supervisor]\nbackend = \"mock\"\n[controller]\n",
+            ),
+            ("supervisor", "[supervisor]\nbackend = \"mock\"\n"),
+        ] {
+            for key in ["heartbeat_timeout_s", "startup_timeout_s"] {
+                let c = parse(&format!("{text}{key} = 0.0\n")).unwrap();
+                let err = c.validate(&[0], b.path()).unwrap_err();
+                assert_eq!(
+                    err.to_string(),
+                    format!("{table}.{key}: must be a number of seconds > 0"),
+                );
+            }
+        }
     }
 
     #[test]

@@ -40,8 +40,8 @@ pub enum Command {
         /// The TOML config file (examples: launcher/config/sim.toml, launcher/config/payload.toml).
         #[arg(long)]
         config: PathBuf,
-        /// Only check the config against this machine (CPUs, model, binaries) and exit: 0 if
-        /// usable, 3 if not.
+        /// Only check the config (every key and value, then this machine's CPUs, the model and
+        /// the binaries) and exit: 0 if usable, 3 if not, with a message naming the key.
         #[arg(long)]
         check: bool,
     },

@@ -49,6 +49,15 @@ pub enum RunError {
     /// The config file is unusable (exit code [`EXIT_CONFIG`]).
     #[error(transparent)]
     Config(#[from] ConfigError),
+    /// The config file parses but does not fit this machine, or a value is out of its range
+    /// (exit code [`EXIT_CONFIG`]).
+    #[error("{path}: {source}")]
+    Check {
+        /// The config file.
+        path: PathBuf,
+        /// What is wrong, naming the key.
+        source: Box<ConfigError>,
+    },
     /// The log directory cannot be created.
     #[error("cannot create the log directory {path}: {source}")]
     LogDir {
@@ -72,7 +81,7 @@ impl RunError {
     /// The process exit code for this error.
     pub fn exit_code(&self) -> u8 {
         match self {
-            Self::Config(_) => EXIT_CONFIG,
+            Self::Config(_) | Self::Check { .. } => EXIT_CONFIG,
             _ => EXIT_ERROR,
         }
     }
@@ -97,10 +106,17 @@ struct Slot {
 }
 
 /// Loads the config and checks it against this machine; returns it with the binaries' directory.
+/// Every error names the file and the key: parsing refuses unknown keys and every value its
+/// child would refuse (`controller.mode = "supervized" is not one of: auto, supervised`), the
+/// check what does not fit this machine.
 fn load(config_path: &Path) -> Result<(Config, PathBuf), RunError> {
     let cfg = Config::load(config_path)?;
     let bin_dir = cfg.bin_dir.clone().unwrap_or_else(crate::child::bin_dir);
-    cfg.validate(&affinity::available_cpus(), &bin_dir)?;
+    cfg.validate(&affinity::available_cpus(), &bin_dir)
+        .map_err(|e| RunError::Check {
+            path: config_path.to_path_buf(),
+            source: Box::new(e),
+        })?;
     Ok((cfg, bin_dir))
 }
 
@@ -420,4 +436,44 @@ fn cpu_list(cpus: &[usize]) -> String {
         .map(ToString::to_string)
         .collect::<Vec<_>>()
         .join(",")
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::expect_used)]
+    use super::*;
+
+    /// `astrea run --check` and the start share `load`: what it refuses, both refuse.
+    #[test]
+    fn check_refuses_a_misspelt_mode_naming_the_file_the_key_and_the_allowed_values() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("astrea.toml");
+        std::fs::write(&path, "[controller]\nmode = \"supervized\"\n").unwrap();
+        let err = check(&path).unwrap_err();
+        assert_eq!(err.exit_code(), EXIT_CONFIG);
+        assert_eq!(
+            err.to_string(),
+            format!(
+                "{}: controller.mode = \"supervized\" is not one of: auto, supervised \
+                 (line 2, column 8)",
+                path.display()
+            )
+        );
+    }
+
+    #[test]
+    fn check_names_the_file_and_the_key_of_a_value_out_of_range() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("astrea.toml");
+        std::fs::write(&path, "[controller]\ncpus = []\nstartup_timeout_s = 0.0\n").unwrap();
+        let err = check(&path).unwrap_err();
+        assert_eq!(err.exit_code(), EXIT_CONFIG);
+        assert_eq!(
+            err.to_string(),
+            format!(
+                "{}: controller.startup_timeout_s: must be a number of seconds > 0",
+                path.display()
+            )
+        );
+    }
 }

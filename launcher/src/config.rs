@@ -1270,6 +1270,8 @@ mod tests {
         assert_eq!(payload.controller.plant, PlantKind::Sysfs);
         assert_eq!(payload.controller.mode, Mode::Supervised);
         assert_eq!(payload.supervisor.backend, Backend::Llama);
+        // One window per ISS orbit.
+        assert_eq!(payload.supervisor.window_min, 90.0);
     }
 
     /// sim.toml says every value it shows is the default: it is the documentation of

@@ -634,6 +634,14 @@ fn a_bad_config_is_one_error_before_anything_starts() {
             "[supervisor]\nbackend = \"llama\"\nmodel = \"/nonexistent/m.gguf\"\n",
             "/nonexistent/m.gguf",
         ),
+        (
+            "[controller]\nmode = \"supervized\"\n",
+            "controller.mode = \"supervized\" is not one of: auto, supervised",
+        ),
+        (
+            "[controller]\ncpus = []\nstartup_timeout_s = 0.0\n",
+            "controller.startup_timeout_s: ",
+        ),
     ];
     for (i, (body, needle)) in cases.iter().enumerate() {
         let logs = dir.path().join(format!("logs-{i}"));
@@ -656,4 +664,36 @@ fn a_bad_config_is_one_error_before_anything_starts() {
         assert!(stderr.contains(needle), "{body}: {stderr}");
         assert!(!logs.exists(), "{body}: something was started");
     }
+}
+
+/// `astrea run --check` on a misspelt value: exit code 3, and one message naming the file, the
+/// key, the value and the values allowed.
+#[test]
+fn check_refuses_a_misspelt_mode_naming_the_file_the_key_and_the_allowed_values() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("astrea.toml");
+    std::fs::write(
+        &path,
+        format!(
+            "bin_dir = \"{}\"\n[controller]\nmode = \"supervized\"\n",
+            bin_dir().display()
+        ),
+    )
+    .unwrap();
+    let out = Command::new(bin("astrea"))
+        .args(["run", "--config", path.to_str().unwrap(), "--check"])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(3), "{stderr}");
+    assert!(
+        out.stdout.is_empty(),
+        "{}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+    let want = format!(
+        "{}: controller.mode = \"supervized\" is not one of: auto, supervised (line 3, column 8)",
+        path.display()
+    );
+    assert!(stderr.contains(&want), "{stderr}");
 }

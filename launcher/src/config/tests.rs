@@ -1,0 +1,377 @@
+//! Tests of the config: defaults, parsing, the messages of a refused key or value, the checks
+//! against the machine, and the shipped files.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use ipc_types::latency::LatencyModel;
+
+use super::values::{LATENCIES, SPEEDS};
+use super::*;
+
+fn parse(text: &str) -> Result<Config, ConfigError> {
+    Config::parse(text, Path::new("test.toml"))
+}
+
+fn bins() -> tempfile::TempDir {
+    let dir = tempfile::tempdir().unwrap();
+    for b in ["rl-controller", "llm-supervisor"] {
+        std::fs::write(dir.path().join(b), "").unwrap();
+    }
+    dir
+}
+
+fn shipped(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("config")
+        .join(name)
+}
+
+#[test]
+fn an_empty_file_is_all_defaults() {
+    let c = parse("").unwrap();
+    assert_eq!(c, Config::default());
+    assert_eq!(c.prefix, "astrea");
+    assert_eq!(c.controller.cpus, vec![0]);
+    assert!(
+        c.controller.nice < c.supervisor.nice,
+        "controller wins core 0"
+    );
+    assert_eq!(c.controller.mode, Mode::Supervised);
+    assert_eq!(c.controller.speed.as_str(), "1");
+    assert_eq!(c.supervisor.backend, Backend::Llama);
+    assert_eq!(c.restart, RestartConfig::default());
+    assert_eq!(c.failsafe.managed_cpus.len(), 15);
+}
+
+#[test]
+fn a_table_left_half_empty_takes_the_rest_from_its_default() {
+    let c = parse("[controller]\nseed = 7\n[restart]\nintensity = 9\n").unwrap();
+    assert_eq!(
+        c.controller,
+        ControllerConfig {
+            seed: 7,
+            ..ControllerConfig::default()
+        }
+    );
+    assert_eq!(
+        c.restart,
+        RestartConfig {
+            intensity: 9,
+            ..RestartConfig::default()
+        }
+    );
+}
+
+#[test]
+fn an_unknown_key_is_an_error_naming_it() {
+    let err = parse("[controller]\nnicenes = 3\n").unwrap_err();
+    assert!(
+        err.to_string()
+            .starts_with("test.toml: controller.nicenes: unknown field `nicenes`"),
+        "{err}"
+    );
+    assert!(err.to_string().contains("(line 2, column 1)"), "{err}");
+    let err = parse("restrat = 1\n").unwrap_err();
+    assert!(err.to_string().contains("restrat"), "{err}");
+}
+
+#[test]
+fn a_misspelt_mode_is_refused_naming_the_file_the_key_and_the_allowed_values() {
+    let err = parse("[controller]\nmode = \"supervized\"\n").unwrap_err();
+    assert_eq!(
+        err.to_string(),
+        "test.toml: controller.mode = \"supervized\" is not one of: auto, supervised \
+         (line 2, column 8)"
+    );
+}
+
+/// Every typed setting refuses a value its child would refuse, with the key, the value and
+/// what is allowed.
+#[test]
+fn each_typed_setting_refuses_an_unknown_value_with_the_key_and_the_allowed_values() {
+    let cases = [
+        (
+            "[controller]\nplant = \"simulator\"",
+            "controller.plant = \"simulator\"",
+            "sim, sysfs",
+        ),
+        (
+            "[controller]\nscenario = \"mars\"",
+            "controller.scenario = \"mars\"",
+            "iss, ground",
+        ),
+        (
+            "[controller]\nmode = \"Auto\"",
+            "controller.mode = \"Auto\"",
+            "auto, supervised",
+        ),
+        (
+            "[controller]\nspeed = \"fast\"",
+            "controller.speed = \"fast\"",
+            SPEEDS,
+        ),
+        (
+            "[controller]\nspeed = \"0\"",
+            "controller.speed = \"0\"",
+            SPEEDS,
+        ),
+        (
+            "[controller]\nspeed = \"-2\"",
+            "controller.speed = \"-2\"",
+            SPEEDS,
+        ),
+        (
+            "[controller]\nspeed = \"inf\"",
+            "controller.speed = \"inf\"",
+            SPEEDS,
+        ),
+        (
+            "[controller]\nspeed = \"NaN\"",
+            "controller.speed = \"NaN\"",
+            SPEEDS,
+        ),
+        ("[controller]\nspeed = 0", "controller.speed = 0", SPEEDS),
+        (
+            "[controller]\nspeed = -1.5",
+            "controller.speed = -1.5",
+            SPEEDS,
+        ),
+        (
+            "[controller]\nlatency = \"slow\"",
+            "controller.latency = \"slow\"",
+            LATENCIES,
+        ),
+        (
+            "[controller]\nlatency = \"fixed:-1\"",
+            "controller.latency = \"fixed:-1\"",
+            LATENCIES,
+        ),
+        (
+            "[supervisor]\nbackend = \"gpt\"",
+            "supervisor.backend = \"gpt\"",
+            "llama, rules, mock",
+        ),
+    ];
+    for (text, key_value, allowed) in cases {
+        let err = parse(text).unwrap_err();
+        let want = format!("test.toml: {key_value} is not one of: {allowed} (line 2, column ");
+        assert!(err.to_string().starts_with(&want), "{text:?}: {err}");
+        assert!(
+            matches!(err, ConfigError::BadValue { .. }),
+            "{text:?}: {err:?}"
+        );
+    }
+}
+
+#[test]
+fn a_value_of_the_wrong_type_names_the_key_and_the_allowed_values() {
+    let err = parse("[controller]\nmode = 3\n").unwrap_err();
+    let msg = err.to_string();
+    assert!(
+        msg.starts_with("test.toml: controller.mode = 3 is not valid: invalid type: integer"),
+        "{msg}"
+    );
+    assert!(msg.contains("auto, supervised"), "{msg}");
+    let err = parse("[supervisor]\nwindow_min = \"90\"\n").unwrap_err();
+    assert!(
+        err.to_string()
+            .starts_with("test.toml: supervisor.window_min = \"90\" is not valid"),
+        "{err}"
+    );
+}
+
+#[test]
+fn keys_are_named_however_the_file_spells_the_table() {
+    for text in [
+        "controller.mode = \"manual\"\n",
+        "controller = { mode = \"manual\" }\n",
+        "# a comment\n\n[controller]\nseed = 1\nmode = \"manual\"\n",
+    ] {
+        let err = parse(text).unwrap_err();
+        assert!(
+            err.to_string()
+                .contains("controller.mode = \"manual\" is not one of: auto, supervised"),
+            "{text:?}: {err}"
+        );
+    }
+    let err = parse("[controller]\ncpus = [0, \"one\"]\n").unwrap_err();
+    assert!(
+        err.to_string().contains("controller.cpus[1] = \"one\""),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_syntax_error_keeps_tomls_message() {
+    let err = parse("[controller\nmode = \"auto\"\n").unwrap_err();
+    assert!(matches!(err, ConfigError::Parse { .. }), "{err:?}");
+    assert!(err.to_string().contains("line 1"), "{err}");
+}
+
+#[test]
+fn every_accepted_spelling_reaches_the_child_as_written() {
+    let c = parse(
+        "[controller]\nmode = \"auto\"\nscenario = \"ground\"\nspeed = \"1.0\"\n\
+         latency = \"fixed:45.0\"\n",
+    )
+    .unwrap();
+    assert_eq!(c.controller.speed.factor(), Some(1.0));
+    assert_eq!(
+        c.controller.latency.as_ref().unwrap().model(),
+        LatencyModel::Fixed(45.0)
+    );
+    let a = c.controller.args();
+    for pair in [
+        ["--mode", "auto"],
+        ["--scenario", "ground"],
+        ["--speed", "1.0"],
+        ["--latency", "fixed:45.0"],
+    ] {
+        assert!(a.windows(2).any(|w| w == pair), "{pair:?} not in {a:?}");
+    }
+    let c = parse("[controller]\nspeed = \"max\"\n").unwrap();
+    assert_eq!(c.controller.speed, Speed::Max);
+    assert!(
+        c.controller
+            .args()
+            .windows(2)
+            .any(|w| w == ["--speed", "max"])
+    );
+    // A TOML number is taken too.
+    let c = parse("[controller]\nspeed = 20\n").unwrap();
+    assert!(
+        c.controller
+            .args()
+            .windows(2)
+            .any(|w| w == ["--speed", "20"])
+    );
+    for backend in ["llama", "rules", "mock"] {
+        let c = parse(&format!("[supervisor]\nbackend = \"{backend}\"\n")).unwrap();
+        assert_eq!(c.supervisor.args()[..2], ["--backend", backend]);
+    }
+}
+
+/// The defaults give the command lines the launcher has always passed.
+#[test]
+fn the_default_command_lines_are_unchanged() {
+    let c = Config::default();
+    assert_eq!(
+        c.controller.args(),
+        [
+            "--plant",
+            "sim",
+            "--mode",
+            "supervised",
+            "--seed",
+            "0",
+            "--checkpoint-dir",
+            "target/astrea-run/checkpoint",
+            "--scenario",
+            "iss",
+            "--speed",
+            "1",
+        ]
+    );
+    assert_eq!(
+        c.supervisor.args(),
+        [
+            "--backend",
+            "llama",
+            "--window-min",
+            "15",
+            "--model",
+            "models/SmolLM2-135M-Instruct.Q4_1.gguf",
+        ]
+    );
+}
+
+#[test]
+fn a_cpu_that_does_not_exist_is_refused() {
+    let b = bins();
+    let c = parse("[controller]\ncpus = [7]\n[supervisor]\nbackend = \"mock\"\n").unwrap();
+    let err = c.validate(&[0, 1], b.path()).unwrap_err();
+    assert!(
+        matches!(
+            err,
+            ConfigError::NoSuchCpu {
+                field: "controller.cpus",
+                cpu: 7,
+                ..
+            }
+        ),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_missing_model_is_refused() {
+    let b = bins();
+    let c = parse("[supervisor]\nmodel = \"/nonexistent.gguf\"\n").unwrap();
+    let err = c.validate(&[0], b.path()).unwrap_err();
+    assert!(matches!(err, ConfigError::MissingModel { .. }), "{err}");
+    assert!(err.to_string().contains("/nonexistent.gguf"));
+}
+
+#[test]
+fn a_mock_supervisor_needs_no_model_and_a_bad_nice_is_refused() {
+    let b = bins();
+    let c = parse("[supervisor]\nbackend = \"mock\"\nmodel = \"/nonexistent\"\n").unwrap();
+    c.validate(&[0], b.path()).unwrap();
+    let c = parse("[supervisor]\nbackend = \"mock\"\nnice = 40\n").unwrap();
+    let err = c.validate(&[0], b.path()).unwrap_err();
+    assert!(err.to_string().starts_with("supervisor.nice: "), "{err}");
+}
+
+#[test]
+fn a_zero_timeout_is_refused_under_its_own_key() {
+    let b = bins();
+    for (table, text) in [
+        (
+            "controller",
+            "[supervisor]\nbackend = \"mock\"\n[controller]\n",
+        ),
+        ("supervisor", "[supervisor]\nbackend = \"mock\"\n"),
+    ] {
+        for key in ["heartbeat_timeout_s", "startup_timeout_s"] {
+            let c = parse(&format!("{text}{key} = 0.0\n")).unwrap();
+            let err = c.validate(&[0], b.path()).unwrap_err();
+            assert_eq!(
+                err.to_string(),
+                format!("{table}.{key}: must be a number of seconds > 0"),
+            );
+        }
+    }
+}
+
+#[test]
+fn the_shipped_configs_parse() {
+    for f in ["sim.toml", "payload.toml"] {
+        Config::load(&shipped(f)).unwrap_or_else(|e| panic!("{f}: {e}"));
+    }
+    let sim = Config::load(&shipped("sim.toml")).unwrap();
+    assert_eq!(sim.controller.plant, PlantKind::Sim);
+    let payload = Config::load(&shipped("payload.toml")).unwrap();
+    assert_eq!(payload.controller.plant, PlantKind::Sysfs);
+    assert_eq!(payload.controller.mode, Mode::Supervised);
+    assert_eq!(payload.supervisor.backend, Backend::Llama);
+    // One window per ISS orbit.
+    assert_eq!(payload.supervisor.window_min, 90.0);
+}
+
+/// sim.toml says every value it shows is the default: it is the documentation of
+/// the defaults, so it must agree with the `Default` impls.
+#[test]
+fn sim_toml_shows_the_defaults() {
+    let sim = Config::load(&shipped("sim.toml")).unwrap();
+    assert_eq!(sim, Config::default());
+}
+
+#[test]
+fn args_carry_the_settings() {
+    let c = parse("[controller]\nspeed = \"20\"\nextra_args = [\"--hours\", \"1\"]\n").unwrap();
+    let a = c.controller.args();
+    assert!(a.windows(2).any(|w| w == ["--speed", "20"]));
+    assert!(a.ends_with(&["--hours".to_owned(), "1".to_owned()]));
+    let s = c.supervisor.args();
+    assert!(s.windows(2).any(|w| w[0] == "--model"));
+}

@@ -10,7 +10,7 @@ pub mod bench;
 pub mod checkpoint;
 pub mod cli;
 pub mod control;
-pub mod plant;
+pub use thermal_plant as plant;
 pub mod ports;
 pub mod sac;
 pub mod skeleton;

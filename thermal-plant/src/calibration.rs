@@ -1,7 +1,7 @@
-//! Calibration tests: the plant's presets make the control problem real (DESIGN §5). These
+//! Calibration tests: the plant's presets make the control problem real. These
 //! pin physics, not a controller: the parameters come from the SoC and board, and these tests
 //! only check the consequences. Figures quoted in `docs/plant.md` are printed with
-//! `cargo test --release -p rl-controller plant::calibration -- --nocapture`.
+//! `cargo test --release -p thermal-plant calibration -- --nocapture`.
 
 use super::config::{Scenario, SimConfig};
 use super::environment::EnvironmentConfig;

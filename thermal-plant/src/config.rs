@@ -7,7 +7,7 @@
 //! default.
 //!
 //! ```
-//! use rl_controller::plant::{Scenario, SimConfig};
+//! use thermal_plant::{Scenario, SimConfig};
 //! let cfg = SimConfig::from_toml_str("[thermal]\nsink_env_k_per_w = 0.8\n", Scenario::Ground).unwrap();
 //! assert_eq!(cfg.thermal.sink_env_k_per_w, 0.8);
 //! assert_eq!(cfg.limit_c, 60.0);

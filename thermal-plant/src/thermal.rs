@@ -164,7 +164,7 @@ impl RcNetwork {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::plant::{Scenario, SimConfig};
+    use crate::{Scenario, SimConfig};
 
     fn network() -> RcNetwork {
         RcNetwork::new(&SimConfig::preset(Scenario::Ground).thermal, 0.1)

@@ -6,8 +6,8 @@
 //! step the plant; record the step and any episode that ended.
 //!
 //! ```
-//! use rl_controller::plant::{run_policy, Scenario};
-//! use rl_controller::plant::baselines::PolicyKind;
+//! use thermal_plant::{run_policy, Scenario};
+//! use thermal_plant::baselines::PolicyKind;
 //! let r = run_policy(Scenario::Ground, PolicyKind::AllMin, 0.5, 1).unwrap();
 //! assert_eq!(r.violations, 0);
 //! assert!(serde_json::to_string(&r).unwrap().contains("\"first_violation_s\":null"));

@@ -7,18 +7,23 @@
 //! The model, its parameters and its calibration are written down in `docs/plant.md`; the
 //! paper gives no equations, so every choice there is ours.
 //!
+//! A crate of its own, apart from the learner: it links neither libtorch nor llama.cpp, so the
+//! plant's tests and benches build without either. `rl-controller` re-exports it as
+//! `rl_controller::plant`.
+//!
 //! ```
-//! use rl_controller::plant::{Plant, Scenario, SimConfig, SimPlant, CoreSetting};
+//! use thermal_plant::{Plant, Scenario, SimConfig, SimPlant, CoreSetting};
 //!
 //! let mut plant = SimPlant::new(SimConfig::preset(Scenario::Iss), 7).unwrap();
 //! let top = plant.opp_table_khz().len() - 1;
 //! let all_max = vec![CoreSetting { online: true, opp_index: top }; plant.num_managed_cores()];
 //! plant.apply(&all_max).unwrap();
 //! plant.step().unwrap();
-//! let peak_c = rl_controller::plant::peak_c(&plant.read_sensors_c().unwrap());
+//! let peak_c = thermal_plant::peak_c(&plant.read_sensors_c().unwrap());
 //! assert!(peak_c < plant.limit_c());
 //! assert_eq!(plant.mission_time_s(), 1.0);
 //! ```
+#![deny(missing_docs)]
 
 pub mod action;
 pub mod baselines;

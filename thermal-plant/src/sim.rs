@@ -7,7 +7,7 @@
 //! continues bit-identically.
 //!
 //! ```
-//! use rl_controller::plant::{Plant, Scenario, SimPlant};
+//! use thermal_plant::{Plant, Scenario, SimPlant};
 //! let mut a = SimPlant::preset(Scenario::Ground, 3).unwrap();
 //! a.step().unwrap();
 //! let mut b: SimPlant = serde_json::from_str(&serde_json::to_string(&a).unwrap()).unwrap();

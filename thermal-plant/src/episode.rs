@@ -1,4 +1,4 @@
-//! Episodes (our choice; DESIGN §5) and the per-episode summary the supervisor needs.
+//! Episodes (our choice: the paper does not define them) and the per-episode summary the supervisor needs.
 //!
 //! - **Cool-down**: between episodes the managed cores are held in the safe state until the
 //!   peak sensor is below `limit − cooldown_margin_c`; then an episode starts. (After a
@@ -8,7 +8,7 @@
 //! - **Truncated**: the episode reached `step_cap` steps without a violation. SAC bootstraps.
 //!
 //! ```
-//! use rl_controller::plant::{EpisodeConfig, EpisodeEvent, EpisodeTracker};
+//! use thermal_plant::{EpisodeConfig, EpisodeEvent, EpisodeTracker};
 //! let mut t = EpisodeTracker::new(EpisodeConfig::default(), 60.0);
 //! assert!(!t.try_start(58.0, 0.0)); // too hot: keep cooling down
 //! assert!(t.try_start(50.0, 1.0));

@@ -94,7 +94,7 @@ impl PowerModel {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::plant::{Scenario, SimConfig};
+    use crate::{Scenario, SimConfig};
 
     #[test]
     fn dynamic_power_is_c_f_v_squared() {

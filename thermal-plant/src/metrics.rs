@@ -123,7 +123,7 @@ impl RunMetrics {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::plant::episode::EpisodeEnd;
+    use crate::episode::EpisodeEnd;
 
     #[test]
     fn utilisation_is_frequency_weighted_and_offline_counts_zero() {

@@ -1,4 +1,4 @@
-//! `SysfsPlant`: drives a real Linux machine through sysfs (DESIGN §5).
+//! `SysfsPlant`: drives a real Linux machine through sysfs (the backend is described in `docs/plant.md`).
 //!
 //! Under a configurable `root` (so tests run against a fake tree in a temporary directory):
 //!

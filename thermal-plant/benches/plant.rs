@@ -2,13 +2,13 @@
 //! network, the power model, sensors) — goal ≤ 10 µs. Also the cost of a whole baseline step
 //! through the runner's path (policy, apply, step, read).
 //!
-//! `cargo bench -p rl-controller --bench plant`
+//! `cargo bench -p thermal-plant --bench plant`
 
 // criterion's `criterion_group!` generates an undocumented `pub fn`.
 #![allow(missing_docs)]
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use rl_controller::plant::{CoreSetting, Plant, Scenario, SimPlant};
+use thermal_plant::{CoreSetting, Plant, Scenario, SimPlant};
 
 fn step(c: &mut Criterion) {
     for scenario in [Scenario::Ground, Scenario::Iss] {

@@ -583,5 +583,7 @@ fn parse_cpulist(path: &Path, text: &str) -> Result<BTreeSet<usize>, SysfsError>
     Ok(set)
 }
 
+#[cfg(any(test, feature = "fake-sysfs"))]
+pub mod fake;
 #[cfg(test)]
 mod tests;

@@ -1,93 +1,10 @@
-//! `SysfsPlant` against a fake sysfs tree in a temporary directory. Tests run as root, so
-//! "not writable" is made real by mode bits the backend checks, or by a directory in place of a
-//! file, never by relying on the kernel refusing root.
+//! `SysfsPlant` against a fake sysfs tree in a temporary directory ([`super::fake`]).
 
 use std::fs;
 use std::os::unix::fs::PermissionsExt;
-use std::path::PathBuf;
 
+use super::fake::{FAKE_FREQS_KHZ as FREQS, FakeSysfs as Fake};
 use super::*;
-
-const FREQS: [u32; 11] = [
-    1_000_000, 1_100_000, 1_200_000, 1_300_000, 1_400_000, 1_500_000, 1_600_000, 1_700_000,
-    1_800_000, 1_900_000, 2_000_000,
-];
-
-struct Fake {
-    dir: tempfile::TempDir,
-}
-
-impl Fake {
-    /// 16 CPUs, each its own policy with the full table, two thermal zones.
-    fn new() -> Fake {
-        let fake = Fake {
-            dir: tempfile::tempdir().unwrap(),
-        };
-        let list = FREQS.map(|f| f.to_string()).join(" ");
-        for cpu in 0..16 {
-            fake.put(&format!("sys/devices/system/cpu/cpu{cpu}/online"), "1\n");
-            let freq = format!("sys/devices/system/cpu/cpu{cpu}/cpufreq");
-            fake.put(&format!("{freq}/scaling_max_freq"), "2000000\n");
-            fake.put(
-                &format!("{freq}/scaling_available_frequencies"),
-                &format!("{list} \n"),
-            );
-            fake.put(&format!("{freq}/related_cpus"), &format!("{cpu}\n"));
-        }
-        fake.put("sys/class/thermal/thermal_zone0/temp", "45500\n");
-        fake.put("sys/class/thermal/thermal_zone1/temp", "51000\n");
-        fake
-    }
-
-    fn path(&self, rel: &str) -> PathBuf {
-        self.dir.path().join(rel)
-    }
-
-    fn put(&self, rel: &str, text: &str) {
-        let p = self.path(rel);
-        fs::create_dir_all(p.parent().unwrap()).unwrap();
-        fs::write(p, text).unwrap();
-    }
-
-    fn get(&self, rel: &str) -> String {
-        fs::read_to_string(self.path(rel))
-            .unwrap()
-            .trim()
-            .to_string()
-    }
-
-    fn cpu(&self, cpu: usize, file: &str) -> String {
-        self.get(&format!("sys/devices/system/cpu/cpu{cpu}/{file}"))
-    }
-
-    fn config(&self) -> SysfsConfig {
-        SysfsConfig {
-            root: self.dir.path().to_path_buf(),
-            ..SysfsConfig::default()
-        }
-    }
-
-    /// Managed CPUs online at the lowest frequency, except those listed as offline.
-    fn assert_safe(&self, offline: &[usize]) {
-        for cpu in 1..16 {
-            if offline.contains(&cpu) {
-                assert_eq!(self.cpu(cpu, "online"), "0", "cpu{cpu} should be offline");
-            } else {
-                assert_eq!(self.cpu(cpu, "online"), "1", "cpu{cpu} online");
-                assert_eq!(
-                    self.cpu(cpu, "cpufreq/scaling_max_freq"),
-                    "1000000",
-                    "cpu{cpu} at min"
-                );
-            }
-        }
-        assert_eq!(
-            self.cpu(0, "cpufreq/scaling_max_freq"),
-            "2000000",
-            "core 0 untouched"
-        );
-    }
-}
 
 fn setting(online: bool, opp_index: usize) -> CoreSetting {
     CoreSetting { online, opp_index }

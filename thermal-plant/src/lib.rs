@@ -8,8 +8,9 @@
 //! paper gives no equations, so every choice there is ours.
 //!
 //! A crate of its own, apart from the learner: it links neither libtorch nor llama.cpp, so the
-//! plant's tests and benches build without either. `rl-controller` re-exports it as
-//! `rl_controller::plant`.
+//! plant's tests and benches build without either, and the launcher writes the managed cores'
+//! safe state with the same code as the controller ([`sysfs::write_safe_state`]).
+//! `rl-controller` re-exports it as `rl_controller::plant`.
 //!
 //! ```
 //! use thermal_plant::{Plant, Scenario, SimConfig, SimPlant, CoreSetting};
@@ -132,7 +133,9 @@ pub trait Plant {
     /// whereas hotplug can fail (a core may refuse to go offline) and moves the load onto the
     /// remaining cores; and the calibration guarantees that all cores at the lowest operating
     /// point never reach the limit. A backend that cannot cap a core's frequency takes that core
-    /// offline instead.
+    /// offline instead. On hardware, a core whose cpufreq policy also drives a CPU the controller
+    /// does not manage stays at the top, so that ASTREA's own core is not throttled (the rules
+    /// are in [`sysfs::safe_state`]).
     fn enter_safe_state(&mut self) -> Result<(), PlantError>;
 
     /// The simulator behind this plant, if it is one (for checkpoints: [`SimPlant`] is

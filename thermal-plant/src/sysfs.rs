@@ -17,8 +17,11 @@
 //! file is checked before it is written (missing, not a regular file, or read-only mode bits
 //! are errors with the path): running as root would otherwise write through a read-only mode.
 //!
-//! The plant opens in the safe state, and every failed `apply` leaves it there: each managed core
-//! online at the lowest operating point, or offline if its frequency cannot be capped.
+//! The plant opens in the safe state, and every failed `apply` leaves it there; a failed `open`
+//! writes it too, as far as the files allow. The safe state is [`write_safe_state`] (see
+//! [`safe_state`] for its rules, shared with the launcher's fail-safe): each managed core online
+//! at the lowest operating point, a core whose cpufreq policy also drives an unmanaged CPU at the
+//! top, and a core whose frequency cannot be capped offline.
 //! `step` does nothing (the caller sleeps the control period); mission time is the monotonic
 //! clock since `open`.
 
@@ -29,6 +32,9 @@ use std::time::Instant;
 use serde::{Deserialize, Serialize};
 
 use super::{CoreSetting, Plant, PlantError};
+
+pub mod safe_state;
+pub use safe_state::{SafeCpu, SafeSetting, SafeStateError, SafeStateReport, write_safe_state};
 
 /// Configuration of the sysfs backend.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -118,6 +124,16 @@ pub enum SysfsError {
         /// The state asked for.
         wanted_online: bool,
     },
+    /// A frequency cap reads back above the value written: it did not hold.
+    #[error("{path}: wrote {written_khz} kHz, reads back {read_khz} kHz")]
+    CapNotHeld {
+        /// The `scaling_max_freq` file.
+        path: PathBuf,
+        /// The cap written, kHz.
+        written_khz: u32,
+        /// What it reads back, kHz.
+        read_khz: u32,
+    },
     /// `apply` got the wrong number of settings.
     #[error("expected one setting per managed core ({expected}), got {got}")]
     WrongSettingCount {
@@ -165,7 +181,9 @@ pub struct SysfsPlant {
 
 impl SysfsPlant {
     /// Opens the machine: discovers files, checks them, and enters the safe state. On error
-    /// the managed cores are put in the safe state as far as the files allow.
+    /// the managed cores are put in the safe state as far as the files allow
+    /// ([`write_safe_state`] with the configured table, if any); its own errors are logged, and
+    /// the one returned is the one that made `open` fail.
     pub fn open(cfg: SysfsConfig) -> Result<SysfsPlant, SysfsError> {
         match Self::discover(cfg.clone()) {
             Ok(mut plant) => {
@@ -173,7 +191,11 @@ impl SysfsPlant {
                 Ok(plant)
             }
             Err(e) => {
-                best_effort_safe_state(&cfg);
+                log_safe_state(&write_safe_state(
+                    &cfg.root,
+                    &cfg.managed_cpus,
+                    &cfg.opp_khz,
+                ));
                 Err(e)
             }
         }
@@ -272,19 +294,12 @@ impl SysfsPlant {
     }
 
     fn write_online(&mut self, i: usize, online: bool) -> Result<(), SysfsError> {
-        let path = self.cpus[i].online.clone();
-        write(&path, if online { "1" } else { "0" })?;
-        let actual = match &self.online_mask {
-            Some(mask) => parse_cpulist(mask, &read(mask)?)?.contains(&self.cfg.managed_cpus[i]),
-            None => parse_u32(&path, &read(&path)?)? != 0,
-        };
-        if actual != online {
-            return Err(SysfsError::HotplugRefused {
-                path,
-                wanted_online: online,
-            });
-        }
-        Ok(())
+        set_online(
+            &self.cpus[i].online,
+            self.online_mask.as_deref(),
+            self.cfg.managed_cpus[i],
+            online,
+        )
     }
 
     fn write_freq(&mut self, i: usize, khz: u32) -> Result<(), SysfsError> {
@@ -347,31 +362,49 @@ impl SysfsPlant {
         Ok(())
     }
 
-    /// Every managed core online at the lowest operating point (a core sharing its policy with
-    /// an unmanaged CPU stays at the top: capping it would throttle ASTREA's own core); a core
-    /// whose cap cannot be written goes offline. Writes every file (trusts nothing written before).
+    /// Writes the safe state ([`write_safe_state`] with this plant's table; it writes every
+    /// file, trusting nothing written before) and updates the caches from what it set. Every
+    /// error is logged; the first is returned.
     fn safe_state(&mut self) -> Result<(), SysfsError> {
-        let safe = vec![CoreSetting::SAFE; self.cpus.len()];
-        let freqs = self.domain_freqs(&safe);
-        let mut first_err = None;
-        for (i, &khz) in freqs.iter().enumerate() {
-            self.written[i] = None;
+        let report = write_safe_state(&self.cfg.root, &self.cfg.managed_cpus, &self.opp_khz);
+        log_safe_state(&report);
+        let failed: BTreeSet<usize> = report.errors.iter().map(|e| e.cpu).collect();
+        for (i, c) in report.cpus.iter().enumerate() {
             self.settings[i] = CoreSetting::SAFE;
-            if let Err(e) = self.write_online(i, true) {
-                first_err.get_or_insert(e);
-            }
-            match self.write_freq(i, khz) {
-                Ok(()) => self.written[i] = Some((true, khz)),
-                Err(e) => {
-                    if self.write_online(i, false).is_ok() {
-                        self.settings[i].online = false;
-                        self.written[i] = Some((false, khz));
-                    }
-                    first_err.get_or_insert(e);
+            self.written[i] = match c.set {
+                // A CPU with an error (e.g. it refused to come online) is rewritten in full by
+                // the next `apply`.
+                SafeSetting::Capped { khz } | SafeSetting::KeptAtTop { khz, .. }
+                    if !failed.contains(&c.cpu) =>
+                {
+                    Some((true, khz))
                 }
-            }
+                SafeSetting::Offline => {
+                    self.settings[i].online = false;
+                    // The cap of an offline core is written again when it comes back online.
+                    Some((false, self.opp_khz[0]))
+                }
+                _ => None,
+            };
         }
-        first_err.map_or(Ok(()), Err)
+        report
+            .errors
+            .into_iter()
+            .next()
+            .map_or(Ok(()), |e| Err(e.error))
+    }
+}
+
+/// Logs every error of a safe state, and what was set if not every CPU ended safe.
+fn log_safe_state(report: &SafeStateReport) {
+    for e in &report.errors {
+        tracing::error!(error = %e, "safe state not fully written");
+    }
+    if !report.all_safe() {
+        tracing::error!(
+            cpus = ?report.cpus.iter().map(ToString::to_string).collect::<Vec<_>>(),
+            "managed cores not all in the safe state"
+        );
     }
 }
 
@@ -449,30 +482,6 @@ impl Plant for SysfsPlant {
     }
 }
 
-/// Puts whatever managed cores it can in the safe state when `open` fails (lowest available
-/// frequency, online; offline if the cap cannot be written). Without the discovered policies it
-/// cannot tell which cores share core 0's policy, so it caps them all: thermally safe, and only
-/// until the controller opens again. Errors are ignored: the caller reports the original one.
-fn best_effort_safe_state(cfg: &SysfsConfig) {
-    let cpu_root = cfg.root.join("sys/devices/system/cpu");
-    for &n in &cfg.managed_cpus {
-        let dir = cpu_root.join(format!("cpu{n}"));
-        let avail = dir.join("cpufreq/scaling_available_frequencies");
-        let min = read(&avail)
-            .ok()
-            .and_then(|t| parse_list_u32(&avail, &t).ok())
-            .and_then(|f| f.into_iter().min());
-        let online = dir.join("online");
-        let _ = write(&online, "1");
-        let capped = min.is_some_and(|khz| {
-            write(&dir.join("cpufreq/scaling_max_freq"), &khz.to_string()).is_ok()
-        });
-        if !capped {
-            let _ = write(&online, "0");
-        }
-    }
-}
-
 fn discover_zones(cfg: &SysfsConfig) -> Result<Vec<PathBuf>, SysfsError> {
     let class = cfg.root.join("sys/class/thermal");
     let ids: Vec<usize> = if cfg.thermal_zones.is_empty() {
@@ -547,6 +556,28 @@ fn check_writable(path: &Path) -> Result<(), SysfsError> {
 fn write(path: &Path, value: &str) -> Result<(), SysfsError> {
     check_writable(path)?;
     std::fs::write(path, value).map_err(|e| io_err(path, e))
+}
+
+/// Writes CPU `cpu`'s hotplug file `path` and checks the state taken: against the kernel's
+/// online `mask` when there is one, else by reading `path` back.
+fn set_online(
+    path: &Path,
+    mask: Option<&Path>,
+    cpu: usize,
+    online: bool,
+) -> Result<(), SysfsError> {
+    write(path, if online { "1" } else { "0" })?;
+    let actual = match mask {
+        Some(mask) => parse_cpulist(mask, &read(mask)?)?.contains(&cpu),
+        None => parse_u32(path, &read(path)?)? != 0,
+    };
+    if actual != online {
+        return Err(SysfsError::HotplugRefused {
+            path: path.to_path_buf(),
+            wanted_online: online,
+        });
+    }
+    Ok(())
 }
 
 fn parse_u32(path: &Path, text: &str) -> Result<u32, SysfsError> {

@@ -219,3 +219,150 @@ fn cpulists_parse_both_kernel_formats() {
     assert!(parse_cpulist(p, "3-1").is_err());
     assert!(parse_cpulist(p, "a").is_err());
 }
+
+// The plant's guard path: `enter_safe_state` after the controller has moved the cores.
+
+#[test]
+fn guard_safe_state_keeps_a_policy_shared_with_core_0_at_the_top_and_caps_the_others() {
+    let fake = Fake::new();
+    fake.share_policy(&[0, 1]);
+    let mut plant = SysfsPlant::open(fake.config()).unwrap();
+    let mut s = vec![setting(true, 9); 15];
+    s[4] = setting(false, 9); // cpu5
+    plant.apply(&s).unwrap();
+    plant.enter_safe_state().unwrap();
+    assert_eq!(fake.cpu(1, "online"), "1");
+    assert_eq!(fake.cpu(1, "cpufreq/scaling_max_freq"), "2000000");
+    for cpu in 2..16 {
+        assert_eq!(fake.cpu(cpu, "online"), "1", "cpu{cpu}");
+        assert_eq!(
+            fake.cpu(cpu, "cpufreq/scaling_max_freq"),
+            "1000000",
+            "cpu{cpu}"
+        );
+    }
+    assert!(plant.settings().iter().all(|s| *s == CoreSetting::SAFE));
+}
+
+#[test]
+fn guard_safe_state_takes_a_core_whose_cap_is_read_only_offline_and_reports_the_file() {
+    let fake = Fake::new();
+    let mut plant = SysfsPlant::open(fake.config()).unwrap();
+    plant.apply(&vec![setting(true, 10); 15]).unwrap();
+    let rel = "sys/devices/system/cpu/cpu6/cpufreq/scaling_max_freq";
+    fs::set_permissions(fake.path(rel), fs::Permissions::from_mode(0o444)).unwrap();
+    let err = plant.enter_safe_state().unwrap_err();
+    assert!(
+        matches!(&err, PlantError::Sysfs(SysfsError::NotWritable { path, .. }) if path == &fake.path(rel)),
+        "{err}"
+    );
+    fake.assert_safe(&[6]);
+    assert!(!plant.settings()[5].online);
+    // Once the file is writable again, the next apply brings cpu6 back online and caps it.
+    fs::set_permissions(fake.path(rel), fs::Permissions::from_mode(0o644)).unwrap();
+    plant.apply(&vec![setting(true, 2); 15]).unwrap();
+    assert_eq!(fake.cpu(6, "online"), "1");
+    assert_eq!(fake.cpu(6, "cpufreq/scaling_max_freq"), "1200000");
+}
+
+#[test]
+fn guard_safe_state_needs_no_frequency_list_the_plant_has_its_table() {
+    let fake = Fake::new();
+    let mut plant = SysfsPlant::open(fake.config()).unwrap();
+    plant.apply(&vec![setting(true, 10); 15]).unwrap();
+    // The list (and cpuinfo_min_freq) disappear after open: the plant's own table still gives
+    // the lowest operating point.
+    fake.remove_cpu_file(4, "cpufreq/scaling_available_frequencies");
+    fake.put(
+        "sys/devices/system/cpu/cpu4/cpufreq/cpuinfo_min_freq",
+        "600000\n",
+    );
+    plant.enter_safe_state().unwrap();
+    fake.assert_safe(&[]);
+}
+
+#[test]
+fn guard_safe_state_tries_every_core_and_returns_the_first_error() {
+    let fake = Fake::new();
+    let mut plant = SysfsPlant::open(fake.config()).unwrap();
+    plant.apply(&vec![setting(true, 10); 15]).unwrap();
+    for cpu in [3, 11] {
+        let rel = format!("sys/devices/system/cpu/cpu{cpu}/cpufreq/scaling_max_freq");
+        fs::set_permissions(fake.path(&rel), fs::Permissions::from_mode(0o444)).unwrap();
+    }
+    let err = plant.enter_safe_state().unwrap_err();
+    assert!(
+        err.to_string().contains("cpu3/cpufreq/scaling_max_freq"),
+        "{err}"
+    );
+    fake.assert_safe(&[3, 11]);
+}
+
+// The open-failure path: `open` fails, and the safe state is written from the configuration
+// (a cap that cannot be written: `read_only_file_is_an_error_with_its_path_and_the_core_goes_offline_instead`).
+
+#[test]
+fn failed_open_keeps_a_policy_shared_with_core_0_at_the_top_and_caps_the_others() {
+    let fake = Fake::new();
+    fake.share_policy(&[0, 1]);
+    fake.share_policy(&[2, 3]);
+    fs::remove_dir_all(fake.path("sys/class/thermal/thermal_zone1")).unwrap();
+    let cfg = SysfsConfig {
+        thermal_zones: vec![0, 1],
+        ..fake.config()
+    };
+    let err = SysfsPlant::open(cfg).unwrap_err();
+    assert!(matches!(err, SysfsError::MissingFile { .. }), "{err}");
+    assert_eq!(fake.cpu(1, "cpufreq/scaling_max_freq"), "2000000");
+    for cpu in 2..16 {
+        assert_eq!(fake.cpu(cpu, "online"), "1", "cpu{cpu}");
+        assert_eq!(
+            fake.cpu(cpu, "cpufreq/scaling_max_freq"),
+            "1000000",
+            "cpu{cpu}"
+        );
+    }
+}
+
+#[test]
+fn failed_open_without_a_frequency_list_caps_at_cpuinfo_min_freq() {
+    let fake = Fake::new();
+    fake.remove_cpu_file(4, "cpufreq/scaling_available_frequencies");
+    fake.put(
+        "sys/devices/system/cpu/cpu4/cpufreq/cpuinfo_min_freq",
+        "600000\n",
+    );
+    let err = SysfsPlant::open(fake.config()).unwrap_err();
+    assert!(
+        matches!(&err, SysfsError::MissingFile { path } if path.ends_with("cpu4/cpufreq/scaling_available_frequencies")),
+        "{err}"
+    );
+    assert_eq!(fake.cpu(4, "online"), "1");
+    assert_eq!(fake.cpu(4, "cpufreq/scaling_max_freq"), "600000");
+    for cpu in (1..16).filter(|&c| c != 4) {
+        assert_eq!(
+            fake.cpu(cpu, "cpufreq/scaling_max_freq"),
+            "1000000",
+            "cpu{cpu}"
+        );
+    }
+}
+
+#[test]
+fn failed_open_with_a_configured_table_caps_at_its_lowest() {
+    let fake = Fake::new();
+    fs::remove_dir_all(fake.path("sys/class/thermal/thermal_zone0")).unwrap();
+    let cfg = SysfsConfig {
+        opp_khz: vec![1_400_000, 1_200_000, 2_000_000],
+        thermal_zones: vec![0],
+        ..fake.config()
+    };
+    SysfsPlant::open(cfg).unwrap_err();
+    for cpu in 1..16 {
+        assert_eq!(
+            fake.cpu(cpu, "cpufreq/scaling_max_freq"),
+            "1200000",
+            "cpu{cpu}"
+        );
+    }
+}

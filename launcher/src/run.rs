@@ -340,7 +340,7 @@ fn on_death(slot: &mut Slot, now: Duration, pid: u32, status: ExitStatus, cfg: &
         }
         info!(
             cpus = ?done.iter().map(|c| c.cpu).collect::<Vec<_>>(),
-            freq_khz = ?done.iter().map(|c| c.freq_khz).collect::<Vec<_>>(),
+            set = ?done.iter().map(|c| c.set.to_string()).collect::<Vec<_>>(),
             errors = errors.len(),
             "failsafe applied"
         );

@@ -585,7 +585,11 @@ fn a_dead_sysfs_controller_gets_the_failsafe_state_before_its_restart() {
     let applied = run.launcher.events("failsafe applied");
     assert!(!applied.is_empty(), "{}", run.launcher.log_text());
     assert_eq!(applied[0]["errors"], 0, "{}", applied[0]);
-    assert_eq!(applied[0]["freq_khz"], "[1000000]", "{}", applied[0]);
+    assert_eq!(
+        applied[0]["set"], r#"["capped at 1000000 kHz"]"#,
+        "{}",
+        applied[0]
+    );
     assert_eq!(
         std::fs::read_to_string(cpu1.join("cpufreq/scaling_max_freq"))
             .unwrap()

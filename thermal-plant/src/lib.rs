@@ -7,18 +7,24 @@
 //! The model, its parameters and its calibration are written down in `docs/plant.md`; the
 //! paper gives no equations, so every choice there is ours.
 //!
+//! A crate of its own, apart from the learner: it links neither libtorch nor llama.cpp, so the
+//! plant's tests and benches build without either, and the launcher writes the managed cores'
+//! safe state with the same code as the controller ([`sysfs::write_safe_state`]).
+//! `rl-controller` re-exports it as `rl_controller::plant`.
+//!
 //! ```
-//! use rl_controller::plant::{Plant, Scenario, SimConfig, SimPlant, CoreSetting};
+//! use thermal_plant::{Plant, Scenario, SimConfig, SimPlant, CoreSetting};
 //!
 //! let mut plant = SimPlant::new(SimConfig::preset(Scenario::Iss), 7).unwrap();
 //! let top = plant.opp_table_khz().len() - 1;
 //! let all_max = vec![CoreSetting { online: true, opp_index: top }; plant.num_managed_cores()];
 //! plant.apply(&all_max).unwrap();
 //! plant.step().unwrap();
-//! let peak_c = rl_controller::plant::peak_c(&plant.read_sensors_c().unwrap());
+//! let peak_c = thermal_plant::peak_c(&plant.read_sensors_c().unwrap());
 //! assert!(peak_c < plant.limit_c());
 //! assert_eq!(plant.mission_time_s(), 1.0);
 //! ```
+#![deny(missing_docs)]
 
 pub mod action;
 pub mod baselines;
@@ -127,7 +133,9 @@ pub trait Plant {
     /// whereas hotplug can fail (a core may refuse to go offline) and moves the load onto the
     /// remaining cores; and the calibration guarantees that all cores at the lowest operating
     /// point never reach the limit. A backend that cannot cap a core's frequency takes that core
-    /// offline instead.
+    /// offline instead. On hardware, a core whose cpufreq policy also drives a CPU the controller
+    /// does not manage stays at the top, so that ASTREA's own core is not throttled (the rules
+    /// are in [`sysfs::safe_state`]).
     fn enter_safe_state(&mut self) -> Result<(), PlantError>;
 
     /// The simulator behind this plant, if it is one (for checkpoints: [`SimPlant`] is

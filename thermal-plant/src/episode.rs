@@ -8,7 +8,7 @@
 //! - **Truncated**: the episode reached `step_cap` steps without a violation. SAC bootstraps.
 //!
 //! ```
-//! use rl_controller::plant::{EpisodeConfig, EpisodeEvent, EpisodeTracker};
+//! use thermal_plant::{EpisodeConfig, EpisodeEvent, EpisodeTracker};
 //! let mut t = EpisodeTracker::new(EpisodeConfig::default(), 60.0);
 //! assert!(!t.try_start(58.0, 0.0)); // too hot: keep cooling down
 //! assert!(t.try_start(50.0, 1.0));

@@ -9,4 +9,5 @@ mod run;
 
 pub use config::{AlphaTiming, FileConfig, LoopConfig, Speed};
 pub use latency::LatencyModel;
-pub use run::{ControlConfig, PlantSpec, RecordConfig, RunReport, run};
+pub use record::RunReport;
+pub use run::{ControlConfig, PlantSpec, RecordConfig, run};

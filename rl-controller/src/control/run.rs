@@ -23,12 +23,11 @@ use ipc_types::{
 };
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use serde::Serialize;
 use tracing::{info, info_span, warn};
 
 use super::config::{AlphaTiming, FileConfig, Speed};
 use super::pending::{Pending, PendingQueue};
-use super::record::{AlphaRow, EpisodeRow, Recorder, TelemetryRow};
+use super::record::{AlphaRow, FirstHours, Recorder, RunReport, TelemetryRow, episode_row};
 use crate::alpha_intake::{AlphaIntake, cause_name};
 use crate::checkpoint::{self, Checkpoint, CheckpointRef, CountersState, LearnerState, Loaded};
 use crate::plant::episode::EpisodeEnd;
@@ -77,48 +76,6 @@ pub struct RecordConfig {
     pub dir: PathBuf,
     /// Seconds of mission time between telemetry rows.
     pub telemetry_every_s: f64,
-}
-
-/// What the loop reports when it stops.
-#[derive(Debug, Clone, Serialize)]
-pub struct RunReport {
-    /// Control steps done (including those before a resume).
-    pub steps: u64,
-    /// Mission time reached, s.
-    pub mission_time_s: f64,
-    /// Thermal violations.
-    pub violations: u64,
-    /// Episodes finished.
-    pub episodes: u64,
-    /// Mean episode duration, steps.
-    pub episode_steps_mean: f64,
-    /// CPU utilisation efficiency, %.
-    pub cpu_util_pct: f64,
-    /// The same three over the first 4 h.
-    pub first_4h: Window4h,
-    /// Decisions applied / rejected.
-    pub alpha_accepted: u64,
-    /// Decisions rejected.
-    pub alpha_rejected: u64,
-    /// Deadline overruns.
-    pub deadline_overruns: u64,
-    /// α at the end.
-    pub final_alpha: f64,
-    /// Wall time of this invocation, s.
-    pub wall_s: f64,
-    /// Whether the run reached its step budget (`--hours`), rather than being stopped.
-    pub completed: bool,
-}
-
-/// Metrics over the first 4 h of mission time.
-#[derive(Debug, Clone, Serialize)]
-pub struct Window4h {
-    /// Violations.
-    pub violations: u64,
-    /// Mean episode duration, steps.
-    pub episode_steps_mean: f64,
-    /// CPU utilisation efficiency, %.
-    pub cpu_util_pct: f64,
 }
 
 fn wire_summary(s: &EpisodeSummary, limit_c: f64, alpha: f64, reward_sum: f64) -> WireSummary {
@@ -538,7 +495,7 @@ pub fn run(cfg: &ControlConfig, spec: &PlantSpec) -> anyhow::Result<RunReport> {
                     counters.violations += 1;
                 }
                 if let Some(r) = recorder.as_mut() {
-                    r.episode(&EpisodeRow::new(&s, sac.alpha(), ep_reward))?;
+                    r.episode(&episode_row(&s, sac.alpha(), ep_reward))?;
                 }
                 let w = wire_summary(&s, limit_c, sac.alpha(), ep_reward);
                 summary_pub
@@ -686,7 +643,7 @@ pub fn run(cfg: &ControlConfig, spec: &PlantSpec) -> anyhow::Result<RunReport> {
     if let Some(s) = final_tracker.finish_run() {
         final_metrics.record_episode(&s);
         if let Some(r) = recorder.as_mut() {
-            r.episode(&EpisodeRow::new(&s, sac.alpha(), ep_reward))?;
+            r.episode(&episode_row(&s, sac.alpha(), ep_reward))?;
         }
     }
     let report = RunReport {
@@ -696,7 +653,7 @@ pub fn run(cfg: &ControlConfig, spec: &PlantSpec) -> anyhow::Result<RunReport> {
         episodes: final_metrics.full.episodes,
         episode_steps_mean: final_metrics.full.episode_steps_mean(),
         cpu_util_pct: final_metrics.full.cpu_util_pct(),
-        first_4h: Window4h {
+        first_4h: FirstHours {
             violations: final_metrics.first_4h.violations,
             episode_steps_mean: final_metrics.first_4h.episode_steps_mean(),
             cpu_util_pct: final_metrics.first_4h.cpu_util_pct(),

@@ -6,16 +6,16 @@ use std::process::{Command as Process, ExitCode};
 use std::time::Duration;
 
 use anyhow::Context;
-use clap::{Parser, Subcommand};
+use clap::{Parser, Subcommand, ValueEnum};
 use ipc_types::logging::LogFormat;
 
 use crate::child::sibling;
-use crate::experiment::{self, ExperimentArgs};
 use crate::round_trip::{self, DemoConfig};
 
 /// ASTREA: agentic thermal control. `astrea` starts, watches and stops the RL controller and the
 /// LLM supervisor; commands that need the learner or the model are handed to `rl-controller` or
-/// `llm-supervisor` (the launcher links neither libtorch nor llama.cpp).
+/// `llm-supervisor` (the launcher links neither libtorch nor llama.cpp), the experiments to
+/// `astrea-lab`.
 #[derive(Debug, Parser)]
 #[command(name = "astrea", version, about, long_about)]
 pub struct Cli {
@@ -47,25 +47,33 @@ pub enum Command {
     },
     /// The paper's experiments: baseline (controller alone) against agentic (controller plus
     /// supervisor), real processes over iceoryx2, runs in parallel, resumable with the same
-    /// --out; writes results.json, CSVs, report.md and figures.
+    /// --out; writes results.json, CSVs, report.md and figures (handed to `astrea-lab
+    /// experiment`; try `astrea experiment --help`).
     ///
     /// Exit codes: 0 every run finished; 1 a run failed (the others are reported); 2 bad
     /// command line; 130 interrupted (finished runs kept: run the same command to resume).
-    Experiment(ExperimentArgs),
-    /// Re-render results.json, report.md and the figures of an experiment from its CSVs.
+    #[command(disable_help_flag = true)]
+    Experiment {
+        /// Arguments for `astrea-lab experiment`; try `astrea experiment --help`.
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<String>,
+    },
+    /// Re-render results.json, report.md and the figures of an experiment from its CSVs
+    /// (handed to `astrea-lab report`): `astrea report DIR`, DIR the experiment's --out.
+    #[command(disable_help_flag = true)]
     Report {
-        /// The experiment's --out directory.
-        dir: PathBuf,
+        /// Arguments for `astrea-lab report`; try `astrea report --help`.
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<String>,
     },
     /// What `make demo` runs: `astrea experiment --scenario iss-orbital --hours 6
-    /// --repetitions 1 --supervisor llm --latency paper --speed max --out results/demo`.
+    /// --repetitions 1 --supervisor llm --latency paper --speed max --out results/demo`
+    /// (handed to `astrea-lab demo`; try `astrea demo --help`).
+    #[command(disable_help_flag = true)]
     Demo {
-        /// Output directory.
-        #[arg(long, default_value = "results/demo")]
-        out: PathBuf,
-        /// The GGUF model.
-        #[arg(long, default_value = "models/SmolLM2-135M-Instruct.Q4_1.gguf")]
-        model: PathBuf,
+        /// Arguments for `astrea-lab demo`; try `astrea demo --help`.
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<String>,
     },
     /// Quick check that the two processes talk: the skeleton round trip (synthetic summaries,
     /// mock supervisor) over iceoryx2.
@@ -117,28 +125,9 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 Ok(ExitCode::from(e.exit_code()))
             }
         },
-        Command::Experiment(args) => experiment::run(&args),
-        Command::Report { dir } => {
-            experiment::report_dir(&dir)?;
-            Ok(ExitCode::SUCCESS)
-        }
-        Command::Demo { out, model } => {
-            let args = ExperimentArgs {
-                scenario: experiment::spec::ExpScenario::IssOrbital,
-                hours: 6.0,
-                repetitions: 1,
-                supervisor: experiment::spec::SupervisorKind::Llm,
-                model,
-                latency: "paper".into(),
-                window: None,
-                speed: "max".into(),
-                seed: 0,
-                jobs: None,
-                out: Some(out),
-                runs_dir: None,
-            };
-            experiment::run(&args)
-        }
+        Command::Experiment { args } => hand_over_to_lab("experiment", &args, cli.log_format),
+        Command::Report { args } => hand_over_to_lab("report", &args, cli.log_format),
+        Command::Demo { args } => hand_over_to_lab("demo", &args, cli.log_format),
         Command::RoundTrip {
             decisions,
             window_s,
@@ -166,6 +155,41 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
 /// Replaces this process with `program subcommand args…` (like git hands `git foo` to `git-foo`).
 fn hand_over(program: &str, subcommand: &str, args: &[String]) -> anyhow::Result<ExitCode> {
     let path = sibling(program)?;
-    let err = Process::new(&path).arg(subcommand).args(args).exec();
+    exec(Process::new(&path).arg(subcommand).args(args), &path)
+}
+
+/// Replaces this process with `astrea-lab subcommand args…`, under this process's own name
+/// (`argv[0]`), so that the lab's usage lines and errors read `astrea experiment …` as typed.
+/// A `--log-format` given before the subcommand reaches the lab through `ASTREA_LOG_FORMAT`,
+/// set only when the lab would otherwise pick another format (a `--log-format` among `args`
+/// still wins).
+fn hand_over_to_lab(
+    subcommand: &str,
+    args: &[String],
+    log_format: LogFormat,
+) -> anyhow::Result<ExitCode> {
+    const ENV: &str = "ASTREA_LOG_FORMAT";
+    let path = sibling("astrea-lab")?;
+    let mut cmd = Process::new(&path);
+    cmd.arg0(
+        std::env::args_os()
+            .next()
+            .unwrap_or_else(|| "astrea".into()),
+    );
+    let inherited = std::env::var(ENV)
+        .ok()
+        .and_then(|v| LogFormat::from_str(&v, false).ok())
+        .unwrap_or_default();
+    if log_format != inherited
+        && let Some(v) = log_format.to_possible_value()
+    {
+        cmd.env(ENV, v.get_name());
+    }
+    exec(cmd.arg(subcommand).args(args), &path)
+}
+
+/// `exec`s `cmd`; returns only if that failed.
+fn exec(cmd: &mut Process, path: &std::path::Path) -> anyhow::Result<ExitCode> {
+    let err = cmd.exec();
     Err(err).with_context(|| format!("cannot run {}", path.display()))
 }

@@ -12,7 +12,6 @@ pub mod affinity;
 pub mod child;
 pub mod cli;
 pub mod config;
-pub mod experiment;
 pub mod failsafe;
 pub mod liveness;
 pub mod restart;

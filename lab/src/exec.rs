@@ -15,8 +15,8 @@ use ipc_types::services::{
 use ipc_types::{Heartbeat, ProcessRole, ProcessState, ServiceNames, Telemetry};
 use tracing::{info, warn};
 
-use super::spec::{Arm, Plan, RunSpec, SupervisorKind};
-use crate::child::{ManagedChild, sibling};
+use crate::spec::{Arm, Plan, RunSpec, SupervisorKind};
+use launcher::child::{ManagedChild, sibling};
 
 /// How long a supervisor may take to load its model and beat `Running`.
 const SUPERVISOR_START: Duration = Duration::from_secs(300);
@@ -40,7 +40,7 @@ pub enum Outcome {
 pub fn finished(spec: &RunSpec) -> bool {
     let key_ok = std::fs::read_to_string(spec.dir.join("key.json"))
         .ok()
-        .and_then(|t| serde_json::from_str::<super::spec::RunKey>(&t).ok())
+        .and_then(|t| serde_json::from_str::<crate::spec::RunKey>(&t).ok())
         .is_some_and(|k| k == spec.key);
     let completed = std::fs::read_to_string(spec.dir.join("run.json"))
         .ok()

@@ -8,7 +8,7 @@ use std::path::Path;
 use anyhow::Context;
 use serde::{Deserialize, Serialize};
 
-use super::spec::{Arm, RunSpec};
+use crate::spec::{Arm, RunSpec};
 
 /// One run's figures, as `runs.csv` stores them.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

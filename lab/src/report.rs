@@ -4,8 +4,8 @@
 
 use std::fmt::Write as _;
 
-use super::collect::{AlphaRow, ArmStats, MeanStd, Results, RunRow, welch_p};
-use super::spec::{Arm, fmt_num};
+use crate::collect::{AlphaRow, ArmStats, MeanStd, Results, RunRow, welch_p};
+use crate::spec::{Arm, fmt_num};
 
 /// The paper's table for a scenario: (metric, duration, baseline, agentic) as (mean, std).
 type PaperRow = (&'static str, &'static str, (f64, f64), (f64, f64));
@@ -181,7 +181,7 @@ pub fn render(r: &Results, runs: &[RunRow], alpha: &[AlphaRow], figures: &[Strin
         f(lat.p50),
         f(lat.p90),
         f(lat.max),
-        f(super::collect::percentile(&inference, 0.5)),
+        f(crate::collect::percentile(&inference, 0.5)),
         f(inference.last().copied()),
     );
     let mut tools: std::collections::BTreeMap<&str, u64> = std::collections::BTreeMap::new();

@@ -8,12 +8,6 @@
 //! matches and whose `run.json` says completed is not run again, which is how a protocol is
 //! resumed and how baselines are shared. The experiment's own files go to `--out`.
 
-pub mod collect;
-pub mod exec;
-pub mod figures;
-pub mod report;
-pub mod spec;
-
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::Arc;
@@ -24,9 +18,11 @@ use anyhow::{Context, bail};
 use ipc_types::latency::LatencyModel;
 use tracing::{info, warn};
 
-use collect::{AlphaRow, EpisodeRow, Meta, Results, TelemetryRow};
-use exec::Outcome;
-use spec::{ExpScenario, Plan, SupervisorKind, model_id};
+use crate::collect::{self, AlphaRow, EpisodeRow, Meta, Results, TelemetryRow};
+use crate::exec::{self, Outcome};
+use crate::figures;
+use crate::report;
+use crate::spec::{self, ExpScenario, Plan, SupervisorKind, model_id};
 
 /// `astrea experiment` arguments.
 #[derive(Debug, Clone, clap::Args)]

@@ -13,8 +13,8 @@ use plotters::coord::Shift;
 use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
-use super::collect::{AlphaRow, EpisodeRow, TelemetryRow};
-use super::spec::Arm;
+use crate::collect::{AlphaRow, EpisodeRow, TelemetryRow};
+use crate::spec::Arm;
 
 const FONT_PATHS: [&str; 3] = [
     "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",

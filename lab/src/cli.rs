@@ -1,0 +1,114 @@
+//! Command line of `astrea-lab`, which users normally reach as `astrea experiment`, `astrea
+//! report` and `astrea demo`: the launcher hands these over by `exec` with its own name as
+//! `argv[0]`, so usage lines and errors read `astrea …` as the user typed them.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+use ipc_types::logging::LogFormat;
+
+use crate::experiment::{self, ExperimentArgs};
+use crate::spec::{ExpScenario, SupervisorKind};
+
+/// ASTREA's lab: the paper's experiments (baseline against agentic) run as the real processes,
+/// with statistics, report and figures. Usually invoked as `astrea experiment`, `astrea report`
+/// and `astrea demo`.
+#[derive(Debug, Parser)]
+#[command(name = "astrea-lab", version, about, long_about)]
+pub struct Cli {
+    /// Log format on stderr.
+    #[arg(long, value_enum, default_value_t = LogFormat::Text, env = "ASTREA_LOG_FORMAT", global = true)]
+    pub log_format: LogFormat,
+
+    /// What to do.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// Subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// The paper's experiments: baseline (controller alone) against agentic (controller plus
+    /// supervisor), real processes over iceoryx2, runs in parallel, resumable with the same
+    /// --out; writes results.json, CSVs, report.md and figures.
+    ///
+    /// Exit codes: 0 every run finished; 1 a run failed (the others are reported); 2 bad
+    /// command line; 130 interrupted (finished runs kept: run the same command to resume).
+    Experiment(ExperimentArgs),
+    /// Re-render results.json, report.md and the figures of an experiment from its CSVs.
+    Report {
+        /// The experiment's --out directory.
+        dir: PathBuf,
+    },
+    /// What `make demo` runs: `astrea experiment --scenario iss-orbital --hours 6
+    /// --repetitions 1 --supervisor llm --latency paper --speed max --out results/demo`.
+    Demo {
+        /// Output directory.
+        #[arg(long, default_value = "results/demo")]
+        out: PathBuf,
+        /// The GGUF model.
+        #[arg(long, default_value = "models/SmolLM2-135M-Instruct.Q4_1.gguf")]
+        model: PathBuf,
+    },
+}
+
+/// The name this process was invoked as (`astrea` when handed over by the launcher), for
+/// error messages.
+pub fn invoked_name() -> String {
+    std::env::args_os()
+        .next()
+        .and_then(|a| {
+            Path::new(&a)
+                .file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+        })
+        .unwrap_or_else(|| "astrea-lab".to_owned())
+}
+
+/// Runs the command line.
+pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
+    ipc_types::logging::init(cli.log_format);
+    match cli.command {
+        Command::Experiment(args) => experiment::run(&args),
+        Command::Report { dir } => {
+            experiment::report_dir(&dir)?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Demo { out, model } => experiment::run(&ExperimentArgs {
+            scenario: ExpScenario::IssOrbital,
+            hours: 6.0,
+            repetitions: 1,
+            supervisor: SupervisorKind::Llm,
+            model,
+            latency: "paper".into(),
+            window: None,
+            speed: "max".into(),
+            seed: 0,
+            jobs: None,
+            out: Some(out),
+            runs_dir: None,
+        }),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::CommandFactory;
+
+    #[test]
+    fn the_command_line_is_consistent() {
+        Cli::command().debug_assert();
+    }
+
+    #[test]
+    fn usage_follows_the_invoked_name() {
+        let err = Cli::try_parse_from(["astrea", "experiment"])
+            .err()
+            .map(|e| e.to_string())
+            .unwrap_or_default();
+        assert!(err.contains("Usage: astrea experiment"), "{err}");
+        assert!(err.contains("--scenario"), "{err}");
+    }
+}

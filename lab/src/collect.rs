@@ -1,11 +1,13 @@
 //! From finished runs to the experiment's files: `runs.csv` (one row per run), `episodes.csv`,
 //! `alpha.csv`, `telemetry.csv` (each run's rows with arm, repetition and seed in front) and
 //! `results.json` (means and standard deviations over repetitions). `astrea report` rebuilds
-//! the tables and figures from these CSVs alone.
+//! the tables and figures from these CSVs alone. What a run recorded is read with the types
+//! of the `run-record` crate, the ones the controller wrote it with.
 
 use std::path::Path;
 
 use anyhow::Context;
+use run_record::{ALPHA_CSV, EPISODES_CSV, TELEMETRY_CSV};
 use serde::{Deserialize, Serialize};
 
 use crate::spec::{Arm, RunSpec};
@@ -45,34 +47,9 @@ pub struct RunRow {
     pub run_dir: String,
 }
 
-/// The subset of the controller's `run.json` read here.
-#[derive(Debug, Deserialize)]
-struct RunJson {
-    steps: u64,
-    violations: u64,
-    episodes: u64,
-    episode_steps_mean: f64,
-    cpu_util_pct: f64,
-    first_4h: First4h,
-    alpha_accepted: u64,
-    alpha_rejected: u64,
-    wall_s: f64,
-}
-
-#[derive(Debug, Deserialize)]
-struct First4h {
-    violations: u64,
-    episode_steps_mean: f64,
-    cpu_util_pct: f64,
-}
-
 /// Reads one finished run's summary row.
 pub fn run_row(spec: &RunSpec) -> anyhow::Result<RunRow> {
-    let path = spec.dir.join("run.json");
-    let text = std::fs::read_to_string(&path)
-        .with_context(|| format!("cannot read {}", path.display()))?;
-    let r: RunJson =
-        serde_json::from_str(&text).with_context(|| format!("malformed {}", path.display()))?;
+    let r = run_record::read_report(&spec.dir)?;
     Ok(RunRow {
         arm: spec.key.arm,
         rep: spec.rep,
@@ -143,7 +120,7 @@ pub fn write_csvs(out: &Path, finished: &[&RunSpec]) -> anyhow::Result<Vec<RunRo
         w.serialize(r)?;
     }
     w.flush()?;
-    for name in ["episodes.csv", "telemetry.csv"] {
+    for name in [EPISODES_CSV, TELEMETRY_CSV] {
         merge_csv(out, name, finished)?;
     }
     let agentic: Vec<&RunSpec> = finished
@@ -151,95 +128,59 @@ pub fn write_csvs(out: &Path, finished: &[&RunSpec]) -> anyhow::Result<Vec<RunRo
         .copied()
         .filter(|s| s.key.arm == Arm::Agentic)
         .collect();
-    merge_csv(out, "alpha.csv", &agentic)?;
+    merge_csv(out, ALPHA_CSV, &agentic)?;
     Ok(rows)
 }
 
 /// Reads `runs.csv`.
 pub fn read_runs(dir: &Path) -> anyhow::Result<Vec<RunRow>> {
-    read_csv(&dir.join("runs.csv"))
+    Ok(run_record::read_csv(&dir.join("runs.csv"))?)
 }
 
-/// Reads a CSV of `T` rows; an empty file is no rows.
-pub fn read_csv<T: for<'de> Deserialize<'de>>(path: &Path) -> anyhow::Result<Vec<T>> {
-    let mut r =
-        csv::Reader::from_path(path).with_context(|| format!("cannot read {}", path.display()))?;
-    r.deserialize()
-        .map(|row| row.with_context(|| format!("malformed row in {}", path.display())))
-        .collect()
-}
-
-/// One row of the merged `alpha.csv`.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-pub struct AlphaRow {
-    /// Always `agentic`.
+/// A row of a merged CSV: the run it comes from (the `arm,rep,seed` columns in front) and the
+/// row that run recorded.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Merged<T> {
+    /// The run's arm.
     pub arm: Arm,
-    /// Repetition.
+    /// The run's repetition, from 0.
     pub rep: u32,
-    /// Seed.
+    /// The run's seed.
     pub seed: u64,
-    /// Window.
-    pub window: u64,
-    /// Asked at, mission s.
-    pub asked_at_s: f64,
-    /// Applied at, mission s (empty if rejected).
-    pub applied_at_s: Option<f64>,
-    /// Tool.
-    pub tool: String,
-    /// α after it.
-    pub alpha: Option<f64>,
-    /// Modelled latency as it played out, mission s.
-    pub latency_s: Option<f64>,
-    /// The supervisor's wall latency, s.
-    pub inference_s: f64,
-    /// `applied` or `rejected:<cause>`.
-    pub status: String,
+    /// The recorded row.
+    pub row: T,
 }
 
-/// One row of the merged `episodes.csv`.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-pub struct EpisodeRow {
-    /// Arm.
-    pub arm: Arm,
-    /// Repetition.
-    pub rep: u32,
-    /// Seed.
-    pub seed: u64,
-    /// Episode number.
-    pub episode: u64,
-    /// Start, mission s.
-    pub start_time_s: f64,
-    /// End, mission s.
-    pub end_time_s: f64,
-    /// Steps.
-    pub steps: u64,
-    /// Violation.
-    pub violated: bool,
-    /// α at its end.
-    pub alpha: f64,
+/// A row of the merged `episodes.csv`.
+pub type MergedEpisode = Merged<run_record::EpisodeRow>;
+/// A row of the merged `alpha.csv` (agentic runs only).
+pub type MergedAlpha = Merged<run_record::AlphaRow>;
+/// A row of the merged `telemetry.csv`.
+pub type MergedTelemetry = Merged<run_record::TelemetryRow>;
+
+/// The columns [`merge_csv`] puts in front.
+#[derive(Deserialize)]
+struct Tag {
+    arm: Arm,
+    rep: u32,
+    seed: u64,
 }
 
-/// One row of the merged `telemetry.csv`.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-pub struct TelemetryRow {
-    /// Arm.
-    pub arm: Arm,
-    /// Repetition.
-    pub rep: u32,
-    /// Seed.
-    pub seed: u64,
-    /// Mission time, s.
-    pub time_s: f64,
-    /// Peak reading, °C.
-    pub peak_c: f64,
-    /// Environment, °C.
-    pub env_c: Option<f64>,
-    /// ISS sun weight.
-    pub sun: Option<f64>,
-    /// CPU utilisation, %.
-    pub cpu_util_pct: f64,
-    /// α.
-    pub alpha: f64,
+/// Reads a merged CSV written by [`write_csvs`]; a missing file is no rows (a baseline-only
+/// experiment has no `alpha.csv` rows).
+pub fn read_merged<T: serde::de::DeserializeOwned>(path: &Path) -> anyhow::Result<Vec<Merged<T>>> {
+    if !path.exists() {
+        return Ok(Vec::new());
+    }
+    Ok(run_record::read_keyed_csv::<Tag, T>(path)?
+        .into_iter()
+        .map(|(t, row)| Merged {
+            arm: t.arm,
+            rep: t.rep,
+            seed: t.seed,
+            row,
+        })
+        .collect())
 }
 
 /// Mean and sample standard deviation.
@@ -330,12 +271,12 @@ pub struct LlmStats {
 
 impl LlmStats {
     /// Over the merged alpha rows.
-    pub fn of(rows: &[AlphaRow]) -> Self {
-        let mut lat: Vec<f64> = rows.iter().filter_map(|r| r.latency_s).collect();
+    pub fn of(rows: &[MergedAlpha]) -> Self {
+        let mut lat: Vec<f64> = rows.iter().filter_map(|r| r.row.latency_s).collect();
         lat.sort_by(f64::total_cmp);
         Self {
             decisions: rows.len() as u64,
-            valid: rows.iter().filter(|r| r.status == "applied").count() as u64,
+            valid: rows.iter().filter(|r| r.row.applied()).count() as u64,
             latency_s: Percentiles {
                 p50: percentile(&lat, 0.5),
                 p90: percentile(&lat, 0.9),
@@ -423,7 +364,7 @@ pub struct Meta {
 
 impl Results {
     /// Aggregates the run rows and decisions.
-    pub fn new(meta: Meta, runs: &[RunRow], alpha: &[AlphaRow]) -> Self {
+    pub fn new(meta: Meta, runs: &[RunRow], alpha: &[MergedAlpha]) -> Self {
         let arm = |a: Arm| -> Vec<&RunRow> { runs.iter().filter(|r| r.arm == a).collect() };
         let (b, g) = (arm(Arm::Baseline), arm(Arm::Agentic));
         Self {
@@ -492,6 +433,126 @@ pub fn welch_p(a: &[f64], b: &[f64]) -> Option<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::spec::{ExpScenario, Plan, SupervisorKind};
+    use run_record::{EpisodeEnd, FirstHours, Recorder, RunReport};
+
+    /// Records a small run into `spec.dir` as the controller does.
+    fn record(
+        spec: &RunSpec,
+        violations: u64,
+    ) -> (run_record::EpisodeRow, Vec<run_record::AlphaRow>) {
+        let mut r = Recorder::create(&spec.dir, 60.0).unwrap();
+        let episode = run_record::EpisodeRow {
+            episode: 0,
+            start_time_s: 0.0,
+            end_time_s: 120.0,
+            steps: 120,
+            end: EpisodeEnd::RunEnded,
+            violated: false,
+            peak_c: 55.5,
+            danger_pct: 1.25,
+            cpu_util_pct: 61.0,
+            alpha: 0.3,
+            reward: 7.5,
+        };
+        r.episode(&episode).unwrap();
+        let alpha = if spec.key.arm == Arm::Agentic {
+            vec![run_record::AlphaRow {
+                window: 0,
+                asked_at_s: 60.0,
+                applied_at_s: Some(61.0),
+                tool: "keep".into(),
+                alpha: Some(0.3),
+                latency_s: Some(1.0),
+                inference_s: 0.25,
+                status: run_record::AlphaRow::APPLIED.into(),
+            }]
+        } else {
+            Vec::new()
+        };
+        for a in &alpha {
+            r.alpha(a).unwrap();
+        }
+        r.finish(&RunReport {
+            steps: 120,
+            mission_time_s: 120.0,
+            violations,
+            episodes: 1,
+            episode_steps_mean: 120.0,
+            cpu_util_pct: 61.0,
+            first_4h: FirstHours {
+                violations,
+                episode_steps_mean: 120.0,
+                cpu_util_pct: 61.0,
+            },
+            alpha_accepted: alpha.len() as u64,
+            alpha_rejected: 0,
+            deadline_overruns: 0,
+            final_alpha: 0.3,
+            wall_s: 1.0,
+            completed: true,
+        })
+        .unwrap();
+        (episode, alpha)
+    }
+
+    #[test]
+    fn recorded_runs_merge_into_tagged_rows() {
+        let root = tempfile::tempdir().unwrap();
+        let plan = Plan {
+            scenario: ExpScenario::IssShort,
+            hours: 0.1,
+            repetitions: 1,
+            supervisor: SupervisorKind::Mock,
+            model: None,
+            latency: "paper".into(),
+            window_min: 1.0,
+            speed: "max".into(),
+            seed: 4,
+        };
+        let specs = plan.runs(root.path());
+        let (base_ep, _) = record(&specs[0], 2);
+        let (agentic_ep, agentic_alpha) = record(&specs[1], 1);
+        let out = root.path().join("out");
+        std::fs::create_dir_all(&out).unwrap();
+        let rows = write_csvs(&out, &specs.iter().collect::<Vec<_>>()).unwrap();
+        assert_eq!(rows.len(), 2);
+        assert_eq!((rows[0].violations, rows[1].violations), (2, 1));
+        assert_eq!(read_runs(&out).unwrap(), rows);
+
+        let episodes: Vec<MergedEpisode> = read_merged(&out.join(EPISODES_CSV)).unwrap();
+        assert_eq!(
+            episodes,
+            [
+                Merged {
+                    arm: Arm::Baseline,
+                    rep: 0,
+                    seed: 4,
+                    row: base_ep
+                },
+                Merged {
+                    arm: Arm::Agentic,
+                    rep: 0,
+                    seed: 4,
+                    row: agentic_ep
+                },
+            ]
+        );
+        let alpha: Vec<MergedAlpha> = read_merged(&out.join(ALPHA_CSV)).unwrap();
+        assert_eq!(alpha.len(), 1);
+        assert_eq!(
+            (alpha[0].arm, &alpha[0].row),
+            (Arm::Agentic, &agentic_alpha[0])
+        );
+        let telemetry: Vec<MergedTelemetry> = read_merged(&out.join(TELEMETRY_CSV)).unwrap();
+        assert!(telemetry.is_empty());
+        assert!(
+            read_merged::<run_record::AlphaRow>(&out.join("absent.csv"))
+                .unwrap()
+                .is_empty()
+        );
+        assert_eq!(LlmStats::of(&alpha).valid, 1);
+    }
 
     #[test]
     fn mean_and_sample_std() {

@@ -15,7 +15,7 @@ use ipc_types::services::{
 use ipc_types::{Heartbeat, ProcessRole, ProcessState, ServiceNames, Telemetry};
 use tracing::{info, warn};
 
-use crate::spec::{Arm, Plan, RunSpec, SupervisorKind};
+use crate::spec::{Arm, Plan, RunKey, RunSpec, SupervisorKind};
 use launcher::child::{ManagedChild, sibling};
 
 /// How long a supervisor may take to load its model and beat `Running`.
@@ -40,13 +40,9 @@ pub enum Outcome {
 pub fn finished(spec: &RunSpec) -> bool {
     let key_ok = std::fs::read_to_string(spec.dir.join("key.json"))
         .ok()
-        .and_then(|t| serde_json::from_str::<crate::spec::RunKey>(&t).ok())
+        .and_then(|t| serde_json::from_str::<RunKey>(&t).ok())
         .is_some_and(|k| k == spec.key);
-    let completed = std::fs::read_to_string(spec.dir.join("run.json"))
-        .ok()
-        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-        .is_some_and(|v| v["completed"] == serde_json::Value::Bool(true));
-    key_ok && completed
+    key_ok && run_record::is_completed(&spec.dir)
 }
 
 type Sub<T> = iceoryx2::port::subscriber::Subscriber<ipc::Service, T, ()>;

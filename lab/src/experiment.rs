@@ -4,7 +4,8 @@
 //!
 //! Layout: each run lives in the *run store* (`--runs-dir`, default `runs/` next to `--out`),
 //! in a directory named by its key ([`spec::RunKey`]): `key.json`, the controller's recording
-//! (`episodes.csv`, `alpha.csv`, `telemetry.csv`, `run.json`) and both logs. A run whose key
+//! (`episodes.csv`, `alpha.csv`, `telemetry.csv`, `run.json`, declared in the `run-record`
+//! crate) and both logs. A run whose key
 //! matches and whose `run.json` says completed is not run again, which is how a protocol is
 //! resumed and how baselines are shared. The experiment's own files go to `--out`.
 
@@ -18,7 +19,7 @@ use anyhow::{Context, bail};
 use ipc_types::latency::LatencyModel;
 use tracing::{info, warn};
 
-use crate::collect::{self, AlphaRow, EpisodeRow, Meta, Results, TelemetryRow};
+use crate::collect::{self, MergedAlpha, MergedEpisode, MergedTelemetry, Meta, Results};
 use crate::exec::{self, Outcome};
 use crate::figures;
 use crate::report;
@@ -237,9 +238,10 @@ fn print_summary(out: &Path, report_md: &Path) -> anyhow::Result<()> {
 /// report's path.
 pub fn render(out: &Path, meta: Meta) -> anyhow::Result<PathBuf> {
     let runs = collect::read_runs(out)?;
-    let alpha: Vec<AlphaRow> = read_optional(&out.join("alpha.csv"))?;
-    let episodes: Vec<EpisodeRow> = read_optional(&out.join("episodes.csv"))?;
-    let telemetry: Vec<TelemetryRow> = read_optional(&out.join("telemetry.csv"))?;
+    let alpha: Vec<MergedAlpha> = collect::read_merged(&out.join(run_record::ALPHA_CSV))?;
+    let episodes: Vec<MergedEpisode> = collect::read_merged(&out.join(run_record::EPISODES_CSV))?;
+    let telemetry: Vec<MergedTelemetry> =
+        collect::read_merged(&out.join(run_record::TELEMETRY_CSV))?;
     let results = Results::new(meta, &runs, &alpha);
     let path = out.join("results.json");
     std::fs::write(&path, serde_json::to_string_pretty(&results)? + "\n")
@@ -259,14 +261,6 @@ pub fn render(out: &Path, meta: Meta) -> anyhow::Result<PathBuf> {
     let report = out.join("report.md");
     std::fs::write(&report, md).with_context(|| format!("cannot write {}", report.display()))?;
     Ok(report)
-}
-
-fn read_optional<T: for<'de> serde::Deserialize<'de>>(path: &Path) -> anyhow::Result<Vec<T>> {
-    if path.exists() {
-        collect::read_csv(path)
-    } else {
-        Ok(Vec::new())
-    }
 }
 
 /// `astrea report DIR`: re-renders results.json, report.md and the figures from DIR's CSVs.

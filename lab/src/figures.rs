@@ -13,7 +13,7 @@ use plotters::coord::Shift;
 use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
-use crate::collect::{AlphaRow, EpisodeRow, TelemetryRow};
+use crate::collect::{MergedAlpha, MergedEpisode, MergedTelemetry};
 use crate::spec::Arm;
 
 const FONT_PATHS: [&str; 3] = [
@@ -61,11 +61,11 @@ pub struct FigureData<'a> {
     /// Window, minutes.
     pub window_min: f64,
     /// Merged episodes.
-    pub episodes: &'a [EpisodeRow],
+    pub episodes: &'a [MergedEpisode],
     /// Merged decisions.
-    pub alpha: &'a [AlphaRow],
+    pub alpha: &'a [MergedAlpha],
     /// Merged telemetry.
-    pub telemetry: &'a [TelemetryRow],
+    pub telemetry: &'a [MergedTelemetry],
 }
 
 fn err<E: std::fmt::Debug>(e: E) -> anyhow::Error {
@@ -123,14 +123,14 @@ fn range(values: impl Iterator<Item = f64>, pad: f64) -> (f64, f64) {
 }
 
 /// Mean episode length at each episode index over the repetitions that reached it.
-pub fn mean_length_by_index(episodes: &[EpisodeRow], arm: Arm) -> Vec<(f64, f64)> {
+pub fn mean_length_by_index(episodes: &[MergedEpisode], arm: Arm) -> Vec<(f64, f64)> {
     let mut sums: Vec<(f64, u32)> = Vec::new();
     for e in episodes.iter().filter(|e| e.arm == arm) {
-        let i = e.episode as usize;
+        let i = e.row.episode as usize;
         if sums.len() <= i {
             sums.resize(i + 1, (0.0, 0));
         }
-        sums[i].0 += e.steps as f64;
+        sums[i].0 += e.row.steps as f64;
         sums[i].1 += 1;
     }
     sums.iter()
@@ -142,19 +142,19 @@ pub fn mean_length_by_index(episodes: &[EpisodeRow], arm: Arm) -> Vec<(f64, f64)
 
 /// The episode index (of the agentic arm's first repetition) at which each applied decision
 /// took effect.
-pub fn alpha_update_indices(episodes: &[EpisodeRow], alpha: &[AlphaRow]) -> Vec<f64> {
+pub fn alpha_update_indices(episodes: &[MergedEpisode], alpha: &[MergedAlpha]) -> Vec<f64> {
     let Some(rep) = alpha.iter().map(|a| a.rep).min() else {
         return Vec::new();
     };
     let ends: Vec<f64> = episodes
         .iter()
         .filter(|e| e.arm == Arm::Agentic && e.rep == rep)
-        .map(|e| e.end_time_s)
+        .map(|e| e.row.end_time_s)
         .collect();
     alpha
         .iter()
         .filter(|a| a.rep == rep)
-        .filter_map(|a| a.applied_at_s)
+        .filter_map(|a| a.row.applied_at_s)
         .map(|t| ends.iter().filter(|&&e| e <= t).count() as f64)
         .collect()
 }
@@ -210,7 +210,7 @@ fn temperature<DB: DrawingBackend>(
     d: &FigureData,
 ) -> anyhow::Result<()> {
     let rep = d.telemetry.iter().map(|t| t.rep).min().unwrap_or(0);
-    let rows = |arm: Arm| -> Vec<&TelemetryRow> {
+    let rows = |arm: Arm| -> Vec<&MergedTelemetry> {
         d.telemetry
             .iter()
             .filter(|t| t.arm == arm && t.rep == rep)
@@ -220,12 +220,12 @@ fn temperature<DB: DrawingBackend>(
     let x_max = base
         .iter()
         .chain(&agentic)
-        .map(|t| t.time_s / 3600.0)
+        .map(|t| t.row.time_s / 3600.0)
         .fold(0.1, f64::max);
     let (y_lo, y_hi) = range(
         base.iter()
             .chain(&agentic)
-            .flat_map(|t| [Some(t.peak_c), t.env_c])
+            .flat_map(|t| [Some(t.row.peak_c), t.row.env_c])
             .flatten()
             .chain([d.limit_c]),
         0.05,
@@ -243,21 +243,24 @@ fn temperature<DB: DrawingBackend>(
     let phase = if base.is_empty() { &agentic } else { &base };
     let eclipse = phase
         .windows(2)
-        .filter(|w| w[0].sun.is_some_and(|s| s < 0.5));
+        .filter(|w| w[0].row.sun.is_some_and(|s| s < 0.5));
     chart
         .draw_series(eclipse.map(|w| {
             Rectangle::new(
-                [(w[0].time_s / 3600.0, y_lo), (w[1].time_s / 3600.0, y_hi)],
+                [
+                    (w[0].row.time_s / 3600.0, y_lo),
+                    (w[1].row.time_s / 3600.0, y_hi),
+                ],
                 RGBColor(225, 225, 225).filled(),
             )
         }))
         .map_err(err)?;
-    if phase.iter().any(|t| t.env_c.is_some()) {
+    if phase.iter().any(|t| t.row.env_c.is_some()) {
         chart
             .draw_series(LineSeries::new(
                 phase
                     .iter()
-                    .filter_map(|t| t.env_c.map(|e| (t.time_s / 3600.0, e))),
+                    .filter_map(|t| t.row.env_c.map(|e| (t.row.time_s / 3600.0, e))),
                 RGBColor(44, 160, 44).stroke_width(1),
             ))
             .map_err(err)?
@@ -270,7 +273,7 @@ fn temperature<DB: DrawingBackend>(
     ] {
         chart
             .draw_series(LineSeries::new(
-                pts.iter().map(|t| (t.time_s / 3600.0, t.peak_c)),
+                pts.iter().map(|t| (t.row.time_s / 3600.0, t.row.peak_c)),
                 colour.stroke_width(1),
             ))
             .map_err(err)?
@@ -297,9 +300,9 @@ fn alpha_over_time<DB: DrawingBackend>(
     let x_max = d
         .telemetry
         .iter()
-        .map(|t| t.time_s / 3600.0)
+        .map(|t| t.row.time_s / 3600.0)
         .fold(0.1, f64::max);
-    let y_max = d.telemetry.iter().map(|t| t.alpha).fold(0.1, f64::max) * 1.05;
+    let y_max = d.telemetry.iter().map(|t| t.row.alpha).fold(0.1, f64::max) * 1.05;
     let mut chart = chart(
         root,
         format!("{}: entropy coefficient α", d.scenario),
@@ -320,7 +323,7 @@ fn alpha_over_time<DB: DrawingBackend>(
                     d.telemetry
                         .iter()
                         .filter(|t| t.arm == arm && t.rep == *rep)
-                        .map(|t| (t.time_s / 3600.0, t.alpha)),
+                        .map(|t| (t.row.time_s / 3600.0, t.row.alpha)),
                     colour.stroke_width(1),
                 ))
                 .map_err(err)?;
@@ -342,7 +345,7 @@ fn latency<DB: DrawingBackend>(
         .alpha
         .iter()
         .filter(|a| a.rep == rep)
-        .filter_map(|a| a.latency_s)
+        .filter_map(|a| a.row.latency_s)
         .collect();
     let window_s = d.window_min * 60.0;
     let y_max = bars.iter().copied().fold(window_s, f64::max) * 1.1;
@@ -400,7 +403,7 @@ pub fn draw_all(dir: &Path, d: &FigureData) -> anyhow::Result<Vec<String>> {
         "temperature".to_owned(),
         "alpha".to_owned(),
     ];
-    if d.alpha.iter().any(|a| a.latency_s.is_some()) {
+    if d.alpha.iter().any(|a| a.row.latency_s.is_some()) {
         both!(dir, "latency", latency, d);
         names.push("latency".to_owned());
     }
@@ -410,18 +413,26 @@ pub fn draw_all(dir: &Path, d: &FigureData) -> anyhow::Result<Vec<String>> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::collect::Merged;
 
-    fn ep(arm: Arm, rep: u32, episode: u64, steps: u64, end: f64) -> EpisodeRow {
-        EpisodeRow {
+    fn ep(arm: Arm, rep: u32, episode: u64, steps: u64, end: f64) -> MergedEpisode {
+        Merged {
             arm,
             rep,
             seed: u64::from(rep),
-            episode,
-            start_time_s: end - steps as f64,
-            end_time_s: end,
-            steps,
-            violated: true,
-            alpha: 0.2,
+            row: run_record::EpisodeRow {
+                episode,
+                start_time_s: end - steps as f64,
+                end_time_s: end,
+                steps,
+                end: run_record::EpisodeEnd::Terminated,
+                violated: true,
+                peak_c: 60.0,
+                danger_pct: 10.0,
+                cpu_util_pct: 50.0,
+                alpha: 0.2,
+                reward: 1.0,
+            },
         }
     }
 
@@ -446,18 +457,20 @@ mod tests {
             ep(Arm::Agentic, 0, 1, 10, 25.0),
             ep(Arm::Agentic, 0, 2, 10, 40.0),
         ];
-        let a = AlphaRow {
+        let a = Merged {
             arm: Arm::Agentic,
             rep: 0,
             seed: 0,
-            window: 0,
-            asked_at_s: 20.0,
-            applied_at_s: Some(30.0),
-            tool: "increase".into(),
-            alpha: Some(0.5),
-            latency_s: Some(10.0),
-            inference_s: 0.1,
-            status: "applied".into(),
+            row: run_record::AlphaRow {
+                window: 0,
+                asked_at_s: 20.0,
+                applied_at_s: Some(30.0),
+                tool: "increase".into(),
+                alpha: Some(0.5),
+                latency_s: Some(10.0),
+                inference_s: 0.1,
+                status: "applied".into(),
+            },
         };
         assert_eq!(alpha_update_indices(&e, &[a]), vec![2.0]);
     }

@@ -4,7 +4,7 @@
 
 use std::fmt::Write as _;
 
-use crate::collect::{AlphaRow, ArmStats, MeanStd, Results, RunRow, welch_p};
+use crate::collect::{ArmStats, MeanStd, MergedAlpha, Results, RunRow, welch_p};
 use crate::spec::{Arm, fmt_num};
 
 /// The paper's table for a scenario: (metric, duration, baseline, agentic) as (mean, std).
@@ -57,7 +57,7 @@ fn p_text(p: Option<f64>) -> String {
 }
 
 /// The markdown report.
-pub fn render(r: &Results, runs: &[RunRow], alpha: &[AlphaRow], figures: &[String]) -> String {
+pub fn render(r: &Results, runs: &[RunRow], alpha: &[MergedAlpha], figures: &[String]) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
@@ -170,7 +170,7 @@ pub fn render(r: &Results, runs: &[RunRow], alpha: &[AlphaRow], figures: &[Strin
     let _ = writeln!(s, "\n## Supervisor decisions\n");
     let lat = r.llm.latency_s;
     let f = |x: Option<f64>| x.map_or_else(|| "–".to_owned(), |v| format!("{v:.1}"));
-    let mut inference: Vec<f64> = alpha.iter().map(|a| a.inference_s).collect();
+    let mut inference: Vec<f64> = alpha.iter().map(|a| a.row.inference_s).collect();
     inference.sort_by(f64::total_cmp);
     let _ = writeln!(
         s,
@@ -186,7 +186,7 @@ pub fn render(r: &Results, runs: &[RunRow], alpha: &[AlphaRow], figures: &[Strin
     );
     let mut tools: std::collections::BTreeMap<&str, u64> = std::collections::BTreeMap::new();
     for a in alpha {
-        *tools.entry(a.tool.as_str()).or_default() += 1;
+        *tools.entry(a.row.tool.as_str()).or_default() += 1;
     }
     if !tools.is_empty() {
         let list: Vec<String> = tools.iter().map(|(t, n)| format!("{t} {n}")).collect();

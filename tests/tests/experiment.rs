@@ -2,7 +2,8 @@
 //! supervisor over iceoryx2, a short ISS short-cycle experiment (0.4 simulated hours, so one
 //! 15-minute window is decided per repetition). Checks the files and `results.json`'s schema,
 //! that a fixed seed with a modelled latency gives the same results twice, resume, Ctrl-C, and
-//! `astrea report`.
+//! `astrea report`. `astrea` hands these commands over to `astrea-lab`, which must sit next to
+//! it (`cargo build --release --workspace --bins` builds both).
 //!
 //! The tests run one at a time (a lock): each runs learning controllers, and CI has 2 cores.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
@@ -128,6 +129,36 @@ fn check_schema(r: &Value, repetitions: u64) {
     // The paper's first latency, 142.2 s, applied at the next control step.
     assert_eq!(r["llm"]["latency_s"]["p50"], 143.0);
     assert!(r["wall_s"].as_f64().unwrap() > 0.0);
+}
+
+#[test]
+fn astrea_hands_the_experiment_commands_to_the_lab_with_their_own_help() {
+    assert!(bin("astrea-lab").is_file());
+    for (sub, option) in [
+        ("experiment", "--scenario"),
+        ("report", "<DIR>"),
+        ("demo", "--model"),
+    ] {
+        let out = Command::new(bin("astrea"))
+            .args([sub, "--help"])
+            .output()
+            .unwrap();
+        let text = String::from_utf8_lossy(&out.stdout);
+        assert!(out.status.success(), "astrea {sub} --help: {}", out.status);
+        assert!(
+            text.contains(&format!("Usage: astrea {sub} ")),
+            "astrea {sub} --help:\n{text}"
+        );
+        assert!(text.contains(option), "astrea {sub} --help:\n{text}");
+    }
+    // A bad command line is the lab's exit code 2, with the usage under `astrea`'s name.
+    let out = Command::new(bin("astrea"))
+        .args(["experiment", "--scenario", "mars"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let text = String::from_utf8_lossy(&out.stderr);
+    assert!(text.contains("invalid value 'mars'"), "{text}");
 }
 
 #[test]

@@ -1,7 +1,8 @@
-//! When an accepted α takes effect, in mission time (DESIGN §4): `asked_at + latency`, with the
-//! latency chosen by a model, so that simulations can stand in for slower flight hardware.
-//! It lives here because both the controller (which applies it) and the launcher (which checks
-//! an experiment's command line before starting anything) need it.
+//! When an accepted α takes effect, in mission time: `asked_at + latency`, with the latency
+//! chosen by a model (the wall latency as measured, a fixed or scaled one, or the paper's
+//! in-flight measurements), so that simulations can stand in for slower flight hardware.
+//! It lives here because both the controller (which applies it) and the lab (which checks an
+//! experiment's command line before starting anything) need it.
 
 use std::str::FromStr;
 

@@ -75,7 +75,8 @@ pub struct Cli {
     #[arg(long)]
     pub checkpoint_dir: Option<PathBuf>,
 
-    /// When an accepted α takes effect: real, fixed:<s>, scale:<k> or paper (DESIGN §4).
+    /// When an accepted α takes effect: real, fixed:<s>, scale:<k> or paper (the 13 latencies
+    /// measured in flight).
     #[arg(long, default_value = "real")]
     pub latency: LatencyModel,
 

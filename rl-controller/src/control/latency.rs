@@ -1,3 +1,4 @@
-//! The latency model of DESIGN §4 (defined in `ipc-types`, shared with the launcher).
+//! The latency model: when an accepted α takes effect in mission time (defined in `ipc-types`,
+//! shared with the lab).
 
 pub use ipc_types::latency::{LatencyModel, LatencyParseError, PAPER_LATENCIES_S};

@@ -7,11 +7,10 @@ pub mod latency;
 pub mod machine;
 mod pending;
 pub mod record;
-mod report;
 mod run;
 
 pub use config::{AlphaTiming, FileConfig, LoopConfig, Speed};
 pub use latency::LatencyModel;
 pub use machine::{ControllerCore, CoreState};
-pub use report::{FirstHours, RunReport};
+pub use record::{FirstHours, RunReport};
 pub use run::{ControlConfig, PlantSpec, RecordConfig, run};

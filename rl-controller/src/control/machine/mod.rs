@@ -31,7 +31,7 @@ use rand_chacha::ChaCha8Rng;
 use tracing::{info, warn};
 
 use super::pending::{Pending, PendingQueue};
-use super::record::{AlphaRow, EpisodeRow};
+use super::record::{AlphaRow, episode_row};
 use crate::alpha_intake::{AlphaIntake, cause_name};
 use crate::checkpoint::{CountersState, LearnerState};
 use crate::plant::episode::EpisodeEnd;
@@ -368,7 +368,7 @@ impl ControllerCore {
                     st.counters.violations += 1;
                 }
                 let alpha = self.sac.alpha();
-                let row = EpisodeRow::new(&s, alpha, st.episode_reward);
+                let row = episode_row(&s, alpha, st.episode_reward);
                 let wire = outputs::wire_summary(&s, limit_c, alpha, st.episode_reward);
                 st.counters.summaries_published += 1;
                 if let Some(window_s) = self.cfg.timing.window_s {

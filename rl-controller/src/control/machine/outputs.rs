@@ -5,7 +5,7 @@ use ipc_types::{EpisodeSummary as WireSummary, MAX_CORES, MAX_SENSORS, Telemetry
 
 use super::{ControllerCore, PeriodEnd};
 use crate::checkpoint::CountersState;
-use crate::control::record::{EpisodeRow, TelemetryRow};
+use crate::control::record::{EpisodeRow, TelemetryRow, episode_row};
 use crate::control::{FirstHours, RunReport};
 use crate::plant::episode::EpisodeEnd;
 use crate::plant::{EpisodeSummary, peak_c};
@@ -102,7 +102,7 @@ impl ControllerCore {
         let mut tracker = self.state.tracker.clone();
         let open = tracker.finish_run().map(|s| {
             metrics.record_episode(&s);
-            EpisodeRow::new(&s, self.sac.alpha(), self.state.episode_reward)
+            episode_row(&s, self.sac.alpha(), self.state.episode_reward)
         });
         let c = &self.state.counters;
         let report = RunReport {

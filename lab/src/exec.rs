@@ -12,7 +12,7 @@ use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use ipc_types::services::{
     HEARTBEAT_QOS, TELEMETRY_QOS, open_heartbeat, open_telemetry, port_error,
 };
-use ipc_types::{Heartbeat, ProcessRole, ProcessState, ServiceNames, Telemetry};
+use ipc_types::{Heartbeat, Inbox, ProcessRole, ProcessState, ServiceNames, Telemetry};
 use tracing::{info, warn};
 
 use crate::spec::{Arm, Plan, RunKey, RunSpec, SupervisorKind};
@@ -45,8 +45,6 @@ pub fn finished(spec: &RunSpec) -> bool {
     key_ok && run_record::is_completed(&spec.dir)
 }
 
-type Sub<T> = iceoryx2::port::subscriber::Subscriber<ipc::Service, T, ()>;
-
 enum Phase {
     /// The supervisor is loading; the controller starts once it beats `Running`.
     WaitingForSupervisor { since: Instant },
@@ -60,8 +58,8 @@ struct Active {
     names: ServiceNames,
     supervisor: Option<ManagedChild>,
     controller: Option<ManagedChild>,
-    telemetry: Sub<Telemetry>,
-    heartbeats: Sub<Heartbeat>,
+    telemetry: Inbox<Telemetry>,
+    heartbeats: Inbox<Heartbeat>,
     bar: ProgressBar,
     mission_s: f64,
     violations: u64,
@@ -222,16 +220,22 @@ fn start(
     )
     .context("writing key.json")?;
     let names = ServiceNames::new(prefix)?;
-    let telemetry = open_telemetry(node, &names)?
-        .subscriber_builder()
-        .buffer_size(TELEMETRY_QOS.max_buffer)
-        .create()
-        .map_err(port_error(names.telemetry()))?;
-    let heartbeats = open_heartbeat(node, &names)?
-        .subscriber_builder()
-        .buffer_size(HEARTBEAT_QOS.max_buffer)
-        .create()
-        .map_err(port_error(names.heartbeat()))?;
+    let telemetry = Inbox::new(
+        open_telemetry(node, &names)?
+            .subscriber_builder()
+            .buffer_size(TELEMETRY_QOS.max_buffer)
+            .create()
+            .map_err(port_error(names.telemetry()))?,
+        names.telemetry(),
+    );
+    let heartbeats = Inbox::new(
+        open_heartbeat(node, &names)?
+            .subscriber_builder()
+            .buffer_size(HEARTBEAT_QOS.max_buffer)
+            .create()
+            .map_err(port_error(names.heartbeat()))?,
+        names.heartbeat(),
+    );
     let mut a = Active {
         spec: spec.clone(),
         phase: Phase::Running,
@@ -349,7 +353,7 @@ fn poll(a: &mut Active, controller_bin: &Path, plan: &Plan) -> anyhow::Result<Op
         ))));
     }
     let mut supervisor_running = false;
-    while let Some(hb) = a.heartbeats.receive().context("receiving heartbeats")? {
+    while let Some(hb) = a.heartbeats.receive()? {
         if hb.role() == Some(ProcessRole::Supervisor)
             && matches!(hb.state(), Some(ProcessState::Running | ProcessState::Busy))
         {
@@ -369,7 +373,7 @@ fn poll(a: &mut Active, controller_bin: &Path, plan: &Plan) -> anyhow::Result<Op
         }
         return Ok(None);
     }
-    while let Some(t) = a.telemetry.receive().context("receiving telemetry")? {
+    while let Some(t) = a.telemetry.receive()? {
         a.mission_s = t.mission_time_s;
         a.violations = t.counters.violations;
     }

@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, bail};
 use iceoryx2::prelude::*;
 use ipc_types::services::{ALPHA_QOS, open_alpha, open_telemetry, port_error};
-use ipc_types::{ServiceNames, Telemetry};
+use ipc_types::{Inbox, ServiceNames, Telemetry};
 
 use crate::child::{ManagedChild, sibling};
 
@@ -36,15 +36,21 @@ pub fn run(cfg: &DemoConfig) -> anyhow::Result<()> {
     let node = NodeBuilder::new()
         .create::<ipc::Service>()
         .context("cannot create the iceoryx2 node (is /dev/shm writable?)")?;
-    let telemetry = open_telemetry(&node, &names)?
-        .subscriber_builder()
-        .create()
-        .map_err(port_error(names.telemetry()))?;
-    let decisions = open_alpha(&node, &names)?
-        .subscriber_builder()
-        .buffer_size(ALPHA_QOS.max_buffer)
-        .create()
-        .map_err(port_error(names.alpha()))?;
+    let mut telemetry = Inbox::new(
+        open_telemetry(&node, &names)?
+            .subscriber_builder()
+            .create()
+            .map_err(port_error(names.telemetry()))?,
+        names.telemetry(),
+    );
+    let mut decisions = Inbox::new(
+        open_alpha(&node, &names)?
+            .subscriber_builder()
+            .buffer_size(ALPHA_QOS.max_buffer)
+            .create()
+            .map_err(port_error(names.alpha()))?,
+        names.alpha(),
+    );
 
     let common = |extra: &[&str]| -> Vec<String> {
         let mut v = vec![
@@ -82,7 +88,7 @@ pub fn run(cfg: &DemoConfig) -> anyhow::Result<()> {
     let mut outcome = Ok(());
     let mut children = [controller, supervisor];
     while node.wait(Duration::from_millis(50)).is_ok() {
-        while let Some(d) = decisions.receive().context("reading α decisions")? {
+        while let Some(d) = decisions.receive()? {
             println!(
                 "  window {:>2}: supervisor sent {:<21} α = {:.3}  ({:.1} ms)",
                 d.window_id,
@@ -91,8 +97,8 @@ pub fn run(cfg: &DemoConfig) -> anyhow::Result<()> {
                 d.latency_s * 1e3
             );
         }
-        while let Some(t) = telemetry.receive().context("reading telemetry")? {
-            last = Some(*t);
+        while let Some(t) = telemetry.receive()? {
+            last = Some(t);
         }
         if last.is_some_and(|t| t.counters.alpha_accepted >= cfg.decisions) {
             break;

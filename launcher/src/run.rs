@@ -145,12 +145,15 @@ pub fn run(config_path: &Path) -> Result<u8, RunError> {
     })?;
     let mut heartbeats =
         Heartbeats::new(&node, &names).map_err(|e| RunError::Ipc(e.to_string()))?;
-    let telemetry = ipc_types::services::open_telemetry(&node, &names)
-        .map_err(|e| RunError::Ipc(e.to_string()))?
-        .subscriber_builder()
-        .buffer_size(16)
-        .create()
-        .map_err(|e| RunError::Ipc(format!("telemetry subscriber: {e:?}")))?;
+    let mut telemetry = ipc_types::Inbox::new(
+        ipc_types::services::open_telemetry(&node, &names)
+            .map_err(|e| RunError::Ipc(e.to_string()))?
+            .subscriber_builder()
+            .buffer_size(16)
+            .create()
+            .map_err(|e| RunError::Ipc(format!("telemetry subscriber: {e:?}")))?,
+        names.telemetry(),
+    );
     let mut seen = Seen::default();
     // Registered after the node, so that iceoryx2's own handler (if any) is chained, not lost.
     let term = Arc::new(AtomicBool::new(false));
@@ -284,9 +287,6 @@ struct Seen {
 
 impl Seen {
     fn observe(&mut self, t: &ipc_types::Telemetry) {
-        if t.schema_version != ipc_types::SCHEMA_VERSION {
-            return;
-        }
         self.step = t.step;
         self.mission_time_s = t.mission_time_s;
         if t.worst_period_ms.is_finite() {

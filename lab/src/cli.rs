@@ -1,5 +1,5 @@
 //! Command line of `astrea-lab`, which users normally reach as `astrea experiment`, `astrea
-//! report` and `astrea demo`: the launcher hands these over by `exec` with its own name as
+//! report`, `astrea demo` and `astrea plant`: the launcher hands these over by `exec` with its own name as
 //! `argv[0]`, so usage lines and errors read `astrea …` as the user typed them.
 
 use std::path::{Path, PathBuf};
@@ -41,6 +41,9 @@ pub enum Command {
         /// The experiment's --out directory.
         dir: PathBuf,
     },
+    /// Run the simulated thermal plant under a non-learning policy (all-max, all-min,
+    /// bang-bang, pid) and report the paper's metrics.
+    Plant(thermal_plant::cli::Args),
     /// What `make demo` runs: `astrea experiment --scenario iss-orbital --hours 6
     /// --repetitions 1 --supervisor llm --latency paper --speed max --out results/demo`.
     Demo {
@@ -73,6 +76,10 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Experiment(args) => experiment::run(&args),
         Command::Report { dir } => {
             experiment::report_dir(&dir)?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Plant(args) => {
+            thermal_plant::cli::run(args)?;
             Ok(ExitCode::SUCCESS)
         }
         Command::Demo { out, model } => experiment::run(&ExperimentArgs {

@@ -101,10 +101,11 @@ pub enum Command {
         #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
         args: Vec<String>,
     },
-    /// Thermal plant tools (handed to `rl-controller plant`).
+    /// The simulated thermal plant under a non-learning policy (handed to `astrea-lab plant`):
+    /// `astrea plant --scenario iss --policy bang-bang --hours 24 --json`.
     #[command(disable_help_flag = true)]
     Plant {
-        /// Arguments for `rl-controller plant`; try `astrea plant --help`.
+        /// Arguments for `astrea-lab plant`; try `astrea plant --help`.
         #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
         args: Vec<String>,
     },
@@ -147,7 +148,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             println!("removed the resources of {n} dead iceoryx2 node(s)");
             Ok(ExitCode::SUCCESS)
         }
-        Command::Plant { args } => hand_over("rl-controller", "plant", &args),
+        Command::Plant { args } => hand_over_to_lab("plant", &args, cli.log_format),
         Command::Bench { args } => hand_over("rl-controller", "bench", &args),
     }
 }

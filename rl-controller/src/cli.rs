@@ -147,8 +147,6 @@ pub enum ScenarioArg {
 pub enum Command {
     /// Check that libtorch loads and computes (prints the result of a small matmul).
     SelfTest,
-    /// Run the thermal plant under a non-learning policy and report the paper's metrics.
-    Plant(crate::plant::cli::Args),
     /// Benchmarks of the learner.
     #[command(subcommand)]
     Bench(BenchCommand),
@@ -199,10 +197,6 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 "libtorch ok (MKL: {}): sum of [[1,2],[3,4]]·I = {sum}",
                 tch::utils::has_mkl()
             );
-            return Ok(ExitCode::SUCCESS);
-        }
-        Some(Command::Plant(args)) => {
-            crate::plant::cli::run(args)?;
             return Ok(ExitCode::SUCCESS);
         }
         Some(Command::Bench(b)) => {

@@ -138,6 +138,7 @@ fn astrea_hands_the_experiment_commands_to_the_lab_with_their_own_help() {
         ("experiment", "--scenario"),
         ("report", "<DIR>"),
         ("demo", "--model"),
+        ("plant", "--policy"),
     ] {
         let out = Command::new(bin("astrea"))
             .args([sub, "--help"])
@@ -159,6 +160,41 @@ fn astrea_hands_the_experiment_commands_to_the_lab_with_their_own_help() {
     assert_eq!(out.status.code(), Some(2));
     let text = String::from_utf8_lossy(&out.stderr);
     assert!(text.contains("invalid value 'mars'"), "{text}");
+}
+
+#[test]
+fn astrea_plant_runs_a_baseline_in_the_lab_without_the_learner() {
+    let out = Command::new(bin("astrea"))
+        .args([
+            "plant",
+            "--scenario",
+            "iss",
+            "--policy",
+            "all-min",
+            "--hours",
+            "1",
+            "--json",
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    // All cores at the lowest point never reach the limit: one truncated hour-long episode.
+    assert_eq!(
+        (r["policy"].as_str(), r["violations"].as_u64()),
+        (Some("all-min"), Some(0))
+    );
+    assert_eq!(r["episode_steps_mean"], 3600.0);
+    // The controller no longer has a plant command: the plant is not the learner's business.
+    let out = Command::new(bin("rl-controller"))
+        .args(["plant", "--help"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
 }
 
 #[test]

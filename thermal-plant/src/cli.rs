@@ -1,6 +1,6 @@
 //! The `plant` command: run a baseline on the simulator and print the paper's metrics.
 //!
-//! `rl-controller plant --scenario ground|iss --policy all-max|all-min|bang-bang|pid --hours H
+//! `astrea plant --scenario ground|iss --policy all-max|all-min|bang-bang|pid --hours H
 //! [--seed S] [--config FILE] [--json]` prints one JSON object (see
 //! [`PolicyReport`]) with `--json`, a table otherwise.
 //! `--print-config` prints the effective plant configuration as TOML and exits.

@@ -64,16 +64,8 @@ mod tests {
                 shared_with: 0
             }
         );
-        assert_eq!(fake.cpu(1, "online"), "1");
-        assert_eq!(fake.cpu(1, "cpufreq/scaling_max_freq"), "2000000");
-        for cpu in 2..16 {
-            assert_eq!(fake.cpu(cpu, "online"), "1", "cpu{cpu}");
-            assert_eq!(
-                fake.cpu(cpu, "cpufreq/scaling_max_freq"),
-                "1000000",
-                "cpu{cpu}"
-            );
-        }
+        fake.assert_online_at([1], 2_000_000);
+        fake.assert_online_at(2..16, 1_000_000);
     }
 
     #[test]
@@ -102,8 +94,7 @@ mod tests {
         let (done, errors) = apply(fake.root(), &MANAGED);
         assert!(errors.is_empty(), "{errors:?}");
         assert_eq!(done[1].set, SafeSetting::Capped { khz: 600_000 });
-        assert_eq!(fake.cpu(2, "online"), "1");
-        assert_eq!(fake.cpu(2, "cpufreq/scaling_max_freq"), "600000");
+        fake.assert_online_at([2], 600_000);
         assert_eq!(fake.cpu(3, "cpufreq/scaling_max_freq"), "1000000");
     }
 

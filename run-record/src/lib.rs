@@ -580,85 +580,29 @@ mod tests {
         assert!(read_alpha(dir.path()).unwrap().is_empty());
     }
 
-    /// The controller's report as it was declared before this crate existed (copied from
-    /// `rl-controller/src/control/run.rs`), to show that the bytes it wrote still parse and are
-    /// written the same.
-    mod before {
-        use serde::Serialize;
-
-        #[derive(Serialize)]
-        pub struct RunReport {
-            pub steps: u64,
-            pub mission_time_s: f64,
-            pub violations: u64,
-            pub episodes: u64,
-            pub episode_steps_mean: f64,
-            pub cpu_util_pct: f64,
-            pub first_4h: Window4h,
-            pub alpha_accepted: u64,
-            pub alpha_rejected: u64,
-            pub deadline_overruns: u64,
-            pub final_alpha: f64,
-            pub wall_s: f64,
-            pub completed: bool,
-        }
-
-        #[derive(Serialize)]
-        pub struct Window4h {
-            pub violations: u64,
-            pub episode_steps_mean: f64,
-            pub cpu_util_pct: f64,
-        }
-    }
-
-    /// A `run.json` in the form the controller wrote it (`serde_json::to_writer_pretty` and a
-    /// newline), with values of the kind a 24 h ISS run gives.
+    /// A `run.json` as the controller wrote it before this crate existed (the 2 h ISS run of
+    /// `rl-controller --plant sim --scenario iss --mode auto --speed max --hours 2 --seed 0
+    /// --record DIR`, built from the commit before the record schema moved here).
     const RUN_JSON_AS_WRITTEN: &str = r#"{
-  "steps": 86400,
-  "mission_time_s": 86400.0,
-  "violations": 61,
-  "episodes": 75,
-  "episode_steps_mean": 1152.0,
-  "cpu_util_pct": 41.28368055555556,
+  "steps": 7200,
+  "mission_time_s": 7200.0,
+  "violations": 39,
+  "episodes": 40,
+  "episode_steps_mean": 150.75,
+  "cpu_util_pct": 62.68342592592564,
   "first_4h": {
-    "violations": 14,
-    "episode_steps_mean": 960.0666666666667,
-    "cpu_util_pct": 44.91319444444444
+    "violations": 39,
+    "episode_steps_mean": 150.75,
+    "cpu_util_pct": 62.68342592592564
   },
-  "alpha_accepted": 16,
+  "alpha_accepted": 0,
   "alpha_rejected": 0,
   "deadline_overruns": 0,
-  "final_alpha": 0.10000000149011612,
-  "wall_s": 482.7329875,
+  "final_alpha": 0.13301219888169175,
+  "wall_s": 62.689300827,
   "completed": true
 }
 "#;
-
-    #[test]
-    fn the_old_declaration_writes_the_same_run_json() {
-        let old = before::RunReport {
-            steps: 86400,
-            mission_time_s: 86400.0,
-            violations: 61,
-            episodes: 75,
-            episode_steps_mean: 1152.0,
-            cpu_util_pct: 41.28368055555556,
-            first_4h: before::Window4h {
-                violations: 14,
-                episode_steps_mean: 960.0666666666667,
-                cpu_util_pct: 44.91319444444444,
-            },
-            alpha_accepted: 16,
-            alpha_rejected: 0,
-            deadline_overruns: 0,
-            final_alpha: 0.10000000149011612,
-            wall_s: 482.7329875,
-            completed: true,
-        };
-        let mut bytes = serde_json::to_vec_pretty(&old).unwrap();
-        bytes.push(b'\n');
-        assert_eq!(String::from_utf8(bytes).unwrap(), RUN_JSON_AS_WRITTEN);
-    }
 
     #[test]
     fn a_run_json_as_written_by_the_controller_parses_and_is_rewritten_identically() {
@@ -666,9 +610,9 @@ mod tests {
         std::fs::write(dir.path().join(RUN_JSON), RUN_JSON_AS_WRITTEN).unwrap();
         let r = read_report(dir.path()).unwrap();
         assert!(r.completed);
-        assert_eq!(r.first_4h.violations, 14);
-        assert_eq!(r.first_4h.episode_steps_mean, 960.0666666666667);
-        assert_eq!(r.final_alpha, 0.10000000149011612);
+        assert_eq!((r.steps, r.violations), (7200, 39));
+        assert_eq!(r.first_4h.episode_steps_mean, 150.75);
+        assert_eq!(r.final_alpha, 0.13301219888169175);
 
         let out = tempfile::tempdir().unwrap();
         Recorder::create(out.path(), 60.0)

@@ -129,6 +129,18 @@ impl FakeSysfs {
         }
     }
 
+    /// Each of `cpus` online with its frequency cap at `khz`.
+    pub fn assert_online_at(&self, cpus: impl IntoIterator<Item = usize>, khz: u32) {
+        for cpu in cpus {
+            assert_eq!(self.cpu(cpu, "online"), "1", "cpu{cpu} online");
+            assert_eq!(
+                self.cpu(cpu, "cpufreq/scaling_max_freq"),
+                khz.to_string(),
+                "cpu{cpu} capped at {khz} kHz"
+            );
+        }
+    }
+
     /// Managed CPUs 1–15 online at the lowest frequency, except those listed as offline; core 0
     /// untouched at the top.
     pub fn assert_safe(&self, offline: &[usize]) {

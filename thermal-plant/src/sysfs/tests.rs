@@ -90,10 +90,7 @@ fn file_replaced_by_a_directory_is_not_writable() {
     );
     // cpu9 cannot be hotplugged, but its cap can be written: it is capped.
     assert_eq!(fake.cpu(9, "cpufreq/scaling_max_freq"), "1000000");
-    for cpu in (1..16).filter(|&c| c != 9) {
-        assert_eq!(fake.cpu(cpu, "online"), "1");
-        assert_eq!(fake.cpu(cpu, "cpufreq/scaling_max_freq"), "1000000");
-    }
+    fake.assert_online_at((1..16).filter(|&c| c != 9), 1_000_000);
 }
 
 #[test]
@@ -231,16 +228,8 @@ fn guard_safe_state_keeps_a_policy_shared_with_core_0_at_the_top_and_caps_the_ot
     s[4] = setting(false, 9); // cpu5
     plant.apply(&s).unwrap();
     plant.enter_safe_state().unwrap();
-    assert_eq!(fake.cpu(1, "online"), "1");
-    assert_eq!(fake.cpu(1, "cpufreq/scaling_max_freq"), "2000000");
-    for cpu in 2..16 {
-        assert_eq!(fake.cpu(cpu, "online"), "1", "cpu{cpu}");
-        assert_eq!(
-            fake.cpu(cpu, "cpufreq/scaling_max_freq"),
-            "1000000",
-            "cpu{cpu}"
-        );
-    }
+    fake.assert_online_at([1], 2_000_000);
+    fake.assert_online_at(2..16, 1_000_000);
     assert!(plant.settings().iter().all(|s| *s == CoreSetting::SAFE));
 }
 
@@ -261,8 +250,7 @@ fn guard_safe_state_takes_a_core_whose_cap_is_read_only_offline_and_reports_the_
     // Once the file is writable again, the next apply brings cpu6 back online and caps it.
     fs::set_permissions(fake.path(rel), fs::Permissions::from_mode(0o644)).unwrap();
     plant.apply(&vec![setting(true, 2); 15]).unwrap();
-    assert_eq!(fake.cpu(6, "online"), "1");
-    assert_eq!(fake.cpu(6, "cpufreq/scaling_max_freq"), "1200000");
+    fake.assert_online_at([6], 1_200_000);
 }
 
 #[test]
@@ -314,14 +302,7 @@ fn failed_open_keeps_a_policy_shared_with_core_0_at_the_top_and_caps_the_others(
     let err = SysfsPlant::open(cfg).unwrap_err();
     assert!(matches!(err, SysfsError::MissingFile { .. }), "{err}");
     assert_eq!(fake.cpu(1, "cpufreq/scaling_max_freq"), "2000000");
-    for cpu in 2..16 {
-        assert_eq!(fake.cpu(cpu, "online"), "1", "cpu{cpu}");
-        assert_eq!(
-            fake.cpu(cpu, "cpufreq/scaling_max_freq"),
-            "1000000",
-            "cpu{cpu}"
-        );
-    }
+    fake.assert_online_at(2..16, 1_000_000);
 }
 
 #[test]
@@ -337,15 +318,8 @@ fn failed_open_without_a_frequency_list_caps_at_cpuinfo_min_freq() {
         matches!(&err, SysfsError::MissingFile { path } if path.ends_with("cpu4/cpufreq/scaling_available_frequencies")),
         "{err}"
     );
-    assert_eq!(fake.cpu(4, "online"), "1");
-    assert_eq!(fake.cpu(4, "cpufreq/scaling_max_freq"), "600000");
-    for cpu in (1..16).filter(|&c| c != 4) {
-        assert_eq!(
-            fake.cpu(cpu, "cpufreq/scaling_max_freq"),
-            "1000000",
-            "cpu{cpu}"
-        );
-    }
+    fake.assert_online_at([4], 600_000);
+    fake.assert_online_at((1..16).filter(|&c| c != 4), 1_000_000);
 }
 
 #[test]
@@ -358,11 +332,5 @@ fn failed_open_with_a_configured_table_caps_at_its_lowest() {
         ..fake.config()
     };
     SysfsPlant::open(cfg).unwrap_err();
-    for cpu in 1..16 {
-        assert_eq!(
-            fake.cpu(cpu, "cpufreq/scaling_max_freq"),
-            "1200000",
-            "cpu{cpu}"
-        );
-    }
+    fake.assert_online_at(1..16, 1_200_000);
 }

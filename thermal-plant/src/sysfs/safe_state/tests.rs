@@ -80,8 +80,7 @@ fn a_cpu_sharing_a_policy_with_an_unmanaged_cpu_stays_at_the_top() {
         top.to_string(),
         "kept at the top, 2000000 kHz, because it shares a cpufreq policy with unmanaged CPU 0"
     );
-    assert_eq!(fake.cpu(1, "online"), "1");
-    assert_eq!(fake.cpu(1, "cpufreq/scaling_max_freq"), "2000000");
+    fake.assert_online_at([1], 2_000_000);
     // A policy of managed CPUs only is capped.
     for cpu in 2..16 {
         assert_eq!(set_of(&report, cpu), SafeSetting::Capped { khz: 1_000_000 });

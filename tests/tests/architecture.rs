@@ -2,6 +2,7 @@
 //! neither libtorch nor llama.cpp (invariant 6), `ipc-types` neither (invariant 2), and the
 //! thermal plant, the record schema and the lab none of the flight learner's heavy parts.
 //! Read from `cargo metadata`, so a new dependency that breaks a promise fails here.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::process::Command;

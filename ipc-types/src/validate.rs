@@ -66,15 +66,53 @@ pub enum AlphaError {
         /// Upper end of the tool's range.
         max: f64,
     },
-    /// A decision for a window already applied (or older).
-    #[error("decision for window {window} is stale: window {last_applied} was already applied")]
+    /// A decision for a window that cannot have closed yet: later than the window open at the
+    /// receiver's mission time.
+    #[error(
+        "decision for window {window} is from the future: at mission time {now_s} s the open window is {open}"
+    )]
+    FutureWindow {
+        /// Window of the decision.
+        window: u64,
+        /// The window open at the receiver's mission time.
+        open: u64,
+        /// The receiver's mission time, s.
+        now_s: f64,
+    },
+    /// `asked_at_s` is not finite, or later than the receiver's mission time by more than
+    /// [`ASKED_AT_TOLERANCE_S`].
+    #[error(
+        "decision asked at mission time {asked_at_s} s, after the receiver's mission time {now_s} s (tolerance {ASKED_AT_TOLERANCE_S} s)"
+    )]
+    AskedInFuture {
+        /// The decision's `asked_at_s`.
+        asked_at_s: f64,
+        /// The receiver's mission time, s.
+        now_s: f64,
+    },
+    /// A second decision for the window whose decision was the last accepted.
+    #[error("a decision for window {window} was already accepted")]
+    AlreadyAccepted {
+        /// Window of the decision.
+        window: u64,
+    },
+    /// A decision for a window older than the last one accepted.
+    #[error(
+        "decision for window {window} is stale: the decision for the later window {last_accepted} was already accepted"
+    )]
     StaleWindow {
         /// Window of the decision.
         window: u64,
-        /// Last window applied.
-        last_applied: u64,
+        /// Last window accepted.
+        last_accepted: u64,
     },
 }
+
+/// How far a decision's `asked_at_s` may lie after the receiver's mission time, s. The
+/// supervisor takes mission time from the controller's own telemetry and heartbeats, so its
+/// clock never runs ahead of the controller's; the tolerance only absorbs a few control periods
+/// of delivery and rounding.
+pub const ASKED_AT_TOLERANCE_S: f64 = 5.0;
 
 /// Tolerance when comparing α against a tool's range ends (the LLM writes decimals).
 pub const ALPHA_EPSILON: f64 = 1e-9;
@@ -86,17 +124,26 @@ pub struct AlphaCheck {
     pub min: f64,
     /// Largest α the controller accepts.
     pub max: f64,
-    /// The last window whose decision was applied, if any.
+    /// The last window whose decision was accepted, if any.
     pub last_applied_window: Option<u64>,
+    /// The receiver's mission time, s: a decision asked after it (beyond
+    /// [`ASKED_AT_TOLERANCE_S`]), or for a window after the one open at it, is refused.
+    /// `f64::INFINITY` bounds nothing (no clock known).
+    pub now_s: f64,
+    /// The supervisor's window, s of mission time, if the receiver knows it (then window ids
+    /// are bounded by `now_s`).
+    pub window_s: Option<f64>,
 }
 
 impl Default for AlphaCheck {
-    /// Bounds [0.01, 1.0], nothing applied yet.
+    /// Bounds [0.01, 1.0], nothing accepted yet, no clock and no window known.
     fn default() -> Self {
         Self {
             min: 0.01,
             max: 1.0,
             last_applied_window: None,
+            now_s: f64::INFINITY,
+            window_s: None,
         }
     }
 }
@@ -112,8 +159,10 @@ pub struct AcceptedAlpha {
     pub window: u64,
 }
 
-/// Checks a decision: schema, tool code, finite α, controller bounds, tool range, freshness,
-/// in that order (the first failing check is reported).
+/// Checks a decision: schema, tool code, finite α, controller bounds, tool range, a window and
+/// an `asked_at_s` that can exist at the receiver's mission time, freshness, in that order (the
+/// first failing check is reported). A refused decision changes nothing, so a faulty publisher
+/// cannot lock the receiver out of later decisions.
 pub fn check_decision(d: &AlphaDecision, check: &AlphaCheck) -> Result<AcceptedAlpha, AlphaError> {
     check_schema(d.schema_version)?;
     let tool = d.tool().ok_or(AlphaError::UnknownTool(d.tool))?;
@@ -137,13 +186,38 @@ pub fn check_decision(d: &AlphaDecision, check: &AlphaCheck) -> Result<AcceptedA
             max,
         });
     }
-    if let Some(last_applied) = check.last_applied_window
-        && d.window_id <= last_applied
+    if let Some(window_s) = check.window_s
+        && window_s > 0.0
+        && check.now_s.is_finite()
     {
-        return Err(AlphaError::StaleWindow {
-            window: d.window_id,
-            last_applied,
+        let open = ((check.now_s + ASKED_AT_TOLERANCE_S).max(0.0) / window_s).floor() as u64;
+        if d.window_id > open {
+            return Err(AlphaError::FutureWindow {
+                window: d.window_id,
+                open,
+                now_s: check.now_s,
+            });
+        }
+    }
+    if !d.asked_at_s.is_finite() || d.asked_at_s > check.now_s + ASKED_AT_TOLERANCE_S {
+        return Err(AlphaError::AskedInFuture {
+            asked_at_s: d.asked_at_s,
+            now_s: check.now_s,
         });
+    }
+    match check.last_applied_window {
+        Some(last) if d.window_id == last => {
+            return Err(AlphaError::AlreadyAccepted {
+                window: d.window_id,
+            });
+        }
+        Some(last_accepted) if d.window_id < last_accepted => {
+            return Err(AlphaError::StaleWindow {
+                window: d.window_id,
+                last_accepted,
+            });
+        }
+        _ => {}
     }
     let alpha = match tool {
         AlphaTool::Keep => None,
@@ -270,21 +344,79 @@ mod tests {
     }
 
     #[test]
-    fn rejects_stale_windows() {
+    fn rejects_repeated_and_stale_windows_without_calling_them_applied() {
         let c = AlphaCheck {
             last_applied_window: Some(3),
             ..AlphaCheck::default()
         };
         let err = check_decision(&decision(AlphaTool::Moderate, 0.3), &c).unwrap_err();
+        assert_eq!(err, AlphaError::AlreadyAccepted { window: 3 });
+        let mut older = decision(AlphaTool::Moderate, 0.3);
+        older.window_id = 2;
+        let err = check_decision(&older, &c).unwrap_err();
         assert_eq!(
             err,
             AlphaError::StaleWindow {
-                window: 3,
-                last_applied: 3
+                window: 2,
+                last_accepted: 3
             }
         );
+        assert!(!err.to_string().contains("applied"), "{err}");
         let mut newer = decision(AlphaTool::Moderate, 0.3);
         newer.window_id = 4;
         assert!(check_decision(&newer, &c).is_ok());
+    }
+
+    #[test]
+    fn a_window_or_a_time_from_the_future_is_refused() {
+        // At mission time 7000 s with 3600 s windows, window 1 is open: 0 and 1 can be decided.
+        let c = AlphaCheck {
+            now_s: 7000.0,
+            window_s: Some(3600.0),
+            ..AlphaCheck::default()
+        };
+        let at = |window, asked_at_s| {
+            let mut d = AlphaDecision::new(AlphaTool::Moderate, 0.3, window, asked_at_s);
+            d.window_id = window;
+            check_decision(&d, &c)
+        };
+        assert!(at(1, 7000.0).is_ok());
+        assert!(at(0, 3600.0).is_ok());
+        assert_eq!(
+            at(1_000_000_000, 7000.0),
+            Err(AlphaError::FutureWindow {
+                window: 1_000_000_000,
+                open: 1,
+                now_s: 7000.0
+            })
+        );
+        assert_eq!(
+            at(2, 7000.0).map(|a| a.window),
+            Err(AlphaError::FutureWindow {
+                window: 2,
+                open: 1,
+                now_s: 7000.0
+            })
+        );
+        // asked_at may be a little after the receiver's clock, not more; and must be a number.
+        assert!(at(1, 7000.0 + ASKED_AT_TOLERANCE_S).is_ok());
+        for bad in [
+            7000.0 + ASKED_AT_TOLERANCE_S + 0.5,
+            1e12,
+            f64::NAN,
+            f64::INFINITY,
+        ] {
+            assert!(
+                matches!(at(1, bad), Err(AlphaError::AskedInFuture { .. })),
+                "asked_at {bad}"
+            );
+        }
+        // Without a known window, window ids are not bounded, the time still is.
+        let no_window = AlphaCheck {
+            window_s: None,
+            ..c
+        };
+        let d = AlphaDecision::new(AlphaTool::Moderate, 0.3, 1_000_000_000, 7000.0);
+        assert!(check_decision(&d, &no_window).is_ok());
     }
 }

@@ -13,6 +13,7 @@ use serde::{Deserialize, Serialize};
 pub struct AlphaIntake {
     min: f64,
     max: f64,
+    window_s: Option<f64>,
     last_applied_window: Option<u64>,
     accepted: u64,
     rejected: BTreeMap<String, u64>,
@@ -26,28 +27,40 @@ pub fn cause_name(err: &AlphaError) -> &'static str {
         AlphaError::NonFinite(_) => "non_finite",
         AlphaError::OutOfBounds { .. } => "out_of_bounds",
         AlphaError::ToolMismatch { .. } => "tool_mismatch",
+        AlphaError::FutureWindow { .. } => "future_window",
+        AlphaError::AskedInFuture { .. } => "asked_in_future",
+        AlphaError::AlreadyAccepted { .. } => "already_accepted",
         AlphaError::StaleWindow { .. } => "stale_window",
     }
 }
 
 impl AlphaIntake {
-    /// An intake accepting α in `[min, max]`, with nothing applied yet.
-    pub fn new(min: f64, max: f64) -> Self {
+    /// An intake accepting α in `[min, max]`, with nothing applied yet. With the supervisor's
+    /// window (`window_s`, s of mission time) known, window ids are bounded by mission time.
+    pub fn new(min: f64, max: f64, window_s: Option<f64>) -> Self {
         Self {
             min,
             max,
+            window_s,
             last_applied_window: None,
             accepted: 0,
             rejected: BTreeMap::new(),
         }
     }
 
-    /// Checks `decision`; on success the window counts as applied, so a repeat is stale.
-    pub fn offer(&mut self, decision: &AlphaDecision) -> Result<AcceptedAlpha, AlphaError> {
+    /// Checks `decision` at the receiver's mission time `now_s`; on success the window counts
+    /// as accepted, so a repeat is refused. A refused decision changes nothing but the counts.
+    pub fn offer(
+        &mut self,
+        decision: &AlphaDecision,
+        now_s: f64,
+    ) -> Result<AcceptedAlpha, AlphaError> {
         let check = AlphaCheck {
             min: self.min,
             max: self.max,
             last_applied_window: self.last_applied_window,
+            now_s,
+            window_s: self.window_s,
         };
         match check_decision(decision, &check) {
             Ok(accepted) => {
@@ -98,24 +111,50 @@ mod tests {
 
     #[test]
     fn counts_each_rejection_cause_and_keeps_going() {
-        let mut intake = AlphaIntake::new(0.01, 1.0);
+        let mut intake = AlphaIntake::new(0.01, 1.0, None);
         let ok = AlphaDecision::new(AlphaTool::Increase, 0.5, 0, 10.0);
-        assert!(intake.offer(&ok).is_ok());
+        assert!(intake.offer(&ok, 10.0).is_ok());
         assert!(matches!(
-            intake.offer(&ok),
-            Err(AlphaError::StaleWindow { .. })
+            intake.offer(&ok, 10.0),
+            Err(AlphaError::AlreadyAccepted { .. })
         ));
         let nan = AlphaDecision::new(AlphaTool::Increase, f64::NAN, 1, 10.0);
-        assert!(intake.offer(&nan).is_err());
+        assert!(intake.offer(&nan, 10.0).is_err());
         let mismatch = AlphaDecision::new(AlphaTool::Decrease, 0.5, 1, 10.0);
-        assert!(intake.offer(&mismatch).is_err());
+        assert!(intake.offer(&mismatch, 10.0).is_err());
         let next = AlphaDecision::new(AlphaTool::Reset, 0.2, 1, 20.0);
-        assert_eq!(intake.offer(&next).map(|a| a.alpha), Ok(Some(0.2)));
+        assert_eq!(intake.offer(&next, 20.0).map(|a| a.alpha), Ok(Some(0.2)));
         assert_eq!(intake.accepted(), 2);
         assert_eq!(intake.rejected_total(), 3);
-        assert_eq!(intake.rejected("stale_window"), 1);
+        assert_eq!(intake.rejected("already_accepted"), 1);
         assert_eq!(intake.rejected("non_finite"), 1);
         assert_eq!(intake.rejected("tool_mismatch"), 1);
         assert_eq!(intake.last_applied_window(), Some(1));
+    }
+
+    #[test]
+    fn a_decision_from_the_future_is_refused_and_locks_nothing_out() {
+        // 15-minute windows; the controller is at mission time 1000 s (window 1 open).
+        let mut intake = AlphaIntake::new(0.01, 1.0, Some(900.0));
+        let rogue = AlphaDecision::new(AlphaTool::Increase, 0.5, 1_000_000_000, 1000.0);
+        assert!(matches!(
+            intake.offer(&rogue, 1000.0),
+            Err(AlphaError::FutureWindow { .. })
+        ));
+        let early = AlphaDecision::new(AlphaTool::Increase, 0.5, 0, 1e9);
+        assert!(matches!(
+            intake.offer(&early, 1000.0),
+            Err(AlphaError::AskedInFuture { .. })
+        ));
+        assert_eq!(
+            intake.last_applied_window(),
+            None,
+            "a refusal changes no state"
+        );
+        // The real decision for window 0 is still taken.
+        let real = AlphaDecision::new(AlphaTool::Increase, 0.5, 0, 905.0);
+        assert_eq!(intake.offer(&real, 1000.0).map(|a| a.window), Ok(0));
+        assert_eq!(intake.rejected("future_window"), 1);
+        assert_eq!(intake.rejected("asked_in_future"), 1);
     }
 }

@@ -364,9 +364,9 @@ mod tests {
         // Built as an owned value, saved through its borrowed form.
         let mut replay = ReplayBuffer::new(10, 3, 2);
         replay.push(&[1., 2., 3.], &[0.5, -0.5], 1.0, &[2., 3., 4.], true, false);
-        let mut intake = AlphaIntake::new(0.01, 1.0);
+        let mut intake = AlphaIntake::new(0.01, 1.0, Some(900.0));
         let d = ipc_types::AlphaDecision::new(ipc_types::AlphaTool::Moderate, 0.3, 7, 10.0);
-        intake.offer(&d).unwrap();
+        intake.offer(&d, 7000.0).unwrap();
         Checkpoint {
             learner: LearnerState::capture(sac),
             core: CoreState {

@@ -62,7 +62,7 @@ pub fn run(cfg: &SkeletonConfig) -> anyhow::Result<SkeletonReport> {
     );
 
     let start = Instant::now();
-    let mut intake = AlphaIntake::new(cfg.alpha_min, cfg.alpha_max);
+    let mut intake = AlphaIntake::new(cfg.alpha_min, cfg.alpha_max, None);
     let mut alpha = 0.2_f64;
     let mut seq = 0_u64;
     let mut next_summary = start + cfg.summary_interval;
@@ -74,7 +74,7 @@ pub fn run(cfg: &SkeletonConfig) -> anyhow::Result<SkeletonReport> {
         step += 1;
 
         while let Some(decision) = alpha_sub.receive()? {
-            match intake.offer(&decision) {
+            match intake.offer(&decision, mission_time_s) {
                 Ok(accepted) => {
                     if let Some(a) = accepted.alpha {
                         alpha = a;

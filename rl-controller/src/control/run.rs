@@ -177,9 +177,9 @@ struct Shell<'a> {
 
 impl Shell<'_> {
     /// Drains `<prefix>/alpha` into the core; rejections go to the record at once.
-    fn drain_alpha(&mut self, core: &mut ControllerCore) -> anyhow::Result<()> {
+    fn drain_alpha(&mut self, core: &mut ControllerCore, now_s: f64) -> anyhow::Result<()> {
         while let Some(d) = self.ports.alpha.receive()? {
-            if let Offer::Rejected(row) = core.offer(&d)
+            if let Offer::Rejected(row) = core.offer(&d, now_s)
                 && let Some(r) = self.recorder.as_mut()
             {
                 r.alpha(&row)?;
@@ -222,7 +222,7 @@ impl Shell<'_> {
                 if self.ports.node.wait(Duration::from_millis(2)).is_err() {
                     self.stop_requested = true;
                 }
-                self.drain_alpha(core)?;
+                self.drain_alpha(core, now_s)?;
             }
             core.stop_awaiting(k);
         }
@@ -302,7 +302,7 @@ pub fn run(cfg: &ControlConfig, spec: &PlantSpec) -> anyhow::Result<RunReport> {
         let now_s = shell.plant.mission_time_s();
 
         // 1. α intake, never blocking in real time.
-        shell.drain_alpha(&mut core)?;
+        shell.drain_alpha(&mut core, now_s)?;
         shell.await_decisions(&mut core, now_s)?;
         if shell.stop_requested {
             break;

@@ -85,7 +85,7 @@ impl ControllerCore {
             tracker: EpisodeTracker::new(cfg.episode.clone(), shape.limit_c),
             metrics: RunMetrics::new(),
             counters: CountersState::default(),
-            intake: AlphaIntake::new(cfg.sac.alpha_min, cfg.sac.alpha_max),
+            intake: AlphaIntake::new(cfg.sac.alpha_min, cfg.sac.alpha_max, cfg.timing.window_s),
             pending: PendingQueue::default(),
             answered: BTreeSet::new(),
             expected: BTreeSet::new(),
@@ -162,15 +162,16 @@ impl ControllerCore {
         self.cfg.mode == AlphaMode::Supervised
     }
 
-    /// Takes one decision from the supervisor: in supervised mode it is checked and, if
-    /// accepted, queued for `asked_at + latency`; a rejection is counted and returned as a row.
-    pub fn offer(&mut self, d: &AlphaDecision) -> Offer {
+    /// Takes one decision from the supervisor, received at mission time `now_s`: in supervised
+    /// mode it is checked and, if accepted, queued for `asked_at + latency`; a rejection is
+    /// counted and returned as a row.
+    pub fn offer(&mut self, d: &AlphaDecision, now_s: f64) -> Offer {
         self.state.answered.insert(d.window_id);
         if !self.supervised() {
             info!(window = d.window_id, "alpha ignored: auto mode");
             return Offer::Ignored;
         }
-        match self.state.intake.offer(d) {
+        match self.state.intake.offer(d, now_s) {
             Ok(accepted) => {
                 self.state.counters.alpha_accepted += 1;
                 let due_s = self

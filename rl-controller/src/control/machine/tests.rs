@@ -168,7 +168,7 @@ fn the_core_never_asks_to_wait_in_real_time_and_only_for_closed_windows_at_full_
                 "window 0 closed at 60 s with summaries: {asked:?}"
             );
             let d = AlphaDecision::new(AlphaTool::Moderate, 0.3, 0, 60.0);
-            assert!(matches!(core.offer(&d), Offer::Queued));
+            assert!(matches!(core.offer(&d, p.mission_time_s()), Offer::Queued));
             assert!(core.is_answered(0));
             assert!(!core.windows_to_await(p.mission_time_s()).contains(&0));
         } else {
@@ -204,7 +204,7 @@ fn telemetry_during_the_decision_wait_carries_the_real_counters() {
     }
     core.count_deadline_overrun();
     let bad = AlphaDecision::new(AlphaTool::Increase, 5.0, 0, 1.0);
-    assert!(matches!(core.offer(&bad), Offer::Rejected(_)));
+    assert!(matches!(core.offer(&bad, 3.0), Offer::Rejected(_)));
     let t = core.waiting_telemetry();
     assert_eq!(t.step, 3);
     assert_eq!(t.mission_time_s, 3.0);
@@ -298,4 +298,33 @@ fn a_checkpoint_for_other_shapes_is_refused() {
         .err()
         .unwrap();
     assert!(err.contains("replay buffer"), "{err}");
+}
+
+#[test]
+fn one_decision_from_the_future_does_not_lock_the_real_ones_out() {
+    let mut p = plant();
+    let mut core = ControllerCore::new(
+        config(AlphaMode::Supervised, f64::INFINITY),
+        PlantShape::of(&p),
+    );
+    let mut temps = p.read_sensors_c().unwrap();
+    for _ in 0..70 {
+        period(&mut core, &mut p, &mut temps);
+    }
+    let now = p.mission_time_s();
+    let rogue = AlphaDecision::new(AlphaTool::Increase, 0.5, 1_000_000_000, now);
+    let Offer::Rejected(row) = core.offer(&rogue, now) else {
+        panic!("a decision for window 10⁹ at {now} s was taken");
+    };
+    assert_eq!(row.status, "rejected:future_window");
+    let real = AlphaDecision::new(AlphaTool::Increase, 0.5, 0, 60.0);
+    assert!(matches!(core.offer(&real, now), Offer::Queued));
+    // Due 5 s after it was asked (fixed latency): applied at the next period.
+    let begin = core.begin_period(&PeriodStart {
+        now_s: now,
+        temps_c: &temps,
+        settings: p.settings(),
+    });
+    assert_eq!(begin.applied.len(), 1);
+    assert!((core.sac().alpha() - 0.5).abs() < 1e-6, "{}", core.sac().alpha());
 }

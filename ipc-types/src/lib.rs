@@ -31,6 +31,8 @@ pub mod receive;
 pub mod services;
 pub mod summary;
 pub mod telemetry;
+#[cfg(feature = "logging")]
+pub mod termination;
 pub mod validate;
 
 pub use decision::{AlphaDecision, AlphaTool};

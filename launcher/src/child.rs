@@ -163,10 +163,12 @@ impl ManagedChild {
             return Ok((status, false));
         }
         if let Ok(pid) = i32::try_from(self.child.id()) {
-            // The child may exit between try_wait and kill; ESRCH is harmless then.
-            let _ = kill(Pid::from_raw(pid), Signal::SIGTERM);
-            // A stopped (SIGSTOP) child acts on SIGTERM only once continued.
+            // The child may exit between try_wait and kill; ESRCH is harmless then. A stopped
+            // (SIGSTOP) child acts on SIGTERM only once continued: SIGCONT goes first, so the
+            // SIGTERM is the last signal it receives (iceoryx2 keeps only the last one; the
+            // children also keep their own sticky flag, `ipc_types::termination`).
             let _ = kill(Pid::from_raw(pid), Signal::SIGCONT);
+            let _ = kill(Pid::from_raw(pid), Signal::SIGTERM);
         }
         let deadline = Instant::now() + grace;
         while Instant::now() < deadline {

@@ -20,6 +20,7 @@ use ipc_types::services::{
     ALPHA_QOS, EPISODE_SUMMARY_QOS, HEARTBEAT_QOS, open_alpha, open_episode_summary,
     open_heartbeat, open_telemetry, port_error,
 };
+use ipc_types::termination::Termination;
 use ipc_types::{
     AlphaDecision, HeartbeatPublisher, Inbox, ProcessRole, ProcessState, ServiceNames,
 };
@@ -79,7 +80,16 @@ pub fn run(
         .context("cannot create the iceoryx2 node (is /dev/shm writable?)")?;
     let names = &cfg.names;
     let mut heartbeat = HeartbeatPublisher::new(&node, names, ProcessRole::Supervisor)?;
-    if !wait_for_backend(&node, &mut heartbeat, &mut worker, backend, cfg.period)? {
+    // Before the model loads: a SIGTERM during the load must not be lost to a later SIGCONT.
+    let stop = Termination::register(&node).context("installing the SIGTERM handler")?;
+    if !wait_for_backend(
+        &node,
+        &stop,
+        &mut heartbeat,
+        &mut worker,
+        backend,
+        cfg.period,
+    )? {
         let _ = heartbeat.beat(ProcessState::Stopping, 0.0);
         info!(backend, "supervisor stopped while its backend was loading");
         return Ok(SupervisorReport::default());
@@ -137,7 +147,7 @@ pub fn run(
     // Mission time at which the job in flight was asked.
     let mut asked_at_s = 0.0_f64;
 
-    'outer: while node.wait(cfg.period).is_ok() {
+    'outer: while stop.wait(&node, cfg.period) {
         let state = if worker.busy() {
             ProcessState::Busy
         } else {
@@ -247,6 +257,7 @@ pub fn run(
 /// failure (e.g. [`crate::backend::BackendError::ModelUnavailable`]) is the error.
 fn wait_for_backend(
     node: &Node<ipc::Service>,
+    stop: &Termination,
     heartbeat: &mut HeartbeatPublisher,
     worker: &mut DecisionWorker,
     backend: &str,
@@ -268,7 +279,7 @@ fn wait_for_backend(
             );
             return Ok(true);
         }
-        if node.wait(Duration::ZERO).is_err() {
+        if !stop.wait(node, Duration::ZERO) {
             return Ok(false);
         }
     }

@@ -69,7 +69,9 @@ pub fn run(cfg: &SkeletonConfig) -> anyhow::Result<SkeletonReport> {
     let mut last_end_s = 0.0_f64;
     let mut step = 0_u64;
 
-    while node.wait(cfg.period).is_ok() {
+    let stop = ipc_types::termination::Termination::register(&node)
+        .context("installing the SIGTERM handler")?;
+    while stop.wait(&node, cfg.period) {
         let mission_time_s = start.elapsed().as_secs_f64();
         step += 1;
 

@@ -392,10 +392,10 @@ fn a_stopped_supervisor_is_detected_by_its_heartbeat_and_replaced() {
 /// loads, so the launcher notices the silence by the heartbeat timeout (1 s), not the start-up
 /// timeout (600 s, longer than this test waits), kills and replaces it; SIGTERM then stops the
 /// replacement, still loading, cleanly.
+/// Regression: the replacement supervisor, still loading, must stop on the launcher's SIGTERM.
+/// It used to miss it (3 of 10 runs) when the SIGCONT sent after it overwrote iceoryx2's one
+/// signal slot; now SIGCONT goes first and the children keep a sticky termination flag.
 #[test]
-#[ignore = "flaky (3 of 10 runs on 2026-12-13): the replacement supervisor, still loading, sometimes \
-            ignores SIGTERM and is killed after the grace time; under investigation, run with \
-            `cargo test --release -p astrea-e2e --test faults -- --ignored`"]
 fn a_supervisor_stopped_while_loading_is_detected_by_its_heartbeat() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let mut run = Run::start(
@@ -438,6 +438,45 @@ fn a_supervisor_stopped_while_loading_is_detected_by_its_heartbeat() {
         .len()
             == 1
     );
+}
+
+/// SIGTERM reaches the controller whether it runs or is stopped (SIGSTOP) when the launcher
+/// stops: it writes its final checkpoint at its last step and exits on its own, never SIGKILLed
+/// (a lost SIGTERM would lose the learning since the last periodic checkpoint).
+#[test]
+fn the_controller_stops_on_sigterm_with_its_checkpoint_whether_running_or_stopped() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    for stopped in [false, true] {
+        let mut run = Run::start(
+            if stopped {
+                "ctl-term-stopped"
+            } else {
+                "ctl-term-running"
+            },
+            "backend = \"mock\"\nwindow_min = 2.0\n",
+            "initial_delay_s = 0.2\n",
+        );
+        let ctl = "rl-controller";
+        run.wait_child(ctl, "checkpoint written", 1);
+        if stopped {
+            let pid = run.pid(ctl);
+            nix::sys::signal::kill(nix::unistd::Pid::from_raw(pid as i32), Signal::SIGSTOP)
+                .unwrap();
+            std::thread::sleep(Duration::from_millis(300));
+        }
+        assert!(run.stop().success(), "{}", run.launcher.log_text());
+        let done = run.about("child stopped", ctl);
+        assert_eq!(done.len(), 1, "stopped {stopped}: {done:?}");
+        assert_eq!(done[0]["killed"], false, "stopped {stopped}: {}", done[0]);
+        let report = run.controller_report();
+        let last = events_in(&run.log(ctl), "checkpoint written");
+        assert_eq!(
+            last.last().map(|r| u64_of(r, "step")),
+            Some(u64_of(&report, "steps")),
+            "stopped {stopped}: the final checkpoint is at the last step"
+        );
+        assert_eq!(events_in(&run.log(ctl), "controller stopped").len(), 1);
+    }
 }
 
 /// A supervisor that exits at once with code 3 (its model cannot be loaded): the restarts wait

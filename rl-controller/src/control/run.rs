@@ -15,6 +15,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use iceoryx2::port::update_connections::UpdateConnections;
+use ipc_types::termination::Termination;
 use ipc_types::{ProcessRole, ProcessState, ServiceNames};
 use tracing::{info, info_span, warn};
 
@@ -172,7 +173,8 @@ struct Shell<'a> {
     supervisor_seen: Option<Instant>,
     /// α decisions of another schema version dropped so far (counted into the core).
     alpha_wrong_schema: u64,
-    stop_requested: bool,
+    /// SIGTERM/SIGINT, kept whatever signal comes after (see `ipc_types::termination`).
+    stop: Termination,
 }
 
 impl Shell<'_> {
@@ -206,7 +208,7 @@ impl Shell<'_> {
                 let alive = self
                     .supervisor_seen
                     .is_some_and(|t| t.elapsed().as_secs_f64() < loop_cfg.supervisor_stale_s);
-                if core.is_answered(k) || !alive || self.stop_requested {
+                if core.is_answered(k) || !alive || self.stop.requested() {
                     break;
                 }
                 if wait_started.elapsed().as_secs_f64() > loop_cfg.alpha_wait_max_s {
@@ -219,9 +221,7 @@ impl Shell<'_> {
                 }
                 let _ = self.ports.telemetry.send_copy(core.waiting_telemetry());
                 let _ = self.ports.heartbeat.beat(ProcessState::Running, now_s);
-                if self.ports.node.wait(Duration::from_millis(2)).is_err() {
-                    self.stop_requested = true;
-                }
+                self.stop.wait(&self.ports.node, Duration::from_millis(2));
                 self.drain_alpha(core, now_s)?;
             }
             core.stop_awaiting(k);
@@ -262,14 +262,16 @@ pub fn run(cfg: &ControlConfig, spec: &PlantSpec) -> anyhow::Result<RunReport> {
         Some(r) => Some(Recorder::create(&r.dir, r.telemetry_every_s)?),
         None => None,
     };
+    let ports = ControllerPorts::open(&cfg.names)?;
+    let stop = Termination::register(&ports.node).context("installing the SIGTERM handler")?;
     let mut shell = Shell {
         cfg,
-        ports: ControllerPorts::open(&cfg.names)?,
+        ports,
         plant,
         recorder,
         supervisor_seen: None,
         alpha_wrong_schema: 0,
-        stop_requested: false,
+        stop,
     };
     let speed_factor = match (spec, cfg.speed) {
         (PlantSpec::Sysfs(_), _) => 1.0,
@@ -304,7 +306,7 @@ pub fn run(cfg: &ControlConfig, spec: &PlantSpec) -> anyhow::Result<RunReport> {
         // 1. α intake, never blocking in real time.
         shell.drain_alpha(&mut core, now_s)?;
         shell.await_decisions(&mut core, now_s)?;
-        if shell.stop_requested {
+        if shell.stop.requested() {
             break;
         }
 
@@ -332,19 +334,15 @@ pub fn run(cfg: &ControlConfig, spec: &PlantSpec) -> anyhow::Result<RunReport> {
             if now > next_deadline {
                 core.count_deadline_overrun();
                 next_deadline = now + p;
-                // No time left to sleep, but a stop request must still be seen: iceoryx2
-                // reports SIGTERM/SIGINT only through `wait`.
-                if node.wait(Duration::ZERO).is_err() {
-                    shell.stop_requested = true;
-                }
+                // No time left to sleep, but the node is still waited on: iceoryx2 does its
+                // bookkeeping there.
+                shell.stop.wait(node, Duration::ZERO);
             } else {
-                if node.wait(next_deadline - now).is_err() {
-                    shell.stop_requested = true;
-                }
+                shell.stop.wait(node, next_deadline - now);
                 next_deadline += p;
             }
-        } else if node.wait(Duration::ZERO).is_err() {
-            shell.stop_requested = true;
+        } else {
+            shell.stop.wait(node, Duration::ZERO);
         }
 
         // 4. The outcome, then learning.
@@ -392,7 +390,7 @@ pub fn run(cfg: &ControlConfig, spec: &PlantSpec) -> anyhow::Result<RunReport> {
         if every > 0 && core.step() % every == 0 {
             shell.save(&core)?;
         }
-        if shell.stop_requested {
+        if shell.stop.requested() {
             break;
         }
     }

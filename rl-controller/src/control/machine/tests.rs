@@ -326,5 +326,9 @@ fn one_decision_from_the_future_does_not_lock_the_real_ones_out() {
         settings: p.settings(),
     });
     assert_eq!(begin.applied.len(), 1);
-    assert!((core.sac().alpha() - 0.5).abs() < 1e-6, "{}", core.sac().alpha());
+    assert!(
+        (core.sac().alpha() - 0.5).abs() < 1e-6,
+        "{}",
+        core.sac().alpha()
+    );
 }

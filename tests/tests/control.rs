@@ -214,3 +214,42 @@ fn supervised_alpha_applies_at_the_modelled_mission_time_reproducibly() {
     assert_eq!(a, b, "two runs with the same seed differ");
     assert_eq!(violations_a, violations_b);
 }
+
+/// Text logs into a pipe or a file (the launcher's per-child logs, journald) carry no ANSI
+/// escape codes; `NO_COLOR` is honoured too.
+#[test]
+fn text_logs_into_a_pipe_have_no_colour_codes() {
+    for no_color in [false, true] {
+        let prefix = unique_prefix("ansi");
+        let mut cmd = Command::new(bin("rl-controller"));
+        cmd.args([
+            "--plant",
+            "sim",
+            "--scenario",
+            "iss",
+            "--mode",
+            "auto",
+            "--speed",
+            "max",
+        ])
+        .args([
+            "--hours",
+            "0.005",
+            "--prefix",
+            &prefix,
+            "--log-format",
+            "text",
+        ]);
+        if no_color {
+            cmd.env("NO_COLOR", "1");
+        }
+        let out = cmd.output().unwrap();
+        assert!(out.status.success());
+        let text = String::from_utf8_lossy(&out.stderr);
+        assert!(text.contains("controller started"), "{text}");
+        assert!(
+            !text.contains('\u{1b}'),
+            "escape codes in piped logs:\n{text}"
+        );
+    }
+}

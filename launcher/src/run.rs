@@ -177,7 +177,15 @@ pub fn run(config_path: &Path) -> Result<u8, RunError> {
         name: "rl-controller",
         role: ProcessRole::Controller,
         program: bin_dir.join("rl-controller"),
-        args: common(cfg.controller.args()),
+        // The supervisor's window, so that the controller bounds window ids by its mission time
+        // (and, at `--speed max`, waits for each window's decision, as an experiment does).
+        args: common({
+            let mut a = cfg.controller.args();
+            if cfg.supervisor.enabled {
+                a.extend(["--window-min".into(), cfg.supervisor.window_min.to_string()]);
+            }
+            a
+        }),
         placement: cfg.controller.placement(),
         log: cfg.log_dir.join("rl-controller.log"),
         child: None,

@@ -256,14 +256,17 @@ pub fn run(cfg: &ControlConfig, spec: &PlantSpec) -> anyhow::Result<RunReport> {
     cfg.file.sac.validate()?;
     tch::set_num_threads(cfg.file.sac.threads as i32);
     info!(config = ?cfg.file.sac, mode = ?cfg.mode, "SAC hyper-parameters");
+    // The ports first, so that the launcher hears `starting` while the learner is built and a
+    // checkpoint is read (mission time is not known yet: 0).
+    let mut ports = ControllerPorts::open(&cfg.names)?;
+    let stop = Termination::register(&ports.node).context("installing the SIGTERM handler")?;
+    let _ = ports.heartbeat.beat(ProcessState::Starting, 0.0);
     let (plant, mut core) = start(cfg, spec)?;
     let shape = core.shape().clone();
     let recorder = match &cfg.record {
         Some(r) => Some(Recorder::create(&r.dir, r.telemetry_every_s)?),
         None => None,
     };
-    let ports = ControllerPorts::open(&cfg.names)?;
-    let stop = Termination::register(&ports.node).context("installing the SIGTERM handler")?;
     let mut shell = Shell {
         cfg,
         ports,

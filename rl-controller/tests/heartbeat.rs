@@ -1,0 +1,76 @@
+//! The controller's heartbeat states as the launcher and any client see them: `starting` while
+//! it builds the learner, `running` while it controls, `stopping` on the way out.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+use iceoryx2::prelude::*;
+use ipc_types::services::{HEARTBEAT_QOS, open_heartbeat};
+use ipc_types::{Inbox, ProcessRole, ProcessState, ServiceNames};
+
+#[test]
+fn the_controller_beats_starting_then_running_then_stopping() {
+    let names = ServiceNames::new(&format!("hb-states-{}", std::process::id())).unwrap();
+    let node = NodeBuilder::new().create::<ipc::Service>().unwrap();
+    let sub = open_heartbeat(&node, &names)
+        .unwrap()
+        .subscriber_builder()
+        .buffer_size(HEARTBEAT_QOS.max_buffer)
+        .create()
+        .unwrap();
+    let mut inbox = Inbox::new(sub, names.heartbeat());
+    let mut child = Command::new(env!("CARGO_BIN_EXE_rl-controller"))
+        .args([
+            "--plant",
+            "sim",
+            "--scenario",
+            "iss",
+            "--mode",
+            "auto",
+            "--speed",
+            "2000",
+        ])
+        .args([
+            "--hours",
+            "0.005",
+            "--prefix",
+            names.prefix(),
+            "--log-format",
+            "json",
+        ])
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut states: Vec<ProcessState> = Vec::new();
+    let deadline = Instant::now() + Duration::from_secs(120);
+    let exited = loop {
+        while let Some(hb) = inbox.receive().unwrap() {
+            if hb.role() == Some(ProcessRole::Controller)
+                && let Some(s) = hb.state()
+                && states.last() != Some(&s)
+            {
+                states.push(s);
+            }
+        }
+        if let Some(status) = child.try_wait().unwrap() {
+            break status;
+        }
+        assert!(Instant::now() < deadline, "the controller did not finish");
+        std::thread::sleep(Duration::from_millis(1));
+    };
+    while let Some(hb) = inbox.receive().unwrap() {
+        if let Some(s) = hb.state().filter(|s| states.last() != Some(s)) {
+            states.push(s);
+        }
+    }
+    assert!(exited.success());
+    assert_eq!(
+        states,
+        [
+            ProcessState::Starting,
+            ProcessState::Running,
+            ProcessState::Stopping
+        ]
+    );
+}

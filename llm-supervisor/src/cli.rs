@@ -54,6 +54,12 @@ pub struct Cli {
     #[arg(long)]
     pub window_s: Option<f64>,
 
+    /// After a restart, a window that closed at most this many seconds of mission time before
+    /// start-up, with no decision seen, is still decided; an older one is lost (default: half
+    /// a window, the latest a decision still lands in the next window).
+    #[arg(long)]
+    pub recover_within_s: Option<f64>,
+
     /// Mock backend: the scripted decisions, e.g. "increase:0.56,moderate:0.3,keep,reset".
     #[arg(long, default_value = DEFAULT_SCRIPT, conflicts_with = "mock_file")]
     pub mock_script: String,
@@ -237,6 +243,10 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     if !(window_s.is_finite() && window_s > 0.0) {
         bail!("the window must be a positive number of seconds (got {window_s})");
     }
+    let recover_within_s = cli.recover_within_s.unwrap_or(window_s / 2.0);
+    if !(recover_within_s.is_finite() && recover_within_s >= 0.0) {
+        bail!("--recover-within-s must be a number of seconds >= 0 (got {recover_within_s})");
+    }
     let names = ServiceNames::new(&cli.prefix)?;
     let worker = match cli.backend {
         BackendKind::Mock => {
@@ -276,6 +286,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     let cfg = SupervisorConfig {
         names,
         window_s,
+        recover_within_s,
         period: Duration::from_millis(cli.period_ms),
         exit_after_decisions: cli.exit_after_decisions,
         startup_wait: Duration::from_millis(100),

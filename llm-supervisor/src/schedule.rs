@@ -3,15 +3,20 @@
 //!
 //! Rules, in the order they are applied to a window as it closes:
 //!
-//! 1. **Recovered, not redecided.** After a (re)start, the summary history (1024 samples) replays
+//! 1. **Recovered, decided once.** After a (re)start, the summary history (1024 samples) replays
 //!    past episodes, so windows that closed before this process started close again here.
-//!    A window is *past* when it ended at or before the mission time first seen at start-up (from
-//!    the controller's telemetry or heartbeat, read before any summary), or when a decision for
-//!    it or a later window is already on `<prefix>/alpha` (its history of 8 holds the decisions
-//!    of any other live publisher). Past windows are counted and logged, never decided: the
-//!    previous incarnation either decided them or was not there to answer in time, and an answer
-//!    now would be about the past (the controller would also refuse a window it has applied).
-//!    The window that is open at start-up is recovered from the history and decided normally.
+//!    A window for which a decision (for it or a later window) is already on `<prefix>/alpha`
+//!    (its history of 8 holds the decisions of any other live publisher) is *past*: counted,
+//!    never decided again. A window that ended before the mission time first seen at start-up
+//!    (from the controller's telemetry or heartbeat, read before any summary) is decided if it
+//!    ended at most the *freshness bound* before it (default half a window: a decision that
+//!    late still lands in the next window, and a supervisor killed while inferring would
+//!    otherwise leave a whole window, with 90-minute windows an orbit, unsupervised); an older
+//!    one is *lost*: counted and logged, not decided, its answer would be about the past. A
+//!    decision of the dead incarnation is not on the service any more (its publisher died with
+//!    it), so a window it had decided within the bound may be decided again: the controller
+//!    refuses the repeat (`already_accepted`). The window that is open at start-up is
+//!    recovered from the history and decided normally.
 //! 2. **Empty → keep.** A window without episodes makes no model call; it is logged as keep.
 //! 3. **No pile-up.** One inference at a time. A window that closes while the worker is busy
 //!    waits; if another closes before the worker is free, only the newest waits and the older one
@@ -26,8 +31,10 @@ use crate::window::{Offer, WindowCollector, WindowStats};
 pub enum Closed {
     /// No episodes: no model call, keep.
     Empty(u64),
-    /// Closed before this process started, or already decided (rule 1).
+    /// Already decided (rule 1).
     Past(u64),
+    /// Closed longer than the freshness bound before this process started (rule 1).
+    Lost(u64),
     /// Waiting for the worker.
     Queued(u64),
     /// Replaced in the queue by a newer window (rule 3).
@@ -39,8 +46,10 @@ pub enum Closed {
 pub struct ScheduleCounts {
     /// Empty windows.
     pub empty: u64,
-    /// Windows not decided because they were past at start or already decided.
+    /// Windows not decided because a decision for them (or a later one) was already seen.
     pub past: u64,
+    /// Windows not decided because they closed longer than the freshness bound before start-up.
+    pub lost: u64,
     /// Windows skipped because a newer one closed while the worker was busy.
     pub skipped_busy: u64,
 }
@@ -54,6 +63,8 @@ pub struct Schedule {
     settled: bool,
     /// Newest window with a decision on the α service.
     decided: Option<u64>,
+    /// How long before start-up a window may have closed and still be decided, s.
+    recover_s: f64,
     /// Newest mission time seen, s.
     now_s: f64,
     queued: Option<WindowStats>,
@@ -62,17 +73,26 @@ pub struct Schedule {
 }
 
 impl Schedule {
-    /// Windows of `window_s` seconds of mission time.
+    /// Windows of `window_s` seconds of mission time; a window that closed up to half a window
+    /// before start-up is still decided (see [`Schedule::with_freshness`]).
     pub fn new(window_s: f64) -> Self {
         Self {
             collector: WindowCollector::new(window_s),
             start_s: None,
             settled: false,
             decided: None,
+            recover_s: window_s / 2.0,
             now_s: 0.0,
             queued: None,
             counts: ScheduleCounts::default(),
         }
+    }
+
+    /// The freshness bound: a window that closed up to `recover_s` seconds of mission time
+    /// before start-up is decided, an older one is lost (rule 1).
+    pub fn with_freshness(mut self, recover_s: f64) -> Self {
+        self.recover_s = recover_s;
+        self
     }
 
     /// The window collector (for its drop counters).
@@ -143,8 +163,12 @@ impl Schedule {
     }
 
     fn is_past(&self, w: &WindowStats) -> bool {
-        self.start_s.is_some_and(|t0| w.end_s <= t0)
-            || self.decided.is_some_and(|d| w.window_id <= d)
+        self.decided.is_some_and(|d| w.window_id <= d)
+    }
+
+    fn is_lost(&self, w: &WindowStats) -> bool {
+        self.start_s
+            .is_some_and(|t0| w.end_s <= t0 && t0 - w.end_s > self.recover_s)
     }
 
     fn close(&mut self, windows: Vec<WindowStats>) -> Vec<Closed> {
@@ -154,6 +178,9 @@ impl Schedule {
             if self.is_past(&w) {
                 self.counts.past += 1;
                 out.push(Closed::Past(id));
+            } else if self.is_lost(&w) {
+                self.counts.lost += 1;
+                out.push(Closed::Lost(id));
             } else if w.is_empty() {
                 self.counts.empty += 1;
                 out.push(Closed::Empty(id));
@@ -211,8 +238,9 @@ mod tests {
     }
 
     #[test]
-    fn after_a_restart_windows_closed_before_start_are_not_decided_again() {
-        // The controller's clock says 25 s at start-up: windows 0 and 1 are past.
+    fn after_a_restart_a_recent_window_is_decided_and_an_older_one_is_lost() {
+        // The controller's clock says 25 s at start-up; windows of 10 s, freshness half a
+        // window: window 1 (closed at 20 s) is recent, window 0 (closed at 10 s) is lost.
         let mut s = Schedule::new(10.0);
         s.observe_time(25.0);
         s.settle();
@@ -221,13 +249,22 @@ mod tests {
         for (seq, t) in [(0, 2.0), (1, 8.0), (2, 12.0), (3, 21.0), (4, 24.0)] {
             events.extend(s.offer(summary(seq, t)).1);
         }
-        assert_eq!(events, vec![Closed::Past(0), Closed::Past(1)]);
-        assert!(s.take_queued().is_none());
+        assert_eq!(events, vec![Closed::Lost(0), Closed::Queued(1)]);
+        assert_eq!(s.take_queued().unwrap().episodes, 1);
         // Window 2 is decided when it closes, with both of its recovered episodes.
         s.observe_time(30.0);
         assert_eq!(s.tick(), vec![Closed::Queued(2)]);
         assert_eq!(s.take_queued().unwrap().episodes, 2);
-        assert_eq!(s.counts.past, 2);
+        assert_eq!((s.counts.lost, s.counts.past), (1, 0));
+        // A tighter bound loses window 1 too.
+        let mut tight = Schedule::new(10.0).with_freshness(4.0);
+        tight.observe_time(25.0);
+        tight.settle();
+        let mut events = Vec::new();
+        for (seq, t) in [(2, 12.0), (3, 21.0)] {
+            events.extend(tight.offer(summary(seq, t)).1);
+        }
+        assert_eq!(events, vec![Closed::Lost(0), Closed::Lost(1)]);
     }
 
     #[test]

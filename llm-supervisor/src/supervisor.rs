@@ -37,6 +37,9 @@ pub struct SupervisorConfig {
     pub names: ServiceNames,
     /// Window length in mission time, s.
     pub window_s: f64,
+    /// After a restart, windows that closed at most this long before start-up are still
+    /// decided, s of mission time (the CLI's default: half a window).
+    pub recover_within_s: f64,
     /// Loop period.
     pub period: Duration,
     /// Stop after publishing this many decisions (None: until signalled).
@@ -59,8 +62,10 @@ pub struct SupervisorReport {
     pub failures: u64,
     /// Summaries received and accepted into a window.
     pub summaries: u64,
-    /// Windows closed before start-up or already decided (not decided again).
+    /// Windows already decided (not decided again).
     pub past_windows: u64,
+    /// Windows that closed longer than `recover_within_s` before start-up (not decided).
+    pub lost_windows: u64,
     /// Windows skipped because a newer one closed while the model was busy.
     pub skipped_busy: u64,
     /// Summaries dropped for their schema version.
@@ -141,7 +146,7 @@ pub fn run(
         "supervisor started"
     );
 
-    let mut sched = Schedule::new(cfg.window_s);
+    let mut sched = Schedule::new(cfg.window_s).with_freshness(cfg.recover_within_s);
     let mut report = SupervisorReport::default();
     let started = Instant::now();
     // Mission time at which the job in flight was asked.
@@ -234,6 +239,7 @@ pub fn run(
     let _ = heartbeat.beat(ProcessState::Stopping, sched.now_s());
     report.empty_windows = sched.counts.empty;
     report.past_windows = sched.counts.past;
+    report.lost_windows = sched.counts.lost;
     report.skipped_busy = sched.counts.skipped_busy;
     report.wrong_schema = summary_sub.wrong_schema() + sched.collector().wrong_schema;
     info!(
@@ -242,6 +248,7 @@ pub fn run(
         empty_windows = report.empty_windows,
         failures = report.failures,
         past_windows = report.past_windows,
+        lost_windows = report.lost_windows,
         skipped_busy = report.skipped_busy,
         duplicates = sched.collector().duplicates,
         wrong_schema = report.wrong_schema,
@@ -289,9 +296,10 @@ fn log_closed(events: &[Closed]) {
     for e in events {
         match *e {
             Closed::Empty(window) => info!(window, "empty window: no model call, keep"),
-            Closed::Past(window) => info!(
+            Closed::Past(window) => info!(window, "window already decided: not decided again"),
+            Closed::Lost(window) => warn!(
                 window,
-                "window closed before start-up or already decided: not decided again"
+                "window closed too long before start-up: lost to the restart, not decided"
             ),
             Closed::Skipped(window) => warn!(
                 window,

@@ -154,6 +154,7 @@ fn start_loading(
     let cfg = SupervisorConfig {
         names: names.clone(),
         window_s,
+        recover_within_s: window_s / 2.0,
         period: Duration::from_millis(5),
         exit_after_decisions: Some(exit_after),
         startup_wait: Duration::from_millis(100),
@@ -246,23 +247,29 @@ fn a_late_inference_is_published_late_and_the_newest_window_comes_next() {
 }
 
 #[test]
-fn after_a_restart_past_windows_are_not_decided_again() {
+fn after_a_restart_a_recent_window_is_decided_and_an_older_one_is_lost() {
     let names = prefix("restart");
     let mut ctl = FakeController::new(&names);
     // Before the supervisor (re)starts: episodes in windows 0, 1 and the open window 2, and
-    // mission time at 2.5 s.
-    for t in [0.2, 0.8, 1.3, 2.1, 2.4] {
+    // mission time at 2.2 s.
+    for t in [0.2, 0.8, 1.3, 2.1, 2.15] {
         ctl.summary(t, ipc_types::SCHEMA_VERSION);
     }
-    ctl.time(2.5);
-    let (calls, h) = start(&names, 1.0, Duration::ZERO, 1);
-    // The recovered history closes windows 0 and 1 (past); window 2 closes at 3 s.
-    let (decisions, _) = drive(&mut ctl, &h, 2.5, 0.01, |_, _| {});
+    ctl.time(2.2);
+    let (calls, h) = start(&names, 1.0, Duration::ZERO, 2);
+    // The recovered history closes window 0 (ended 1.2 s before start-up: lost) and window 1
+    // (0.2 s, within half a window: decided); window 2 closes at 3 s. Mission time advances
+    // slowly (1 ms per 5 ms), so start-up sees it well within the bound.
+    let (decisions, _) = drive(&mut ctl, &h, 2.2, 0.001, |_, _| {});
     let report = h.join().unwrap();
-    assert_eq!(decisions.len(), 1, "{report:?}");
-    assert_eq!(decisions[0].window_id, 2, "{report:?}");
-    assert_eq!(report.past_windows, 2, "{report:?}");
-    assert_eq!(calls.load(Ordering::SeqCst), 1);
+    let windows: Vec<u64> = decisions.iter().map(|d| d.window_id).collect();
+    assert_eq!(windows, [1, 2], "{report:?}");
+    assert_eq!(
+        (report.lost_windows, report.past_windows),
+        (1, 0),
+        "{report:?}"
+    );
+    assert_eq!(calls.load(Ordering::SeqCst), 2);
     // The episodes of the open window were recovered from the history.
     assert_eq!(report.summaries, 5, "{report:?}");
 }

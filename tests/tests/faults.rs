@@ -236,7 +236,9 @@ fn supervisor_killed_repeatedly_controller_unaffected_summaries_recovered_decisi
         "too few episodes to mean anything: {surely_in}"
     );
 
-    // Phase C: kill while inferring the next window, then decisions resume.
+    // Phase C: kill while inferring the next window: the restarted supervisor decides that
+    // window (it closed within the freshness bound, half a window, before the restart), and
+    // decisions go on after it.
     let asked = wait_until(PATIENCE, "window 1 asked", || {
         events_in(&sup_log, "window closed, asking the model")
             .into_iter()
@@ -245,22 +247,26 @@ fn supervisor_killed_repeatedly_controller_unaffected_summaries_recovered_decisi
     let inferring = u64_of(&asked, "window");
     kill9(run.pid(sup));
     run.wait_about("child started", sup, 5);
-    let resumed = wait_until(
+    wait_until(
         PATIENCE,
-        "a decision after the kill during inference",
+        "the killed window's decision after the restart",
         || {
             events_in(&sup_log, "decision published")
                 .into_iter()
-                .find(|r| u64_of(r, "window") > inferring)
+                .find(|r| u64_of(r, "window") == inferring)
         },
     );
-    let _ = resumed;
+    wait_until(PATIENCE, "a decision after that one", || {
+        events_in(&sup_log, "decision published")
+            .into_iter()
+            .find(|r| u64_of(r, "window") > inferring)
+    });
 
     let status = run.stop();
     assert!(status.success(), "{status}\n{}", run.launcher.log_text());
 
-    // No window decided twice across the five incarnations; the one killed while inferring was
-    // not decided (its answer died with it, and the restart does not re-decide the past).
+    // No window decided twice across the five incarnations, and none lost: the one killed
+    // while inferring was decided by the next incarnation, and the controller applied it.
     let windows: Vec<u64> = events_in(&sup_log, "decision published")
         .iter()
         .map(|r| u64_of(r, "window"))
@@ -269,7 +275,12 @@ fn supervisor_killed_repeatedly_controller_unaffected_summaries_recovered_decisi
         windows.windows(2).all(|w| w[0] < w[1]),
         "decided twice or out of order: {windows:?}"
     );
-    assert!(!windows.contains(&inferring), "{windows:?}");
+    assert!(windows.contains(&inferring), "{windows:?}");
+    let applied: Vec<u64> = events_in(&run.log("rl-controller"), "alpha applied")
+        .iter()
+        .map(|r| u64_of(r, "window"))
+        .collect();
+    assert!(applied.contains(&inferring), "applied {applied:?}");
 
     // The controller: one incarnation throughout, and it went on ending episodes while no
     // supervisor ran (between each death and the next start). Its deadline overruns are not

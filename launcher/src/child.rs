@@ -114,6 +114,10 @@ impl ManagedChild {
         let err = out.try_clone().map_err(log_err)?;
         let mut cmd = Command::new(program);
         cmd.args(args).stdin(Stdio::null()).stdout(out).stderr(err);
+        // systemd's notification socket is the launcher's alone.
+        for var in crate::notify::ENV_VARS {
+            cmd.env_remove(var);
+        }
         configure(&mut cmd);
         let child = cmd.spawn().map_err(|source| ChildError::Spawn {
             name: name.to_owned(),

@@ -14,6 +14,7 @@ pub mod cli;
 pub mod config;
 pub mod failsafe;
 pub mod liveness;
+pub mod notify;
 pub mod restart;
 pub mod round_trip;
 pub mod run;

@@ -17,7 +17,7 @@ use std::time::Duration;
 
 use iceoryx2::prelude::*;
 use ipc_types::services::{HEARTBEAT_QOS, ServiceError, open_heartbeat, port_error};
-use ipc_types::{Heartbeat, Inbox, ProcessRole, ServiceNames};
+use ipc_types::{Heartbeat, Inbox, ProcessRole, ProcessState, ServiceNames};
 
 /// Why a child is considered dead although its process exists.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -111,13 +111,13 @@ impl Heartbeats {
         })
     }
 
-    /// Every beat received since the last call, as (role, pid); beats of another schema version
-    /// (dropped and counted by the [`Inbox`]) or an unknown role are skipped.
-    pub fn drain(&mut self) -> Result<Vec<(ProcessRole, u32)>, String> {
+    /// Every beat received since the last call, as (role, pid, state); beats of another schema
+    /// version (dropped and counted by the [`Inbox`]) or an unknown role are skipped.
+    pub fn drain(&mut self) -> Result<Vec<(ProcessRole, u32, Option<ProcessState>)>, String> {
         let mut out = Vec::new();
         while let Some(hb) = self.sub.receive().map_err(|e| e.to_string())? {
             if let Some(role) = hb.role() {
-                out.push((role, hb.pid));
+                out.push((role, hb.pid, hb.state()));
             }
         }
         Ok(out)

@@ -22,7 +22,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use iceoryx2::prelude::*;
-use ipc_types::{ProcessRole, ServiceNames};
+use ipc_types::{ProcessRole, ProcessState, ServiceNames};
 use std::os::unix::process::ExitStatusExt;
 use tracing::{error, info, warn};
 
@@ -31,6 +31,7 @@ use crate::child::{ChildError, ManagedChild};
 use crate::config::{Config, ConfigError, Placement, PlantKind};
 use crate::failsafe;
 use crate::liveness::{Heartbeats, Silence, Watch};
+use crate::notify::Notifier;
 use crate::restart::{RestartTracker, secs};
 
 /// Stopped on SIGTERM/SIGINT; every child stopped and reaped.
@@ -103,6 +104,8 @@ struct Slot {
     starts: u64,
     /// Write the fail-safe state when this child dies.
     failsafe: bool,
+    /// The current child has beaten `running` (or `busy`).
+    running: bool,
 }
 
 /// Loads the config and checks it against this machine; returns it with the binaries' directory.
@@ -195,6 +198,7 @@ pub fn run(config_path: &Path) -> Result<u8, RunError> {
         tracker: RestartTracker::new(cfg.restart.clone()),
         starts: 0,
         failsafe: cfg.controller.plant == PlantKind::Sysfs,
+        running: false,
     }];
     if cfg.supervisor.enabled {
         slots.push(Slot {
@@ -211,6 +215,7 @@ pub fn run(config_path: &Path) -> Result<u8, RunError> {
             tracker: RestartTracker::new(cfg.restart.clone()),
             starts: 0,
             failsafe: false,
+            running: false,
         });
     }
     info!(
@@ -222,6 +227,7 @@ pub fn run(config_path: &Path) -> Result<u8, RunError> {
         "launcher started"
     );
 
+    let mut notifier = Notifier::from_env();
     let origin = Instant::now();
     // iceoryx2's wait also ends on a termination request.
     while node.wait(TICK).is_ok() {
@@ -231,16 +237,31 @@ pub fn run(config_path: &Path) -> Result<u8, RunError> {
         let now = origin.elapsed();
         match heartbeats.drain() {
             Ok(beats) => {
-                for (role, pid) in beats {
+                for (role, pid, state) in beats {
                     for s in slots.iter_mut().filter(|s| s.role == role) {
                         if let Some(w) = s.watch.as_mut() {
                             w.beat(pid, now);
+                        }
+                        let current = s.child.as_ref().is_some_and(|c| c.pid() == pid);
+                        if current
+                            && matches!(state, Some(ProcessState::Running | ProcessState::Busy))
+                        {
+                            s.running = true;
                         }
                     }
                 }
             }
             Err(e) => warn!(error = e, "cannot read heartbeats"),
         }
+        // Ready once every child runs, or has failed its first start and waits for its restart
+        // (a supervisor without its model must not keep the controller's service "starting").
+        if slots
+            .iter()
+            .all(|s| s.running || (s.starts > 0 && s.child.is_none()))
+        {
+            notifier.ready();
+        }
+        notifier.tick(Instant::now());
         while let Ok(Some(t)) = telemetry.receive() {
             seen.observe(&t);
         }
@@ -254,6 +275,7 @@ pub fn run(config_path: &Path) -> Result<u8, RunError> {
         "SIGTERM"
     };
     info!(signal, "stopping");
+    notifier.stopping();
     let grace = secs(cfg.shutdown.grace_s);
     // Controller first: it writes its checkpoint, and its last summaries reach the supervisor.
     for slot in &mut slots {
@@ -423,6 +445,7 @@ fn start(slot: &mut Slot, now: Duration) {
                 secs(placement.startup_timeout_s),
             ));
             slot.child = Some(child);
+            slot.running = false;
         }
         Err(e) => {
             error!(name = slot.name, error = %e, "cannot start child");

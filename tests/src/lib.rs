@@ -69,10 +69,16 @@ pub struct Proc {
 impl Proc {
     /// Starts `bin(name) args…` with `--log-format json`, logging into `dir/<name>.log`.
     pub fn start(name: &str, args: &[&str], dir: &Path) -> Self {
+        Self::start_env(name, args, dir, &[])
+    }
+
+    /// As [`Proc::start`], with extra environment variables.
+    pub fn start_env(name: &str, args: &[&str], dir: &Path, env: &[(&str, &str)]) -> Self {
         let log = dir.join(format!("{name}-{}.log", std::process::id()));
         let out = File::create(&log).expect("create log file");
         let child = Command::new(bin(name))
             .args(args)
+            .envs(env.iter().copied())
             .args(["--log-format", "json"])
             .stdin(Stdio::null())
             .stdout(Stdio::null())

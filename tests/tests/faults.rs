@@ -44,7 +44,7 @@ impl Run {
         std::fs::write(dir.path().join("plant.toml"), "[episode]\nstep_cap = 15\n").unwrap();
         let file =
             format!("plant_config = \"{d}/plant.toml\"\n[control]\ncheckpoint_every_steps = 50\n");
-        Self::start_in(dir, test, controller, &file, supervisor, restart)
+        Self::start_in(dir, test, controller, &file, supervisor, restart, &[])
     }
 
     /// As [`Run::start_with`], with the controller's own config file `controller_file`.
@@ -55,6 +55,7 @@ impl Run {
         controller_file: &str,
         supervisor: &str,
         restart: &str,
+        env: &[(&str, &str)],
     ) -> Self {
         let prefix = unique_prefix(test);
         let d = dir.path().display();
@@ -85,10 +86,11 @@ grace_s = 20.0
         );
         let path = dir.path().join("astrea.toml");
         std::fs::write(&path, config).unwrap();
-        let launcher = Proc::start(
+        let launcher = Proc::start_env(
             "astrea",
             &["run", "--config", path.to_str().unwrap()],
             dir.path(),
+            env,
         );
         Self {
             dir,
@@ -490,6 +492,101 @@ fn the_controller_stops_on_sigterm_with_its_checkpoint_whether_running_or_stoppe
     }
 }
 
+/// Under systemd (`Type=notify`, `WatchdogSec=`): the launcher says READY=1 once both children
+/// beat `running`, pings WATCHDOG=1 at half the interval while it supervises, and STOPPING=1
+/// when it stops; the children never see the socket. The socket is the test's own.
+#[test]
+fn the_launcher_speaks_sd_notify_ready_watchdog_stopping() {
+    use std::os::unix::net::UnixDatagram;
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let sock_dir = tempfile::tempdir().unwrap();
+    let sock_path = sock_dir.path().join("notify.sock");
+    let sock = UnixDatagram::bind(&sock_path).unwrap();
+    sock.set_read_timeout(Some(Duration::from_millis(200)))
+        .unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path().display();
+    std::fs::write(dir.path().join("plant.toml"), "[episode]\nstep_cap = 15\n").unwrap();
+    let file = format!("plant_config = \"{d}/plant.toml\"\n");
+    // A watchdog of 1 s: pings every 0.5 s.
+    let mut run = Run::start_in(
+        dir,
+        "notify",
+        "cpus = []\n",
+        &file,
+        "backend = \"mock\"\nwindow_min = 2.0\n",
+        "initial_delay_s = 0.2\n",
+        &[
+            ("NOTIFY_SOCKET", sock_path.to_str().unwrap()),
+            ("WATCHDOG_USEC", "1000000"),
+        ],
+    );
+    let mut got: Vec<(std::time::Instant, String)> = Vec::new();
+    let mut buf = [0u8; 256];
+    let mut receive = |got: &mut Vec<(std::time::Instant, String)>| {
+        if let Ok(n) = sock.recv(&mut buf) {
+            let text = String::from_utf8_lossy(&buf[..n]).trim().to_owned();
+            got.push((std::time::Instant::now(), text));
+        }
+    };
+    wait_until(PATIENCE, "READY=1", || {
+        receive(&mut got);
+        got.iter().any(|(_, m)| m == "READY=1").then_some(())
+    });
+    // By then both children run, without the launcher's notification variables.
+    for child in ["rl-controller", "llm-supervisor"] {
+        let environ = std::fs::read(format!("/proc/{}/environ", run.pid(child))).unwrap();
+        let environ = String::from_utf8_lossy(&environ);
+        assert!(environ.contains("PATH="), "{child}: environment not read");
+        assert!(
+            !environ.contains("NOTIFY_SOCKET"),
+            "{child} inherited NOTIFY_SOCKET"
+        );
+        assert!(
+            !environ.contains("WATCHDOG_USEC"),
+            "{child} inherited WATCHDOG_USEC"
+        );
+    }
+    let ready_at = got
+        .iter()
+        .find(|(_, m)| m == "READY=1")
+        .map(|(t, _)| *t)
+        .unwrap();
+    while got
+        .iter()
+        .filter(|(t, m)| m == "WATCHDOG=1" && *t > ready_at)
+        .count()
+        < 4
+    {
+        receive(&mut got);
+    }
+    assert!(run.stop().success(), "{}", run.launcher.log_text());
+    for _ in 0..10 {
+        receive(&mut got);
+    }
+    let messages: Vec<&str> = got.iter().map(|(_, m)| m.as_str()).collect();
+    assert_eq!(
+        messages.iter().filter(|m| **m == "READY=1").count(),
+        1,
+        "{messages:?}"
+    );
+    assert!(messages.contains(&"STOPPING=1"), "{messages:?}");
+    // Pings at half the interval: four after READY took about 2 s, not 0.2 (every tick).
+    let pings: Vec<_> = got
+        .iter()
+        .filter(|(_, m)| m == "WATCHDOG=1")
+        .map(|(t, _)| *t)
+        .collect();
+    let gaps: Vec<f64> = pings
+        .windows(2)
+        .map(|w| (w[1] - w[0]).as_secs_f64())
+        .collect();
+    assert!(
+        gaps.iter().all(|g| *g > 0.3 && *g < 1.0),
+        "ping gaps {gaps:?}"
+    );
+}
+
 /// A supervisor that exits at once with code 3 (its model cannot be loaded): the restarts wait
 /// the model-unavailable delay, then the intensity cap slows them down; never sooner than
 /// scheduled; the controller is unaffected.
@@ -629,6 +726,7 @@ fn a_dead_sysfs_controller_gets_the_failsafe_state_before_its_restart() {
         &controller_file,
         "enabled = false\n",
         &format!("initial_delay_s = 0.2\n{failsafe}"),
+        &[],
     );
     let ctl = "rl-controller";
     run.wait_about("child started", ctl, 2);

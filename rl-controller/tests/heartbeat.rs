@@ -20,25 +20,12 @@ fn the_controller_beats_starting_then_running_then_stopping() {
         .create()
         .unwrap();
     let mut inbox = Inbox::new(sub, names.heartbeat());
+    let run = format!(
+        "--plant sim --scenario iss --speed 2000 --hours 0.005 --log-format json --prefix {}",
+        names.prefix()
+    );
     let mut child = Command::new(env!("CARGO_BIN_EXE_rl-controller"))
-        .args([
-            "--plant",
-            "sim",
-            "--scenario",
-            "iss",
-            "--mode",
-            "auto",
-            "--speed",
-            "2000",
-        ])
-        .args([
-            "--hours",
-            "0.005",
-            "--prefix",
-            names.prefix(),
-            "--log-format",
-            "json",
-        ])
+        .args(run.split(' '))
         .stderr(std::process::Stdio::null())
         .spawn()
         .unwrap();

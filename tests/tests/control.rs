@@ -222,24 +222,8 @@ fn text_logs_into_a_pipe_have_no_colour_codes() {
     for no_color in [false, true] {
         let prefix = unique_prefix("ansi");
         let mut cmd = Command::new(bin("rl-controller"));
-        cmd.args([
-            "--plant",
-            "sim",
-            "--scenario",
-            "iss",
-            "--mode",
-            "auto",
-            "--speed",
-            "max",
-        ])
-        .args([
-            "--hours",
-            "0.005",
-            "--prefix",
-            &prefix,
-            "--log-format",
-            "text",
-        ]);
+        let run = format!("--plant sim --scenario iss --speed max --hours 0.005 --prefix {prefix}");
+        cmd.args(run.split(' ')).args(["--log-format", "text"]);
         if no_color {
             cmd.env("NO_COLOR", "1");
         }

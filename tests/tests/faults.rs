@@ -587,6 +587,114 @@ fn the_launcher_speaks_sd_notify_ready_watchdog_stopping() {
     );
 }
 
+/// The flight path end to end without hardware: the sysfs twin (the simulated ISS plant behind
+/// a sysfs tree, `astrea plant --twin`) driven by the real `astrea run` with `plant = "sysfs"`:
+/// the controller acts through the twin's files; kill -9 of the supervisor leaves them to the
+/// controller (no fail-safe); kill -9 of the controller puts them in the safe state before the
+/// restart (asserted on the files), and the restarted controller resumes.
+#[test]
+fn the_flight_path_drives_the_sysfs_twin_and_the_failsafe_writes_its_files() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("twin");
+    let r = root.display().to_string();
+    // 20× real time: the controller's 1 s period becomes 50 ms of wall time.
+    let twin = Proc::start(
+        "astrea",
+        &[
+            "plant",
+            "--scenario",
+            "iss",
+            "--twin",
+            &r,
+            "--speed",
+            "20",
+            "--hours",
+            "4",
+        ],
+        dir.path(),
+    );
+    let zone = root.join("sys/class/thermal/thermal_zone0/temp");
+    wait_until(PATIENCE, "the twin's tree", || zone.exists().then_some(()));
+    let cpu = |n: usize, f: &str| {
+        std::fs::read_to_string(root.join(format!("sys/devices/system/cpu/cpu{n}/{f}")))
+            .unwrap()
+            .trim()
+            .to_owned()
+    };
+    let (lowest, top) = (
+        cpu(1, "cpufreq/cpuinfo_min_freq"),
+        cpu(1, "cpufreq/cpuinfo_max_freq"),
+    );
+    let controller_file = format!(
+        "[sysfs]\nroot = \"{r}\"\ncontrol_period_s = 0.05\n[control]\ncheckpoint_every_steps = 20\n"
+    );
+    let managed: Vec<String> = (1..16).map(|c| c.to_string()).collect();
+    let failsafe = format!(
+        "[failsafe]\nsysfs_root = \"{r}\"\nmanaged_cpus = [{}]\n",
+        managed.join(", ")
+    );
+    let mut run = Run::start_in(
+        dir,
+        "twin",
+        "plant = \"sysfs\"\ncpus = []\n",
+        &controller_file,
+        "backend = \"mock\"\nwindow_min = 0.1\n",
+        &format!("initial_delay_s = 3.0\n{failsafe}"),
+        &[],
+    );
+    let ctl = "rl-controller";
+    let sup = "llm-supervisor";
+    run.wait_child(ctl, "checkpoint written", 2);
+    // The controller acts through the files (warm-up actions: random caps and hotplug).
+    let caps: Vec<String> = (1..16)
+        .map(|c| cpu(c, "cpufreq/scaling_max_freq"))
+        .collect();
+    let online: Vec<String> = (1..16).map(|c| cpu(c, "online")).collect();
+    assert!(
+        caps.iter().any(|c| *c != top && *c != lowest) || online.iter().any(|o| o == "0"),
+        "the controller wrote nothing: caps {caps:?}, online {online:?}"
+    );
+    assert!(cpu(1, "cpufreq/scaling_cur_freq").parse::<u32>().is_ok());
+
+    // kill -9 of the supervisor: restarted, no fail-safe, the controller runs on.
+    let first_ctl = run.pid(ctl);
+    kill9(run.pid(sup));
+    run.wait_about("child started", sup, 2);
+    let checkpoints = events_in(&run.log(ctl), "checkpoint written").len();
+    wait_until(PATIENCE, "the controller going on", || {
+        (events_in(&run.log(ctl), "checkpoint written").len() > checkpoints).then_some(())
+    });
+    assert!(
+        run.launcher.events("failsafe applied").is_empty(),
+        "{}\n{}",
+        run.launcher.log_text(),
+        std::fs::read_to_string(run.log(ctl)).unwrap_or_default()
+    );
+    assert_eq!(run.pid(ctl), first_ctl);
+
+    // kill -9 of the controller: the fail-safe state is in the twin's files before the restart
+    // (3 s later).
+    kill9(first_ctl);
+    let applied = wait_until(PATIENCE, "the fail-safe", || {
+        let a = run.launcher.events("failsafe applied");
+        (!a.is_empty()).then_some(a)
+    });
+    assert_eq!(applied[0]["errors"], 0, "{}", applied[0]);
+    assert_eq!(
+        run.about("child started", ctl).len(),
+        1,
+        "restarted before the check"
+    );
+    for c in 1..16 {
+        assert_eq!(cpu(c, "online"), "1", "cpu{c}");
+        assert_eq!(cpu(c, "cpufreq/scaling_max_freq"), lowest, "cpu{c}");
+    }
+    run.wait_child(ctl, "resumed from checkpoint", 1);
+    assert!(run.stop().success(), "{}", run.launcher.log_text());
+    drop(twin);
+}
+
 /// A supervisor that exits at once with code 3 (its model cannot be loaded): the restarts wait
 /// the model-unavailable delay, then the intensity cap slows them down; never sooner than
 /// scheduled; the controller is unaffected.

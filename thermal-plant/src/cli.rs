@@ -38,6 +38,15 @@ pub struct Args {
     /// Print the effective plant configuration as TOML and exit.
     #[arg(long)]
     pub print_config: bool,
+    /// Run the sysfs twin in DIR instead of a baseline: the simulated plant behind a
+    /// sysfs-shaped tree that `rl-controller --plant sysfs` (root DIR) drives, until --hours of
+    /// mission time. Prints the `[sysfs]` section to use, then steps at --speed.
+    #[arg(long, value_name = "DIR")]
+    pub twin: Option<PathBuf>,
+    /// With --twin: simulated seconds per wall second (the controller's `control_period_s`
+    /// must then be the plant's period divided by it).
+    #[arg(long, default_value_t = 1.0, requires = "twin")]
+    pub speed: f64,
 }
 
 /// Runs the command, printing to stdout.
@@ -59,6 +68,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "--hours must be a positive number of hours, got {}",
             args.hours
         );
+    }
+    if let Some(root) = &args.twin {
+        return run_twin(root, cfg, &args);
     }
     let scenario = cfg.scenario;
     let metrics = simulate(cfg, args.policy, args.hours, args.seed)
@@ -97,6 +109,43 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         println!("first violation     {fv:>10}");
     }
     Ok(())
+}
+
+/// `--twin DIR`: the sysfs twin, stepped in wall time until `--hours` of mission time.
+fn run_twin(root: &std::path::Path, cfg: SimConfig, args: &Args) -> anyhow::Result<()> {
+    if !(args.speed.is_finite() && args.speed > 0.0) {
+        bail!("--speed must be a positive number, got {}", args.speed);
+    }
+    let sim = crate::SimPlant::new(cfg, args.seed).context("building the simulated plant")?;
+    let mut twin = crate::twin::SysfsTwin::create(root, sim)?;
+    let mut sysfs = twin.sysfs_config();
+    sysfs.control_period_s /= args.speed;
+    #[derive(serde::Serialize)]
+    struct Section {
+        sysfs: crate::SysfsConfig,
+    }
+    print!(
+        "{}",
+        toml::to_string(&Section { sysfs }).context("serialising the [sysfs] section")?
+    );
+    use std::io::Write;
+    std::io::stdout().flush().context("writing stdout")?;
+    let period = std::time::Duration::from_secs_f64(sysfs_period(&twin) / args.speed);
+    let steps = (args.hours * 3600.0 / sysfs_period(&twin)).round() as u64;
+    let mut next = std::time::Instant::now();
+    for _ in 0..steps {
+        next += period;
+        if let Some(wait) = next.checked_duration_since(std::time::Instant::now()) {
+            std::thread::sleep(wait);
+        }
+        twin.step()?;
+    }
+    Ok(())
+}
+
+fn sysfs_period(twin: &crate::twin::SysfsTwin) -> f64 {
+    use crate::Plant;
+    twin.sim().control_period_s()
 }
 
 #[cfg(test)]

@@ -43,6 +43,7 @@ pub mod sensors;
 pub mod sim;
 pub mod sysfs;
 pub mod thermal;
+pub mod twin;
 
 pub use action::ActionMap;
 pub use config::{ConfigError, Scenario, SimConfig};

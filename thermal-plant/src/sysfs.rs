@@ -38,7 +38,7 @@ pub use safe_state::{SafeCpu, SafeSetting, SafeStateError, SafeStateReport, writ
 
 /// Configuration of the sysfs backend.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct SysfsConfig {
     /// Root the `sys/` tree is found under. Default `/`.
     pub root: PathBuf,

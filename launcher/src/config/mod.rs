@@ -306,7 +306,21 @@ impl Config {
         check_placement("controller", &self.controller.placement())?;
         check_binary(bin_dir, "rl-controller")?;
         if self.controller.plant == PlantKind::Sysfs {
-            check_cpus("failsafe.managed_cpus", &self.failsafe.managed_cpus)?;
+            // The fail-safe writes under its sysfs root: the CPUs must exist in that tree (this
+            // machine's own under `/`, a twin's or a test's elsewhere).
+            let present = cpus_under(&self.failsafe.sysfs_root);
+            if let Some(&cpu) = self
+                .failsafe
+                .managed_cpus
+                .iter()
+                .find(|c| !present.contains(c))
+            {
+                return Err(ConfigError::NoSuchCpu {
+                    field: "failsafe.managed_cpus",
+                    cpu,
+                    available: present,
+                });
+            }
         }
         if self.supervisor.enabled {
             check_cpus("supervisor.cpus", &self.supervisor.cpus)?;
@@ -464,4 +478,18 @@ impl SupervisorConfig {
         v.extend(self.extra_args.iter().cloned());
         v
     }
+}
+
+/// The CPUs `root/sys/devices/system/cpu/cpuN` holds, ascending.
+fn cpus_under(root: &Path) -> Vec<usize> {
+    let mut cpus: Vec<usize> = std::fs::read_dir(root.join("sys/devices/system/cpu"))
+        .map(|entries| {
+            entries
+                .filter_map(Result::ok)
+                .filter_map(|e| e.file_name().to_str()?.strip_prefix("cpu")?.parse().ok())
+                .collect()
+        })
+        .unwrap_or_default();
+    cpus.sort_unstable();
+    cpus
 }

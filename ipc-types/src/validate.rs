@@ -128,7 +128,7 @@ pub struct AlphaCheck {
     pub last_applied_window: Option<u64>,
     /// The receiver's mission time, s: a decision asked after it (beyond
     /// [`ASKED_AT_TOLERANCE_S`]), or for a window after the one open at it, is refused.
-    /// `f64::INFINITY` bounds nothing (no clock known).
+    /// `f64::INFINITY` bounds nothing (no clock known); NaN refuses every decision.
     pub now_s: f64,
     /// The supervisor's window, s of mission time, if the receiver knows it (then window ids
     /// are bounded by `now_s`).
@@ -169,7 +169,8 @@ pub fn check_decision(d: &AlphaDecision, check: &AlphaCheck) -> Result<AcceptedA
     if !d.alpha.is_finite() {
         return Err(AlphaError::NonFinite(d.alpha));
     }
-    if d.alpha < check.min - ALPHA_EPSILON || d.alpha > check.max + ALPHA_EPSILON {
+    // Written so that NaN bounds refuse rather than pass (a NaN compares false).
+    if !(d.alpha >= check.min - ALPHA_EPSILON && d.alpha <= check.max + ALPHA_EPSILON) {
         return Err(AlphaError::OutOfBounds {
             alpha: d.alpha,
             min: check.min,
@@ -199,7 +200,8 @@ pub fn check_decision(d: &AlphaDecision, check: &AlphaCheck) -> Result<AcceptedA
             });
         }
     }
-    if !d.asked_at_s.is_finite() || d.asked_at_s > check.now_s + ASKED_AT_TOLERANCE_S {
+    // A NaN clock bounds everything, not nothing (`f64::INFINITY` is "no clock").
+    if !(d.asked_at_s.is_finite() && d.asked_at_s <= check.now_s + ASKED_AT_TOLERANCE_S) {
         return Err(AlphaError::AskedInFuture {
             asked_at_s: d.asked_at_s,
             now_s: check.now_s,

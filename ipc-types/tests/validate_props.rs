@@ -1,0 +1,367 @@
+//! Property tests of [`check_decision`], the receiver's check of an α decision from another
+//! process: arbitrary field values (any tool code, any f64 bit pattern, any window, any schema
+//! version) against arbitrary receiver states. `make test` runs each property 256 times with a
+//! fixed seed; `make fuzz` runs the same properties with `PROPTEST_CASES` raised (and a seed of
+//! its own, printed, reproducible with `PROPTEST_RNG_SEED`).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use ipc_types::validate::{ALPHA_EPSILON, ASKED_AT_TOLERANCE_S, AlphaError, check_decision};
+use ipc_types::{AlphaCheck, AlphaDecision, AlphaTool, SCHEMA_VERSION};
+use proptest::prelude::*;
+use proptest::test_runner::RngSeed;
+
+/// 256 cases with a fixed seed, unless `PROPTEST_CASES` / `PROPTEST_RNG_SEED` say otherwise;
+/// no failure files in the source tree.
+fn config() -> ProptestConfig {
+    let mut c = ProptestConfig {
+        failure_persistence: None,
+        ..ProptestConfig::default()
+    };
+    if std::env::var_os("PROPTEST_RNG_SEED").is_none() {
+        c.rng_seed = RngSeed::Fixed(0xA57_0001);
+    }
+    c
+}
+
+/// The generators: each mixes the whole domain (every bit pattern) with the values where the
+/// checks decide (range ends ± ε, the tolerance, window boundaries).
+mod strategy {
+    use super::*;
+
+    /// Ends of every range the check compares against.
+    const EDGES: [f64; 6] = [0.01, 0.05, 0.2, 0.4, 0.8, 1.0];
+
+    pub fn special_f64() -> impl Strategy<Value = f64> {
+        prop::sample::select(vec![
+            f64::NAN,
+            -f64::NAN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            0.0,
+            -0.0,
+            f64::MIN_POSITIVE,
+            -f64::MIN_POSITIVE,
+            f64::from_bits(1),
+            f64::MAX,
+            f64::MIN,
+            f64::EPSILON,
+            1e300,
+            -1e300,
+        ])
+    }
+
+    /// Any f64 at all: every bit pattern, the specials, and ordinary magnitudes.
+    pub fn any_f64() -> impl Strategy<Value = f64> {
+        prop_oneof![
+            3 => any::<u64>().prop_map(f64::from_bits),
+            2 => special_f64(),
+            3 => -1e7..1e7f64,
+            2 => any::<f64>(),
+        ]
+    }
+
+    /// An α: anywhere, or right at a range end (± a few ulps, ± about ε).
+    pub fn alpha() -> impl Strategy<Value = f64> {
+        let near_edge = (
+            prop::sample::select(EDGES.to_vec()),
+            prop::sample::select(vec![
+                0.0,
+                ALPHA_EPSILON,
+                -ALPHA_EPSILON,
+                0.5 * ALPHA_EPSILON,
+                -0.5 * ALPHA_EPSILON,
+                1.5 * ALPHA_EPSILON,
+                -1.5 * ALPHA_EPSILON,
+                1e-3,
+                -1e-3,
+            ]),
+            -3i64..=3,
+        )
+            .prop_map(|(edge, delta, ulps)| step_ulps(edge + delta, ulps));
+        prop_oneof![
+            3 => any_f64(),
+            3 => near_edge,
+            4 => -0.2..1.2f64,
+        ]
+    }
+
+    /// `x` moved by `n` units in the last place.
+    pub fn step_ulps(x: f64, n: i64) -> f64 {
+        if !x.is_finite() || x == 0.0 {
+            return x;
+        }
+        let bits = x.to_bits() as i64;
+        let moved = if x > 0.0 { bits + n } else { bits - n };
+        f64::from_bits(moved as u64)
+    }
+
+    pub fn tool_code() -> impl Strategy<Value = u32> {
+        prop_oneof![6 => 0u32..=7, 1 => any::<u32>(), 1 => Just(u32::MAX)]
+    }
+
+    pub fn schema_version() -> impl Strategy<Value = u32> {
+        prop_oneof![8 => Just(SCHEMA_VERSION), 1 => any::<u32>(), 1 => Just(0u32)]
+    }
+
+    pub fn window_id() -> impl Strategy<Value = u64> {
+        prop_oneof![5 => 0u64..64, 2 => any::<u64>(), 1 => Just(u64::MAX), 1 => Just(u64::MAX - 1)]
+    }
+
+    /// A mission time: anywhere, or an ordinary one.
+    pub fn time_s() -> impl Strategy<Value = f64> {
+        prop_oneof![
+            3 => any_f64(),
+            1 => special_f64(),
+            5 => 0.0..200_000.0f64,
+            1 => Just(f64::INFINITY),
+        ]
+    }
+
+    /// A window length: none, an ordinary one, or one that bounds nothing (0, negative, NaN,
+    /// infinite, subnormal).
+    pub fn window_s() -> impl Strategy<Value = Option<f64>> {
+        prop_oneof![
+            2 => Just(None),
+            4 => prop::sample::select(vec![60.0, 900.0, 3600.0, 5400.0]).prop_map(Some),
+            2 => (1e-3..1e6f64).prop_map(Some),
+            2 => any_f64().prop_map(Some),
+        ]
+    }
+
+    /// A decision: every field from the whole domain, `asked_at_s` also just around the
+    /// receiver's clock (`now`) ± the tolerance, the window also around the one open at `now`.
+    pub fn decision(now_s: f64, window_s: Option<f64>) -> impl Strategy<Value = AlphaDecision> {
+        let asked = prop_oneof![
+            3 => time_s(),
+            3 => (-10.0..10.0f64).prop_map(move |d| now_s + ASKED_AT_TOLERANCE_S + d),
+            1 => (-2i64..=2).prop_map(move |n| step_ulps(now_s + ASKED_AT_TOLERANCE_S, n)),
+        ];
+        let open = match window_s {
+            Some(w) if w > 0.0 && now_s.is_finite() => {
+                ((now_s + ASKED_AT_TOLERANCE_S).max(0.0) / w).floor() as u64
+            }
+            _ => 0,
+        };
+        let window = prop_oneof![
+            3 => window_id(),
+            2 => (0u64..=2).prop_map(move |k| open.saturating_sub(1).saturating_add(k)),
+        ];
+        (schema_version(), tool_code(), window, alpha(), asked).prop_map(
+            |(schema_version, tool, window_id, alpha, asked_at_s)| {
+                let mut d = AlphaDecision::new(AlphaTool::Keep, alpha, window_id, asked_at_s);
+                d.schema_version = schema_version;
+                d.tool = tool;
+                d
+            },
+        )
+    }
+
+    /// A receiver's state: bounds (also inverted, equal or NaN), last window, clock, window.
+    pub fn check() -> impl Strategy<Value = AlphaCheck> {
+        let bound = prop_oneof![
+            4 => prop::sample::select(vec![0.0, 0.01, 0.05, 0.2, 0.3, 0.4, 0.5, 0.8, 1.0, 2.0]),
+            2 => alpha(),
+            1 => special_f64(),
+        ];
+        let last = prop_oneof![2 => Just(None), 3 => window_id().prop_map(Some)];
+        (bound.clone(), bound, last, time_s(), window_s()).prop_map(
+            |(min, max, last_applied_window, now_s, window_s)| AlphaCheck {
+                min,
+                max,
+                last_applied_window,
+                now_s,
+                window_s,
+            },
+        )
+    }
+
+    /// A receiver's state and a decision shaped around it.
+    pub fn case() -> impl Strategy<Value = (AlphaDecision, AlphaCheck)> {
+        check().prop_flat_map(|c| (decision(c.now_s, c.window_s), Just(c)))
+    }
+
+    /// A decision that passes the schema and tool checks, for the later checks to see more.
+    pub fn plausible_case() -> impl Strategy<Value = (AlphaDecision, AlphaCheck)> {
+        (case(), prop::sample::select(AlphaTool::ALL.to_vec())).prop_map(|((mut d, c), tool)| {
+            d.schema_version = SCHEMA_VERSION;
+            d.tool = tool.code();
+            (d, c)
+        })
+    }
+}
+
+/// What an accepted decision must satisfy, whatever the input.
+fn assert_accepted_is_sound(d: &AlphaDecision, c: &AlphaCheck) -> Result<(), TestCaseError> {
+    let Ok(a) = check_decision(d, c) else {
+        return Ok(());
+    };
+    let tool = AlphaTool::from_code(d.tool);
+    prop_assert_eq!(d.schema_version, SCHEMA_VERSION);
+    prop_assert_eq!(Some(a.tool), tool);
+    prop_assert_eq!(a.window, d.window_id);
+    prop_assert!(d.alpha.is_finite(), "accepted a non-finite α {}", d.alpha);
+    prop_assert!(
+        d.alpha >= c.min - ALPHA_EPSILON && d.alpha <= c.max + ALPHA_EPSILON,
+        "accepted α {} outside the bounds [{}, {}]",
+        d.alpha,
+        c.min,
+        c.max
+    );
+    if let Some((lo, hi)) = a.tool.alpha_range() {
+        prop_assert!(
+            d.alpha >= lo - ALPHA_EPSILON && d.alpha <= hi + ALPHA_EPSILON,
+            "accepted α {} outside {}'s range [{lo}, {hi}]",
+            d.alpha,
+            a.tool
+        );
+        prop_assert_eq!(a.alpha, Some(d.alpha));
+    } else {
+        prop_assert_eq!(a.alpha, None, "keep must not set α");
+    }
+    if let Some(w) = c.window_s
+        && w > 0.0
+        && c.now_s.is_finite()
+    {
+        // The window starts no later than the receiver's clock (+ the tolerance). u64 → f64
+        // rounds monotonically, so this holds exactly whenever window ≤ floor(that quotient).
+        let open = (c.now_s + ASKED_AT_TOLERANCE_S).max(0.0) / w;
+        prop_assert!(
+            d.window_id as f64 <= open,
+            "accepted window {} after the open one ({open}) at {} s, windows of {w} s",
+            d.window_id,
+            c.now_s
+        );
+    }
+    prop_assert!(
+        d.asked_at_s.is_finite(),
+        "accepted asked_at {}",
+        d.asked_at_s
+    );
+    prop_assert!(
+        d.asked_at_s <= c.now_s + ASKED_AT_TOLERANCE_S,
+        "accepted asked_at {} with the clock at {}",
+        d.asked_at_s,
+        c.now_s
+    );
+    if let Some(last) = c.last_applied_window {
+        prop_assert!(d.window_id > last, "accepted window {} again", d.window_id);
+    }
+    Ok(())
+}
+
+/// What a refusal must say: its cause, with the values of the input.
+fn assert_refusal_is_typed(d: &AlphaDecision, c: &AlphaCheck) -> Result<(), TestCaseError> {
+    let Err(e) = check_decision(d, c) else {
+        return Ok(());
+    };
+    match e {
+        AlphaError::WrongSchema(s) => {
+            prop_assert_eq!(s.found, d.schema_version);
+            prop_assert_ne!(s.found, SCHEMA_VERSION);
+        }
+        AlphaError::UnknownTool(code) => {
+            prop_assert_eq!(code, d.tool);
+            prop_assert!(AlphaTool::from_code(code).is_none());
+        }
+        AlphaError::NonFinite(a) => prop_assert!(!a.is_finite()),
+        AlphaError::OutOfBounds { alpha, min, max } => {
+            prop_assert_eq!(alpha.to_bits(), d.alpha.to_bits());
+            prop_assert_eq!(
+                (min.to_bits(), max.to_bits()),
+                (c.min.to_bits(), c.max.to_bits())
+            );
+        }
+        AlphaError::ToolMismatch { tool, alpha, .. } => {
+            prop_assert_eq!(Some(tool), AlphaTool::from_code(d.tool));
+            prop_assert!(tool.alpha_range().is_some(), "keep has no range to miss");
+            prop_assert_eq!(alpha.to_bits(), d.alpha.to_bits());
+        }
+        AlphaError::FutureWindow { window, open, .. } => {
+            prop_assert_eq!(window, d.window_id);
+            prop_assert!(window > open);
+        }
+        AlphaError::AskedInFuture { asked_at_s, .. } => {
+            prop_assert_eq!(asked_at_s.to_bits(), d.asked_at_s.to_bits());
+        }
+        AlphaError::AlreadyAccepted { window } => {
+            prop_assert_eq!(Some(window), c.last_applied_window);
+        }
+        AlphaError::StaleWindow {
+            window,
+            last_accepted,
+        } => {
+            prop_assert_eq!(window, d.window_id);
+            prop_assert_eq!(Some(last_accepted), c.last_applied_window);
+            prop_assert!(window < last_accepted);
+        }
+    }
+    Ok(())
+}
+
+proptest! {
+    #![proptest_config(config())]
+
+    /// Any input: no panic, the same answer twice, and an accepted decision is sound.
+    #[test]
+    fn any_decision_against_any_receiver((d, c) in strategy::case()) {
+        let first = format!("{:?}", check_decision(&d, &c));
+        let again = format!("{:?}", check_decision(&d, &c));
+        prop_assert_eq!(first, again);
+        assert_accepted_is_sound(&d, &c)?;
+    }
+
+    /// Past the schema and tool checks: an accepted decision is sound.
+    #[test]
+    fn a_known_tool_is_accepted_only_when_sound((d, c) in strategy::plausible_case()) {
+        assert_accepted_is_sound(&d, &c)?;
+    }
+
+    /// Every refusal is its own variant, carrying the input's values.
+    #[test]
+    fn every_refusal_names_its_cause((d, c) in strategy::case()) {
+        assert_refusal_is_typed(&d, &c)?;
+    }
+
+    /// The same for decisions past the schema and tool checks.
+    #[test]
+    fn every_later_refusal_names_its_cause((d, c) in strategy::plausible_case()) {
+        assert_refusal_is_typed(&d, &c)?;
+    }
+}
+
+/// A regression found by `any_decision_against_any_receiver`: with NaN bounds every α passed
+/// the bounds check (NaN compares false), so a NaN in the receiver's configuration accepted α
+/// outside any bound. The bounds now only let through an α they contain.
+#[test]
+fn nan_bounds_refuse_every_alpha() {
+    let d = AlphaDecision::new(AlphaTool::Increase, 0.5, 0, 0.0);
+    for (min, max) in [(f64::NAN, 1.0), (0.01, f64::NAN), (f64::NAN, f64::NAN)] {
+        let c = AlphaCheck {
+            min,
+            max,
+            ..AlphaCheck::default()
+        };
+        assert!(
+            matches!(check_decision(&d, &c), Err(AlphaError::OutOfBounds { .. })),
+            "[{min}, {max}]"
+        );
+    }
+}
+
+/// A regression found by `any_decision_against_any_receiver`: with the receiver's clock NaN,
+/// every finite `asked_at_s` passed (NaN compares false). A clock that is not a number now
+/// bounds everything rather than nothing (`f64::INFINITY` is the way to say "no clock").
+#[test]
+fn nan_mission_time_refuses_every_decision() {
+    let d = AlphaDecision::new(AlphaTool::Moderate, 0.3, 0, 0.0);
+    let c = AlphaCheck {
+        now_s: f64::NAN,
+        ..AlphaCheck::default()
+    };
+    assert!(matches!(
+        check_decision(&d, &c),
+        Err(AlphaError::AskedInFuture { .. })
+    ));
+    let no_clock = AlphaCheck::default();
+    assert!(check_decision(&d, &no_clock).is_ok());
+}

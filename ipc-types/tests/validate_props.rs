@@ -8,20 +8,6 @@
 use ipc_types::validate::{ALPHA_EPSILON, ASKED_AT_TOLERANCE_S, AlphaError, check_decision};
 use ipc_types::{AlphaCheck, AlphaDecision, AlphaTool, SCHEMA_VERSION};
 use proptest::prelude::*;
-use proptest::test_runner::RngSeed;
-
-/// 256 cases with a fixed seed, unless `PROPTEST_CASES` / `PROPTEST_RNG_SEED` say otherwise;
-/// no failure files in the source tree.
-fn config() -> ProptestConfig {
-    let mut c = ProptestConfig {
-        failure_persistence: None,
-        ..ProptestConfig::default()
-    };
-    if std::env::var_os("PROPTEST_RNG_SEED").is_none() {
-        c.rng_seed = RngSeed::Fixed(0xA57_0001);
-    }
-    c
-}
 
 /// The generators: each mixes the whole domain (every bit pattern) with the values where the
 /// checks decide (range ends ± ε, the tolerance, window boundaries).
@@ -299,7 +285,7 @@ fn assert_refusal_is_typed(d: &AlphaDecision, c: &AlphaCheck) -> Result<(), Test
 }
 
 proptest! {
-    #![proptest_config(config())]
+    #![proptest_config(prop_inputs::config(0xA57_0001))]
 
     /// Any input: no panic, the same answer twice, and an accepted decision is sound.
     #[test]

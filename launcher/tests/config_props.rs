@@ -23,36 +23,9 @@ mod texts {
         include_str!("../config/payload.toml"),
     ];
 
-    /// Pieces of TOML syntax and of this config's values, inserted by the mutations.
+    /// Pieces of this config's values and tables, inserted by the mutations besides TOML's
+    /// own ([`prop_inputs::toml::TOKENS`]).
     pub const TOKENS: &[&str] = &[
-        "\n",
-        "=",
-        " = ",
-        "[",
-        "]",
-        "[[",
-        "]]",
-        "{",
-        "}",
-        ",",
-        ".",
-        "\"",
-        "'",
-        "\"\"\"",
-        "'''",
-        "#",
-        "\\",
-        "\\u0000",
-        "\\uD800",
-        "nan",
-        "inf",
-        "-inf",
-        "1e400",
-        "-0",
-        "0x",
-        "_",
-        "true",
-        "1979-05-27T07:32:00Z",
         "[controller]",
         "[supervisor]",
         "[restart]",
@@ -68,9 +41,13 @@ mod texts {
         "\"max\"",
         "\"sysfs\"",
         "\"mock\"",
-        "4294967296",
-        "18446744073709551616",
     ];
+
+    /// Both lists of tokens.
+    pub fn tokens() -> &'static [&'static str] {
+        static ALL: OnceLock<Vec<&'static str>> = OnceLock::new();
+        ALL.get_or_init(|| [prop_inputs::toml::TOKENS, TOKENS].concat())
+    }
 
     /// The tables of the file and their keys ("" is the top level).
     pub const TABLES: &[(&str, &[&str])] = &[
@@ -128,167 +105,70 @@ mod texts {
         ("shutdown", &["grace_s"]),
     ];
 
-    /// A TOML basic string holding `s`.
-    pub fn quoted(s: &str) -> String {
-        let mut out = String::from("\"");
-        for c in s.chars() {
-            match c {
-                '"' => out.push_str("\\\""),
-                '\\' => out.push_str("\\\\"),
-                c if c.is_control() => out.push_str(&format!("\\u{:04X}", c as u32)),
-                c => out.push(c),
-            }
-        }
-        out.push('"');
-        out
-    }
+    /// The words this config takes, and near misses.
+    pub const WORDS: &[&str] = &[
+        "sim",
+        "sysfs",
+        "iss",
+        "ground",
+        "auto",
+        "supervised",
+        "llama",
+        "rules",
+        "mock",
+        "max",
+        "1",
+        "60",
+        "0",
+        "-1",
+        "nan",
+        "inf",
+        "1e400",
+        "1e-400",
+        "real",
+        "paper",
+        "fixed:1.5",
+        "fixed:-1",
+        "fixed:nan",
+        "fixed:",
+        "scale:2",
+        "scale:1e309",
+        "astrea",
+        "",
+        "a/b",
+        "..",
+        "/",
+        "astrea/../x",
+    ];
 
-    /// One TOML value, as written: every type, the words this config takes, the numbers at
-    /// the ends of its ranges, and malformed numbers.
-    pub fn value() -> impl Strategy<Value = String> {
-        let words = prop::sample::select(vec![
-            "sim",
-            "sysfs",
-            "iss",
-            "ground",
-            "auto",
-            "supervised",
-            "llama",
-            "rules",
-            "mock",
-            "max",
-            "1",
-            "60",
-            "0",
-            "-1",
-            "nan",
-            "inf",
-            "1e400",
-            "1e-400",
-            "real",
-            "paper",
-            "fixed:1.5",
-            "fixed:-1",
-            "fixed:nan",
-            "fixed:",
-            "scale:2",
-            "scale:1e309",
-            "astrea",
-            "",
-            "a/b",
-            "..",
-            "/",
-            "astrea/../x",
-        ])
-        .prop_map(quoted);
-        let integer = prop_oneof![
-            2 => any::<i64>().prop_map(|i| i.to_string()),
-            6 => (-30i64..120).prop_map(|i| i.to_string()),
-            1 => prop::sample::select(vec![
-                "0x7f",
-                "0o17",
-                "0b101",
-                "1_000",
-                "+1",
-                "-0",
-                "9223372036854775808",
-                "-9223372036854775809",
-                "01",
-            ])
-            .prop_map(str::to_owned),
-        ];
-        let float = prop_oneof![
-            2 => any::<f64>()
-                .prop_filter("TOML writes nan and inf in lower case", |x| x.is_finite())
-                .prop_map(|x| format!("{x:?}")),
-            6 => (-100.0..1000.0f64).prop_map(|x| format!("{x:?}")),
-            1 => prop::sample::select(vec![
-                "nan", "+nan", "-nan", "inf", "+inf", "-inf", "1e400", "-1e400", "1e-400", "0.0",
-                "-0.0", "3.", ".5", "1e", "6.02e+23", "1.7976931348623157e308",
-            ])
-            .prop_map(str::to_owned),
-        ];
-        let leaf = prop_oneof![
-            6 => words,
-            2 => any::<String>().prop_map(|s| quoted(&s)),
-            1 => "'[ -&(-~]{0,12}'",
-            4 => integer,
-            4 => float,
-            1 => any::<bool>().prop_map(|b| b.to_string()),
-            1 => Just("1979-05-27T07:32:00Z".to_owned()),
-        ];
-        leaf.prop_recursive(3, 24, 6, |inner| {
-            prop_oneof![
-                prop::collection::vec(inner.clone(), 0..6)
-                    .prop_map(|v| format!("[{}]", v.join(", "))),
-                prop::collection::vec(("[a-z_]{1,8}", inner), 0..4).prop_map(|kv| {
-                    let kv: Vec<String> =
-                        kv.into_iter().map(|(k, v)| format!("{k} = {v}")).collect();
-                    format!("{{{}}}", kv.join(", "))
-                }),
-            ]
-        })
-    }
-
-    /// A document of the config's tables (each at most once, sometimes as an array of
-    /// tables), their keys (sometimes an unknown one) and values of any type.
+    /// A document of the config's tables and keys.
     pub fn document() -> impl Strategy<Value = String> {
-        // A dotted key (in a table it names a subtable the schema does not have).
-        let key = |keys: &'static [&'static str], top: bool| {
-            prop_oneof![
-                8 => prop::sample::select(keys.to_vec()).prop_map(str::to_owned),
-                1 => "[a-z_]{1,12}",
-                if top { 0 } else { 1 } => Just("controller.nice".to_owned()),
-            ]
-        };
-        let tables: Vec<_> = TABLES
-            .iter()
-            .map(|&(name, keys)| {
-                prop::option::weighted(
-                    0.6,
-                    (
-                        prop_oneof![8 => Just(false), 1 => Just(true)],
-                        prop::collection::btree_map(key(keys, name.is_empty()), value(), 0..5),
-                    ),
-                )
-                .prop_map(move |t| (name, t))
-            })
-            .collect();
-        tables.prop_map(|tables| {
-            let mut out = String::new();
-            for (name, table) in tables {
-                let Some((array, pairs)) = table else {
-                    continue;
-                };
-                if !name.is_empty() {
-                    out.push_str(&if array {
-                        format!("[[{name}]]\n")
-                    } else {
-                        format!("[{name}]\n")
-                    });
-                }
-                for (k, v) in pairs {
-                    out.push_str(&format!("{k} = {v}\n"));
-                }
-            }
-            out
-        })
+        prop_inputs::toml::document(TABLES, WORDS)
+    }
+
+    /// A shipped file with some of its values (commented out or not) replaced.
+    pub fn shipped_with_other_values() -> impl Strategy<Value = String> {
+        prop_oneof![
+            prop_inputs::toml::with_values_replaced(SHIPPED[0], WORDS),
+            prop_inputs::toml::with_values_replaced(SHIPPED[1], WORDS),
+        ]
     }
 
     /// A shipped file after edits.
     pub fn mutated_shipped() -> impl Strategy<Value = String> {
         prop_inputs::mutated_text(
             prop::sample::select(SHIPPED.to_vec()).prop_map(str::to_owned),
-            TOKENS,
+            tokens(),
         )
     }
 
     /// Anything: arbitrary text, edited shipped files, documents, deep nesting.
     pub fn any_config() -> impl Strategy<Value = String> {
         prop_oneof![
-            2 => prop_inputs::any_text(TOKENS),
+            2 => prop_inputs::any_text(tokens()),
             3 => mutated_shipped(),
             3 => document(),
+            3 => shipped_with_other_values(),
             1 => (1usize..3000, prop::sample::select(vec![("[", "]"), ("{a=", "}")]))
                 .prop_map(|(n, (open, close))| format!("x = {}\n", prop_inputs::deep(open, close, n))),
         ]
@@ -389,6 +269,15 @@ proptest! {
     #[test]
     fn an_edited_shipped_file_parses_or_is_a_placed_error(
         text in texts::mutated_shipped(),
+        available in available(),
+    ) {
+        assert_typed(&text, &available)?;
+    }
+
+    /// A shipped file with other values in its keys.
+    #[test]
+    fn a_shipped_file_with_other_values_parses_or_is_a_placed_error(
+        text in texts::shipped_with_other_values(),
         available in available(),
     ) {
         assert_typed(&text, &available)?;

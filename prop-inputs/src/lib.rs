@@ -1,6 +1,8 @@
 //! What the property tests of ASTREA's parsers of untrusted input share (a dev-dependency
 //! only): the run configuration and the generators that are not specific to one format.
 //!
+//! [`toml`] generates documents of a config's schema.
+//!
 //! Each crate's `tests/*_props.rs` holds its own target's generators; `make test` runs them
 //! with [`config`]'s defaults (proptest's 256 cases per property, a fixed seed), `make fuzz`
 //! the same properties with `PROPTEST_CASES` raised and a seed of its own (printed, so that a
@@ -13,6 +15,8 @@
 //! runner.run(&texts, |t| { let _ = t.len(); Ok(()) }).unwrap();
 //! ```
 #![deny(missing_docs)]
+
+pub mod toml;
 
 use proptest::prelude::*;
 use proptest::sample::Index;

@@ -121,11 +121,22 @@ impl SacConfig {
         if !(self.alpha_min..=self.alpha_max).contains(&self.reset_alpha) {
             return bad("reset_alpha", "must lie inside [alpha_min, alpha_max]");
         }
-        if self.log_std_min >= self.log_std_max {
-            return bad("log_std_min", "must be below log_std_max");
+        if self.target_entropy.is_some_and(|t| !t.is_finite()) {
+            return bad("target_entropy", "must be a finite number");
         }
-        if self.threads == 0 {
-            return bad("threads", "must be at least 1");
+        // Written so that NaN fails (a NaN compares false).
+        if !(self.log_std_min.is_finite()
+            && self.log_std_max.is_finite()
+            && self.log_std_min < self.log_std_max)
+        {
+            return bad(
+                "log_std_min",
+                "must be finite numbers with log_std_min below log_std_max",
+            );
+        }
+        // libtorch takes the count as a C int.
+        if self.threads == 0 || i32::try_from(self.threads).is_err() {
+            return bad("threads", "must be at least 1 and at most 2147483647");
         }
         Ok(())
     }

@@ -72,7 +72,7 @@ fn edit() -> impl Strategy<Value = Edit> {
 }
 
 /// Applies `edits` in turn to `bytes`; tokens come from `tokens` (ignored when empty).
-pub fn apply(mut bytes: Vec<u8>, edits: &[Edit], tokens: &[&str]) -> Vec<u8> {
+pub fn apply<T: AsRef<[u8]>>(mut bytes: Vec<u8>, edits: &[Edit], tokens: &[T]) -> Vec<u8> {
     let at = |i: &Index, len: usize| if len == 0 { 0 } else { i.index(len + 1) };
     for e in edits {
         let len = bytes.len();
@@ -85,11 +85,14 @@ pub fn apply(mut bytes: Vec<u8>, edits: &[Edit], tokens: &[&str]) -> Vec<u8> {
             }
             Edit::InsertToken(i, t) if !tokens.is_empty() => {
                 let p = at(i, len);
-                bytes.splice(p..p, tokens[t.index(tokens.len())].bytes());
+                bytes.splice(p..p, tokens[t.index(tokens.len())].as_ref().iter().copied());
             }
             Edit::ReplaceWithToken(i, t) if len > 0 && !tokens.is_empty() => {
                 let p = i.index(len);
-                bytes.splice(p..p + 1, tokens[t.index(tokens.len())].bytes());
+                bytes.splice(
+                    p..p + 1,
+                    tokens[t.index(tokens.len())].as_ref().iter().copied(),
+                );
             }
             Edit::Delete(i, n) if len > 0 => {
                 let p = i.index(len);
@@ -110,10 +113,10 @@ pub fn apply(mut bytes: Vec<u8>, edits: &[Edit], tokens: &[&str]) -> Vec<u8> {
 }
 
 /// `valid` after one to eight edits (bit flips, bytes set, inserted or deleted, `tokens` of
-/// the format inserted, pieces repeated, truncation).
-pub fn mutated_bytes(
+/// the format inserted, pieces repeated, truncation). Tokens are text (`&str`) or raw bytes.
+pub fn mutated_bytes<T: AsRef<[u8]> + Sync>(
     valid: impl Strategy<Value = Vec<u8>>,
-    tokens: &'static [&'static str],
+    tokens: &'static [T],
 ) -> impl Strategy<Value = Vec<u8>> {
     (valid, prop::collection::vec(edit(), 1..=8))
         .prop_map(move |(bytes, edits)| apply(bytes, &edits, tokens))
@@ -170,7 +173,7 @@ mod tests {
             edits in prop::collection::vec(edit(), 0..16),
         ) {
             let _ = apply(bytes.clone(), &edits, &["tok", ""]);
-            let _ = apply(bytes, &edits, &[]);
+            let _ = apply::<&[u8]>(bytes, &edits, &[]);
         }
     }
 }

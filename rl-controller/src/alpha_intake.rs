@@ -16,6 +16,7 @@ pub struct AlphaIntake {
     window_s: Option<f64>,
     last_applied_window: Option<u64>,
     accepted: u64,
+    #[serde(deserialize_with = "crate::checkpoint::borrowed::string_map")]
     rejected: BTreeMap<String, u64>,
 }
 

@@ -6,6 +6,11 @@
 //! payload (u32 LE), payload (bincode 2, standard config, of [`Checkpoint`]). A file that is
 //! short, has another magic or version, fails its CRC or does not decode is *corrupt*: it is
 //! moved aside (`<name>.corrupt-<unix time>`), reported, and the controller starts fresh.
+//!
+//! Every string of a checkpoint is decoded through [`borrowed`]: read in place from the
+//! payload, so a length beyond the payload is refused before anything is allocated (bincode
+//! allocates an owned string's claimed length before reading it). A new string field must do
+//! the same; `tests/checkpoint_props.rs` finds the strings of a checkpoint and tries them.
 
 use std::fs::{self, File};
 use std::io::Write;
@@ -67,9 +72,34 @@ pub struct Checkpoint {
     /// The simulated plant as JSON (None on hardware). JSON rather than bincode because the
     /// plant's configuration uses internally tagged enums, which bincode cannot decode;
     /// serde_json's `float_roundtrip` keeps every f64 bit-exact.
+    #[serde(deserialize_with = "borrowed::option_string")]
     pub plant_json: Option<String>,
     /// Seed of the run (libtorch's generator is re-seeded from it and the step).
     pub seed: u64,
+}
+
+/// Strings read in place from the payload, then copied: with bincode a length beyond the
+/// payload is then an error before any allocation (an owned `String` is allocated at its
+/// claimed length first, and a claim of 2⁶³ bytes aborts the process). For `deserialize_with`.
+pub(crate) mod borrowed {
+    use std::collections::BTreeMap;
+
+    use serde::{Deserialize, Deserializer};
+
+    /// An optional string.
+    pub fn option_string<'de, D: Deserializer<'de>>(d: D) -> Result<Option<String>, D::Error> {
+        Option::<&str>::deserialize(d).map(|s| s.map(str::to_owned))
+    }
+
+    /// A map keyed by strings.
+    pub fn string_map<'de, D, V>(d: D) -> Result<BTreeMap<String, V>, D::Error>
+    where
+        D: Deserializer<'de>,
+        V: Deserialize<'de>,
+    {
+        let map = BTreeMap::<&str, V>::deserialize(d)?;
+        Ok(map.into_iter().map(|(k, v)| (k.to_owned(), v)).collect())
+    }
 }
 
 /// The same fields as [`Checkpoint`], the core borrowed, so that saving does not copy the

@@ -47,9 +47,9 @@ mod tool_by_name {
     }
 
     pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<AlphaTool, D::Error> {
-        let name = String::deserialize(d)?;
-        AlphaTool::from_name(&name)
-            .ok_or_else(|| D::Error::custom(format!("unknown tool {name:?}")))
+        // In place, not as an owned String (see `checkpoint::borrowed`).
+        let name = <&str>::deserialize(d)?;
+        AlphaTool::from_name(name).ok_or_else(|| D::Error::custom(format!("unknown tool {name:?}")))
     }
 }
 

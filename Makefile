@@ -1,12 +1,13 @@
 # ASTREA: two commands do everything on a fresh Debian 12 machine.
 #   make demo   set up, build (release), run the main job
 #   make test   set up, build (release), run the whole test suite
+#   make fuzz   the property tests of the parsers of untrusted input at fuzzing scale (below)
 # Tests and the demo share the one release build in target/.
 
 export PATH := $(HOME)/.cargo/bin:$(PATH)
 CARGO ?= cargo
 
-.PHONY: demo test bootstrap build lint bench clean-shm protocol
+.PHONY: demo test fuzz bootstrap build lint bench clean-shm protocol
 
 # The paper's ISS orbital-cycle experiment, 6 simulated hours, one repetition, SmolLM2
 # supervisor, the paper's latencies, full speed (`astrea experiment --help` for the rest).
@@ -21,6 +22,45 @@ build: bootstrap
 
 bootstrap:
 	scripts/bootstrap
+
+# Property tests of every parser of untrusted input, at fuzzing scale. `make test` runs the
+# same properties with proptest's 256 cases each and a fixed seed; this runs FUZZ_INPUTS
+# generated inputs per target in total (split over the target's properties) with a new seed,
+# printed: `PROPTEST_RNG_SEED=<seed> PROPTEST_CASES=<cases> cargo test --release -p <crate>
+# --test <test>` replays a failure. `make fuzz FUZZ_TARGETS="validate checkpoint"` runs some.
+#
+# Inputs per second as measured with FUZZ_INPUTS=100000 on the 2-core development machine
+# (both test threads, under `nice -n 15` beside another test loop), and the time for 10^7:
+#   target             crate / test                       props   inputs/s  10^7 inputs
+#   validate           ipc-types / validate_props             4    111 000      1.5 min
+#   tool-call          llm-supervisor / tool_call_props       2    116 000      1.5 min
+#   grammar            llm-supervisor / grammar_props         2      3 000       55 min
+#   launcher-config    launcher / config_props                4     16 000       10 min
+#   controller-config  rl-controller / file_config_props      4     20 000        8 min
+#   checkpoint         rl-controller / checkpoint_props       7    244 000         41 s
+#   records            run-record / readers_props             3      3 800       43 min
+#   all seven: about 2 h (grammar and records dominate: llama.cpp's sampler, files on disk),
+#   plus the build. At 10^6 inputs the three fastest ran as fast or faster (start-up amortised).
+FUZZ_INPUTS ?= 10000000
+FUZZ_SEED ?= $(shell date +%s)
+FUZZ_TARGETS ?= validate tool-call grammar launcher-config controller-config checkpoint records
+fuzz: bootstrap
+	@set -e; for t in $(FUZZ_TARGETS); do \
+	  case $$t in \
+	    validate)          pkg=ipc-types;      test=validate_props;    n=4;; \
+	    tool-call)         pkg=llm-supervisor; test=tool_call_props;   n=2;; \
+	    grammar)           pkg=llm-supervisor; test=grammar_props;     n=2;; \
+	    launcher-config)   pkg=launcher;       test=config_props;      n=4;; \
+	    controller-config) pkg=rl-controller;  test=file_config_props; n=4;; \
+	    checkpoint)        pkg=rl-controller;  test=checkpoint_props;  n=7;; \
+	    records)           pkg=run-record;     test=readers_props;     n=3;; \
+	    *) echo "unknown fuzz target $$t"; exit 2;; \
+	  esac; \
+	  cases=$$(( ($(FUZZ_INPUTS) + n - 1) / n )); \
+	  echo "== fuzz $$t: $$n properties x $$cases cases, seed $(FUZZ_SEED)"; \
+	  PROPTEST_CASES=$$cases PROPTEST_RNG_SEED=$(FUZZ_SEED) \
+	    $(CARGO) test --release -p $$pkg --test $$test; \
+	done
 
 # Formatting and lints (not part of `make test`: clippy builds in another profile).
 lint:

@@ -30,17 +30,19 @@ bootstrap:
 # --test <test>` replays a failure. `make fuzz FUZZ_TARGETS="validate checkpoint"` runs some.
 #
 # Inputs per second as measured with FUZZ_INPUTS=100000 on the 2-core development machine
-# (both test threads, under `nice -n 15` beside another test loop), and the time for 10^7:
+# (both test threads, under `nice -n 15`, beside another test loop: load average about 3.5),
+# and the time 10^7 inputs take at that rate:
 #   target             crate / test                       props   inputs/s  10^7 inputs
-#   validate           ipc-types / validate_props             4    111 000      1.5 min
-#   tool-call          llm-supervisor / tool_call_props       2    116 000      1.5 min
-#   grammar            llm-supervisor / grammar_props         2      3 000       55 min
-#   launcher-config    launcher / config_props                4     16 000       10 min
-#   controller-config  rl-controller / file_config_props      4     20 000        8 min
-#   checkpoint         rl-controller / checkpoint_props       7    244 000         41 s
-#   records            run-record / readers_props             3      3 800       43 min
-#   all seven: about 2 h (grammar and records dominate: llama.cpp's sampler, files on disk),
-#   plus the build. At 10^6 inputs the three fastest ran as fast or faster (start-up amortised).
+#   validate           ipc-types / validate_props             4     61 000      2.7 min
+#   tool-call          llm-supervisor / tool_call_props       2     99 000      1.7 min
+#   grammar            llm-supervisor / grammar_props         2      2 100       78 min
+#   launcher-config    launcher / config_props                4      8 800       19 min
+#   controller-config  rl-controller / file_config_props      4     12 800       13 min
+#   checkpoint         rl-controller / checkpoint_props       7    286 000         35 s
+#   records            run-record / readers_props             3      8 400       20 min
+#   All seven: about 2 h 15 min, plus the build; grammar (llama.cpp's sampler on every token)
+#   dominates. An earlier run under a lighter load was up to twice as fast for the CPU-bound
+#   targets (validate 111 000/s, grammar 3 000/s, launcher-config 16 000/s).
 FUZZ_INPUTS ?= 10000000
 FUZZ_SEED ?= $(shell date +%s)
 FUZZ_TARGETS ?= validate tool-call grammar launcher-config controller-config checkpoint records

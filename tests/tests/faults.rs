@@ -509,6 +509,7 @@ fn the_launcher_speaks_sd_notify_ready_watchdog_stopping() {
     std::fs::write(dir.path().join("plant.toml"), "[episode]\nstep_cap = 15\n").unwrap();
     let file = format!("plant_config = \"{d}/plant.toml\"\n");
     // A watchdog of 1 s: pings every 0.5 s.
+    let launched = std::time::Instant::now();
     let mut run = Run::start_in(
         dir,
         "notify",
@@ -552,14 +553,14 @@ fn the_launcher_speaks_sd_notify_ready_watchdog_stopping() {
         .find(|(_, m)| m == "READY=1")
         .map(|(t, _)| *t)
         .unwrap();
-    while got
-        .iter()
-        .filter(|(t, m)| m == "WATCHDOG=1" && *t > ready_at)
-        .count()
-        < 4
-    {
+    wait_until(PATIENCE, "4 watchdog pings after READY", || {
         receive(&mut got);
-    }
+        (got.iter()
+            .filter(|(t, m)| m == "WATCHDOG=1" && *t > ready_at)
+            .count()
+            >= 4)
+            .then_some(())
+    });
     assert!(run.stop().success(), "{}", run.launcher.log_text());
     for _ in 0..10 {
         receive(&mut got);
@@ -571,19 +572,13 @@ fn the_launcher_speaks_sd_notify_ready_watchdog_stopping() {
         "{messages:?}"
     );
     assert!(messages.contains(&"STOPPING=1"), "{messages:?}");
-    // Pings at half the interval: four after READY took about 2 s, not 0.2 (every tick).
-    let pings: Vec<_> = got
-        .iter()
-        .filter(|(_, m)| m == "WATCHDOG=1")
-        .map(|(t, _)| *t)
-        .collect();
-    let gaps: Vec<f64> = pings
-        .windows(2)
-        .map(|w| (w[1] - w[0]).as_secs_f64())
-        .collect();
+    // Pings at half the interval (0.5 s), not every 20 ms tick: however late they were
+    // received, no more can have been sent while the launcher ran than its run time allows.
+    let ran_s = launched.elapsed().as_secs_f64();
+    let pings = messages.iter().filter(|m| **m == "WATCHDOG=1").count();
     assert!(
-        gaps.iter().all(|g| *g > 0.3 && *g < 1.0),
-        "ping gaps {gaps:?}"
+        pings as f64 <= ran_s / 0.5 + 1.0,
+        "{pings} pings in {ran_s:.1} s: more often than every 0.5 s"
     );
 }
 

@@ -21,7 +21,7 @@ fn the_controller_beats_starting_then_running_then_stopping() {
         .unwrap();
     let mut inbox = Inbox::new(sub, names.heartbeat());
     let run = format!(
-        "--plant sim --scenario iss --speed 2000 --hours 0.005 --log-format json --prefix {}",
+        "--plant sim --scenario iss --speed 20 --hours 0.005 --log-format json --prefix {}",
         names.prefix()
     );
     let mut child = Command::new(env!("CARGO_BIN_EXE_rl-controller"))

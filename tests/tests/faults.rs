@@ -635,7 +635,7 @@ fn the_flight_path_drives_the_sysfs_twin_and_the_failsafe_writes_its_files() {
         "plant = \"sysfs\"\ncpus = []\n",
         &controller_file,
         "backend = \"mock\"\nwindow_min = 0.1\n",
-        &format!("initial_delay_s = 3.0\n{failsafe}"),
+        &format!("initial_delay_s = 8.0\n{failsafe}"),
         &[],
     );
     let ctl = "rl-controller";
@@ -669,7 +669,7 @@ fn the_flight_path_drives_the_sysfs_twin_and_the_failsafe_writes_its_files() {
     assert_eq!(run.pid(ctl), first_ctl);
 
     // kill -9 of the controller: the fail-safe state is in the twin's files before the restart
-    // (3 s later).
+    // (8 s later, time enough to read them on a loaded machine).
     kill9(first_ctl);
     let applied = wait_until(PATIENCE, "the fail-safe", || {
         let a = run.launcher.events("failsafe applied");

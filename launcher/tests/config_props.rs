@@ -6,7 +6,7 @@
 //! property with a fixed seed, `make fuzz` the same properties with `PROPTEST_CASES` raised.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::OnceLock;
 
 use launcher::config::{Config, ConfigError};
@@ -175,18 +175,19 @@ mod texts {
     }
 }
 
-/// A directory holding (empty) `rl-controller` and `llm-supervisor` files, for the binary
-/// checks of `validate` to pass.
-fn bin_dir() -> &'static Path {
-    static DIR: OnceLock<tempfile::TempDir> = OnceLock::new();
-    DIR.get_or_init(|| {
-        let d = tempfile::tempdir().unwrap();
-        for name in ["rl-controller", "llm-supervisor"] {
-            std::fs::write(d.path().join(name), b"").unwrap();
-        }
-        d
-    })
-    .path()
+/// A directory of this thread's holding (empty) `rl-controller` and `llm-supervisor` files,
+/// for the binary checks of `validate` to pass (removed when the thread ends).
+fn bin_dir() -> PathBuf {
+    thread_local! {
+        static DIR: tempfile::TempDir = {
+            let d = tempfile::tempdir().unwrap();
+            for name in ["rl-controller", "llm-supervisor"] {
+                std::fs::write(d.path().join(name), b"").unwrap();
+            }
+            d
+        };
+    }
+    DIR.with(|d| d.path().to_path_buf())
 }
 
 /// Parsing `text` gives a config or a typed error that places itself; a config validates to
@@ -230,8 +231,8 @@ fn assert_typed(text: &str, available: &[usize]) -> Result<(), TestCaseError> {
             let mut with_model = cfg.clone();
             with_model.supervisor.model = bin_dir().join("rl-controller");
             for c in [&cfg, &with_model] {
-                for bins in [bin_dir(), Path::new("/nonexistent")] {
-                    let _: Result<(), ConfigError> = c.validate(available, bins);
+                for bins in [bin_dir(), PathBuf::from("/nonexistent")] {
+                    let _: Result<(), ConfigError> = c.validate(available, &bins);
                 }
             }
             let _ = (cfg.controller.args(), cfg.supervisor.args());

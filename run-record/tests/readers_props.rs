@@ -255,10 +255,16 @@ mod files {
     }
 }
 
-/// A directory of this thread's, where each case writes its files.
+/// A directory of this thread's, where each case writes its files: in memory where there is
+/// a tmpfs at `/dev/shm` (millions of cases write five files each), else the temp directory.
 fn dir() -> PathBuf {
     thread_local! {
-        static DIR: tempfile::TempDir = tempfile::tempdir().unwrap();
+        static DIR: tempfile::TempDir = {
+            let shm = Path::new("/dev/shm");
+            let mut b = tempfile::Builder::new();
+            b.prefix("astrea-readers-props");
+            if shm.is_dir() { b.tempdir_in(shm) } else { b.tempdir() }.unwrap()
+        };
     }
     DIR.with(|d| d.path().to_path_buf())
 }

@@ -38,7 +38,7 @@ bootstrap:
 #   grammar            llm-supervisor / grammar_props         2      2 100       78 min
 #   launcher-config    launcher / config_props                4      8 800       19 min
 #   controller-config  rl-controller / file_config_props      4     12 800       13 min
-#   checkpoint         rl-controller / checkpoint_props       7    286 000         35 s
+#   checkpoint         rl-controller / checkpoint_props       8    286 000         35 s
 #   records            run-record / readers_props             3      8 400       20 min
 #   All seven: about 2 h 15 min, plus the build; grammar (llama.cpp's sampler on every token)
 #   dominates. An earlier run under a lighter load was up to twice as fast for the CPU-bound
@@ -54,7 +54,7 @@ fuzz: bootstrap
 	    grammar)           pkg=llm-supervisor; test=grammar_props;     n=2;; \
 	    launcher-config)   pkg=launcher;       test=config_props;      n=4;; \
 	    controller-config) pkg=rl-controller;  test=file_config_props; n=4;; \
-	    checkpoint)        pkg=rl-controller;  test=checkpoint_props;  n=7;; \
+	    checkpoint)        pkg=rl-controller;  test=checkpoint_props;  n=8;; \
 	    records)           pkg=run-record;     test=readers_props;     n=3;; \
 	    *) echo "unknown fuzz target $$t"; exit 2;; \
 	  esac; \

@@ -1,10 +1,12 @@
-//! Property tests of the checkpoint loader ([`decode`]) on bytes made from one real encoded
-//! checkpoint: truncated, bit-flipped, with a header length claiming any size, random bytes,
-//! random payloads behind a valid header, and the real payload edited behind a valid header
-//! (CRC recomputed, so the decoder itself is exercised). Decoding never panics, refuses with
+//! Property tests of the checkpoint loader on bytes made from one real encoded checkpoint.
+//! The head ([`decode`]): truncated, bit-flipped, with a header length claiming any size,
+//! random bytes, random payloads behind a valid header, and the real payload edited behind a
+//! valid header (CRC recomputed, so the decoder itself is exercised). A replay segment
+//! ([`decode_segment`]): truncated, bit-flipped, edited. Decoding never panics, refuses with
 //! [`CheckpointError::Corrupt`] (what the CRC protects is always refused), and never allocates
 //! more than the input can justify: this test binary's allocator records the largest single
-//! allocation of each thread. What decodes can be resumed from or refused, without a panic.
+//! allocation of each thread, over the decoding and the ring's rebuild from the head's
+//! position. What decodes can be resumed from or refused, without a panic.
 //! `make test` runs 256 cases per property with a fixed seed, `make fuzz` the same properties
 //! with `PROPTEST_CASES` raised.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
@@ -17,15 +19,16 @@ use std::sync::OnceLock;
 use ipc_types::{AlphaDecision, AlphaTool};
 use proptest::prelude::*;
 use rl_controller::checkpoint::{
-    CheckpointError, CheckpointRef, FORMAT_VERSION, LearnerState, MAGIC, decode, encode,
-    plant_from_json, plant_to_json,
+    CheckpointError, CheckpointRef, FORMAT_VERSION, LearnerState, MAGIC, SEGMENT_MAGIC,
+    SEGMENT_VERSION, decode, decode_segment, encode, encode_segment, plant_from_json,
+    plant_to_json,
 };
 use rl_controller::control::machine::{CoreConfig, PlantShape};
 use rl_controller::control::{AlphaTiming, ControllerCore, LatencyModel};
 use rl_controller::plant::{
     ActionMap, EpisodeConfig, RewardConfig, Scenario, SimConfig, observation_dim, sim::SimPlant,
 };
-use rl_controller::sac::{AlphaMode, SacConfig};
+use rl_controller::sac::{AlphaMode, ReplayBuffer, SacConfig, Transitions};
 
 /// The system allocator, recording the largest single allocation of each thread.
 struct Recording;
@@ -64,7 +67,8 @@ unsafe impl GlobalAlloc for Recording {
 #[global_allocator]
 static ALLOCATOR: Recording = Recording;
 
-/// `decode(bytes)` and the largest single allocation it made.
+/// `decode(bytes)`, the ring rebuilt from the real segment as `load` does (an empty ring if
+/// the head's position does not fit it), and the largest single allocation of the two.
 fn decode_recorded(
     bytes: &[u8],
 ) -> (
@@ -72,7 +76,18 @@ fn decode_recorded(
     usize,
 ) {
     LARGEST.with(|l| l.set(0));
-    let r = decode(bytes, Path::new("fuzz.ckpt"));
+    let r = decode(bytes, Path::new("fuzz.ckpt")).map(|mut c| {
+        c.core.replay =
+            ReplayBuffer::rebuild(&c.replay, std::slice::from_ref(&real().1)).unwrap_or_default();
+        c
+    });
+    (r, LARGEST.with(Cell::get))
+}
+
+/// `decode_segment(bytes)` and the largest single allocation it made.
+fn decode_segment_recorded(bytes: &[u8]) -> (Result<Transitions, CheckpointError>, usize) {
+    LARGEST.with(|l| l.set(0));
+    let r = decode_segment(bytes, Path::new("fuzz.seg"));
     (r, LARGEST.with(Cell::get))
 }
 
@@ -108,10 +123,20 @@ fn core_config() -> (CoreConfig, PlantShape) {
     (cfg, shape)
 }
 
-/// One real checkpoint, encoded: a small learner, a core with transitions, an accepted
+/// One real checkpoint's head, encoded: a small learner, a core with transitions, an accepted
 /// decision pending, a rejected one counted, windows answered and expected, and the plant.
-fn real() -> &'static [u8] {
-    static BYTES: OnceLock<Vec<u8>> = OnceLock::new();
+fn real_head() -> &'static [u8] {
+    &real().0
+}
+
+/// One real replay segment, encoded: the transitions of [`real_head`]'s ring.
+fn real_segment() -> &'static [u8] {
+    &real().2
+}
+
+/// The real head's bytes, its ring's transitions, and their segment's bytes.
+fn real() -> &'static (Vec<u8>, Transitions, Vec<u8>) {
+    static BYTES: OnceLock<(Vec<u8>, Transitions, Vec<u8>)> = OnceLock::new();
     BYTES.get_or_init(|| {
         let (cfg, shape) = core_config();
         let mut core = ControllerCore::new(cfg, shape.clone());
@@ -134,23 +159,37 @@ fn real() -> &'static [u8] {
         state.expected.extend([3, 4]);
         state.prev_peak_c = Some(50.25);
         let plant = SimPlant::new(SimConfig::preset(Scenario::Iss), 5).unwrap();
+        let json = plant_to_json(&plant).unwrap();
+        let run = state.replay.transitions_since(0);
+        let segment = encode_segment(&run).unwrap();
         let ckpt = CheckpointRef {
-            learner: LearnerState::capture(core.sac()),
+            learner: &LearnerState::capture(core.sac()),
             core: &state,
-            plant_json: Some(plant_to_json(&plant).unwrap()),
+            replay: state.replay.position(),
+            segments: &[],
+            plant_json: Some(&json),
             seed: 5,
         };
         let bytes = encode(&ckpt).unwrap();
-        assert!(decode(&bytes, Path::new("real")).is_ok());
-        bytes
+        let back = decode(&bytes, Path::new("real")).unwrap();
+        assert_eq!(
+            ReplayBuffer::rebuild(&back.replay, std::slice::from_ref(&run)).unwrap(),
+            state.replay
+        );
+        (bytes, run, segment)
     })
 }
 
-/// `payload` behind a valid header (its real length and CRC).
+/// `payload` behind a valid head's header (its real length and CRC).
 fn framed(payload: &[u8]) -> Vec<u8> {
+    framed_as(MAGIC, FORMAT_VERSION, payload)
+}
+
+/// `payload` behind a valid header of this magic and version.
+fn framed_as(magic: &[u8; 8], version: u32, payload: &[u8]) -> Vec<u8> {
     let mut out = Vec::with_capacity(HEADER_BYTES + payload.len());
-    out.extend_from_slice(MAGIC);
-    out.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
+    out.extend_from_slice(magic);
+    out.extend_from_slice(&version.to_le_bytes());
     out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
     out.extend_from_slice(&crc32fast::hash(payload).to_le_bytes());
     out.extend_from_slice(payload);
@@ -162,15 +201,16 @@ mod files {
     use super::*;
 
     pub fn truncated() -> impl Strategy<Value = Vec<u8>> {
-        any::<prop::sample::Index>().prop_map(|i| real()[..i.index(real().len())].to_vec())
+        any::<prop::sample::Index>()
+            .prop_map(|i| real_head()[..i.index(real_head().len())].to_vec())
     }
 
     /// One or two bits flipped, or a burst of up to 32 bits changed: errors CRC-32 always
     /// detects (anywhere in the file: the header's fields are checked on their own).
     pub fn flipped() -> impl Strategy<Value = Vec<u8>> {
-        let bits = real().len() * 8;
+        let bits = real_head().len() * 8;
         let flips = prop::collection::btree_set(0..bits, 1..=2).prop_map(|at| {
-            let mut b = real().to_vec();
+            let mut b = real_head().to_vec();
             for bit in at {
                 b[bit / 8] ^= 1 << (bit % 8);
             }
@@ -181,7 +221,7 @@ mod files {
             prop::collection::vec(1u8..=255, 1..=4),
         )
             .prop_map(|(at, xor)| {
-                let mut b = real().to_vec();
+                let mut b = real_head().to_vec();
                 let start = at.index(b.len() - xor.len() + 1);
                 for (k, x) in xor.iter().enumerate() {
                     b[start + k] ^= x;
@@ -194,7 +234,7 @@ mod files {
     /// The header's length field set to another size (huge, just off, random) in front of the
     /// payload, a piece of it, or nothing.
     pub fn oversized() -> impl Strategy<Value = Vec<u8>> {
-        let n = (real().len() - HEADER_BYTES) as u64;
+        let n = (real_head().len() - HEADER_BYTES) as u64;
         let claim = prop_oneof![
             prop::sample::select(vec![
                 u64::MAX,
@@ -212,7 +252,7 @@ mod files {
             any::<u64>(),
         ];
         (claim, any::<prop::sample::Index>(), any::<bool>()).prop_map(move |(claim, cut, whole)| {
-            let mut b = real().to_vec();
+            let mut b = real_head().to_vec();
             b[12..20].copy_from_slice(&claim.to_le_bytes());
             if !whole {
                 b.truncate(HEADER_BYTES + cut.index(b.len() - HEADER_BYTES));
@@ -255,7 +295,7 @@ mod files {
 
     /// The real payload after random edits, behind a valid header (CRC recomputed).
     pub fn edited_payload() -> impl Strategy<Value = Vec<u8>> {
-        let payload = real()[HEADER_BYTES..].to_vec();
+        let payload = real_head()[HEADER_BYTES..].to_vec();
         prop_inputs::mutated_bytes(Just(payload), TOKENS).prop_map(|p| framed(&p))
     }
 
@@ -297,7 +337,7 @@ mod files {
     pub fn strings() -> &'static [(usize, usize, usize)] {
         static AT: OnceLock<Vec<(usize, usize, usize)>> = OnceLock::new();
         AT.get_or_init(|| {
-            let p = &real()[HEADER_BYTES..];
+            let p = &real_head()[HEADER_BYTES..];
             let printable = |b: &u8| b.is_ascii_graphic() || *b == b' ';
             let mut found = Vec::new();
             let mut at = 0;
@@ -330,6 +370,24 @@ mod files {
         })
     }
 
+    /// The real segment cut short, or with one or two bits flipped, or edited behind a valid
+    /// header (CRC recomputed).
+    pub fn damaged_segment() -> impl Strategy<Value = (Vec<u8>, bool)> {
+        let seg = real_segment();
+        let cut = any::<prop::sample::Index>()
+            .prop_map(move |i| (seg[..i.index(seg.len())].to_vec(), true));
+        let flip = prop::collection::btree_set(0..seg.len() * 8, 1..=2).prop_map(move |at| {
+            let mut b = seg.to_vec();
+            for bit in at {
+                b[bit / 8] ^= 1 << (bit % 8);
+            }
+            (b, true)
+        });
+        let edited = prop_inputs::mutated_bytes(Just(seg[HEADER_BYTES..].to_vec()), TOKENS)
+            .prop_map(|p| (framed_as(SEGMENT_MAGIC, SEGMENT_VERSION, &p), false));
+        prop_oneof![cut, flip, edited]
+    }
+
     /// The real payload with the length of one of its strings replaced by another (huge, just
     /// off, random), behind a valid header: the claim is the decoder's to refuse.
     pub fn inner_length_claims() -> impl Strategy<Value = Vec<u8>> {
@@ -347,7 +405,7 @@ mod files {
             0u64..100_000,
         ];
         (prop::sample::select(strings().to_vec()), claim).prop_map(|((at, width, _), claim)| {
-            let payload = &real()[HEADER_BYTES..];
+            let payload = &real_head()[HEADER_BYTES..];
             let mut p = payload[..at].to_vec();
             p.extend_from_slice(&varint(claim));
             p.extend_from_slice(&payload[at + width..]);
@@ -430,6 +488,25 @@ proptest! {
         assert_typed(&bytes, false)?;
     }
 
+    /// A damaged segment is refused (what the CRC protects) or decodes to transitions whose
+    /// arrays fit their count, within the memory the input justifies; a ring is rebuilt from
+    /// it or refused, without a panic.
+    #[test]
+    fn a_damaged_segment_is_typed((bytes, must_refuse) in files::damaged_segment()) {
+        let (r, largest) = decode_segment_recorded(&bytes);
+        prop_assert!(largest <= allowed(&bytes), "{largest} bytes allocated for {} bytes", bytes.len());
+        match r {
+            Err(CheckpointError::Corrupt { reason, .. }) => prop_assert!(!reason.is_empty()),
+            Err(other) => prop_assert!(false, "decode_segment gave {other:?}"),
+            Ok(run) => {
+                prop_assert!(!must_refuse, "decoded a damaged segment");
+                prop_assert!(run.check(run.obs_dim as usize, run.act_dim as usize).is_ok());
+                let head = decode(real_head(), Path::new("real")).unwrap();
+                let _ = ReplayBuffer::rebuild(&head.replay, &[run]);
+            }
+        }
+    }
+
     /// A string claiming a length far above the payload is refused before it is allocated.
     #[test]
     fn a_string_claiming_another_length_is_typed(bytes in files::inner_length_claims()) {
@@ -444,7 +521,7 @@ proptest! {
 /// restart instead of setting the file aside. Strings are now read in place.
 #[test]
 fn a_string_claiming_2_pow_63_bytes_is_corrupt_not_an_abort() {
-    let payload = &real()[HEADER_BYTES..];
+    let payload = &real_head()[HEADER_BYTES..];
     for &(at, width, _) in files::strings() {
         for claim in [(1u64 << 63) - 1, u64::MAX, 1 << 40] {
             let mut p = payload[..at].to_vec();

@@ -90,6 +90,101 @@ fn sigterm_writes_a_checkpoint_and_a_restart_resumes_from_it() {
     second.stop();
 }
 
+/// kill -9 at random instants of a run that checkpoints every few steps (so that most kills
+/// land while a checkpoint is being written, many of them in the short steps between a
+/// segment's and the head's rename) always resumes from the last complete checkpoint: no head
+/// set aside, no segment lost, and at least the step of the last checkpoint the run logged as
+/// written. The ring is small, so segments are also dropped as it overwrites them.
+#[test]
+fn a_kill_during_a_checkpoint_write_resumes_from_the_last_complete_checkpoint() {
+    use rand::{Rng, SeedableRng};
+    let dir = tempfile::tempdir().unwrap();
+    let ckpt = dir.path().join("ckpt");
+    let config = dir.path().join("controller.toml");
+    std::fs::write(
+        &config,
+        "[control]\ncheckpoint_every_steps = 10\n[sac]\nbuffer_size = 400\n",
+    )
+    .unwrap();
+    let prefix = unique_prefix("kill9ckpt");
+    let args = [
+        "--prefix",
+        &prefix,
+        "--plant",
+        "sim",
+        "--scenario",
+        "ground",
+        "--speed",
+        "max",
+        "--config",
+        config.to_str().unwrap(),
+        "--checkpoint-dir",
+        ckpt.to_str().unwrap(),
+    ];
+    let seed = 0xC4EC_4B01;
+    let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+    let mut last_written: Option<u64> = None;
+    for round in 0..12 {
+        let logs = dir.path().join(format!("round-{round}"));
+        std::fs::create_dir_all(&logs).unwrap();
+        let mut p = Proc::start("rl-controller", &args, &logs);
+        let target = if round == 0 { 2 } else { 1 };
+        p.wait_for("checkpoint written", target, PATIENCE);
+        std::thread::sleep(Duration::from_millis(rng.random_range(0..400)));
+        p.signal(nix::sys::signal::Signal::SIGKILL);
+        let status = p.wait_exit(PATIENCE);
+        assert!(!status.success(), "round {round}: not killed");
+        let log = p.log_text();
+        for bad in [
+            "corrupt checkpoint set aside: fresh start",
+            "replay transitions lost with a bad segment: resuming with the rest",
+            "no checkpoint: fresh start",
+        ] {
+            if round > 0 {
+                assert!(
+                    p.events(bad).is_empty(),
+                    "seed {seed:#x}, round {round}: {bad}\n{log}"
+                );
+            }
+        }
+        if let Some(step) = last_written {
+            let resumed = p.events("resumed from checkpoint");
+            let at = resumed[0]["step"].as_u64().unwrap();
+            assert!(
+                at >= step,
+                "seed {seed:#x}, round {round}: resumed at step {at}, the last checkpoint \
+                 logged as written was at {step}\n{log}"
+            );
+        }
+        let written = p.events("checkpoint written");
+        last_written = written
+            .last()
+            .and_then(|w| w["step"].as_u64())
+            .or(last_written);
+    }
+    // A last run stopped cleanly: its final checkpoint keeps only the segments that still
+    // hold some of the ring's 400 newest transitions (named `<first>-<end>.seg`).
+    let logs = dir.path().join("last");
+    std::fs::create_dir_all(&logs).unwrap();
+    let mut p = Proc::start("rl-controller", &args, &logs);
+    p.wait_for("checkpoint written", 1, PATIENCE);
+    assert!(p.stop().unwrap().success(), "{}", p.log_text());
+    let ranges: Vec<(u64, u64)> = std::fs::read_dir(ckpt.join("replay"))
+        .unwrap()
+        .map(|e| {
+            let name = e.unwrap().file_name().to_string_lossy().into_owned();
+            let (first, end) = name.strip_suffix(".seg").unwrap().split_once('-').unwrap();
+            (first.parse().unwrap(), end.parse().unwrap())
+        })
+        .collect();
+    let pushed = ranges.iter().map(|r| r.1).max().unwrap();
+    assert!(pushed > 400, "the ring never wrapped: {pushed} transitions");
+    assert!(
+        ranges.iter().all(|&(_, end)| end > pushed - 400),
+        "overwritten segments kept: {ranges:?}"
+    );
+}
+
 #[test]
 fn a_corrupt_checkpoint_is_set_aside_and_the_controller_starts_fresh() {
     let dir = tempfile::tempdir().unwrap();

@@ -56,7 +56,9 @@ pub struct FileConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct LoopConfig {
-    /// Steps between checkpoints. Default 3600 (one hour of 1 s periods).
+    /// Steps between checkpoints. Default 3600 (one hour of 1 s periods). Each checkpoint
+    /// writes the head (networks and state) and one replay segment of the transitions since
+    /// the last, so the number of segment files on disk is about `buffer_size` over this.
     pub checkpoint_every_steps: u64,
     /// Longest wall time to wait for an expected α decision at full speed, s. Default 120.
     pub alpha_wait_max_s: f64,

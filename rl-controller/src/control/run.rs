@@ -8,7 +8,8 @@
 //! 3. advance the plant one period (simulation) or sleep to the next deadline (hardware);
 //! 4. read the sensors; [`ControllerCore::end_period`]: reward, episode, replay, summary, then
 //!    one SAC update (after the decision has been applied);
-//! 5. telemetry and heartbeat; a checkpoint every N steps and on SIGTERM.
+//! 5. telemetry and heartbeat; a checkpoint every N steps (snapshot here, written on the
+//!    checkpoint thread while the loop goes on) and on SIGTERM (written before exiting).
 
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -25,7 +26,7 @@ use super::machine::{
     Actuation, ControllerCore, CoreConfig, Offer, PeriodEnd, PeriodStart, PlantShape,
 };
 use super::record::Recorder;
-use crate::checkpoint::{self, CheckpointRef, LearnerState, Loaded};
+use crate::checkpoint::{self, LearnerState, Loaded, SegmentRef, Snapshot, Writer, Written};
 use crate::plant::{Plant, SimConfig, SimPlant, SysfsConfig, SysfsPlant};
 use crate::ports::ControllerPorts;
 use crate::sac::AlphaMode;
@@ -90,17 +91,27 @@ fn make_plant(
     })
 }
 
-/// The plant and the core, fresh or from the checkpoint in `cfg.checkpoint_dir`. A corrupt
-/// checkpoint is set aside and the run starts fresh; so does one made for other shapes.
+/// The plant and the core, fresh or from the checkpoint in `cfg.checkpoint_dir`, and the
+/// segments that checkpoint names. A corrupt checkpoint is set aside and the run starts
+/// fresh; so does one made for other shapes.
 fn start(
     cfg: &ControlConfig,
     spec: &PlantSpec,
-) -> anyhow::Result<(Box<dyn Plant>, ControllerCore)> {
+) -> anyhow::Result<(Box<dyn Plant>, ControllerCore, Vec<SegmentRef>)> {
     let mut resumed = None;
     if let Some(dir) = &cfg.checkpoint_dir {
         match checkpoint::load(dir)? {
             Loaded::None => info!(dir = %dir.display(), "no checkpoint: fresh start"),
-            Loaded::Found(c) => resumed = Some(c),
+            Loaded::Found { ckpt, replay_loss } => {
+                if let Some(loss) = replay_loss {
+                    warn!(
+                        reason = loss,
+                        kept = ckpt.core.replay.len(),
+                        "replay transitions lost with a bad segment: resuming with the rest"
+                    );
+                }
+                resumed = Some(ckpt);
+            }
             Loaded::SetAside { moved_to, error } => warn!(
                 error = %error,
                 moved_to = %moved_to.display(),
@@ -138,10 +149,13 @@ fn start(
         timing: cfg.timing,
         speed_factor,
     };
+    let mut durable = Vec::new();
     let core = match resumed {
         Some(c) => {
+            let c = *c;
             match ControllerCore::resume(core_cfg.clone(), shape.clone(), &c.learner, c.core) {
                 Ok(core) => {
+                    durable = c.segments;
                     info!(
                         step = core.step(),
                         updates = core.sac().updates(),
@@ -161,7 +175,7 @@ fn start(
         }
         None => ControllerCore::new(core_cfg, shape),
     };
-    Ok((plant, core))
+    Ok((plant, core, durable))
 }
 
 /// The loop's I/O: ports, plant, recorder, and where it stands in wall time.
@@ -175,6 +189,10 @@ struct Shell<'a> {
     alpha_wrong_schema: u64,
     /// SIGTERM/SIGINT, kept whatever signal comes after (see `ipc_types::termination`).
     stop: Termination,
+    /// Writes checkpoints off this thread (None: no checkpoint directory).
+    writer: Option<Writer>,
+    /// A checkpoint is due but the last one is still being written.
+    checkpoint_due: bool,
 }
 
 impl Shell<'_> {
@@ -229,25 +247,69 @@ impl Shell<'_> {
         Ok(())
     }
 
-    /// Writes a checkpoint of the core (and, in simulation, the plant).
-    fn save(&self, core: &ControllerCore) -> anyhow::Result<()> {
-        let Some(dir) = &self.cfg.checkpoint_dir else {
+    /// What a checkpoint of the core (and, in simulation, the plant) needs, copied.
+    fn snapshot(&self, core: &ControllerCore, durable: &[SegmentRef]) -> anyhow::Result<Snapshot> {
+        let plant_json = self
+            .plant
+            .as_sim()
+            .map(checkpoint::plant_to_json)
+            .transpose()?;
+        Ok(Snapshot::take(
+            LearnerState::capture(core.sac()),
+            core.state(),
+            durable,
+            plant_json,
+            self.cfg.seed,
+        ))
+    }
+
+    /// Reports a finished checkpoint write and, when one is due and none is running, starts
+    /// the next from a snapshot taken now. Never waits for the disk.
+    fn checkpoint(&mut self, core: &ControllerCore, due: bool) -> anyhow::Result<()> {
+        self.checkpoint_due |= due;
+        let Some(writer) = self.writer.as_mut() else {
             return Ok(());
         };
-        let ckpt = CheckpointRef {
-            learner: LearnerState::capture(core.sac()),
-            core: core.state(),
-            plant_json: self
-                .plant
-                .as_sim()
-                .map(checkpoint::plant_to_json)
-                .transpose()?,
-            seed: self.cfg.seed,
-        };
-        let path = checkpoint::save(dir, &ckpt)?;
-        info!(path = %path.display(), step = core.step(), "checkpoint written");
+        if let Some(w) = writer.poll()? {
+            log_written(&w);
+        }
+        if !self.checkpoint_due || writer.busy() {
+            return Ok(());
+        }
+        let durable = writer.durable().to_vec();
+        let snap = self.snapshot(core, &durable)?;
+        if let Some(writer) = self.writer.as_mut() {
+            writer.start(snap)?;
+        }
+        self.checkpoint_due = false;
         Ok(())
     }
+
+    /// Waits for the write in flight, then writes the last checkpoint on this thread.
+    fn final_checkpoint(&mut self, core: &ControllerCore) -> anyhow::Result<()> {
+        let Some(writer) = self.writer.as_mut() else {
+            return Ok(());
+        };
+        if let Some(w) = writer.finish()? {
+            log_written(&w);
+        }
+        let durable = writer.durable().to_vec();
+        let snap = self.snapshot(core, &durable)?;
+        if let Some(writer) = self.writer.as_mut() {
+            log_written(&writer.write_now(&snap)?);
+        }
+        Ok(())
+    }
+}
+
+fn log_written(w: &Written) {
+    info!(
+        path = %w.path.display(),
+        step = w.step,
+        bytes = w.bytes,
+        segments = w.segments.len(),
+        "checkpoint written"
+    );
 }
 
 /// Runs the control loop until SIGTERM/SIGINT or `max_steps`.
@@ -261,7 +323,7 @@ pub fn run(cfg: &ControlConfig, spec: &PlantSpec) -> anyhow::Result<RunReport> {
     let mut ports = ControllerPorts::open(&cfg.names)?;
     let stop = Termination::register(&ports.node).context("installing the SIGTERM handler")?;
     let _ = ports.heartbeat.beat(ProcessState::Starting, 0.0);
-    let (plant, mut core) = start(cfg, spec)?;
+    let (plant, mut core, durable) = start(cfg, spec)?;
     let shape = core.shape().clone();
     let recorder = match &cfg.record {
         Some(r) => Some(Recorder::create(&r.dir, r.telemetry_every_s)?),
@@ -275,6 +337,11 @@ pub fn run(cfg: &ControlConfig, spec: &PlantSpec) -> anyhow::Result<RunReport> {
         supervisor_seen: None,
         alpha_wrong_schema: 0,
         stop,
+        writer: cfg
+            .checkpoint_dir
+            .clone()
+            .map(|dir| Writer::new(dir, durable)),
+        checkpoint_due: false,
     };
     let speed_factor = match (spec, cfg.speed) {
         (PlantSpec::Sysfs(_), _) => 1.0,
@@ -390,9 +457,7 @@ pub fn run(cfg: &ControlConfig, spec: &PlantSpec) -> anyhow::Result<RunReport> {
             warn!(error = ?e, "summary publisher could not update its connections");
         }
         let every = cfg.file.control.checkpoint_every_steps;
-        if every > 0 && core.step() % every == 0 {
-            shell.save(&core)?;
-        }
+        shell.checkpoint(&core, every > 0 && core.step() % every == 0)?;
         if shell.stop.requested() {
             break;
         }
@@ -403,7 +468,7 @@ pub fn run(cfg: &ControlConfig, spec: &PlantSpec) -> anyhow::Result<RunReport> {
         .ports
         .heartbeat
         .beat(ProcessState::Stopping, mission_time_s);
-    shell.save(&core)?;
+    shell.final_checkpoint(&core)?;
     // On hardware, leave the cores in the safe state.
     if shell.plant.as_sim().is_none() {
         shell.plant.enter_safe_state()?;

@@ -15,4 +15,4 @@ mod span;
 
 pub use agent::{Sac, UpdateStats};
 pub use config::{AlphaMode, SacConfig};
-pub use replay::{Batch, ReplayBuffer};
+pub use replay::{Batch, ReplayBuffer, ReplayPosition, Transitions};

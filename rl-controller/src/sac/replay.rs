@@ -21,14 +21,18 @@ pub struct Batch {
     pub terminated: Tensor,
 }
 
-/// Fixed-capacity ring of transitions, serialisable for checkpoints.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// Fixed-capacity ring of transitions. Transition number `s` (counted from the first ever
+/// pushed) lives in slot `s % capacity` while it is one of the last `capacity`; a checkpoint
+/// stores the ring as [`Transitions`] runs of consecutive numbers.
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct ReplayBuffer {
     capacity: usize,
     obs_dim: usize,
     act_dim: usize,
     len: usize,
     next: usize,
+    /// Transitions ever pushed.
+    pushed: u64,
     obs: Vec<f32>,
     act: Vec<f32>,
     reward: Vec<f32>,
@@ -46,6 +50,7 @@ impl ReplayBuffer {
             act_dim,
             len: 0,
             next: 0,
+            pushed: 0,
             obs: Vec::new(),
             act: Vec::new(),
             reward: Vec::new(),
@@ -105,6 +110,152 @@ impl ReplayBuffer {
             self.truncated[i] = truncated;
         }
         self.next = (self.next + 1) % self.capacity;
+        self.pushed += 1;
+    }
+
+    /// Capacity, transitions.
+    pub fn capacity(&self) -> usize {
+        self.capacity
+    }
+
+    /// Transitions ever pushed; the stored ones are numbered `pushed - len .. pushed`.
+    pub fn pushed(&self) -> u64 {
+        self.pushed
+    }
+
+    /// Number of the oldest stored transition.
+    pub fn oldest(&self) -> u64 {
+        self.pushed - self.len as u64
+    }
+
+    fn slot(&self, number: u64) -> usize {
+        (number % self.capacity as u64) as usize
+    }
+
+    /// Copies of the stored transitions numbered `from` and after (the oldest stored one if
+    /// `from` was overwritten).
+    pub fn transitions_since(&self, from: u64) -> Transitions {
+        let first = from.max(self.oldest());
+        let n = self.pushed.saturating_sub(first) as usize;
+        let (o, a) = (self.obs_dim, self.act_dim);
+        let mut t = Transitions {
+            first,
+            obs_dim: o as u32,
+            act_dim: a as u32,
+            obs: Vec::with_capacity(n * o),
+            act: Vec::with_capacity(n * a),
+            reward: Vec::with_capacity(n),
+            next_obs: Vec::with_capacity(n * o),
+            flags: Vec::with_capacity(n),
+        };
+        for number in first..self.pushed {
+            let i = self.slot(number);
+            t.obs.extend_from_slice(&self.obs[i * o..(i + 1) * o]);
+            t.act.extend_from_slice(&self.act[i * a..(i + 1) * a]);
+            t.reward.push(self.reward[i]);
+            t.next_obs
+                .extend_from_slice(&self.next_obs[i * o..(i + 1) * o]);
+            t.flags
+                .push(u8::from(self.terminated[i]) | (u8::from(self.truncated[i]) << 1));
+        }
+        t
+    }
+
+    /// The buffer of `position` rebuilt from runs that cover every transition it stores, each
+    /// put back in its slot, so that sampling goes on exactly as before. Runs may overlap each
+    /// other and reach outside the stored range.
+    pub fn rebuild(position: &ReplayPosition, runs: &[Transitions]) -> Result<Self, String> {
+        let mut r = Self::new(position.capacity, position.obs_dim, position.act_dim);
+        if position.capacity == 0 {
+            return Err("replay capacity 0".into());
+        }
+        for run in runs {
+            run.check(position.obs_dim, position.act_dim)?;
+        }
+        let len = position.pushed.min(position.capacity as u64);
+        // Before allocating: a position claiming more than the runs hold is refused here,
+        // so what is allocated never exceeds what was read.
+        let held: u64 = runs.iter().map(|r| r.len() as u64).sum();
+        if held < len {
+            return Err(format!(
+                "the ring holds {len} transitions, the stored runs only {held}"
+            ));
+        }
+        let len = len as usize;
+        let (o, a) = (position.obs_dim, position.act_dim);
+
+        r.pushed = position.pushed;
+        r.len = len;
+        r.next = r.slot(position.pushed);
+        r.obs = vec![0.0; len * o];
+        r.act = vec![0.0; len * a];
+        r.reward = vec![0.0; len];
+        r.next_obs = vec![0.0; len * o];
+        r.terminated = vec![false; len];
+        r.truncated = vec![false; len];
+        let mut filled = vec![false; len];
+        for run in runs {
+            for k in 0..run.len() {
+                let number = run.first + k as u64;
+                if number < r.oldest() || number >= r.pushed {
+                    continue;
+                }
+                let i = r.slot(number);
+                r.obs[i * o..(i + 1) * o].copy_from_slice(&run.obs[k * o..(k + 1) * o]);
+                r.act[i * a..(i + 1) * a].copy_from_slice(&run.act[k * a..(k + 1) * a]);
+                r.reward[i] = run.reward[k];
+                r.next_obs[i * o..(i + 1) * o].copy_from_slice(&run.next_obs[k * o..(k + 1) * o]);
+                r.terminated[i] = run.flags[k] & 1 != 0;
+                r.truncated[i] = run.flags[k] & 2 != 0;
+                filled[i] = true;
+            }
+        }
+        if let Some(i) = filled.iter().position(|f| !f) {
+            let missing = (r.oldest()..r.pushed)
+                .find(|&n| r.slot(n) == i)
+                .unwrap_or(0);
+            return Err(format!(
+                "transition {missing} of {}..{} is in none of the stored runs",
+                r.oldest(),
+                r.pushed
+            ));
+        }
+        Ok(r)
+    }
+
+    /// Pushes the transitions of `runs` in number order, each number once, skipping runs of
+    /// other shapes: what can be kept of a ring when some of its runs are lost.
+    pub fn push_runs(&mut self, runs: &[Transitions]) {
+        let (o, a) = (self.obs_dim, self.act_dim);
+        let mut order: Vec<&Transitions> = runs.iter().filter(|r| r.check(o, a).is_ok()).collect();
+        order.sort_by_key(|r| r.first);
+        let mut next = 0;
+        for run in order {
+            for k in 0..run.len() {
+                if run.first + (k as u64) < next {
+                    continue;
+                }
+                self.push(
+                    &run.obs[k * o..(k + 1) * o],
+                    &run.act[k * a..(k + 1) * a],
+                    run.reward[k],
+                    &run.next_obs[k * o..(k + 1) * o],
+                    run.flags[k] & 1 != 0,
+                    run.flags[k] & 2 != 0,
+                );
+                next = run.first + k as u64 + 1;
+            }
+        }
+    }
+
+    /// Where the ring stands, without its transitions.
+    pub fn position(&self) -> ReplayPosition {
+        ReplayPosition {
+            capacity: self.capacity,
+            obs_dim: self.obs_dim,
+            act_dim: self.act_dim,
+            pushed: self.pushed,
+        }
     }
 
     /// Whether transition `i` was terminated / truncated.
@@ -146,6 +297,82 @@ impl ReplayBuffer {
     }
 }
 
+/// A ring's shape and count, what a checkpoint's head stores of it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ReplayPosition {
+    /// Capacity, transitions.
+    pub capacity: usize,
+    /// Observation dimensions.
+    pub obs_dim: usize,
+    /// Action dimensions.
+    pub act_dim: usize,
+    /// Transitions ever pushed.
+    pub pushed: u64,
+}
+
+/// Consecutive transitions numbered `first ..`, copied out of a ring.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Transitions {
+    /// Number of the first.
+    pub first: u64,
+    /// Observation dimensions.
+    pub obs_dim: u32,
+    /// Action dimensions.
+    pub act_dim: u32,
+    /// Observations, `obs_dim` each.
+    pub obs: Vec<f32>,
+    /// Actions, `act_dim` each.
+    pub act: Vec<f32>,
+    /// Rewards.
+    pub reward: Vec<f32>,
+    /// Next observations, `obs_dim` each.
+    pub next_obs: Vec<f32>,
+    /// Bit 0 terminated, bit 1 truncated.
+    pub flags: Vec<u8>,
+}
+
+impl Transitions {
+    /// How many.
+    pub fn len(&self) -> usize {
+        self.reward.len()
+    }
+
+    /// Whether there are none.
+    pub fn is_empty(&self) -> bool {
+        self.reward.is_empty()
+    }
+
+    /// Number after the last.
+    pub fn end(&self) -> u64 {
+        self.first + self.len() as u64
+    }
+
+    /// Refuses a run whose arrays do not fit its count and the given dimensions.
+    pub fn check(&self, obs_dim: usize, act_dim: usize) -> Result<(), String> {
+        let n = self.len();
+        if (self.obs_dim as usize, self.act_dim as usize) != (obs_dim, act_dim) {
+            return Err(format!(
+                "transitions of obs {} / act {}, the buffer has obs {obs_dim} / act {act_dim}",
+                self.obs_dim, self.act_dim
+            ));
+        }
+        let sizes = [
+            (self.obs.len(), n.checked_mul(obs_dim)),
+            (self.act.len(), n.checked_mul(act_dim)),
+            (self.next_obs.len(), n.checked_mul(obs_dim)),
+            (self.flags.len(), Some(n)),
+        ];
+        if sizes.iter().any(|&(have, want)| Some(have) != want)
+            || self.first.checked_add(n as u64).is_none()
+        {
+            return Err(format!(
+                "a run of {n} transitions has arrays of other lengths"
+            ));
+        }
+        Ok(())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -167,6 +394,84 @@ mod tests {
         assert_eq!(
             Vec::<f32>::try_from(b.terminated.view([-1])).unwrap(),
             vec![0.0, 1.0]
+        );
+    }
+
+    fn pushed(capacity: usize, n: u64) -> ReplayBuffer {
+        let mut r = ReplayBuffer::new(capacity, 2, 1);
+        for k in 0..n {
+            let x = k as f32;
+            r.push(
+                &[x, -x],
+                &[x / 10.0],
+                x * 2.0,
+                &[x + 1.0, 0.5],
+                k % 3 == 0,
+                k % 5 == 0,
+            );
+        }
+        r
+    }
+
+    #[test]
+    fn a_ring_rebuilt_from_runs_of_its_transitions_is_the_same_ring() {
+        for (capacity, n) in [(10, 0), (10, 4), (10, 10), (10, 23), (7, 100)] {
+            let r = pushed(capacity, n);
+            // In pieces as a checkpoint writes them: some already overwritten, some overlapping.
+            let runs = [
+                r.transitions_since(0),
+                r.transitions_since(n.saturating_sub(3)),
+            ];
+            let back = ReplayBuffer::rebuild(&r.position(), &runs[..1]).unwrap();
+            assert_eq!(back, r, "capacity {capacity}, {n} pushed");
+            let back = ReplayBuffer::rebuild(&r.position(), &runs).unwrap();
+            assert_eq!(back, r);
+            let mut split = r.transitions_since(0);
+            let tail = r.transitions_since(n.saturating_sub(2));
+            let keep = split.len() - tail.len();
+            split.obs.truncate(keep * 2);
+            split.act.truncate(keep);
+            split.reward.truncate(keep);
+            split.next_obs.truncate(keep * 2);
+            split.flags.truncate(keep);
+            assert_eq!(
+                ReplayBuffer::rebuild(&r.position(), &[split, tail]).unwrap(),
+                r
+            );
+        }
+    }
+
+    #[test]
+    fn transitions_since_skip_what_the_ring_overwrote() {
+        let r = pushed(10, 23);
+        assert_eq!(r.oldest(), 13);
+        let t = r.transitions_since(5);
+        assert_eq!((t.first, t.len(), t.end()), (13, 10, 23));
+        assert_eq!(t.obs[..2], [13.0, -13.0]);
+        assert_eq!(r.transitions_since(23).len(), 0);
+        assert_eq!(r.transitions_since(30).len(), 0);
+    }
+
+    #[test]
+    fn a_rebuild_with_a_transition_missing_or_of_other_shapes_is_refused() {
+        let r = pushed(10, 23);
+        let mut late = r.transitions_since(15);
+        let err = ReplayBuffer::rebuild(&r.position(), &[late.clone()]).unwrap_err();
+        assert!(err.contains("only 8"), "{err}");
+        let err = ReplayBuffer::rebuild(&r.position(), &[late.clone(), late.clone()]).unwrap_err();
+        assert!(err.contains("transition 13 "), "{err}");
+        late.flags.pop();
+        let err = ReplayBuffer::rebuild(&r.position(), &[late]).unwrap_err();
+        assert!(err.contains("other lengths"), "{err}");
+        let other = pushed(10, 23).transitions_since(0);
+        let pos = ReplayPosition {
+            obs_dim: 3,
+            ..r.position()
+        };
+        assert!(
+            ReplayBuffer::rebuild(&pos, &[other])
+                .unwrap_err()
+                .contains("obs 2")
         );
     }
 }

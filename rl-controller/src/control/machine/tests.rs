@@ -3,7 +3,7 @@
 //! wait; the episode's reward sum across a resume).
 
 use super::*;
-use crate::checkpoint::{self, CheckpointRef, Loaded};
+use crate::checkpoint::{self, Loaded, Snapshot};
 use crate::control::{AlphaTiming, LatencyModel};
 use crate::plant::{ActionMap, EpisodeConfig, Plant, RewardConfig, Scenario, SimConfig, SimPlant};
 use crate::sac::SacConfig;
@@ -246,17 +246,18 @@ fn a_resumed_episode_reward_sum_counts_the_steps_before_the_checkpoint() {
     let dir = tempfile::tempdir().unwrap();
     checkpoint::save(
         dir.path(),
-        &CheckpointRef {
-            learner: LearnerState::capture(core.sac()),
-            core: core.state(),
-            plant_json: Some(checkpoint::plant_to_json(&p).unwrap()),
-            seed: cfg.seed,
-        },
+        &Snapshot::take(
+            LearnerState::capture(core.sac()),
+            core.state(),
+            &[],
+            Some(checkpoint::plant_to_json(&p).unwrap()),
+            cfg.seed,
+        ),
     )
     .unwrap();
     let saved = core.state().clone();
     drop(core);
-    let Loaded::Found(c) = checkpoint::load(dir.path()).unwrap() else {
+    let Loaded::Found { ckpt: c, .. } = checkpoint::load(dir.path()).unwrap() else {
         panic!("no checkpoint");
     };
     let mut p = checkpoint::plant_from_json(c.plant_json.as_deref().unwrap(), dir.path()).unwrap();

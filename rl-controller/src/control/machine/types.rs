@@ -71,7 +71,10 @@ pub struct CoreConfig {
 pub struct CoreState {
     /// Control periods done.
     pub step: u64,
-    /// Transitions.
+    /// Transitions. Not in the serialised form: a checkpoint stores the ring's position in its
+    /// head and the transitions as segment files written as they arrive
+    /// ([`crate::checkpoint`]), so a checkpoint's cost follows what changed.
+    #[serde(skip)]
     pub replay: ReplayBuffer,
     /// Episode bookkeeping.
     pub tracker: EpisodeTracker,
@@ -95,6 +98,43 @@ pub struct CoreState {
     pub worst_period_ms: f32,
     /// Warm-up actions and replay sampling.
     pub rng: ChaCha8Rng,
+}
+
+impl CoreState {
+    /// A copy of everything but the replay buffer's transitions (an empty ring in their
+    /// place): what a checkpoint's head stores, taken without copying the ring.
+    pub fn without_transitions(&self) -> CoreState {
+        let CoreState {
+            step,
+            replay: _,
+            tracker,
+            metrics,
+            counters,
+            intake,
+            pending,
+            answered,
+            expected,
+            episode_reward,
+            prev_peak_c,
+            worst_period_ms,
+            rng,
+        } = self;
+        CoreState {
+            step: *step,
+            replay: ReplayBuffer::default(),
+            tracker: tracker.clone(),
+            metrics: metrics.clone(),
+            counters: *counters,
+            intake: intake.clone(),
+            pending: pending.clone(),
+            answered: answered.clone(),
+            expected: expected.clone(),
+            episode_reward: *episode_reward,
+            prev_peak_c: *prev_peak_c,
+            worst_period_ms: *worst_period_ms,
+            rng: rng.clone(),
+        }
+    }
 }
 
 /// What the shell hands the core at the start of a period.

@@ -491,6 +491,7 @@ mod tests {
             final_alpha: 0.3,
             wall_s: 1.0,
             completed: true,
+            period: None,
         })
         .unwrap();
         (episode, alpha)

@@ -162,6 +162,24 @@ pub struct RunReport {
     pub wall_s: f64,
     /// Whether the run reached its step budget (`--hours`), rather than being stopped.
     pub completed: bool,
+    /// How far from its deadline each period started, in real time (None at `--speed max`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub period: Option<PeriodDeviation>,
+}
+
+/// How far from its scheduled instant each control period started, over one invocation in
+/// real time: the deviation is the wake-up instant minus the deadline (late is positive; an
+/// overrun's period starts at once, late by the overrun).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PeriodDeviation {
+    /// Periods measured.
+    pub periods: u64,
+    /// Median, ms.
+    pub p50_ms: f64,
+    /// 99th percentile, ms.
+    pub p99_ms: f64,
+    /// Worst, ms.
+    pub max_ms: f64,
 }
 
 /// Metrics over the first hours of mission time (the paper's early window, 4 h; stored as
@@ -458,6 +476,7 @@ mod tests {
             final_alpha: 0.4,
             wall_s: 2.5,
             completed: true,
+            period: None,
         }
     }
 

@@ -188,6 +188,7 @@ mod files {
                 final_alpha: d.0,
                 wall_s: d.1,
                 completed: d.2,
+                period: None,
             })
     }
 

@@ -53,6 +53,26 @@ fn an_auto_run_is_reproducible_for_a_seed() {
     assert!(a["episodes"].as_u64().unwrap() >= 1, "{a}");
 }
 
+/// In real time (here 10× so that the test is short) the report says how late each period
+/// started against its deadline; at full speed there are no deadlines and no such figures.
+#[test]
+fn a_real_time_run_reports_how_far_its_periods_started_from_their_deadlines() {
+    let prefix = unique_prefix("deviation");
+    let base = ["--prefix", &prefix, "--plant", "sim", "--hours", "0.01"];
+    let timed = run_to_end(&[&base[..], &["--speed", "10"]].concat());
+    let steps = timed["steps"].as_u64().unwrap();
+    let period = &timed["period"];
+    assert_eq!(period["periods"].as_u64(), Some(steps), "{timed}");
+    let (p50, p99, max) = (
+        period["p50_ms"].as_f64().unwrap(),
+        period["p99_ms"].as_f64().unwrap(),
+        period["max_ms"].as_f64().unwrap(),
+    );
+    assert!(0.0 <= p50 && p50 <= p99 && p99 <= max, "{period}");
+    let fast = run_to_end(&[&base[..], &["--speed", "max"]].concat());
+    assert!(fast.get("period").is_none(), "{fast}");
+}
+
 #[test]
 fn sigterm_writes_a_checkpoint_and_a_restart_resumes_from_it() {
     let dir = tempfile::tempdir().unwrap();

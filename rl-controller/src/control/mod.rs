@@ -3,6 +3,7 @@
 //! never waits on the supervisor in real time.
 
 pub mod config;
+mod deviation;
 pub mod latency;
 pub mod machine;
 mod pending;

@@ -22,6 +22,7 @@ use tracing::{info, info_span, warn};
 
 use super::RunReport;
 use super::config::{AlphaTiming, FileConfig, Speed};
+use super::deviation::Deviations;
 use super::machine::{
     Actuation, ControllerCore, CoreConfig, Offer, PeriodEnd, PeriodStart, PlantShape,
 };
@@ -353,6 +354,7 @@ pub fn run(cfg: &ControlConfig, spec: &PlantSpec) -> anyhow::Result<RunReport> {
         .then(|| Duration::from_secs_f64(shape.period_s / speed_factor));
     let mut temps = shell.plant.read_sensors_c()?;
     let mut next_deadline = Instant::now() + wall_period.unwrap_or_default();
+    let mut deviations = Deviations::new();
     let span = info_span!("control", prefix = cfg.names.prefix(), mode = ?cfg.mode);
     let _enter = span.enter();
     info!(
@@ -403,12 +405,16 @@ pub fn run(cfg: &ControlConfig, spec: &PlantSpec) -> anyhow::Result<RunReport> {
             let now = Instant::now();
             if now > next_deadline {
                 core.count_deadline_overrun();
+                deviations.record(now - next_deadline);
                 next_deadline = now + p;
                 // No time left to sleep, but the node is still waited on: iceoryx2 does its
                 // bookkeeping there.
                 shell.stop.wait(node, Duration::ZERO);
             } else {
                 shell.stop.wait(node, next_deadline - now);
+                if !shell.stop.requested() {
+                    deviations.record(Instant::now().saturating_duration_since(next_deadline));
+                }
                 next_deadline += p;
             }
         } else {
@@ -474,14 +480,21 @@ pub fn run(cfg: &ControlConfig, spec: &PlantSpec) -> anyhow::Result<RunReport> {
         shell.plant.enter_safe_state()?;
     }
     let completed = cfg.max_steps.is_some_and(|m| core.step() >= m);
-    let (report, open_episode) =
+    let (mut report, open_episode) =
         core.finish(mission_time_s, started.elapsed().as_secs_f64(), completed);
+    report.period = deviations.summary();
+    let dev = report.period;
     info!(
         steps = report.steps,
         violations = report.violations,
         episodes = report.episodes,
         episode_steps_mean = report.episode_steps_mean,
         cpu_util_pct = report.cpu_util_pct,
+        alpha_accepted = report.alpha_accepted,
+        deadline_overruns = report.deadline_overruns,
+        period_deviation_p50_ms = dev.map(|d| d.p50_ms),
+        period_deviation_p99_ms = dev.map(|d| d.p99_ms),
+        period_deviation_max_ms = dev.map(|d| d.max_ms),
         wall_s = report.wall_s,
         "controller stopped"
     );

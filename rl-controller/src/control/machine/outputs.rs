@@ -123,6 +123,7 @@ impl ControllerCore {
             final_alpha: self.sac.alpha(),
             wall_s,
             completed,
+            period: None,
         };
         (report, open)
     }

@@ -3,7 +3,7 @@
 use std::process::ExitCode;
 use std::time::Duration;
 
-use anyhow::bail;
+use anyhow::{Context, bail};
 use clap::{Parser, Subcommand};
 use ipc_types::ServiceNames;
 use ipc_types::logging::LogFormat;
@@ -185,6 +185,33 @@ pub enum BenchCommand {
         #[arg(long)]
         json: bool,
     },
+    /// Bytes and time per checkpoint as the replay buffer fills (the whole ring, then hourly
+    /// checkpoints of 3600 new transitions), and the control period's deviation in real time
+    /// while checkpoints are written: `bench checkpoint --real-time-s 600 --json`.
+    Checkpoint {
+        /// Ring sizes to measure, transitions, comma-separated.
+        #[arg(long, value_delimiter = ',', default_value = "1,100000,1000000")]
+        transitions: Vec<usize>,
+        /// Hourly checkpoints timed after the first, per size.
+        #[arg(long, default_value_t = 3)]
+        reps: usize,
+        /// Then run the real control loop this many 1 s periods in real time on the largest
+        /// ring, writing checkpoints (0: skip).
+        #[arg(long, default_value_t = 0)]
+        real_time_s: u64,
+        /// Periods between checkpoints in the real-time run.
+        #[arg(long, default_value_t = 60)]
+        every: u64,
+        /// Directory for the checkpoints (default: a temporary directory, removed after).
+        #[arg(long)]
+        dir: Option<std::path::PathBuf>,
+        /// Seed of the random transitions and of the learner.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 /// Runs the command line.
@@ -329,6 +356,74 @@ fn run_bench(b: BenchCommand) -> anyhow::Result<()> {
                 );
             }
         }
+        BenchCommand::Checkpoint {
+            transitions,
+            reps,
+            real_time_s,
+            every,
+            dir,
+            seed,
+            json,
+        } => {
+            if transitions.is_empty() || transitions.contains(&0) {
+                bail!("--transitions needs ring sizes of at least 1 (got {transitions:?})");
+            }
+            if real_time_s > 0 && every == 0 {
+                bail!("--every must be at least 1 period");
+            }
+            let tmp = tempfile::tempdir().context("creating a temporary directory")?;
+            let dir = dir.unwrap_or_else(|| tmp.path().to_path_buf());
+            let r = crate::bench::checkpoint::run(
+                &dir,
+                &transitions,
+                reps,
+                real_time_s,
+                every,
+                seed,
+                |what| eprintln!("bench checkpoint: {what}"),
+            )?;
+            if json {
+                println!("{}", serde_json::to_string(&r)?);
+            } else {
+                print_checkpoint_bench(&r);
+            }
+        }
     }
     Ok(())
+}
+
+fn print_checkpoint_bench(r: &crate::bench::checkpoint::CheckpointBenchReport) {
+    let mb = |b: u64| b as f64 / 1e6;
+    for row in &r.sizes {
+        println!(
+            "{:>8} transitions: whole ring {:.2} MB (snapshot {:.1} ms, write {:.1} ms)",
+            row.transitions,
+            mb(row.whole.bytes),
+            row.whole.snapshot_ms,
+            row.whole.write_ms
+        );
+        for w in &row.hourly {
+            println!(
+                "           hourly: {:.2} MB (snapshot {:.1} ms, write {:.1} ms)",
+                mb(w.bytes),
+                w.snapshot_ms,
+                w.write_ms
+            );
+        }
+    }
+    if let Some(rt) = &r.real_time {
+        match rt.deviation {
+            Some(d) => println!(
+                "real time, {} transitions, {} periods, a checkpoint every {}: period start deviation p50 {:.3} ms, p99 {:.3} ms, worst {:.3} ms; {} overruns",
+                rt.transitions,
+                rt.periods,
+                rt.every,
+                d.p50_ms,
+                d.p99_ms,
+                d.max_ms,
+                rt.deadline_overruns
+            ),
+            None => println!("real time: no period measured"),
+        }
+    }
 }

@@ -3,6 +3,10 @@
 //! - `pendulum`: proof that SAC learns (Gymnasium's Pendulum-v1, 20k steps by default).
 //! - `sac`: training steps per second and batch-1 decision latency on one thread at given
 //!   shapes, with the GFLOP/s the update achieves.
+//! - `checkpoint`: bytes and time per checkpoint as the replay buffer fills, and the control
+//!   period's deviation in real time while checkpoints are written ([`checkpoint`]).
+
+pub mod checkpoint;
 
 use std::time::Instant;
 

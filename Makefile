@@ -7,7 +7,7 @@
 export PATH := $(HOME)/.cargo/bin:$(PATH)
 CARGO ?= cargo
 
-.PHONY: demo test fuzz bootstrap build lint bench clean-shm protocol
+.PHONY: demo test fuzz bootstrap build lint bench bench-jitter clean-shm protocol
 
 # The paper's ISS orbital-cycle experiment, 6 simulated hours, one repetition, SmolLM2
 # supervisor, the paper's latencies, full speed (`astrea experiment --help` for the rest).
@@ -63,6 +63,12 @@ fuzz: bootstrap
 	  PROPTEST_CASES=$$cases PROPTEST_RNG_SEED=$(FUZZ_SEED) \
 	    $(CARGO) test --release -p $$pkg --test $$test; \
 	done
+
+# The controller in real time beside SmolLM2 deciding every minute, both on core 0, for
+# BENCH_MINUTES minutes (scripts/bench-jitter): the control period's deviation from its deadline.
+BENCH_MINUTES ?= 11
+bench-jitter: build
+	scripts/bench-jitter $(BENCH_MINUTES)
 
 # Formatting and lints (not part of `make test`: clippy builds in another profile).
 lint:

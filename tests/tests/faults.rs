@@ -6,6 +6,7 @@
 //! The tests run one at a time (a lock): each runs a learning controller, and CI has 2 cores.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+use std::os::unix::fs::PermissionsExt;
 use std::path::{Path, PathBuf};
 use std::process::{Command, ExitStatus};
 use std::sync::Mutex;
@@ -687,6 +688,121 @@ fn the_flight_path_drives_the_sysfs_twin_and_the_failsafe_writes_its_files() {
     }
     run.wait_child(ctl, "resumed from checkpoint", 1);
     assert!(run.stop().success(), "{}", run.launcher.log_text());
+    drop(twin);
+}
+
+/// The flight path's two hardware faults through the sysfs twin, with the real `astrea run`: a
+/// `scaling_max_freq` that can no longer be written, then a thermal zone that vanishes. Each
+/// time the controller stops with an error naming the file, and the launcher's fail-safe
+/// leaves the twin's files in the safe state before the restart (the core whose cap cannot be
+/// written offline, every other one online at its lowest frequency).
+#[test]
+fn an_unwritable_cap_or_a_vanished_zone_in_the_twin_stops_the_controller_in_the_safe_state() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("twin");
+    let r = root.display().to_string();
+    let twin = Proc::start(
+        "astrea",
+        &[
+            "plant",
+            "--scenario",
+            "iss",
+            "--twin",
+            &r,
+            "--speed",
+            "20",
+            "--hours",
+            "4",
+        ],
+        dir.path(),
+    );
+    let zones = root.join("sys/class/thermal");
+    wait_until(PATIENCE, "the twin's tree", || {
+        zones.join("thermal_zone0/temp").exists().then_some(())
+    });
+    let cpu_file = |n: usize, f: &str| root.join(format!("sys/devices/system/cpu/cpu{n}/{f}"));
+    let cpu = |n: usize, f: &str| {
+        std::fs::read_to_string(cpu_file(n, f))
+            .unwrap()
+            .trim()
+            .to_owned()
+    };
+    let lowest = cpu(1, "cpufreq/cpuinfo_min_freq");
+    let controller_file = format!(
+        "[sysfs]\nroot = \"{r}\"\ncontrol_period_s = 0.05\n[control]\ncheckpoint_every_steps = 20\n"
+    );
+    let managed: Vec<String> = (1..16).map(|c| c.to_string()).collect();
+    let failsafe = format!(
+        "[failsafe]\nsysfs_root = \"{r}\"\nmanaged_cpus = [{}]\n",
+        managed.join(", ")
+    );
+    let mut run = Run::start_in(
+        dir,
+        "twin-faults",
+        "plant = \"sysfs\"\ncpus = []\n",
+        &controller_file,
+        "backend = \"mock\"\nwindow_min = 0.1\n",
+        &format!("initial_delay_s = 8.0\n{failsafe}"),
+        &[],
+    );
+    let ctl = "rl-controller";
+    run.wait_child(ctl, "checkpoint written", 2);
+    let safe_files = |offline: &[usize]| {
+        for c in 1..16 {
+            if offline.contains(&c) {
+                assert_eq!(cpu(c, "online"), "0", "cpu{c}");
+            } else {
+                assert_eq!(cpu(c, "online"), "1", "cpu{c}");
+                assert_eq!(cpu(c, "cpufreq/scaling_max_freq"), lowest, "cpu{c}");
+            }
+        }
+    };
+
+    // 1. cpu5's cap is no longer writable (mode bits: the backend refuses it, even as root).
+    let cap = cpu_file(5, "cpufreq/scaling_max_freq");
+    std::fs::set_permissions(&cap, std::fs::Permissions::from_mode(0o444)).unwrap();
+    let applied = wait_until(PATIENCE, "the fail-safe after the cap", || {
+        let a = run.launcher.events("failsafe applied");
+        (!a.is_empty()).then_some(a)
+    });
+    let exited = run.about("child exited", ctl);
+    assert_eq!(exited.len(), 1, "{exited:?}");
+    assert_eq!(exited[0]["code"], 1, "{}", exited[0]);
+    let log = std::fs::read_to_string(run.log(ctl)).unwrap();
+    assert!(
+        log.contains("cpu5/cpufreq/scaling_max_freq: not writable"),
+        "the controller's error does not name the file:\n{log}"
+    );
+    assert_eq!(
+        run.about("child started", ctl).len(),
+        1,
+        "restarted before the check"
+    );
+    safe_files(&[5]);
+    assert!(applied[0]["errors"].as_u64().is_some(), "{}", applied[0]);
+
+    // 2. The cap writable again, the controller restarted; then thermal zone 3 vanishes.
+    std::fs::set_permissions(&cap, std::fs::Permissions::from_mode(0o644)).unwrap();
+    run.wait_about("child started", ctl, 2);
+    run.wait_child(ctl, "controller started", 2);
+    std::fs::remove_dir_all(zones.join("thermal_zone3")).unwrap();
+    wait_until(PATIENCE, "the fail-safe after the zone", || {
+        (run.launcher.events("failsafe applied").len() >= 2).then_some(())
+    });
+    let log = std::fs::read_to_string(run.log(ctl)).unwrap();
+    assert!(
+        log.contains("thermal_zone3/temp"),
+        "the controller's error does not name the zone:\n{log}"
+    );
+    assert_eq!(run.about("child exited", ctl).len(), 2);
+    assert_eq!(
+        run.about("child started", ctl).len(),
+        2,
+        "restarted before the check"
+    );
+    safe_files(&[]);
+    run.stop();
     drop(twin);
 }
 

@@ -11,6 +11,8 @@
 //! kernel would (the cap rounded down to an operating point), advances one control period and
 //! writes the new readings, each file replaced whole (a reader never sees half a value). A file
 //! the twin cannot read back (say, mid-write by the controller) is taken as the safe setting.
+//! A thermal zone whose directory is removed stays removed (a sensor the board lost): the twin
+//! stops writing it, so that the controller's reaction to a vanished zone can be rehearsed.
 
 use std::fs;
 use std::path::{Path, PathBuf};
@@ -69,7 +71,7 @@ impl SysfsTwin {
             twin.put(&format!("{dir}/cpuinfo_max_freq"), &top.to_string())?;
             twin.put(&format!("{dir}/related_cpus"), &related.join(" "))?;
         }
-        twin.write_readings()?;
+        twin.write_readings(true)?;
         Ok(twin)
     }
 
@@ -99,7 +101,7 @@ impl SysfsTwin {
             .collect();
         self.sim.apply(&settings)?;
         self.sim.step()?;
-        self.write_readings()
+        self.write_readings(false)
     }
 
     /// What core `cpu`'s files ask for; unreadable files mean the safe setting.
@@ -120,13 +122,19 @@ impl SysfsTwin {
         CoreSetting { online, opp_index }
     }
 
-    fn write_readings(&self) -> Result<(), TwinError> {
+    /// Writes the readings; `creating` makes the zones' directories, else a removed one is
+    /// left removed.
+    fn write_readings(&self, creating: bool) -> Result<(), TwinError> {
         let temps = self.sim.read_sensors_c()?;
         for (k, t) in temps.iter().enumerate() {
-            let path = self
-                .root
-                .join(format!("sys/class/thermal/thermal_zone{k}/temp"));
-            write(&path, &format!("{}", (t * 1000.0).round() as i64))?;
+            let zone = self.root.join(format!("sys/class/thermal/thermal_zone{k}"));
+            if !creating && !zone.is_dir() {
+                continue;
+            }
+            write(
+                &zone.join("temp"),
+                &format!("{}", (t * 1000.0).round() as i64),
+            )?;
         }
         let table = self.sim.opp_table_khz();
         let reserved = self.sim.config().soc.reserved_cores;
@@ -229,5 +237,20 @@ mod tests {
                 .trim(),
             "0"
         );
+    }
+
+    #[test]
+    fn a_removed_zone_stays_removed_and_the_backend_names_it() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut twin =
+            SysfsTwin::create(dir.path(), SimPlant::preset(Scenario::Iss, 3).unwrap()).unwrap();
+        let plant = SysfsPlant::open(twin.sysfs_config()).unwrap();
+        let zone = dir.path().join("sys/class/thermal/thermal_zone2");
+        fs::remove_dir_all(&zone).unwrap();
+        twin.step().unwrap();
+        twin.step().unwrap();
+        assert!(!zone.exists(), "the twin put the zone back");
+        let err = plant.read_sensors_c().unwrap_err();
+        assert!(err.to_string().contains("thermal_zone2/temp"), "{err}");
     }
 }

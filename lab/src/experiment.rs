@@ -257,7 +257,7 @@ pub fn render(out: &Path, meta: Meta) -> anyhow::Result<PathBuf> {
             telemetry: &telemetry,
         },
     )?;
-    let md = report::render(&results, &runs, &alpha, &figs);
+    let md = report::render(&results, &runs, &alpha, &episodes, &figs);
     let report = out.join("report.md");
     std::fs::write(&report, md).with_context(|| format!("cannot write {}", report.display()))?;
     Ok(report)

@@ -19,5 +19,6 @@ pub mod collect;
 pub mod exec;
 pub mod experiment;
 pub mod figures;
+pub mod paired;
 pub mod report;
 pub mod spec;

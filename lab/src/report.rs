@@ -4,7 +4,8 @@
 
 use std::fmt::Write as _;
 
-use crate::collect::{ArmStats, MeanStd, MergedAlpha, Results, RunRow, welch_p};
+use crate::collect::{ArmStats, MeanStd, MergedAlpha, MergedEpisode, Results, RunRow, welch_p};
+use crate::paired;
 use crate::spec::{Arm, fmt_num};
 
 /// The paper's table for a scenario: (metric, duration, baseline, agentic) as (mean, std).
@@ -36,9 +37,12 @@ pub fn paper_table(scenario: &str) -> &'static [PaperRow] {
     }
 }
 
-fn pm(m: MeanStd) -> String {
+/// Mean ± standard deviation over `n` runs (the mean alone for one run: no spread to show).
+fn pm(m: MeanStd, n: u32) -> String {
     if m.mean.is_nan() {
         "–".to_owned()
+    } else if n < 2 {
+        format!("{:.2}", m.mean)
     } else {
         format!("{:.2} ± {:.2}", m.mean, m.std)
     }
@@ -56,8 +60,93 @@ fn p_text(p: Option<f64>) -> String {
     p.map_or_else(|| "–".to_owned(), |p| format!("{p:.3}"))
 }
 
+/// One row of the paired analysis: metric, duration, and (seed, agentic − baseline) per pair.
+type PairedRow<'a> = (&'a str, &'a str, Vec<(u64, f64)>);
+
+/// The paired analysis: for each (metric, duration), the per-seed differences agentic −
+/// baseline of the pairs that are not identical step for step (see [`paired`]).
+fn paired_section(
+    s: &mut String,
+    rows: &[PairedRow<'_>],
+    same: &std::collections::BTreeSet<u64>,
+) {
+    let _ = writeln!(s, "\n## Paired by seed\n");
+    let _ = writeln!(
+        s,
+        "Each seed's agentic run against its baseline run (same plant noise, same initial \
+         networks): the differences agentic − baseline, their mean with a 95 % confidence \
+         interval, a paired t-test and an exact sign-flip permutation test, both corrected with \
+         Holm's method across the rows below (– with fewer than two pairs, or no variance; with \
+         n pairs the sign-flip p cannot be below 2/2ⁿ, 0.25 for 3 pairs, 0.0625 for 5). \
+         Violations and episode length are nearly one measurement (a day's episode steps are \
+         about fixed, so fewer episodes means longer ones): they move together.\n"
+    );
+    if same.is_empty() {
+        let _ = writeln!(s, "No pair is identical step for step.\n");
+    } else {
+        let list: Vec<String> = same.iter().map(u64::to_string).collect();
+        let _ = writeln!(
+            s,
+            "Identical step for step to their baseline (the supervisor never changed α), \
+             counted out: seed {}.\n",
+            list.join(", ")
+        );
+    }
+    let t: Vec<Option<paired::PairedT>> = rows
+        .iter()
+        .map(|(_, _, d)| paired::paired_t(&d.iter().map(|x| x.1).collect::<Vec<_>>()))
+        .collect();
+    let flip: Vec<Option<f64>> = rows
+        .iter()
+        .map(|(_, _, d)| {
+            (d.len() >= 2)
+                .then(|| paired::sign_flip_p(&d.iter().map(|x| x.1).collect::<Vec<_>>()))
+                .flatten()
+        })
+        .collect();
+    let t_holm = paired::holm(&t.iter().map(|x| x.map(|x| x.p)).collect::<Vec<_>>());
+    let flip_holm = paired::holm(&flip);
+    let _ = writeln!(
+        s,
+        "| metric | duration | pairs | differences (seed: agentic − baseline) | mean [95 % CI] | paired t p (Holm) | sign-flip p (Holm) |\n|---|---|---|---|---|---|---|"
+    );
+    let both = |p: Option<f64>, adj: Option<f64>| match (p, adj) {
+        (Some(p), Some(a)) => format!("{p:.3} ({a:.3})"),
+        _ => "–".to_owned(),
+    };
+    for (k, (name, dur, d)) in rows.iter().enumerate() {
+        let list: Vec<String> = d
+            .iter()
+            .map(|(seed, x)| format!("{seed}: {x:+.2}"))
+            .collect();
+        let mean = match (t[k], d.len()) {
+            (Some(t), _) => format!("{:+.2} [{:+.2}, {:+.2}]", t.mean, t.lo, t.hi),
+            (None, 0) => "–".to_owned(),
+            (None, n) => format!("{:+.2}", d.iter().map(|x| x.1).sum::<f64>() / n as f64),
+        };
+        let _ = writeln!(
+            s,
+            "| {name} | {dur} | {} | {} | {mean} | {} | {} |",
+            d.len(),
+            if list.is_empty() {
+                "–".to_owned()
+            } else {
+                list.join(", ")
+            },
+            both(t[k].map(|t| t.p), t_holm[k]),
+            both(flip[k], flip_holm[k])
+        );
+    }
+}
+
 /// The markdown report.
-pub fn render(r: &Results, runs: &[RunRow], alpha: &[MergedAlpha], figures: &[String]) -> String {
+pub fn render(
+    r: &Results,
+    runs: &[RunRow],
+    alpha: &[MergedAlpha],
+    episodes: &[MergedEpisode],
+    figures: &[String],
+) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
@@ -138,6 +227,7 @@ pub fn render(r: &Results, runs: &[RunRow], alpha: &[MergedAlpha], figures: &[St
             },
         ),
     ];
+    let (nb, ng) = (r.finished.baseline, r.finished.agentic);
     for (name, get, raw) in metrics {
         for (dur, base, agentic, h4) in &durations {
             let xs: Vec<f64> = b.iter().map(|x| raw(x, *h4)).collect();
@@ -145,13 +235,14 @@ pub fn render(r: &Results, runs: &[RunRow], alpha: &[MergedAlpha], figures: &[St
             let _ = writeln!(
                 s,
                 "| {name} | {dur} | {} | {} | {} | {} |",
-                pm(get(base)),
-                pm(get(agentic)),
+                pm(get(base), nb),
+                pm(get(agentic), ng),
                 change(get(base).mean, get(agentic).mean),
                 p_text(welch_p(&xs, &ys))
             );
         }
     }
+
     let paper = paper_table(&r.scenario);
     if !paper.is_empty() {
         let _ = writeln!(
@@ -167,6 +258,19 @@ pub fn render(r: &Results, runs: &[RunRow], alpha: &[MergedAlpha], figures: &[St
             );
         }
     }
+    let same = paired::identical_seeds(episodes);
+    let pairs = paired::pairs(runs, &same);
+    let mut rows: Vec<PairedRow<'_>> = Vec::new();
+    for (name, _, raw) in metrics {
+        for (dur, _, _, h4) in &durations {
+            let d = pairs
+                .iter()
+                .map(|(base, agentic)| (base.seed, raw(agentic, *h4) - raw(base, *h4)))
+                .collect();
+            rows.push((name, dur, d));
+        }
+    }
+    paired_section(&mut s, &rows, &same);
     let _ = writeln!(s, "\n## Supervisor decisions\n");
     let lat = r.llm.latency_s;
     let f = |x: Option<f64>| x.map_or_else(|| "–".to_owned(), |v| format!("{v:.1}"));

@@ -53,7 +53,7 @@ fn the_committed_results_are_reproduced_from_their_csvs() {
             .filter(|f| dir.join(format!("{f}.png")).is_file())
             .map(str::to_owned)
             .collect();
-        let report = lab::report::render(&results, &runs, &alpha, &figures);
+        let report = lab::report::render(&results, &runs, &alpha, &episodes, &figures);
         assert_eq!(
             report,
             std::fs::read_to_string(dir.join("report.md")).unwrap(),

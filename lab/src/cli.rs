@@ -92,6 +92,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             window: None,
             speed: "max".into(),
             seed: 0,
+            alpha_semantics: "freeze".into(),
             jobs: None,
             out: Some(out),
             runs_dir: None,

@@ -299,7 +299,7 @@ pub struct Results {
     pub window_min: f64,
     /// Thermal limit, °C.
     pub limit_c: f64,
-    /// `llm`, `rules` or `mock`.
+    /// `llm`, `rules`, `random` or `mock`.
     pub supervisor: String,
     /// The latency model.
     pub latency_model: String,
@@ -319,6 +319,9 @@ pub struct Results {
     pub model: Option<String>,
     /// First seed.
     pub seed: u64,
+    /// The agentic arm's α semantics (absent: `freeze`, procedure v1).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub alpha_semantics: Option<String>,
 }
 
 /// First-4-hours statistics of both arms.
@@ -360,6 +363,8 @@ pub struct Meta {
     pub model: Option<String>,
     /// First seed.
     pub seed: u64,
+    /// The agentic arm's α semantics (None: `freeze`).
+    pub alpha_semantics: Option<String>,
 }
 
 impl Results {
@@ -389,6 +394,7 @@ impl Results {
             },
             model: meta.model,
             seed: meta.seed,
+            alpha_semantics: meta.alpha_semantics,
         }
     }
 
@@ -404,6 +410,7 @@ impl Results {
             latency_model: self.latency_model.clone(),
             model: self.model.clone(),
             seed: self.seed,
+            alpha_semantics: self.alpha_semantics.clone(),
         }
     }
 }
@@ -510,6 +517,7 @@ mod tests {
             window_min: 1.0,
             speed: "max".into(),
             seed: 4,
+            alpha_semantics: None,
         };
         let specs = plan.runs(root.path());
         let (base_ep, _) = record(&specs[0], 2);

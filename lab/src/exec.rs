@@ -330,6 +330,9 @@ fn spawn_controller(
                 "--window-min",
                 &window,
             ]));
+            if let Some(a) = &spec.key.alpha_semantics {
+                v.extend(args(&["--alpha-semantics", a]));
+            }
         }
     }
     Ok(ManagedChild::spawn(

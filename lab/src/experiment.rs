@@ -57,6 +57,10 @@ pub struct ExperimentArgs {
     /// First seed.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// What an accepted α does in the agentic arm: `freeze` replaces α and stops automatic
+    /// tuning (procedure v1), `tune` writes it into log α and tuning goes on.
+    #[arg(long, default_value = "freeze")]
+    pub alpha_semantics: String,
     /// Runs at once (default: the number of cores).
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..256))]
     pub jobs: Option<u64>,
@@ -99,6 +103,14 @@ fn check(a: &ExperimentArgs) -> anyhow::Result<(Plan, PathBuf, PathBuf)> {
              use a modelled latency (paper, fixed:<s>) with --speed max"
         );
     }
+    let alpha_semantics = match a.alpha_semantics.as_str() {
+        "freeze" => None,
+        "tune" => Some("tune".to_owned()),
+        other => bail!(
+            "bad --alpha-semantics {other:?}: use freeze or tune (a fixed α is the dose-response, \
+             which has no supervisor)"
+        ),
+    };
     let model = if a.supervisor == SupervisorKind::Llm {
         if !a.model.is_file() {
             bail!(
@@ -111,7 +123,15 @@ fn check(a: &ExperimentArgs) -> anyhow::Result<(Plan, PathBuf, PathBuf)> {
         None
     };
     let out = a.out.clone().unwrap_or_else(|| {
-        PathBuf::from("results").join(format!("{}-{}", a.scenario.name(), a.supervisor.name()))
+        let sem = alpha_semantics
+            .as_deref()
+            .map(|s| format!("-{s}"))
+            .unwrap_or_default();
+        PathBuf::from("results").join(format!(
+            "{}-{}{sem}",
+            a.scenario.name(),
+            a.supervisor.name()
+        ))
     });
     let runs_dir = a.runs_dir.clone().unwrap_or_else(|| {
         out.parent()
@@ -128,6 +148,7 @@ fn check(a: &ExperimentArgs) -> anyhow::Result<(Plan, PathBuf, PathBuf)> {
             window_min,
             speed: a.speed.clone(),
             seed: a.seed,
+            alpha_semantics: alpha_semantics.clone(),
         },
         out,
         runs_dir,
@@ -194,6 +215,7 @@ pub fn run(a: &ExperimentArgs) -> anyhow::Result<ExitCode> {
             latency_model: plan.latency.clone(),
             model: plan.model.as_deref().map(model_id),
             seed: plan.seed,
+            alpha_semantics: plan.alpha_semantics.clone(),
         };
         let report = render(&out, meta)?;
         print_summary(&out, &report)?;

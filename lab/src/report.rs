@@ -65,11 +65,7 @@ type PairedRow<'a> = (&'a str, &'a str, Vec<(u64, f64)>);
 
 /// The paired analysis: for each (metric, duration), the per-seed differences agentic −
 /// baseline of the pairs that are not identical step for step (see [`paired`]).
-fn paired_section(
-    s: &mut String,
-    rows: &[PairedRow<'_>],
-    same: &std::collections::BTreeSet<u64>,
-) {
+fn paired_section(s: &mut String, rows: &[PairedRow<'_>], same: &std::collections::BTreeSet<u64>) {
     let _ = writeln!(s, "\n## Paired by seed\n");
     let _ = writeln!(
         s,
@@ -169,6 +165,10 @@ pub fn render(
             .as_ref()
             .map(|m| format!("; model {m}"))
             .unwrap_or_default()
+            + &format!(
+                "; α semantics `{}`",
+                r.alpha_semantics.as_deref().unwrap_or("freeze")
+            )
     );
     let _ = writeln!(
         s,

@@ -65,6 +65,8 @@ pub enum SupervisorKind {
     Rules,
     /// Scripted decisions (CI).
     Mock,
+    /// The content-free control: a uniform tool and α, seeded by the run's seed.
+    Random,
 }
 
 impl SupervisorKind {
@@ -74,6 +76,7 @@ impl SupervisorKind {
             Self::Llm => "llm",
             Self::Rules => "rules",
             Self::Mock => "mock",
+            Self::Random => "random",
         }
     }
 
@@ -83,6 +86,7 @@ impl SupervisorKind {
             Self::Llm => "llama",
             Self::Rules => "rules",
             Self::Mock => "mock",
+            Self::Random => "random",
         }
     }
 }
@@ -132,6 +136,11 @@ pub struct RunKey {
     pub window_min: Option<f64>,
     /// Simulation speed (`max` or a factor).
     pub speed: String,
+    /// Agentic only: what an accepted α does (`rl-controller --alpha-semantics`); absent for
+    /// `freeze`, procedure v1, so that the keys of the runs made before it was named stay the
+    /// same.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub alpha_semantics: Option<String>,
 }
 
 impl RunKey {
@@ -142,11 +151,15 @@ impl RunKey {
         let hours = fmt_num(self.hours);
         match (self.arm, self.supervisor) {
             (Arm::Agentic, Some(s)) => format!(
-                "{}-{hours}h-seed{}-{}-w{}-{hash:08x}",
+                "{}-{hours}h-seed{}-{}-w{}{}-{hash:08x}",
                 self.plant,
                 self.seed,
                 s.name(),
-                fmt_num(self.window_min.unwrap_or_default())
+                fmt_num(self.window_min.unwrap_or_default()),
+                self.alpha_semantics
+                    .as_deref()
+                    .map(|a| format!("-{a}"))
+                    .unwrap_or_default()
             ),
             _ => format!(
                 "{}-{hours}h-seed{}-baseline-{hash:08x}",
@@ -212,6 +225,8 @@ pub struct Plan {
     pub speed: String,
     /// First seed.
     pub seed: u64,
+    /// The agentic arm's α semantics (None: `freeze`, procedure v1).
+    pub alpha_semantics: Option<String>,
 }
 
 /// How a model file enters a key: its name and size (hashing 100 MB–1 GB at every start would
@@ -243,6 +258,7 @@ impl Plan {
                 latency: None,
                 window_min: None,
                 speed: self.speed.clone(),
+                alpha_semantics: None,
             };
             let agentic = RunKey {
                 arm: Arm::Agentic,
@@ -252,6 +268,7 @@ impl Plan {
                     .flatten(),
                 latency: Some(self.latency.clone()),
                 window_min: Some(self.window_min),
+                alpha_semantics: self.alpha_semantics.clone(),
                 ..base.clone()
             };
             for key in [base, agentic] {
@@ -281,6 +298,7 @@ mod tests {
             window_min: scenario.default_window_min(),
             speed: "max".into(),
             seed: 0,
+            alpha_semantics: None,
         }
     }
 

@@ -12,6 +12,7 @@ use ipc_types::logging::LogFormat;
 use crate::backend::BackendError;
 use crate::backend::llama::{LlamaConfig, LlamaEngine};
 use crate::backend::mock::{DEFAULT_SCRIPT, MockBackend};
+use crate::backend::random::RandomBackend;
 use crate::backend::rules::RulesBackend;
 use crate::eval::{self, EvalConfig};
 use crate::llama_check::{self, LlamaCheckError};
@@ -102,6 +103,9 @@ pub enum BackendKind {
     Rules,
     /// A local GGUF model through llama.cpp, answer forced by the tool grammar.
     Llama,
+    /// The content-free control: a uniform tool and a uniform α in its range, from `--seed`
+    /// and the window id (reproducible), whatever the window says.
+    Random,
 }
 
 /// Settings of the llama backend (shared by the supervisor and `eval`).
@@ -113,7 +117,8 @@ pub struct LlamaArgs {
     /// CPU threads for llama.cpp.
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(i32).range(1..))]
     pub threads: i32,
-    /// Base seed of the sampler; a decision's seed is this XOR its window id.
+    /// Base seed of the sampler; a decision's seed is this XOR its window id (also the
+    /// `random` backend's seed).
     #[arg(long, default_value_t = 0)]
     pub seed: u32,
     /// Sampling temperature.
@@ -266,6 +271,13 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             serve.run(&mut RulesBackend);
             Ok(())
         }),
+        BackendKind::Random => {
+            let mut random = RandomBackend::new(u64::from(cli.llama.seed));
+            DecisionWorker::start(move |serve| {
+                serve.run(&mut random);
+                Ok(())
+            })
+        }
         BackendKind::Llama => {
             let cfg = cli.llama.config();
             let version = cli.llama.prompt_version;
@@ -295,6 +307,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         BackendKind::Mock => "mock",
         BackendKind::Rules => "rules",
         BackendKind::Llama => "llama",
+        BackendKind::Random => "random",
     };
     match supervisor::run(&cfg, name, worker) {
         Ok(_) => Ok(ExitCode::SUCCESS),

@@ -11,7 +11,8 @@ use ipc_types::logging::LogFormat;
 use std::path::PathBuf;
 
 use crate::control::{
-    self, AlphaTiming, ControlConfig, FileConfig, LatencyModel, PlantSpec, RecordConfig, Speed,
+    self, AlphaSemantics, AlphaTiming, ControlConfig, FileConfig, LatencyModel, PlantSpec,
+    RecordConfig, Speed,
 };
 use crate::plant::{Scenario, SimConfig};
 use crate::sac::AlphaMode;
@@ -98,6 +99,12 @@ pub struct Cli {
     /// telemetry.csv and, when it stops, run.json (see `astrea experiment`).
     #[arg(long)]
     pub record: Option<PathBuf>,
+
+    /// What an accepted α does (overrides `[procedure] alpha` of --config): `freeze` replaces
+    /// α and stops automatic tuning (procedure v1, the default), `tune` writes it into log α
+    /// and tuning goes on, `fixed:<α>` fixes α from the first step (with --mode auto only).
+    #[arg(long)]
+    pub alpha_semantics: Option<AlphaSemantics>,
 
     /// With --record: seconds of mission time between telemetry rows.
     #[arg(long, default_value_t = 60.0)]
@@ -233,10 +240,18 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         None => {}
     }
     let names = ServiceNames::new(&cli.prefix)?;
-    let file = match &cli.config {
+    let mut file = match &cli.config {
         Some(path) => FileConfig::load(path)?,
         None => FileConfig::default(),
     };
+    if let Some(a) = cli.alpha_semantics {
+        file.procedure.alpha = a;
+    }
+    if let (AlphaSemantics::Fixed(a), AlphaMode::Supervised) = (file.procedure.alpha, cli.mode) {
+        bail!(
+            "α semantics fixed:{a} fixes α for the whole run, so there is no supervisor to take decisions from: use --mode auto"
+        );
+    }
     if cli.skeleton {
         let cfg = skeleton::SkeletonConfig {
             names,

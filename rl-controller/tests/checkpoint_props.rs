@@ -24,7 +24,7 @@ use rl_controller::checkpoint::{
     plant_to_json,
 };
 use rl_controller::control::machine::{CoreConfig, PlantShape};
-use rl_controller::control::{AlphaTiming, ControllerCore, LatencyModel};
+use rl_controller::control::{AlphaSemantics, AlphaTiming, ControllerCore, LatencyModel};
 use rl_controller::plant::{
     ActionMap, EpisodeConfig, RewardConfig, Scenario, SimConfig, observation_dim, sim::SimPlant,
 };
@@ -112,6 +112,7 @@ fn core_config() -> (CoreConfig, PlantShape) {
             window_s: Some(900.0),
         },
         speed_factor: 1.0,
+        alpha: AlphaSemantics::Freeze,
     };
     let shape = PlantShape {
         n_cores: 2,

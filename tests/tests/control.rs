@@ -73,6 +73,51 @@ fn a_real_time_run_reports_how_far_its_periods_started_from_their_deadlines() {
     assert!(fast.get("period").is_none(), "{fast}");
 }
 
+/// `--alpha-semantics fixed:A`: α is A at the end of a run that learned, and a fixed α with a
+/// supervisor is refused before anything starts, saying what to do.
+#[test]
+fn a_fixed_alpha_run_ends_at_its_alpha_and_is_refused_with_a_supervisor() {
+    let prefix = unique_prefix("fixedalpha");
+    let base = [
+        "--prefix", &prefix, "--plant", "sim", "--speed", "max", "--hours", "0.1",
+    ];
+    let fixed = run_to_end(
+        &[
+            &base[..],
+            &["--mode", "auto", "--alpha-semantics", "fixed:0.05"],
+        ]
+        .concat(),
+    );
+    let alpha = fixed["final_alpha"].as_f64().unwrap();
+    assert!((alpha - 0.05).abs() < 1e-6, "{fixed}");
+    let auto = run_to_end(&[&base[..], &["--mode", "auto"]].concat());
+    assert!(
+        (auto["final_alpha"].as_f64().unwrap() - 1.0).abs() > 1e-3,
+        "{auto}"
+    );
+    let out = Command::new(bin("rl-controller"))
+        .args(base)
+        .args(["--mode", "supervised", "--alpha-semantics", "fixed:0.05"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("fixed:0.05") && err.contains("--mode auto"),
+        "{err}"
+    );
+    let out = Command::new(bin("rl-controller"))
+        .args(base)
+        .args(["--alpha-semantics", "fixed:-1"])
+        .output()
+        .unwrap();
+    assert_eq!(
+        out.status.code(),
+        Some(2),
+        "a bad value is a command-line error"
+    );
+}
+
 #[test]
 fn sigterm_writes_a_checkpoint_and_a_restart_resumes_from_it() {
     let dir = tempfile::tempdir().unwrap();

@@ -294,6 +294,46 @@ fn an_experiment_writes_its_files_reproducibly_resumes_and_re_renders() {
     assert_eq!(results(&a), r);
 }
 
+/// The content-free control supervisor is a real process like the others, and its decisions
+/// are a function of the seed: two experiments with the same seed decide the same windows with
+/// the same tools and α, and every decision is valid and applied.
+#[test]
+fn the_random_control_supervisor_is_reproducible_for_a_seed() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let root = tempfile::tempdir().unwrap();
+    let decisions = |dir: &str| {
+        let out = root.path().join(dir).join("out");
+        let mut args = experiment_args(&out, &["--repetitions", "1"]);
+        for (flag, value) in [("--supervisor", "random"), ("--hours", "1")] {
+            let at = args.iter().position(|a| a == flag).unwrap();
+            args[at + 1] = value.to_owned();
+        }
+        let run = Command::new(bin("astrea"))
+            .args(&args)
+            .stdin(Stdio::null())
+            .output()
+            .unwrap();
+        assert!(
+            run.status.success(),
+            "{}",
+            String::from_utf8_lossy(&run.stderr)
+        );
+        assert_eq!(results(&out)["supervisor"], "random");
+        csv_rows(&out.join("alpha.csv"))
+            .iter()
+            .map(|r| {
+                assert_eq!(&r[r.len() - 1], "applied", "{r:?}");
+                // seed, window, asked_at_s, tool, alpha (the wall-clock columns left out).
+                [2usize, 3, 4, 6, 7].map(|i| r[i].to_owned()).to_vec()
+            })
+            .collect::<Vec<_>>()
+    };
+    let (a, b) = (decisions("a"), decisions("b"));
+    // Windows 0–2 (the 4th closes as the hour ends).
+    assert_eq!(a.len(), 3, "one decision per 15-minute window: {a:?}");
+    assert_eq!(a, b);
+}
+
 #[test]
 fn ctrl_c_keeps_the_finished_runs_and_the_next_invocation_does_the_rest() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());

@@ -2,12 +2,14 @@
 //!
 //! - [`llama`]: a local GGUF model through llama.cpp, its answer forced by a grammar;
 //! - [`rules`]: the system prompt's rules as code;
-//! - [`mock`]: scripted decisions, for CI and fault tests.
+//! - [`mock`]: scripted decisions, for CI and fault tests;
+//! - [`random`]: the content-free control (uniform tool, uniform α in its range, seeded).
 //!
 //! Backends run on the supervisor's worker thread ([`crate::worker`]), never in its main loop.
 
 pub mod llama;
 pub mod mock;
+pub mod random;
 pub mod rules;
 
 use ipc_types::AlphaTool;

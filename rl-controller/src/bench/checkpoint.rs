@@ -25,8 +25,8 @@ use serde::Serialize;
 use crate::checkpoint::{self, LearnerState, Snapshot, Writer};
 use crate::control::machine::{CoreConfig, PlantShape};
 use crate::control::{
-    AlphaTiming, ControlConfig, ControllerCore, CoreState, FileConfig, LatencyModel, PlantSpec,
-    Speed,
+    AlphaSemantics, AlphaTiming, ControlConfig, ControllerCore, CoreState, FileConfig,
+    LatencyModel, PlantSpec, Speed,
 };
 use crate::plant::{ActionMap, EpisodeConfig, RewardConfig, Scenario, SimConfig, SimPlant};
 use crate::sac::{AlphaMode, SacConfig};
@@ -95,6 +95,7 @@ fn core_config(seed: u64) -> (CoreConfig, SimConfig) {
             window_s: None,
         },
         speed_factor: 1.0,
+        alpha: AlphaSemantics::Freeze,
     };
     (cfg, sim)
 }

@@ -34,6 +34,77 @@ impl FromStr for Speed {
     }
 }
 
+/// What a supervisor's accepted α does, or that α never moves: a procedure choice the paper
+/// leaves open. `freeze` is procedure v1 (every result committed before it was named).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(try_from = "String", into = "String")]
+pub enum AlphaSemantics {
+    /// The decision's α replaces α and automatic tuning stops for the rest of the run (v1).
+    #[default]
+    Freeze,
+    /// The decision's α is written into log α and automatic tuning goes on from it.
+    Tune,
+    /// α is this value from the first step and never moves; no supervisor (`--mode auto`).
+    Fixed(f64),
+}
+
+impl FromStr for AlphaSemantics {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let bad =
+            || format!("bad α semantics {s:?}: use freeze, tune or fixed:<α> such as fixed:0.05");
+        match s {
+            "freeze" => Ok(Self::Freeze),
+            "tune" => Ok(Self::Tune),
+            _ => {
+                let a: f64 = s
+                    .strip_prefix("fixed:")
+                    .ok_or_else(bad)?
+                    .parse()
+                    .map_err(|_| bad())?;
+                if a.is_finite() && a > 0.0 {
+                    Ok(Self::Fixed(a))
+                } else {
+                    Err(format!(
+                        "bad α semantics {s:?}: a fixed α must be a positive number"
+                    ))
+                }
+            }
+        }
+    }
+}
+
+impl std::fmt::Display for AlphaSemantics {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Freeze => f.write_str("freeze"),
+            Self::Tune => f.write_str("tune"),
+            Self::Fixed(a) => write!(f, "fixed:{a}"),
+        }
+    }
+}
+
+impl TryFrom<String> for AlphaSemantics {
+    type Error = String;
+    fn try_from(s: String) -> Result<Self, Self::Error> {
+        s.parse()
+    }
+}
+
+impl From<AlphaSemantics> for String {
+    fn from(a: AlphaSemantics) -> String {
+        a.to_string()
+    }
+}
+
+/// The procedure choices the paper leaves open (`[procedure]`); the defaults are procedure v1.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct ProcedureConfig {
+    /// What an accepted α does: `freeze` (v1), `tune`, or `fixed:<α>` (no supervisor).
+    pub alpha: AlphaSemantics,
+}
+
 /// The part of the configuration that lives in the TOML file. Every field has a default.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
@@ -46,6 +117,8 @@ pub struct FileConfig {
     pub action: ActionMap,
     /// Loop settings.
     pub control: LoopConfig,
+    /// Procedure options (defaults: procedure v1).
+    pub procedure: ProcedureConfig,
     /// The Linux backend (used with `--plant sysfs`).
     pub sysfs: Option<SysfsConfig>,
     /// A simulated-plant parameter file (TOML, see docs/plant.md), instead of the preset.
@@ -122,6 +195,17 @@ mod tests {
 
     #[test]
     fn an_unknown_key_is_an_error_that_names_it() {
+        let p: FileConfig = toml::from_str("[procedure]\nalpha = \"fixed:0.05\"\n").unwrap();
+        assert_eq!(p.procedure.alpha, AlphaSemantics::Fixed(0.05));
+        assert_eq!(
+            FileConfig::default().procedure.alpha,
+            AlphaSemantics::Freeze
+        );
+        for bad in ["\"fixed:-1\"", "\"fixed:x\"", "\"freez\""] {
+            let err =
+                toml::from_str::<FileConfig>(&format!("[procedure]\nalpha = {bad}\n")).unwrap_err();
+            assert!(err.to_string().contains("α semantics"), "{err}");
+        }
         let err = toml::from_str::<FileConfig>("[control]\ncheckpoint_every = 5\n").unwrap_err();
         assert!(err.to_string().contains("checkpoint_every"), "{err}");
         let ok: FileConfig = toml::from_str("[sac]\nbatch_size = 64\n").unwrap();

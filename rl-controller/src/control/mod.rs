@@ -10,7 +10,7 @@ mod pending;
 pub mod record;
 mod run;
 
-pub use config::{AlphaTiming, FileConfig, LoopConfig, Speed};
+pub use config::{AlphaSemantics, AlphaTiming, FileConfig, LoopConfig, ProcedureConfig, Speed};
 pub use latency::LatencyModel;
 pub use machine::{ControllerCore, CoreState};
 pub use record::{FirstHours, RunReport};

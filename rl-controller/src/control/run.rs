@@ -149,6 +149,7 @@ fn start(
             .unwrap_or_default(),
         timing: cfg.timing,
         speed_factor,
+        alpha: cfg.file.procedure.alpha,
     };
     let mut durable = Vec::new();
     let core = match resumed {

@@ -52,6 +52,8 @@ pub struct Sac {
     pub(crate) opt_alpha: Adam,
     mode: AlphaMode,
     tuning_frozen: bool,
+    /// α never moves (the dose-response arm, `fixed:A`), whatever the mode.
+    alpha_fixed: bool,
     target_entropy: f64,
     updates: u64,
     /// Buffers of the written-out update, built at the first update (and again if the batch
@@ -84,6 +86,7 @@ impl Sac {
             log_alpha,
             mode,
             tuning_frozen: false,
+            alpha_fixed: false,
             target_entropy: cfg.target_entropy_for(act_dim),
             updates: 0,
             backprop: None,
@@ -128,6 +131,29 @@ impl Sac {
             let _ = self.log_alpha.fill_(a.ln());
         });
         self.tuning_frozen = true;
+    }
+
+    /// Writes α into log α and lets automatic tuning go on from it (the `tune` semantics of a
+    /// supervisor's decision, as SB3's `ent_coef="auto"` would take an external log α).
+    pub fn write_alpha(&mut self, alpha: f64) {
+        let a = alpha.clamp(self.cfg.alpha_min, self.cfg.alpha_max);
+        tch::no_grad(|| {
+            let _ = self.log_alpha.fill_(a.ln());
+        });
+    }
+
+    /// Fixes α for good: no tuning in any mode (the `fixed:A` semantics). Not clamped to the
+    /// supervisor's bounds: the dose-response may go outside them.
+    pub fn fix_alpha(&mut self, alpha: f64) {
+        tch::no_grad(|| {
+            let _ = self.log_alpha.fill_(alpha.ln());
+        });
+        self.alpha_fixed = true;
+    }
+
+    /// Whether this update step tunes log α.
+    fn tuning(&self) -> bool {
+        !self.alpha_fixed && (self.mode == AlphaMode::Auto || !self.tuning_frozen)
     }
 
     /// Restores the tuning flag and counters (checkpoint resume).
@@ -181,7 +207,7 @@ impl Sac {
     }
 
     fn update_flushed(&mut self, batch: &Batch, eps_pi: &Tensor, eps_next: &Tensor) -> UpdateStats {
-        let tuning = self.mode == AlphaMode::Auto || !self.tuning_frozen;
+        let tuning = self.tuning();
         // α from before this update's own α step, in both losses (SB3's order).
         let log_alpha = self.log_alpha.double_value(&[0]);
         let alpha = log_alpha.exp();
@@ -233,7 +259,7 @@ impl Sac {
         eps_next: &Tensor,
     ) -> (UpdateStats, Tensor, Tensor) {
         use tch::Reduction;
-        let tuning = self.mode == AlphaMode::Auto || !self.tuning_frozen;
+        let tuning = self.tuning();
         // α from before this update's own α step, in both losses (SB3's order). A plain
         // scalar: the losses never differentiate through it.
         let log_alpha = self.log_alpha.double_value(&[0]);

@@ -30,6 +30,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use tracing::{info, warn};
 
+use super::config::AlphaSemantics;
 use super::pending::{Pending, PendingQueue};
 use super::record::{AlphaRow, episode_row};
 use crate::alpha_intake::{AlphaIntake, cause_name};
@@ -119,7 +120,10 @@ impl ControllerCore {
         Ok(Self::assemble(cfg, shape, sac, state))
     }
 
-    fn assemble(cfg: CoreConfig, shape: PlantShape, sac: Sac, state: CoreState) -> Self {
+    fn assemble(cfg: CoreConfig, shape: PlantShape, mut sac: Sac, state: CoreState) -> Self {
+        if let AlphaSemantics::Fixed(a) = cfg.alpha {
+            sac.fix_alpha(a);
+        }
         // libtorch's generator (the policy's sampling noise) cannot be saved: it is re-seeded
         // from the seed and the step, so a fresh run and a resumed one are each reproducible.
         tch::manual_seed((cfg.seed ^ state.step.wrapping_mul(0x9e37_79b9)) as i64);
@@ -245,10 +249,14 @@ impl ControllerCore {
         let now_s = input.now_s;
         let mut applied = Vec::new();
         for p in self.state.pending.take_due(now_s) {
-            match (p.tool, p.alpha) {
-                (AlphaTool::Reset, _) => self.sac.set_alpha(self.cfg.sac.reset_alpha),
-                (_, Some(a)) => self.sac.set_alpha(a),
-                (_, None) => {}
+            let alpha = match (p.tool, p.alpha) {
+                (AlphaTool::Reset, _) => Some(self.cfg.sac.reset_alpha),
+                (_, a) => a,
+            };
+            match (alpha, self.cfg.alpha) {
+                (Some(a), AlphaSemantics::Tune) => self.sac.write_alpha(a),
+                (Some(a), _) => self.sac.set_alpha(a),
+                (None, _) => {}
             }
             info!(
                 window = p.window,

@@ -4,7 +4,7 @@
 
 use super::*;
 use crate::checkpoint::{self, Loaded, Snapshot};
-use crate::control::{AlphaTiming, LatencyModel};
+use crate::control::{AlphaSemantics, AlphaTiming, LatencyModel};
 use crate::plant::{ActionMap, EpisodeConfig, Plant, RewardConfig, Scenario, SimConfig, SimPlant};
 use crate::sac::SacConfig;
 use ipc_types::MAX_SENSORS;
@@ -31,6 +31,7 @@ fn config(mode: AlphaMode, speed_factor: f64) -> CoreConfig {
             window_s: Some(60.0),
         },
         speed_factor,
+        alpha: AlphaSemantics::Freeze,
     }
 }
 
@@ -331,5 +332,79 @@ fn one_decision_from_the_future_does_not_lock_the_real_ones_out() {
         (core.sac().alpha() - 0.5).abs() < 1e-6,
         "{}",
         core.sac().alpha()
+    );
+}
+
+/// α after a decision of 0.5 at window 0 and 60 more periods of learning, under `semantics`.
+fn alpha_after_a_decision(semantics: AlphaSemantics) -> (f64, f64) {
+    let mut p = plant();
+    let mut cfg = config(AlphaMode::Supervised, f64::INFINITY);
+    cfg.alpha = semantics;
+    let mut core = ControllerCore::new(cfg, PlantShape::of(&p));
+    let mut temps = p.read_sensors_c().unwrap();
+    for _ in 0..70 {
+        period(&mut core, &mut p, &mut temps);
+    }
+    let now = p.mission_time_s();
+    let d = AlphaDecision::new(AlphaTool::Increase, 0.5, 0, 60.0);
+    assert!(matches!(core.offer(&d, now), Offer::Queued));
+    period(&mut core, &mut p, &mut temps);
+    let applied = core.sac().alpha();
+    let updates = core.sac().updates();
+    for _ in 0..60 {
+        period(&mut core, &mut p, &mut temps);
+    }
+    assert!(
+        core.sac().updates() > updates,
+        "no learning after the decision"
+    );
+    (applied, core.sac().alpha())
+}
+
+#[test]
+fn freeze_stops_tuning_at_a_decision_and_tune_goes_on_from_it() {
+    let (applied, later) = alpha_after_a_decision(AlphaSemantics::Freeze);
+    // The decision's own period ran one update with the α it set (an f32 log α).
+    assert!((applied - 0.5).abs() < 1e-6, "{applied}");
+    assert_eq!(later, applied, "freeze: α moved after the decision");
+    let (applied, later) = alpha_after_a_decision(AlphaSemantics::Tune);
+    assert!(
+        (applied - 0.5).abs() < 0.01,
+        "tune: the decision was not written: {applied}"
+    );
+    assert!(
+        (later - applied).abs() > 1e-4,
+        "tune: α did not move after the decision ({applied} → {later})"
+    );
+}
+
+#[test]
+fn a_fixed_alpha_never_moves() {
+    let mut p = plant();
+    let mut cfg = config(AlphaMode::Auto, f64::INFINITY);
+    cfg.alpha = AlphaSemantics::Fixed(0.05);
+    let mut core = ControllerCore::new(cfg.clone(), PlantShape::of(&p));
+    let mut temps = p.read_sensors_c().unwrap();
+    for _ in 0..120 {
+        period(&mut core, &mut p, &mut temps);
+    }
+    assert!(core.sac().updates() > 50);
+    assert!(
+        (core.sac().alpha() - 0.05).abs() < 1e-7,
+        "{}",
+        core.sac().alpha()
+    );
+    // The same run in auto: tuning moves α away from its start.
+    let mut p = plant();
+    cfg.alpha = AlphaSemantics::Freeze;
+    let mut auto = ControllerCore::new(cfg, PlantShape::of(&p));
+    let mut temps = p.read_sensors_c().unwrap();
+    for _ in 0..120 {
+        period(&mut auto, &mut p, &mut temps);
+    }
+    assert!(
+        (auto.sac().alpha() - 1.0).abs() > 1e-3,
+        "{}",
+        auto.sac().alpha()
     );
 }

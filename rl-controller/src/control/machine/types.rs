@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::alpha_intake::AlphaIntake;
 use crate::checkpoint::CountersState;
-use crate::control::config::AlphaTiming;
+use crate::control::config::{AlphaSemantics, AlphaTiming};
 use crate::control::pending::PendingQueue;
 use crate::control::record::{AlphaRow, EpisodeRow};
 use crate::plant::{
@@ -63,6 +63,8 @@ pub struct CoreConfig {
     pub timing: AlphaTiming,
     /// Simulated seconds per wall second: 1 on hardware, `f64::INFINITY` at `--speed max`.
     pub speed_factor: f64,
+    /// What an accepted α does (or that α is fixed).
+    pub alpha: AlphaSemantics,
 }
 
 /// Everything that changes from one period to the next, besides the learner's tensors. It is

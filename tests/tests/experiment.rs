@@ -49,8 +49,13 @@ fn experiment_args(out: &Path, extra: &[&str]) -> Vec<String> {
 }
 
 fn experiment(out: &Path, extra: &[&str]) -> Output {
+    run_experiment(&experiment_args(out, extra))
+}
+
+/// `astrea <args>`, which must succeed.
+fn run_experiment(args: &[String]) -> Output {
     let out = Command::new(bin("astrea"))
-        .args(experiment_args(out, extra))
+        .args(args)
         .stdin(Stdio::null())
         .output()
         .unwrap();
@@ -308,16 +313,7 @@ fn the_random_control_supervisor_is_reproducible_for_a_seed() {
             let at = args.iter().position(|a| a == flag).unwrap();
             args[at + 1] = value.to_owned();
         }
-        let run = Command::new(bin("astrea"))
-            .args(&args)
-            .stdin(Stdio::null())
-            .output()
-            .unwrap();
-        assert!(
-            run.status.success(),
-            "{}",
-            String::from_utf8_lossy(&run.stderr)
-        );
+        run_experiment(&args);
         assert_eq!(results(&out)["supervisor"], "random");
         csv_rows(&out.join("alpha.csv"))
             .iter()

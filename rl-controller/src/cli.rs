@@ -270,10 +270,11 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 ScenarioArg::Ground => Scenario::Ground,
                 ScenarioArg::Iss => Scenario::Iss,
             };
-            let sim = match &file.plant_config {
+            let mut sim = match &file.plant_config {
                 Some(path) => SimConfig::from_toml_file(path, scenario)?,
                 None => SimConfig::preset(scenario),
             };
+            file.procedure.apply_to(&mut sim);
             PlantSpec::Sim(Box::new(sim))
         }
         PlantKind::Sysfs => PlantSpec::Sysfs(file.sysfs.clone().ok_or_else(|| {

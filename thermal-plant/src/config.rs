@@ -147,7 +147,7 @@ pub struct ThermalConfig {
     pub sink_env_k_per_w: f64,
 }
 
-/// Temperature sensors: one per core (the hot spot), read with noise and quantisation.
+/// Temperature sensors: one per core, read with noise and quantisation.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SensorConfig {
@@ -155,6 +155,35 @@ pub struct SensorConfig {
     pub noise_sd_c: f64,
     /// Quantisation step of a reading, °C. Default 0.5: on-die TMU resolution class.
     pub resolution_c: f64,
+    /// Which node the sensors read (a procedure choice the paper leaves open; `hotspot` is
+    /// procedure v1).
+    #[serde(default)]
+    pub placement: SensorPlacement,
+}
+
+/// Which node of the RC network the sensors read. Every placement keeps one sensor per core
+/// and one noise draw per sensor, so the random stream is the same whatever is chosen.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SensorPlacement {
+    /// Each core's hot spot (τ ≈ 0.6 s): procedure v1.
+    #[default]
+    Hotspot,
+    /// The die and package node, the same for every sensor (τ ≈ tens of seconds).
+    Die,
+    /// The board and heat-spreader node (the paper's "board temperature"; τ ≈ minutes).
+    Board,
+}
+
+impl SensorPlacement {
+    /// Its name in files.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Hotspot => "hotspot",
+            Self::Die => "die",
+            Self::Board => "board",
+        }
+    }
 }
 
 /// Errors loading or validating a [`SimConfig`].
@@ -226,6 +255,7 @@ impl SimConfig {
             sensors: SensorConfig {
                 noise_sd_c: 0.3,
                 resolution_c: 0.5,
+                placement: SensorPlacement::Hotspot,
             },
             environment,
             episode: EpisodeConfig::default(),

@@ -36,8 +36,13 @@ pub struct EpisodeConfig {
     /// paper's longest mean episodes (1555 ± 824 steps on the ISS).
     pub step_cap: u64,
     /// A step is "within 1 °C of the limit" (the paper's danger zone, ≥ 59 °C for 60 °C) when
-    /// `limit − danger_band_c ≤ peak < limit`, K. Default 1 (the paper).
+    /// it is no violation and `limit − danger_band_c ≤ peak`, K. Default 1 (the paper).
     pub danger_band_c: f64,
+    /// When a peak reading is a thermal violation: `">="` at or above the limit (procedure
+    /// v1), `">"` above it (the paper's "exceeds"). With 0.5 °C readings a peak exactly at the
+    /// limit is common, so the two differ.
+    #[serde(default)]
+    pub violation: ViolationTest,
 }
 
 impl Default for EpisodeConfig {
@@ -46,6 +51,37 @@ impl Default for EpisodeConfig {
             cooldown_margin_c: 3.0,
             step_cap: 3600,
             danger_band_c: 1.0,
+            violation: ViolationTest::AtOrAbove,
+        }
+    }
+}
+
+/// The test that makes a peak reading a thermal violation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum ViolationTest {
+    /// `peak ≥ limit` (procedure v1).
+    #[default]
+    #[serde(rename = ">=")]
+    AtOrAbove,
+    /// `peak > limit`.
+    #[serde(rename = ">")]
+    Above,
+}
+
+impl ViolationTest {
+    /// Whether `peak_c` violates `limit_c`.
+    pub fn violates(self, peak_c: f64, limit_c: f64) -> bool {
+        match self {
+            Self::AtOrAbove => peak_c >= limit_c,
+            Self::Above => peak_c > limit_c,
+        }
+    }
+
+    /// Its name in files.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::AtOrAbove => ">=",
+            Self::Above => ">",
         }
     }
 }
@@ -212,10 +248,11 @@ impl EpisodeTracker {
         a.prev_peak_c = peak_c;
         a.peak_c = a.peak_c.max(peak_c);
         a.util_sum += cpu_util;
-        if peak_c < self.limit_c && peak_c >= self.limit_c - self.cfg.danger_band_c {
+        let violated = self.cfg.violation.violates(peak_c, self.limit_c);
+        if !violated && peak_c >= self.limit_c - self.cfg.danger_band_c {
             a.near_limit += 1;
         }
-        if peak_c >= self.limit_c {
+        if violated {
             EpisodeEvent::Ended(self.finish_with(EpisodeEnd::Terminated))
         } else if a.iterations >= self.cfg.step_cap {
             EpisodeEvent::Ended(self.finish_with(EpisodeEnd::Truncated))
@@ -277,6 +314,41 @@ mod tests {
         assert_eq!(s.end, EpisodeEnd::Terminated);
         assert_eq!((s.start_time_s, s.end_time_s), (10.0, 15.0));
         assert!(!t.is_running());
+    }
+
+    #[test]
+    fn a_peak_at_the_limit_is_a_violation_for_at_or_above_only() {
+        for (test, at_limit_ends) in [
+            (ViolationTest::AtOrAbove, true),
+            (ViolationTest::Above, false),
+        ] {
+            let cfg = EpisodeConfig {
+                violation: test,
+                ..EpisodeConfig::default()
+            };
+            let mut t = EpisodeTracker::new(cfg, 60.0);
+            assert!(t.try_start(50.0, 0.0));
+            let at_limit = t.record_step(60.0, 1.0, 1.0);
+            assert_eq!(
+                matches!(at_limit, EpisodeEvent::Ended(_)),
+                at_limit_ends,
+                "{test:?}"
+            );
+            if !at_limit_ends {
+                // In the danger band, not a violation; the next reading above the limit is.
+                let EpisodeEvent::Ended(s) = t.record_step(60.5, 1.0, 2.0) else {
+                    panic!("60.5 °C is above 60 °C");
+                };
+                assert!(s.violated);
+                assert_eq!(s.near_limit_iterations, 1);
+            }
+        }
+        assert_eq!(EpisodeConfig::default().violation, ViolationTest::AtOrAbove);
+        let parsed: EpisodeConfig = toml::from_str(
+            "cooldown_margin_c = 3.0\nstep_cap = 10\ndanger_band_c = 1.0\nviolation = \">\"\n",
+        )
+        .unwrap();
+        assert_eq!(parsed.violation, ViolationTest::Above);
     }
 
     #[test]

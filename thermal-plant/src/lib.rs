@@ -46,8 +46,8 @@ pub mod thermal;
 pub mod twin;
 
 pub use action::ActionMap;
-pub use config::{ConfigError, Scenario, SimConfig};
-pub use episode::{EpisodeConfig, EpisodeEvent, EpisodeSummary, EpisodeTracker};
+pub use config::{ConfigError, Scenario, SensorPlacement, SimConfig};
+pub use episode::{EpisodeConfig, EpisodeEvent, EpisodeSummary, EpisodeTracker, ViolationTest};
 pub use metrics::{RunMetrics, cpu_utilisation};
 pub use observation::{observation, observation_dim};
 pub use reward::RewardConfig;

@@ -13,6 +13,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::episode::ViolationTest;
+
 /// Reward weights.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -43,9 +45,16 @@ impl Default for RewardConfig {
 }
 
 impl RewardConfig {
-    /// The reward of one step that ended with peak `peak_c` (°C), utilisation `cpu_util` ∈ [0, 1].
-    pub fn reward(&self, peak_c: f64, limit_c: f64, cpu_util: f64) -> f64 {
-        if peak_c >= limit_c {
+    /// The reward of one step that ended with peak `peak_c` (°C), utilisation `cpu_util` ∈ [0, 1];
+    /// the violation penalty when `violation` says the peak violates the limit.
+    pub fn reward(
+        &self,
+        peak_c: f64,
+        limit_c: f64,
+        cpu_util: f64,
+        violation: ViolationTest,
+    ) -> f64 {
+        if violation.violates(peak_c, limit_c) {
             return -self.violation_penalty;
         }
         let safety = if self.safety_band_c > 0.0 {
@@ -63,12 +72,17 @@ mod tests {
 
     #[test]
     fn violation_is_penalised_and_safety_bonus_fades_near_the_limit() {
+        const V: ViolationTest = ViolationTest::AtOrAbove;
         let r = RewardConfig::default();
-        assert_eq!(r.reward(60.0, 60.0, 1.0), -10.0);
-        assert!((r.reward(50.0, 60.0, 1.0) - 1.3).abs() < 1e-12);
-        assert!((r.reward(59.0, 60.0, 1.0) - 1.2).abs() < 1e-12);
-        assert!((r.reward(59.99, 60.0, 0.0) - 0.101).abs() < 1e-9);
+        assert_eq!(r.reward(60.0, 60.0, 1.0, V), -10.0);
+        assert!((r.reward(50.0, 60.0, 1.0, V) - 1.3).abs() < 1e-12);
+        assert!((r.reward(59.0, 60.0, 1.0, V) - 1.2).abs() < 1e-12);
+        assert!((r.reward(59.99, 60.0, 0.0, V) - 0.101).abs() < 1e-9);
         // More utilisation at the same temperature is always better.
-        assert!(r.reward(55.0, 60.0, 0.9) > r.reward(55.0, 60.0, 0.8));
+        assert!(r.reward(55.0, 60.0, 0.9, V) > r.reward(55.0, 60.0, 0.8, V));
+        // "Exceeds": a peak exactly at the limit is no violation, just no safety bonus left.
+        let above = ViolationTest::Above;
+        assert!((r.reward(60.0, 60.0, 1.0, above) - 1.1).abs() < 1e-12);
+        assert_eq!(r.reward(60.5, 60.0, 1.0, above), -10.0);
     }
 }

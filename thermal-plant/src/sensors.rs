@@ -1,5 +1,6 @@
-//! Temperature sensors: one per core, each reading its core's hot spot with Gaussian noise and
-//! then quantised to the sensor resolution (`reading = round((T + σ·n) / r)·r`, n ~ N(0, 1)).
+//! Temperature sensors: one per core, each reading its core's hot spot (or, by the `placement`
+//! procedure option, the die or the board node) with Gaussian noise and then quantised to the
+//! sensor resolution (`reading = round((T + σ·n) / r)·r`, n ~ N(0, 1)).
 //!
 //! The noise is drawn from the plant's own seeded ChaCha8 stream, one draw per sensor per
 //! reading even when σ = 0, so changing σ never shifts the random stream of anything else.
@@ -7,7 +8,24 @@
 use rand::Rng;
 use rand_distr::StandardNormal;
 
-use super::config::SensorConfig;
+use super::config::{SensorConfig, SensorPlacement};
+use super::thermal::NodeTemps;
+
+/// Reads the nodes the sensors are placed on into noisy, quantised sensor values.
+/// One sensor per core, on the node `cfg.placement` names.
+pub fn read_nodes<R: Rng>(
+    cfg: &SensorConfig,
+    rng: &mut R,
+    temps: &NodeTemps,
+    out_c: &mut Vec<f64>,
+) {
+    let node = match cfg.placement {
+        SensorPlacement::Hotspot => return read_into(cfg, rng, &temps.cores_c, out_c),
+        SensorPlacement::Die => temps.die_c,
+        SensorPlacement::Board => temps.board_c,
+    };
+    read_into(cfg, rng, &vec![node; temps.cores_c.len()], out_c);
+}
 
 /// Reads true temperatures into noisy, quantised sensor values.
 pub fn read_into<R: Rng>(cfg: &SensorConfig, rng: &mut R, true_c: &[f64], out_c: &mut Vec<f64>) {
@@ -38,6 +56,7 @@ mod tests {
         let cfg = SensorConfig {
             noise_sd_c: 0.3,
             resolution_c: 0.5,
+            placement: Default::default(),
         };
         let mut rng = ChaCha8Rng::seed_from_u64(1);
         let truth = vec![50.1; 16];

@@ -264,10 +264,10 @@ impl SimPlant {
 
     fn take_reading(&mut self) {
         let st = &mut self.state;
-        sensors::read_into(
+        sensors::read_nodes(
             &self.cfg.sensors,
             &mut st.rng,
-            &st.temps.cores_c,
+            &st.temps,
             &mut st.readings_c,
         );
     }
@@ -413,6 +413,68 @@ impl Plant for SimPlant {
 
     fn as_sim(&self) -> Option<&SimPlant> {
         Some(self)
+    }
+}
+
+#[cfg(test)]
+mod placement_tests {
+    use super::*;
+    use crate::config::SensorPlacement;
+
+    /// Peak reading after `steps` periods with every managed core at the top, from the preset's
+    /// start, with the sensors on `placement`.
+    fn rise(placement: SensorPlacement, steps: usize) -> (f64, f64) {
+        let mut cfg = SimConfig::preset(Scenario::Ground);
+        cfg.sensors.placement = placement;
+        cfg.sensors.noise_sd_c = 0.0;
+        cfg.sensors.resolution_c = 0.0;
+        let mut p = SimPlant::new(cfg, 1).unwrap();
+        let before = crate::peak_c(&p.read_sensors_c().unwrap());
+        let top = p.opp_table_khz().len() - 1;
+        let all_top = vec![
+            CoreSetting {
+                online: true,
+                opp_index: top
+            };
+            p.num_managed_cores()
+        ];
+        p.apply(&all_top).unwrap();
+        for _ in 0..steps {
+            p.step().unwrap();
+        }
+        (before, crate::peak_c(&p.read_sensors_c().unwrap()))
+    }
+
+    #[test]
+    fn a_board_sensor_lags_the_hot_spot_and_the_die() {
+        // Noise-free, unquantised readings. At every instant the hottest hot spot is above the
+        // die, and the die above the board; under full load the board (τ ≈ minutes) rises far
+        // less than the two others, in the first periods and over 20 s.
+        for steps in [2, 20] {
+            let (h0, h) = rise(SensorPlacement::Hotspot, steps);
+            let (d0, d) = rise(SensorPlacement::Die, steps);
+            let (b0, b) = rise(SensorPlacement::Board, steps);
+            let what = format!("{steps} s: hot spot {h0}→{h}, die {d0}→{d}, board {b0}→{b}");
+            assert!(h0 > d0 && d0 > b0 && h > d && d > b, "{what}");
+            assert!(h - h0 > 0.5 && d - d0 > 0.5, "{what}");
+            assert!(b - b0 < (h - h0) / 2.0 && b - b0 < (d - d0) / 2.0, "{what}");
+        }
+    }
+
+    #[test]
+    fn every_placement_draws_the_same_noise_stream() {
+        let mut cfg = SimConfig::preset(Scenario::Iss);
+        let a = SimPlant::new(cfg.clone(), 5).unwrap();
+        cfg.sensors.placement = SensorPlacement::Board;
+        let b = SimPlant::new(cfg, 5).unwrap();
+        assert_eq!(
+            a.state.rng, b.state.rng,
+            "the first reading drew differently"
+        );
+        assert_eq!(
+            a.read_sensors_c().unwrap().len(),
+            b.read_sensors_c().unwrap().len()
+        );
     }
 }
 

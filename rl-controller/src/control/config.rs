@@ -7,7 +7,9 @@ use std::str::FromStr;
 use serde::{Deserialize, Serialize};
 
 use super::latency::LatencyModel;
-use crate::plant::{ActionMap, RewardConfig, SysfsConfig};
+use crate::plant::{
+    ActionMap, RewardConfig, SensorPlacement, SimConfig, SysfsConfig, ViolationTest,
+};
 use crate::sac::SacConfig;
 
 /// How fast a simulation runs.
@@ -98,11 +100,29 @@ impl From<AlphaSemantics> for String {
 }
 
 /// The procedure choices the paper leaves open (`[procedure]`); the defaults are procedure v1.
+/// The plant's options, when given, override the plant's own configuration (`plant_config`
+/// or the scenario preset); absent, that configuration's value stands.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
 pub struct ProcedureConfig {
     /// What an accepted α does: `freeze` (v1), `tune`, or `fixed:<α>` (no supervisor).
     pub alpha: AlphaSemantics,
+    /// Which node the simulated sensors read: `hotspot` (v1), `die`, `board` (simulation only).
+    pub sensors: Option<SensorPlacement>,
+    /// When a peak reading is a violation: `">="` (v1) or `">"`.
+    pub violation: Option<ViolationTest>,
+}
+
+impl ProcedureConfig {
+    /// The plant's configuration with this procedure's plant options applied.
+    pub fn apply_to(&self, sim: &mut SimConfig) {
+        if let Some(p) = self.sensors {
+            sim.sensors.placement = p;
+        }
+        if let Some(v) = self.violation {
+            sim.episode.violation = v;
+        }
+    }
 }
 
 /// The part of the configuration that lives in the TOML file. Every field has a default.
@@ -197,6 +217,13 @@ mod tests {
     fn an_unknown_key_is_an_error_that_names_it() {
         let p: FileConfig = toml::from_str("[procedure]\nalpha = \"fixed:0.05\"\n").unwrap();
         assert_eq!(p.procedure.alpha, AlphaSemantics::Fixed(0.05));
+        assert_eq!((p.procedure.sensors, p.procedure.violation), (None, None));
+        let p: FileConfig =
+            toml::from_str("[procedure]\nsensors = \"board\"\nviolation = \">\"\n").unwrap();
+        let mut sim = SimConfig::preset(crate::plant::Scenario::Iss);
+        p.procedure.apply_to(&mut sim);
+        assert_eq!(sim.sensors.placement, SensorPlacement::Board);
+        assert_eq!(sim.episode.violation, ViolationTest::Above);
         assert_eq!(
             FileConfig::default().procedure.alpha,
             AlphaSemantics::Freeze

@@ -28,7 +28,7 @@ use super::machine::{
 };
 use super::record::Recorder;
 use crate::checkpoint::{self, LearnerState, Loaded, SegmentRef, Snapshot, Writer, Written};
-use crate::plant::{Plant, SimConfig, SimPlant, SysfsConfig, SysfsPlant};
+use crate::plant::{EpisodeConfig, Plant, SimConfig, SimPlant, SysfsConfig, SysfsPlant};
 use crate::ports::ControllerPorts;
 use crate::sac::AlphaMode;
 
@@ -143,10 +143,13 @@ fn start(
         sac: cfg.file.sac.clone(),
         reward: cfg.file.reward.clone(),
         action: cfg.file.action.clone(),
-        episode: plant
-            .as_sim()
-            .map(|s| s.config().episode.clone())
-            .unwrap_or_default(),
+        episode: plant.as_sim().map_or_else(
+            || EpisodeConfig {
+                violation: cfg.file.procedure.violation.unwrap_or_default(),
+                ..EpisodeConfig::default()
+            },
+            |s| s.config().episode.clone(),
+        ),
         timing: cfg.timing,
         speed_factor,
         alpha: cfg.file.procedure.alpha,

@@ -283,7 +283,11 @@ impl ControllerCore {
         let prev_peak = self.state.prev_peak_c.unwrap_or(peak);
         let n_opps = self.shape.opp_table_khz.len();
         let mut action = None;
-        let guard = peak >= self.shape.limit_c;
+        let guard = self
+            .cfg
+            .episode
+            .violation
+            .violates(peak, self.shape.limit_c);
         let actuation = if guard {
             self.state.counters.guard_trips += 1;
             Actuation::Safe
@@ -345,7 +349,10 @@ impl ControllerCore {
         let mut reward = 0.0;
         let mut ended = None;
         if let Some(action) = open.action {
-            reward = self.cfg.reward.reward(new_peak, limit_c, util);
+            reward = self
+                .cfg
+                .reward
+                .reward(new_peak, limit_c, util, self.cfg.episode.violation);
             st.episode_reward += reward;
             let event = st.tracker.record_step(new_peak, util, t_s);
             let (terminated, truncated) = match &event {

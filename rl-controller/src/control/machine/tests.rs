@@ -408,3 +408,25 @@ fn a_fixed_alpha_never_moves() {
         auto.sac().alpha()
     );
 }
+
+#[test]
+fn the_guard_follows_the_violation_test() {
+    use crate::plant::ViolationTest;
+    for (test, guard) in [
+        (ViolationTest::AtOrAbove, true),
+        (ViolationTest::Above, false),
+    ] {
+        let p = plant();
+        let mut cfg = config(AlphaMode::Auto, 1.0);
+        cfg.episode.violation = test;
+        let mut core = ControllerCore::new(cfg, PlantShape::of(&p));
+        // Every sensor exactly at the limit.
+        let temps = vec![core.shape().limit_c; core.shape().n_sensors];
+        let begin = core.begin_period(&PeriodStart {
+            now_s: 0.0,
+            temps_c: &temps,
+            settings: p.settings(),
+        });
+        assert_eq!(begin.guard, guard, "{test:?}");
+    }
+}

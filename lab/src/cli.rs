@@ -93,6 +93,8 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             speed: "max".into(),
             seed: 0,
             alpha_semantics: "freeze".into(),
+            sensors: "hotspot".into(),
+            violation: ">=".into(),
             jobs: None,
             out: Some(out),
             runs_dir: None,

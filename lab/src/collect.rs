@@ -322,6 +322,9 @@ pub struct Results {
     /// The agentic arm's α semantics (absent: `freeze`, procedure v1).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub alpha_semantics: Option<String>,
+    /// The plant's procedure options that differ from procedure v1's (absent: none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub procedure: Option<String>,
 }
 
 /// First-4-hours statistics of both arms.
@@ -365,6 +368,8 @@ pub struct Meta {
     pub seed: u64,
     /// The agentic arm's α semantics (None: `freeze`).
     pub alpha_semantics: Option<String>,
+    /// The plant's procedure options that differ from procedure v1's.
+    pub procedure: Option<String>,
 }
 
 impl Results {
@@ -395,6 +400,7 @@ impl Results {
             model: meta.model,
             seed: meta.seed,
             alpha_semantics: meta.alpha_semantics,
+            procedure: meta.procedure,
         }
     }
 
@@ -411,6 +417,7 @@ impl Results {
             model: self.model.clone(),
             seed: self.seed,
             alpha_semantics: self.alpha_semantics.clone(),
+            procedure: self.procedure.clone(),
         }
     }
 }
@@ -518,6 +525,7 @@ mod tests {
             speed: "max".into(),
             seed: 4,
             alpha_semantics: None,
+            procedure: Default::default(),
         };
         let specs = plan.runs(root.path());
         let (base_ep, _) = record(&specs[0], 2);

@@ -300,6 +300,15 @@ fn spawn_controller(
     let hours = spec.key.hours.to_string();
     let seed = spec.key.seed.to_string();
     let dir = spec.dir.to_string_lossy().into_owned();
+    let procedure = (!spec.key.procedure.is_v1())
+        .then(|| -> anyhow::Result<String> {
+            std::fs::create_dir_all(&spec.dir)?;
+            let path = spec.dir.join("procedure.toml");
+            std::fs::write(&path, spec.key.procedure.controller_toml())
+                .with_context(|| format!("cannot write {}", path.display()))?;
+            Ok(path.to_string_lossy().into_owned())
+        })
+        .transpose()?;
     let mut v = args(&[
         "--prefix",
         names.prefix(),
@@ -318,6 +327,9 @@ fn spawn_controller(
         "--record",
         &dir,
     ]);
+    if let Some(path) = &procedure {
+        v.extend(args(&["--config", path]));
+    }
     match spec.key.arm {
         Arm::Baseline => v.extend(args(&["--mode", "auto"])),
         Arm::Agentic => {

@@ -61,6 +61,13 @@ pub struct ExperimentArgs {
     /// tuning (procedure v1), `tune` writes it into log α and tuning goes on.
     #[arg(long, default_value = "freeze")]
     pub alpha_semantics: String,
+    /// Both arms: which node the simulated sensors read, `hotspot` (procedure v1), `die` or
+    /// `board` (see docs/plant.md).
+    #[arg(long, default_value = "hotspot")]
+    pub sensors: String,
+    /// Both arms: when a peak reading is a violation, `>=` (procedure v1) or `>`.
+    #[arg(long, default_value = ">=")]
+    pub violation: String,
     /// Runs at once (default: the number of cores).
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..256))]
     pub jobs: Option<u64>,
@@ -111,6 +118,19 @@ fn check(a: &ExperimentArgs) -> anyhow::Result<(Plan, PathBuf, PathBuf)> {
              which has no supervisor)"
         ),
     };
+    let option = |flag: &str, value: &str, allowed: &str| {
+        anyhow::anyhow!("bad {flag} {value:?}: use one of {allowed}")
+    };
+    let sensors: thermal_plant::SensorPlacement =
+        serde_json::from_value(serde_json::Value::String(a.sensors.clone()))
+            .map_err(|_| option("--sensors", &a.sensors, "hotspot, die, board"))?;
+    let violation: thermal_plant::ViolationTest =
+        serde_json::from_value(serde_json::Value::String(a.violation.clone()))
+            .map_err(|_| option("--violation", &a.violation, ">=, >"))?;
+    let procedure = spec::PlantProcedure {
+        sensors: (sensors != Default::default()).then_some(sensors),
+        violation: (violation != Default::default()).then_some(violation),
+    };
     let model = if a.supervisor == SupervisorKind::Llm {
         if !a.model.is_file() {
             bail!(
@@ -127,8 +147,17 @@ fn check(a: &ExperimentArgs) -> anyhow::Result<(Plan, PathBuf, PathBuf)> {
             .as_deref()
             .map(|s| format!("-{s}"))
             .unwrap_or_default();
+        let sensors = procedure
+            .sensors
+            .map(|p| format!("-{}", p.name()))
+            .unwrap_or_default();
+        let violation = if procedure.violation.is_some() {
+            "-gt"
+        } else {
+            ""
+        };
         PathBuf::from("results").join(format!(
-            "{}-{}{sem}",
+            "{}-{}{sem}{sensors}{violation}",
             a.scenario.name(),
             a.supervisor.name()
         ))
@@ -149,6 +178,7 @@ fn check(a: &ExperimentArgs) -> anyhow::Result<(Plan, PathBuf, PathBuf)> {
             speed: a.speed.clone(),
             seed: a.seed,
             alpha_semantics: alpha_semantics.clone(),
+            procedure,
         },
         out,
         runs_dir,
@@ -216,6 +246,7 @@ pub fn run(a: &ExperimentArgs) -> anyhow::Result<ExitCode> {
             model: plan.model.as_deref().map(model_id),
             seed: plan.seed,
             alpha_semantics: plan.alpha_semantics.clone(),
+            procedure: (!plan.procedure.is_v1()).then(|| plan.procedure.describe()),
         };
         let report = render(&out, meta)?;
         print_summary(&out, &report)?;

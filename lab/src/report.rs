@@ -166,8 +166,11 @@ pub fn render(
             .map(|m| format!("; model {m}"))
             .unwrap_or_default()
             + &format!(
-                "; α semantics `{}`",
-                r.alpha_semantics.as_deref().unwrap_or("freeze")
+                "; α semantics `{}`; plant procedure {}",
+                r.alpha_semantics.as_deref().unwrap_or("freeze"),
+                r.procedure
+                    .as_deref()
+                    .unwrap_or("v1 (sensors hotspot, violation >=)")
             )
     );
     let _ = writeln!(

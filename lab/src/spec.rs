@@ -141,6 +141,54 @@ pub struct RunKey {
     /// same.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub alpha_semantics: Option<String>,
+    /// Both arms: the plant's procedure options (`[procedure]` of the controller's config),
+    /// absent when they are procedure v1's, so that older keys stay the same.
+    #[serde(default, skip_serializing_if = "PlantProcedure::is_v1")]
+    pub procedure: PlantProcedure,
+}
+
+/// The plant's procedure options of a run (see `docs/plant.md`): None is procedure v1's value.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct PlantProcedure {
+    /// Where the sensors read.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sensors: Option<thermal_plant::SensorPlacement>,
+    /// When a peak is a violation.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub violation: Option<thermal_plant::ViolationTest>,
+}
+
+impl PlantProcedure {
+    /// Whether every option is procedure v1's (nothing to write).
+    pub fn is_v1(&self) -> bool {
+        let v1 =
+            |s: Option<thermal_plant::SensorPlacement>| s.is_none_or(|s| s == Default::default());
+        v1(self.sensors) && self.violation.is_none_or(|v| v == Default::default())
+    }
+
+    /// The controller's `[procedure]` table for these options.
+    pub fn controller_toml(&self) -> String {
+        let mut s = String::from("[procedure]\n");
+        if let Some(p) = self.sensors {
+            s += &format!("sensors = \"{}\"\n", p.name());
+        }
+        if let Some(v) = self.violation {
+            s += &format!("violation = \"{}\"\n", v.name());
+        }
+        s
+    }
+
+    /// A short text for names and headers (`sensors board, violation >`), empty for v1.
+    pub fn describe(&self) -> String {
+        let mut parts = Vec::new();
+        if let Some(p) = self.sensors {
+            parts.push(format!("sensors {}", p.name()));
+        }
+        if let Some(v) = self.violation {
+            parts.push(format!("violation {}", v.name()));
+        }
+        parts.join(", ")
+    }
 }
 
 impl RunKey {
@@ -227,6 +275,8 @@ pub struct Plan {
     pub seed: u64,
     /// The agentic arm's α semantics (None: `freeze`, procedure v1).
     pub alpha_semantics: Option<String>,
+    /// Both arms: the plant's procedure options.
+    pub procedure: PlantProcedure,
 }
 
 /// How a model file enters a key: its name and size (hashing 100 MB–1 GB at every start would
@@ -259,6 +309,7 @@ impl Plan {
                 window_min: None,
                 speed: self.speed.clone(),
                 alpha_semantics: None,
+                procedure: self.procedure,
             };
             let agentic = RunKey {
                 arm: Arm::Agentic,
@@ -299,7 +350,40 @@ mod tests {
             speed: "max".into(),
             seed: 0,
             alpha_semantics: None,
+            procedure: PlantProcedure::default(),
         }
+    }
+
+    #[test]
+    fn procedure_v1_keeps_the_old_keys_and_other_options_make_other_runs() {
+        let store = Path::new("/store");
+        let p = plan(ExpScenario::Ground, SupervisorKind::Rules);
+        let v1 = p.runs(store);
+        let json = serde_json::to_string(&v1[1].key).unwrap();
+        assert!(
+            !json.contains("procedure") && !json.contains("alpha_semantics"),
+            "a v1 key gained fields: {json}"
+        );
+        // The plant's options change both arms.
+        let mut q = p.clone();
+        q.procedure.sensors = Some(thermal_plant::SensorPlacement::Board);
+        let board = q.runs(store);
+        assert_ne!(v1[0].dir, board[0].dir);
+        assert_ne!(v1[1].dir, board[1].dir);
+        assert!(
+            board[0]
+                .key
+                .procedure
+                .controller_toml()
+                .contains("sensors = \"board\"")
+        );
+        // α semantics only the agentic arm: the baseline is shared.
+        let mut r = p.clone();
+        r.alpha_semantics = Some("tune".into());
+        let tune = r.runs(store);
+        assert_eq!(v1[0].dir, tune[0].dir);
+        assert_ne!(v1[1].dir, tune[1].dir);
+        assert!(tune[1].dir.to_string_lossy().contains("-tune-"));
     }
 
     #[test]

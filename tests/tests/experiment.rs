@@ -330,6 +330,43 @@ fn the_random_control_supervisor_is_reproducible_for_a_seed() {
     assert_eq!(a, b);
 }
 
+/// The plant's procedure options reach both arms' controllers (through a `[procedure]` config
+/// each run directory keeps) and the results say which were used.
+#[test]
+fn plant_procedure_options_reach_both_arms_and_the_results() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let root = tempfile::tempdir().unwrap();
+    let out = root.path().join("out");
+    let mut args = experiment_args(
+        &out,
+        &[
+            "--repetitions",
+            "1",
+            "--sensors",
+            "board",
+            "--violation",
+            ">",
+        ],
+    );
+    let at = args.iter().position(|a| a == "--hours").unwrap();
+    args[at + 1] = "0.1".to_owned();
+    run_experiment(&args);
+    assert_eq!(results(&out)["procedure"], "sensors board, violation >");
+    let configs: Vec<String> = std::fs::read_dir(root.path().join("runs"))
+        .unwrap()
+        .map(|e| std::fs::read_to_string(e.unwrap().path().join("procedure.toml")).unwrap())
+        .collect();
+    assert_eq!(configs.len(), 2, "one per arm");
+    for c in configs {
+        assert_eq!(c, "[procedure]\nsensors = \"board\"\nviolation = \">\"\n");
+    }
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(
+        report.contains("plant procedure sensors board, violation >"),
+        "{report}"
+    );
+}
+
 #[test]
 fn ctrl_c_keeps_the_finished_runs_and_the_next_invocation_does_the_rest() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());

@@ -95,6 +95,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             alpha_semantics: "freeze".into(),
             sensors: "hotspot".into(),
             violation: ">=".into(),
+            cooldown_min_s: 0.0,
             jobs: None,
             out: Some(out),
             runs_dir: None,

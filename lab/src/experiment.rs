@@ -68,6 +68,10 @@ pub struct ExperimentArgs {
     /// Both arms: when a peak reading is a violation, `>=` (procedure v1) or `>`.
     #[arg(long, default_value = ">=")]
     pub violation: String,
+    /// Both arms: least cool-down after a violation, s of mission time (0: the start threshold
+    /// alone, procedure v1).
+    #[arg(long, default_value_t = 0.0)]
+    pub cooldown_min_s: f64,
     /// Runs at once (default: the number of cores).
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..256))]
     pub jobs: Option<u64>,
@@ -127,9 +131,16 @@ fn check(a: &ExperimentArgs) -> anyhow::Result<(Plan, PathBuf, PathBuf)> {
     let violation: thermal_plant::ViolationTest =
         serde_json::from_value(serde_json::Value::String(a.violation.clone()))
             .map_err(|_| option("--violation", &a.violation, ">=, >"))?;
+    if !(a.cooldown_min_s.is_finite() && a.cooldown_min_s >= 0.0) {
+        bail!(
+            "--cooldown-min-s must be a number of seconds >= 0 (got {})",
+            a.cooldown_min_s
+        );
+    }
     let procedure = spec::PlantProcedure {
         sensors: (sensors != Default::default()).then_some(sensors),
         violation: (violation != Default::default()).then_some(violation),
+        cooldown_min_s: (a.cooldown_min_s > 0.0).then_some(a.cooldown_min_s),
     };
     let model = if a.supervisor == SupervisorKind::Llm {
         if !a.model.is_file() {
@@ -156,8 +167,12 @@ fn check(a: &ExperimentArgs) -> anyhow::Result<(Plan, PathBuf, PathBuf)> {
         } else {
             ""
         };
+        let cooldown = procedure
+            .cooldown_min_s
+            .map(|t| format!("-cool{}", spec::fmt_num(t)))
+            .unwrap_or_default();
         PathBuf::from("results").join(format!(
-            "{}-{}{sem}{sensors}{violation}",
+            "{}-{}{sem}{sensors}{violation}{cooldown}",
             a.scenario.name(),
             a.supervisor.name()
         ))

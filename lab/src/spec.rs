@@ -148,7 +148,7 @@ pub struct RunKey {
 }
 
 /// The plant's procedure options of a run (see `docs/plant.md`): None is procedure v1's value.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct PlantProcedure {
     /// Where the sensors read.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -156,6 +156,9 @@ pub struct PlantProcedure {
     /// When a peak is a violation.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub violation: Option<thermal_plant::ViolationTest>,
+    /// Least cool-down after a violation, s.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cooldown_min_s: Option<f64>,
 }
 
 impl PlantProcedure {
@@ -163,7 +166,9 @@ impl PlantProcedure {
     pub fn is_v1(&self) -> bool {
         let v1 =
             |s: Option<thermal_plant::SensorPlacement>| s.is_none_or(|s| s == Default::default());
-        v1(self.sensors) && self.violation.is_none_or(|v| v == Default::default())
+        v1(self.sensors)
+            && self.violation.is_none_or(|v| v == Default::default())
+            && self.cooldown_min_s.is_none_or(|t| t == 0.0)
     }
 
     /// The controller's `[procedure]` table for these options.
@@ -174,6 +179,9 @@ impl PlantProcedure {
         }
         if let Some(v) = self.violation {
             s += &format!("violation = \"{}\"\n", v.name());
+        }
+        if let Some(t) = self.cooldown_min_s {
+            s += &format!("cooldown_min_s = {t:?}\n");
         }
         s
     }
@@ -186,6 +194,9 @@ impl PlantProcedure {
         }
         if let Some(v) = self.violation {
             parts.push(format!("violation {}", v.name()));
+        }
+        if let Some(t) = self.cooldown_min_s {
+            parts.push(format!("cool-down ≥ {} s", fmt_num(t)));
         }
         parts.join(", ")
     }

@@ -247,6 +247,11 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     if let Some(a) = cli.alpha_semantics {
         file.procedure.alpha = a;
     }
+    if let Some(t) = file.procedure.cooldown_min_s
+        && !(t.is_finite() && t >= 0.0)
+    {
+        bail!("[procedure] cooldown_min_s must be a number of seconds >= 0 (got {t})");
+    }
     if let (AlphaSemantics::Fixed(a), AlphaMode::Supervised) = (file.procedure.alpha, cli.mode) {
         bail!(
             "α semantics fixed:{a} fixes α for the whole run, so there is no supervisor to take decisions from: use --mode auto"

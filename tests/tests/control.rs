@@ -227,13 +227,15 @@ fn a_kill_during_a_checkpoint_write_resumes_from_the_last_complete_checkpoint() 
             .and_then(|w| w["step"].as_u64())
             .or(last_written);
     }
-    // A last run stopped cleanly: its final checkpoint keeps only the segments that still
-    // hold some of the ring's 400 newest transitions (named `<first>-<end>.seg`).
+    // A last run to 0.5 h of mission time in all (1800 steps: the 400-transition ring has
+    // wrapped whatever the kills left), ended cleanly: its final checkpoint keeps only the
+    // segments that still hold some of the ring's 400 newest transitions (`<first>-<end>.seg`).
     let logs = dir.path().join("last");
     std::fs::create_dir_all(&logs).unwrap();
-    let mut p = Proc::start("rl-controller", &args, &logs);
-    p.wait_for("checkpoint written", 1, PATIENCE);
-    assert!(p.stop().unwrap().success(), "{}", p.log_text());
+    let last = [&args[..], &["--hours", "0.5"]].concat();
+    let mut p = Proc::start("rl-controller", &last, &logs);
+    let status = p.wait_exit(PATIENCE);
+    assert!(status.success(), "{status}\n{}", p.log_text());
     let ranges: Vec<(u64, u64)> = std::fs::read_dir(ckpt.join("replay"))
         .unwrap()
         .map(|e| {

@@ -43,6 +43,12 @@ pub struct EpisodeConfig {
     /// limit is common, so the two differ.
     #[serde(default)]
     pub violation: ViolationTest,
+    /// After a violation, the cool-down lasts at least this long, s of mission time, even once
+    /// the peak is below the start threshold (the paper treats cool-downs as lasting minutes;
+    /// the threshold alone ends them in 25–43 s while the heat sink stays hot). 0 = the
+    /// threshold alone (procedure v1).
+    #[serde(default)]
+    pub cooldown_min_s: f64,
 }
 
 impl Default for EpisodeConfig {
@@ -52,6 +58,7 @@ impl Default for EpisodeConfig {
             step_cap: 3600,
             danger_band_c: 1.0,
             violation: ViolationTest::AtOrAbove,
+            cooldown_min_s: 0.0,
         }
     }
 }
@@ -99,6 +106,12 @@ impl EpisodeConfig {
             return Err(ConfigError::Invalid {
                 field: "episode.step_cap",
                 reason: "must be >= 1".into(),
+            });
+        }
+        if !(self.cooldown_min_s.is_finite() && self.cooldown_min_s >= 0.0) {
+            return Err(ConfigError::Invalid {
+                field: "episode.cooldown_min_s",
+                reason: "must be finite and >= 0".into(),
             });
         }
         if !(self.danger_band_c.is_finite() && self.danger_band_c >= 0.0) {
@@ -179,6 +192,9 @@ pub struct EpisodeTracker {
     running: bool,
     next_index: u64,
     acc: Accumulator,
+    /// No episode starts before this mission time (a violation's minimum cool-down).
+    #[serde(default)]
+    cooldown_until_s: f64,
 }
 
 impl EpisodeTracker {
@@ -190,6 +206,7 @@ impl EpisodeTracker {
             running: false,
             next_index: 0,
             acc: Accumulator::default(),
+            cooldown_until_s: 0.0,
         }
     }
 
@@ -220,7 +237,7 @@ impl EpisodeTracker {
     /// During cool-down: starts an episode if `peak_c` is below the start threshold, returning
     /// whether one is running now. While running, returns `true` and changes nothing.
     pub fn try_start(&mut self, peak_c: f64, time_s: f64) -> bool {
-        if !self.running && peak_c < self.start_threshold_c() {
+        if !self.running && peak_c < self.start_threshold_c() && time_s >= self.cooldown_until_s {
             self.running = true;
             self.next_index += 1;
             self.acc = Accumulator {
@@ -268,6 +285,9 @@ impl EpisodeTracker {
 
     fn finish_with(&mut self, end: EpisodeEnd) -> EpisodeSummary {
         self.running = false;
+        if end == EpisodeEnd::Terminated {
+            self.cooldown_until_s = self.acc.last_time_s + self.cfg.cooldown_min_s;
+        }
         let a = &self.acc;
         let n = a.iterations.max(1) as f64;
         EpisodeSummary {
@@ -349,6 +369,43 @@ mod tests {
         )
         .unwrap();
         assert_eq!(parsed.violation, ViolationTest::Above);
+    }
+
+    #[test]
+    fn a_minimum_cool_down_holds_after_a_violation_only() {
+        let cfg = EpisodeConfig {
+            cooldown_min_s: 30.0,
+            step_cap: 2,
+            ..EpisodeConfig::default()
+        };
+        let mut t = EpisodeTracker::new(cfg, 60.0);
+        // The first episode starts at once (no violation before it), is truncated, and the
+        // next starts at once too.
+        assert!(t.try_start(50.0, 0.0));
+        t.record_step(50.0, 1.0, 1.0);
+        assert!(matches!(
+            t.record_step(50.0, 1.0, 2.0),
+            EpisodeEvent::Ended(_)
+        ));
+        assert!(t.try_start(50.0, 2.0));
+        // A violation at t = 3 s: cold enough at once, but no episode before t = 33 s.
+        assert!(matches!(t.record_step(61.0, 1.0, 3.0), EpisodeEvent::Ended(s) if s.violated));
+        assert!(!t.try_start(40.0, 10.0));
+        assert!(!t.try_start(40.0, 32.9));
+        assert!(t.try_start(40.0, 33.0));
+        // v1: the threshold alone.
+        let mut v1 = EpisodeTracker::new(EpisodeConfig::default(), 60.0);
+        assert!(v1.try_start(50.0, 0.0));
+        assert!(matches!(
+            v1.record_step(61.0, 1.0, 1.0),
+            EpisodeEvent::Ended(_)
+        ));
+        assert!(v1.try_start(40.0, 2.0));
+        let bad = EpisodeConfig {
+            cooldown_min_s: -1.0,
+            ..EpisodeConfig::default()
+        };
+        assert!(bad.validate().is_err());
     }
 
     #[test]

@@ -111,6 +111,8 @@ pub struct ProcedureConfig {
     pub sensors: Option<SensorPlacement>,
     /// When a peak reading is a violation: `">="` (v1) or `">"`.
     pub violation: Option<ViolationTest>,
+    /// Least cool-down after a violation, s of mission time (v1: 0, the threshold alone).
+    pub cooldown_min_s: Option<f64>,
 }
 
 impl ProcedureConfig {
@@ -121,6 +123,9 @@ impl ProcedureConfig {
         }
         if let Some(v) = self.violation {
             sim.episode.violation = v;
+        }
+        if let Some(t) = self.cooldown_min_s {
+            sim.episode.cooldown_min_s = t;
         }
     }
 }

@@ -146,6 +146,7 @@ fn start(
         episode: plant.as_sim().map_or_else(
             || EpisodeConfig {
                 violation: cfg.file.procedure.violation.unwrap_or_default(),
+                cooldown_min_s: cfg.file.procedure.cooldown_min_s.unwrap_or_default(),
                 ..EpisodeConfig::default()
             },
             |s| s.config().episode.clone(),

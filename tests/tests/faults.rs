@@ -583,6 +583,73 @@ fn the_launcher_speaks_sd_notify_ready_watchdog_stopping() {
     );
 }
 
+/// The sysfs twin (`astrea plant --twin`) of the simulated ISS plant at 20× real time (the
+/// controller's 1 s period becomes 50 ms of wall time), in `dir/twin`.
+struct Twin {
+    _proc: Proc,
+    root: PathBuf,
+}
+
+impl Twin {
+    fn start(dir: &Path) -> Twin {
+        let root = dir.join("twin");
+        let r = root.display().to_string();
+        let proc = Proc::start(
+            "astrea",
+            &[
+                "plant",
+                "--scenario",
+                "iss",
+                "--twin",
+                &r,
+                "--speed",
+                "20",
+                "--hours",
+                "4",
+            ],
+            dir,
+        );
+        let zone = root.join("sys/class/thermal/thermal_zone0/temp");
+        wait_until(PATIENCE, "the twin's tree", || zone.exists().then_some(()));
+        Twin { _proc: proc, root }
+    }
+
+    fn cpu_file(&self, n: usize, f: &str) -> PathBuf {
+        self.root.join(format!("sys/devices/system/cpu/cpu{n}/{f}"))
+    }
+
+    fn cpu(&self, n: usize, f: &str) -> String {
+        std::fs::read_to_string(self.cpu_file(n, f))
+            .unwrap()
+            .trim()
+            .to_owned()
+    }
+
+    /// `astrea run` with `plant = "sysfs"` on the twin (a checkpoint every 20 steps), the mock
+    /// supervisor, and the fail-safe on cpu1–15; a restart 8 s after a death, so that the
+    /// fail-safe's files can be read before it.
+    fn run(&self, dir: tempfile::TempDir, name: &str) -> Run {
+        let r = self.root.display().to_string();
+        let controller_file = format!(
+            "[sysfs]\nroot = \"{r}\"\ncontrol_period_s = 0.05\n[control]\ncheckpoint_every_steps = 20\n"
+        );
+        let managed: Vec<String> = (1..16).map(|c| c.to_string()).collect();
+        let failsafe = format!(
+            "[failsafe]\nsysfs_root = \"{r}\"\nmanaged_cpus = [{}]\n",
+            managed.join(", ")
+        );
+        Run::start_in(
+            dir,
+            name,
+            "plant = \"sysfs\"\ncpus = []\n",
+            &controller_file,
+            "backend = \"mock\"\nwindow_min = 0.1\n",
+            &format!("initial_delay_s = 8.0\n{failsafe}"),
+            &[],
+        )
+    }
+}
+
 /// The flight path end to end without hardware: the sysfs twin (the simulated ISS plant behind
 /// a sysfs tree, `astrea plant --twin`) driven by the real `astrea run` with `plant = "sysfs"`:
 /// the controller acts through the twin's files; kill -9 of the supervisor leaves them to the
@@ -592,53 +659,13 @@ fn the_launcher_speaks_sd_notify_ready_watchdog_stopping() {
 fn the_flight_path_drives_the_sysfs_twin_and_the_failsafe_writes_its_files() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
-    let root = dir.path().join("twin");
-    let r = root.display().to_string();
-    // 20× real time: the controller's 1 s period becomes 50 ms of wall time.
-    let twin = Proc::start(
-        "astrea",
-        &[
-            "plant",
-            "--scenario",
-            "iss",
-            "--twin",
-            &r,
-            "--speed",
-            "20",
-            "--hours",
-            "4",
-        ],
-        dir.path(),
-    );
-    let zone = root.join("sys/class/thermal/thermal_zone0/temp");
-    wait_until(PATIENCE, "the twin's tree", || zone.exists().then_some(()));
-    let cpu = |n: usize, f: &str| {
-        std::fs::read_to_string(root.join(format!("sys/devices/system/cpu/cpu{n}/{f}")))
-            .unwrap()
-            .trim()
-            .to_owned()
-    };
+    let twin = Twin::start(dir.path());
+    let cpu = |n: usize, f: &str| twin.cpu(n, f);
     let (lowest, top) = (
         cpu(1, "cpufreq/cpuinfo_min_freq"),
         cpu(1, "cpufreq/cpuinfo_max_freq"),
     );
-    let controller_file = format!(
-        "[sysfs]\nroot = \"{r}\"\ncontrol_period_s = 0.05\n[control]\ncheckpoint_every_steps = 20\n"
-    );
-    let managed: Vec<String> = (1..16).map(|c| c.to_string()).collect();
-    let failsafe = format!(
-        "[failsafe]\nsysfs_root = \"{r}\"\nmanaged_cpus = [{}]\n",
-        managed.join(", ")
-    );
-    let mut run = Run::start_in(
-        dir,
-        "twin",
-        "plant = \"sysfs\"\ncpus = []\n",
-        &controller_file,
-        "backend = \"mock\"\nwindow_min = 0.1\n",
-        &format!("initial_delay_s = 8.0\n{failsafe}"),
-        &[],
-    );
+    let mut run = twin.run(dir, "twin");
     let ctl = "rl-controller";
     let sup = "llm-supervisor";
     run.wait_child(ctl, "checkpoint written", 2);
@@ -700,52 +727,11 @@ fn the_flight_path_drives_the_sysfs_twin_and_the_failsafe_writes_its_files() {
 fn an_unwritable_cap_or_a_vanished_zone_in_the_twin_stops_the_controller_in_the_safe_state() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
-    let root = dir.path().join("twin");
-    let r = root.display().to_string();
-    let twin = Proc::start(
-        "astrea",
-        &[
-            "plant",
-            "--scenario",
-            "iss",
-            "--twin",
-            &r,
-            "--speed",
-            "20",
-            "--hours",
-            "4",
-        ],
-        dir.path(),
-    );
-    let zones = root.join("sys/class/thermal");
-    wait_until(PATIENCE, "the twin's tree", || {
-        zones.join("thermal_zone0/temp").exists().then_some(())
-    });
-    let cpu_file = |n: usize, f: &str| root.join(format!("sys/devices/system/cpu/cpu{n}/{f}"));
-    let cpu = |n: usize, f: &str| {
-        std::fs::read_to_string(cpu_file(n, f))
-            .unwrap()
-            .trim()
-            .to_owned()
-    };
+    let twin = Twin::start(dir.path());
+    let zones = twin.root.join("sys/class/thermal");
+    let cpu = |n: usize, f: &str| twin.cpu(n, f);
     let lowest = cpu(1, "cpufreq/cpuinfo_min_freq");
-    let controller_file = format!(
-        "[sysfs]\nroot = \"{r}\"\ncontrol_period_s = 0.05\n[control]\ncheckpoint_every_steps = 20\n"
-    );
-    let managed: Vec<String> = (1..16).map(|c| c.to_string()).collect();
-    let failsafe = format!(
-        "[failsafe]\nsysfs_root = \"{r}\"\nmanaged_cpus = [{}]\n",
-        managed.join(", ")
-    );
-    let mut run = Run::start_in(
-        dir,
-        "twin-faults",
-        "plant = \"sysfs\"\ncpus = []\n",
-        &controller_file,
-        "backend = \"mock\"\nwindow_min = 0.1\n",
-        &format!("initial_delay_s = 8.0\n{failsafe}"),
-        &[],
-    );
+    let mut run = twin.run(dir, "twin-faults");
     let ctl = "rl-controller";
     run.wait_child(ctl, "checkpoint written", 2);
     let safe_files = |offline: &[usize]| {
@@ -760,7 +746,7 @@ fn an_unwritable_cap_or_a_vanished_zone_in_the_twin_stops_the_controller_in_the_
     };
 
     // 1. cpu5's cap is no longer writable (mode bits: the backend refuses it, even as root).
-    let cap = cpu_file(5, "cpufreq/scaling_max_freq");
+    let cap = twin.cpu_file(5, "cpufreq/scaling_max_freq");
     std::fs::set_permissions(&cap, std::fs::Permissions::from_mode(0o444)).unwrap();
     let applied = wait_until(PATIENCE, "the fail-safe after the cap", || {
         let a = run.launcher.events("failsafe applied");

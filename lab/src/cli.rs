@@ -36,6 +36,16 @@ pub enum Command {
     /// Exit codes: 0 every run finished; 1 a run failed (the others are reported); 2 bad
     /// command line; 130 interrupted (finished runs kept: run the same command to resume).
     Experiment(ExperimentArgs),
+    /// Procedure v2's calibration (docs/preregistration.md): the baseline arm of every
+    /// candidate procedure on the ground and the ISS plant, scored against the paper's
+    /// baseline figures; writes calibration.csv and calibration.md. Resumable with the same
+    /// --out. Exit codes as `experiment`.
+    Calibrate(crate::calibrate::CalibrateArgs),
+    /// The α dose-response (docs/preregistration.md): the controller alone with α fixed from
+    /// the first step at each --alphas value against automatic α, same seeds; writes dose.csv,
+    /// dose.md and a figure of each metric against α. Resumable with the same --out. Exit
+    /// codes as `experiment`.
+    DoseResponse(crate::dose::DoseArgs),
     /// Re-render results.json, report.md and the figures of an experiment from its CSVs.
     Report {
         /// The experiment's --out directory.
@@ -74,6 +84,8 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     ipc_types::logging::init(cli.log_format);
     match cli.command {
         Command::Experiment(args) => experiment::run(&args),
+        Command::Calibrate(args) => crate::calibrate::run(&args),
+        Command::DoseResponse(args) => crate::dose::run(&args),
         Command::Report { dir } => {
             experiment::report_dir(&dir)?;
             Ok(ExitCode::SUCCESS)
@@ -93,9 +105,11 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             speed: "max".into(),
             seed: 0,
             alpha_semantics: "freeze".into(),
-            sensors: "hotspot".into(),
-            violation: ">=".into(),
-            cooldown_min_s: 0.0,
+            procedure: experiment::ProcedureArgs {
+                cooldown_min_s: 0.0,
+                control_period_s: 1.0,
+                ..Default::default()
+            },
             jobs: None,
             out: Some(out),
             runs_dir: None,

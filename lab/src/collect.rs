@@ -27,14 +27,21 @@ pub struct RunRow {
     pub episodes: u64,
     /// Mean episode duration, steps.
     pub episode_steps: f64,
-    /// CPU utilisation efficiency, %.
+    /// CPU utilisation efficiency, ratio formula (`f / f_max`), %.
     pub cpu_util_pct: f64,
+    /// CPU utilisation efficiency, range formula (`(f − f_min) / (f_max − f_min)`), %; absent
+    /// for runs recorded before it was reported.
+    #[serde(default)]
+    pub cpu_util_range_pct: Option<f64>,
     /// Violations in the first 4 h.
     pub violations_4h: u64,
     /// Mean episode duration in the first 4 h, steps.
     pub episode_steps_4h: f64,
-    /// CPU utilisation efficiency in the first 4 h, %.
+    /// CPU utilisation efficiency in the first 4 h, ratio formula, %.
     pub cpu_util_pct_4h: f64,
+    /// CPU utilisation efficiency in the first 4 h, range formula, %.
+    #[serde(default)]
+    pub cpu_util_range_pct_4h: Option<f64>,
     /// Decisions accepted by the controller.
     pub alpha_accepted: u64,
     /// Decisions rejected by the controller.
@@ -58,9 +65,11 @@ pub fn run_row(spec: &RunSpec) -> anyhow::Result<RunRow> {
         episodes: r.episodes,
         episode_steps: r.episode_steps_mean,
         cpu_util_pct: r.cpu_util_pct,
+        cpu_util_range_pct: r.cpu_util_range_pct,
         violations_4h: r.first_4h.violations,
         episode_steps_4h: r.first_4h.episode_steps_mean,
         cpu_util_pct_4h: r.first_4h.cpu_util_pct,
+        cpu_util_range_pct_4h: r.first_4h.cpu_util_range_pct,
         alpha_accepted: r.alpha_accepted,
         alpha_rejected: r.alpha_rejected,
         steps: r.steps,
@@ -101,6 +110,19 @@ fn merge_csv(out: &Path, name: &str, specs: &[&RunSpec]) -> anyhow::Result<()> {
             row.extend(rec.iter());
             w.write_record(&row)?;
         }
+    }
+    w.flush()
+        .with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}
+
+/// Writes `rows` to the CSV file `path`, a header from the fields.
+pub fn write_rows<T: Serialize>(path: &Path, rows: &[T]) -> anyhow::Result<()> {
+    let mut w = csv::Writer::from_path(path)
+        .with_context(|| format!("cannot create {}", path.display()))?;
+    for r in rows {
+        w.serialize(r)
+            .with_context(|| format!("writing {}", path.display()))?;
     }
     w.flush()
         .with_context(|| format!("writing {}", path.display()))?;
@@ -213,8 +235,11 @@ pub struct ArmStats {
     pub violations: MeanStd,
     /// Mean episode duration, steps.
     pub episode_steps: MeanStd,
-    /// CPU utilisation efficiency, %.
+    /// CPU utilisation efficiency, ratio formula, %.
     pub cpu_util_pct: MeanStd,
+    /// CPU utilisation efficiency, range formula, % (None when a run lacks it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cpu_util_range_pct: Option<MeanStd>,
 }
 
 impl ArmStats {
@@ -222,17 +247,25 @@ impl ArmStats {
     pub fn of(rows: &[&RunRow], first_4h: bool) -> Self {
         let pick =
             |f: fn(&RunRow) -> f64| MeanStd::of(&rows.iter().map(|r| f(r)).collect::<Vec<_>>());
+        let pick_some = |f: fn(&RunRow) -> Option<f64>| {
+            rows.iter()
+                .map(|r| f(r))
+                .collect::<Option<Vec<f64>>>()
+                .map(|xs| MeanStd::of(&xs))
+        };
         if first_4h {
             Self {
                 violations: pick(|r| r.violations_4h as f64),
                 episode_steps: pick(|r| r.episode_steps_4h),
                 cpu_util_pct: pick(|r| r.cpu_util_pct_4h),
+                cpu_util_range_pct: pick_some(|r| r.cpu_util_range_pct_4h),
             }
         } else {
             Self {
                 violations: pick(|r| r.violations as f64),
                 episode_steps: pick(|r| r.episode_steps),
                 cpu_util_pct: pick(|r| r.cpu_util_pct),
+                cpu_util_range_pct: pick_some(|r| r.cpu_util_range_pct),
             }
         }
     }
@@ -325,6 +358,10 @@ pub struct Results {
     /// The plant's procedure options that differ from procedure v1's (absent: none).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub procedure: Option<String>,
+    /// The plant's procedure options themselves (absent in results made before they were
+    /// stored: procedure v1).
+    #[serde(default, skip_serializing_if = "thermal_plant::PlantProcedure::is_v1")]
+    pub procedure_options: thermal_plant::PlantProcedure,
 }
 
 /// First-4-hours statistics of both arms.
@@ -370,6 +407,8 @@ pub struct Meta {
     pub alpha_semantics: Option<String>,
     /// The plant's procedure options that differ from procedure v1's.
     pub procedure: Option<String>,
+    /// The plant's procedure options.
+    pub procedure_options: thermal_plant::PlantProcedure,
 }
 
 impl Results {
@@ -401,6 +440,7 @@ impl Results {
             seed: meta.seed,
             alpha_semantics: meta.alpha_semantics,
             procedure: meta.procedure,
+            procedure_options: meta.procedure_options,
         }
     }
 
@@ -418,6 +458,7 @@ impl Results {
             seed: self.seed,
             alpha_semantics: self.alpha_semantics.clone(),
             procedure: self.procedure.clone(),
+            procedure_options: self.procedure_options,
         }
     }
 }
@@ -494,10 +535,12 @@ mod tests {
             episodes: 1,
             episode_steps_mean: 120.0,
             cpu_util_pct: 61.0,
+            cpu_util_range_pct: Some(22.0),
             first_4h: FirstHours {
                 violations,
                 episode_steps_mean: 120.0,
                 cpu_util_pct: 61.0,
+                cpu_util_range_pct: Some(22.0),
             },
             alpha_accepted: alpha.len() as u64,
             alpha_rejected: 0,

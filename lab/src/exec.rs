@@ -2,7 +2,9 @@
 //! agentic arm the supervisor first) under its own iceoryx2 prefix, watched through their
 //! telemetry and heartbeats; a progress bar per run; every child stopped and reaped on a signal.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
@@ -15,7 +17,7 @@ use ipc_types::services::{
 use ipc_types::{Heartbeat, Inbox, ProcessRole, ProcessState, ServiceNames, Telemetry};
 use tracing::{info, warn};
 
-use crate::spec::{Arm, Plan, RunKey, RunSpec, SupervisorKind};
+use crate::spec::{self, Arm, Plan, RunKey, RunSpec, SupervisorKind};
 use launcher::child::{ManagedChild, sibling};
 
 /// How long a supervisor may take to load its model and beat `Running`.
@@ -73,6 +75,84 @@ fn tail(path: &Path, lines: usize) -> String {
 
 fn args(v: &[&str]) -> Vec<String> {
     v.iter().map(|s| (*s).to_owned()).collect()
+}
+
+/// Exit code when interrupted (the finished runs are kept).
+pub const EXIT_INTERRUPTED: u8 = 130;
+
+/// The run store next to an output directory (`<out>/../runs`), unless one is given.
+pub fn runs_dir_for(out: &Path, given: Option<&Path>) -> PathBuf {
+    given.map_or_else(
+        || {
+            out.parent()
+                .map_or_else(|| PathBuf::from("runs"), |p| p.join("runs"))
+        },
+        Path::to_path_buf,
+    )
+}
+
+/// What a batch of runs came to.
+#[derive(Debug)]
+pub struct Batch {
+    /// One outcome per spec, in order.
+    pub outcomes: Vec<Outcome>,
+    /// Whether SIGINT or SIGTERM arrived.
+    pub stopped: bool,
+}
+
+impl Batch {
+    /// Whether spec `i` finished (now or earlier).
+    pub fn finished(&self, i: usize) -> bool {
+        matches!(self.outcomes[i], Outcome::Found | Outcome::Done)
+    }
+
+    /// Prints the failures (labelled by `label`) and returns the exit code: 130 interrupted, 1
+    /// a run failed, 0.
+    pub fn report_and_exit_code(&self, label: impl Fn(usize) -> String) -> ExitCode {
+        let mut failed = false;
+        for (i, o) in self.outcomes.iter().enumerate() {
+            if let Outcome::Failed(e) = o {
+                eprintln!("run {} failed: {e}", label(i));
+                failed = true;
+            }
+        }
+        if self.stopped || self.outcomes.contains(&Outcome::Interrupted) {
+            eprintln!("interrupted: run the same command again to resume (finished runs are kept)");
+            ExitCode::from(EXIT_INTERRUPTED)
+        } else if failed {
+            ExitCode::FAILURE
+        } else {
+            ExitCode::SUCCESS
+        }
+    }
+}
+
+/// Creates `dirs`, stops on SIGINT/SIGTERM (the runs under way are stopped, finished ones
+/// kept), and runs `specs`, `jobs` at once (default: the number of cores).
+pub fn run_batch(
+    plan: &Plan,
+    specs: &[RunSpec],
+    jobs: Option<u64>,
+    dirs: &[&Path],
+) -> anyhow::Result<Batch> {
+    for d in dirs {
+        std::fs::create_dir_all(d).with_context(|| format!("cannot create {}", d.display()))?;
+    }
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, Arc::clone(&stop))
+            .context("cannot install the SIGINT/SIGTERM handlers")?;
+    }
+    let jobs = jobs.map_or_else(
+        || std::thread::available_parallelism().map_or(1, usize::from),
+        |j| j as usize,
+    );
+    info!(runs = specs.len(), jobs, "runs");
+    let outcomes = execute(plan, specs, jobs, &stop)?;
+    Ok(Batch {
+        outcomes,
+        stopped: stop.load(Ordering::Relaxed),
+    })
 }
 
 /// Runs every spec that has not finished, `jobs` at a time, until all are done or `stop` is
@@ -304,7 +384,7 @@ fn spawn_controller(
         .then(|| -> anyhow::Result<String> {
             std::fs::create_dir_all(&spec.dir)?;
             let path = spec.dir.join("procedure.toml");
-            std::fs::write(&path, spec.key.procedure.controller_toml())
+            std::fs::write(&path, spec::controller_toml(&spec.key.procedure))
                 .with_context(|| format!("cannot write {}", path.display()))?;
             Ok(path.to_string_lossy().into_owned())
         })
@@ -331,7 +411,12 @@ fn spawn_controller(
         v.extend(args(&["--config", path]));
     }
     match spec.key.arm {
-        Arm::Baseline => v.extend(args(&["--mode", "auto"])),
+        Arm::Baseline => {
+            v.extend(args(&["--mode", "auto"]));
+            if let Some(a) = &spec.key.alpha_semantics {
+                v.extend(args(&["--alpha-semantics", a]));
+            }
+        }
         Arm::Agentic => {
             let window = plan.window_min.to_string();
             v.extend(args(&[

@@ -11,8 +11,6 @@
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use anyhow::{Context, bail};
@@ -22,8 +20,10 @@ use tracing::{info, warn};
 use crate::collect::{self, MergedAlpha, MergedEpisode, MergedTelemetry, Meta, Results};
 use crate::exec::{self, Outcome};
 use crate::figures;
+use crate::policies;
 use crate::report;
-use crate::spec::{self, ExpScenario, Plan, SupervisorKind, model_id};
+use crate::spec::{self, ExpScenario, Plan, PlantProcedure, SupervisorKind, model_id};
+use thermal_plant::{CooldownEnd, SensorPlacement, ViolationTest};
 
 /// `astrea experiment` arguments.
 #[derive(Debug, Clone, clap::Args)]
@@ -61,17 +61,9 @@ pub struct ExperimentArgs {
     /// tuning (procedure v1), `tune` writes it into log α and tuning goes on.
     #[arg(long, default_value = "freeze")]
     pub alpha_semantics: String,
-    /// Both arms: which node the simulated sensors read, `hotspot` (procedure v1), `die` or
-    /// `board` (see docs/plant.md).
-    #[arg(long, default_value = "hotspot")]
-    pub sensors: String,
-    /// Both arms: when a peak reading is a violation, `>=` (procedure v1) or `>`.
-    #[arg(long, default_value = ">=")]
-    pub violation: String,
-    /// Both arms: least cool-down after a violation, s of mission time (0: the start threshold
-    /// alone, procedure v1).
-    #[arg(long, default_value_t = 0.0)]
-    pub cooldown_min_s: f64,
+    /// Both arms: the plant's procedure options.
+    #[command(flatten)]
+    pub procedure: ProcedureArgs,
     /// Runs at once (default: the number of cores).
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..256))]
     pub jobs: Option<u64>,
@@ -83,8 +75,75 @@ pub struct ExperimentArgs {
     pub runs_dir: Option<PathBuf>,
 }
 
-/// Exit code when interrupted (the finished runs are kept).
-pub const EXIT_INTERRUPTED: u8 = 130;
+/// The plant's procedure options on the command line (both arms; docs/plant.md). The
+/// defaults are procedure v1.
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct ProcedureArgs {
+    /// Which node the simulated sensors read.
+    #[arg(long, value_enum, default_value_t)]
+    pub sensors: SensorPlacement,
+    /// When a peak reading is a violation: at or above the limit (v1), or above it.
+    #[arg(long, value_enum, default_value_t)]
+    pub violation: ViolationTest,
+    /// Least cool-down after a violation, s of mission time (0: the start threshold alone, v1).
+    #[arg(long, default_value_t = 0.0)]
+    pub cooldown_min_s: f64,
+    /// What a cool-down after a violation waits for besides the start threshold: nothing more
+    /// (v1), or the peak to stop falling.
+    #[arg(long, value_enum, default_value_t)]
+    pub cooldown_end: CooldownEnd,
+    /// The control period, s (1 in procedure v1).
+    #[arg(long, default_value_t = 1.0)]
+    pub control_period_s: f64,
+}
+
+impl ProcedureArgs {
+    /// The options, range-checked; v1's values are left out, so that keys stay v1's.
+    pub fn resolve(&self) -> anyhow::Result<PlantProcedure> {
+        if !(self.cooldown_min_s.is_finite() && self.cooldown_min_s >= 0.0) {
+            bail!(
+                "--cooldown-min-s must be a number of seconds >= 0 (got {})",
+                self.cooldown_min_s
+            );
+        }
+        if !(self.control_period_s.is_finite() && self.control_period_s > 0.0) {
+            bail!(
+                "--control-period-s must be a positive number of seconds (got {})",
+                self.control_period_s
+            );
+        }
+        Ok(PlantProcedure {
+            sensors: Some(self.sensors).filter(|&s| s != SensorPlacement::default()),
+            violation: Some(self.violation).filter(|&v| v != ViolationTest::default()),
+            cooldown_min_s: Some(self.cooldown_min_s).filter(|&t| t != 0.0),
+            cooldown_end: Some(self.cooldown_end).filter(|&c| c != CooldownEnd::default()),
+            control_period_s: Some(self.control_period_s).filter(|&t| t != 1.0),
+        })
+    }
+}
+
+/// What the default output directory's name says about a procedure (`-board-gt-settled`).
+pub fn procedure_suffix(p: &PlantProcedure) -> String {
+    let mut s = String::new();
+    if let Some(x) = p.sensors {
+        s += &format!("-{}", x.name());
+    }
+    if p.violation.is_some() {
+        s += "-gt";
+    }
+    if let Some(t) = p.cooldown_min_s {
+        s += &format!("-cool{}", spec::fmt_num(t));
+    }
+    if p.cooldown_end.is_some() {
+        s += "-settled";
+    }
+    if let Some(t) = p.control_period_s {
+        s += &format!("-period{}", spec::fmt_num(t));
+    }
+    s
+}
+
+pub use crate::exec::EXIT_INTERRUPTED;
 
 fn check(a: &ExperimentArgs) -> anyhow::Result<(Plan, PathBuf, PathBuf)> {
     if !(a.hours.is_finite() && a.hours > 0.0) {
@@ -122,26 +181,7 @@ fn check(a: &ExperimentArgs) -> anyhow::Result<(Plan, PathBuf, PathBuf)> {
              which has no supervisor)"
         ),
     };
-    let option = |flag: &str, value: &str, allowed: &str| {
-        anyhow::anyhow!("bad {flag} {value:?}: use one of {allowed}")
-    };
-    let sensors: thermal_plant::SensorPlacement =
-        serde_json::from_value(serde_json::Value::String(a.sensors.clone()))
-            .map_err(|_| option("--sensors", &a.sensors, "hotspot, die, board"))?;
-    let violation: thermal_plant::ViolationTest =
-        serde_json::from_value(serde_json::Value::String(a.violation.clone()))
-            .map_err(|_| option("--violation", &a.violation, ">=, >"))?;
-    if !(a.cooldown_min_s.is_finite() && a.cooldown_min_s >= 0.0) {
-        bail!(
-            "--cooldown-min-s must be a number of seconds >= 0 (got {})",
-            a.cooldown_min_s
-        );
-    }
-    let procedure = spec::PlantProcedure {
-        sensors: (sensors != Default::default()).then_some(sensors),
-        violation: (violation != Default::default()).then_some(violation),
-        cooldown_min_s: (a.cooldown_min_s > 0.0).then_some(a.cooldown_min_s),
-    };
+    let procedure = a.procedure.resolve()?;
     let model = if a.supervisor == SupervisorKind::Llm {
         if !a.model.is_file() {
             bail!(
@@ -158,29 +198,14 @@ fn check(a: &ExperimentArgs) -> anyhow::Result<(Plan, PathBuf, PathBuf)> {
             .as_deref()
             .map(|s| format!("-{s}"))
             .unwrap_or_default();
-        let sensors = procedure
-            .sensors
-            .map(|p| format!("-{}", p.name()))
-            .unwrap_or_default();
-        let violation = if procedure.violation.is_some() {
-            "-gt"
-        } else {
-            ""
-        };
-        let cooldown = procedure
-            .cooldown_min_s
-            .map(|t| format!("-cool{}", spec::fmt_num(t)))
-            .unwrap_or_default();
         PathBuf::from("results").join(format!(
-            "{}-{}{sem}{sensors}{violation}{cooldown}",
+            "{}-{}{sem}{}",
             a.scenario.name(),
-            a.supervisor.name()
+            a.supervisor.name(),
+            procedure_suffix(&procedure)
         ))
     });
-    let runs_dir = a.runs_dir.clone().unwrap_or_else(|| {
-        out.parent()
-            .map_or_else(|| PathBuf::from("runs"), |p| p.join("runs"))
-    });
+    let runs_dir = exec::runs_dir_for(&out, a.runs_dir.as_deref());
     Ok((
         Plan {
             scenario: a.scenario,
@@ -204,19 +229,7 @@ fn check(a: &ExperimentArgs) -> anyhow::Result<(Plan, PathBuf, PathBuf)> {
 pub fn run(a: &ExperimentArgs) -> anyhow::Result<ExitCode> {
     let started = Instant::now();
     let (plan, out, runs_dir) = check(a)?;
-    for d in [&out, &runs_dir] {
-        std::fs::create_dir_all(d).with_context(|| format!("cannot create {}", d.display()))?;
-    }
-    let stop = Arc::new(AtomicBool::new(false));
-    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register(sig, Arc::clone(&stop))
-            .context("cannot install the SIGINT/SIGTERM handlers")?;
-    }
     let specs = plan.runs(&runs_dir);
-    let jobs = a.jobs.map_or_else(
-        || std::thread::available_parallelism().map_or(1, usize::from),
-        |j| j as usize,
-    );
     info!(
         scenario = plan.scenario.name(),
         hours = plan.hours,
@@ -224,28 +237,17 @@ pub fn run(a: &ExperimentArgs) -> anyhow::Result<ExitCode> {
         supervisor = plan.supervisor.name(),
         latency = plan.latency,
         window_min = plan.window_min,
-        runs = specs.len(),
-        jobs,
         out = %out.display(),
         runs_dir = %runs_dir.display(),
         "experiment"
     );
-    let outcomes = exec::execute(&plan, &specs, jobs, &stop)?;
+    let batch = exec::run_batch(&plan, &specs, a.jobs, &[&out, &runs_dir])?;
     let done: Vec<&spec::RunSpec> = specs
         .iter()
-        .zip(&outcomes)
-        .filter(|(_, o)| matches!(o, Outcome::Found | Outcome::Done))
-        .map(|(s, _)| s)
+        .enumerate()
+        .filter(|(i, _)| batch.finished(*i))
+        .map(|(_, s)| s)
         .collect();
-    let failed: Vec<(&spec::RunSpec, &String)> = specs
-        .iter()
-        .zip(&outcomes)
-        .filter_map(|(s, o)| match o {
-            Outcome::Failed(e) => Some((s, e)),
-            _ => None,
-        })
-        .collect();
-    let interrupted = outcomes.contains(&Outcome::Interrupted);
     if done.is_empty() {
         warn!("no run finished: nothing to report");
     } else {
@@ -262,29 +264,23 @@ pub fn run(a: &ExperimentArgs) -> anyhow::Result<ExitCode> {
             seed: plan.seed,
             alpha_semantics: plan.alpha_semantics.clone(),
             procedure: (!plan.procedure.is_v1()).then(|| plan.procedure.describe()),
+            procedure_options: plan.procedure,
         };
-        let report = render(&out, meta)?;
+        let report = render(&out, meta, true)?;
         print_summary(&out, &report)?;
     }
     println!(
         "{} of {} runs finished ({} now), elapsed {:.0} s",
         done.len(),
         specs.len(),
-        outcomes.iter().filter(|o| **o == Outcome::Done).count(),
+        batch
+            .outcomes
+            .iter()
+            .filter(|o| **o == Outcome::Done)
+            .count(),
         started.elapsed().as_secs_f64()
     );
-    for (s, e) in &failed {
-        eprintln!("run {} failed: {e}", s.label());
-    }
-    if interrupted || stop.load(Ordering::Relaxed) {
-        eprintln!("interrupted: run the same command again to resume (finished runs are kept)");
-        return Ok(ExitCode::from(EXIT_INTERRUPTED));
-    }
-    Ok(if failed.is_empty() {
-        ExitCode::SUCCESS
-    } else {
-        ExitCode::FAILURE
-    })
+    Ok(batch.report_and_exit_code(|i| specs[i].label()))
 }
 
 fn print_summary(out: &Path, report_md: &Path) -> anyhow::Result<()> {
@@ -303,8 +299,28 @@ fn print_summary(out: &Path, report_md: &Path) -> anyhow::Result<()> {
 }
 
 /// Builds `results.json`, `report.md` and the figures in `out` from its CSVs; returns the
-/// report's path.
-pub fn render(out: &Path, meta: Meta) -> anyhow::Result<PathBuf> {
+/// report's path. The non-learning baselines are simulated anew with `policies` (an
+/// experiment's end) or when `policies.csv` is missing (an older experiment's report).
+pub fn render(out: &Path, meta: Meta, fresh_policies: bool) -> anyhow::Result<PathBuf> {
+    let stored = if fresh_policies {
+        None
+    } else {
+        policies::read(out)?
+    };
+    let policy_rows = match stored {
+        Some(rows) => rows,
+        None => {
+            let plant = if meta.scenario == "ground" {
+                "ground"
+            } else {
+                "iss"
+            };
+            let seeds = meta.seed..meta.seed + u64::from(meta.repetitions);
+            let rows = policies::simulate_all(plant, &meta.procedure_options, meta.hours, seeds)?;
+            policies::write(out, &rows)?;
+            rows
+        }
+    };
     let runs = collect::read_runs(out)?;
     let alpha: Vec<MergedAlpha> = collect::read_merged(&out.join(run_record::ALPHA_CSV))?;
     let episodes: Vec<MergedEpisode> = collect::read_merged(&out.join(run_record::EPISODES_CSV))?;
@@ -325,7 +341,7 @@ pub fn render(out: &Path, meta: Meta) -> anyhow::Result<PathBuf> {
             telemetry: &telemetry,
         },
     )?;
-    let md = report::render(&results, &runs, &alpha, &episodes, &figs);
+    let md = report::render(&results, &runs, &alpha, &episodes, &policy_rows, &figs);
     let report = out.join("report.md");
     std::fs::write(&report, md).with_context(|| format!("cannot write {}", report.display()))?;
     Ok(report)
@@ -343,6 +359,6 @@ pub fn report_dir(dir: &Path) -> anyhow::Result<()> {
     })?;
     let old: Results =
         serde_json::from_str(&text).with_context(|| format!("malformed {}", path.display()))?;
-    let report = render(dir, old.meta())?;
+    let report = render(dir, old.meta(), false)?;
     print_summary(dir, &report)
 }

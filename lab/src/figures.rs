@@ -392,6 +392,118 @@ macro_rules! both {
     }};
 }
 
+fn dose_panels<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    curves: &[crate::dose::Curve],
+) -> anyhow::Result<()> {
+    root.fill(&WHITE).map_err(err)?;
+    let plants: Vec<&str> = {
+        let mut p: Vec<&str> = curves.iter().map(|c| c.plant.as_str()).collect();
+        p.dedup();
+        p
+    };
+    let metrics: Vec<&str> = {
+        let mut m: Vec<&str> = Vec::new();
+        for c in curves
+            .iter()
+            .filter(|c| !c.points.is_empty() || c.auto.is_some())
+        {
+            if !m.contains(&c.metric) {
+                m.push(c.metric);
+            }
+        }
+        m
+    };
+    let areas = root.split_evenly((plants.len().max(1), metrics.len().max(1)));
+    for (i, plant) in plants.iter().enumerate() {
+        for (j, metric) in metrics.iter().enumerate() {
+            let area = &areas[i * metrics.len() + j];
+            let Some(c) = curves
+                .iter()
+                .find(|c| c.plant == *plant && c.metric == *metric)
+            else {
+                continue;
+            };
+            let xs = c.points.iter().map(|p| p.0.log10());
+            let (x0, x1) = range(xs, 0.08);
+            let ys = c
+                .points
+                .iter()
+                .flat_map(|p| [p.2, p.3])
+                .chain(c.auto.iter().flat_map(|a| [a.1, a.2]));
+            let (y0, y1) = range(ys, 0.1);
+            let mut chart = ChartBuilder::on(area)
+                .caption(format!("{plant}: {metric}"), ("sans-serif", 16))
+                .margin(8)
+                .x_label_area_size(30)
+                .y_label_area_size(50)
+                .build_cartesian_2d(x0..x1, y0..y1)
+                .map_err(err)?;
+            chart
+                .configure_mesh()
+                .x_desc("α (log scale)")
+                .x_label_formatter(&|v| format!("{:.2}", 10f64.powf(*v)))
+                .draw()
+                .map_err(err)?;
+            if let Some((m, lo, hi)) = c.auto {
+                chart
+                    .draw_series([Rectangle::new(
+                        [(x0, lo), (x1, hi)],
+                        BASELINE.mix(0.15).filled(),
+                    )])
+                    .map_err(err)?;
+                chart
+                    .draw_series(LineSeries::new(
+                        [(x0, m), (x1, m)],
+                        BASELINE.stroke_width(2),
+                    ))
+                    .map_err(err)?
+                    .label("automatic α (95 % CI)")
+                    .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], BASELINE));
+            }
+            chart
+                .draw_series(c.points.iter().map(|&(a, _, lo, hi)| {
+                    PathElement::new([(a.log10(), lo), (a.log10(), hi)], AGENTIC.stroke_width(1))
+                }))
+                .map_err(err)?;
+            chart
+                .draw_series(LineSeries::new(
+                    c.points.iter().map(|p| (p.0.log10(), p.1)),
+                    AGENTIC.stroke_width(2),
+                ))
+                .map_err(err)?
+                .label("fixed α (mean, 95 % CI)")
+                .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], AGENTIC));
+            if i == 0 && j == 0 {
+                chart
+                    .configure_series_labels()
+                    .background_style(WHITE.mix(0.8))
+                    .border_style(BLACK)
+                    .draw()
+                    .map_err(err)?;
+            }
+        }
+    }
+    root.present().map_err(err)
+}
+
+/// Draws the dose-response figure (`dose_response.png`, `.svg`) into `dir`: each metric against
+/// fixed α per plant, automatic α as a band; returns its name.
+pub fn dose_response(dir: &Path, curves: &[crate::dose::Curve]) -> anyhow::Result<Vec<String>> {
+    if curves.iter().all(|c| c.points.is_empty()) {
+        return Ok(Vec::new());
+    }
+    ensure_font()?;
+    let png = dir.join("dose_response.png");
+    let svg = dir.join("dose_response.svg");
+    let size = (1400, 700);
+    dose_panels(&BitMapBackend::new(&png, size).into_drawing_area(), curves)
+        .with_context(|| format!("drawing {}", png.display()))?;
+    dose_panels(&SVGBackend::new(&svg, size).into_drawing_area(), curves)
+        .with_context(|| format!("drawing {}", svg.display()))?;
+    Ok(vec!["dose_response".to_owned()])
+}
+
 /// Draws every figure into `dir`; returns their names (without extension).
 pub fn draw_all(dir: &Path, d: &FigureData) -> anyhow::Result<Vec<String>> {
     ensure_font()?;

@@ -11,14 +11,17 @@
 //! them with.
 //!
 //! [`cli`] is the command line, [`experiment`] one experiment from arguments to files, [`spec`]
-//! the scenarios and the run keys.
+//! the scenarios and the run keys, [`calibrate`] the choice of procedure v2 on the baseline arm.
 #![deny(missing_docs)]
 
+pub mod calibrate;
 pub mod cli;
 pub mod collect;
+pub mod dose;
 pub mod exec;
 pub mod experiment;
 pub mod figures;
 pub mod paired;
+pub mod policies;
 pub mod report;
 pub mod spec;

@@ -6,6 +6,7 @@ use std::fmt::Write as _;
 
 use crate::collect::{ArmStats, MeanStd, MergedAlpha, MergedEpisode, Results, RunRow, welch_p};
 use crate::paired;
+use crate::policies::{POLICIES, PolicyRow};
 use crate::spec::{Arm, fmt_num};
 
 /// The paper's table for a scenario: (metric, duration, baseline, agentic) as (mean, std).
@@ -135,12 +136,109 @@ fn paired_section(s: &mut String, rows: &[PairedRow<'_>], same: &std::collection
     }
 }
 
+/// The non-learning baselines beside the learner's baseline arm, same plant, procedure and
+/// seeds.
+fn policies_section(
+    s: &mut String,
+    policies: &[PolicyRow],
+    sac: &[&RunRow],
+    durations: &[(&str, ArmStats, ArmStats, bool)],
+) {
+    if policies.is_empty() {
+        return;
+    }
+    let seeds: std::collections::BTreeSet<u64> = policies.iter().map(|p| p.seed).collect();
+    let _ = writeln!(
+        s,
+        "\n## Non-learning baselines\n\nThe same plant, procedure and seeds ({}) under a \
+         thermostat with hysteresis (bang-bang) and Linux's power-allocator PID, beside SAC's \
+         baseline arm (mean ± standard deviation over seeds):\n\n\
+         | controller | duration | violations | episode steps | CPU % (f/f_max) | CPU % (range) |\n\
+         |---|---|---|---|---|---|",
+        seeds
+            .iter()
+            .map(u64::to_string)
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    for (dur, _, _, h4) in durations {
+        type Row<'a> = (String, Vec<[Option<f64>; 4]>);
+        let mut rows: Vec<Row<'_>> = Vec::new();
+        rows.push((
+            "SAC (baseline arm)".to_owned(),
+            sac.iter()
+                .map(|x| {
+                    if *h4 {
+                        [
+                            Some(x.violations_4h as f64),
+                            Some(x.episode_steps_4h),
+                            Some(x.cpu_util_pct_4h),
+                            x.cpu_util_range_pct_4h,
+                        ]
+                    } else {
+                        [
+                            Some(x.violations as f64),
+                            Some(x.episode_steps),
+                            Some(x.cpu_util_pct),
+                            x.cpu_util_range_pct,
+                        ]
+                    }
+                })
+                .collect(),
+        ));
+        for kind in POLICIES {
+            rows.push((
+                kind.name().to_owned(),
+                policies
+                    .iter()
+                    .filter(|p| p.policy == kind.name())
+                    .map(|p| {
+                        if *h4 {
+                            [
+                                Some(p.violations_4h as f64),
+                                Some(p.episode_steps_4h),
+                                Some(p.cpu_util_pct_4h),
+                                Some(p.cpu_util_range_pct_4h),
+                            ]
+                        } else {
+                            [
+                                Some(p.violations as f64),
+                                Some(p.episode_steps),
+                                Some(p.cpu_util_pct),
+                                Some(p.cpu_util_range_pct),
+                            ]
+                        }
+                    })
+                    .collect(),
+            ));
+        }
+        for (name, values) in rows {
+            let cell = |k: usize| -> String {
+                let xs: Option<Vec<f64>> = values.iter().map(|v| v[k]).collect();
+                match xs {
+                    Some(xs) if !xs.is_empty() => pm(MeanStd::of(&xs), xs.len() as u32),
+                    _ => "–".to_owned(),
+                }
+            };
+            let _ = writeln!(
+                s,
+                "| {name} | {dur} | {} | {} | {} | {} |",
+                cell(0),
+                cell(1),
+                cell(2),
+                cell(3)
+            );
+        }
+    }
+}
+
 /// The markdown report.
 pub fn render(
     r: &Results,
     runs: &[RunRow],
     alpha: &[MergedAlpha],
     episodes: &[MergedEpisode],
+    policies: &[PolicyRow],
     figures: &[String],
 ) -> String {
     let mut s = String::new();
@@ -176,7 +274,10 @@ pub fn render(
     let _ = writeln!(
         s,
         "Mean ± sample standard deviation over repetitions; p: Welch's two-sided t-test, \
-         baseline against agentic (– with fewer than two runs per arm or no variance).\n"
+         baseline against agentic (– with fewer than two runs per arm or no variance). CPU % \
+         is the managed capacity in use, by two formulas the paper leaves open: f/f_max counts \
+         an online core at its lowest frequency as f_min/f_max (procedure v1), range counts it \
+         as zero ((f − f_min)/(f_max − f_min)).\n"
     );
     let _ = writeln!(
         s,
@@ -190,57 +291,51 @@ pub fn render(
     }
     let full = format!("{} h", fmt_num(r.hours));
     durations.push((&full, r.baseline, r.agentic, false));
-    type Metric = (
-        &'static str,
-        fn(&ArmStats) -> MeanStd,
-        fn(&RunRow, bool) -> f64,
-    );
-    let metrics: [Metric; 3] = [
-        (
-            "episode steps",
-            |a| a.episode_steps,
-            |x, h4| {
-                if h4 {
-                    x.episode_steps_4h
-                } else {
-                    x.episode_steps
-                }
-            },
-        ),
-        (
-            "violations",
-            |a| a.violations,
-            |x, h4| {
-                if h4 {
-                    x.violations_4h as f64
-                } else {
-                    x.violations as f64
-                }
-            },
-        ),
-        (
-            "CPU %",
-            |a| a.cpu_util_pct,
-            |x, h4| {
-                if h4 {
-                    x.cpu_util_pct_4h
-                } else {
-                    x.cpu_util_pct
-                }
-            },
-        ),
+    // Each metric: its name and its value in a run (first 4 h or not), None when the run did
+    // not record it (the range CPU formula in runs made before it was reported).
+    type Metric = (&'static str, fn(&RunRow, bool) -> Option<f64>);
+    let all: [Metric; 4] = [
+        ("episode steps", |x, h4| {
+            Some(if h4 {
+                x.episode_steps_4h
+            } else {
+                x.episode_steps
+            })
+        }),
+        ("violations", |x, h4| {
+            Some(if h4 { x.violations_4h } else { x.violations } as f64)
+        }),
+        ("CPU % (f/f_max)", |x, h4| {
+            Some(if h4 {
+                x.cpu_util_pct_4h
+            } else {
+                x.cpu_util_pct
+            })
+        }),
+        ("CPU % (range)", |x, h4| {
+            if h4 {
+                x.cpu_util_range_pct_4h
+            } else {
+                x.cpu_util_range_pct
+            }
+        }),
     ];
+    let metrics: Vec<Metric> = all
+        .into_iter()
+        .filter(|(_, raw)| runs.iter().all(|x| raw(x, false).is_some()))
+        .collect();
     let (nb, ng) = (r.finished.baseline, r.finished.agentic);
-    for (name, get, raw) in metrics {
-        for (dur, base, agentic, h4) in &durations {
-            let xs: Vec<f64> = b.iter().map(|x| raw(x, *h4)).collect();
-            let ys: Vec<f64> = g.iter().map(|x| raw(x, *h4)).collect();
+    for (name, raw) in &metrics {
+        for (dur, _, _, h4) in &durations {
+            let xs: Vec<f64> = b.iter().filter_map(|x| raw(x, *h4)).collect();
+            let ys: Vec<f64> = g.iter().filter_map(|x| raw(x, *h4)).collect();
+            let (base, agentic) = (MeanStd::of(&xs), MeanStd::of(&ys));
             let _ = writeln!(
                 s,
                 "| {name} | {dur} | {} | {} | {} | {} |",
-                pm(get(base), nb),
-                pm(get(agentic), ng),
-                change(get(base).mean, get(agentic).mean),
+                pm(base, nb),
+                pm(agentic, ng),
+                change(base.mean, agentic.mean),
                 p_text(welch_p(&xs, &ys))
             );
         }
@@ -261,14 +356,17 @@ pub fn render(
             );
         }
     }
+    policies_section(&mut s, policies, &b, &durations);
     let same = paired::identical_seeds(episodes);
     let pairs = paired::pairs(runs, &same);
     let mut rows: Vec<PairedRow<'_>> = Vec::new();
-    for (name, _, raw) in metrics {
+    for (name, raw) in &metrics {
         for (dur, _, _, h4) in &durations {
             let d = pairs
                 .iter()
-                .map(|(base, agentic)| (base.seed, raw(agentic, *h4) - raw(base, *h4)))
+                .filter_map(|(base, agentic)| {
+                    Some((base.seed, raw(agentic, *h4)? - raw(base, *h4)?))
+                })
                 .collect();
             rows.push((name, dur, d));
         }

@@ -147,59 +147,16 @@ pub struct RunKey {
     pub procedure: PlantProcedure,
 }
 
-/// The plant's procedure options of a run (see `docs/plant.md`): None is procedure v1's value.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
-pub struct PlantProcedure {
-    /// Where the sensors read.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub sensors: Option<thermal_plant::SensorPlacement>,
-    /// When a peak is a violation.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub violation: Option<thermal_plant::ViolationTest>,
-    /// Least cool-down after a violation, s.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub cooldown_min_s: Option<f64>,
-}
+pub use thermal_plant::PlantProcedure;
 
-impl PlantProcedure {
-    /// Whether every option is procedure v1's (nothing to write).
-    pub fn is_v1(&self) -> bool {
-        let v1 =
-            |s: Option<thermal_plant::SensorPlacement>| s.is_none_or(|s| s == Default::default());
-        v1(self.sensors)
-            && self.violation.is_none_or(|v| v == Default::default())
-            && self.cooldown_min_s.is_none_or(|t| t == 0.0)
+/// The controller's `[procedure]` table for a run's plant options (the controller's keys are
+/// the same names).
+pub fn controller_toml(p: &PlantProcedure) -> String {
+    #[derive(Serialize)]
+    struct File<'a> {
+        procedure: &'a PlantProcedure,
     }
-
-    /// The controller's `[procedure]` table for these options.
-    pub fn controller_toml(&self) -> String {
-        let mut s = String::from("[procedure]\n");
-        if let Some(p) = self.sensors {
-            s += &format!("sensors = \"{}\"\n", p.name());
-        }
-        if let Some(v) = self.violation {
-            s += &format!("violation = \"{}\"\n", v.name());
-        }
-        if let Some(t) = self.cooldown_min_s {
-            s += &format!("cooldown_min_s = {t:?}\n");
-        }
-        s
-    }
-
-    /// A short text for names and headers (`sensors board, violation >`), empty for v1.
-    pub fn describe(&self) -> String {
-        let mut parts = Vec::new();
-        if let Some(p) = self.sensors {
-            parts.push(format!("sensors {}", p.name()));
-        }
-        if let Some(v) = self.violation {
-            parts.push(format!("violation {}", v.name()));
-        }
-        if let Some(t) = self.cooldown_min_s {
-            parts.push(format!("cool-down ≥ {} s", fmt_num(t)));
-        }
-        parts.join(", ")
-    }
+    toml::to_string(&File { procedure: p }).unwrap_or_default()
 }
 
 impl RunKey {
@@ -221,8 +178,13 @@ impl RunKey {
                     .unwrap_or_default()
             ),
             _ => format!(
-                "{}-{hours}h-seed{}-baseline-{hash:08x}",
-                self.plant, self.seed
+                "{}-{hours}h-seed{}-baseline{}-{hash:08x}",
+                self.plant,
+                self.seed,
+                self.alpha_semantics
+                    .as_deref()
+                    .map(|a| format!("-{}", a.replace(':', "")))
+                    .unwrap_or_default()
             ),
         }
     }
@@ -381,13 +343,19 @@ mod tests {
         let board = q.runs(store);
         assert_ne!(v1[0].dir, board[0].dir);
         assert_ne!(v1[1].dir, board[1].dir);
-        assert!(
-            board[0]
-                .key
-                .procedure
-                .controller_toml()
-                .contains("sensors = \"board\"")
-        );
+        let toml = controller_toml(&board[0].key.procedure);
+        assert_eq!(toml, "[procedure]\nsensors = \"board\"\n");
+        // The controller reads it: its [procedure] keys are the same names.
+        let all = PlantProcedure {
+            sensors: Some(thermal_plant::SensorPlacement::Die),
+            violation: Some(thermal_plant::ViolationTest::Above),
+            cooldown_min_s: Some(60.0),
+            cooldown_end: Some(thermal_plant::CooldownEnd::Settled),
+            control_period_s: Some(2.0),
+        };
+        let back: std::collections::BTreeMap<String, PlantProcedure> =
+            toml::from_str(&controller_toml(&all)).unwrap();
+        assert_eq!(back["procedure"], all);
         // α semantics only the agentic arm: the baseline is shared.
         let mut r = p.clone();
         r.alpha_semantics = Some("tune".into());

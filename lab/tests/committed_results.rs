@@ -53,7 +53,10 @@ fn the_committed_results_are_reproduced_from_their_csvs() {
             .filter(|f| dir.join(format!("{f}.png")).is_file())
             .map(str::to_owned)
             .collect();
-        let report = lab::report::render(&results, &runs, &alpha, &episodes, &figures);
+        let policies = lab::policies::read(&dir)
+            .unwrap()
+            .unwrap_or_else(|| panic!("{name}: no policies.csv"));
+        let report = lab::report::render(&results, &runs, &alpha, &episodes, &policies, &figures);
         assert_eq!(
             report,
             std::fs::read_to_string(dir.join("report.md")).unwrap(),

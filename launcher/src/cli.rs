@@ -58,6 +58,22 @@ pub enum Command {
         #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
         args: Vec<String>,
     },
+    /// Procedure v2's calibration on the baseline arm (handed to `astrea-lab calibrate`):
+    /// `astrea calibrate --out docs/results/calibration-v2`; see docs/preregistration.md.
+    #[command(disable_help_flag = true)]
+    Calibrate {
+        /// Arguments for `astrea-lab calibrate`; try `astrea calibrate --help`.
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<String>,
+    },
+    /// The α dose-response without a supervisor (handed to `astrea-lab dose-response`):
+    /// `astrea dose-response --plants ground,iss --seeds 0,1,2 --hours 12`.
+    #[command(disable_help_flag = true)]
+    DoseResponse {
+        /// Arguments for `astrea-lab dose-response`; try `astrea dose-response --help`.
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<String>,
+    },
     /// Re-render results.json, report.md and the figures of an experiment from its CSVs
     /// (handed to `astrea-lab report`): `astrea report DIR`, DIR the experiment's --out.
     #[command(disable_help_flag = true)]
@@ -128,6 +144,8 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         },
         Command::Experiment { args } => hand_over_to_lab("experiment", &args, cli.log_format),
         Command::Report { args } => hand_over_to_lab("report", &args, cli.log_format),
+        Command::Calibrate { args } => hand_over_to_lab("calibrate", &args, cli.log_format),
+        Command::DoseResponse { args } => hand_over_to_lab("dose-response", &args, cli.log_format),
         Command::Demo { args } => hand_over_to_lab("demo", &args, cli.log_format),
         Command::RoundTrip {
             decisions,

@@ -252,6 +252,16 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     {
         bail!("[procedure] cooldown_min_s must be a number of seconds >= 0 (got {t})");
     }
+    if let Some(t) = file.procedure.control_period_s
+        && !(t.is_finite() && t > 0.0)
+    {
+        bail!("[procedure] control_period_s must be a positive number of seconds (got {t})");
+    }
+    if file.procedure.control_period_s.is_some() && cli.plant == PlantKind::Sysfs {
+        bail!(
+            "[procedure] control_period_s is for the simulated plant; on --plant sysfs set [sysfs] control_period_s"
+        );
+    }
     if let (AlphaSemantics::Fixed(a), AlphaMode::Supervised) = (file.procedure.alpha, cli.mode) {
         bail!(
             "α semantics fixed:{a} fixes α for the whole run, so there is no supervisor to take decisions from: use --mode auto"
@@ -279,7 +289,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 Some(path) => SimConfig::from_toml_file(path, scenario)?,
                 None => SimConfig::preset(scenario),
             };
-            file.procedure.apply_to(&mut sim);
+            file.procedure.plant().apply_to(&mut sim);
             PlantSpec::Sim(Box::new(sim))
         }
         PlantKind::Sysfs => PlantSpec::Sysfs(file.sysfs.clone().ok_or_else(|| {

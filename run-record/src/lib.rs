@@ -146,8 +146,12 @@ pub struct RunReport {
     pub episodes: u64,
     /// Mean episode duration, steps.
     pub episode_steps_mean: f64,
-    /// CPU utilisation efficiency, %.
+    /// CPU utilisation efficiency, ratio formula (`f / f_max` per online core), %.
     pub cpu_util_pct: f64,
+    /// CPU utilisation efficiency, range formula (`(f − f_min) / (f_max − f_min)` per online
+    /// core), %; absent in records made before it was reported.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cpu_util_range_pct: Option<f64>,
     /// The same three over the first 4 h of mission time.
     pub first_4h: FirstHours,
     /// Decisions applied.
@@ -190,8 +194,11 @@ pub struct FirstHours {
     pub violations: u64,
     /// Mean episode duration, steps.
     pub episode_steps_mean: f64,
-    /// CPU utilisation efficiency, %.
+    /// CPU utilisation efficiency, ratio formula, %.
     pub cpu_util_pct: f64,
+    /// CPU utilisation efficiency, range formula, % (absent in older records).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cpu_util_range_pct: Option<f64>,
 }
 
 /// Why a record could not be written or read: what was being done to which file, and the
@@ -465,10 +472,12 @@ mod tests {
             episodes: 4,
             episode_steps_mean: 360.0,
             cpu_util_pct: 55.25,
+            cpu_util_range_pct: Some(10.5),
             first_4h: FirstHours {
                 violations: 3,
                 episode_steps_mean: 360.0,
                 cpu_util_pct: 55.25,
+                cpu_util_range_pct: Some(10.5),
             },
             alpha_accepted: 1,
             alpha_rejected: 1,

@@ -177,10 +177,12 @@ mod files {
                 episodes: a.3,
                 episode_steps_mean: b.0,
                 cpu_util_pct: b.1,
+                cpu_util_range_pct: Some(b.1 / 2.0),
                 first_4h: FirstHours {
                     violations: f.0,
                     episode_steps_mean: f.1,
                     cpu_util_pct: f.2,
+                    cpu_util_range_pct: None,
                 },
                 alpha_accepted: c.0,
                 alpha_rejected: c.1,

@@ -163,7 +163,7 @@ pub struct SensorConfig {
 
 /// Which node of the RC network the sensors read. Every placement keeps one sensor per core
 /// and one noise draw per sensor, so the random stream is the same whatever is chosen.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
 pub enum SensorPlacement {
     /// Each core's hot spot (τ ≈ 0.6 s): procedure v1.

@@ -49,6 +49,51 @@ pub struct EpisodeConfig {
     /// threshold alone (procedure v1).
     #[serde(default)]
     pub cooldown_min_s: f64,
+    /// What else a cool-down after a violation waits for, beyond the start threshold:
+    /// `"threshold"` nothing (procedure v1), `"settled"` the peak has stopped falling.
+    #[serde(default)]
+    pub cooldown_end: CooldownEnd,
+    /// `settled`: the length of the windows over which the fall of the peak is measured, s.
+    /// Default 60: twenty time constants of a core hot spot (≈3 s) and a fraction of the
+    /// board's and the sink's, so a peak still falling after it follows the slow nodes.
+    #[serde(default = "default_settle_window_s")]
+    pub settle_window_s: f64,
+    /// `settled`: the peak has settled when it fell by less than this over one window, K.
+    /// Default 0.5: one step of the 0.5 °C sensor resolution.
+    #[serde(default = "default_settle_drop_c")]
+    pub settle_drop_c: f64,
+}
+
+fn default_settle_window_s() -> f64 {
+    60.0
+}
+
+fn default_settle_drop_c() -> f64 {
+    0.5
+}
+
+/// What a cool-down after a violation waits for besides the start threshold.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum CooldownEnd {
+    /// The peak below `limit − cooldown_margin_c` (procedure v1).
+    #[default]
+    Threshold,
+    /// That, and the peak settled: over one `settle_window_s` it fell by less than
+    /// `settle_drop_c`. The hot spots cool in seconds; the die, the board and the sink take
+    /// minutes, and a peak that still falls tracks them, so this rule waits until the slow
+    /// nodes have given up the heat of the episode (as far as the safe state lets them).
+    Settled,
+}
+
+impl CooldownEnd {
+    /// Its name in files.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Threshold => "threshold",
+            Self::Settled => "settled",
+        }
+    }
 }
 
 impl Default for EpisodeConfig {
@@ -59,19 +104,24 @@ impl Default for EpisodeConfig {
             danger_band_c: 1.0,
             violation: ViolationTest::AtOrAbove,
             cooldown_min_s: 0.0,
+            cooldown_end: CooldownEnd::Threshold,
+            settle_window_s: default_settle_window_s(),
+            settle_drop_c: default_settle_drop_c(),
         }
     }
 }
 
 /// The test that makes a peak reading a thermal violation.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
 pub enum ViolationTest {
     /// `peak ≥ limit` (procedure v1).
     #[default]
     #[serde(rename = ">=")]
+    #[value(name = ">=")]
     AtOrAbove,
     /// `peak > limit`.
     #[serde(rename = ">")]
+    #[value(name = ">")]
     Above,
 }
 
@@ -111,6 +161,18 @@ impl EpisodeConfig {
         if !(self.cooldown_min_s.is_finite() && self.cooldown_min_s >= 0.0) {
             return Err(ConfigError::Invalid {
                 field: "episode.cooldown_min_s",
+                reason: "must be finite and >= 0".into(),
+            });
+        }
+        if !(self.settle_window_s.is_finite() && self.settle_window_s > 0.0) {
+            return Err(ConfigError::Invalid {
+                field: "episode.settle_window_s",
+                reason: "must be finite and > 0".into(),
+            });
+        }
+        if !(self.settle_drop_c.is_finite() && self.settle_drop_c >= 0.0) {
+            return Err(ConfigError::Invalid {
+                field: "episode.settle_drop_c",
                 reason: "must be finite and >= 0".into(),
             });
         }
@@ -195,6 +257,10 @@ pub struct EpisodeTracker {
     /// No episode starts before this mission time (a violation's minimum cool-down).
     #[serde(default)]
     cooldown_until_s: f64,
+    /// `settled`: the start of the current settling window (mission time, peak), while a
+    /// cool-down after a violation waits for the peak to settle.
+    #[serde(default)]
+    settling: Option<(f64, f64)>,
 }
 
 impl EpisodeTracker {
@@ -207,6 +273,7 @@ impl EpisodeTracker {
             next_index: 0,
             acc: Accumulator::default(),
             cooldown_until_s: 0.0,
+            settling: None,
         }
     }
 
@@ -237,7 +304,22 @@ impl EpisodeTracker {
     /// During cool-down: starts an episode if `peak_c` is below the start threshold, returning
     /// whether one is running now. While running, returns `true` and changes nothing.
     pub fn try_start(&mut self, peak_c: f64, time_s: f64) -> bool {
-        if !self.running && peak_c < self.start_threshold_c() && time_s >= self.cooldown_until_s {
+        if self.running {
+            return true;
+        }
+        if let Some((t0, p0)) = self.settling
+            && time_s - t0 >= self.cfg.settle_window_s
+        {
+            self.settling = if p0 - peak_c < self.cfg.settle_drop_c {
+                None
+            } else {
+                Some((time_s, peak_c))
+            };
+        }
+        if self.settling.is_none()
+            && peak_c < self.start_threshold_c()
+            && time_s >= self.cooldown_until_s
+        {
             self.running = true;
             self.next_index += 1;
             self.acc = Accumulator {
@@ -287,6 +369,9 @@ impl EpisodeTracker {
         self.running = false;
         if end == EpisodeEnd::Terminated {
             self.cooldown_until_s = self.acc.last_time_s + self.cfg.cooldown_min_s;
+            if self.cfg.cooldown_end == CooldownEnd::Settled {
+                self.settling = Some((self.acc.last_time_s, self.acc.prev_peak_c));
+            }
         }
         let a = &self.acc;
         let n = a.iterations.max(1) as f64;
@@ -406,6 +491,90 @@ mod tests {
             ..EpisodeConfig::default()
         };
         assert!(bad.validate().is_err());
+    }
+
+    #[test]
+    fn a_settled_cool_down_waits_until_the_peak_stops_falling_after_a_violation_only() {
+        let cfg = EpisodeConfig {
+            cooldown_end: CooldownEnd::Settled,
+            settle_window_s: 10.0,
+            settle_drop_c: 0.5,
+            step_cap: 1,
+            ..EpisodeConfig::default()
+        };
+        let mut t = EpisodeTracker::new(cfg, 60.0);
+        // A truncation: the next episode starts at once.
+        assert!(t.try_start(50.0, 0.0));
+        assert!(matches!(t.record_step(50.0, 1.0, 1.0), EpisodeEvent::Ended(s) if !s.violated));
+        assert!(t.try_start(50.0, 1.0));
+        // A violation at t = 2 s with peak 61 °C; the peak then falls 1 K per second to 51 °C
+        // (below the 57 °C threshold from t = 7 s), and 0.1 K per second after t = 12 s.
+        assert!(matches!(t.record_step(61.0, 1.0, 2.0), EpisodeEvent::Ended(s) if s.violated));
+        let peak = |time: f64| {
+            if time <= 12.0 {
+                61.0 - (time - 2.0)
+            } else {
+                51.0 - 0.1 * (time - 12.0)
+            }
+        };
+        let mut started = None;
+        for k in 3..40 {
+            let time = f64::from(k);
+            if t.try_start(peak(time), time) {
+                started = Some(time);
+                break;
+            }
+        }
+        // Windows [2, 12] (fell 10 K: not settled) and [12, 22] (fell 1 K: not settled),
+        // [22, 32] (fell 1 K)... with a 0.5 K criterion the 0.1 K/s fall never settles.
+        assert_eq!(started, None);
+        // A slower fall settles: 0.04 K/s is 0.4 K per window.
+        let slow = EpisodeConfig {
+            cooldown_end: CooldownEnd::Settled,
+            settle_window_s: 10.0,
+            ..EpisodeConfig::default()
+        };
+        let mut t = EpisodeTracker::new(slow, 60.0);
+        assert!(t.try_start(50.0, 0.0));
+        assert!(matches!(
+            t.record_step(61.0, 1.0, 1.0),
+            EpisodeEvent::Ended(_)
+        ));
+        let mut started = None;
+        for k in 2..100 {
+            let time = f64::from(k);
+            let p = if time <= 11.0 {
+                61.0 - (time - 1.0)
+            } else {
+                51.0 - 0.04 * (time - 11.0)
+            };
+            if t.try_start(p, time) {
+                started = Some(time);
+                break;
+            }
+        }
+        // [1, 11] fell 10 K; [11, 21] fell 0.4 K: settled at t = 21 s, and already cold.
+        assert_eq!(started, Some(21.0));
+        // Threshold (v1) would have started at the first step below 57 °C.
+        let mut v1 = EpisodeTracker::new(EpisodeConfig::default(), 60.0);
+        assert!(v1.try_start(50.0, 0.0));
+        assert!(matches!(
+            v1.record_step(61.0, 1.0, 1.0),
+            EpisodeEvent::Ended(_)
+        ));
+        assert!(!v1.try_start(57.0, 5.0));
+        assert!(v1.try_start(56.0, 6.0));
+        let bad = EpisodeConfig {
+            settle_window_s: 0.0,
+            ..EpisodeConfig::default()
+        };
+        assert!(bad.validate().is_err());
+        let parsed: EpisodeConfig = toml::from_str(
+            "cooldown_margin_c = 3.0\nstep_cap = 10\ndanger_band_c = 1.0\ncooldown_end = \"settled\"\n",
+        )
+        .unwrap();
+        assert_eq!(parsed.cooldown_end, CooldownEnd::Settled);
+        assert_eq!(parsed.settle_window_s, 60.0);
     }
 
     #[test]

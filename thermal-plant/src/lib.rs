@@ -37,6 +37,7 @@ pub mod episode;
 pub mod metrics;
 pub mod observation;
 pub mod power;
+pub mod procedure;
 pub mod reward;
 pub mod runner;
 pub mod sensors;
@@ -47,9 +48,12 @@ pub mod twin;
 
 pub use action::ActionMap;
 pub use config::{ConfigError, Scenario, SensorPlacement, SimConfig};
-pub use episode::{EpisodeConfig, EpisodeEvent, EpisodeSummary, EpisodeTracker, ViolationTest};
-pub use metrics::{RunMetrics, cpu_utilisation};
+pub use episode::{
+    CooldownEnd, EpisodeConfig, EpisodeEvent, EpisodeSummary, EpisodeTracker, ViolationTest,
+};
+pub use metrics::{RunMetrics, cpu_utilisation, cpu_utilisation_range};
 pub use observation::{observation, observation_dim};
+pub use procedure::PlantProcedure;
 pub use reward::RewardConfig;
 pub use runner::{PolicyReport, run_policy};
 pub use sim::{SimError, SimPlant};

@@ -20,7 +20,7 @@ use super::baselines::{
 };
 use super::config::{Scenario, SimConfig};
 use super::episode::{EpisodeEvent, EpisodeTracker};
-use super::metrics::{RunMetrics, cpu_utilisation};
+use super::metrics::{RunMetrics, cpu_utilisation, cpu_utilisation_range};
 use super::power::PowerModel;
 use super::sim::{SimError, SimPlant};
 use super::{CoreSetting, Plant, PlantError, peak_c};
@@ -40,8 +40,11 @@ pub struct PolicyReport {
     pub episodes: u64,
     /// Average episode duration, steps.
     pub episode_steps_mean: f64,
-    /// CPU utilisation efficiency over all steps, percent.
+    /// CPU utilisation efficiency over all steps, ratio formula (`f / f_max`), percent.
     pub cpu_util_pct: f64,
+    /// CPU utilisation efficiency over all steps, range formula (`(f − f_min) / (f_max −
+    /// f_min)`), percent.
+    pub cpu_util_range_pct: f64,
     /// Highest peak sensor reading, °C.
     pub peak_c: f64,
     /// Mission time of the first violation, s; `null` when none.
@@ -64,6 +67,7 @@ impl PolicyReport {
             episodes: m.full.episodes,
             episode_steps_mean: m.full.episode_steps_mean(),
             cpu_util_pct: m.full.cpu_util_pct(),
+            cpu_util_range_pct: m.full.cpu_util_range_pct(),
             peak_c: m.peak_c,
             first_violation_s: m.first_violation_s,
         }
@@ -139,7 +143,8 @@ pub fn simulate(
         plant.step().map_err(sim_error)?;
         temps = plant.read_sensors_c().map_err(sim_error)?;
         let (t, peak) = (plant.mission_time_s(), peak_c(&temps));
-        metrics.record_step(t, util, peak);
+        let util_range = cpu_utilisation_range(plant.settings(), &table);
+        metrics.record_step(t, util, util_range, peak);
         if let EpisodeEvent::Ended(summary) = tracker.record_step(peak, util, t) {
             metrics.record_episode(&summary);
         }
@@ -185,6 +190,7 @@ mod tests {
                 "episodes",
                 "episode_steps_mean",
                 "cpu_util_pct",
+                "cpu_util_range_pct",
                 "peak_c",
                 "first_violation_s"
             ]

@@ -8,7 +8,8 @@ use serde::{Deserialize, Serialize};
 
 use super::latency::LatencyModel;
 use crate::plant::{
-    ActionMap, RewardConfig, SensorPlacement, SimConfig, SysfsConfig, ViolationTest,
+    ActionMap, CooldownEnd, PlantProcedure, RewardConfig, SensorPlacement, SysfsConfig,
+    ViolationTest,
 };
 use crate::sac::SacConfig;
 
@@ -113,19 +114,23 @@ pub struct ProcedureConfig {
     pub violation: Option<ViolationTest>,
     /// Least cool-down after a violation, s of mission time (v1: 0, the threshold alone).
     pub cooldown_min_s: Option<f64>,
+    /// What a cool-down after a violation waits for besides the start threshold:
+    /// `threshold` (v1: nothing) or `settled` (the peak has stopped falling).
+    pub cooldown_end: Option<CooldownEnd>,
+    /// The control period, s (simulation only; v1: the plant config's, 1 s in the presets).
+    /// On `--plant sysfs` the period is `[sysfs] control_period_s`.
+    pub control_period_s: Option<f64>,
 }
 
 impl ProcedureConfig {
-    /// The plant's configuration with this procedure's plant options applied.
-    pub fn apply_to(&self, sim: &mut SimConfig) {
-        if let Some(p) = self.sensors {
-            sim.sensors.placement = p;
-        }
-        if let Some(v) = self.violation {
-            sim.episode.violation = v;
-        }
-        if let Some(t) = self.cooldown_min_s {
-            sim.episode.cooldown_min_s = t;
+    /// The plant's options of this procedure.
+    pub fn plant(&self) -> PlantProcedure {
+        PlantProcedure {
+            sensors: self.sensors,
+            violation: self.violation,
+            cooldown_min_s: self.cooldown_min_s,
+            cooldown_end: self.cooldown_end,
+            control_period_s: self.control_period_s,
         }
     }
 }
@@ -223,12 +228,17 @@ mod tests {
         let p: FileConfig = toml::from_str("[procedure]\nalpha = \"fixed:0.05\"\n").unwrap();
         assert_eq!(p.procedure.alpha, AlphaSemantics::Fixed(0.05));
         assert_eq!((p.procedure.sensors, p.procedure.violation), (None, None));
-        let p: FileConfig =
-            toml::from_str("[procedure]\nsensors = \"board\"\nviolation = \">\"\n").unwrap();
-        let mut sim = SimConfig::preset(crate::plant::Scenario::Iss);
-        p.procedure.apply_to(&mut sim);
+        let p: FileConfig = toml::from_str(
+            "[procedure]\nsensors = \"board\"\nviolation = \">\"\ncooldown_end = \"settled\"\n\
+             control_period_s = 2.0\n",
+        )
+        .unwrap();
+        let mut sim = crate::plant::SimConfig::preset(crate::plant::Scenario::Iss);
+        p.procedure.plant().apply_to(&mut sim);
         assert_eq!(sim.sensors.placement, SensorPlacement::Board);
         assert_eq!(sim.episode.violation, ViolationTest::Above);
+        assert_eq!(sim.episode.cooldown_end, CooldownEnd::Settled);
+        assert_eq!(sim.control_period_s, 2.0);
         assert_eq!(
             FileConfig::default().procedure.alpha,
             AlphaSemantics::Freeze

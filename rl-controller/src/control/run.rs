@@ -144,11 +144,7 @@ fn start(
         reward: cfg.file.reward.clone(),
         action: cfg.file.action.clone(),
         episode: plant.as_sim().map_or_else(
-            || EpisodeConfig {
-                violation: cfg.file.procedure.violation.unwrap_or_default(),
-                cooldown_min_s: cfg.file.procedure.cooldown_min_s.unwrap_or_default(),
-                ..EpisodeConfig::default()
-            },
+            || cfg.file.procedure.plant().episode(EpisodeConfig::default()),
             |s| s.config().episode.clone(),
         ),
         timing: cfg.timing,

@@ -37,7 +37,8 @@ use crate::alpha_intake::{AlphaIntake, cause_name};
 use crate::checkpoint::{CountersState, LearnerState};
 use crate::plant::episode::EpisodeEnd;
 use crate::plant::{
-    EpisodeEvent, EpisodeTracker, RunMetrics, cpu_utilisation, observation, observation_dim, peak_c,
+    EpisodeEvent, EpisodeTracker, RunMetrics, cpu_utilisation, cpu_utilisation_range, observation,
+    observation_dim, peak_c,
 };
 use crate::sac::{AlphaMode, ReplayBuffer, Sac};
 
@@ -344,7 +345,8 @@ impl ControllerCore {
         let new_peak = peak_c(end.temps_c);
         let st = &mut self.state;
         st.prev_peak_c = Some(open.peak_c);
-        st.metrics.record_step(t_s, util, new_peak);
+        let util_range = cpu_utilisation_range(end.settings, &self.shape.opp_table_khz);
+        st.metrics.record_step(t_s, util, util_range, new_peak);
         st.step += 1;
         let mut reward = 0.0;
         let mut ended = None;

@@ -112,10 +112,12 @@ impl ControllerCore {
             episodes: metrics.full.episodes,
             episode_steps_mean: metrics.full.episode_steps_mean(),
             cpu_util_pct: metrics.full.cpu_util_pct(),
+            cpu_util_range_pct: Some(metrics.full.cpu_util_range_pct()),
             first_4h: FirstHours {
                 violations: metrics.first_4h.violations,
                 episode_steps_mean: metrics.first_4h.episode_steps_mean(),
                 cpu_util_pct: metrics.first_4h.cpu_util_pct(),
+                cpu_util_range_pct: Some(metrics.first_4h.cpu_util_range_pct()),
             },
             alpha_accepted: c.alpha_accepted,
             alpha_rejected: c.alpha_rejected,

@@ -1,0 +1,449 @@
+//! `astrea dose-response`: whether α can matter at all on this plant. The controller alone,
+//! α fixed from the first step (`--alpha-semantics fixed:A`, no supervisor) at each A, against
+//! automatic α, same seeds, same procedure; per A and metric the paired differences against
+//! automatic α with a 95 % confidence interval, a paired t-test and Holm's correction across the
+//! A of one metric and plant; a figure of each metric against α. Runs go through the run store
+//! (resumable; the automatic-α runs are the experiments' baseline runs when keys meet).
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use anyhow::{Context, bail};
+use serde::{Deserialize, Serialize};
+use tracing::info;
+
+use crate::collect::{self, MeanStd};
+use crate::exec;
+use crate::experiment::ProcedureArgs;
+use crate::figures;
+use crate::paired;
+use crate::spec::{Arm, ExpScenario, Plan, RunSpec, SupervisorKind, fmt_num};
+
+/// `astrea dose-response` arguments.
+#[derive(Debug, Clone, clap::Args)]
+pub struct DoseArgs {
+    /// Plants, comma-separated: ground, iss.
+    #[arg(long, value_delimiter = ',', default_value = "ground,iss")]
+    pub plants: Vec<String>,
+    /// The fixed α values, comma-separated.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "0.01,0.02,0.05,0.1,0.2,0.4,0.8"
+    )]
+    pub alphas: Vec<f64>,
+    /// Seeds, comma-separated.
+    #[arg(long, value_delimiter = ',', default_value = "0,1,2")]
+    pub seeds: Vec<u64>,
+    /// Simulated hours per run.
+    #[arg(long, default_value_t = 12.0)]
+    pub hours: f64,
+    /// The plant's procedure options.
+    #[command(flatten)]
+    pub procedure: ProcedureArgs,
+    /// Runs at once (default: the number of cores).
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..256))]
+    pub jobs: Option<u64>,
+    /// Output directory: dose.csv, dose.md and the figure.
+    #[arg(long, default_value = "results/dose-response")]
+    pub out: PathBuf,
+    /// The run store (default: `runs` next to the output directory).
+    #[arg(long)]
+    pub runs_dir: Option<PathBuf>,
+}
+
+/// One run of the dose-response (a row of `dose.csv`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DoseRow {
+    /// `ground` or `iss`.
+    pub plant: String,
+    /// The fixed α; None for automatic α.
+    pub alpha: Option<f64>,
+    /// Seed.
+    pub seed: u64,
+    /// Violations.
+    pub violations: u64,
+    /// Mean episode steps.
+    pub episode_steps: f64,
+    /// CPU %, f/f_max.
+    pub cpu_util_pct: f64,
+    /// CPU %, range formula.
+    pub cpu_util_range_pct: Option<f64>,
+    /// Wall time, s.
+    pub wall_s: f64,
+}
+
+/// The metrics of the analysis: name and value.
+type Metric = (&'static str, fn(&DoseRow) -> Option<f64>);
+
+const METRICS: [Metric; 4] = [
+    ("violations", |r| Some(r.violations as f64)),
+    ("episode steps", |r| Some(r.episode_steps)),
+    ("CPU % (f/f_max)", |r| Some(r.cpu_util_pct)),
+    ("CPU % (range)", |r| r.cpu_util_range_pct),
+];
+
+fn scenario(plant: &str) -> anyhow::Result<ExpScenario> {
+    match plant {
+        "ground" => Ok(ExpScenario::Ground),
+        "iss" => Ok(ExpScenario::IssOrbital),
+        other => bail!("bad --plants entry {other:?}: use ground or iss"),
+    }
+}
+
+/// The run of `plant`, `seed` and α (None: automatic).
+fn spec_for(
+    a: &DoseArgs,
+    plant: ExpScenario,
+    seed: u64,
+    alpha: Option<f64>,
+    store: &Path,
+) -> anyhow::Result<RunSpec> {
+    let plan = Plan {
+        scenario: plant,
+        hours: a.hours,
+        repetitions: 1,
+        supervisor: SupervisorKind::Rules,
+        model: None,
+        latency: "paper".into(),
+        window_min: plant.default_window_min(),
+        speed: "max".into(),
+        seed,
+        alpha_semantics: None,
+        procedure: a.procedure.resolve()?,
+    };
+    let mut s = plan
+        .runs(store)
+        .into_iter()
+        .find(|s| s.key.arm == Arm::Baseline)
+        .context("a plan has a baseline run")?;
+    if let Some(x) = alpha {
+        s.key.alpha_semantics = Some(format!("fixed:{x}"));
+        s.dir = store.join(s.key.dir_name());
+    }
+    Ok(s)
+}
+
+/// Runs the dose-response; see `astrea dose-response --help`.
+pub fn run(a: &DoseArgs) -> anyhow::Result<ExitCode> {
+    if !(a.hours.is_finite() && a.hours > 0.0) {
+        bail!(
+            "--hours must be a positive number of hours (got {})",
+            a.hours
+        );
+    }
+    if let Some(x) = a.alphas.iter().find(|x| !(x.is_finite() && **x > 0.0)) {
+        bail!("--alphas must be positive numbers (got {x})");
+    }
+    let runs_dir = exec::runs_dir_for(&a.out, a.runs_dir.as_deref());
+    let mut specs: Vec<(Option<f64>, RunSpec)> = Vec::new();
+    for plant in &a.plants {
+        let p = scenario(plant)?;
+        for &seed in &a.seeds {
+            for alpha in std::iter::once(None).chain(a.alphas.iter().copied().map(Some)) {
+                specs.push((alpha, spec_for(a, p, seed, alpha, &runs_dir)?));
+            }
+        }
+    }
+    info!(out = %a.out.display(), "dose-response");
+    let plan = Plan {
+        scenario: ExpScenario::Ground,
+        hours: a.hours,
+        repetitions: 1,
+        supervisor: SupervisorKind::Rules,
+        model: None,
+        latency: "paper".into(),
+        window_min: 60.0,
+        speed: "max".into(),
+        seed: 0,
+        alpha_semantics: None,
+        procedure: a.procedure.resolve()?,
+    };
+    let only: Vec<RunSpec> = specs.iter().map(|(_, s)| s.clone()).collect();
+    let batch = exec::run_batch(&plan, &only, a.jobs, &[&a.out, &runs_dir])?;
+    let mut rows = Vec::new();
+    for (i, (alpha, s)) in specs.iter().enumerate() {
+        if batch.finished(i) {
+            let r = collect::run_row(s)?;
+            rows.push(DoseRow {
+                plant: s.key.plant.clone(),
+                alpha: *alpha,
+                seed: s.key.seed,
+                violations: r.violations,
+                episode_steps: r.episode_steps,
+                cpu_util_pct: r.cpu_util_pct,
+                cpu_util_range_pct: r.cpu_util_range_pct,
+                wall_s: r.wall_s,
+            });
+        }
+    }
+    collect::write_rows(&a.out.join("dose.csv"), &rows)?;
+    let procedure = a.procedure.resolve()?;
+    let header = format!(
+        "{} h per run; seeds {}; plant procedure {}",
+        fmt_num(a.hours),
+        a.seeds
+            .iter()
+            .map(u64::to_string)
+            .collect::<Vec<_>>()
+            .join(", "),
+        if procedure.is_v1() {
+            "v1".to_owned()
+        } else {
+            procedure.describe()
+        }
+    );
+    let figs = figures::dose_response(&a.out, &curves(&rows))?;
+    let md = render(&rows, &header, &figs);
+    let md_path = a.out.join("dose.md");
+    std::fs::write(&md_path, &md).with_context(|| format!("cannot write {}", md_path.display()))?;
+    print!("{md}");
+    Ok(batch.report_and_exit_code(|i| {
+        let (alpha, s) = &specs[i];
+        format!(
+            "{} α {}",
+            s.key.plant,
+            alpha.map_or_else(|| "auto".to_owned(), |x| x.to_string())
+        )
+    }))
+}
+
+/// A metric's values against α on one plant: per fixed α (α, mean, 95 % CI low, high) over
+/// seeds, and automatic α's (mean, low, high).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Curve {
+    /// Plant.
+    pub plant: String,
+    /// Metric name.
+    pub metric: &'static str,
+    /// Per fixed α.
+    pub points: Vec<(f64, f64, f64, f64)>,
+    /// Automatic α.
+    pub auto: Option<(f64, f64, f64)>,
+}
+
+/// The mean and its 95 % t interval (the mean alone, as both ends, for one value).
+fn mean_ci(xs: &[f64]) -> Option<(f64, f64, f64)> {
+    if xs.is_empty() {
+        return None;
+    }
+    let m = MeanStd::of(xs).mean;
+    Some(
+        paired::paired_t(xs)
+            .map(|t| (m, t.lo, t.hi))
+            .unwrap_or((m, m, m)),
+    )
+}
+
+fn plants(rows: &[DoseRow]) -> Vec<String> {
+    let mut p: Vec<String> = rows.iter().map(|r| r.plant.clone()).collect();
+    p.dedup();
+    p.sort();
+    p.dedup();
+    p
+}
+
+fn alphas(rows: &[DoseRow], plant: &str) -> Vec<f64> {
+    let mut a: Vec<f64> = rows
+        .iter()
+        .filter(|r| r.plant == plant)
+        .filter_map(|r| r.alpha)
+        .collect();
+    a.sort_by(f64::total_cmp);
+    a.dedup();
+    a
+}
+
+/// The curves of every plant and metric.
+pub fn curves(rows: &[DoseRow]) -> Vec<Curve> {
+    let mut out = Vec::new();
+    for plant in plants(rows) {
+        for (metric, value) in METRICS {
+            let of = |alpha: Option<f64>| -> Vec<f64> {
+                rows.iter()
+                    .filter(|r| r.plant == plant && r.alpha == alpha)
+                    .filter_map(value)
+                    .collect()
+            };
+            let points = alphas(rows, &plant)
+                .into_iter()
+                .filter_map(|x| mean_ci(&of(Some(x))).map(|(m, lo, hi)| (x, m, lo, hi)))
+                .collect();
+            out.push(Curve {
+                plant: plant.clone(),
+                metric,
+                points,
+                auto: mean_ci(&of(None)),
+            });
+        }
+    }
+    out
+}
+
+/// `dose.md`: per plant and metric, each fixed α's paired difference to automatic α.
+pub fn render(rows: &[DoseRow], header: &str, figures: &[String]) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "# α dose-response: α fixed from the first step against automatic α\n\n\
+         The controller alone, no supervisor; {header}. Per fixed α: the mean over seeds, and \
+         each seed's run minus its automatic-α run (same seed: same plant noise, same initial \
+         networks), their mean with a 95 % confidence interval and a paired t-test, Holm's \
+         correction across the α of one metric and plant (– with fewer than two pairs or no \
+         variance).\n"
+    );
+    for plant in plants(rows) {
+        let _ = writeln!(s, "## {plant}\n");
+        for (metric, value) in METRICS {
+            let auto: Vec<(u64, f64)> = rows
+                .iter()
+                .filter(|r| r.plant == plant && r.alpha.is_none())
+                .filter_map(|r| Some((r.seed, value(r)?)))
+                .collect();
+            if auto.is_empty() && rows.iter().all(|r| value(r).is_none()) {
+                continue;
+            }
+            let list = alphas(rows, &plant);
+            let diffs: Vec<Vec<f64>> = list
+                .iter()
+                .map(|&x| {
+                    rows.iter()
+                        .filter(|r| r.plant == plant && r.alpha == Some(x))
+                        .filter_map(|r| {
+                            let base = auto.iter().find(|(seed, _)| *seed == r.seed)?.1;
+                            Some(value(r)? - base)
+                        })
+                        .collect()
+                })
+                .collect();
+            let t: Vec<Option<paired::PairedT>> =
+                diffs.iter().map(|d| paired::paired_t(d)).collect();
+            let holm = paired::holm(&t.iter().map(|x| x.map(|x| x.p)).collect::<Vec<_>>());
+            let auto_mean = mean_ci(&auto.iter().map(|x| x.1).collect::<Vec<_>>());
+            let _ = writeln!(
+                s,
+                "### {metric}\n\nAutomatic α: {}.\n\n\
+                 | α | runs | mean | fixed − automatic [95 % CI] | paired t p (Holm) |\n|---|---|---|---|---|",
+                auto_mean.map_or_else(|| "no run".to_owned(), |(m, _, _)| format!("{m:.2}"))
+            );
+            for (k, &x) in list.iter().enumerate() {
+                let xs: Vec<f64> = rows
+                    .iter()
+                    .filter(|r| r.plant == plant && r.alpha == Some(x))
+                    .filter_map(value)
+                    .collect();
+                let d = &diffs[k];
+                let diff = match (t[k], d.len()) {
+                    (Some(t), _) => format!("{:+.2} [{:+.2}, {:+.2}]", t.mean, t.lo, t.hi),
+                    (None, 0) => "–".to_owned(),
+                    (None, n) => format!("{:+.2}", d.iter().sum::<f64>() / n as f64),
+                };
+                let p = match (t[k], holm[k]) {
+                    (Some(t), Some(h)) => format!("{:.3} ({h:.3})", t.p),
+                    _ => "–".to_owned(),
+                };
+                let _ = writeln!(
+                    s,
+                    "| {} | {} | {:.2} | {diff} | {p} |",
+                    fmt_num(x),
+                    xs.len(),
+                    MeanStd::of(&xs).mean
+                );
+            }
+            let _ = writeln!(s);
+        }
+    }
+    for fig in figures {
+        let _ = writeln!(s, "![{fig}]({fig}.png) ([SVG]({fig}.svg))\n");
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(plant: &str, alpha: Option<f64>, seed: u64, violations: u64) -> DoseRow {
+        DoseRow {
+            plant: plant.into(),
+            alpha,
+            seed,
+            violations,
+            episode_steps: 86_400.0 / violations as f64,
+            cpu_util_pct: 60.0,
+            cpu_util_range_pct: Some(20.0),
+            wall_s: 1.0,
+        }
+    }
+
+    #[test]
+    fn each_fixed_alpha_is_paired_with_the_automatic_run_of_its_seed() {
+        // Automatic: 100, 110, 120 violations; α 0.1: +10, +12, +14; α 0.8: exactly +50 each
+        // (no variance: no test).
+        let mut rows = Vec::new();
+        for (seed, base) in [(0, 100), (1, 110), (2, 120)] {
+            rows.push(row("iss", None, seed, base));
+            rows.push(row("iss", Some(0.1), seed, base + 10 + 2 * seed));
+            rows.push(row("iss", Some(0.8), seed, base + 50));
+        }
+        let md = render(&rows, "test", &[]);
+        // Differences 10, 12, 14: mean 12, sd 2, se 2/√3, t = 10.39, two-sided p ≈ 0.0091;
+        // t(0.975, 2) = 4.303, so the interval is 12 ± 4.97.
+        assert!(
+            md.contains("| 0.1 | 3 | 122.00 | +12.00 [+7.03, +16.97] | 0.009"),
+            "{md}"
+        );
+        assert!(md.contains("| 0.8 | 3 | 160.00 | +50.00 | – |"), "{md}");
+        assert!(md.contains("Automatic α: 110.00."), "{md}");
+        let c = curves(&rows);
+        let v = c.iter().find(|c| c.metric == "violations").unwrap();
+        assert_eq!(v.points.len(), 2);
+        assert_eq!(v.points[1].0, 0.8);
+        assert_eq!(v.auto.map(|a| a.0), Some(110.0));
+    }
+
+    #[test]
+    fn a_fixed_alpha_run_has_its_own_key_and_the_automatic_one_is_the_baseline() {
+        let a = DoseArgs {
+            plants: vec!["iss".into()],
+            alphas: vec![0.1],
+            seeds: vec![0],
+            hours: 12.0,
+            procedure: ProcedureArgs {
+                control_period_s: 1.0,
+                ..Default::default()
+            },
+            jobs: None,
+            out: "x".into(),
+            runs_dir: None,
+        };
+        let store = Path::new("/s");
+        let auto = spec_for(&a, ExpScenario::IssOrbital, 0, None, store).unwrap();
+        let fixed = spec_for(&a, ExpScenario::IssOrbital, 0, Some(0.1), store).unwrap();
+        assert_eq!(auto.key.alpha_semantics, None);
+        assert_eq!(fixed.key.alpha_semantics.as_deref(), Some("fixed:0.1"));
+        assert_ne!(auto.dir, fixed.dir);
+        assert!(
+            fixed.dir.to_string_lossy().contains("-baseline-fixed0.1-"),
+            "{}",
+            fixed.dir.display()
+        );
+        // The automatic run is the experiments' baseline run of the same seed and hours.
+        let plan = Plan {
+            scenario: ExpScenario::IssShort,
+            hours: 12.0,
+            repetitions: 1,
+            supervisor: SupervisorKind::Llm,
+            model: None,
+            latency: "paper".into(),
+            window_min: 15.0,
+            speed: "max".into(),
+            seed: 0,
+            alpha_semantics: None,
+            procedure: Default::default(),
+        };
+        assert_eq!(plan.runs(store)[0].dir, auto.dir);
+        assert!(scenario("mars").is_err());
+    }
+}

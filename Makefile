@@ -15,6 +15,7 @@ demo: build
 	target/release/astrea demo --out results/demo
 
 test: build
+	scripts/test-deps
 	$(CARGO) test --release --workspace
 
 build: bootstrap

@@ -223,9 +223,8 @@ pub fn run(a: &CalibrateArgs) -> anyhow::Result<ExitCode> {
         }
     }
     info!(out = %a.out.display(), "calibration");
-    let plan = plan_for(&grid()[0], ExpScenario::Ground, 0, a.hours);
     let only: Vec<RunSpec> = specs.iter().map(|(_, s)| s.clone()).collect();
-    let batch = exec::run_batch(&plan, &only, a.jobs, &[&a.out, &runs_dir])?;
+    let batch = exec::run_batch(None, &only, a.jobs, &[&a.out, &runs_dir])?;
     let mut rows = Vec::new();
     for (i, (name, s)) in specs.iter().enumerate() {
         if batch.finished(i) {

@@ -46,6 +46,11 @@ pub enum Command {
     /// dose.md and a figure of each metric against α. Resumable with the same --out. Exit
     /// codes as `experiment`.
     DoseResponse(crate::dose::DoseArgs),
+    /// Sweeps: a grid of experiments from a TOML spec (docs/sweeps/README.md), run here
+    /// (`run`), as a Slurm job array (`slurm`, whose tasks call `run-one`), planned (`plan`)
+    /// and reported (`report`), all through one run store.
+    #[command(subcommand)]
+    Sweep(crate::sweep::SweepCommand),
     /// Re-render results.json, report.md and the figures of an experiment from its CSVs.
     Report {
         /// The experiment's --out directory.
@@ -86,6 +91,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Experiment(args) => experiment::run(&args),
         Command::Calibrate(args) => crate::calibrate::run(&args),
         Command::DoseResponse(args) => crate::dose::run(&args),
+        Command::Sweep(cmd) => crate::sweep::run(&cmd),
         Command::Report { dir } => {
             experiment::report_dir(&dir)?;
             Ok(ExitCode::SUCCESS)

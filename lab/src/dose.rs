@@ -147,21 +147,8 @@ pub fn run(a: &DoseArgs) -> anyhow::Result<ExitCode> {
         }
     }
     info!(out = %a.out.display(), "dose-response");
-    let plan = Plan {
-        scenario: ExpScenario::Ground,
-        hours: a.hours,
-        repetitions: 1,
-        supervisor: SupervisorKind::Rules,
-        model: None,
-        latency: "paper".into(),
-        window_min: 60.0,
-        speed: "max".into(),
-        seed: 0,
-        alpha_semantics: None,
-        procedure: a.procedure.resolve()?,
-    };
     let only: Vec<RunSpec> = specs.iter().map(|(_, s)| s.clone()).collect();
-    let batch = exec::run_batch(&plan, &only, a.jobs, &[&a.out, &runs_dir])?;
+    let batch = exec::run_batch(None, &only, a.jobs, &[&a.out, &runs_dir])?;
     let mut rows = Vec::new();
     for (i, (alpha, s)) in specs.iter().enumerate() {
         if batch.finished(i) {

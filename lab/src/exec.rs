@@ -17,7 +17,8 @@ use ipc_types::services::{
 use ipc_types::{Heartbeat, Inbox, ProcessRole, ProcessState, ServiceNames, Telemetry};
 use tracing::{info, warn};
 
-use crate::spec::{self, Arm, Plan, RunKey, RunSpec, SupervisorKind};
+use crate::claim::Claim;
+use crate::spec::{self, Arm, RunKey, RunSpec, SupervisorKind};
 use launcher::child::{ManagedChild, sibling};
 
 /// How long a supervisor may take to load its model and beat `Running`.
@@ -36,6 +37,8 @@ pub enum Outcome {
     Interrupted,
     /// Failed, with the reason.
     Failed(String),
+    /// Another live task holds its claim (see [`crate::claim`]); not run here.
+    Claimed,
 }
 
 /// Whether `spec` finished earlier: its key matches and `run.json` says completed.
@@ -55,6 +58,8 @@ enum Phase {
 }
 
 struct Active {
+    /// Held while the run is running here; released when it is dropped.
+    claim: Claim,
     spec: RunSpec,
     phase: Phase,
     names: ServiceNames,
@@ -116,6 +121,14 @@ impl Batch {
                 failed = true;
             }
         }
+        let held = self
+            .outcomes
+            .iter()
+            .filter(|o| **o == Outcome::Claimed)
+            .count();
+        if held > 0 {
+            eprintln!("{held} run(s) are being run by another live task: not run here");
+        }
         if self.stopped || self.outcomes.contains(&Outcome::Interrupted) {
             eprintln!("interrupted: run the same command again to resume (finished runs are kept)");
             ExitCode::from(EXIT_INTERRUPTED)
@@ -130,7 +143,7 @@ impl Batch {
 /// Creates `dirs`, stops on SIGINT/SIGTERM (the runs under way are stopped, finished ones
 /// kept), and runs `specs`, `jobs` at once (default: the number of cores).
 pub fn run_batch(
-    plan: &Plan,
+    model: Option<&Path>,
     specs: &[RunSpec],
     jobs: Option<u64>,
     dirs: &[&Path],
@@ -148,7 +161,7 @@ pub fn run_batch(
         |j| j as usize,
     );
     info!(runs = specs.len(), jobs, "runs");
-    let outcomes = execute(plan, specs, jobs, &stop)?;
+    let outcomes = execute(model, specs, jobs, &stop)?;
     Ok(Batch {
         outcomes,
         stopped: stop.load(Ordering::Relaxed),
@@ -158,7 +171,7 @@ pub fn run_batch(
 /// Runs every spec that has not finished, `jobs` at a time, until all are done or `stop` is
 /// set. Returns each spec's outcome, in the order given.
 pub fn execute(
-    plan: &Plan,
+    model: Option<&Path>,
     specs: &[RunSpec],
     jobs: usize,
     stop: &AtomicBool,
@@ -191,7 +204,6 @@ pub fn execute(
     overall.set_style(ProgressStyle::with_template(
         "runs {pos}/{len} finished [{elapsed_precise}]",
     )?);
-    let total_s = plan.hours * 3600.0;
     let style =
         ProgressStyle::with_template("{prefix:28} {bar:30} {msg} [{elapsed_precise} < {eta}]")?;
     let mut queue = todo.into_iter();
@@ -204,18 +216,25 @@ pub fn execute(
             let Some(i) = queue.next() else { break };
             let spec = &specs[i];
             match start(
-                plan,
+                model,
                 spec,
                 &format!("astrea-exp-{pid}-{i}"),
                 &node,
                 &controller_bin,
                 supervisor_bin.as_deref(),
             ) {
-                Ok(mut a) => {
+                Ok(Started::Held) => {
+                    multi.suspend(|| info!(run = %spec.label(), dir = %spec.dir.display(), "claimed by another live task: skipped"));
+                    outcomes[i] = Some(Outcome::Claimed);
+                }
+                Ok(Started::Finished) => outcomes[i] = Some(Outcome::Found),
+                Ok(Started::Running(a)) => {
+                    let mut a = *a;
+                    let total_s = spec.key.hours * 3600.0;
                     a.bar = multi.insert_before(&overall, ProgressBar::new(total_s as u64));
                     a.bar.set_style(style.clone());
                     a.bar.set_prefix(spec.label());
-                    a.bar.set_message(format!("0/{} h", plan.hours));
+                    a.bar.set_message(format!("0/{} h", spec.key.hours));
                     multi.suspend(
                         || info!(run = %spec.label(), dir = %spec.dir.display(), "run started"),
                     );
@@ -242,7 +261,8 @@ pub fn execute(
         let mut k = 0;
         while k < active.len() {
             let (i, a) = &mut active[k];
-            match poll(a, &controller_bin, plan) {
+            a.claim.refresh();
+            match poll(a, &controller_bin) {
                 Ok(None) => k += 1,
                 Ok(Some(outcome)) => {
                     let (i, a) = (*i, active.swap_remove(k).1);
@@ -280,20 +300,49 @@ pub fn execute(
         .collect())
 }
 
+/// What starting a run came to.
+enum Started {
+    /// It runs.
+    Running(Box<Active>),
+    /// Another live task holds it.
+    Held,
+    /// It finished meanwhile.
+    Finished,
+}
+
 fn start(
-    plan: &Plan,
+    model: Option<&Path>,
     spec: &RunSpec,
     prefix: &str,
     node: &Node<ipc::Service>,
     controller_bin: &Path,
     supervisor_bin: Option<&Path>,
-) -> anyhow::Result<Active> {
-    if spec.dir.exists() {
-        std::fs::remove_dir_all(&spec.dir)
-            .with_context(|| format!("cannot clear the unfinished run {}", spec.dir.display()))?;
+) -> anyhow::Result<Started> {
+    let Some(claim) = Claim::acquire(&spec.dir)? else {
+        return Ok(Started::Held);
+    };
+    if finished(spec) {
+        // Finished by another task since this one looked.
+        return Ok(Started::Finished);
     }
-    std::fs::create_dir_all(&spec.dir)
-        .with_context(|| format!("cannot create {}", spec.dir.display()))?;
+    // What an unfinished earlier attempt left (a killed task's recording) goes; the claim stays.
+    for entry in std::fs::read_dir(&spec.dir)
+        .with_context(|| format!("cannot read {}", spec.dir.display()))?
+    {
+        let path = entry?.path();
+        if path
+            .file_name()
+            .is_some_and(|n| n == crate::claim::CLAIM_JSON)
+        {
+            continue;
+        }
+        let removed = if path.is_dir() {
+            std::fs::remove_dir_all(&path)
+        } else {
+            std::fs::remove_file(&path)
+        };
+        removed.with_context(|| format!("cannot clear the unfinished run {}", path.display()))?;
+    }
     std::fs::write(
         spec.dir.join("key.json"),
         serde_json::to_string_pretty(&spec.key)? + "\n",
@@ -317,6 +366,7 @@ fn start(
         names.heartbeat(),
     );
     let mut a = Active {
+        claim,
         spec: spec.clone(),
         phase: Phase::Running,
         names,
@@ -330,7 +380,7 @@ fn start(
     };
     match (spec.key.arm, spec.key.supervisor, supervisor_bin) {
         (Arm::Agentic, Some(kind), Some(bin)) => {
-            let window = plan.window_min.to_string();
+            let window = window_of(spec)?;
             let seed = spec.key.seed.to_string();
             let mut v = args(&[
                 "--prefix",
@@ -345,10 +395,7 @@ fn start(
                 &seed,
             ]);
             if kind == SupervisorKind::Llm {
-                let model = plan
-                    .model
-                    .as_ref()
-                    .context("the llm supervisor needs --model")?;
+                let model = model.context("the llm supervisor needs --model")?;
                 v.extend(args(&[
                     "--model",
                     &model.to_string_lossy(),
@@ -366,13 +413,21 @@ fn start(
                 since: Instant::now(),
             };
         }
-        _ => a.controller = Some(spawn_controller(plan, spec, &a.names, controller_bin)?),
+        _ => a.controller = Some(spawn_controller(spec, &a.names, controller_bin)?),
     }
-    Ok(a)
+    Ok(Started::Running(Box::new(a)))
+}
+
+/// An agentic run's window, minutes, as an argument.
+fn window_of(spec: &RunSpec) -> anyhow::Result<String> {
+    Ok(spec
+        .key
+        .window_min
+        .context("an agentic run's key names its window")?
+        .to_string())
 }
 
 fn spawn_controller(
-    plan: &Plan,
     spec: &RunSpec,
     names: &ServiceNames,
     bin: &Path,
@@ -418,12 +473,17 @@ fn spawn_controller(
             }
         }
         Arm::Agentic => {
-            let window = plan.window_min.to_string();
+            let window = window_of(spec)?;
+            let latency = spec
+                .key
+                .latency
+                .as_deref()
+                .context("an agentic run's key names its latency model")?;
             v.extend(args(&[
                 "--mode",
                 "supervised",
                 "--latency",
-                &plan.latency,
+                latency,
                 "--window-min",
                 &window,
             ]));
@@ -441,7 +501,7 @@ fn spawn_controller(
 }
 
 /// One look at a run: `Some(outcome)` when it is over.
-fn poll(a: &mut Active, controller_bin: &Path, plan: &Plan) -> anyhow::Result<Option<Outcome>> {
+fn poll(a: &mut Active, controller_bin: &Path) -> anyhow::Result<Option<Outcome>> {
     if let Some(s) = a.supervisor.as_mut()
         && let Some(status) = s.try_wait()?
     {
@@ -462,7 +522,7 @@ fn poll(a: &mut Active, controller_bin: &Path, plan: &Plan) -> anyhow::Result<Op
     }
     if let Phase::WaitingForSupervisor { since } = a.phase {
         if supervisor_running {
-            a.controller = Some(spawn_controller(plan, &a.spec, &a.names, controller_bin)?);
+            a.controller = Some(spawn_controller(&a.spec, &a.names, controller_bin)?);
             a.phase = Phase::Running;
         } else if since.elapsed() > SUPERVISOR_START {
             anyhow::bail!(
@@ -481,7 +541,7 @@ fn poll(a: &mut Active, controller_bin: &Path, plan: &Plan) -> anyhow::Result<Op
     a.bar.set_message(format!(
         "{:.1}/{} h, {} violations",
         a.mission_s / 3600.0,
-        plan.hours,
+        a.spec.key.hours,
         a.violations
     ));
     let Some(c) = a.controller.as_mut() else {

@@ -122,6 +122,18 @@ impl ProcedureArgs {
     }
 }
 
+impl From<PlantProcedure> for ProcedureArgs {
+    fn from(p: PlantProcedure) -> Self {
+        ProcedureArgs {
+            sensors: p.sensors.unwrap_or_default(),
+            violation: p.violation.unwrap_or_default(),
+            cooldown_min_s: p.cooldown_min_s.unwrap_or(0.0),
+            cooldown_end: p.cooldown_end.unwrap_or_default(),
+            control_period_s: p.control_period_s.unwrap_or(1.0),
+        }
+    }
+}
+
 /// What the default output directory's name says about a procedure (`-board-gt-settled`).
 pub fn procedure_suffix(p: &PlantProcedure) -> String {
     let mut s = String::new();
@@ -145,7 +157,9 @@ pub fn procedure_suffix(p: &PlantProcedure) -> String {
 
 pub use crate::exec::EXIT_INTERRUPTED;
 
-fn check(a: &ExperimentArgs) -> anyhow::Result<(Plan, PathBuf, PathBuf)> {
+/// Checks an experiment's arguments and resolves them into its plan, output directory and run
+/// store.
+pub fn check(a: &ExperimentArgs) -> anyhow::Result<(Plan, PathBuf, PathBuf)> {
     if !(a.hours.is_finite() && a.hours > 0.0) {
         bail!(
             "--hours must be a positive number of simulated hours (got {})",
@@ -241,7 +255,7 @@ pub fn run(a: &ExperimentArgs) -> anyhow::Result<ExitCode> {
         runs_dir = %runs_dir.display(),
         "experiment"
     );
-    let batch = exec::run_batch(&plan, &specs, a.jobs, &[&out, &runs_dir])?;
+    let batch = exec::run_batch(plan.model.as_deref(), &specs, a.jobs, &[&out, &runs_dir])?;
     let done: Vec<&spec::RunSpec> = specs
         .iter()
         .enumerate()

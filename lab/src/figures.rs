@@ -14,7 +14,7 @@ use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
 use crate::collect::{MergedAlpha, MergedEpisode, MergedTelemetry};
-use crate::spec::Arm;
+use crate::spec::{Arm, fmt_num};
 
 const FONT_PATHS: [&str; 3] = [
     "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
@@ -502,6 +502,235 @@ pub fn dose_response(dir: &Path, curves: &[crate::dose::Curve]) -> anyhow::Resul
     dose_panels(&SVGBackend::new(&svg, size).into_drawing_area(), curves)
         .with_context(|| format!("drawing {}", svg.display()))?;
     Ok(vec!["dose_response".to_owned()])
+}
+
+/// One heat map: the mean paired difference of `metric` over window × latency, the 95 % CI in
+/// each cell.
+fn heat_map<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    (title, metric): (&str, &str),
+    cells: &[&crate::sweep::report::CellRow],
+) -> anyhow::Result<()> {
+    use plotters::coord::ranged1d::SegmentValue;
+    root.fill(&WHITE).map_err(err)?;
+    let mine: Vec<&&crate::sweep::report::CellRow> =
+        cells.iter().filter(|c| c.metric == metric).collect();
+    let mut windows: Vec<f64> = mine.iter().map(|c| c.window_min).collect();
+    windows.sort_by(f64::total_cmp);
+    windows.dedup();
+    let mut latencies: Vec<&str> = Vec::new();
+    for c in &mine {
+        if !latencies.contains(&c.latency.as_str()) {
+            latencies.push(c.latency.as_str());
+        }
+    }
+    let (nx, ny) = (windows.len() as i32, latencies.len() as i32);
+    let scale = mine
+        .iter()
+        .filter_map(|c| c.mean_diff)
+        .fold(0.0f64, |m, v| m.max(v.abs()))
+        .max(1e-9);
+    let mut chart = ChartBuilder::on(root)
+        .caption(
+            format!("{title}: {metric}, agentic − baseline (mean [95 % CI])"),
+            ("sans-serif", 18),
+        )
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(90)
+        .build_cartesian_2d((0..nx - 1).into_segmented(), (0..ny - 1).into_segmented())
+        .map_err(err)?;
+    let label = |v: &SegmentValue<i32>, names: &dyn Fn(usize) -> String| match v {
+        SegmentValue::CenterOf(i) => names(*i as usize),
+        _ => String::new(),
+    };
+    let wname = |i: usize| {
+        windows
+            .get(i)
+            .map_or_else(String::new, |w| format!("{} min", fmt_num(*w)))
+    };
+    let lname = |i: usize| {
+        latencies
+            .get(i)
+            .map_or_else(String::new, |l| (*l).to_owned())
+    };
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .x_desc("window")
+        .y_desc("latency model")
+        .x_label_formatter(&|v| label(v, &wname))
+        .y_label_formatter(&|v| label(v, &lname))
+        .draw()
+        .map_err(err)?;
+    for c in &mine {
+        let (Some(x), Some(y)) = (
+            windows.iter().position(|w| *w == c.window_min),
+            latencies.iter().position(|l| *l == c.latency),
+        ) else {
+            continue;
+        };
+        let (x, y) = (x as i32, y as i32);
+        let colour = match c.mean_diff {
+            None => RGBColor(220, 220, 220),
+            Some(v) => {
+                let t = (v / scale).clamp(-1.0, 1.0);
+                let fade = |full: u8| (255.0 - (255.0 - f64::from(full)) * t.abs()) as u8;
+                if t >= 0.0 {
+                    RGBColor(255, fade(AGENTIC.1), fade(AGENTIC.2))
+                } else {
+                    RGBColor(fade(BASELINE.0), fade(BASELINE.1), 255)
+                }
+            }
+        };
+        chart
+            .draw_series([Rectangle::new(
+                [
+                    (SegmentValue::Exact(x), SegmentValue::Exact(y)),
+                    (SegmentValue::Exact(x + 1), SegmentValue::Exact(y + 1)),
+                ],
+                colour.filled(),
+            )])
+            .map_err(err)?;
+        let text = match (c.mean_diff, c.ci_lo, c.ci_hi) {
+            (Some(m), Some(lo), Some(hi)) => vec![
+                format!("{m:+.1}"),
+                format!("[{lo:+.1}, {hi:+.1}]"),
+                format!("n = {}", c.pairs),
+            ],
+            (Some(m), _, _) => vec![format!("{m:+.1}"), format!("n = {}", c.pairs)],
+            _ => vec!["no pair".to_owned()],
+        };
+        let centre = (SegmentValue::CenterOf(x), SegmentValue::CenterOf(y));
+        let lines = text.len() as i32;
+        chart
+            .draw_series(text.into_iter().enumerate().map(|(k, t)| {
+                EmptyElement::at(centre.clone())
+                    + Text::new(
+                        t,
+                        (-40, 18 * (k as i32) - 9 * lines),
+                        ("sans-serif", 15).into_font(),
+                    )
+            }))
+            .map_err(err)?;
+    }
+    root.present().map_err(err)
+}
+
+/// One line plot: a metric's paired difference against the window, one line per latency.
+fn against_window<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    (title, metric): (&str, &str),
+    cells: &[&crate::sweep::report::CellRow],
+) -> anyhow::Result<()> {
+    let mine: Vec<&&crate::sweep::report::CellRow> = cells
+        .iter()
+        .filter(|c| c.metric == metric && c.mean_diff.is_some())
+        .collect();
+    let (x0, x1) = range(mine.iter().map(|c| c.window_min), 0.05);
+    let (y0, y1) = range(
+        mine.iter()
+            .flat_map(|c| [c.ci_lo.or(c.mean_diff), c.ci_hi.or(c.mean_diff)])
+            .flatten()
+            .chain([0.0]),
+        0.1,
+    );
+    let mut chart = chart(
+        root,
+        format!("{title}: {metric}, agentic − baseline against the window"),
+        x0..x1,
+        y0..y1,
+        ("window, min", "agentic − baseline (mean, 95 % CI)"),
+    )?;
+    chart
+        .draw_series(LineSeries::new(
+            [(x0, 0.0), (x1, 0.0)],
+            BLACK.stroke_width(1),
+        ))
+        .map_err(err)?;
+    let mut latencies: Vec<&str> = Vec::new();
+    for c in &mine {
+        if !latencies.contains(&c.latency.as_str()) {
+            latencies.push(c.latency.as_str());
+        }
+    }
+    for (k, lat) in latencies.iter().enumerate() {
+        let colour = Palette99::pick(k).to_rgba();
+        let mut pts: Vec<(f64, f64, Option<f64>, Option<f64>)> = mine
+            .iter()
+            .filter(|c| c.latency == *lat)
+            .filter_map(|c| Some((c.window_min, c.mean_diff?, c.ci_lo, c.ci_hi)))
+            .collect();
+        pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+        chart
+            .draw_series(pts.iter().filter_map(|&(x, _, lo, hi)| {
+                Some(PathElement::new(
+                    [(x, lo?), (x, hi?)],
+                    colour.stroke_width(1),
+                ))
+            }))
+            .map_err(err)?;
+        chart
+            .draw_series(LineSeries::new(
+                pts.iter().map(|p| (p.0, p.1)),
+                colour.stroke_width(2),
+            ))
+            .map_err(err)?
+            .label(format!("latency {lat}"))
+            .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], colour));
+    }
+    finish(&mut chart, root)
+}
+
+/// The figures of one group of a sweep's cells (`k` numbers the group in file names): heat maps
+/// of violations and episode steps over window × latency, and each metric against the window.
+pub fn sweep_figures(
+    dir: &Path,
+    k: usize,
+    title: &str,
+    cells: &[&crate::sweep::report::CellRow],
+) -> anyhow::Result<Vec<String>> {
+    if cells.iter().all(|c| c.mean_diff.is_none()) {
+        return Ok(Vec::new());
+    }
+    ensure_font()?;
+    let mut names = Vec::new();
+    let mut draw = |name: String,
+                    f: &dyn Fn(&DrawingArea<BitMapBackend, Shift>) -> anyhow::Result<()>,
+                    g: &dyn Fn(&DrawingArea<SVGBackend, Shift>) -> anyhow::Result<()>|
+     -> anyhow::Result<()> {
+        let png = dir.join(format!("{name}.png"));
+        let svg = dir.join(format!("{name}.svg"));
+        f(&BitMapBackend::new(&png, SIZE).into_drawing_area())
+            .with_context(|| format!("drawing {}", png.display()))?;
+        g(&SVGBackend::new(&svg, SIZE).into_drawing_area())
+            .with_context(|| format!("drawing {}", svg.display()))?;
+        names.push(name);
+        Ok(())
+    };
+    for (metric, stem) in [
+        ("violations", "violations"),
+        ("episode steps", "episode_steps"),
+    ] {
+        draw(
+            format!("heatmap_{stem}_{k}"),
+            &|r| heat_map(r, (title, metric), cells),
+            &|r| heat_map(r, (title, metric), cells),
+        )?;
+    }
+    for (metric, stem, _) in crate::sweep::report::METRICS {
+        if cells
+            .iter()
+            .any(|c| c.metric == metric && c.mean_diff.is_some())
+        {
+            draw(
+                format!("window_{stem}_{k}"),
+                &|r| against_window(r, (title, metric), cells),
+                &|r| against_window(r, (title, metric), cells),
+            )?;
+        }
+    }
+    Ok(names)
 }
 
 /// Draws every figure into `dir`; returns their names (without extension).

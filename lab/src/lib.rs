@@ -15,6 +15,7 @@
 #![deny(missing_docs)]
 
 pub mod calibrate;
+pub mod claim;
 pub mod cli;
 pub mod collect;
 pub mod dose;
@@ -25,3 +26,4 @@ pub mod paired;
 pub mod policies;
 pub mod report;
 pub mod spec;
+pub mod sweep;

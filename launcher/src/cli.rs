@@ -66,6 +66,14 @@ pub enum Command {
         #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
         args: Vec<String>,
     },
+    /// Sweeps over a grid of experiments, here or on Slurm (handed to `astrea-lab sweep`):
+    /// `astrea sweep plan|run|slurm|run-one|report SPEC`.
+    #[command(disable_help_flag = true)]
+    Sweep {
+        /// Arguments for `astrea-lab sweep`; try `astrea sweep --help`.
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<String>,
+    },
     /// The α dose-response without a supervisor (handed to `astrea-lab dose-response`):
     /// `astrea dose-response --plants ground,iss --seeds 0,1,2 --hours 12`.
     #[command(disable_help_flag = true)]
@@ -146,6 +154,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Report { args } => hand_over_to_lab("report", &args, cli.log_format),
         Command::Calibrate { args } => hand_over_to_lab("calibrate", &args, cli.log_format),
         Command::DoseResponse { args } => hand_over_to_lab("dose-response", &args, cli.log_format),
+        Command::Sweep { args } => hand_over_to_lab("sweep", &args, cli.log_format),
         Command::Demo { args } => hand_over_to_lab("demo", &args, cli.log_format),
         Command::RoundTrip {
             decisions,

@@ -113,10 +113,20 @@ fn check_schema(r: &Value, repetitions: u64) {
     for arm in ["baseline", "agentic"] {
         assert_eq!(
             keys(&r[arm]),
-            ["cpu_util_pct", "episode_steps", "violations"],
+            [
+                "cpu_util_pct",
+                "cpu_util_range_pct",
+                "episode_steps",
+                "violations"
+            ],
             "{arm}"
         );
-        for metric in ["violations", "episode_steps", "cpu_util_pct"] {
+        for metric in [
+            "violations",
+            "episode_steps",
+            "cpu_util_pct",
+            "cpu_util_range_pct",
+        ] {
             assert_eq!(keys(&r[arm][metric]), ["mean", "std"], "{arm}.{metric}");
             assert!(r[arm][metric]["mean"].as_f64().unwrap() >= 0.0);
         }

@@ -231,4 +231,64 @@ mod tests {
             }
         }
     }
+
+    /// Steps spent cooling down per violation: all steps minus episode steps, over violations.
+    fn cooldown_steps_per_violation(m: &RunMetrics) -> f64 {
+        let cooling = m.full.steps - m.full.episode_steps_sum;
+        cooling as f64 / m.full.violations.max(1) as f64
+    }
+
+    #[test]
+    fn a_settled_cool_down_holds_the_safe_state_longer_after_each_violation() {
+        // All-max violates within minutes, so a run is mostly violations and cool-downs.
+        for scenario in [Scenario::Ground, Scenario::Iss] {
+            let threshold = SimConfig::preset(scenario);
+            let mut settled = threshold.clone();
+            crate::PlantProcedure {
+                cooldown_end: Some(crate::CooldownEnd::Settled),
+                ..Default::default()
+            }
+            .apply_to(&mut settled);
+            let a = simulate(threshold, PolicyKind::AllMax, 2.0, 3).unwrap();
+            let b = simulate(settled, PolicyKind::AllMax, 2.0, 3).unwrap();
+            let (ca, cb) = (
+                cooldown_steps_per_violation(&a),
+                cooldown_steps_per_violation(&b),
+            );
+            eprintln!(
+                "{}: cool-down steps per violation, threshold {ca:.1} ({} violations), settled {cb:.1} ({} violations)",
+                scenario.name(),
+                a.full.violations,
+                b.full.violations
+            );
+            assert!(
+                a.full.violations > 10 && b.full.violations > 2,
+                "{a:?} {b:?}"
+            );
+            // The settled rule waits at least one 60 s window after every violation.
+            assert!(cb >= 60.0, "{cb}");
+            assert!(cb > 2.0 * ca, "threshold {ca}, settled {cb}");
+            assert!(b.full.violations < a.full.violations);
+        }
+    }
+
+    #[test]
+    fn the_control_period_option_sets_how_many_steps_an_hour_holds() {
+        let mut cfg = SimConfig::preset(Scenario::Iss);
+        crate::PlantProcedure {
+            control_period_s: Some(2.0),
+            ..Default::default()
+        }
+        .apply_to(&mut cfg);
+        let m = simulate(cfg, PolicyKind::BangBang, 1.0, 0).unwrap();
+        assert_eq!(m.full.steps, 1800);
+        let v1 = simulate(
+            SimConfig::preset(Scenario::Iss),
+            PolicyKind::BangBang,
+            1.0,
+            0,
+        )
+        .unwrap();
+        assert_eq!(v1.full.steps, 3600);
+    }
 }

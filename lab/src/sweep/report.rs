@@ -1,0 +1,305 @@
+//! `astrea sweep report`: whatever has finished, as the paired analysis per cell (a cell is a
+//! point without its seed): per metric the per-seed differences agentic − baseline, their mean
+//! with a 95 % confidence interval, a paired t-test and an exact sign-flip test, with Holm's
+//! correction across every test of the report. Files: `points.csv` (one row per point whose two
+//! runs finished), `cells.csv` (one row per cell and metric), `report.md`, and the figures:
+//! per group of cells that differ only in window and latency, a heat map of the mean paired
+//! difference over window × latency (with the CI in each cell) for violations and for episode
+//! length, and each metric's paired difference against the window, one line per latency model.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::Path;
+
+use anyhow::Context;
+use serde::Serialize;
+
+use super::{Point, Sweep};
+use crate::collect::{self, RunRow};
+use crate::paired;
+use crate::spec::fmt_num;
+
+/// A metric of the analysis: name, file-name stem, value in a run.
+pub type Metric = (&'static str, &'static str, fn(&RunRow) -> Option<f64>);
+
+/// The metrics of the analysis.
+pub const METRICS: [Metric; 4] = [
+    ("violations", "violations", |r| Some(r.violations as f64)),
+    ("episode steps", "episode_steps", |r| Some(r.episode_steps)),
+    ("CPU % (f/f_max)", "cpu", |r| Some(r.cpu_util_pct)),
+    ("CPU % (range)", "cpu_range", |r| r.cpu_util_range_pct),
+];
+
+/// One point whose two runs finished (a row of `points.csv`).
+#[derive(Debug, Clone, Serialize)]
+pub struct PointRow {
+    /// Scenario.
+    pub scenario: String,
+    /// Supervisor.
+    pub supervisor: String,
+    /// α semantics.
+    pub alpha_semantics: String,
+    /// Procedure (`v1` or its options).
+    pub procedure: String,
+    /// Hours.
+    pub hours: f64,
+    /// Window, minutes.
+    pub window_min: f64,
+    /// Latency model.
+    pub latency: String,
+    /// Seed.
+    pub seed: u64,
+    /// Baseline violations.
+    pub baseline_violations: u64,
+    /// Agentic violations.
+    pub agentic_violations: u64,
+    /// Baseline mean episode steps.
+    pub baseline_episode_steps: f64,
+    /// Agentic mean episode steps.
+    pub agentic_episode_steps: f64,
+    /// Baseline CPU % (f/f_max).
+    pub baseline_cpu_util_pct: f64,
+    /// Agentic CPU % (f/f_max).
+    pub agentic_cpu_util_pct: f64,
+    /// Baseline CPU % (range).
+    pub baseline_cpu_util_range_pct: Option<f64>,
+    /// Agentic CPU % (range).
+    pub agentic_cpu_util_range_pct: Option<f64>,
+    /// Whether the two runs are the same step for step.
+    pub identical: bool,
+}
+
+/// One cell and metric (a row of `cells.csv`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct CellRow {
+    /// The cell (every axis but the seed).
+    pub cell: String,
+    /// Window, minutes.
+    pub window_min: f64,
+    /// Latency model.
+    pub latency: String,
+    /// Metric.
+    pub metric: String,
+    /// Pairs counted (identical pairs are counted out).
+    pub pairs: usize,
+    /// Pairs identical step for step.
+    pub identical: usize,
+    /// Mean difference agentic − baseline.
+    pub mean_diff: Option<f64>,
+    /// 95 % CI, low.
+    pub ci_lo: Option<f64>,
+    /// 95 % CI, high.
+    pub ci_hi: Option<f64>,
+    /// Paired t-test p.
+    pub t_p: Option<f64>,
+    /// Paired t-test p, Holm-adjusted over the report.
+    pub t_p_holm: Option<f64>,
+    /// Sign-flip p.
+    pub sign_flip_p: Option<f64>,
+    /// Sign-flip p, Holm-adjusted over the report.
+    pub sign_flip_p_holm: Option<f64>,
+}
+
+fn identical(a: &Path, b: &Path) -> bool {
+    let read = |d: &Path| std::fs::read_to_string(d.join(run_record::EPISODES_CSV)).ok();
+    matches!((read(a), read(b)), (Some(x), Some(y)) if x == y && !x.is_empty())
+}
+
+/// The cells' statistics (Holm over all of them), from the finished points.
+pub fn cells(points: &[(&Point, RunRow, RunRow, bool)]) -> Vec<CellRow> {
+    let mut by_cell: BTreeMap<String, Vec<&(&Point, RunRow, RunRow, bool)>> = BTreeMap::new();
+    for p in points {
+        by_cell.entry(p.0.cell()).or_default().push(p);
+    }
+    let mut rows = Vec::new();
+    for (cell, ps) in &by_cell {
+        for (metric, _, value) in METRICS {
+            let d: Vec<f64> = ps
+                .iter()
+                .filter(|p| !p.3)
+                .filter_map(|p| Some(value(&p.2)? - value(&p.1)?))
+                .collect();
+            if d.is_empty() && ps.iter().all(|p| value(&p.1).is_none()) {
+                continue;
+            }
+            let t = paired::paired_t(&d);
+            rows.push(CellRow {
+                cell: cell.clone(),
+                window_min: ps[0].0.window_min,
+                latency: ps[0].0.latency.clone(),
+                metric: metric.to_owned(),
+                pairs: d.len(),
+                identical: ps.iter().filter(|p| p.3).count(),
+                mean_diff: (!d.is_empty()).then(|| d.iter().sum::<f64>() / d.len() as f64),
+                ci_lo: t.map(|t| t.lo),
+                ci_hi: t.map(|t| t.hi),
+                t_p: t.map(|t| t.p),
+                t_p_holm: None,
+                sign_flip_p: (d.len() >= 2).then(|| paired::sign_flip_p(&d)).flatten(),
+                sign_flip_p_holm: None,
+            });
+        }
+    }
+    let t_holm = paired::holm(&rows.iter().map(|r| r.t_p).collect::<Vec<_>>());
+    let f_holm = paired::holm(&rows.iter().map(|r| r.sign_flip_p).collect::<Vec<_>>());
+    for (k, r) in rows.iter_mut().enumerate() {
+        r.t_p_holm = t_holm[k];
+        r.sign_flip_p_holm = f_holm[k];
+    }
+    rows
+}
+
+/// The group of a cell: every axis but window and latency (one heat map each).
+pub fn group_of(p: &Point) -> String {
+    format!(
+        "{} | {} | {} | {} | {} h",
+        p.scenario.name(),
+        p.supervisor.name(),
+        p.alpha_semantics,
+        if p.procedure.is_v1() {
+            "v1".to_owned()
+        } else {
+            p.procedure.describe()
+        },
+        fmt_num(p.hours)
+    )
+}
+
+/// Writes the report of `sweep` into `out`.
+pub fn write(sweep: &Sweep, out: &Path) -> anyhow::Result<()> {
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    let mut done: Vec<(&Point, RunRow, RunRow, bool)> = Vec::new();
+    for p in &sweep.points {
+        let (b, g) = (&sweep.runs[p.baseline], &sweep.runs[p.agentic]);
+        if crate::exec::finished(b) && crate::exec::finished(g) {
+            done.push((
+                p,
+                collect::run_row(b)?,
+                collect::run_row(g)?,
+                identical(&b.dir, &g.dir),
+            ));
+        }
+    }
+    let point_rows: Vec<PointRow> = done
+        .iter()
+        .map(|(p, b, g, same)| PointRow {
+            scenario: p.scenario.name().to_owned(),
+            supervisor: p.supervisor.name().to_owned(),
+            alpha_semantics: p.alpha_semantics.clone(),
+            procedure: if p.procedure.is_v1() {
+                "v1".to_owned()
+            } else {
+                p.procedure.describe()
+            },
+            hours: p.hours,
+            window_min: p.window_min,
+            latency: p.latency.clone(),
+            seed: p.seed,
+            baseline_violations: b.violations,
+            agentic_violations: g.violations,
+            baseline_episode_steps: b.episode_steps,
+            agentic_episode_steps: g.episode_steps,
+            baseline_cpu_util_pct: b.cpu_util_pct,
+            agentic_cpu_util_pct: g.cpu_util_pct,
+            baseline_cpu_util_range_pct: b.cpu_util_range_pct,
+            agentic_cpu_util_range_pct: g.cpu_util_range_pct,
+            identical: *same,
+        })
+        .collect();
+    collect::write_rows(&out.join("points.csv"), &point_rows)?;
+    let cell_rows = cells(&done);
+    collect::write_rows(&out.join("cells.csv"), &cell_rows)?;
+    let mut groups: Vec<String> = Vec::new();
+    for (p, ..) in &done {
+        let g = group_of(p);
+        if !groups.contains(&g) {
+            groups.push(g);
+        }
+    }
+    let mut figures = Vec::new();
+    for (k, g) in groups.iter().enumerate() {
+        let mine: Vec<&CellRow> = cell_rows
+            .iter()
+            .filter(|c| {
+                done.iter()
+                    .any(|(p, ..)| group_of(p) == *g && p.cell() == c.cell)
+            })
+            .collect();
+        figures.extend(crate::figures::sweep_figures(out, k, g, &mine)?);
+    }
+    let md = render(sweep, &done, &cell_rows, &figures);
+    let path = out.join("report.md");
+    std::fs::write(&path, &md).with_context(|| format!("cannot write {}", path.display()))?;
+    println!(
+        "{} of {} points finished; {} cells. Report: {}",
+        done.len(),
+        sweep.points.len(),
+        cell_rows
+            .iter()
+            .map(|c| &c.cell)
+            .collect::<std::collections::BTreeSet<_>>()
+            .len(),
+        path.display()
+    );
+    Ok(())
+}
+
+fn opt(x: Option<f64>, digits: usize) -> String {
+    x.map_or_else(|| "–".to_owned(), |v| format!("{v:+.digits$}"))
+}
+
+fn p3(x: Option<f64>) -> String {
+    x.map_or_else(|| "–".to_owned(), |v| format!("{v:.3}"))
+}
+
+/// `report.md`.
+pub fn render(
+    sweep: &Sweep,
+    done: &[(&Point, RunRow, RunRow, bool)],
+    cells: &[CellRow],
+    figures: &[String],
+) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "# Sweep {}\n\n{} of {} points finished (a point is one seed of one cell; its baseline \
+         and agentic runs share the seed). Per cell and metric: the differences agentic − \
+         baseline over the seeds, their mean with a 95 % confidence interval, a paired t-test \
+         and an exact sign-flip test, both with Holm's correction across the {} tests of this \
+         report (– with fewer than two pairs or no variance). Pairs identical step for step \
+         (the supervisor never changed α) are counted out. Violations and episode length are \
+         nearly one measurement.\n",
+        sweep.spec.name,
+        done.len(),
+        sweep.points.len(),
+        cells.iter().filter(|c| c.t_p.is_some()).count()
+    );
+    let _ = writeln!(
+        s,
+        "| cell | metric | pairs (identical) | mean agentic − baseline [95 % CI] | paired t p (Holm) | sign-flip p (Holm) |\n|---|---|---|---|---|---|"
+    );
+    for c in cells {
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} ({}) | {} [{}, {}] | {} ({}) | {} ({}) |",
+            c.cell,
+            c.metric,
+            c.pairs,
+            c.identical,
+            opt(c.mean_diff, 2),
+            opt(c.ci_lo, 2),
+            opt(c.ci_hi, 2),
+            p3(c.t_p),
+            p3(c.t_p_holm),
+            p3(c.sign_flip_p),
+            p3(c.sign_flip_p_holm)
+        );
+    }
+    if !figures.is_empty() {
+        let _ = writeln!(s, "\n## Figures\n");
+        for f in figures {
+            let _ = writeln!(s, "![{f}]({f}.png) ([SVG]({f}.svg))\n");
+        }
+    }
+    s
+}

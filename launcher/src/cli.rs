@@ -66,6 +66,14 @@ pub enum Command {
         #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
         args: Vec<String>,
     },
+    /// A live, read-only terminal view of a running system (handed to `astrea-top`):
+    /// `astrea top [--prefix P]`, `astrea top --once --json`.
+    #[command(disable_help_flag = true)]
+    Top {
+        /// Arguments for `astrea-top`; try `astrea top --help`.
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<String>,
+    },
     /// Sweeps over a grid of experiments, here or on Slurm (handed to `astrea-lab sweep`):
     /// `astrea sweep plan|run|slurm|run-one|report SPEC`.
     #[command(disable_help_flag = true)]
@@ -155,6 +163,10 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Calibrate { args } => hand_over_to_lab("calibrate", &args, cli.log_format),
         Command::DoseResponse { args } => hand_over_to_lab("dose-response", &args, cli.log_format),
         Command::Sweep { args } => hand_over_to_lab("sweep", &args, cli.log_format),
+        Command::Top { args } => {
+            let path = sibling("astrea-top")?;
+            exec(Process::new(&path).arg0("astrea top").args(&args), &path)
+        }
         Command::Demo { args } => hand_over_to_lab("demo", &args, cli.log_format),
         Command::RoundTrip {
             decisions,

@@ -1,0 +1,235 @@
+//! `astrea-top`, reached as `astrea top`: a live, read-only terminal view of a running ASTREA
+//! system (an `astrea run`, a bare controller, or one run of an experiment, by its prefix).
+//!
+//! It is one more subscriber of the four services (telemetry, heartbeats, episode summaries,
+//! α decisions), with the services' own safe-overflow settings, so it can never slow the
+//! controller: a slow `top` loses its oldest samples, not the controller's time. It may start
+//! before the system (it opens or creates the services with the system's settings and waits),
+//! keeps its subscriptions across a restart of either process, and on `q`, Esc, Ctrl-C or
+//! SIGTERM leaves the terminal as it found it. `--once --json` prints one snapshot and exits.
+#![deny(missing_docs)]
+
+mod state;
+mod ui;
+
+use std::io::Write as _;
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use clap::Parser;
+use iceoryx2::prelude::*;
+use ipc_types::services::{
+    ALPHA_QOS, EPISODE_SUMMARY_QOS, HEARTBEAT_QOS, TELEMETRY_QOS, open_alpha, open_episode_summary,
+    open_heartbeat, open_telemetry,
+};
+use ipc_types::{Inbox, ServiceNames};
+use ratatui::crossterm::event::{self, Event, KeyCode, KeyModifiers};
+
+use crate::state::State;
+
+/// A live view of a running ASTREA system: cores, sensors against the limit, the episode, α
+/// and the supervisor's decisions, both processes' heartbeats. Read-only.
+#[derive(Debug, Parser)]
+#[command(name = "astrea top", version, about, long_about)]
+struct Cli {
+    /// The services' prefix of the system to watch (`--prefix` of its binaries; an
+    /// experiment's run logs its prefix).
+    #[arg(long, default_value = "astrea", env = "ASTREA_PREFIX")]
+    prefix: String,
+    /// Print one snapshot as JSON once the controller's telemetry has arrived, and exit.
+    #[arg(long)]
+    once: bool,
+    /// With --once: JSON (the only format for now; kept for scripts that say so).
+    #[arg(long, requires = "once")]
+    json: bool,
+    /// With --once: give up (exit 3) when no telemetry arrives within this many seconds.
+    #[arg(long, default_value_t = 30.0)]
+    wait_s: f64,
+    /// With --once: after the first telemetry, keep collecting for this many seconds (so that
+    /// heartbeats and decisions are in the snapshot too).
+    #[arg(long, default_value_t = 1.0)]
+    settle_s: f64,
+    /// A process whose last heartbeat is older than this is shown as stale, s (the launcher's
+    /// default heartbeat_timeout_s).
+    #[arg(long, default_value_t = 5.0)]
+    stale_s: f64,
+    /// The supervisor's window, minutes, if known (used to re-derive why the controller
+    /// rejected a decision, as the controller's own check does).
+    #[arg(long)]
+    window_min: Option<f64>,
+    /// Refresh interval of the screen, ms.
+    #[arg(long, default_value_t = 200)]
+    refresh_ms: u64,
+}
+
+/// The four subscriptions.
+struct Inboxes {
+    telemetry: Inbox<ipc_types::Telemetry>,
+    heartbeat: Inbox<ipc_types::Heartbeat>,
+    summary: Inbox<ipc_types::EpisodeSummary>,
+    alpha: Inbox<ipc_types::AlphaDecision>,
+}
+
+impl Inboxes {
+    fn open(node: &Node<ipc::Service>, names: &ServiceNames) -> anyhow::Result<Inboxes> {
+        let e = |s: String| {
+            move |err: iceoryx2::port::subscriber::SubscriberCreateError| {
+                anyhow::anyhow!("cannot subscribe to {s}: {err:?}")
+            }
+        };
+        Ok(Inboxes {
+            telemetry: Inbox::new(
+                open_telemetry(node, names)?
+                    .subscriber_builder()
+                    .buffer_size(TELEMETRY_QOS.max_buffer)
+                    .create()
+                    .map_err(e(names.telemetry()))?,
+                names.telemetry(),
+            ),
+            heartbeat: Inbox::new(
+                open_heartbeat(node, names)?
+                    .subscriber_builder()
+                    .buffer_size(HEARTBEAT_QOS.max_buffer)
+                    .create()
+                    .map_err(e(names.heartbeat()))?,
+                names.heartbeat(),
+            ),
+            summary: Inbox::new(
+                open_episode_summary(node, names)?
+                    .subscriber_builder()
+                    .buffer_size(EPISODE_SUMMARY_QOS.max_buffer)
+                    .create()
+                    .map_err(e(names.episode_summary()))?,
+                names.episode_summary(),
+            ),
+            alpha: Inbox::new(
+                open_alpha(node, names)?
+                    .subscriber_builder()
+                    .buffer_size(ALPHA_QOS.max_buffer)
+                    .create()
+                    .map_err(e(names.alpha()))?,
+                names.alpha(),
+            ),
+        })
+    }
+
+    /// Drains every inbox into `state`; returns whether telemetry arrived.
+    fn drain(&mut self, state: &mut State, now_wall_s: f64) -> anyhow::Result<bool> {
+        let mut telemetry = false;
+        // Decisions first: a decision and the telemetry that settles it may arrive together.
+        while let Some(d) = self.alpha.receive()? {
+            state.decision(&d);
+        }
+        while let Some(h) = self.heartbeat.receive()? {
+            state.heartbeat(&h, now_wall_s);
+        }
+        while let Some(s) = self.summary.receive()? {
+            state.summary(&s);
+        }
+        while let Some(t) = self.telemetry.receive()? {
+            state.telemetry(&t);
+            telemetry = true;
+        }
+        Ok(telemetry)
+    }
+}
+
+fn once(
+    cli: &Cli,
+    inboxes: &mut Inboxes,
+    state: &mut State,
+    started: Instant,
+) -> anyhow::Result<ExitCode> {
+    let deadline = started + Duration::from_secs_f64(cli.wait_s);
+    let mut first: Option<Instant> = None;
+    loop {
+        let now = started.elapsed().as_secs_f64();
+        if inboxes.drain(state, now)? && first.is_none() {
+            first = Some(Instant::now());
+        }
+        match first {
+            Some(t) if t.elapsed().as_secs_f64() >= cli.settle_s => break,
+            None if Instant::now() > deadline => {
+                eprintln!(
+                    "astrea top: no telemetry on prefix {:?} within {} s: is a controller running with --prefix {}?",
+                    cli.prefix, cli.wait_s, cli.prefix
+                );
+                return Ok(ExitCode::from(3));
+            }
+            _ => std::thread::sleep(Duration::from_millis(20)),
+        }
+    }
+    let snap = state.snapshot(started.elapsed().as_secs_f64());
+    let mut out = std::io::stdout().lock();
+    serde_json::to_writer_pretty(&mut out, &snap)?;
+    writeln!(out)?;
+    Ok(ExitCode::SUCCESS)
+}
+
+fn live(
+    cli: &Cli,
+    inboxes: &mut Inboxes,
+    state: &mut State,
+    started: Instant,
+) -> anyhow::Result<ExitCode> {
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGTERM, signal_hook::consts::SIGHUP] {
+        signal_hook::flag::register(sig, Arc::clone(&stop))
+            .context("installing signal handlers")?;
+    }
+    let mut terminal = ratatui::init();
+    let result = (|| -> anyhow::Result<()> {
+        while !stop.load(Ordering::Relaxed) {
+            inboxes.drain(state, started.elapsed().as_secs_f64())?;
+            let snap = state.snapshot(started.elapsed().as_secs_f64());
+            terminal.draw(|f| ui::draw(f, &snap))?;
+            if event::poll(Duration::from_millis(cli.refresh_ms))?
+                && let Event::Key(k) = event::read()?
+            {
+                let ctrl_c =
+                    k.code == KeyCode::Char('c') && k.modifiers.contains(KeyModifiers::CONTROL);
+                if ctrl_c || matches!(k.code, KeyCode::Char('q') | KeyCode::Esc) {
+                    break;
+                }
+            }
+        }
+        Ok(())
+    })();
+    ratatui::restore();
+    result?;
+    Ok(ExitCode::SUCCESS)
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
+    let run = || -> anyhow::Result<ExitCode> {
+        let names = ServiceNames::new(&cli.prefix)?;
+        let node = NodeBuilder::new()
+            .create::<ipc::Service>()
+            .context("cannot create the iceoryx2 node (is /dev/shm writable?)")?;
+        let mut inboxes = Inboxes::open(&node, &names)?;
+        let mut state = State::new(
+            &cli.prefix,
+            cli.stale_s,
+            (0.01, 1.0),
+            cli.window_min.map(|w| w * 60.0),
+        );
+        let started = Instant::now();
+        if cli.once {
+            once(&cli, &mut inboxes, &mut state, started)
+        } else {
+            live(&cli, &mut inboxes, &mut state, started)
+        }
+    };
+    match run() {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("astrea top: error: {e:#}");
+            ExitCode::from(1)
+        }
+    }
+}

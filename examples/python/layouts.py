@@ -1,0 +1,19 @@
+"""Prints the layouts of astrea_ipc's structures as JSON: size, alignment, field offsets.
+
+A test compares this with the Rust structs of ipc-types, field by field, so the two can
+never drift apart unnoticed. Needs no iceoryx2.
+"""
+
+import ctypes
+import json
+
+import astrea_ipc as a
+
+out = {}
+for cls in [a.Telemetry, a.EpisodeSummary, a.AlphaDecision, a.Heartbeat, a.Counters, a.Justification]:
+    out[cls.__name__] = {
+        "size": ctypes.sizeof(cls),
+        "align": ctypes.alignment(cls),
+        "fields": {name: getattr(cls, name).offset for name, _ in cls._fields_},
+    }
+print(json.dumps(out, indent=1, sort_keys=True))

@@ -12,8 +12,8 @@ Requires the iceoryx2 Python package of the version the Rust crates use (require
 
 import ctypes
 
-SCHEMA_VERSION = 1
-MAX_SENSORS = 8
+SCHEMA_VERSION = 2
+MAX_SENSORS = 16
 MAX_CORES = 16
 JUSTIFICATION_BYTES = 192
 
@@ -196,7 +196,7 @@ def open_service(node, prefix: str, suffix: str):
 
 
 def decision(tool: str, alpha: float, window_id: int, asked_at_s: float, why: str = "") -> AlphaDecision:
-    """A decision ready to publish (schema version 1)."""
+    """A decision ready to publish (this schema version)."""
     d = AlphaDecision()
     d.schema_version = SCHEMA_VERSION
     d.tool = TOOLS[tool][0] if tool in TOOLS else int(tool)

@@ -5,7 +5,7 @@ use iceoryx2::prelude::ZeroCopySend;
 use crate::SCHEMA_VERSION;
 
 /// Sensor slots in a [`Telemetry`] message; `n_sensors` says how many are in use.
-pub const MAX_SENSORS: usize = 8;
+pub const MAX_SENSORS: usize = 16;
 /// Core slots in a [`Telemetry`] message (the SoC has 16); `n_cores` says how many are in use.
 pub const MAX_CORES: usize = 16;
 
@@ -32,12 +32,12 @@ pub struct Counters {
 
 /// One control step, controller → anyone. Service `<prefix>/telemetry` (latest only).
 ///
-/// Layout (`#[repr(C)]`, 240 bytes, no padding):
+/// Layout (`#[repr(C)]`, 272 bytes, no padding):
 ///
 /// | offset | field | type | unit / meaning |
 /// |---|---|---|---|
 /// | 0 | `schema_version` | u32 | [`SCHEMA_VERSION`] |
-/// | 4 | `n_sensors` | u32 | sensor slots in use (≤ 8) |
+/// | 4 | `n_sensors` | u32 | sensor slots in use (≤ 16) |
 /// | 8 | `n_cores` | u32 | core slots in use (≤ 16) |
 /// | 12 | `flags` | u32 | bit 0: thermal guard active; bit 1: cooling down between episodes; bit 2: supervised mode |
 /// | 16 | `step` | u64 | control steps since mission start |
@@ -47,13 +47,13 @@ pub struct Counters {
 /// | 40 | `mission_time_s` | f64 | s since mission start |
 /// | 48 | `alpha` | f64 | SAC α in use |
 /// | 56 | `reward` | f64 | reward of this step |
-/// | 64 | `sensor_temp_c` | [f32; 8] | °C |
-/// | 96 | `core_freq_khz` | [u32; 16] | operating point per core, kHz (0 when offline) |
-/// | 160 | `core_online` | [u8; 16] | 1 online, 0 offline |
-/// | 176 | `counters` | Counters | see [`Counters`] |
-/// | 224 | `period_ms` | f32 | wall time of the last control period, ms |
-/// | 228 | `worst_period_ms` | f32 | worst period so far, ms |
-/// | 232 | `cpu_util_pct` | f64 | CPU utilisation efficiency of this step, % |
+/// | 64 | `sensor_temp_c` | [f32; 16] | °C |
+/// | 128 | `core_freq_khz` | [u32; 16] | operating point per core, kHz (0 when offline) |
+/// | 192 | `core_online` | [u8; 16] | 1 online, 0 offline |
+/// | 208 | `counters` | Counters | see [`Counters`] |
+/// | 256 | `period_ms` | f32 | wall time of the last control period, ms |
+/// | 260 | `worst_period_ms` | f32 | worst period so far, ms |
+/// | 264 | `cpu_util_pct` | f64 | CPU utilisation efficiency of this step, % |
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[type_name("astrea.Telemetry")]
 #[repr(C)]
@@ -137,7 +137,7 @@ mod tests {
     #[test]
     fn layout_is_pinned() {
         assert_eq!(size_of::<Counters>(), 48);
-        assert_eq!(size_of::<Telemetry>(), 240);
+        assert_eq!(size_of::<Telemetry>(), 272);
         assert_eq!(align_of::<Telemetry>(), 8);
         assert_eq!(offset_of!(Telemetry, n_sensors), 4);
         assert_eq!(offset_of!(Telemetry, n_cores), 8);
@@ -150,13 +150,13 @@ mod tests {
         assert_eq!(offset_of!(Telemetry, alpha), 48);
         assert_eq!(offset_of!(Telemetry, reward), 56);
         assert_eq!(offset_of!(Telemetry, sensor_temp_c), 64);
-        assert_eq!(offset_of!(Telemetry, core_freq_khz), 96);
-        assert_eq!(offset_of!(Telemetry, core_online), 160);
-        assert_eq!(offset_of!(Telemetry, counters), 176);
+        assert_eq!(offset_of!(Telemetry, core_freq_khz), 128);
+        assert_eq!(offset_of!(Telemetry, core_online), 192);
+        assert_eq!(offset_of!(Telemetry, counters), 208);
         assert_eq!(offset_of!(Counters, alpha_accepted), 8);
         assert_eq!(offset_of!(Counters, summaries_published), 40);
-        assert_eq!(offset_of!(Telemetry, period_ms), 224);
-        assert_eq!(offset_of!(Telemetry, worst_period_ms), 228);
-        assert_eq!(offset_of!(Telemetry, cpu_util_pct), 232);
+        assert_eq!(offset_of!(Telemetry, period_ms), 256);
+        assert_eq!(offset_of!(Telemetry, worst_period_ms), 260);
+        assert_eq!(offset_of!(Telemetry, cpu_util_pct), 264);
     }
 }

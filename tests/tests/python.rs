@@ -238,6 +238,13 @@ fn the_python_client_reads_telemetry_and_its_decisions_are_checked_by_the_contro
             .map(|x| x.as_u64().unwrap())
             .sum();
         assert_eq!(online as f64, num("online_cores"), "{s}");
+        let peak = s["sensors_c"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap())
+            .fold(f64::NEG_INFINITY, f64::max);
+        assert!((peak - num("peak_c")).abs() < 1e-6, "{s}");
     }
     // The controller's record of the two decisions.
     let alpha = std::fs::read_to_string(record.join("alpha.csv")).unwrap();

@@ -109,9 +109,12 @@ fn once_json_agrees_with_the_controllers_own_telemetry() {
     assert_eq!(online as f64, num("online_cores"), "{snap}");
     assert!((plant["alpha"].as_f64().unwrap() - num("alpha")).abs() < 1e-9);
     assert!((plant["cpu_util_pct"].as_f64().unwrap() - num("cpu_util_pct")).abs() < 1e-6);
-    // The telemetry message carries 8 of the 16 sensors: their peak is at most the plant's.
-    assert!(plant["peak_c"].as_f64().unwrap() <= num("peak_c") + 1e-6);
-    assert_eq!(plant["sensors_c"].as_array().unwrap().len(), 8);
+    // Every sensor, and so the peak the controller recorded.
+    assert_eq!(plant["sensors_c"].as_array().unwrap().len(), 16);
+    assert!(
+        (plant["peak_c"].as_f64().unwrap() - num("peak_c")).abs() < 1e-6,
+        "{snap}"
+    );
     assert_eq!(snap["controller"]["state"], "running");
     assert_eq!(snap["prefix"], prefix.as_str());
 }

@@ -146,7 +146,7 @@ fn sensors(f: &mut Frame, area: Rect, s: &Snapshot) {
     let mut lines: Vec<Line> = Vec::new();
     if let Some(p) = &s.plant {
         lines.push(Line::from(format!(
-            "peak of these {:.1} °C{}",
+            "peak {:.1} °C{}",
             p.peak_c,
             limit.map_or_else(
                 || " (limit: after the first episode)".to_owned(),
@@ -166,11 +166,7 @@ fn sensors(f: &mut Frame, area: Rect, s: &Snapshot) {
         }
     }
     f.render_widget(
-        Paragraph::new(lines).block(
-            Block::default()
-                .title("sensors (the telemetry's 8 slots)")
-                .borders(Borders::ALL),
-        ),
+        Paragraph::new(lines).block(Block::default().title("sensors").borders(Borders::ALL)),
         parts[0],
     );
     let floor = s

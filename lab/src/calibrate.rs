@@ -318,9 +318,17 @@ pub fn render(rows: &[CalRow], hours: f64, seeds: &[u64]) -> String {
         s += &line;
         scored.push((name.to_owned(), d_ratio, d_range));
     }
+    let complete = scored.iter().filter(|c| c.1.is_some()).count();
     let _ = writeln!(
         s,
-        "\nCPU cells: f/f_max / range. A candidate without runs on both plants has no score."
+        "\nCPU cells: f/f_max / range. A candidate without runs on both plants has no score. \
+         Candidates scored: {complete} of {}{}.",
+        grid().len(),
+        if complete < grid().len() {
+            " (the calibration is not complete: the lowest D below is provisional)"
+        } else {
+            ""
+        }
     );
     let best = scored
         .iter()

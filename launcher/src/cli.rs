@@ -193,9 +193,17 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
 }
 
 /// Replaces this process with `program subcommand args…` (like git hands `git foo` to `git-foo`).
+/// The child runs under this process's own name (`argv[0]`), so that its usage lines and
+/// errors read `astrea bench …` as typed.
 fn hand_over(program: &str, subcommand: &str, args: &[String]) -> anyhow::Result<ExitCode> {
     let path = sibling(program)?;
-    exec(Process::new(&path).arg(subcommand).args(args), &path)
+    let mut cmd = Process::new(&path);
+    cmd.arg0(
+        std::env::args_os()
+            .next()
+            .unwrap_or_else(|| "astrea".into()),
+    );
+    exec(cmd.arg(subcommand).args(args), &path)
 }
 
 /// Replaces this process with `astrea-lab subcommand args…`, under this process's own name

@@ -147,13 +147,18 @@ fn check_schema(r: &Value, repetitions: u64) {
 }
 
 #[test]
-fn astrea_hands_the_experiment_commands_to_the_lab_with_their_own_help() {
+fn astrea_hands_its_subcommands_over_with_their_own_help() {
     assert!(bin("astrea-lab").is_file());
     for (sub, option) in [
         ("experiment", "--scenario"),
         ("report", "<DIR>"),
         ("demo", "--model"),
         ("plant", "--policy"),
+        ("calibrate", "--seeds"),
+        ("dose-response", "--alphas"),
+        ("sweep", "run-one"),
+        ("bench", "pendulum"),
+        ("top", "--once"),
     ] {
         let out = Command::new(bin("astrea"))
             .args([sub, "--help"])

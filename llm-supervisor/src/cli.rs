@@ -244,10 +244,17 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     if let Some(Command::Eval(args)) = &cli.command {
         return run_eval(args, &cli.llama);
     }
-    let window_s = cli.window_s.unwrap_or(cli.window_min * 60.0);
-    if !(window_s.is_finite() && window_s > 0.0) {
-        bail!("the window must be a positive number of seconds (got {window_s})");
-    }
+    let window_s = match cli.window_s {
+        Some(s) if !(s.is_finite() && s > 0.0) => {
+            bail!("--window-s must be a positive number of seconds (got {s})")
+        }
+        Some(s) => s,
+        None if !(cli.window_min.is_finite() && cli.window_min > 0.0) => bail!(
+            "--window-min must be a positive number of minutes (got {})",
+            cli.window_min
+        ),
+        None => cli.window_min * 60.0,
+    };
     let recover_within_s = cli.recover_within_s.unwrap_or(window_s / 2.0);
     if !(recover_within_s.is_finite() && recover_within_s >= 0.0) {
         bail!("--recover-within-s must be a number of seconds >= 0 (got {recover_within_s})");

@@ -37,6 +37,33 @@ fn a_corrupt_model_exits_with_the_same_code() {
 }
 
 #[test]
+fn a_bad_window_is_refused_in_the_unit_its_flag_names() {
+    for (flag, value, says) in [
+        (
+            "--window-min",
+            "-3",
+            "--window-min must be a positive number of minutes (got -3)",
+        ),
+        (
+            "--window-s",
+            "0",
+            "--window-s must be a positive number of seconds (got 0)",
+        ),
+    ] {
+        let prefix = format!("cli-window-{}", std::process::id());
+        let out = bin()
+            .args(["--prefix", &prefix, "--backend", "rules"])
+            .arg(format!("{flag}={value}"))
+            .output()
+            .unwrap();
+        assert!(!out.status.success(), "{out:?}");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(stderr.contains(says), "{stderr}");
+        assert!(!stderr.contains("supervisor started"), "{stderr}");
+    }
+}
+
+#[test]
 fn help_documents_the_exit_codes() {
     let out = bin().arg("--help").output().unwrap();
     let text = String::from_utf8_lossy(&out.stdout);

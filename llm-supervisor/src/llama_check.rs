@@ -10,13 +10,36 @@ use llama_cpp_2::model::LlamaModel;
 use llama_cpp_2::model::params::LlamaModelParams;
 use llama_cpp_2::sampling::LlamaSampler;
 
+/// What is wrong with a model path before llama.cpp sees it: missing, a directory, unreadable,
+/// or not a GGUF file (its first four bytes are not `GGUF`). None when it looks like a model.
+pub fn model_file_problem(path: &Path) -> Option<String> {
+    use std::io::Read as _;
+    let p = path.display();
+    if path.is_dir() {
+        return Some(format!(
+            "model path {p} is a directory, not a GGUF file: give the .gguf file itself (--model PATH)"
+        ));
+    }
+    if !path.exists() {
+        return Some(format!(
+            "model file {p} does not exist; run scripts/bootstrap to fetch SmolLM2, or give --model PATH"
+        ));
+    }
+    let mut magic = [0u8; 4];
+    match std::fs::File::open(path).and_then(|mut f| f.read_exact(&mut magic)) {
+        Err(e) => Some(format!("cannot load {p}: cannot read it ({e})")),
+        Ok(()) if &magic != b"GGUF" => Some(format!(
+            "cannot load {p}: it is not a GGUF file (it does not start with \"GGUF\"); is it a complete .gguf model?"
+        )),
+        Ok(()) => None,
+    }
+}
+
 /// Why the check failed.
 #[derive(Debug, thiserror::Error)]
 pub enum LlamaCheckError {
-    /// No file at the path.
-    #[error(
-        "model file {0} does not exist; run scripts/bootstrap to fetch SmolLM2, or give --model PATH"
-    )]
+    /// The path is not a usable model file (see [`model_file_problem`]).
+    #[error("{0}")]
     Missing(String),
     /// llama.cpp refused the file or failed while running it.
     #[error("llama.cpp: {0}")]
@@ -45,8 +68,8 @@ pub fn generate_greedy(
     max_tokens: usize,
     threads: i32,
 ) -> Result<Generated, LlamaCheckError> {
-    if !model_path.is_file() {
-        return Err(LlamaCheckError::Missing(model_path.display().to_string()));
+    if let Some(problem) = model_file_problem(model_path) {
+        return Err(LlamaCheckError::Missing(problem));
     }
     let backend = crate::backend::llama::runtime().map_err(llama("backend init"))?;
     let model = LlamaModel::load_from_file(backend, model_path, &LlamaModelParams::default())

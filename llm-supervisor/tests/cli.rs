@@ -33,7 +33,23 @@ fn a_corrupt_model_exits_with_the_same_code() {
         .output()
         .unwrap();
     assert_eq!(out.status.code(), Some(3), "{out:?}");
-    assert!(String::from_utf8_lossy(&out.stderr).contains("cannot load"));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("cannot load") && stderr.contains("not a GGUF file"),
+        "{stderr}"
+    );
+    // A directory is named as one, with the same code.
+    let out = bin()
+        .args(["--prefix", &prefix, "--backend", "llama", "--model"])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(3), "{out:?}");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("is a directory, not a GGUF file"),
+        "{stderr}"
+    );
 }
 
 #[test]

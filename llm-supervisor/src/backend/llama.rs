@@ -108,11 +108,8 @@ impl LlamaEngine {
     /// Loads the model. A missing or unloadable file is [`BackendError::ModelUnavailable`].
     pub fn load(cfg: LlamaConfig) -> Result<Self, BackendError> {
         let path = &cfg.model;
-        if !path.is_file() {
-            return Err(BackendError::ModelUnavailable(format!(
-                "model file {} does not exist; run scripts/bootstrap to fetch SmolLM2, or give --model PATH",
-                path.display()
-            )));
+        if let Some(problem) = crate::llama_check::model_file_problem(path) {
+            return Err(BackendError::ModelUnavailable(problem));
         }
         let backend = runtime()?;
         let model = LlamaModel::load_from_file(backend, path, &LlamaModelParams::default())

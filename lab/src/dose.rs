@@ -225,7 +225,6 @@ fn mean_ci(xs: &[f64]) -> Option<(f64, f64, f64)> {
 
 fn plants(rows: &[DoseRow]) -> Vec<String> {
     let mut p: Vec<String> = rows.iter().map(|r| r.plant.clone()).collect();
-    p.dedup();
     p.sort();
     p.dedup();
     p

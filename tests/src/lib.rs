@@ -196,6 +196,41 @@ impl Proc {
     }
 }
 
+/// A supervised controller on the simulated ISS plant at 20× real time, 1-minute windows, α
+/// applied at once (`--latency fixed:0`), recording every second of mission time into
+/// `dir/record` (the live tests of `astrea top` and the Python client).
+pub fn recording_controller(prefix: &str, dir: &Path, hours: &str, seed: &str) -> Proc {
+    let record = dir.join("record");
+    Proc::start(
+        "rl-controller",
+        &[
+            "--plant",
+            "sim",
+            "--scenario",
+            "iss",
+            "--mode",
+            "supervised",
+            "--speed",
+            "20",
+            "--hours",
+            hours,
+            "--seed",
+            seed,
+            "--prefix",
+            prefix,
+            "--window-min",
+            "1",
+            "--latency",
+            "fixed:0",
+            "--record",
+            &record.to_string_lossy(),
+            "--record-every-s",
+            "1",
+        ],
+        dir,
+    )
+}
+
 /// The JSON records of a log file written by someone else (a child of the launcher).
 pub fn records_in(path: &Path) -> Vec<Value> {
     let text = std::fs::read_to_string(path).unwrap_or_default();

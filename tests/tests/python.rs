@@ -14,7 +14,7 @@ use std::path::PathBuf;
 use std::process::{Command, Output, Stdio};
 use std::time::Duration;
 
-use astrea_e2e::{Proc, repo_root, unique_prefix, wait_until};
+use astrea_e2e::{recording_controller, repo_root, unique_prefix, wait_until};
 use ipc_types::telemetry::Counters;
 use ipc_types::{AlphaDecision, EpisodeSummary, FixedStr, Heartbeat, Telemetry};
 use serde_json::Value;
@@ -121,34 +121,7 @@ fn the_python_client_reads_telemetry_and_its_decisions_are_checked_by_the_contro
     let dir = tempfile::tempdir().unwrap();
     let prefix = unique_prefix("python");
     let record = dir.path().join("record");
-    let mut ctl = Proc::start(
-        "rl-controller",
-        &[
-            "--plant",
-            "sim",
-            "--scenario",
-            "iss",
-            "--mode",
-            "supervised",
-            "--speed",
-            "20",
-            "--hours",
-            "0.1",
-            "--seed",
-            "9",
-            "--prefix",
-            &prefix,
-            "--window-min",
-            "1",
-            "--latency",
-            "fixed:0",
-            "--record",
-            &record.to_string_lossy(),
-            "--record-every-s",
-            "1",
-        ],
-        dir.path(),
-    );
+    let mut ctl = recording_controller(&prefix, dir.path(), "0.1", "9");
     let out = run(
         &py,
         &[

@@ -10,7 +10,7 @@ use std::process::{Command, Stdio};
 use std::sync::Mutex;
 use std::time::Duration;
 
-use astrea_e2e::{Proc, bin, unique_prefix, wait_until};
+use astrea_e2e::{Proc, bin, recording_controller, unique_prefix, wait_until};
 use nix::sys::signal::Signal;
 use serde_json::Value;
 
@@ -26,35 +26,7 @@ fn supervisor(prefix: &str, dir: &Path) -> Proc {
 }
 
 fn controller(prefix: &str, dir: &Path, hours: &str) -> Proc {
-    let record = dir.join("record");
-    Proc::start(
-        "rl-controller",
-        &[
-            "--plant",
-            "sim",
-            "--scenario",
-            "iss",
-            "--mode",
-            "supervised",
-            "--speed",
-            "20",
-            "--hours",
-            hours,
-            "--seed",
-            "5",
-            "--prefix",
-            prefix,
-            "--window-min",
-            "1",
-            "--latency",
-            "fixed:0",
-            "--record",
-            &record.to_string_lossy(),
-            "--record-every-s",
-            "1",
-        ],
-        dir,
-    )
+    recording_controller(prefix, dir, hours, "5")
 }
 
 fn once(prefix: &str) -> Value {

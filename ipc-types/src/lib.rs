@@ -22,6 +22,8 @@
 #![deny(missing_docs)]
 
 pub mod decision;
+#[cfg(feature = "logging")]
+pub mod exit;
 pub mod fixed_str;
 pub mod heartbeat;
 pub mod latency;

@@ -72,6 +72,65 @@ pub fn sibling(name: &str) -> Result<PathBuf, ChildError> {
     }
 }
 
+/// The bytes `path` holds from `offset` on (what the current child wrote to its log), as
+/// text; empty if the file cannot be read.
+pub fn read_from(path: &Path, offset: u64) -> String {
+    use std::io::{Read, Seek, SeekFrom};
+    let mut text = Vec::new();
+    if let Ok(mut f) = File::open(path)
+        && f.seek(SeekFrom::Start(offset)).is_ok()
+    {
+        let _ = f.take(1 << 20).read_to_end(&mut text);
+    }
+    String::from_utf8_lossy(&text).into_owned()
+}
+
+/// Why a child stopped, in its own words: its `name: error: …` lines (every ASTREA binary
+/// ends with one, `ipc_types::exit::finish`) and clap's `error: …` lines, else the messages
+/// of its JSON log lines at error level, else its last lines; at most the last three.
+pub fn error_lines(output: &str, name: &str) -> Vec<String> {
+    const KEEP: usize = 3;
+    let prefix = format!("{name}: error: ");
+    let last = |v: Vec<String>| v[v.len().saturating_sub(KEEP)..].to_vec();
+    let lines: Vec<&str> = output
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty())
+        .collect();
+    // An own error line with the plain lines that continue it (a multi-line message).
+    let mut own: Vec<String> = Vec::new();
+    for l in &lines {
+        if let Some(m) = l
+            .strip_prefix(&prefix)
+            .or_else(|| l.strip_prefix("error: "))
+        {
+            own.push(m.to_owned());
+        } else if let Some(m) = own.last_mut()
+            && !l.starts_with('{')
+        {
+            m.push(' ');
+            m.push_str(l);
+        }
+    }
+    if !own.is_empty() {
+        return last(own);
+    }
+    let logged: Vec<String> = lines
+        .iter()
+        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+        .filter(|v| v["level"] == "ERROR")
+        .map(|v| match (v["message"].as_str(), v["error"].as_str()) {
+            (Some(m), Some(e)) => format!("{m}: {e}"),
+            (Some(m), None) => m.to_owned(),
+            _ => v.to_string(),
+        })
+        .collect();
+    if !logged.is_empty() {
+        return last(logged);
+    }
+    last(lines.iter().map(|l| (*l).to_owned()).collect())
+}
+
 /// A running child with its name, for logs.
 #[derive(Debug)]
 pub struct ManagedChild {
@@ -187,5 +246,29 @@ impl ManagedChild {
             source,
         })?;
         Ok((status, true))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_childs_own_error_line_is_preferred_to_its_logs_and_json_errors_to_other_lines() {
+        let out = "{\"level\":\"INFO\",\"message\":\"started\"}\n\
+                   {\"level\":\"ERROR\",\"message\":\"cannot start\",\"error\":\"no model\"}\n\
+                   llm-supervisor: error: model file m.gguf does not exist\n";
+        assert_eq!(
+            error_lines(out, "llm-supervisor"),
+            ["model file m.gguf does not exist"]
+        );
+        let logged = "{\"level\":\"INFO\",\"message\":\"started\"}\n\
+                      {\"level\":\"ERROR\",\"message\":\"cannot start\",\"error\":\"no model\"}\n";
+        assert_eq!(
+            error_lines(logged, "llm-supervisor"),
+            ["cannot start: no model"]
+        );
+        let plain = "a\nb\nc\nd\n\n";
+        assert_eq!(error_lines(plain, "x"), ["b", "c", "d"]);
     }
 }

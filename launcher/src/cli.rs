@@ -35,13 +35,16 @@ pub enum Command {
     /// payload's entry point; see launcher/config/*.toml).
     ///
     /// Exit codes: 0 stopped on SIGTERM/SIGINT, every child stopped and reaped; 1 runtime error
-    /// (message on stderr); 2 bad command line; 3 unusable config file (nothing was started).
+    /// (message on stderr); 2 bad command line or config (nothing was started); 3 something the
+    /// config names is unavailable: a CPU, a binary, the model (nothing was started).
     Run {
         /// The TOML config file (examples: launcher/config/sim.toml, launcher/config/payload.toml).
         #[arg(long)]
         config: PathBuf,
-        /// Only check the config (every key and value, then this machine's CPUs, the model and
-        /// the binaries) and exit: 0 if usable, 3 if not, with a message naming the key.
+        /// Only check the config (every key and value, then this machine's CPUs and the
+        /// binaries, then each child's own `--check-config` of the settings it would get: its
+        /// config file, the model file, the checkpoint directory) and exit: 0 if usable, 2 or 3
+        /// as above, with a message naming the file, the key and what is allowed.
         #[arg(long)]
         check: bool,
     },

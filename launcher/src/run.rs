@@ -13,7 +13,8 @@
 //! supervisor (so it drains the controller's last summaries), each given `shutdown.grace_s`
 //! before SIGKILL; every child is reaped, dead nodes cleaned.
 //!
-//! Exit codes: [`EXIT_OK`], [`EXIT_ERROR`], 2 (bad command line, from clap), [`EXIT_CONFIG`].
+//! Exit codes (the table every ASTREA binary shares, `ipc_types::exit`): [`EXIT_OK`],
+//! [`EXIT_ERROR`], [`EXIT_CONFIG`] (also clap's for a bad command line), [`EXIT_UNAVAILABLE`].
 
 use std::path::{Path, PathBuf};
 use std::process::ExitStatus;
@@ -35,11 +36,14 @@ use crate::notify::Notifier;
 use crate::restart::{RestartTracker, secs};
 
 /// Stopped on SIGTERM/SIGINT; every child stopped and reaped.
-pub const EXIT_OK: u8 = 0;
+pub const EXIT_OK: u8 = ipc_types::exit::OK;
 /// A runtime error (iceoryx2 unusable, log directory not writable); message on stderr.
-pub const EXIT_ERROR: u8 = 1;
-/// The configuration is unusable; nothing was started.
-pub const EXIT_CONFIG: u8 = 3;
+pub const EXIT_ERROR: u8 = ipc_types::exit::FAILED;
+/// The configuration is unusable (a bad key or value); nothing was started.
+pub const EXIT_CONFIG: u8 = ipc_types::exit::USAGE;
+/// Something the configuration names is unavailable (a CPU, a binary, the model); nothing
+/// was started.
+pub const EXIT_UNAVAILABLE: u8 = ipc_types::exit::UNAVAILABLE;
 
 /// Period of the supervision loop.
 const TICK: Duration = Duration::from_millis(20);
@@ -76,13 +80,33 @@ pub enum RunError {
     /// A child could not be stopped or reaped.
     #[error(transparent)]
     Child(#[from] ChildError),
+    /// A child refused the settings the config gives it (its own `--check-config`, the one
+    /// code path that decides what it accepts).
+    #[error("{path}: [{table}] refused by {name} --check-config: {message}")]
+    ChildCheck {
+        /// The config file.
+        path: PathBuf,
+        /// The table that configures the child (`controller`, `supervisor`).
+        table: &'static str,
+        /// The child's program name.
+        name: &'static str,
+        /// The child's exit code: 2 a bad setting, 3 an unavailable resource.
+        code: Option<i32>,
+        /// The child's own error lines.
+        message: String,
+    },
 }
 
 impl RunError {
     /// The process exit code for this error.
     pub fn exit_code(&self) -> u8 {
         match self {
-            Self::Config(_) | Self::Check { .. } => EXIT_CONFIG,
+            Self::Config(e) => e.exit_code(),
+            Self::Check { source, .. } => source.exit_code(),
+            Self::ChildCheck { code, .. } => match code {
+                Some(3) => EXIT_UNAVAILABLE,
+                _ => EXIT_CONFIG,
+            },
             _ => EXIT_ERROR,
         }
     }
@@ -96,6 +120,8 @@ struct Slot {
     args: Vec<String>,
     placement: Placement,
     log: PathBuf,
+    /// Length of the log file when the current child started: what it wrote since.
+    log_from: u64,
     child: Option<ManagedChild>,
     watch: Option<Watch>,
     started_at: Duration,
@@ -108,10 +134,12 @@ struct Slot {
     running: bool,
 }
 
-/// Loads the config and checks it against this machine; returns it with the binaries' directory.
-/// Every error names the file and the key: parsing refuses unknown keys and every value its
-/// child would refuse (`controller.mode = "supervized" is not one of: auto, supervised`), the
-/// check what does not fit this machine.
+/// Loads the config and checks it against this machine, then asks each child to check the
+/// settings it will be given (`--check-config`); returns the config with the binaries'
+/// directory. Every error names the file and the key: parsing refuses unknown keys and every
+/// value its child would refuse (`controller.mode = "supervized" is not one of: auto,
+/// supervised`), the check what does not fit this machine, the child what it refuses itself
+/// (its own config file, the model file).
 fn load(config_path: &Path) -> Result<(Config, PathBuf), RunError> {
     let cfg = Config::load(config_path)?;
     let bin_dir = cfg.bin_dir.clone().unwrap_or_else(crate::child::bin_dir);
@@ -120,7 +148,97 @@ fn load(config_path: &Path) -> Result<(Config, PathBuf), RunError> {
             path: config_path.to_path_buf(),
             source: Box::new(e),
         })?;
+    for child in children(&cfg, &bin_dir) {
+        check_child(&child, config_path)?;
+    }
     Ok((cfg, bin_dir))
+}
+
+/// A child as the config describes it: what to run and where.
+struct ChildSpec {
+    name: &'static str,
+    /// The config table that configures it.
+    table: &'static str,
+    role: ProcessRole,
+    program: PathBuf,
+    args: Vec<String>,
+    placement: Placement,
+    log: PathBuf,
+    failsafe: bool,
+}
+
+/// The children the config starts, with their command lines as spawned.
+fn children(cfg: &Config, bin_dir: &Path) -> Vec<ChildSpec> {
+    let common = |args: Vec<String>| -> Vec<String> {
+        let mut v = vec![
+            "--prefix".to_owned(),
+            cfg.prefix.clone(),
+            "--log-format".to_owned(),
+            "json".to_owned(),
+        ];
+        v.extend(args);
+        v
+    };
+    let mut v = vec![ChildSpec {
+        name: "rl-controller",
+        table: "controller",
+        role: ProcessRole::Controller,
+        program: bin_dir.join("rl-controller"),
+        // The supervisor's window, so that the controller bounds window ids by its mission time
+        // (and, at `--speed max`, waits for each window's decision, as an experiment does).
+        args: common({
+            let mut a = cfg.controller.args();
+            if cfg.supervisor.enabled {
+                a.extend(["--window-min".into(), cfg.supervisor.window_min.to_string()]);
+            }
+            a
+        }),
+        placement: cfg.controller.placement(),
+        log: cfg.log_dir.join("rl-controller.log"),
+        failsafe: cfg.controller.plant == PlantKind::Sysfs,
+    }];
+    if cfg.supervisor.enabled {
+        v.push(ChildSpec {
+            name: "llm-supervisor",
+            table: "supervisor",
+            role: ProcessRole::Supervisor,
+            program: bin_dir.join("llm-supervisor"),
+            args: common(cfg.supervisor.args()),
+            placement: cfg.supervisor.placement(),
+            log: cfg.log_dir.join("llm-supervisor.log"),
+            failsafe: false,
+        });
+    }
+    v
+}
+
+/// Runs `child --check-config` with the arguments and environment it would be started with;
+/// a refusal carries the child's own error lines.
+fn check_child(child: &ChildSpec, config_path: &Path) -> Result<(), RunError> {
+    let out = std::process::Command::new(&child.program)
+        .args(&child.args)
+        .arg("--check-config")
+        .envs(&child.placement.env)
+        .stdin(std::process::Stdio::null())
+        .output()
+        .map_err(|e| RunError::ChildCheck {
+            path: config_path.to_path_buf(),
+            table: child.table,
+            name: child.name,
+            code: None,
+            message: format!("cannot run {}: {e}", child.program.display()),
+        })?;
+    if out.status.success() {
+        return Ok(());
+    }
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    Err(RunError::ChildCheck {
+        path: config_path.to_path_buf(),
+        table: child.table,
+        name: child.name,
+        code: out.status.code(),
+        message: crate::child::error_lines(&stderr, child.name).join("; "),
+    })
 }
 
 /// `astrea run --check`: loads and checks the config, starts nothing.
@@ -166,58 +284,26 @@ pub fn run(config_path: &Path) -> Result<u8, RunError> {
     signal_hook::flag::register(signal_hook::consts::SIGINT, Arc::clone(&int))
         .map_err(RunError::Signals)?;
 
-    let common = |args: Vec<String>| -> Vec<String> {
-        let mut v = vec![
-            "--prefix".to_owned(),
-            cfg.prefix.clone(),
-            "--log-format".to_owned(),
-            "json".to_owned(),
-        ];
-        v.extend(args);
-        v
-    };
-    let mut slots = vec![Slot {
-        name: "rl-controller",
-        role: ProcessRole::Controller,
-        program: bin_dir.join("rl-controller"),
-        // The supervisor's window, so that the controller bounds window ids by its mission time
-        // (and, at `--speed max`, waits for each window's decision, as an experiment does).
-        args: common({
-            let mut a = cfg.controller.args();
-            if cfg.supervisor.enabled {
-                a.extend(["--window-min".into(), cfg.supervisor.window_min.to_string()]);
-            }
-            a
-        }),
-        placement: cfg.controller.placement(),
-        log: cfg.log_dir.join("rl-controller.log"),
-        child: None,
-        watch: None,
-        started_at: Duration::ZERO,
-        restart_at: Some(Duration::ZERO),
-        tracker: RestartTracker::new(cfg.restart.clone()),
-        starts: 0,
-        failsafe: cfg.controller.plant == PlantKind::Sysfs,
-        running: false,
-    }];
-    if cfg.supervisor.enabled {
-        slots.push(Slot {
-            name: "llm-supervisor",
-            role: ProcessRole::Supervisor,
-            program: bin_dir.join("llm-supervisor"),
-            args: common(cfg.supervisor.args()),
-            placement: cfg.supervisor.placement(),
-            log: cfg.log_dir.join("llm-supervisor.log"),
+    let mut slots: Vec<Slot> = children(&cfg, &bin_dir)
+        .into_iter()
+        .map(|c| Slot {
+            name: c.name,
+            role: c.role,
+            program: c.program,
+            args: c.args,
+            placement: c.placement,
+            log: c.log,
+            log_from: 0,
             child: None,
             watch: None,
             started_at: Duration::ZERO,
             restart_at: Some(Duration::ZERO),
             tracker: RestartTracker::new(cfg.restart.clone()),
             starts: 0,
-            failsafe: false,
+            failsafe: c.failsafe,
             running: false,
-        });
-    }
+        })
+        .collect();
     info!(
         config = %config_path.display(),
         prefix = cfg.prefix,
@@ -371,15 +457,31 @@ fn supervise(slot: &mut Slot, now: Duration, cfg: &Config) -> Result<(), RunErro
 
 fn on_death(slot: &mut Slot, now: Duration, pid: u32, status: ExitStatus, cfg: &Config) {
     let ran_for = now.saturating_sub(slot.started_at);
-    info!(
-        name = slot.name,
-        pid,
-        status = %status,
-        code = status.code(),
-        signal = status.signal(),
-        ran_s = ran_for.as_secs_f64(),
-        "child exited"
-    );
+    if status.success() {
+        info!(
+            name = slot.name,
+            pid,
+            status = %status,
+            code = status.code(),
+            ran_s = ran_for.as_secs_f64(),
+            "child exited"
+        );
+    } else {
+        // The reason is in the child's own words, at the end of what it wrote to its log.
+        let written = crate::child::read_from(&slot.log, slot.log_from);
+        let lines = crate::child::error_lines(&written, slot.name);
+        error!(
+            name = slot.name,
+            pid,
+            status = %status,
+            code = status.code(),
+            signal = status.signal(),
+            ran_s = ran_for.as_secs_f64(),
+            child_error = lines.join("; "),
+            log = %slot.log.display(),
+            "child exited"
+        );
+    }
     if slot.failsafe {
         let (done, errors) = failsafe::apply(&cfg.failsafe.sysfs_root, &cfg.failsafe.managed_cpus);
         for e in &errors {
@@ -408,6 +510,7 @@ fn on_death(slot: &mut Slot, now: Duration, pid: u32, status: ExitStatus, cfg: &
 
 fn start(slot: &mut Slot, now: Duration) {
     let placement = slot.placement.clone();
+    slot.log_from = std::fs::metadata(&slot.log).map_or(0, |m| m.len());
     let spawned = ManagedChild::spawn_with(
         slot.name,
         &slot.program,
@@ -497,7 +600,11 @@ mod tests {
     fn check_names_the_file_and_the_key_of_a_value_out_of_range() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("astrea.toml");
-        std::fs::write(&path, "[controller]\ncpus = []\nstartup_timeout_s = 0.0\n").unwrap();
+        std::fs::write(
+            &path,
+            "[controller]\ncpus = \"any\"\nstartup_timeout_s = 0.0\n",
+        )
+        .unwrap();
         let err = check(&path).unwrap_err();
         assert_eq!(err.exit_code(), EXIT_CONFIG);
         assert_eq!(

@@ -4,9 +4,9 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
 
-use anyhow::bail;
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use ipc_types::ServiceNames;
+use ipc_types::exit::{self, Classify};
 use ipc_types::logging::LogFormat;
 
 use crate::backend::BackendError;
@@ -21,14 +21,14 @@ use crate::supervisor::{self, SupervisorConfig};
 use crate::worker::{DecisionWorker, WorkerError};
 
 /// Exit code when the model file is missing or cannot be loaded, so that a launcher backs off
-/// instead of restarting in a loop.
-pub const EXIT_MODEL_UNAVAILABLE: u8 = 3;
+/// instead of restarting in a loop (the table's "resource unavailable").
+pub const EXIT_MODEL_UNAVAILABLE: u8 = ipc_types::exit::UNAVAILABLE;
 
-const EXIT_CODES: &str = "Exit codes:
+const EXIT_CODES: &str = "Exit codes (the same table in every ASTREA binary):
   0  stopped normally (signal, --exit-after-decisions, or the subcommand succeeded)
-  1  error (iceoryx2, bad settings, a failed evaluation)
-  2  bad command line
-  3  the model file is missing or llama.cpp cannot load it (a launcher should back off)";
+  1  a run that failed (iceoryx2, a failed evaluation)
+  2  bad command line or setting (nothing started)
+  3  the model file is missing, not GGUF, or llama.cpp cannot load it (a launcher backs off)";
 
 /// ASTREA's LLM supervisor: collects episode summaries over a window of mission time and
 /// recommends the SAC entropy coefficient α for the controller through one of five tools.
@@ -84,6 +84,12 @@ pub struct Cli {
     /// Stop after publishing this many decisions (for demos and tests).
     #[arg(long)]
     pub exit_after_decisions: Option<u64>,
+
+    /// Check the command line (windows, mock script, prompts, the model file's presence and
+    /// GGUF header; the model is not loaded) as a run would, print `ok` and exit: 0 usable, 2 bad
+    /// setting, 3 model unavailable. Nothing starts. `astrea run --check` asks this.
+    #[arg(long)]
+    pub check_config: bool,
 
     /// llama backend settings.
     #[command(flatten)]
@@ -234,10 +240,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 );
                 Ok(ExitCode::SUCCESS)
             }
-            Err(e @ LlamaCheckError::Missing(_)) => {
-                eprintln!("llm-supervisor: error: {e}");
-                Ok(ExitCode::from(EXIT_MODEL_UNAVAILABLE))
-            }
+            Err(e @ LlamaCheckError::Missing(_)) => Err(e).unavailable(),
             Err(e) => Err(e.into()),
         };
     }
@@ -246,26 +249,43 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     }
     let window_s = match cli.window_s {
         Some(s) if !(s.is_finite() && s > 0.0) => {
-            bail!("--window-s must be a positive number of seconds (got {s})")
+            return Err(exit::usage(format!(
+                "--window-s must be a positive number of seconds (got {s})"
+            )));
         }
         Some(s) => s,
-        None if !(cli.window_min.is_finite() && cli.window_min > 0.0) => bail!(
-            "--window-min must be a positive number of minutes (got {})",
-            cli.window_min
-        ),
+        None if !(cli.window_min.is_finite() && cli.window_min > 0.0) => {
+            return Err(exit::usage(format!(
+                "--window-min must be a positive number of minutes (got {})",
+                cli.window_min
+            )));
+        }
         None => cli.window_min * 60.0,
     };
     let recover_within_s = cli.recover_within_s.unwrap_or(window_s / 2.0);
     if !(recover_within_s.is_finite() && recover_within_s >= 0.0) {
-        bail!("--recover-within-s must be a number of seconds >= 0 (got {recover_within_s})");
+        return Err(exit::usage(format!(
+            "--recover-within-s must be a number of seconds >= 0 (got {recover_within_s})"
+        )));
     }
-    let names = ServiceNames::new(&cli.prefix)?;
+    let names = ServiceNames::new(&cli.prefix).usage()?;
+    let mock = match &cli.mock_file {
+        Some(path) => MockBackend::from_file(path).usage()?,
+        None => MockBackend::parse(&cli.mock_script).usage()?,
+    };
+    if cli.backend == BackendKind::Llama {
+        if let Some(problem) = llama_check::model_file_problem(&cli.llama.model) {
+            return Err(exit::unavailable(problem));
+        }
+        PromptSet::new(cli.llama.prompt_version).usage()?;
+    }
+    if cli.check_config {
+        println!("llm-supervisor: configuration ok");
+        return Ok(ExitCode::SUCCESS);
+    }
     let worker = match cli.backend {
         BackendKind::Mock => {
-            let m = match &cli.mock_file {
-                Some(path) => MockBackend::from_file(path)?,
-                None => MockBackend::parse(&cli.mock_script)?,
-            };
+            let m = mock;
             let mut m = m.with_delay(Duration::from_millis(cli.mock_delay_ms));
             let load = Duration::from_millis(cli.mock_load_ms);
             DecisionWorker::start(move |serve| {
@@ -319,10 +339,8 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     match supervisor::run(&cfg, name, worker) {
         Ok(_) => Ok(ExitCode::SUCCESS),
         Err(err) => match err.downcast_ref::<WorkerError>() {
-            Some(WorkerError::Init(e @ BackendError::ModelUnavailable(_))) => {
-                tracing::error!(error = %e, "cannot start: model unavailable");
-                eprintln!("llm-supervisor: error: {e}");
-                Ok(ExitCode::from(EXIT_MODEL_UNAVAILABLE))
+            Some(WorkerError::Init(BackendError::ModelUnavailable(_))) => {
+                Err(exit::classified(exit::ExitClass::Unavailable, err))
             }
             _ => Err(err),
         },
@@ -344,10 +362,7 @@ fn run_eval(args: &EvalArgs, llama: &LlamaArgs) -> anyhow::Result<ExitCode> {
             lc.seed = args.seed;
             let engine = match LlamaEngine::load(lc) {
                 Ok(e) => e,
-                Err(e @ BackendError::ModelUnavailable(_)) => {
-                    eprintln!("llm-supervisor: error: {e}");
-                    return Ok(ExitCode::from(EXIT_MODEL_UNAVAILABLE));
-                }
+                Err(e @ BackendError::ModelUnavailable(_)) => return Err(e).unavailable(),
                 Err(e) => return Err(e.into()),
             };
             let mut session = engine.session(PromptSet::new(args.prompt_version)?)?;

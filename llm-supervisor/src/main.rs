@@ -6,11 +6,5 @@ use clap::Parser;
 
 fn main() -> ExitCode {
     let cli = llm_supervisor::cli::Cli::parse();
-    match llm_supervisor::cli::run(cli) {
-        Ok(code) => code,
-        Err(err) => {
-            eprintln!("llm-supervisor: error: {err:#}");
-            ExitCode::FAILURE
-        }
-    }
+    ipc_types::exit::finish("llm-supervisor", llm_supervisor::cli::run(cli))
 }

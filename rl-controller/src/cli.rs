@@ -6,6 +6,7 @@ use std::time::Duration;
 use anyhow::{Context, bail};
 use clap::{Parser, Subcommand};
 use ipc_types::ServiceNames;
+use ipc_types::exit::{self, Classify};
 use ipc_types::logging::LogFormat;
 
 use std::path::PathBuf;
@@ -29,7 +30,8 @@ use crate::skeleton;
 ///   rl-controller --plant sysfs --config /etc/astrea/controller.toml --checkpoint-dir /var/lib/astrea
 ///
 /// On SIGTERM or SIGINT it finishes the current period, writes a checkpoint and exits 0.
-/// Exit codes: 0 stopped cleanly, 1 error (message on stderr), 2 bad command line.
+/// Exit codes: 0 stopped cleanly (or --hours done), 1 the run failed (message on stderr),
+/// 2 bad command line or config, 3 a directory it needs cannot be written.
 #[derive(Debug, Parser)]
 #[command(
     name = "rl-controller",
@@ -125,6 +127,12 @@ pub struct Cli {
     /// Skeleton: stop after this many applied α decisions.
     #[arg(long)]
     pub exit_after_decisions: Option<u64>,
+
+    /// Check the command line and the config files (every key and value, the checkpoint
+    /// directory's writability) as a run would, print `ok` and exit: 0 usable, 2 bad
+    /// setting, 3 unavailable directory. Nothing starts. `astrea run --check` asks this.
+    #[arg(long)]
+    pub check_config: bool,
 
     /// A subcommand instead of the controller itself.
     #[command(subcommand)]
@@ -239,45 +247,68 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         }
         None => {}
     }
-    let names = ServiceNames::new(&cli.prefix)?;
+    let prepared = prepare(&cli)?;
+    if cli.check_config {
+        println!("rl-controller: configuration ok");
+        return Ok(ExitCode::SUCCESS);
+    }
+    match prepared {
+        Prepared::Skeleton(cfg) => {
+            skeleton::run(&cfg)?;
+        }
+        Prepared::Loop(cfg, spec) => {
+            if let Some(dir) = &cfg.checkpoint_dir {
+                prove_writable(dir, true).unavailable()?;
+            }
+            let report = control::run(&cfg, &spec)?;
+            if cli.json {
+                println!("{}", serde_json::to_string(&report)?);
+            }
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// What the command line asks for, checked.
+enum Prepared {
+    Skeleton(skeleton::SkeletonConfig),
+    Loop(Box<ControlConfig>, PlantSpec),
+}
+
+/// Every check of the command line and the config files, before anything starts: errors of
+/// the settings are [`ExitClass::Usage`](ipc_types::exit::ExitClass), a checkpoint directory
+/// that cannot be written is unavailable. `--check-config` stops after this.
+fn prepare(cli: &Cli) -> anyhow::Result<Prepared> {
+    let names = ServiceNames::new(&cli.prefix).usage()?;
     let mut file = match &cli.config {
-        Some(path) => FileConfig::load(path)?,
+        Some(path) => FileConfig::load(path).usage()?,
         None => FileConfig::default(),
     };
     if let Some(a) = cli.alpha_semantics {
         file.procedure.alpha = a;
     }
-    if let Some(t) = file.procedure.cooldown_min_s
-        && !(t.is_finite() && t >= 0.0)
-    {
-        bail!("[procedure] cooldown_min_s must be a number of seconds >= 0 (got {t})");
-    }
-    if let Some(t) = file.procedure.control_period_s
-        && !(t.is_finite() && t > 0.0)
-    {
-        bail!("[procedure] control_period_s must be a positive number of seconds (got {t})");
-    }
     if file.procedure.control_period_s.is_some() && cli.plant == PlantKind::Sysfs {
-        bail!(
-            "[procedure] control_period_s is for the simulated plant; on --plant sysfs set [sysfs] control_period_s"
-        );
+        return Err(exit::usage(
+            "[procedure] control_period_s is for the simulated plant; on --plant sysfs set [sysfs] control_period_s",
+        ));
     }
     if let (AlphaSemantics::Fixed(a), AlphaMode::Supervised) = (file.procedure.alpha, cli.mode) {
-        bail!(
+        return Err(exit::usage(format!(
             "α semantics fixed:{a} fixes α for the whole run, so there is no supervisor to take decisions from: use --mode auto"
-        );
+        )));
+    }
+    if let Some(dir) = &cli.checkpoint_dir {
+        prove_writable(dir, false).unavailable()?;
     }
     if cli.skeleton {
-        let cfg = skeleton::SkeletonConfig {
+        return Ok(Prepared::Skeleton(skeleton::SkeletonConfig {
             names,
             summary_interval: Duration::from_millis(cli.summary_interval_ms),
             period: Duration::from_millis(cli.period_ms),
             alpha_min: file.sac.alpha_min,
             alpha_max: file.sac.alpha_max,
             exit_after_decisions: cli.exit_after_decisions,
-        };
-        skeleton::run(&cfg)?;
-        return Ok(ExitCode::SUCCESS);
+        }));
     }
     let spec = match cli.plant {
         PlantKind::Sim => {
@@ -286,58 +317,100 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 ScenarioArg::Iss => Scenario::Iss,
             };
             let mut sim = match &file.plant_config {
-                Some(path) => SimConfig::from_toml_file(path, scenario)?,
+                Some(path) => SimConfig::from_toml_file(path, scenario).usage()?,
                 None => SimConfig::preset(scenario),
             };
             file.procedure.plant().apply_to(&mut sim);
             PlantSpec::Sim(Box::new(sim))
         }
         PlantKind::Sysfs => PlantSpec::Sysfs(file.sysfs.clone().ok_or_else(|| {
-            anyhow::anyhow!("--plant sysfs needs a [sysfs] section in --config (see rl-controller/config/controller.toml)")
+            exit::usage("--plant sysfs needs a [sysfs] section in --config (see rl-controller/config/controller.toml)")
         })?),
     };
     let period_s = match &spec {
         PlantSpec::Sim(c) => c.control_period_s,
         PlantSpec::Sysfs(c) => c.control_period_s,
     };
-    if let Some(h) = cli.hours
-        && !(h.is_finite() && h > 0.0)
-    {
-        bail!("--hours must be a positive number (got {h})");
-    }
-    if !(cli.record_every_s.is_finite() && cli.record_every_s > 0.0) {
-        bail!(
-            "--record-every-s must be a positive number (got {})",
-            cli.record_every_s
-        );
-    }
-    if let Some(w) = cli.window_min
-        && !(w.is_finite() && w > 0.0)
-    {
-        bail!("--window-min must be a positive number (got {w})");
-    }
-    let cfg = ControlConfig {
-        names,
-        mode: cli.mode,
-        speed: cli.speed,
-        seed: cli.seed,
-        checkpoint_dir: cli.checkpoint_dir.clone(),
-        max_steps: cli.hours.map(|h| (h * 3600.0 / period_s).round() as u64),
-        timing: AlphaTiming {
-            latency: cli.latency,
-            window_s: cli.window_min.map(|m| m * 60.0),
-        },
-        file,
-        record: cli.record.clone().map(|dir| RecordConfig {
-            dir,
-            telemetry_every_s: cli.record_every_s,
-        }),
+    let positive = |flag: &str, unit: &str, v: f64| {
+        if v.is_finite() && v > 0.0 {
+            Ok(())
+        } else {
+            Err(exit::usage(format!(
+                "{flag} must be a positive number of {unit} (got {v})"
+            )))
+        }
     };
-    let report = control::run(&cfg, &spec)?;
-    if cli.json {
-        println!("{}", serde_json::to_string(&report)?);
+    if let Some(h) = cli.hours {
+        positive("--hours", "hours", h)?;
     }
-    Ok(ExitCode::SUCCESS)
+    positive("--record-every-s", "seconds", cli.record_every_s)?;
+    if let Some(w) = cli.window_min {
+        positive("--window-min", "minutes", w)?;
+    }
+    Ok(Prepared::Loop(
+        Box::new(ControlConfig {
+            names,
+            mode: cli.mode,
+            speed: cli.speed,
+            seed: cli.seed,
+            checkpoint_dir: cli.checkpoint_dir.clone(),
+            max_steps: cli.hours.map(|h| (h * 3600.0 / period_s).round() as u64),
+            timing: AlphaTiming {
+                latency: cli.latency,
+                window_s: cli.window_min.map(|m| m * 60.0),
+            },
+            file,
+            record: cli.record.clone().map(|dir| RecordConfig {
+                dir,
+                telemetry_every_s: cli.record_every_s,
+            }),
+        }),
+        spec,
+    ))
+}
+
+/// Proves that checkpoints can be written under `dir` before the first step, so that a run
+/// does not learn for an hour and then die at its first checkpoint. With `create`, `dir` is
+/// created and a probe file written and removed in it; without, the directory (or, if it does
+/// not exist yet, its nearest existing parent) is probed, and nothing is left behind.
+fn prove_writable(dir: &std::path::Path, create: bool) -> anyhow::Result<()> {
+    let target = if create {
+        std::fs::create_dir_all(dir).with_context(|| {
+            format!(
+                "--checkpoint-dir {}: cannot create the directory",
+                dir.display()
+            )
+        })?;
+        dir.to_path_buf()
+    } else {
+        let mut d = dir.to_path_buf();
+        while !d.exists() {
+            match d.parent() {
+                Some(p) if !p.as_os_str().is_empty() => d = p.to_path_buf(),
+                _ => {
+                    d = PathBuf::from(".");
+                    break;
+                }
+            }
+        }
+        if !d.is_dir() {
+            bail!(
+                "--checkpoint-dir {}: {} is not a directory",
+                dir.display(),
+                d.display()
+            );
+        }
+        d
+    };
+    tempfile::NamedTempFile::new_in(&target)
+        .map(drop)
+        .with_context(|| {
+            format!(
+                "--checkpoint-dir {}: cannot write in {} (checkpoints need a writable directory)",
+                dir.display(),
+                target.display()
+            )
+        })
 }
 
 fn run_bench(b: BenchCommand) -> anyhow::Result<()> {
@@ -397,10 +470,12 @@ fn run_bench(b: BenchCommand) -> anyhow::Result<()> {
             json,
         } => {
             if transitions.is_empty() || transitions.contains(&0) {
-                bail!("--transitions needs ring sizes of at least 1 (got {transitions:?})");
+                return Err(exit::usage(format!(
+                    "--transitions needs ring sizes of at least 1 (got {transitions:?})"
+                )));
             }
             if real_time_s > 0 && every == 0 {
-                bail!("--every must be at least 1 period");
+                return Err(exit::usage("--every must be at least 1 period"));
             }
             let tmp = tempfile::tempdir().context("creating a temporary directory")?;
             let dir = dir.unwrap_or_else(|| tmp.path().to_path_buf());

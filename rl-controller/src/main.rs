@@ -6,11 +6,5 @@ use clap::Parser;
 
 fn main() -> ExitCode {
     let cli = rl_controller::cli::Cli::parse();
-    match rl_controller::cli::run(cli) {
-        Ok(code) => code,
-        Err(err) => {
-            eprintln!("rl-controller: error: {err:#}");
-            ExitCode::FAILURE
-        }
-    }
+    ipc_types::exit::finish("rl-controller", rl_controller::cli::run(cli))
 }

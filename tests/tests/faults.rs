@@ -34,7 +34,7 @@ impl Run {
     /// Writes the config (`supervisor` and `restart` are TOML table bodies) and starts
     /// `astrea run`.
     fn start(test: &str, supervisor: &str, restart: &str) -> Self {
-        Self::start_with(test, "cpus = []\n", supervisor, restart)
+        Self::start_with(test, "cpus = \"any\"\n", supervisor, restart)
     }
 
     fn start_with(test: &str, controller: &str, supervisor: &str, restart: &str) -> Self {
@@ -75,7 +75,7 @@ nice = 0
 heartbeat_timeout_s = 10.0
 {controller}
 [supervisor]
-cpus = []
+cpus = "any"
 nice = 0
 {supervisor}
 [restart]
@@ -514,7 +514,7 @@ fn the_launcher_speaks_sd_notify_ready_watchdog_stopping() {
     let mut run = Run::start_in(
         dir,
         "notify",
-        "cpus = []\n",
+        "cpus = \"any\"\n",
         &file,
         "backend = \"mock\"\nwindow_min = 2.0\n",
         "initial_delay_s = 0.2\n",
@@ -641,7 +641,7 @@ impl Twin {
         Run::start_in(
             dir,
             name,
-            "plant = \"sysfs\"\ncpus = []\n",
+            "plant = \"sysfs\"\ncpus = \"any\"\n",
             &controller_file,
             "backend = \"mock\"\nwindow_min = 0.1\n",
             &format!("initial_delay_s = 8.0\n{failsafe}"),
@@ -927,7 +927,7 @@ fn a_dead_sysfs_controller_gets_the_failsafe_state_before_its_restart() {
     let mut run = Run::start_in(
         dir,
         "failsafe",
-        "plant = \"sysfs\"\ncpus = []\n",
+        "plant = \"sysfs\"\ncpus = \"any\"\n",
         &controller_file,
         "enabled = false\n",
         &format!("initial_delay_s = 0.2\n{failsafe}"),
@@ -980,27 +980,31 @@ fn services_of(prefix: &str) -> Vec<PathBuf> {
         .unwrap_or_default()
 }
 
-/// A bad config file: one clear error, exit code 3, nothing started.
+/// A bad config file: one clear error, exit code 2 for a bad key or value and 3 for what the
+/// machine lacks (a CPU, the model), nothing started.
 #[test]
 fn a_bad_config_is_one_error_before_anything_starts() {
     let dir = tempfile::tempdir().unwrap();
     let cases = [
-        ("[controller]\nnicenes = 1\n", "nicenes"),
-        ("[controller]\ncpus = [4000]\n", "CPU 4000"),
+        ("[controller]\nnicenes = 1\n", "nicenes", 2),
+        ("[controller]\ncpus = [4000]\n", "CPU 4000", 3),
         (
             "[supervisor]\nbackend = \"llama\"\nmodel = \"/nonexistent/m.gguf\"\n",
             "/nonexistent/m.gguf",
+            3,
         ),
         (
             "[controller]\nmode = \"supervized\"\n",
             "controller.mode = \"supervized\" is not one of: auto, supervised",
+            2,
         ),
         (
-            "[controller]\ncpus = []\nstartup_timeout_s = 0.0\n",
+            "[controller]\ncpus = \"any\"\nstartup_timeout_s = 0.0\n",
             "controller.startup_timeout_s: ",
+            2,
         ),
     ];
-    for (i, (body, needle)) in cases.iter().enumerate() {
+    for (i, (body, needle, code)) in cases.iter().enumerate() {
         let logs = dir.path().join(format!("logs-{i}"));
         let path = dir.path().join(format!("bad-{i}.toml"));
         std::fs::write(
@@ -1017,13 +1021,13 @@ fn a_bad_config_is_one_error_before_anything_starts() {
             .output()
             .unwrap();
         let stderr = String::from_utf8_lossy(&out.stderr);
-        assert_eq!(out.status.code(), Some(3), "{body}: {stderr}");
+        assert_eq!(out.status.code(), Some(*code), "{body}: {stderr}");
         assert!(stderr.contains(needle), "{body}: {stderr}");
         assert!(!logs.exists(), "{body}: something was started");
     }
 }
 
-/// `astrea run --check` on a misspelt value: exit code 3, and one message naming the file, the
+/// `astrea run --check` on a misspelt value: exit code 2, and one message naming the file, the
 /// key, the value and the values allowed.
 #[test]
 fn check_refuses_a_misspelt_mode_naming_the_file_the_key_and_the_allowed_values() {
@@ -1042,7 +1046,7 @@ fn check_refuses_a_misspelt_mode_naming_the_file_the_key_and_the_allowed_values(
         .output()
         .unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(3), "{stderr}");
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
     assert!(
         out.stdout.is_empty(),
         "{}",

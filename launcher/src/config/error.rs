@@ -103,6 +103,19 @@ pub enum ConfigError {
     Prefix(#[from] ipc_types::services::ServicePrefixError),
 }
 
+impl ConfigError {
+    /// The exit code (`ipc_types::exit`): what the machine lacks (a CPU, a binary, the model)
+    /// is unavailable (3), everything else a bad configuration (2).
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            Self::NoSuchCpu { .. } | Self::MissingModel { .. } | Self::MissingBinary { .. } => {
+                ipc_types::exit::UNAVAILABLE
+            }
+            _ => ipc_types::exit::USAGE,
+        }
+    }
+}
+
 /// Where in the document a toml error points.
 enum Spot {
     /// At a key (e.g. an unknown one).

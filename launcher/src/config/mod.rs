@@ -75,7 +75,7 @@ impl Default for Config {
 /// Where and how a child runs: CPUs, priority, environment, liveness.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Placement {
-    /// CPUs the child is pinned to (empty: not pinned).
+    /// CPUs the child is pinned to (empty: not pinned, `"any"` in the file).
     pub cpus: Vec<usize>,
     /// Nice value, -20 (favoured) to 19.
     pub nice: i32,
@@ -114,7 +114,9 @@ pub struct ControllerConfig {
     pub latency: Option<Latency>,
     /// Further arguments passed verbatim. Default `[]`.
     pub extra_args: Vec<String>,
-    /// CPUs to pin to. Default `[0]` (the paper pins ASTREA to core 0).
+    /// CPUs to pin to, at least one, or `"any"` (not pinned). Default `[0]` (the paper pins
+    /// ASTREA to core 0).
+    #[serde(deserialize_with = "values::cpus")]
     pub cpus: Vec<usize>,
     /// Nice value. Default -10 (wins core 0 against the supervisor).
     pub nice: i32,
@@ -158,14 +160,15 @@ pub struct SupervisorConfig {
     pub enabled: bool,
     /// `"llama"`, `"rules"` or `"mock"`. Default `"llama"`.
     pub backend: Backend,
-    /// GGUF file (llama only; checked to exist). Default
+    /// GGUF file (llama only; checked by `llm-supervisor --check-config`: present, GGUF). Default
     /// `"models/SmolLM2-135M-Instruct.Q4_1.gguf"`.
     pub model: PathBuf,
     /// Window, minutes of mission time. Default 15 (the ISS short cycle; one orbit is 90).
     pub window_min: f64,
     /// Further arguments passed verbatim (e.g. `["--mock-script", "increase:0.5"]`). Default `[]`.
     pub extra_args: Vec<String>,
-    /// CPUs to pin to. Default `[0]`.
+    /// CPUs to pin to, at least one, or `"any"` (not pinned). Default `[0]`.
+    #[serde(deserialize_with = "values::cpus")]
     pub cpus: Vec<usize>,
     /// Nice value. Default 10 (yields core 0 to the controller).
     pub nice: i32,
@@ -326,11 +329,8 @@ impl Config {
             check_cpus("supervisor.cpus", &self.supervisor.cpus)?;
             check_placement("supervisor", &self.supervisor.placement())?;
             check_binary(bin_dir, "llm-supervisor")?;
-            if self.supervisor.backend == Backend::Llama && !self.supervisor.model.is_file() {
-                return Err(ConfigError::MissingModel {
-                    path: self.supervisor.model.clone(),
-                });
-            }
+            // The model file is the supervisor's to judge (`llm-supervisor --check-config`,
+            // asked by `astrea run` after this check): one code path decides what loads.
             if !(self.supervisor.window_min.is_finite() && self.supervisor.window_min > 0.0) {
                 return Err(invalid("supervisor.window_min", "must be > 0"));
             }

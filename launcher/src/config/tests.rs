@@ -149,7 +149,7 @@ fn each_typed_setting_refuses_an_unknown_value_with_the_key_and_the_allowed_valu
         (
             "[supervisor]\nbackend = \"gpt\"",
             "supervisor.backend = \"gpt\"",
-            "llama, rules, mock",
+            "llama, rules, mock, random",
         ),
     ];
     for (text, key_value, allowed) in cases {
@@ -304,15 +304,6 @@ fn a_cpu_that_does_not_exist_is_refused() {
 }
 
 #[test]
-fn a_missing_model_is_refused() {
-    let b = bins();
-    let c = parse("[supervisor]\nmodel = \"/nonexistent.gguf\"\n").unwrap();
-    let err = c.validate(&[0], b.path()).unwrap_err();
-    assert!(matches!(err, ConfigError::MissingModel { .. }), "{err}");
-    assert!(err.to_string().contains("/nonexistent.gguf"));
-}
-
-#[test]
 fn a_mock_supervisor_needs_no_model_and_a_bad_nice_is_refused() {
     let b = bins();
     let c = parse("[supervisor]\nbackend = \"mock\"\nmodel = \"/nonexistent\"\n").unwrap();
@@ -374,4 +365,20 @@ fn args_carry_the_settings() {
     assert!(a.ends_with(&["--hours".to_owned(), "1".to_owned()]));
     let s = c.supervisor.args();
     assert!(s.windows(2).any(|w| w[0] == "--model"));
+}
+
+#[test]
+fn an_empty_cpu_list_is_refused_and_any_means_not_pinned() {
+    let err = parse("[controller]\ncpus = []\n").unwrap_err();
+    assert_eq!(err.exit_code(), ipc_types::exit::USAGE);
+    assert!(
+        err.to_string().contains(
+            "controller.cpus = [] is not one of: a non-empty list of CPUs such as [0], \"any\" (not pinned)"
+        ),
+        "{err}"
+    );
+    assert!(parse("[supervisor]\ncpus = \"all\"\n").is_err());
+    let c = parse("[controller]\ncpus = \"any\"\n[supervisor]\ncpus = [1, 0]\n").unwrap();
+    assert!(c.controller.cpus.is_empty());
+    assert_eq!(c.supervisor.cpus, vec![1, 0]);
 }

@@ -135,6 +135,8 @@ choice! {
         Rules => "rules",
         /// Scripted decisions (tests, fault injection).
         Mock => "mock",
+        /// A uniformly random tool and α: the content-free control.
+        Random => "random",
     }
 }
 
@@ -278,5 +280,43 @@ impl<'de> Deserialize<'de> for Latency {
             }
         }
         d.deserialize_str(V)
+    }
+}
+
+/// `controller.cpus`, `supervisor.cpus`: a non-empty list of CPUs, or `"any"` for a child that
+/// is not pinned (the tests on a small machine). An empty list is refused: it reads as "no
+/// CPU" and would silently mean "any".
+pub(super) fn cpus<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<usize>, D::Error> {
+    d.deserialize_any(CpusVisitor)
+}
+
+const CPUS_ALLOWED: &str = "a non-empty list of CPUs such as [0], \"any\" (not pinned)";
+
+struct CpusVisitor;
+
+impl<'de> Visitor<'de> for CpusVisitor {
+    type Value = Vec<usize>;
+
+    fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{IS_NOT_ONE_OF}{CPUS_ALLOWED}")
+    }
+
+    fn visit_str<E: de::Error>(self, v: &str) -> Result<Self::Value, E> {
+        if v == "any" {
+            Ok(Vec::new())
+        } else {
+            Err(E::custom(format!("{IS_NOT_ONE_OF}{CPUS_ALLOWED}")))
+        }
+    }
+
+    fn visit_seq<A: de::SeqAccess<'de>>(self, mut seq: A) -> Result<Self::Value, A::Error> {
+        let mut v = Vec::new();
+        while let Some(cpu) = seq.next_element::<usize>()? {
+            v.push(cpu);
+        }
+        if v.is_empty() {
+            return Err(de::Error::custom(format!("{IS_NOT_ONE_OF}{CPUS_ALLOWED}")));
+        }
+        Ok(v)
     }
 }

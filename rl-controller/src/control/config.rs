@@ -180,14 +180,64 @@ impl Default for LoopConfig {
 }
 
 impl FileConfig {
-    /// Reads and checks a config file.
+    /// Reads and checks a config file; every error names the file, and a bad value its key,
+    /// the value and what is allowed.
     pub fn load(path: &Path) -> anyhow::Result<Self> {
         let text = std::fs::read_to_string(path)
             .map_err(|e| anyhow::anyhow!("cannot read config {}: {e}", path.display()))?;
-        let cfg: Self =
-            toml::from_str(&text).map_err(|e| anyhow::anyhow!("config {}: {e}", path.display()))?;
-        cfg.sac.validate()?;
+        let cfg: Self = toml::from_str(&text).map_err(|e| {
+            // One line: toml's message (it names the key and what is allowed) and where.
+            let at = e.span().map_or(String::new(), |span| {
+                let before = &text[..span.start.min(text.len())];
+                let line = before.matches('\n').count() + 1;
+                let column = before.len() - before.rfind('\n').map_or(0, |i| i + 1) + 1;
+                format!(" (line {line}, column {column})")
+            });
+            anyhow::anyhow!(
+                "config {}: {}{at}",
+                path.display(),
+                e.message().trim().replace('\n', " ")
+            )
+        })?;
+        cfg.validate()
+            .map_err(|e| anyhow::anyhow!("config {}: {e}", path.display()))?;
         Ok(cfg)
+    }
+
+    /// Checks every value the types alone do not bound (a default config passes).
+    pub fn validate(&self) -> anyhow::Result<()> {
+        use anyhow::bail;
+        self.sac.validate()?;
+        let a = self.action.offline_below;
+        if !(a.is_finite() && (-1.0..1.0).contains(&a)) {
+            bail!(
+                "[action] offline_below = {a}: must lie in [-1, 1) (the policy's outputs span \
+                 [-1, 1]; -1 never takes a core offline, a value of 1 or more would keep every core offline)"
+            );
+        }
+        let c = &self.control;
+        if c.checkpoint_every_steps == 0 {
+            bail!("[control] checkpoint_every_steps = 0: must be at least 1 step");
+        }
+        for (key, v) in [
+            ("alpha_wait_max_s", c.alpha_wait_max_s),
+            ("supervisor_stale_s", c.supervisor_stale_s),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                bail!("[control] {key} = {v}: must be a positive number of seconds");
+            }
+        }
+        if let Some(t) = self.procedure.cooldown_min_s
+            && !(t.is_finite() && t >= 0.0)
+        {
+            bail!("[procedure] cooldown_min_s = {t}: must be a number of seconds >= 0");
+        }
+        if let Some(t) = self.procedure.control_period_s
+            && !(t.is_finite() && t > 0.0)
+        {
+            bail!("[procedure] control_period_s = {t}: must be a positive number of seconds");
+        }
+        Ok(())
     }
 }
 

@@ -1,0 +1,136 @@
+//! The exit codes every ASTREA binary ends with, one table for `astrea`, `rl-controller`,
+//! `llm-supervisor`, `astrea-lab` and `astrea-top` (README, "Exit codes"):
+//!
+//! | code | meaning |
+//! |------|---------|
+//! | 0    | done, or stopped cleanly on SIGTERM/SIGINT where stopping is the normal end (a service) |
+//! | 1    | a run that failed (at run time, after it started) |
+//! | 2    | bad command line or configuration: nothing was started |
+//! | 3    | a resource is unavailable: model file, CPU, directory, binary; nothing was started |
+//! | 130  | interrupted (SIGINT/SIGTERM) before a finite job finished; its finished parts are kept |
+//!
+//! An error carries its class by being wrapped in an [`ExitError`] (the [`Classify`] methods
+//! do it); an error that is not wrapped is a run that failed. [`finish`] is every `main`'s
+//! last line: it prints `program: error: …` once and returns the code.
+
+use std::process::ExitCode;
+
+/// Done.
+pub const OK: u8 = 0;
+/// A run that failed after it started.
+pub const FAILED: u8 = 1;
+/// Bad command line or configuration (clap's own code for a bad command line).
+pub const USAGE: u8 = 2;
+/// A resource is unavailable: model, CPU, directory, binary.
+pub const UNAVAILABLE: u8 = 3;
+/// Interrupted by SIGINT or SIGTERM before a finite job finished (128 + SIGINT).
+pub const INTERRUPTED: u8 = 130;
+
+/// The class of an error, which decides the exit code.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ExitClass {
+    /// Bad command line or configuration: [`USAGE`].
+    Usage,
+    /// A resource is unavailable: [`UNAVAILABLE`].
+    Unavailable,
+}
+
+impl ExitClass {
+    /// The exit code of this class.
+    pub fn code(self) -> u8 {
+        match self {
+            Self::Usage => USAGE,
+            Self::Unavailable => UNAVAILABLE,
+        }
+    }
+}
+
+/// An error with the class that decides its exit code. Its message is the wrapped error's.
+#[derive(Debug)]
+pub struct ExitError {
+    /// The class.
+    pub class: ExitClass,
+    /// What went wrong.
+    pub error: anyhow::Error,
+}
+
+impl std::fmt::Display for ExitError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if f.alternate() {
+            write!(f, "{:#}", self.error)
+        } else {
+            write!(f, "{}", self.error)
+        }
+    }
+}
+
+impl std::error::Error for ExitError {}
+
+/// Marks an error (or the error of a result) with its class.
+pub trait Classify<T> {
+    /// A bad command line or configuration (exit 2).
+    fn usage(self) -> anyhow::Result<T>;
+    /// An unavailable resource (exit 3).
+    fn unavailable(self) -> anyhow::Result<T>;
+}
+
+impl<T, E: Into<anyhow::Error>> Classify<T> for Result<T, E> {
+    fn usage(self) -> anyhow::Result<T> {
+        self.map_err(|e| classified(ExitClass::Usage, e.into()))
+    }
+    fn unavailable(self) -> anyhow::Result<T> {
+        self.map_err(|e| classified(ExitClass::Unavailable, e.into()))
+    }
+}
+
+/// `error` marked with `class`.
+pub fn classified(class: ExitClass, error: anyhow::Error) -> anyhow::Error {
+    anyhow::Error::new(ExitError { class, error })
+}
+
+/// A bad command line or configuration, from a message.
+pub fn usage(message: impl std::fmt::Display) -> anyhow::Error {
+    classified(ExitClass::Usage, anyhow::anyhow!("{message}"))
+}
+
+/// An unavailable resource, from a message.
+pub fn unavailable(message: impl std::fmt::Display) -> anyhow::Error {
+    classified(ExitClass::Unavailable, anyhow::anyhow!("{message}"))
+}
+
+/// The exit code of an error: its class's, or [`FAILED`] when it has none. A class found
+/// anywhere in the chain counts (context added above it does not hide it).
+pub fn code_of(error: &anyhow::Error) -> u8 {
+    error
+        .chain()
+        .find_map(|e| e.downcast_ref::<ExitError>())
+        .map_or(FAILED, |e| e.class.code())
+}
+
+/// What every `main` ends with: the code of `Ok`, or `program: error: <message>` on stderr
+/// (once, with its causes) and the error's code.
+pub fn finish(program: &str, result: anyhow::Result<ExitCode>) -> ExitCode {
+    match result {
+        Ok(code) => code,
+        Err(err) => {
+            eprintln!("{program}: error: {err:#}");
+            ExitCode::from(code_of(&err))
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use anyhow::Context;
+
+    #[test]
+    fn a_class_survives_context_and_an_unclassified_error_is_a_failed_run() {
+        let usage: anyhow::Result<()> = Err(std::io::Error::other("bad")).usage();
+        let usage = usage.context("reading the config").unwrap_err();
+        assert_eq!(code_of(&usage), USAGE);
+        assert_eq!(format!("{usage:#}"), "reading the config: bad");
+        assert_eq!(code_of(&unavailable("no model")), UNAVAILABLE);
+        assert_eq!(code_of(&anyhow::anyhow!("the run died")), FAILED);
+    }
+}

@@ -83,8 +83,12 @@ impl<T, E: Into<anyhow::Error>> Classify<T> for Result<T, E> {
     }
 }
 
-/// `error` marked with `class`.
+/// `error` marked with `class`; an error that already has a class keeps it (a missing model
+/// found while checking the command line stays unavailable).
 pub fn classified(class: ExitClass, error: anyhow::Error) -> anyhow::Error {
+    if error.chain().any(|e| e.is::<ExitError>()) {
+        return error;
+    }
     anyhow::Error::new(ExitError { class, error })
 }
 
@@ -132,5 +136,7 @@ mod tests {
         assert_eq!(format!("{usage:#}"), "reading the config: bad");
         assert_eq!(code_of(&unavailable("no model")), UNAVAILABLE);
         assert_eq!(code_of(&anyhow::anyhow!("the run died")), FAILED);
+        let kept: anyhow::Result<()> = Err(unavailable("no model")).usage();
+        assert_eq!(code_of(&kept.unwrap_err()), UNAVAILABLE);
     }
 }

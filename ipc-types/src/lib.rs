@@ -29,6 +29,8 @@ pub mod heartbeat;
 pub mod latency;
 #[cfg(feature = "logging")]
 pub mod logging;
+#[cfg(feature = "logging")]
+pub mod paths;
 pub mod receive;
 pub mod services;
 pub mod summary;

@@ -204,10 +204,10 @@ fn plan_for(c: &Candidate, scenario: ExpScenario, seed: u64, hours: f64) -> Plan
 /// Runs the calibration; see `astrea calibrate --help`.
 pub fn run(a: &CalibrateArgs) -> anyhow::Result<ExitCode> {
     if !(a.hours.is_finite() && a.hours > 0.0) {
-        anyhow::bail!(
+        return Err(ipc_types::exit::usage(format!(
             "--hours must be a positive number of hours (got {})",
             a.hours
-        );
+        )));
     }
     let runs_dir = exec::runs_dir_for(&a.out, a.runs_dir.as_deref());
     let mut specs: Vec<(String, RunSpec)> = Vec::new();

@@ -66,7 +66,7 @@ pub enum Command {
         #[arg(long, default_value = "results/demo")]
         out: PathBuf,
         /// The GGUF model.
-        #[arg(long, default_value = "models/SmolLM2-135M-Instruct.Q4_1.gguf")]
+        #[arg(long, default_value_os_t = ipc_types::paths::default_model())]
         model: PathBuf,
     },
 }
@@ -119,6 +119,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             jobs: None,
             out: Some(out),
             runs_dir: None,
+            replace: false,
         }),
     }
 }

@@ -362,6 +362,38 @@ pub struct Results {
     /// stored: procedure v1).
     #[serde(default, skip_serializing_if = "thermal_plant::PlantProcedure::is_v1")]
     pub procedure_options: thermal_plant::PlantProcedure,
+    /// How the experiment was made (absent in results made before it was recorded).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub provenance: Option<Provenance>,
+}
+
+/// How an experiment's results were made: enough to make them again.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Provenance {
+    /// The command line, as typed (program name first).
+    pub command: Vec<String>,
+    /// The version of ASTREA.
+    pub version: String,
+    /// The commit the binaries were built from, `-dirty` with uncommitted changes (absent
+    /// when built outside a git checkout).
+    pub commit: Option<String>,
+    /// When the experiment finished, UTC, RFC 3339.
+    pub date: String,
+}
+
+impl Provenance {
+    /// This process's.
+    pub fn now() -> Self {
+        let date = time::OffsetDateTime::now_utc()
+            .format(&time::format_description::well_known::Rfc3339)
+            .unwrap_or_default();
+        Self {
+            command: std::env::args().collect(),
+            version: env!("CARGO_PKG_VERSION").to_owned(),
+            commit: option_env!("ASTREA_COMMIT").map(str::to_owned),
+            date,
+        }
+    }
 }
 
 /// First-4-hours statistics of both arms.
@@ -409,6 +441,8 @@ pub struct Meta {
     pub procedure: Option<String>,
     /// The plant's procedure options.
     pub procedure_options: thermal_plant::PlantProcedure,
+    /// How the experiment was made.
+    pub provenance: Option<Provenance>,
 }
 
 impl Results {
@@ -441,6 +475,7 @@ impl Results {
             alpha_semantics: meta.alpha_semantics,
             procedure: meta.procedure,
             procedure_options: meta.procedure_options,
+            provenance: meta.provenance,
         }
     }
 
@@ -459,6 +494,7 @@ impl Results {
             alpha_semantics: self.alpha_semantics.clone(),
             procedure: self.procedure.clone(),
             procedure_options: self.procedure_options,
+            provenance: self.provenance.clone(),
         }
     }
 }

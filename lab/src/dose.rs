@@ -128,18 +128,20 @@ fn spec_for(
 /// Runs the dose-response; see `astrea dose-response --help`.
 pub fn run(a: &DoseArgs) -> anyhow::Result<ExitCode> {
     if !(a.hours.is_finite() && a.hours > 0.0) {
-        bail!(
+        return Err(ipc_types::exit::usage(format!(
             "--hours must be a positive number of hours (got {})",
             a.hours
-        );
+        )));
     }
     if let Some(x) = a.alphas.iter().find(|x| !(x.is_finite() && **x > 0.0)) {
-        bail!("--alphas must be positive numbers (got {x})");
+        return Err(ipc_types::exit::usage(format!(
+            "--alphas must be positive numbers (got {x})"
+        )));
     }
     let runs_dir = exec::runs_dir_for(&a.out, a.runs_dir.as_deref());
     let mut specs: Vec<(Option<f64>, RunSpec)> = Vec::new();
     for plant in &a.plants {
-        let p = scenario(plant)?;
+        let p = ipc_types::exit::Classify::usage(scenario(plant))?;
         for &seed in &a.seeds {
             for alpha in std::iter::once(None).chain(a.alphas.iter().copied().map(Some)) {
                 specs.push((alpha, spec_for(a, p, seed, alpha, &runs_dir)?));

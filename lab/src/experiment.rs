@@ -14,6 +14,7 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 use anyhow::{Context, bail};
+use ipc_types::exit::Classify;
 use ipc_types::latency::LatencyModel;
 use tracing::{info, warn};
 
@@ -42,14 +43,15 @@ pub struct ExperimentArgs {
     #[arg(long, value_enum, default_value_t = SupervisorKind::Llm)]
     pub supervisor: SupervisorKind,
     /// GGUF model for `--supervisor llm`.
-    #[arg(long, default_value = "models/SmolLM2-135M-Instruct.Q4_1.gguf")]
+    #[arg(long, default_value_os_t = ipc_types::paths::default_model())]
     pub model: PathBuf,
     /// When a decision takes effect: real (measured × speed), fixed:<s>, scale:<k> or paper
     /// (the 13 latencies measured in flight). A modelled latency makes runs reproducible.
     #[arg(long, default_value = "paper")]
     pub latency: String,
-    /// The supervisor's window in minutes of mission time (default: the scenario's).
-    #[arg(long)]
+    /// The supervisor's window in minutes of mission time (default: the scenario's; `--window`
+    /// is the old spelling).
+    #[arg(long = "window-min", visible_alias = "window")]
     pub window: Option<f64>,
     /// Simulation speed: max, or simulated seconds per wall second.
     #[arg(long, default_value = "max")]
@@ -73,6 +75,11 @@ pub struct ExperimentArgs {
     /// The run store (default: `runs` next to the output directory).
     #[arg(long)]
     pub runs_dir: Option<PathBuf>,
+    /// Let this experiment's results replace those of another experiment in --out (without it,
+    /// an --out whose results.json describes other settings is refused; the same settings
+    /// resume).
+    #[arg(long)]
+    pub replace: bool,
 }
 
 /// The plant's procedure options on the command line (both arms; docs/plant.md). The
@@ -168,7 +175,7 @@ pub fn check(a: &ExperimentArgs) -> anyhow::Result<(Plan, PathBuf, PathBuf)> {
     }
     let window_min = a.window.unwrap_or_else(|| a.scenario.default_window_min());
     if !(window_min.is_finite() && window_min > 0.0) {
-        bail!("--window must be a positive number of minutes (got {window_min})");
+        bail!("--window-min must be a positive number of minutes (got {window_min})");
     }
     let latency: LatencyModel = a.latency.parse()?;
     let speed_ok = a.speed == "max"
@@ -198,10 +205,11 @@ pub fn check(a: &ExperimentArgs) -> anyhow::Result<(Plan, PathBuf, PathBuf)> {
     let procedure = a.procedure.resolve()?;
     let model = if a.supervisor == SupervisorKind::Llm {
         if !a.model.is_file() {
-            bail!(
-                "model {} not found: run `make bootstrap` (it downloads SmolLM2-135M) or pass --model PATH",
+            return Err(ipc_types::exit::unavailable(format!(
+                "model {} not found: run `make bootstrap` (it downloads SmolLM2-135M), set \
+                 ASTREA_MODELS_DIR, or pass --model PATH",
                 a.model.display()
-            );
+            )));
         }
         Some(a.model.clone())
     } else {
@@ -242,7 +250,17 @@ pub fn check(a: &ExperimentArgs) -> anyhow::Result<(Plan, PathBuf, PathBuf)> {
 /// Runs an experiment; see `astrea experiment --help`.
 pub fn run(a: &ExperimentArgs) -> anyhow::Result<ExitCode> {
     let started = Instant::now();
-    let (plan, out, runs_dir) = check(a)?;
+    let (plan, out, runs_dir) = check(a).usage()?;
+    if !a.replace {
+        refuse_another_experiment(&out, &plan).usage()?;
+    }
+    if plan.hours * 60.0 < plan.window_min {
+        warn!(
+            hours = plan.hours,
+            window_min = plan.window_min,
+            "--hours is shorter than one supervisor window: the agentic arm gets no decision"
+        );
+    }
     let specs = plan.runs(&runs_dir);
     info!(
         scenario = plan.scenario.name(),
@@ -279,6 +297,7 @@ pub fn run(a: &ExperimentArgs) -> anyhow::Result<ExitCode> {
             alpha_semantics: plan.alpha_semantics.clone(),
             procedure: (!plan.procedure.is_v1()).then(|| plan.procedure.describe()),
             procedure_options: plan.procedure,
+            provenance: Some(collect::Provenance::now()),
         };
         let report = render(&out, meta, true)?;
         print_summary(&out, &report)?;
@@ -295,6 +314,57 @@ pub fn run(a: &ExperimentArgs) -> anyhow::Result<ExitCode> {
         started.elapsed().as_secs_f64()
     );
     Ok(batch.report_and_exit_code(|i| specs[i].label()))
+}
+
+/// Refuses an `out` whose `results.json` was made with other settings than `plan`'s (the
+/// same settings are a resume). A `results.json` that cannot be read is left for the report
+/// to overwrite.
+fn refuse_another_experiment(out: &Path, plan: &Plan) -> anyhow::Result<()> {
+    let path = out.join("results.json");
+    let Some(old) = std::fs::read_to_string(&path)
+        .ok()
+        .and_then(|t| serde_json::from_str::<Results>(&t).ok())
+    else {
+        return Ok(());
+    };
+    let ours = (
+        plan.scenario.name(),
+        plan.hours,
+        plan.repetitions,
+        plan.supervisor.name(),
+        plan.latency.as_str(),
+        plan.window_min,
+        plan.seed,
+        plan.alpha_semantics.as_deref(),
+        plan.procedure,
+    );
+    let theirs = (
+        old.scenario.as_str(),
+        old.hours,
+        old.repetitions,
+        old.supervisor.as_str(),
+        old.latency_model.as_str(),
+        old.window_min,
+        old.seed,
+        old.alpha_semantics.as_deref(),
+        old.procedure_options,
+    );
+    if ours == theirs {
+        return Ok(());
+    }
+    bail!(
+        "--out {} holds another experiment (scenario {}, {} h, {} repetition(s), supervisor {}, \
+         latency {}, window {} min, seed {}): choose another --out, or pass --replace to \
+         overwrite its results",
+        out.display(),
+        old.scenario,
+        old.hours,
+        old.repetitions,
+        old.supervisor,
+        old.latency_model,
+        old.window_min,
+        old.seed
+    )
 }
 
 fn print_summary(out: &Path, report_md: &Path) -> anyhow::Result<()> {

@@ -6,11 +6,5 @@ use clap::Parser;
 
 fn main() -> ExitCode {
     let cli = lab::cli::Cli::parse();
-    match lab::cli::run(cli) {
-        Ok(code) => code,
-        Err(err) => {
-            eprintln!("{}: error: {err:#}", lab::cli::invoked_name());
-            ExitCode::FAILURE
-        }
-    }
+    ipc_types::exit::finish(&lab::cli::invoked_name(), lab::cli::run(cli))
 }

@@ -247,6 +247,16 @@ pub fn render(
         "# ASTREA experiment: {} — baseline against agentic ({} supervisor)\n",
         r.scenario, r.supervisor
     );
+    if let Some(p) = &r.provenance {
+        let _ = writeln!(
+            s,
+            "Made by `{}` (ASTREA {}, commit {}) on {}.\n",
+            p.command.join(" "),
+            p.version,
+            p.commit.as_deref().unwrap_or("unknown"),
+            p.date
+        );
+    }
     let _ = writeln!(
         s,
         "{} h per run, {} repetition(s) asked, {} baseline and {} agentic finished; seeds from {}; \

@@ -107,6 +107,7 @@ impl RunError {
                 Some(3) => EXIT_UNAVAILABLE,
                 _ => EXIT_CONFIG,
             },
+            Self::LogDir { .. } => EXIT_UNAVAILABLE,
             _ => EXIT_ERROR,
         }
     }

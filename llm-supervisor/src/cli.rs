@@ -118,7 +118,7 @@ pub enum BackendKind {
 #[derive(Debug, Clone, Args)]
 pub struct LlamaArgs {
     /// GGUF model file (any model with a chat template; SmolLM2 here, Qwen2.5 on the board).
-    #[arg(long, default_value = "models/SmolLM2-135M-Instruct.Q4_1.gguf")]
+    #[arg(long, default_value_os_t = ipc_types::paths::default_model())]
     pub model: PathBuf,
     /// CPU threads for llama.cpp.
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(i32).range(1..))]
@@ -167,7 +167,7 @@ pub enum Command {
     /// Check that llama.cpp loads a GGUF model and generates a few tokens.
     SelfTest {
         /// GGUF model file.
-        #[arg(long, default_value = "models/SmolLM2-135M-Instruct.Q4_1.gguf")]
+        #[arg(long, default_value_os_t = ipc_types::paths::default_model())]
         model: PathBuf,
         /// Tokens to generate.
         #[arg(long, default_value_t = 8)]
@@ -199,7 +199,7 @@ pub struct EvalArgs {
     #[arg(long)]
     pub json: bool,
     /// GGUF model file.
-    #[arg(long, default_value = "models/SmolLM2-135M-Instruct.Q4_1.gguf")]
+    #[arg(long, default_value_os_t = ipc_types::paths::default_model())]
     pub model: PathBuf,
     /// CPU threads for llama.cpp.
     #[arg(long, default_value_t = 1)]

@@ -312,6 +312,7 @@ impl Sweep {
                                             jobs: None,
                                             out: Some(base.join("unused")),
                                             runs_dir: Some(runs_dir.clone()),
+                                            replace: false,
                                         };
                                         let (plan, _, _) = experiment::check(&args)?;
                                         let [b, g]: [RunSpec; 2] =
@@ -407,7 +408,7 @@ fn measured_s_per_hour(sweep: &Sweep) -> Option<f64> {
 }
 
 fn plan(c: &Common) -> anyhow::Result<ExitCode> {
-    let sweep = Sweep::load(&c.spec, c.runs_dir.as_deref())?;
+    let sweep = ipc_types::exit::Classify::usage(Sweep::load(&c.spec, c.runs_dir.as_deref()))?;
     let status: Vec<Status> = sweep.runs.iter().map(Status::of).collect();
     let count = |s: Status| status.iter().filter(|x| **x == s).count();
     println!(
@@ -479,7 +480,10 @@ pub fn run(cmd: &SweepCommand) -> anyhow::Result<ExitCode> {
     match cmd {
         SweepCommand::Plan(c) => plan(c),
         SweepCommand::Run { common, jobs } => {
-            let sweep = Sweep::load(&common.spec, common.runs_dir.as_deref())?;
+            let sweep = ipc_types::exit::Classify::usage(Sweep::load(
+                &common.spec,
+                common.runs_dir.as_deref(),
+            ))?;
             let batch = exec::run_batch(
                 sweep.model.as_deref(),
                 &sweep.runs,
@@ -495,7 +499,10 @@ pub fn run(cmd: &SweepCommand) -> anyhow::Result<ExitCode> {
             Ok(batch.report_and_exit_code(|i| sweep.runs[i].label()))
         }
         SweepCommand::RunOne { common, index } => {
-            let sweep = Sweep::load(&common.spec, common.runs_dir.as_deref())?;
+            let sweep = ipc_types::exit::Classify::usage(Sweep::load(
+                &common.spec,
+                common.runs_dir.as_deref(),
+            ))?;
             let Some(run) = sweep.runs.get(*index) else {
                 bail!(
                     "--index {index} is out of range: the sweep has {} runs (0 to {})",
@@ -513,7 +520,10 @@ pub fn run(cmd: &SweepCommand) -> anyhow::Result<ExitCode> {
         }
         SweepCommand::Slurm(a) => slurm::run(a),
         SweepCommand::Report { common, out } => {
-            let sweep = Sweep::load(&common.spec, common.runs_dir.as_deref())?;
+            let sweep = ipc_types::exit::Classify::usage(Sweep::load(
+                &common.spec,
+                common.runs_dir.as_deref(),
+            ))?;
             let out = out.clone().unwrap_or_else(|| sweep.out_dir());
             report::write(&sweep, &out)?;
             Ok(ExitCode::SUCCESS)

@@ -126,7 +126,10 @@ pub fn script(
 
 /// Runs `astrea sweep slurm`.
 pub fn run(a: &SlurmArgs) -> anyhow::Result<ExitCode> {
-    let sweep = Sweep::load(&a.common.spec, a.common.runs_dir.as_deref())?;
+    let sweep = ipc_types::exit::Classify::usage(Sweep::load(
+        &a.common.spec,
+        a.common.runs_dir.as_deref(),
+    ))?;
     let todo: Vec<usize> = sweep
         .runs
         .iter()

@@ -160,8 +160,10 @@ pub struct SupervisorConfig {
     pub enabled: bool,
     /// `"llama"`, `"rules"` or `"mock"`. Default `"llama"`.
     pub backend: Backend,
-    /// GGUF file (llama only; checked by `llm-supervisor --check-config`: present, GGUF). Default
-    /// `"models/SmolLM2-135M-Instruct.Q4_1.gguf"`.
+    /// GGUF file (llama only; checked by `llm-supervisor --check-config`: present, GGUF).
+    /// Default: `$ASTREA_MODELS_DIR/SmolLM2-135M-Instruct.Q4_1.gguf`, else that file under
+    /// `models/` in the working directory, else in the installation's `models/` (above the
+    /// binaries).
     pub model: PathBuf,
     /// Window, minutes of mission time. Default 15 (the ISS short cycle; one orbit is 90).
     pub window_min: f64,
@@ -188,7 +190,7 @@ impl Default for SupervisorConfig {
         Self {
             enabled: true,
             backend: Backend::Llama,
-            model: PathBuf::from("models/SmolLM2-135M-Instruct.Q4_1.gguf"),
+            model: ipc_types::paths::default_model(),
             window_min: 15.0,
             extra_args: Vec::new(),
             cpus: vec![0],

@@ -272,6 +272,7 @@ fn the_default_command_lines_are_unchanged() {
             "1",
         ]
     );
+    let model = ipc_types::paths::default_model().display().to_string();
     assert_eq!(
         c.supervisor.args(),
         [
@@ -280,7 +281,7 @@ fn the_default_command_lines_are_unchanged() {
             "--window-min",
             "15",
             "--model",
-            "models/SmolLM2-135M-Instruct.Q4_1.gguf",
+            model.as_str(),
         ]
     );
 }

@@ -61,7 +61,7 @@ pub struct LlamaConfig {
 impl Default for LlamaConfig {
     fn default() -> Self {
         Self {
-            model: PathBuf::from("models/SmolLM2-135M-Instruct.Q4_1.gguf"),
+            model: ipc_types::paths::default_model(),
             threads: 1,
             n_ctx: 1024,
             seed: 0,

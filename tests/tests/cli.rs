@@ -1,0 +1,403 @@
+//! One exit-code table for every binary (README, "Exit codes"): 0 ok, 1 a run that failed,
+//! 2 bad command line or configuration, 3 an unavailable resource; each error's message names
+//! its cause. Each class is provoked in each binary that has it, as a user would, and the
+//! findings of issue 17 each have a case here that failed before.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+use astrea_e2e::{bin, bin_dir};
+
+/// Runs `program args…` in `dir`; returns the exit code and stderr.
+fn run_in(dir: &Path, program: &str, args: &[&str]) -> (Option<i32>, String, Output) {
+    let out = Command::new(bin(program))
+        .args(args)
+        .current_dir(dir)
+        .env_remove("ASTREA_MODELS_DIR")
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    (out.status.code(), stderr, out)
+}
+
+/// Asserts the code and that stderr names every `needle`.
+fn expect(case: &str, got: (Option<i32>, String, Output), code: i32, needles: &[&str]) {
+    let (c, stderr, _) = got;
+    assert_eq!(c, Some(code), "{case}: {stderr}");
+    for n in needles {
+        assert!(stderr.contains(n), "{case}: {n:?} not in: {stderr}");
+    }
+}
+
+/// A launcher config in `dir` with the test's binaries and logs in `dir/logs`.
+fn launcher_config(dir: &Path, name: &str, body: &str) -> String {
+    let path = dir.join(name);
+    std::fs::write(
+        &path,
+        format!(
+            "log_dir = \"{}\"\nbin_dir = \"{}\"\n{body}",
+            dir.join("logs").display(),
+            bin_dir().display()
+        ),
+    )
+    .unwrap();
+    path.display().to_string()
+}
+
+#[test]
+fn every_binary_ends_a_bad_command_line_with_2_naming_the_argument() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    for program in [
+        "astrea",
+        "rl-controller",
+        "llm-supervisor",
+        "astrea-lab",
+        "astrea-top",
+    ] {
+        expect(program, run_in(d, program, &["--bogus"]), 2, &["--bogus"]);
+    }
+    expect(
+        "astrea experiment",
+        run_in(d, "astrea", &["experiment", "--scenario", "mars"]),
+        2,
+        &["mars"],
+    );
+}
+
+#[test]
+fn a_bad_setting_is_2_in_every_binary_in_the_unit_its_flag_names() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    expect(
+        "rl-controller --hours",
+        run_in(d, "rl-controller", &["--hours=-1"]),
+        2,
+        &["--hours must be a positive number of hours (got -1)"],
+    );
+    std::fs::write(d.join("ctl.toml"), "[action]\noffline_below = 5.0\n").unwrap();
+    expect(
+        "rl-controller offline_below",
+        run_in(
+            d,
+            "rl-controller",
+            &["--config", "ctl.toml", "--check-config"],
+        ),
+        2,
+        &["ctl.toml", "offline_below = 5", "[-1, 1)"],
+    );
+    expect(
+        "llm-supervisor --window-min",
+        run_in(d, "llm-supervisor", &["--window-min=-3"]),
+        2,
+        &["--window-min must be a positive number of minutes (got -3)"],
+    );
+    expect(
+        "astrea experiment --hours",
+        run_in(
+            d,
+            "astrea",
+            &[
+                "experiment",
+                "--scenario",
+                "ground",
+                "--supervisor",
+                "rules",
+                "--hours=-1",
+            ],
+        ),
+        2,
+        &["--hours must be a positive number"],
+    );
+    expect(
+        "astrea experiment --window-min",
+        run_in(
+            d,
+            "astrea",
+            &[
+                "experiment",
+                "--scenario",
+                "ground",
+                "--supervisor",
+                "rules",
+                "--window-min=0",
+            ],
+        ),
+        2,
+        &["--window-min must be a positive number of minutes"],
+    );
+}
+
+/// `astrea run --check` asks each child to check what it will be given: the controller's own
+/// config file and the model file are judged by the binaries that use them.
+#[test]
+fn astrea_run_check_refuses_what_its_children_would_refuse() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    std::fs::write(d.join("unknown.toml"), "bogus_key = 1\n").unwrap();
+    std::fs::write(d.join("offline.toml"), "[action]\noffline_below = 5.0\n").unwrap();
+    std::fs::write(d.join("notgguf.gguf"), "not a model\n").unwrap();
+    let mock = "[supervisor]\nbackend = \"mock\"\n";
+    let cases: [(&str, String, i32, &[&str]); 8] = [
+        (
+            "a misspelt mode",
+            "[controller]\nmode = \"supervized\"\n".into(),
+            2,
+            &["controller.mode = \"supervized\" is not one of: auto, supervised"],
+        ),
+        (
+            "an empty CPU list",
+            format!("[controller]\ncpus = []\n{mock}"),
+            2,
+            &["controller.cpus = [] is not one of"],
+        ),
+        (
+            "an unknown key in the controller's file",
+            format!("[controller]\nconfig = \"unknown.toml\"\n{mock}"),
+            2,
+            &[
+                "rl-controller --check-config",
+                "unknown.toml",
+                "unknown field `bogus_key`",
+            ],
+        ),
+        (
+            "offline_below out of range",
+            format!("[controller]\nconfig = \"offline.toml\"\n{mock}"),
+            2,
+            &["offline_below = 5", "must lie in [-1, 1)"],
+        ),
+        (
+            "a zero startup timeout, under its own name",
+            format!("[controller]\nstartup_timeout_s = 0\n{mock}"),
+            2,
+            &["controller.startup_timeout_s: must be a number of seconds > 0"],
+        ),
+        (
+            "a model file that is not GGUF",
+            "[supervisor]\nmodel = \"notgguf.gguf\"\n".into(),
+            3,
+            &["llm-supervisor --check-config", "not a GGUF file"],
+        ),
+        (
+            "a model path that is a directory",
+            format!("[supervisor]\nmodel = \"{}\"\n", d.display()),
+            3,
+            &["is a directory, not a GGUF file"],
+        ),
+        (
+            "an unwritable checkpoint directory",
+            format!("[controller]\ncheckpoint_dir = \"/proc/astrea/ckpt\"\n{mock}"),
+            3,
+            &["--checkpoint-dir /proc/astrea/ckpt", "cannot write"],
+        ),
+    ];
+    for (i, (case, body, code, needles)) in cases.iter().enumerate() {
+        let config = launcher_config(d, &format!("c{i}.toml"), body);
+        let got = run_in(d, "astrea", &["run", "--config", &config, "--check"]);
+        assert!(got.2.stdout.is_empty(), "{case}: printed ok");
+        expect(case, got, *code, needles);
+        let started = run_in(d, "astrea", &["run", "--config", &config]);
+        expect(case, started, *code, needles);
+        assert!(!d.join("logs").exists(), "{case}: something was started");
+    }
+    let ok = launcher_config(d, "ok.toml", mock);
+    let (code, stderr, out) = run_in(d, "astrea", &["run", "--config", &ok, "--check"]);
+    assert_eq!(code, Some(0), "{stderr}");
+    assert!(String::from_utf8_lossy(&out.stdout).contains("ok"));
+}
+
+#[test]
+fn an_unavailable_resource_is_3_in_every_binary() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    expect(
+        "rl-controller --checkpoint-dir",
+        run_in(
+            d,
+            "rl-controller",
+            &["--hours", "0.01", "--checkpoint-dir", "/proc/astrea"],
+        ),
+        3,
+        &["--checkpoint-dir /proc/astrea", "cannot write in /proc"],
+    );
+    expect(
+        "llm-supervisor --model DIR",
+        run_in(
+            d,
+            "llm-supervisor",
+            &["--backend", "llama", "--model", "/tmp"],
+        ),
+        3,
+        &["/tmp is a directory, not a GGUF file"],
+    );
+    expect(
+        "astrea experiment --model",
+        run_in(
+            d,
+            "astrea",
+            &[
+                "experiment",
+                "--scenario",
+                "ground",
+                "--model",
+                "/nonexistent/m.gguf",
+            ],
+        ),
+        3,
+        &["/nonexistent/m.gguf not found"],
+    );
+    let cpu = launcher_config(d, "cpu.toml", "[controller]\ncpus = [4000]\n");
+    expect(
+        "astrea run cpus",
+        run_in(d, "astrea", &["run", "--config", &cpu, "--check"]),
+        3,
+        &["controller.cpus: CPU 4000 is not available"],
+    );
+}
+
+/// A run that gets past its checks and then fails is 1, with the cause: the controller on a
+/// sysfs tree whose thermal zone is missing; the launcher logs that child's own error line at
+/// error level.
+#[test]
+fn a_run_that_fails_is_1_and_the_launcher_logs_the_childs_reason() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let cpu1 = d.join("fake/sys/devices/system/cpu/cpu1");
+    std::fs::create_dir_all(cpu1.join("cpufreq")).unwrap();
+    std::fs::write(cpu1.join("online"), "1\n").unwrap();
+    std::fs::write(cpu1.join("cpufreq/scaling_max_freq"), "2000000\n").unwrap();
+    std::fs::write(
+        cpu1.join("cpufreq/scaling_available_frequencies"),
+        "2000000 1000000\n",
+    )
+    .unwrap();
+    std::fs::write(
+        d.join("sys.toml"),
+        format!(
+            "[sysfs]\nroot = \"{}\"\nmanaged_cpus = [1]\nthermal_zones = [0]\n",
+            d.join("fake").display()
+        ),
+    )
+    .unwrap();
+    expect(
+        "rl-controller on a tree without its zone",
+        run_in(
+            d,
+            "rl-controller",
+            &[
+                "--plant", "sysfs", "--config", "sys.toml", "--hours", "0.01",
+            ],
+        ),
+        1,
+        &["thermal_zone0"],
+    );
+    let config = launcher_config(
+        d,
+        "run.toml",
+        &format!(
+            "[controller]\nplant = \"sysfs\"\ncpus = \"any\"\nconfig = \"sys.toml\"\n\
+             [supervisor]\nenabled = false\n[restart]\ninitial_delay_s = 30\n\
+             [failsafe]\nsysfs_root = \"{}\"\nmanaged_cpus = [1]\n",
+            d.join("fake").display()
+        ),
+    );
+    let mut launcher = Command::new(bin("astrea"))
+        .args(["--log-format", "json", "run", "--config", &config])
+        .current_dir(d)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::fs::File::create(d.join("launcher.log")).unwrap())
+        .spawn()
+        .unwrap();
+    let exited = astrea_e2e::wait_until(
+        std::time::Duration::from_secs(60),
+        "the controller's death logged",
+        || {
+            astrea_e2e::records_in(&d.join("launcher.log"))
+                .into_iter()
+                .find(|r| r["message"] == "child exited")
+        },
+    );
+    nix::sys::signal::kill(
+        nix::unistd::Pid::from_raw(launcher.id() as i32),
+        nix::sys::signal::Signal::SIGTERM,
+    )
+    .unwrap();
+    let status = launcher.wait().unwrap();
+    assert_eq!(exited["level"], "ERROR", "{exited}");
+    assert_eq!(exited["name"], "rl-controller", "{exited}");
+    assert_eq!(exited["code"], 1, "{exited}");
+    let why = exited["child_error"].as_str().unwrap_or_default();
+    assert!(
+        why.contains("opening the sysfs plant") && why.contains("thermal_zone0"),
+        "{exited}"
+    );
+    assert!(status.success(), "{status}");
+}
+
+/// A report says how it was made; an --out holding another experiment is refused unless
+/// --replace; --hours shorter than one window is warned about.
+#[test]
+fn an_experiment_records_how_it_was_made_and_its_out_is_not_overwritten_by_another() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let common = [
+        "experiment",
+        "--scenario",
+        "ground",
+        "--supervisor",
+        "rules",
+        "--repetitions",
+        "1",
+        "--latency",
+        "fixed:0",
+        "--out",
+        "exp",
+        "--jobs",
+        "2",
+    ];
+    let mut first: Vec<&str> = common.to_vec();
+    first.extend(["--hours", "0.5", "--window-min", "60"]);
+    let (code, stderr, _) = run_in(d, "astrea", &first);
+    assert_eq!(code, Some(0), "{stderr}");
+    assert!(
+        stderr.contains("--hours is shorter than one supervisor window"),
+        "{stderr}"
+    );
+    let results: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("exp/results.json")).unwrap())
+            .unwrap();
+    let p = &results["provenance"];
+    assert_eq!(p["command"][1], "experiment", "{p}");
+    assert!(
+        p["command"].as_array().unwrap().iter().any(|a| a == "0.5"),
+        "{p}"
+    );
+    assert_eq!(p["version"], env!("CARGO_PKG_VERSION"), "{p}");
+    assert!(p["date"].as_str().unwrap().starts_with("20"), "{p}");
+    let report = std::fs::read_to_string(d.join("exp/report.md")).unwrap();
+    assert!(report.contains("Made by `"), "{report}");
+    assert!(report.contains("--hours 0.5"), "{report}");
+
+    let mut other: Vec<&str> = common.to_vec();
+    other.extend(["--hours", "0.25", "--window-min", "60"]);
+    expect(
+        "another experiment in --out",
+        run_in(d, "astrea", &other),
+        2,
+        &["--out exp holds another experiment", "--replace"],
+    );
+    let after: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("exp/results.json")).unwrap())
+            .unwrap();
+    assert_eq!(after, results, "a refused experiment changed --out");
+    other.push("--replace");
+    let (code, stderr, _) = run_in(d, "astrea", &other);
+    assert_eq!(code, Some(0), "{stderr}");
+    let replaced: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("exp/results.json")).unwrap())
+            .unwrap();
+    assert_eq!(replaced["hours"], 0.25);
+}

@@ -423,6 +423,7 @@ pub fn render(out: &Path, meta: Meta, fresh_policies: bool) -> anyhow::Result<Pa
             episodes: &episodes,
             alpha: &alpha,
             telemetry: &telemetry,
+            runs: &runs,
         },
     )?;
     let md = report::render(&results, &runs, &alpha, &episodes, &policy_rows, &figs);

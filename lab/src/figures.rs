@@ -1,6 +1,8 @@
 //! The experiment's figures, each as PNG and SVG (plotters): episode length against iteration
 //! with the α updates as dashed lines (the paper's figure), temperature with the orbit phase,
-//! α over time, and the decision latencies (the paper's bar chart).
+//! α over time, the decision latencies (the paper's bar chart), and each repetition's
+//! violations, episode length and CPU per arm, pairs joined by seed. Every repetition is drawn
+//! (thin lines); counts are drawn on integer ticks.
 //!
 //! Text needs a TrueType font: DejaVu Sans from Debian's `fonts-dejavu-core` (installed by
 //! `scripts/bootstrap`), or the file named by `ASTREA_FONT`.
@@ -13,7 +15,7 @@ use plotters::coord::Shift;
 use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
-use crate::collect::{MergedAlpha, MergedEpisode, MergedTelemetry};
+use crate::collect::{MergedAlpha, MergedEpisode, MergedTelemetry, RunRow};
 use crate::spec::{Arm, fmt_num};
 
 const FONT_PATHS: [&str; 3] = [
@@ -66,6 +68,8 @@ pub struct FigureData<'a> {
     pub alpha: &'a [MergedAlpha],
     /// Merged telemetry.
     pub telemetry: &'a [MergedTelemetry],
+    /// One row per finished run.
+    pub runs: &'a [RunRow],
 }
 
 fn err<E: std::fmt::Debug>(e: E) -> anyhow::Error {
@@ -80,7 +84,39 @@ fn chart<'a, DB: DrawingBackend + 'a>(
     caption: String,
     x: std::ops::Range<f64>,
     y: std::ops::Range<f64>,
+    descs: (&str, &str),
+) -> anyhow::Result<Chart<'a, DB>> {
+    chart_of(root, caption, x, y, descs, Ticks::default())
+}
+
+/// Which axes count things: their ticks are labelled at whole numbers only.
+#[derive(Debug, Clone, Copy, Default)]
+struct Ticks {
+    int_x: bool,
+    int_y: bool,
+}
+
+/// A tick label: `v` as a whole number when counting (blank between whole numbers), else
+/// plotters' own.
+fn tick(v: f64, int: bool) -> String {
+    if !int {
+        return format!("{}", (v * 1e6).round() / 1e6);
+    }
+    if (v - v.round()).abs() < 1e-9 {
+        format!("{}", v.round() as i64)
+    } else {
+        String::new()
+    }
+}
+
+/// [`chart`] with counted axes.
+fn chart_of<'a, DB: DrawingBackend + 'a>(
+    root: &'a DrawingArea<DB, Shift>,
+    caption: String,
+    x: std::ops::Range<f64>,
+    y: std::ops::Range<f64>,
     (x_desc, y_desc): (&str, &str),
+    ticks: Ticks,
 ) -> anyhow::Result<Chart<'a, DB>> {
     root.fill(&WHITE).map_err(err)?;
     let mut c = ChartBuilder::on(root)
@@ -90,9 +126,13 @@ fn chart<'a, DB: DrawingBackend + 'a>(
         .y_label_area_size(60)
         .build_cartesian_2d(x, y)
         .map_err(err)?;
+    let fx = move |v: &f64| tick(*v, ticks.int_x);
+    let fy = move |v: &f64| tick(*v, ticks.int_y);
     c.configure_mesh()
         .x_desc(x_desc)
         .y_desc(y_desc)
+        .x_label_formatter(&fx)
+        .y_label_formatter(&fy)
         .draw()
         .map_err(err)?;
     Ok(c)
@@ -122,10 +162,15 @@ fn range(values: impl Iterator<Item = f64>, pad: f64) -> (f64, f64) {
     (lo - pad * span, hi + pad * span)
 }
 
-/// Mean episode length at each episode index over the repetitions that reached it.
+/// Mean episode length at each episode index over the repetitions that reached it, of the
+/// episodes that ended on their own: the one cut by the end of the run is partial, and
+/// averaging it in drew a spike at the curve's end.
 pub fn mean_length_by_index(episodes: &[MergedEpisode], arm: Arm) -> Vec<(f64, f64)> {
     let mut sums: Vec<(f64, u32)> = Vec::new();
-    for e in episodes.iter().filter(|e| e.arm == arm) {
+    for e in episodes
+        .iter()
+        .filter(|e| e.arm == arm && e.row.end != run_record::EpisodeEnd::RunEnded)
+    {
         let i = e.row.episode as usize;
         if sums.len() <= i {
             sums.resize(i + 1, (0.0, 0));
@@ -168,16 +213,37 @@ fn episode_length<DB: DrawingBackend>(
     let updates = alpha_update_indices(d.episodes, d.alpha);
     let x_max = base.iter().chain(&agentic).map(|p| p.0).fold(1.0, f64::max);
     let y_max = base.iter().chain(&agentic).map(|p| p.1).fold(1.0, f64::max) * 1.05;
-    let mut chart = chart(
+    let mut chart = chart_of(
         root,
         format!(
-            "{}: episode length per iteration (mean over repetitions)",
+            "{}: episode length per iteration (thick: mean over repetitions; thin: each)",
             d.scenario
         ),
         0.0..x_max,
         0.0..y_max,
         ("episode (iteration)", "episode length, steps"),
+        Ticks {
+            int_x: true,
+            int_y: false,
+        },
     )?;
+    for (arm, colour) in [(Arm::Baseline, BASELINE), (Arm::Agentic, AGENTIC)] {
+        for rep in reps_of(d.episodes.iter().map(|e| e.rep)) {
+            chart
+                .draw_series(LineSeries::new(
+                    d.episodes
+                        .iter()
+                        .filter(|e| {
+                            e.arm == arm
+                                && e.rep == rep
+                                && e.row.end != run_record::EpisodeEnd::RunEnded
+                        })
+                        .map(|e| (e.row.episode as f64, e.row.steps as f64)),
+                    colour.mix(0.25).stroke_width(1),
+                ))
+                .map_err(err)?;
+        }
+    }
     for (i, x) in updates.iter().enumerate() {
         let s = chart
             .draw_series(DashedLineSeries::new(
@@ -209,12 +275,10 @@ fn temperature<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     d: &FigureData,
 ) -> anyhow::Result<()> {
-    let rep = d.telemetry.iter().map(|t| t.rep).min().unwrap_or(0);
+    let reps = reps_of(d.telemetry.iter().map(|t| t.rep));
+    let rep = reps.first().copied().unwrap_or(0);
     let rows = |arm: Arm| -> Vec<&MergedTelemetry> {
-        d.telemetry
-            .iter()
-            .filter(|t| t.arm == arm && t.rep == rep)
-            .collect()
+        d.telemetry.iter().filter(|t| t.arm == arm).collect()
     };
     let (base, agentic) = (rows(Arm::Baseline), rows(Arm::Agentic));
     let x_max = base
@@ -233,14 +297,18 @@ fn temperature<DB: DrawingBackend>(
     let mut chart = chart(
         root,
         format!(
-            "{}: peak temperature (repetition {rep}); grey = eclipse",
+            "{}: peak temperature, every repetition; grey = eclipse",
             d.scenario
         ),
         0.0..x_max,
         y_lo..y_hi,
         ("mission time, h", "°C"),
     )?;
-    let phase = if base.is_empty() { &agentic } else { &base };
+    let phase: Vec<&MergedTelemetry> = if base.is_empty() { &agentic } else { &base }
+        .iter()
+        .copied()
+        .filter(|t| t.rep == rep)
+        .collect();
     let eclipse = phase
         .windows(2)
         .filter(|w| w[0].row.sun.is_some_and(|s| s < 0.5));
@@ -271,14 +339,21 @@ fn temperature<DB: DrawingBackend>(
         (&base, BASELINE, "baseline"),
         (&agentic, AGENTIC, "agentic"),
     ] {
-        chart
-            .draw_series(LineSeries::new(
-                pts.iter().map(|t| (t.row.time_s / 3600.0, t.row.peak_c)),
-                colour.stroke_width(1),
-            ))
-            .map_err(err)?
-            .label(name)
-            .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], colour.stroke_width(2)));
+        for (k, r) in reps.iter().enumerate() {
+            let s = chart
+                .draw_series(LineSeries::new(
+                    pts.iter()
+                        .filter(|t| t.rep == *r)
+                        .map(|t| (t.row.time_s / 3600.0, t.row.peak_c)),
+                    colour.mix(0.6).stroke_width(1),
+                ))
+                .map_err(err)?;
+            if k == 0 {
+                s.label(name).legend(move |(x, y)| {
+                    PathElement::new([(x, y), (x + 20, y)], colour.stroke_width(2))
+                });
+            }
+        }
     }
     chart
         .draw_series(DashedLineSeries::new(
@@ -310,9 +385,7 @@ fn alpha_over_time<DB: DrawingBackend>(
         0.0..y_max,
         ("mission time, h", "α"),
     )?;
-    let mut reps: Vec<u32> = d.telemetry.iter().map(|t| t.rep).collect();
-    reps.sort_unstable();
-    reps.dedup();
+    let reps = reps_of(d.telemetry.iter().map(|t| t.rep));
     for (arm, colour, name) in [
         (Arm::Baseline, BASELINE, "baseline (SAC auto-tuning)"),
         (Arm::Agentic, AGENTIC, "agentic (supervisor)"),
@@ -340,25 +413,35 @@ fn latency<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     d: &FigureData,
 ) -> anyhow::Result<()> {
-    let rep = d.alpha.iter().map(|a| a.rep).min().unwrap_or(0);
-    let bars: Vec<f64> = d
-        .alpha
+    let reps = reps_of(d.alpha.iter().map(|a| a.rep));
+    let per_rep: Vec<Vec<f64>> = reps
         .iter()
-        .filter(|a| a.rep == rep)
-        .filter_map(|a| a.row.latency_s)
+        .map(|r| {
+            d.alpha
+                .iter()
+                .filter(|a| a.rep == *r)
+                .filter_map(|a| a.row.latency_s)
+                .collect()
+        })
         .collect();
+    let bars: Vec<f64> = per_rep.first().cloned().unwrap_or_default();
+    let rep = reps.first().copied().unwrap_or(0);
     let window_s = d.window_min * 60.0;
-    let y_max = bars.iter().copied().fold(window_s, f64::max) * 1.1;
-    let n = bars.len().max(1) as f64;
-    let mut chart = chart(
+    let y_max = per_rep.iter().flatten().copied().fold(window_s, f64::max) * 1.1;
+    let n = per_rep.iter().map(Vec::len).max().unwrap_or(0).max(1) as f64;
+    let mut chart = chart_of(
         root,
         format!(
-            "{}: decision latency, asked → applied (repetition {rep})",
+            "{}: decision latency, asked → applied (bars: repetition {rep}; dots: every repetition)",
             d.scenario
         ),
         0.0..n,
         0.0..y_max,
         ("decision", "latency, mission s"),
+        Ticks {
+            int_x: true,
+            int_y: false,
+        },
     )?;
     chart
         .draw_series(bars.iter().enumerate().map(|(i, v)| {
@@ -368,6 +451,13 @@ fn latency<DB: DrawingBackend>(
         .map_err(err)?
         .label("latency")
         .legend(|(x, y)| Rectangle::new([(x, y - 5), (x + 15, y + 5)], AGENTIC.filled()));
+    chart
+        .draw_series(per_rep.iter().flat_map(|v| {
+            v.iter()
+                .enumerate()
+                .map(|(i, l)| Circle::new((i as f64 + 0.5, *l), 3, BLACK.mix(0.6).filled()))
+        }))
+        .map_err(err)?;
     chart
         .draw_series(DashedLineSeries::new(
             [(0.0, window_s), (n, window_s)],
@@ -379,6 +469,70 @@ fn latency<DB: DrawingBackend>(
         .label("window length")
         .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], BLACK));
     finish(&mut chart, root)
+}
+
+/// The distinct repetitions, ascending.
+fn reps_of(reps: impl Iterator<Item = u32>) -> Vec<u32> {
+    let mut v: Vec<u32> = reps.collect();
+    v.sort_unstable();
+    v.dedup();
+    v
+}
+
+/// Each repetition's violations, mean episode length and CPU per arm: a dot per run, baseline
+/// at the left and agentic at the right of each panel, the two runs of one seed joined.
+fn repetitions<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    d: &FigureData,
+) -> anyhow::Result<()> {
+    root.fill(&WHITE).map_err(err)?;
+    let panels = root.split_evenly((1, 3));
+    type Metric = fn(&RunRow) -> f64;
+    let metrics: [(&str, Metric, bool); 3] = [
+        ("violations", |r| r.violations as f64, true),
+        ("mean episode length, steps", |r| r.episode_steps, false),
+        ("CPU %, f/f_max", |r| r.cpu_util_pct, false),
+    ];
+    for (panel, (name, value, int)) in panels.iter().zip(metrics) {
+        let (lo, hi) = range(d.runs.iter().map(value), 0.1);
+        let lo = if int { lo.floor().max(0.0) } else { lo };
+        let hi = if int { hi.ceil() } else { hi };
+        let mut c = ChartBuilder::on(panel)
+            .caption(format!("{}: {name}", d.scenario), ("sans-serif", 16))
+            .margin(10)
+            .x_label_area_size(30)
+            .y_label_area_size(50)
+            .build_cartesian_2d(-0.5..1.5f64, lo..hi)
+            .map_err(err)?;
+        let fx = |v: &f64| match tick(*v, true).as_str() {
+            "0" => "baseline".to_owned(),
+            "1" => "agentic".to_owned(),
+            _ => String::new(),
+        };
+        let fy = move |v: &f64| tick(*v, int);
+        c.configure_mesh()
+            .disable_x_mesh()
+            .x_labels(3)
+            .x_label_formatter(&fx)
+            .y_label_formatter(&fy)
+            .draw()
+            .map_err(err)?;
+        let of = |arm: Arm| d.runs.iter().filter(move |r| r.arm == arm);
+        for b in of(Arm::Baseline) {
+            if let Some(g) = of(Arm::Agentic).find(|g| g.seed == b.seed) {
+                c.draw_series(LineSeries::new(
+                    [(0.0, value(b)), (1.0, value(g))],
+                    RGBColor(150, 150, 150).stroke_width(1),
+                ))
+                .map_err(err)?;
+            }
+        }
+        for (arm, x, colour) in [(Arm::Baseline, 0.0, BASELINE), (Arm::Agentic, 1.0, AGENTIC)] {
+            c.draw_series(of(arm).map(|r| Circle::new((x, value(r)), 4, colour.filled())))
+                .map_err(err)?;
+        }
+    }
+    root.present().map_err(err)
 }
 
 macro_rules! both {
@@ -748,6 +902,10 @@ pub fn draw_all(dir: &Path, d: &FigureData) -> anyhow::Result<Vec<String>> {
         both!(dir, "latency", latency, d);
         names.push("latency".to_owned());
     }
+    if !d.runs.is_empty() {
+        both!(dir, "repetitions", repetitions, d);
+        names.push("repetitions".to_owned());
+    }
     Ok(names)
 }
 
@@ -775,6 +933,21 @@ mod tests {
                 reward: 1.0,
             },
         }
+    }
+
+    #[test]
+    fn the_partial_episode_cut_by_the_end_of_a_run_is_left_out_of_the_mean() {
+        let mut cut = ep(Arm::Baseline, 0, 1, 2, 12.0);
+        cut.row.end = run_record::EpisodeEnd::RunEnded;
+        let e = [ep(Arm::Baseline, 0, 0, 10, 10.0), cut];
+        assert_eq!(mean_length_by_index(&e, Arm::Baseline), vec![(0.0, 10.0)]);
+    }
+
+    #[test]
+    fn counted_axes_are_labelled_at_whole_numbers_only() {
+        assert_eq!(tick(3.0, true), "3");
+        assert_eq!(tick(2.5, true), "");
+        assert_eq!(tick(2.5, false), "2.5");
     }
 
     #[test]

@@ -48,11 +48,17 @@ fn the_committed_results_are_reproduced_from_their_csvs() {
         let results = Results::new(committed.meta(), &runs, &alpha);
         assert_eq!(results, committed, "{name}: results.json");
 
-        let figures: Vec<String> = ["episode_length", "temperature", "alpha", "latency"]
-            .into_iter()
-            .filter(|f| dir.join(format!("{f}.png")).is_file())
-            .map(str::to_owned)
-            .collect();
+        let figures: Vec<String> = [
+            "episode_length",
+            "temperature",
+            "alpha",
+            "latency",
+            "repetitions",
+        ]
+        .into_iter()
+        .filter(|f| dir.join(format!("{f}.png")).is_file())
+        .map(str::to_owned)
+        .collect();
         let policies = lab::policies::read(&dir)
             .unwrap()
             .unwrap_or_else(|| panic!("{name}: no policies.csv"));

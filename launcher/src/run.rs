@@ -277,8 +277,12 @@ pub fn run(config_path: &Path) -> Result<u8, RunError> {
         names.telemetry(),
     );
     let mut seen = Seen::default();
-    // Registered after the node, so that iceoryx2's own handler (if any) is chained, not lost.
-    let term = Arc::new(AtomicBool::new(false));
+    // Registered after iceoryx2's own handler, which its first `wait` installs (replacing any
+    // handler before it: a SIGINT was then seen only by iceoryx2 and logged as SIGTERM), so
+    // that the two are chained and each signal sets its own flag. A signal before this point
+    // is a request to stop, of unknown kind: it reads as SIGTERM.
+    let early = node.wait(Duration::ZERO).is_err();
+    let term = Arc::new(AtomicBool::new(early));
     let int = Arc::new(AtomicBool::new(false));
     signal_hook::flag::register(signal_hook::consts::SIGTERM, Arc::clone(&term))
         .map_err(RunError::Signals)?;

@@ -337,6 +337,50 @@ fn a_run_that_fails_is_1_and_the_launcher_logs_the_childs_reason() {
     assert!(status.success(), "{status}");
 }
 
+/// Ctrl-C (SIGINT) on `astrea run` is logged as SIGINT, not SIGTERM, and is a clean stop (0).
+#[test]
+fn the_signal_that_stops_the_launcher_is_logged_as_what_it_was() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let config = launcher_config(
+        d,
+        "run.toml",
+        &format!(
+            "prefix = \"{}\"\n[controller]\ncpus = \"any\"\nspeed = \"20\"\ncheckpoint_dir = \"{}\"\n\
+             [supervisor]\nenabled = false\n",
+            astrea_e2e::unique_prefix("sigint"),
+            d.join("ckpt").display()
+        ),
+    );
+    let log = d.join("launcher.log");
+    let mut launcher = Command::new(bin("astrea"))
+        .args(["--log-format", "json", "run", "--config", &config])
+        .current_dir(d)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::fs::File::create(&log).unwrap())
+        .spawn()
+        .unwrap();
+    astrea_e2e::wait_until(
+        std::time::Duration::from_secs(60),
+        "the controller started",
+        || {
+            astrea_e2e::records_in(&log)
+                .into_iter()
+                .find(|r| r["message"] == "child started")
+        },
+    );
+    nix::sys::signal::kill(
+        nix::unistd::Pid::from_raw(launcher.id() as i32),
+        nix::sys::signal::Signal::SIGINT,
+    )
+    .unwrap();
+    let status = launcher.wait().unwrap();
+    assert!(status.success(), "{status}");
+    let stopping = astrea_e2e::events_in(&log, "stopping");
+    assert_eq!(stopping.len(), 1, "{stopping:?}");
+    assert_eq!(stopping[0]["signal"], "SIGINT", "{}", stopping[0]);
+}
+
 /// A report says how it was made; an --out holding another experiment is refused unless
 /// --replace; --hours shorter than one window is warned about.
 #[test]

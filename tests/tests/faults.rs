@@ -799,9 +799,10 @@ fn an_unwritable_cap_or_a_vanished_zone_in_the_twin_stops_the_controller_in_the_
 fn a_supervisor_without_a_model_backs_off_and_the_controller_runs_on() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
-    // Exists (the config check passes) but is no GGUF: llama.cpp refuses it, exit code 3.
+    // Exists and starts with the GGUF magic (the checks before the start pass, the
+    // supervisor's own included) but is no model: llama.cpp refuses it, exit code 3.
     let model = dir.path().join("broken.gguf");
-    std::fs::write(&model, b"not a model").unwrap();
+    std::fs::write(&model, b"GGUF but not a model").unwrap();
     let mut run = Run::start(
         "sup-nomodel",
         &format!(

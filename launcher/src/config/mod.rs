@@ -334,7 +334,10 @@ impl Config {
             // The model file is the supervisor's to judge (`llm-supervisor --check-config`,
             // asked by `astrea run` after this check): one code path decides what loads.
             if !(self.supervisor.window_min.is_finite() && self.supervisor.window_min > 0.0) {
-                return Err(invalid("supervisor.window_min", "must be > 0"));
+                return Err(invalid(
+                    "supervisor.window_min",
+                    "must be a number of minutes > 0",
+                ));
             }
         }
         let r = &self.restart;

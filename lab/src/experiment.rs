@@ -317,8 +317,8 @@ pub fn run(a: &ExperimentArgs) -> anyhow::Result<ExitCode> {
 }
 
 /// Refuses an `out` whose `results.json` was made with other settings than `plan`'s (the
-/// same settings are a resume). A `results.json` that cannot be read is left for the report
-/// to overwrite.
+/// same settings are a resume, and more or fewer repetitions of them the same experiment
+/// grown or cut). A `results.json` that cannot be read is left for the report to overwrite.
 fn refuse_another_experiment(out: &Path, plan: &Plan) -> anyhow::Result<()> {
     let path = out.join("results.json");
     let Some(old) = std::fs::read_to_string(&path)
@@ -330,7 +330,6 @@ fn refuse_another_experiment(out: &Path, plan: &Plan) -> anyhow::Result<()> {
     let ours = (
         plan.scenario.name(),
         plan.hours,
-        plan.repetitions,
         plan.supervisor.name(),
         plan.latency.as_str(),
         plan.window_min,
@@ -341,7 +340,6 @@ fn refuse_another_experiment(out: &Path, plan: &Plan) -> anyhow::Result<()> {
     let theirs = (
         old.scenario.as_str(),
         old.hours,
-        old.repetitions,
         old.supervisor.as_str(),
         old.latency_model.as_str(),
         old.window_min,
@@ -353,13 +351,12 @@ fn refuse_another_experiment(out: &Path, plan: &Plan) -> anyhow::Result<()> {
         return Ok(());
     }
     bail!(
-        "--out {} holds another experiment (scenario {}, {} h, {} repetition(s), supervisor {}, \
-         latency {}, window {} min, seed {}): choose another --out, or pass --replace to \
-         overwrite its results",
+        "--out {} holds another experiment (scenario {}, {} h, supervisor {}, latency {}, \
+         window {} min, seed {}): choose another --out, or pass --replace to overwrite its \
+         results",
         out.display(),
         old.scenario,
         old.hours,
-        old.repetitions,
         old.supervisor,
         old.latency_model,
         old.window_min,

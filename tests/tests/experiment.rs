@@ -264,11 +264,18 @@ fn an_experiment_writes_its_files_reproducibly_resumes_and_re_renders() {
     let report = std::fs::read_to_string(a.join("report.md")).unwrap();
     assert!(report.contains("The paper's figures"), "{report}");
 
-    // Same command, another store: identical results apart from wall time.
+    // Same command, another store: identical results apart from wall time and how they were
+    // made (the date, the --out on the command line).
     experiment(&b, &["--repetitions", "2", "--jobs", "2"]);
     let (mut ra, mut rb) = (r.clone(), results(&b));
-    ra.as_object_mut().unwrap().remove("wall_s");
-    rb.as_object_mut().unwrap().remove("wall_s");
+    for r in [&mut ra, &mut rb] {
+        let o = r.as_object_mut().unwrap();
+        o.remove("wall_s");
+        assert!(
+            o.remove("provenance").is_some(),
+            "results.json has no provenance"
+        );
+    }
     assert_eq!(
         ra, rb,
         "a fixed seed with a modelled latency must reproduce results.json"

@@ -207,7 +207,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
     let run = || -> anyhow::Result<ExitCode> {
-        let names = ServiceNames::new(&cli.prefix)?;
+        let names = ipc_types::exit::Classify::usage(ServiceNames::new(&cli.prefix))?;
         let node = NodeBuilder::new()
             .create::<ipc::Service>()
             .context("cannot create the iceoryx2 node (is /dev/shm writable?)")?;
@@ -225,11 +225,5 @@ fn main() -> ExitCode {
             live(&cli, &mut inboxes, &mut state, started)
         }
     };
-    match run() {
-        Ok(code) => code,
-        Err(e) => {
-            eprintln!("astrea top: error: {e:#}");
-            ExitCode::from(1)
-        }
-    }
+    ipc_types::exit::finish("astrea top", run())
 }

@@ -100,7 +100,11 @@ fn a_fixed_alpha_run_ends_at_its_alpha_and_is_refused_with_a_supervisor() {
         .args(["--mode", "supervised", "--alpha-semantics", "fixed:0.05"])
         .output()
         .unwrap();
-    assert_eq!(out.status.code(), Some(1));
+    assert_eq!(
+        out.status.code(),
+        Some(2),
+        "a contradictory setting is a usage error"
+    );
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(
         err.contains("fixed:0.05") && err.contains("--mode auto"),

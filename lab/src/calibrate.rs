@@ -163,8 +163,9 @@ impl CalRow {
 }
 
 /// The score of one (candidate, formula): the mean over the targets of |ln(ours / paper)|,
-/// ours the mean over the candidate's seeds; None if a plant has no run or a value is not
-/// positive (a log ratio to zero is unbounded: such a candidate cannot be chosen).
+/// ours the mean over the candidate's seeds; None if a plant has no run; infinite if a value
+/// is zero (the log ratio to zero is unbounded, as the pre-registered score has it: such a
+/// candidate cannot be chosen).
 pub fn score(rows: &[&CalRow], formula: Formula) -> Option<f64> {
     let mut sum = 0.0;
     for (plant, window, metric, paper) in TARGETS {
@@ -178,7 +179,7 @@ pub fn score(rows: &[&CalRow], formula: Formula) -> Option<f64> {
         }
         let ours = xs.iter().sum::<f64>() / xs.len() as f64;
         if ours <= 0.0 {
-            return None;
+            return Some(f64::INFINITY);
         }
         sum += (ours / paper).ln().abs();
     }
@@ -313,7 +314,11 @@ pub fn render(rows: &[CalRow], hours: f64, seeds: &[u64]) -> String {
             let _ = write!(line, " {cell} |");
         }
         let (d_ratio, d_range) = (score(&mine, Formula::Ratio), score(&mine, Formula::Range));
-        let f = |d: Option<f64>| d.map_or_else(|| "–".to_owned(), |d| format!("{d:.3}"));
+        let f = |d: Option<f64>| match d {
+            None => "–".to_owned(),
+            Some(d) if d.is_infinite() => "∞".to_owned(),
+            Some(d) => format!("{d:.3}"),
+        };
         let _ = writeln!(line, " {} | {} |", f(d_ratio), f(d_range));
         s += &line;
         scored.push((name.to_owned(), d_ratio, d_range));
@@ -321,8 +326,9 @@ pub fn render(rows: &[CalRow], hours: f64, seeds: &[u64]) -> String {
     let complete = scored.iter().filter(|c| c.1.is_some()).count();
     let _ = writeln!(
         s,
-        "\nCPU cells: f/f_max / range. A candidate without runs on both plants has no score. \
-         Candidates scored: {complete} of {}{}.",
+        "\nCPU cells: f/f_max / range. A candidate without runs on both plants has no score (–); \
+         ∞: a target at zero (e.g. no violation in the ground's first 4 h), whose log ratio is \
+         unbounded, so the candidate cannot be chosen. Candidates scored: {complete} of {}{}.",
         grid().len(),
         if complete < grid().len() {
             " (the calibration is not complete: the lowest D below is provisional)"
@@ -339,6 +345,7 @@ pub fn render(rows: &[CalRow], hours: f64, seeds: &[u64]) -> String {
             ]
         })
         .flatten()
+        .filter(|c| c.0.is_finite())
         .min_by(|x, y| x.0.total_cmp(&y.0));
     if let Some((d, name, formula)) = best {
         let _ = writeln!(
@@ -411,8 +418,14 @@ mod tests {
             (d_ratio - d - 3.0 * 2f64.ln() / 9.0).abs() < 1e-9,
             "{d_ratio}"
         );
-        // A plant without a run: no score.
+        // A plant without a run: no score; a target at zero: an unbounded score.
         assert_eq!(score(&refs[..1], Formula::Ratio), None);
+        let mut none_4h = exact.clone();
+        for r in &mut none_4h {
+            r.violations_4h = 0;
+        }
+        let refs0: Vec<&CalRow> = none_4h.iter().collect();
+        assert_eq!(score(&refs0, Formula::Range), Some(f64::INFINITY));
         // The table names the lowest.
         let mut rows = vec![row("hotspot/threshold", "ground", 2.0)];
         rows.push(row("hotspot/threshold", "iss", 2.0));

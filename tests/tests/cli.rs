@@ -22,13 +22,45 @@ fn run_in(dir: &Path, program: &str, args: &[&str]) -> (Option<i32>, String, Out
     (out.status.code(), stderr, out)
 }
 
-/// Asserts the code and that stderr names every `needle`.
+/// Asserts the code, that stderr names every `needle`, and that the error is printed once.
 fn expect(case: &str, got: (Option<i32>, String, Output), code: i32, needles: &[&str]) {
     let (c, stderr, _) = got;
     assert_eq!(c, Some(code), "{case}: {stderr}");
     for n in needles {
         assert!(stderr.contains(n), "{case}: {n:?} not in: {stderr}");
     }
+    assert_eq!(
+        stderr.matches("error: ").count(),
+        1,
+        "{case}: the error is not printed exactly once: {stderr}"
+    );
+}
+
+/// The default model is found outside the clone: from a directory without `models/`, with no
+/// ASTREA_MODELS_DIR, the installation's model (above the binaries) is the default.
+#[test]
+fn the_default_model_is_found_from_any_working_directory() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let (code, stderr, _) = run_in(
+        d,
+        "llm-supervisor",
+        &["--backend", "llama", "--check-config"],
+    );
+    assert_eq!(code, Some(0), "{stderr}");
+    let config = launcher_config(d, "llama.toml", "[supervisor]\nbackend = \"llama\"\n");
+    let (code, stderr, _) = run_in(d, "astrea", &["run", "--config", &config, "--check"]);
+    assert_eq!(code, Some(0), "{stderr}");
+    // ASTREA_MODELS_DIR, when set, is where the model is looked for, and a wrong one is named.
+    let out = Command::new(bin("llm-supervisor"))
+        .args(["--backend", "llama", "--check-config"])
+        .current_dir(d)
+        .env("ASTREA_MODELS_DIR", d)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(3));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains(&d.display().to_string()), "{stderr}");
 }
 
 /// A launcher config in `dir` with the test's binaries and logs in `dir/logs`.

@@ -24,7 +24,8 @@ use crate::worker::{DecisionWorker, WorkerError};
 /// instead of restarting in a loop (the table's "resource unavailable").
 pub const EXIT_MODEL_UNAVAILABLE: u8 = ipc_types::exit::UNAVAILABLE;
 
-const EXIT_CODES: &str = "Exit codes: the same table in every ASTREA binary (README, \"Exit codes\")
+const EXIT_CODES: &str =
+    "Exit codes: the same table in every ASTREA binary (README, \"Exit codes\")
   0  stopped normally (signal, --exit-after-decisions, or the subcommand succeeded)
   1  a run that failed (iceoryx2, a failed evaluation)
   2  bad command line or setting (nothing started)

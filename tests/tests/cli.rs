@@ -78,6 +78,38 @@ fn launcher_config(dir: &Path, name: &str, body: &str) -> String {
     path.display().to_string()
 }
 
+/// `astrea run --config CONFIG` in `dir` with JSON logs to `log`; waits for its first record
+/// `message` and returns the launcher and that record.
+fn launch_until(
+    dir: &Path,
+    config: &str,
+    log: &Path,
+    message: &str,
+) -> (std::process::Child, serde_json::Value) {
+    let launcher = Command::new(bin("astrea"))
+        .args(["--log-format", "json", "run", "--config", config])
+        .current_dir(dir)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::fs::File::create(log).unwrap())
+        .spawn()
+        .unwrap();
+    let record = astrea_e2e::wait_until(std::time::Duration::from_secs(60), message, || {
+        astrea_e2e::records_in(log)
+            .into_iter()
+            .find(|r| r["message"] == message)
+    });
+    (launcher, record)
+}
+
+/// Sends `signal` to `child` and waits for it.
+fn signal_and_wait(
+    mut child: std::process::Child,
+    signal: nix::sys::signal::Signal,
+) -> std::process::ExitStatus {
+    nix::sys::signal::kill(nix::unistd::Pid::from_raw(child.id() as i32), signal).unwrap();
+    child.wait().unwrap()
+}
+
 #[test]
 fn every_binary_ends_a_bad_command_line_with_2_naming_the_argument() {
     let dir = tempfile::tempdir().unwrap();
@@ -336,28 +368,8 @@ fn a_run_that_fails_is_1_and_the_launcher_logs_the_childs_reason() {
             d.join("fake").display()
         ),
     );
-    let mut launcher = Command::new(bin("astrea"))
-        .args(["--log-format", "json", "run", "--config", &config])
-        .current_dir(d)
-        .stdout(std::process::Stdio::null())
-        .stderr(std::fs::File::create(d.join("launcher.log")).unwrap())
-        .spawn()
-        .unwrap();
-    let exited = astrea_e2e::wait_until(
-        std::time::Duration::from_secs(60),
-        "the controller's death logged",
-        || {
-            astrea_e2e::records_in(&d.join("launcher.log"))
-                .into_iter()
-                .find(|r| r["message"] == "child exited")
-        },
-    );
-    nix::sys::signal::kill(
-        nix::unistd::Pid::from_raw(launcher.id() as i32),
-        nix::sys::signal::Signal::SIGTERM,
-    )
-    .unwrap();
-    let status = launcher.wait().unwrap();
+    let (launcher, exited) = launch_until(d, &config, &d.join("launcher.log"), "child exited");
+    let status = signal_and_wait(launcher, nix::sys::signal::Signal::SIGTERM);
     assert_eq!(exited["level"], "ERROR", "{exited}");
     assert_eq!(exited["name"], "rl-controller", "{exited}");
     assert_eq!(exited["code"], 1, "{exited}");
@@ -385,28 +397,8 @@ fn the_signal_that_stops_the_launcher_is_logged_as_what_it_was() {
         ),
     );
     let log = d.join("launcher.log");
-    let mut launcher = Command::new(bin("astrea"))
-        .args(["--log-format", "json", "run", "--config", &config])
-        .current_dir(d)
-        .stdout(std::process::Stdio::null())
-        .stderr(std::fs::File::create(&log).unwrap())
-        .spawn()
-        .unwrap();
-    astrea_e2e::wait_until(
-        std::time::Duration::from_secs(60),
-        "the controller started",
-        || {
-            astrea_e2e::records_in(&log)
-                .into_iter()
-                .find(|r| r["message"] == "child started")
-        },
-    );
-    nix::sys::signal::kill(
-        nix::unistd::Pid::from_raw(launcher.id() as i32),
-        nix::sys::signal::Signal::SIGINT,
-    )
-    .unwrap();
-    let status = launcher.wait().unwrap();
+    let (launcher, _) = launch_until(d, &config, &log, "child started");
+    let status = signal_and_wait(launcher, nix::sys::signal::Signal::SIGINT);
     assert!(status.success(), "{status}");
     let stopping = astrea_e2e::events_in(&log, "stopping");
     assert_eq!(stopping.len(), 1, "{stopping:?}");

@@ -69,7 +69,8 @@ fn macs(widths: &[usize]) -> f64 {
 ///   gradients of every layer but the first (the observations need none);
 /// - critics (both): target forward on next obs; critic step forward, weight gradients, input
 ///   gradients of every layer but the first; actor step forward through detached weights and
-///   input gradients only, of the first layer only for its action rows.
+///   input gradients only, of the first layer only for its action rows, each sample through the
+///   critic that is its minimum only (ties, of measure zero, are not counted twice).
 ///
 /// Element-wise work (activations, losses, Adam, Polyak) is not counted.
 pub fn update_flop(obs: usize, act: usize, hidden: &[usize], batch: usize) -> f64 {
@@ -86,7 +87,7 @@ pub fn update_flop(obs: usize, act: usize, hidden: &[usize], batch: usize) -> f6
     let (c, c_first) = (2.0 * macs(&critic), 2.0 * (critic[0] * critic[1]) as f64);
     let c_first_act = 2.0 * (act * critic[1]) as f64;
     let actor_work = 2.0 * a + a + (a - a_first);
-    let critic_work = c + (c + c + (c - c_first)) + (c + (c - c_first + c_first_act));
+    let critic_work = c + (c + c + (c - c_first)) + (c + (c - c_first + c_first_act) / 2.0);
     2.0 * (actor_work + critic_work) * batch as f64
 }
 
@@ -183,11 +184,13 @@ mod tests {
         // obs 1, act 1, no hidden layer: actor 1→2 (2 MACs), critics 2× 2→1 (4 MACs, of
         // which 2 on the action input). Actor: 2 forwards + weight gradients = 6 (its only
         // layer is the first: no input gradient). Critics: target 4, step 4 + 4 (weights,
-        // no input gradient), actor step 4 + 2 (action input only) → 18. 24 MACs = 48 FLOP.
-        assert_eq!(update_flop(1, 1, &[], 1), 48.0);
-        assert_eq!(update_flop(1, 1, &[], 256), 48.0 * 256.0);
-        // The benchmark's shapes: 1 255 936 MACs per sample.
-        assert_eq!(update_flop(48, 15, &[256, 256], 1), 2.0 * 1_255_936.0);
+        // no input gradient), actor step 4 + 1 (action input, through the smaller critic
+        // only) → 17. 23 MACs = 46 FLOP.
+        assert_eq!(update_flop(1, 1, &[], 1), 46.0);
+        assert_eq!(update_flop(1, 1, &[], 256), 46.0 * 256.0);
+        // The benchmark's shapes: 1 186 304 MACs per sample (1 255 936 with the action
+        // gradient through both critics, 69 632 of them through the larger one).
+        assert_eq!(update_flop(48, 15, &[256, 256], 1), 2.0 * 1_186_304.0);
     }
 
     #[test]

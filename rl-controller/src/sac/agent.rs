@@ -489,6 +489,85 @@ mod tests {
         }
     }
 
+    /// Makes critic 2 (and its target) a copy of critic 1: every sample is then a tie.
+    fn equal_critics(sac: &mut Sac) {
+        let p = &sac.critic.params;
+        let mut values = p.to_vec();
+        for l in 0..p.tensor_count() / 4 {
+            for (from, to) in [(4 * l, 4 * l + 1), (4 * l + 2, 4 * l + 3)] {
+                let (f, t) = (p.offset(from) as usize, p.offset(to) as usize);
+                let n = p.view(from).numel();
+                values.copy_within(f..f + n, t);
+            }
+        }
+        sac.critic.params.load(&values).unwrap();
+        sac.critic.target.load(&values).unwrap();
+    }
+
+    #[test]
+    fn critics_that_tie_share_the_action_gradient_as_autograd_does() {
+        let (mut manual, mut reference) = twins(AlphaMode::Auto);
+        equal_critics(&mut manual);
+        equal_critics(&mut reference);
+        let batch = wave_batch(9, 0.5);
+        let (q1, q2) = manual.critic.q(&batch.obs, &batch.act);
+        assert_eq!(
+            Vec::<f32>::try_from(q1.view([-1])).unwrap(),
+            Vec::<f32>::try_from(q2.view([-1])).unwrap()
+        );
+        for step in 0..3 {
+            let batch = wave_batch(9, f64::from(step));
+            let eps_pi = wave(9, 2, 5.0 + f64::from(step), 1.2);
+            let eps_next = wave(9, 2, 6.0 + f64::from(step), 1.2);
+            let m = manual.update_with_noise(&batch, &eps_pi, &eps_next);
+            let (r, _, actor_grad) = reference.update_autograd(&batch, &eps_pi, &eps_next);
+            assert!((m.actor_loss - r.actor_loss).abs() <= 1e-5 * (1.0 + r.actor_loss.abs()));
+            let (_, actor) = manual.backprop.as_ref().unwrap().gradients();
+            assert_same("actor gradient with ties", actor, &actor_grad, 1e-5);
+        }
+    }
+
+    #[test]
+    fn the_action_gradient_goes_through_the_smaller_critic_only() {
+        // Critic 2 is critic 1 plus 5 on its output bias: critic 1 is the minimum everywhere.
+        // Raising critic 2's output weights then changes nothing in the actor's step.
+        let (mut a, _) = twins(AlphaMode::Auto);
+        equal_critics(&mut a);
+        let p = &a.critic.params;
+        let mut values = p.to_vec();
+        let last = p.tensor_count() / 4 - 1;
+        let bias2 = p.offset(4 * last + 3) as usize;
+        values[bias2] += 5.0;
+        let w2 = p.offset(4 * last + 1) as usize;
+        let n = p.view(4 * last + 1).numel();
+        let mut b_values = values.clone();
+        for v in &mut b_values[w2..w2 + n] {
+            *v *= 1.5;
+        }
+        let mut b = Sac::new(a.config(), 3, 2, AlphaMode::Auto);
+        b.actor.params.load(&a.actor.params.to_vec()).unwrap();
+        a.critic.params.load(&values).unwrap();
+        a.critic.target.load(&values).unwrap();
+        b.critic.params.load(&b_values).unwrap();
+        b.critic.target.load(&b_values).unwrap();
+        let batch = wave_batch(9, 0.0);
+        let (eps_pi, eps_next) = (wave(9, 2, 5.0, 1.2), wave(9, 2, 6.0, 1.2));
+        let (q1, q2) = b.critic.q(&batch.obs, &batch.act);
+        assert!(
+            bool::try_from(q1.lt_tensor(&q2).all()).unwrap(),
+            "critic 1 must be the smaller"
+        );
+        // The critic step differs (critic 2's loss differs), so compare the actor's gradient
+        // only: one update each, then the actor gradient buffers.
+        let _ = a.update_with_noise(&batch, &eps_pi, &eps_next);
+        let _ = b.update_with_noise(&batch, &eps_pi, &eps_next);
+        let (_, ga) = a.backprop.as_ref().unwrap().gradients();
+        let (_, gb) = b.backprop.as_ref().unwrap().gradients();
+        let moved = ga.abs().max().double_value(&[]);
+        assert!(moved > 0.0);
+        assert_same("actor gradient", ga, gb, 1e-6);
+    }
+
     #[test]
     fn a_new_batch_size_gets_new_buffers() {
         let (mut sac, _) = twins(AlphaMode::Auto);

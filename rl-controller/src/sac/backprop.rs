@@ -2,14 +2,14 @@
 //!
 //! Through autograd an update recorded a graph of some sixty nodes, allocated every activation
 //! and gradient afresh, copied the transposed weight gradients into place and dispatched one
-//! libtorch op per elementwise step. Written out, an update is its matmuls (MKL, straight into
-//! preallocated outputs: the weight gradients land in one flat buffer per network, ready for
+//! libtorch op per elementwise step. Written out, an update is its matmuls (`matmul.rs`, straight
+//! into preallocated outputs: the weight gradients land in one flat buffer per network, ready for
 //! Adam) plus a few fused loops; the transcendental functions stay libtorch's vectorised ones.
 //! The tests in `agent.rs` check it against autograd: same losses, same parameters after a step.
 //!
 //! Conventions: a network is a chain of `x·W + b` layers (`W` is `[in, out]`), ReLU between
 //! them; the loss gradient of an output `[B, out]` is back-propagated layer by layer: weight
-//! gradient `inputᵀ·g`, bias gradient `1ᵀ·g`, input gradient `g·Wᵀ` masked where the input's
+//! gradient `inputᵀ·g`, bias gradient the column sums of `g`, input gradient `g·Wᵀ` masked where the input's
 //! ReLU was off (libtorch's `threshold_backward`).
 
 use tch::{Device, Kind, Tensor};
@@ -18,6 +18,7 @@ use super::actor::{Actor, HALF_LN_2PI, SQUASH_EPS};
 use super::adam::{Adam, Step};
 use super::critic::TwinCritic;
 use super::flat::FlatParams;
+use super::matmul::{Backend, Op, mm};
 use super::replay::Batch;
 use super::span::{slice, slice_mut};
 
@@ -137,6 +138,7 @@ fn zeros(shape: [i64; 2]) -> Tensor {
 /// Scratch for the updates of one learner at one batch size.
 #[derive(Debug)]
 pub(crate) struct Backprop {
+    backend: Backend,
     batch: i64,
     act: usize,
     log_std_bounds: (f32, f32),
@@ -145,7 +147,6 @@ pub(crate) struct Backprop {
     critic: [Net; 2],
     target: [Net; 2],
     critic_grad: [Net; 2],
-    ones: Tensor,
     pi: Pass,
     pi_sample: Squash,
     next: Pass,
@@ -154,6 +155,10 @@ pub(crate) struct Backprop {
     g_hidden: Vec<Tensor>,
     g_q: Tensor,
     g_act: Tensor,
+    /// The action gradient of one critic's rows, before it is added into `g_act`.
+    g_part: Tensor,
+    /// Per critic, the batch rows where it is the minimum, with their share of the gradient.
+    rows: [Vec<(usize, f32)>; 2],
     g_head: Tensor,
     y: Vec<f32>,
     /// The noise of the last [`Backprop::policy`] (a handle, not a copy).
@@ -182,6 +187,7 @@ impl Backprop {
         let twin = |buf: &Tensor| [0, 1].map(|c| Net::critic(&critic.params, buf, c, o, a));
         let (lo, hi) = actor.log_std_bounds();
         Backprop {
+            backend: Backend::for_this_cpu(),
             batch: b,
             act: a as usize,
             log_std_bounds: (lo as f32, hi as f32),
@@ -190,7 +196,6 @@ impl Backprop {
             critic: twin(&critic.params.flat),
             target: twin(&critic.target.flat),
             critic_grad: twin(&critic_grad_flat),
-            ones: Tensor::ones([1, b], (Kind::Float, Device::Cpu)),
             pi: Pass::new(b, &hidden, 2 * a),
             pi_sample: Squash::new(b, a),
             next: Pass::new(b, &hidden, 2 * a),
@@ -199,6 +204,8 @@ impl Backprop {
             g_hidden: hidden.iter().map(|&h| zeros([b, h])).collect(),
             g_q: zeros([b, 1]),
             g_act: zeros([b, a]),
+            g_part: zeros([b, a]),
+            rows: [Vec::with_capacity(batch), Vec::with_capacity(batch)],
             g_head: zeros([b, 2 * a]),
             y: vec![0.0; batch],
             pi_eps: zeros([b, a]),
@@ -222,7 +229,7 @@ impl Backprop {
     /// gradient); returns mean log π.
     pub(crate) fn policy(&mut self, obs: &Tensor, eps: &Tensor) -> f64 {
         self.pi_eps = eps.shallow_clone();
-        forward(&self.actor, &[obs], &mut self.pi);
+        forward(self.backend, &self.actor, &[obs], &mut self.pi);
         squash(&self.pi.out, eps, self.log_std_bounds, &mut self.pi_sample);
         mean(&self.pi_sample.logp)
     }
@@ -230,7 +237,12 @@ impl Backprop {
     /// The critic target `y = r + γ (1 − terminated)(minᵢ Q̄ᵢ(s′, a′) − α log π(a′|s′))`, with
     /// `a′` drawn with noise `eps`.
     pub(crate) fn target(&mut self, batch: &Batch, eps: &Tensor, alpha: f32, gamma: f32) {
-        forward(&self.actor, &[&batch.next_obs], &mut self.next);
+        forward(
+            self.backend,
+            &self.actor,
+            &[&batch.next_obs],
+            &mut self.next,
+        );
         squash(
             &self.next.out,
             eps,
@@ -239,7 +251,7 @@ impl Backprop {
         );
         let a_next = &self.next_sample.action;
         for (net, pass) in self.target.iter().zip(&mut self.q) {
-            forward(net, &[&batch.next_obs, a_next], pass);
+            forward(self.backend, net, &[&batch.next_obs, a_next], pass);
         }
         // SAFETY: distinct allocations of the learner (span.rs), no libtorch op while these slices live.
         let (q1, q2) = unsafe { (slice(&self.q[0].out), slice(&self.q[1].out)) };
@@ -260,7 +272,7 @@ impl Backprop {
         let mut loss = 0.0f64;
         for c in 0..2 {
             let xs = [&batch.obs, &batch.act];
-            forward(&self.critic[c], &xs, &mut self.q[c]);
+            forward(self.backend, &self.critic[c], &xs, &mut self.q[c]);
             // SAFETY: distinct allocations of the learner (span.rs), no libtorch op while these slices live.
             let q = unsafe { slice(&self.q[c].out) };
             // SAFETY: distinct allocations of the learner (span.rs), no libtorch op while these slices live.
@@ -270,18 +282,19 @@ impl Backprop {
                 loss += f64::from(d) * f64::from(d);
                 *g = d * inv_b;
             }
-            let grads = Grads {
-                weights: Some((&self.critic_grad[c], Some((&mut *adam, step)))),
-                input: None,
+            let update = Update {
+                grad: &self.critic_grad[c],
+                adam: &mut *adam,
+                step,
             };
             backward(
+                self.backend,
                 &self.critic[c],
                 &xs,
                 &self.q[c],
                 &self.g_q,
                 &mut self.g_hidden,
-                &self.ones,
-                grads,
+                update,
             );
         }
         0.5 * loss / f64::from(self.batch as f32)
@@ -295,7 +308,7 @@ impl Backprop {
         let inv_b = 1.0 / self.batch as f32;
         let xs = [obs, &self.pi_sample.action];
         for c in 0..2 {
-            forward(&self.critic[c], &xs, &mut self.q[c]);
+            forward(self.backend, &self.critic[c], &xs, &mut self.q[c]);
         }
         let mut loss = 0.0f64;
         {
@@ -305,60 +318,87 @@ impl Backprop {
                 loss += f64::from(alpha * lp - q1[i].min(q2[i]));
             }
         }
-        // ∂/∂a of −mean minᵢ Qᵢ: critic by critic, the samples where it is the minimum
-        // (a tie splits the gradient in half, as libtorch's `minimum` does).
-        for c in 0..2 {
-            {
-                // SAFETY: distinct allocations of the learner (span.rs), no libtorch op while these slices live.
-                let (q1, q2) = unsafe { (slice(&self.q[0].out), slice(&self.q[1].out)) };
-                // SAFETY: distinct allocations of the learner (span.rs), no libtorch op while these slices live.
-                let g = unsafe { slice_mut(&mut self.g_q) };
-                for (i, g) in g.iter_mut().enumerate() {
-                    let (mine, other) = if c == 0 {
-                        (q1[i], q2[i])
-                    } else {
-                        (q2[i], q1[i])
-                    };
-                    let share = if mine < other {
-                        1.0
-                    } else if mine == other {
-                        0.5
-                    } else {
-                        0.0
-                    };
-                    *g = -share * inv_b;
-                }
-            }
-            let grads = Grads {
-                weights: None,
-                input: Some((1, &mut self.g_act, c == 1)),
-            };
-            backward(
-                &self.critic[c],
-                &xs,
-                &self.q[c],
-                &self.g_q,
-                &mut self.g_hidden,
-                &self.ones,
-                grads,
-            );
-        }
+        self.min_q_action_grad();
         self.head_grad(alpha * inv_b);
         let step = adam.begin();
-        let grads = Grads {
-            weights: Some((&self.actor_grad, Some((adam, step)))),
-            input: None,
+        let update = Update {
+            grad: &self.actor_grad,
+            adam,
+            step,
         };
         backward(
+            self.backend,
             &self.actor,
             &[obs],
             &self.pi,
             &self.g_head,
             &mut self.g_hidden,
-            &self.ones,
-            grads,
+            update,
         );
         loss / f64::from(self.batch as f32)
+    }
+
+    /// ∂/∂a of `−mean minᵢ Qᵢ(s, a)` into `g_act`, through the critics as they are now.
+    ///
+    /// A sample's gradient flows through the critic that is its minimum only (a tie splits it
+    /// in half between the two, as libtorch's `minimum` does), so each critic is
+    /// back-propagated on its own samples alone: the rows are gathered, about half the batch
+    /// each, instead of running both critics over the whole batch with zero rows.
+    fn min_q_action_grad(&mut self) {
+        let inv_b = 1.0 / self.batch as f32;
+        {
+            // SAFETY: distinct allocations of the learner (span.rs), no libtorch op while these slices live.
+            let (q1, q2) = unsafe { (slice(&self.q[0].out), slice(&self.q[1].out)) };
+            let [first, second] = &mut self.rows;
+            first.clear();
+            second.clear();
+            for (i, (&a, &b)) in q1.iter().zip(q2).enumerate() {
+                if a <= b {
+                    first.push((i, if a == b { 0.5 } else { 1.0 }));
+                }
+                if b <= a {
+                    second.push((i, if a == b { 0.5 } else { 1.0 }));
+                }
+            }
+            // SAFETY: as above.
+            unsafe { slice_mut(&mut self.g_act) }.fill(0.0);
+        }
+        for c in 0..2 {
+            let rows = &self.rows[c];
+            if rows.is_empty() {
+                continue;
+            }
+            let (net, pass) = (&self.critic[c], &self.q[c]);
+            let m = rows.len() as i64;
+            let mut g = self.g_q.narrow(0, 0, m);
+            // SAFETY: as above.
+            for (g, &(_, share)) in unsafe { slice_mut(&mut g) }.iter_mut().zip(rows) {
+                *g = -share * inv_b;
+            }
+            for l in (1..net.layers()).rev() {
+                let mut dst = self.g_hidden[l - 1].narrow(0, 0, m);
+                // SAFETY: distinct allocations of the learner (span.rs): a gradient buffer
+                // from the one above and a parameter; no other access during the loops.
+                unsafe {
+                    mm(self.backend, &dst, &g, Op::N, &net.w[l], Op::T, false);
+                    relu_mask_rows(slice_mut(&mut dst), slice(&pass.hidden[l - 1]), rows);
+                }
+                g = dst;
+            }
+            let mut part = self.g_part.narrow(0, 0, m);
+            let a_dim = self.act;
+            // SAFETY: as above; `part` and `g_act` are separate buffers.
+            unsafe {
+                mm(self.backend, &part, &g, Op::N, &net.first[1], Op::T, false);
+                let g_act = slice_mut(&mut self.g_act);
+                for (r, &(i, _)) in rows.iter().enumerate() {
+                    let src = &slice_mut(&mut part)[r * a_dim..(r + 1) * a_dim];
+                    for (d, &x) in g_act[i * a_dim..(i + 1) * a_dim].iter_mut().zip(src) {
+                        *d += x;
+                    }
+                }
+            }
+        }
     }
 
     /// The gradient at the actor's head `[mean | log std]` from the action gradient through
@@ -393,18 +433,18 @@ impl Backprop {
     }
 }
 
-/// What a backward pass writes: weight gradients into a gradient [`Net`] (and, with an Adam
-/// step, the network's own parameters updated from them layer by layer), and the gradient at
-/// one input piece into a tensor (`(piece, tensor, accumulate)`).
-struct Grads<'a> {
-    weights: Option<(&'a Net, Option<(&'a mut Adam, Step)>)>,
-    input: Option<(usize, &'a mut Tensor, bool)>,
+/// Where a backward pass writes: the weight gradients into `grad` (a [`Net`] laid out like the
+/// network), and Adam's `step` from them into the network's own parameters, layer by layer.
+struct Update<'a> {
+    grad: &'a Net,
+    adam: &'a mut Adam,
+    step: Step,
 }
 
 /// `net` on the input pieces `xs` (concatenated along columns), activations into `pass`.
 /// Each layer is a plain matmul into its buffer, then one pass adding the bias and applying
 /// ReLU (`addmm` would first copy the broadcast bias into the output, and ReLU be another pass).
-fn forward(net: &Net, xs: &[&Tensor], pass: &mut Pass) {
+fn forward(backend: Backend, net: &Net, xs: &[&Tensor], pass: &mut Pass) {
     let n = net.layers();
     for l in 0..n {
         let (done, rest) = pass.hidden.split_at_mut(l);
@@ -413,13 +453,16 @@ fn forward(net: &Net, xs: &[&Tensor], pass: &mut Pass) {
         } else {
             &mut rest[0]
         };
-        if l == 0 {
-            let _ = xs[0].mm_out(dst, &net.first[0]);
-            for (x, w) in xs.iter().zip(&net.first).skip(1) {
-                let _ = dst.addmm_(x, w);
+        // SAFETY: distinct allocations of the learner (span.rs): the output is a buffer of
+        // `pass`, the inputs are the batch, parameters and earlier activations.
+        unsafe {
+            if l == 0 {
+                for (i, (x, w)) in xs.iter().zip(&net.first).enumerate() {
+                    mm(backend, dst, x, Op::N, w, Op::N, i > 0);
+                }
+            } else {
+                mm(backend, dst, &done[l - 1], Op::N, &net.w[l], Op::N, false);
             }
-        } else {
-            let _ = done[l - 1].mm_out(dst, &net.w[l]);
         }
         // SAFETY: distinct allocations of the learner (span.rs), no libtorch op while these slices live.
         unsafe { add_bias(slice_mut(dst), slice(&net.b[l]), l + 1 < n) };
@@ -427,49 +470,58 @@ fn forward(net: &Net, xs: &[&Tensor], pass: &mut Pass) {
 }
 
 /// Back-propagates `g_out`, the loss gradient at `net`'s output, through the pass that
-/// [`forward`] left in `pass` for inputs `xs`; `g_hidden` is scratch, one per hidden layer.
+/// [`forward`] left in `pass` for inputs `xs`, into the weight gradients and Adam's step of
+/// `update`; `g_hidden` is scratch, one per hidden layer.
 fn backward(
+    backend: Backend,
     net: &Net,
     xs: &[&Tensor],
     pass: &Pass,
     g_out: &Tensor,
     g_hidden: &mut [Tensor],
-    ones: &Tensor,
-    mut grads: Grads<'_>,
+    update: Update<'_>,
 ) {
+    let gw = update.grad;
     let n = net.layers();
     for l in (0..n).rev() {
         let (below, at) = g_hidden.split_at_mut(l);
         let g = if l + 1 == n { g_out } else { &at[0] };
-        if let Some((gw, _)) = &grads.weights {
+        // SAFETY (every product below): distinct allocations of the learner (span.rs): the
+        // outputs are gradient buffers, the inputs activations, parameters and gradients.
+        unsafe {
             if l == 0 {
                 for (x, dst) in xs.iter().zip(&gw.first) {
-                    let _ = x.tr().mm_out(dst, g);
+                    mm(backend, dst, x, Op::T, g, Op::N, false);
                 }
             } else {
-                let _ = pass.hidden[l - 1].tr().mm_out(&gw.w[l], g);
+                mm(
+                    backend,
+                    &gw.w[l],
+                    &pass.hidden[l - 1],
+                    Op::T,
+                    g,
+                    Op::N,
+                    false,
+                );
             }
-            let _ = ones.mm_out(&gw.b[l], g);
         }
+        // SAFETY: distinct allocations of the learner (span.rs), no libtorch op while these slices live.
+        unsafe { column_sums(slice_mut(&mut gw.b[l].shallow_clone()), slice(g)) };
         if l > 0 {
             let dst = &mut below[l - 1];
-            let _ = g.mm_out(dst, &net.w[l].tr());
+            // SAFETY: as above.
+            unsafe { mm(backend, dst, g, Op::N, &net.w[l], Op::T, false) };
             // SAFETY: distinct allocations of the learner (span.rs), no libtorch op while these slices live.
             unsafe { relu_mask(slice_mut(dst), slice(&pass.hidden[l - 1])) };
-        } else if let Some((piece, dst, accumulate)) = grads.input.take() {
-            let w = net.first[piece].tr();
-            if accumulate {
-                let _ = dst.addmm_(g, &w);
-            } else {
-                let _ = g.mm_out(dst, &w);
-            }
         }
         // Layer l's weights are no longer needed below: update them now, while they and
         // their fresh gradient are still in cache.
-        if let Some((gw, Some((adam, step)))) = &mut grads.weights {
-            adam.apply(*step, &net.flat, net.w_offset[l], &gw.w[l]);
-            adam.apply(*step, &net.flat, net.b_offset[l], &gw.b[l]);
-        }
+        update
+            .adam
+            .apply(update.step, &net.flat, net.w_offset[l], &gw.w[l]);
+        update
+            .adam
+            .apply(update.step, &net.flat, net.b_offset[l], &gw.b[l]);
     }
 }
 
@@ -542,6 +594,26 @@ fn relu_mask(g: &mut [f32], act: &[f32]) {
         return unsafe { avx512(g, act) };
     }
     body(g, act);
+}
+
+/// Zeroes row `r` of `g` where row `rows[r].0` of the ReLU output `act` is not positive (`g`
+/// holds gathered rows of a batch whose activations are `act`).
+fn relu_mask_rows(g: &mut [f32], act: &[f32], rows: &[(usize, f32)]) {
+    let width = g.len() / rows.len().max(1);
+    for (g, &(i, _)) in g.chunks_exact_mut(width).zip(rows) {
+        relu_mask(g, &act[i * width..(i + 1) * width]);
+    }
+}
+
+/// `sums[j] = Σᵢ g[i][j]`, the bias gradient of a layer whose output gradient is `g` (rows of
+/// `sums.len()`).
+fn column_sums(sums: &mut [f32], g: &[f32]) {
+    sums.fill(0.0);
+    for row in g.chunks_exact(sums.len()) {
+        for (s, &x) in sums.iter_mut().zip(row) {
+            *s += x;
+        }
+    }
 }
 
 /// Adds `bias` to every row of `out` (rows of `bias.len()`), then applies ReLU if `relu`.

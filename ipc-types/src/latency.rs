@@ -1,6 +1,7 @@
 //! When an accepted α takes effect, in mission time: `asked_at + latency`, with the latency
 //! chosen by a model (the wall latency as measured, a fixed or scaled one, or the paper's
-//! in-flight measurements), so that simulations can stand in for slower flight hardware.
+//! measurements from its ground experiment, as they are or scaled), so that simulations can
+//! stand in for slower flight hardware.
 //! It lives here because both the controller (which applies it) and the lab (which checks an
 //! experiment's command line before starting anything) need it.
 
@@ -8,7 +9,8 @@ use std::str::FromStr;
 
 use crate::AlphaDecision;
 
-/// The 13 decision latencies the paper measured on the flight board (its latency figure), s.
+/// The 13 decision latencies of the paper's latency figure, s: measured in its ground
+/// experiment (the LLM confined to core 0 of the edge computer), not in flight.
 pub const PAPER_LATENCIES_S: [f64; 13] = [
     142.166_52, 503.938_77, 67.042_44, 45.084_23, 158.521_38, 150.725_53, 133.599_47, 182.307_7,
     223.620_77, 319.048_48, 234.883_1, 260.199_35, 461.657_09,
@@ -25,11 +27,16 @@ pub enum LatencyModel {
     Scale(f64),
     /// The paper's 13 measured latencies, cycled by window index.
     Paper,
+    /// The paper's latencies times `k` (a board `k` times slower than the paper's, known in
+    /// advance like `Paper`).
+    PaperTimes(f64),
 }
 
 /// A latency model that does not parse.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("bad latency model {0:?}: use real, fixed:<seconds>, scale:<factor> or paper")]
+#[error(
+    "bad latency model {0:?}: use real, fixed:<seconds>, scale:<factor>, paper or paper:<factor>"
+)]
 pub struct LatencyParseError(pub String);
 
 impl FromStr for LatencyModel {
@@ -47,6 +54,7 @@ impl FromStr for LatencyModel {
             None if s == "paper" => Ok(Self::Paper),
             Some(("fixed", v)) => Ok(Self::Fixed(number(v)?)),
             Some(("scale", v)) => Ok(Self::Scale(number(v)?)),
+            Some(("paper", v)) => Ok(Self::PaperTimes(number(v)?)),
             _ => Err(bad()),
         }
     }
@@ -59,6 +67,7 @@ impl std::fmt::Display for LatencyModel {
             Self::Fixed(s) => write!(f, "fixed:{s}"),
             Self::Scale(k) => write!(f, "scale:{k}"),
             Self::Paper => write!(f, "paper"),
+            Self::PaperTimes(k) => write!(f, "paper:{k}"),
         }
     }
 }
@@ -71,9 +80,8 @@ impl LatencyModel {
             Self::Real => d.latency_s * speed,
             Self::Fixed(s) => s,
             Self::Scale(k) => d.latency_s * k,
-            Self::Paper => {
-                PAPER_LATENCIES_S[(d.window_id % PAPER_LATENCIES_S.len() as u64) as usize]
-            }
+            Self::Paper => paper_latency_s(d),
+            Self::PaperTimes(k) => paper_latency_s(d) * k,
         }
     }
 
@@ -85,8 +93,13 @@ impl LatencyModel {
     /// Whether the latency is known before the decision arrives (then a simulation at full
     /// speed is deterministic for a seed).
     pub fn is_modelled(&self) -> bool {
-        matches!(self, Self::Fixed(_) | Self::Paper)
+        matches!(self, Self::Fixed(_) | Self::Paper | Self::PaperTimes(_))
     }
+}
+
+/// The paper's latency for `d`'s window (its 13 measurements cycled by window index).
+fn paper_latency_s(d: &AlphaDecision) -> f64 {
+    PAPER_LATENCIES_S[(d.window_id % PAPER_LATENCIES_S.len() as u64) as usize]
 }
 
 #[cfg(test)]
@@ -100,7 +113,17 @@ mod tests {
         assert_eq!("paper".parse(), Ok(LatencyModel::Paper));
         assert_eq!("fixed:45".parse(), Ok(LatencyModel::Fixed(45.0)));
         assert_eq!("scale:100".parse(), Ok(LatencyModel::Scale(100.0)));
-        for bad in ["", "fixed", "fixed:-1", "scale:x", "fast", "fixed:NaN"] {
+        assert_eq!("paper:3".parse(), Ok(LatencyModel::PaperTimes(3.0)));
+        for bad in [
+            "",
+            "fixed",
+            "fixed:-1",
+            "scale:x",
+            "fast",
+            "fixed:NaN",
+            "paper:",
+            "paper:-2",
+        ] {
             assert!(bad.parse::<LatencyModel>().is_err(), "{bad:?} accepted");
         }
     }
@@ -114,5 +137,11 @@ mod tests {
         assert_eq!(LatencyModel::Scale(100.0).due_s(&d, 10.0), 1200.0);
         // Window 14 → the paper's second latency (14 mod 13 = 1).
         assert_eq!(LatencyModel::Paper.due_s(&d, 1.0), 1000.0 + 503.938_77);
+        assert_eq!(
+            LatencyModel::PaperTimes(3.0).due_s(&d, 1.0),
+            1000.0 + 3.0 * 503.938_77
+        );
+        assert!(LatencyModel::PaperTimes(3.0).is_modelled());
+        assert_eq!(LatencyModel::PaperTimes(3.0).to_string(), "paper:3");
     }
 }

@@ -45,8 +45,9 @@ pub struct ExperimentArgs {
     /// GGUF model for `--supervisor llm`.
     #[arg(long, default_value_os_t = ipc_types::paths::default_model())]
     pub model: PathBuf,
-    /// When a decision takes effect: real (measured × speed), fixed:<s>, scale:<k> or paper
-    /// (the 13 latencies measured in flight). A modelled latency makes runs reproducible.
+    /// When a decision takes effect: real (measured × speed), fixed:<s>, scale:<k> (measured ×
+    /// k), paper (the paper's 13 latencies, from its ground experiment with the LLM on core 0)
+    /// or paper:<k> (those times k). A modelled latency (fixed, paper) makes runs reproducible.
     #[arg(long, default_value = "paper")]
     pub latency: String,
     /// The supervisor's window in minutes of mission time (default: the scenario's; `--window`

@@ -78,8 +78,9 @@ pub struct Cli {
     #[arg(long)]
     pub checkpoint_dir: Option<PathBuf>,
 
-    /// When an accepted α takes effect: real, fixed:<s>, scale:<k> or paper (the 13 latencies
-    /// measured in flight).
+    /// When an accepted α takes effect: real, fixed:<s>, scale:<k> (measured × k), paper (the
+    /// paper's 13 latencies, from its ground experiment with the LLM confined to core 0) or
+    /// paper:<k> (those times k).
     #[arg(long, default_value = "real")]
     pub latency: LatencyModel,
 

@@ -142,7 +142,7 @@ pub struct Axes {
     /// Windows, minutes (default: each scenario's own).
     #[serde(default)]
     pub window_min: Vec<f64>,
-    /// Latency models (`paper`, `fixed:S`, `scale:K`).
+    /// Latency models (`paper`, `paper:K`, `fixed:S`, `scale:K`).
     #[serde(default = "default_latency")]
     pub latency: Vec<String>,
     /// Seeds: each point's repetition.

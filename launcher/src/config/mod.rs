@@ -109,8 +109,8 @@ pub struct ControllerConfig {
     /// The controller's own TOML file (`--config`), e.g. `rl-controller/config/controller.toml`.
     /// Default: none.
     pub config: Option<PathBuf>,
-    /// When an accepted α takes effect (`--latency`): `real`, `fixed:<s>`, `scale:<k>` or
-    /// `paper`. Default: none (the controller's `real`).
+    /// When an accepted α takes effect (`--latency`): `real`, `fixed:<s>`, `scale:<k>`,
+    /// `paper` or `paper:<k>`. Default: none (the controller's `real`).
     pub latency: Option<Latency>,
     /// Further arguments passed verbatim. Default `[]`.
     pub extra_args: Vec<String>,

@@ -241,7 +241,7 @@ pub struct Latency {
 
 /// What `controller.latency` may be, after [`IS_NOT_ONE_OF`] (the forms [`LatencyModel`]
 /// parses).
-pub(super) const LATENCIES: &str = "real, fixed:<seconds>, scale:<factor>, paper";
+pub(super) const LATENCIES: &str = "real, fixed:<seconds>, scale:<factor>, paper, paper:<factor>";
 
 impl Latency {
     /// The model.

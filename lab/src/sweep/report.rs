@@ -6,6 +6,8 @@
 //! per group of cells that differ only in window and latency, a heat map of the mean paired
 //! difference over window × latency (with the CI in each cell) for violations and for episode
 //! length, and each metric's paired difference against the window, one line per latency model.
+//! For each group and latency model the report also applies the crossover rule of the map's
+//! pre-registration (`docs/preregistration-crossover.md`) to violations ([`crossover`]).
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -244,6 +246,113 @@ pub fn write(sweep: &Sweep, out: &Path) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// What the violations of one latency model's cells, ordered by window, show.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Crossover {
+    /// Harm (CI entirely above 0) up to window `harm`, help (CI entirely below 0) from window
+    /// `help` on: the crossover lies between them.
+    Found {
+        /// The last harmful window before `help`, minutes.
+        harm: f64,
+        /// The first helpful window after a harmful one, minutes.
+        help: f64,
+    },
+    /// The other way round: help at a shorter window, harm at a longer one.
+    Reversed {
+        /// The last helpful window before `harm`, minutes.
+        help: f64,
+        /// The first harmful window after a helpful one, minutes.
+        harm: f64,
+    },
+    /// No crossover detected, but the mean difference changes sign between these windows
+    /// (with CIs that include 0 on at least one side).
+    SignChangeOnly(Vec<(f64, f64)>),
+    /// No crossover detected and no change of sign.
+    None,
+}
+
+/// One cell's paired difference in violations: its window, mean and 95 % CI.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WindowCell {
+    /// Window, minutes.
+    pub window: f64,
+    /// Mean difference agentic − baseline.
+    pub mean: Option<f64>,
+    /// CI low.
+    pub lo: Option<f64>,
+    /// CI high.
+    pub hi: Option<f64>,
+}
+
+impl WindowCell {
+    fn harmful(&self) -> bool {
+        self.lo.is_some_and(|lo| lo > 0.0)
+    }
+
+    fn helpful(&self) -> bool {
+        self.hi.is_some_and(|hi| hi < 0.0)
+    }
+}
+
+/// The pre-registered rule on one latency model's cells: a crossover only where a window's CI
+/// is entirely above 0 and a longer window's entirely below 0 (or the reverse); else the
+/// windows between which the mean changes sign, if any.
+pub fn crossover(cells: &[WindowCell]) -> Crossover {
+    let mut c: Vec<WindowCell> = cells.to_vec();
+    c.sort_by(|a, b| a.window.total_cmp(&b.window));
+    let first_after = |first: fn(&WindowCell) -> bool, then: fn(&WindowCell) -> bool| {
+        let j = (0..c.len()).find(|&j| then(&c[j]) && c[..j].iter().any(first))?;
+        let i = (0..j).rev().find(|&i| first(&c[i]))?;
+        Some((c[i].window, c[j].window))
+    };
+    if let Some((harm, help)) = first_after(WindowCell::harmful, WindowCell::helpful) {
+        return Crossover::Found { harm, help };
+    }
+    if let Some((help, harm)) = first_after(WindowCell::helpful, WindowCell::harmful) {
+        return Crossover::Reversed { help, harm };
+    }
+    let means: Vec<(f64, f64)> = c.iter().filter_map(|x| Some((x.window, x.mean?))).collect();
+    let changes: Vec<(f64, f64)> = means
+        .windows(2)
+        .filter(|w| w[0].1 * w[1].1 < 0.0)
+        .map(|w| (w[0].0, w[1].0))
+        .collect();
+    if changes.is_empty() {
+        Crossover::None
+    } else {
+        Crossover::SignChangeOnly(changes)
+    }
+}
+
+/// One line of the crossover section for a latency model's cells.
+fn crossover_line(result: &Crossover, pairs: usize) -> String {
+    let min = |w: f64| format!("{} min", fmt_num(w));
+    match result {
+        Crossover::Found { harm, help } => format!(
+            "crossover between {} (more violations than the baseline) and {} (fewer)",
+            min(*harm),
+            min(*help)
+        ),
+        Crossover::Reversed { help, harm } => format!(
+            "reversed: fewer violations than the baseline at {}, more at {}",
+            min(*help),
+            min(*harm)
+        ),
+        Crossover::SignChangeOnly(changes) => format!(
+            "no crossover detected at n = {pairs}; the mean difference changes sign between {}, \
+             with confidence intervals that include 0",
+            changes
+                .iter()
+                .map(|(a, b)| format!("{} and {}", min(*a), min(*b)))
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
+        Crossover::None => {
+            format!("no crossover detected at n = {pairs}; the mean difference keeps one sign")
+        }
+    }
+}
+
 fn opt(x: Option<f64>, digits: usize) -> String {
     x.map_or_else(|| "–".to_owned(), |v| format!("{v:+.digits$}"))
 }
@@ -295,6 +404,37 @@ pub fn render(
             p3(c.sign_flip_p_holm)
         );
     }
+    let mut groups: BTreeMap<(String, String), Vec<&CellRow>> = BTreeMap::new();
+    for c in cells.iter().filter(|c| c.metric == METRICS[0].0) {
+        if let Some((p, ..)) = done.iter().find(|(p, ..)| p.cell() == c.cell) {
+            groups
+                .entry((group_of(p), c.latency.clone()))
+                .or_default()
+                .push(c);
+        }
+    }
+    if !groups.is_empty() {
+        let _ = writeln!(
+            s,
+            "\n## Crossover\n\nThe pre-registered rule (docs/preregistration-crossover.md), on \
+             violations: a crossover only where one window's 95 % CI of agentic − baseline is \
+             entirely above 0 and a longer window's entirely below 0.\n"
+        );
+        for ((group, latency), cs) in &groups {
+            let points: Vec<_> = cs
+                .iter()
+                .map(|c| WindowCell {
+                    window: c.window_min,
+                    mean: c.mean_diff,
+                    lo: c.ci_lo,
+                    hi: c.ci_hi,
+                })
+                .collect();
+            let pairs = cs.iter().map(|c| c.pairs).min().unwrap_or(0);
+            let line = crossover_line(&crossover(&points), pairs);
+            let _ = writeln!(s, "- {group}, latency {latency}: {line}.");
+        }
+    }
     if !figures.is_empty() {
         let _ = writeln!(s, "\n## Figures\n");
         for f in figures {
@@ -302,4 +442,76 @@ pub fn render(
         }
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A cell at window `w` whose CI is `mean ± half`.
+    fn cell(window: f64, mean: f64, half: f64) -> WindowCell {
+        WindowCell {
+            window,
+            mean: Some(mean),
+            lo: Some(mean - half),
+            hi: Some(mean + half),
+        }
+    }
+
+    #[test]
+    fn a_crossover_needs_a_harmful_window_before_a_helpful_one() {
+        // Out of order on purpose: the rule sorts by window.
+        let found = [
+            cell(90.0, -8.0, 3.0),
+            cell(15.0, 10.0, 4.0),
+            cell(45.0, 6.0, 2.0),
+            cell(180.0, -9.0, 2.0),
+        ];
+        assert_eq!(
+            crossover(&found),
+            Crossover::Found {
+                harm: 45.0,
+                help: 90.0
+            }
+        );
+        let reversed = [cell(15.0, -5.0, 1.0), cell(90.0, 5.0, 1.0)];
+        assert_eq!(
+            crossover(&reversed),
+            Crossover::Reversed {
+                help: 15.0,
+                harm: 90.0
+            }
+        );
+    }
+
+    #[test]
+    fn means_that_change_sign_inside_their_cis_are_not_a_crossover() {
+        // 15 min is harmful, but 90 min's CI includes 0: only a change of sign.
+        let cells = [
+            cell(15.0, 10.0, 4.0),
+            cell(45.0, 2.0, 5.0),
+            cell(90.0, -3.0, 5.0),
+        ];
+        assert_eq!(
+            crossover(&cells),
+            Crossover::SignChangeOnly(vec![(45.0, 90.0)])
+        );
+        let one_sign = [cell(15.0, 3.0, 5.0), cell(90.0, 1.0, 5.0)];
+        assert_eq!(crossover(&one_sign), Crossover::None);
+        // A cell without a CI (one pair) decides nothing.
+        let alone = WindowCell {
+            window: 15.0,
+            mean: Some(9.0),
+            lo: None,
+            hi: None,
+        };
+        let no_ci = [alone, cell(90.0, -9.0, 1.0)];
+        assert_eq!(
+            crossover(&no_ci),
+            Crossover::SignChangeOnly(vec![(15.0, 90.0)])
+        );
+        assert!(
+            crossover_line(&crossover(&one_sign), 5).contains("no crossover detected at n = 5")
+        );
+    }
 }

@@ -51,6 +51,10 @@ pub enum Command {
     /// and reported (`report`), all through one run store.
     #[command(subcommand)]
     Sweep(crate::sweep::SweepCommand),
+    /// Two experiments' agentic arms against each other, paired by seed (the content control:
+    /// SmolLM2 against `random`; or one supervisor under two α semantics); writes compare.md
+    /// and compare.csv. Exit 2 if they differ in scenario, length or procedure.
+    Compare(crate::compare::CompareArgs),
     /// Re-render results.json, report.md and the figures of an experiment from its CSVs.
     Report {
         /// The experiment's --out directory.
@@ -92,6 +96,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Calibrate(args) => crate::calibrate::run(&args),
         Command::DoseResponse(args) => crate::dose::run(&args),
         Command::Sweep(cmd) => crate::sweep::run(&cmd),
+        Command::Compare(args) => crate::compare::run(&args),
         Command::Report { dir } => {
             experiment::report_dir(&dir)?;
             Ok(ExitCode::SUCCESS)

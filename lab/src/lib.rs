@@ -18,6 +18,7 @@ pub mod calibrate;
 pub mod claim;
 pub mod cli;
 pub mod collect;
+pub mod compare;
 pub mod dose;
 pub mod exec;
 pub mod experiment;

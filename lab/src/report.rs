@@ -39,6 +39,38 @@ pub fn paper_table(scenario: &str) -> &'static [PaperRow] {
 }
 
 /// Mean ± standard deviation over `n` runs (the mean alone for one run: no spread to show).
+/// A metric of a run: its name and its value (over the first 4 h or not), None when the run
+/// did not record it (the range CPU formula in runs made before it was reported).
+pub(crate) type RunMetric = (&'static str, fn(&RunRow, bool) -> Option<f64>);
+
+/// The metrics every report compares.
+pub(crate) const RUN_METRICS: [RunMetric; 4] = [
+    ("episode steps", |x, h4| {
+        Some(if h4 {
+            x.episode_steps_4h
+        } else {
+            x.episode_steps
+        })
+    }),
+    ("violations", |x, h4| {
+        Some(if h4 { x.violations_4h } else { x.violations } as f64)
+    }),
+    ("CPU % (f/f_max)", |x, h4| {
+        Some(if h4 {
+            x.cpu_util_pct_4h
+        } else {
+            x.cpu_util_pct
+        })
+    }),
+    ("CPU % (range)", |x, h4| {
+        if h4 {
+            x.cpu_util_range_pct_4h
+        } else {
+            x.cpu_util_range_pct
+        }
+    }),
+];
+
 fn pm(m: MeanStd, n: u32) -> String {
     if m.mean.is_nan() {
         "–".to_owned()
@@ -62,7 +94,7 @@ fn p_text(p: Option<f64>) -> String {
 }
 
 /// One row of the paired analysis: metric, duration, and (seed, agentic − baseline) per pair.
-type PairedRow<'a> = (&'a str, &'a str, Vec<(u64, f64)>);
+pub(crate) type PairedRow<'a> = (&'a str, &'a str, Vec<(u64, f64)>);
 
 /// The paired analysis: for each (metric, duration), the per-seed differences agentic −
 /// baseline of the pairs that are not identical step for step (see [`paired`]).
@@ -89,37 +121,91 @@ fn paired_section(s: &mut String, rows: &[PairedRow<'_>], same: &std::collection
             list.join(", ")
         );
     }
+    paired_table(s, rows, ("agentic", "baseline"));
+}
+
+/// One row of a paired analysis with its statistics (a row of `compare.csv`).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct PairedStat {
+    /// Metric.
+    pub metric: String,
+    /// Duration (`24 h`, `first 4 h`).
+    pub duration: String,
+    /// Pairs counted.
+    pub pairs: usize,
+    /// Mean difference.
+    pub mean: Option<f64>,
+    /// 95 % CI, low.
+    pub ci_lo: Option<f64>,
+    /// 95 % CI, high.
+    pub ci_hi: Option<f64>,
+    /// Paired t-test p.
+    pub t_p: Option<f64>,
+    /// Paired t-test p, Holm-adjusted across the rows.
+    pub t_p_holm: Option<f64>,
+    /// Exact sign-flip p.
+    pub sign_flip_p: Option<f64>,
+    /// Sign-flip p, Holm-adjusted across the rows.
+    pub sign_flip_p_holm: Option<f64>,
+}
+
+/// The statistics of each row (metric, duration, per-seed differences), Holm across the rows.
+pub(crate) fn paired_stats(rows: &[PairedRow<'_>]) -> Vec<PairedStat> {
+    let values = |d: &[(u64, f64)]| d.iter().map(|x| x.1).collect::<Vec<_>>();
     let t: Vec<Option<paired::PairedT>> = rows
         .iter()
-        .map(|(_, _, d)| paired::paired_t(&d.iter().map(|x| x.1).collect::<Vec<_>>()))
+        .map(|(_, _, d)| paired::paired_t(&values(d)))
         .collect();
     let flip: Vec<Option<f64>> = rows
         .iter()
         .map(|(_, _, d)| {
             (d.len() >= 2)
-                .then(|| paired::sign_flip_p(&d.iter().map(|x| x.1).collect::<Vec<_>>()))
+                .then(|| paired::sign_flip_p(&values(d)))
                 .flatten()
         })
         .collect();
     let t_holm = paired::holm(&t.iter().map(|x| x.map(|x| x.p)).collect::<Vec<_>>());
     let flip_holm = paired::holm(&flip);
+    rows.iter()
+        .enumerate()
+        .map(|(k, (metric, duration, d))| PairedStat {
+            metric: (*metric).to_owned(),
+            duration: (*duration).to_owned(),
+            pairs: d.len(),
+            mean: (!d.is_empty()).then(|| values(d).iter().sum::<f64>() / d.len() as f64),
+            ci_lo: t[k].map(|t| t.lo),
+            ci_hi: t[k].map(|t| t.hi),
+            t_p: t[k].map(|t| t.p),
+            t_p_holm: t_holm[k],
+            sign_flip_p: flip[k],
+            sign_flip_p_holm: flip_holm[k],
+        })
+        .collect()
+}
+
+/// The table of a paired analysis: per row (metric, duration), the per-seed differences
+/// `names.0 − names.1`, their mean with a 95 % CI, the paired t-test and the sign-flip test, both
+/// with Holm's correction across the rows.
+pub(crate) fn paired_table(s: &mut String, rows: &[PairedRow<'_>], names: (&str, &str)) {
+    let stats = paired_stats(rows);
     let _ = writeln!(
         s,
-        "| metric | duration | pairs | differences (seed: agentic − baseline) | mean [95 % CI] | paired t p (Holm) | sign-flip p (Holm) |\n|---|---|---|---|---|---|---|"
+        "| metric | duration | pairs | differences (seed: {} − {}) | mean [95 % CI] | paired t p (Holm) | sign-flip p (Holm) |\n|---|---|---|---|---|---|---|",
+        names.0, names.1
     );
     let both = |p: Option<f64>, adj: Option<f64>| match (p, adj) {
         (Some(p), Some(a)) => format!("{p:.3} ({a:.3})"),
         _ => "–".to_owned(),
     };
-    for (k, (name, dur, d)) in rows.iter().enumerate() {
+    for ((name, dur, d), st) in rows.iter().zip(&stats) {
         let list: Vec<String> = d
             .iter()
             .map(|(seed, x)| format!("{seed}: {x:+.2}"))
             .collect();
-        let mean = match (t[k], d.len()) {
-            (Some(t), _) => format!("{:+.2} [{:+.2}, {:+.2}]", t.mean, t.lo, t.hi),
-            (None, 0) => "–".to_owned(),
-            (None, n) => format!("{:+.2}", d.iter().map(|x| x.1).sum::<f64>() / n as f64),
+        let mean = match (st.mean, st.ci_lo, st.ci_hi) {
+            (Some(m), Some(lo), Some(hi)) => format!("{m:+.2} [{lo:+.2}, {hi:+.2}]"),
+            (Some(m), ..) => format!("{m:+.2}"),
+            (None, ..) => "–".to_owned(),
         };
         let _ = writeln!(
             s,
@@ -130,8 +216,8 @@ fn paired_section(s: &mut String, rows: &[PairedRow<'_>], same: &std::collection
             } else {
                 list.join(", ")
             },
-            both(t[k].map(|t| t.p), t_holm[k]),
-            both(flip[k], flip_holm[k])
+            both(st.t_p, st.t_p_holm),
+            both(st.sign_flip_p, st.sign_flip_p_holm)
         );
     }
 }
@@ -301,36 +387,7 @@ pub fn render(
     }
     let full = format!("{} h", fmt_num(r.hours));
     durations.push((&full, r.baseline, r.agentic, false));
-    // Each metric: its name and its value in a run (first 4 h or not), None when the run did
-    // not record it (the range CPU formula in runs made before it was reported).
-    type Metric = (&'static str, fn(&RunRow, bool) -> Option<f64>);
-    let all: [Metric; 4] = [
-        ("episode steps", |x, h4| {
-            Some(if h4 {
-                x.episode_steps_4h
-            } else {
-                x.episode_steps
-            })
-        }),
-        ("violations", |x, h4| {
-            Some(if h4 { x.violations_4h } else { x.violations } as f64)
-        }),
-        ("CPU % (f/f_max)", |x, h4| {
-            Some(if h4 {
-                x.cpu_util_pct_4h
-            } else {
-                x.cpu_util_pct
-            })
-        }),
-        ("CPU % (range)", |x, h4| {
-            if h4 {
-                x.cpu_util_range_pct_4h
-            } else {
-                x.cpu_util_range_pct
-            }
-        }),
-    ];
-    let metrics: Vec<Metric> = all
+    let metrics: Vec<RunMetric> = RUN_METRICS
         .into_iter()
         .filter(|(_, raw)| runs.iter().all(|x| raw(x, false).is_some()))
         .collect();

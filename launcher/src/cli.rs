@@ -85,6 +85,14 @@ pub enum Command {
         #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
         args: Vec<String>,
     },
+    /// Two experiments' agentic arms against each other, paired by seed (handed to
+    /// `astrea-lab compare`): `astrea compare docs/results/ground-llm docs/results/ground-random`.
+    #[command(disable_help_flag = true)]
+    Compare {
+        /// Arguments for `astrea-lab compare`; try `astrea compare --help`.
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<String>,
+    },
     /// The α dose-response without a supervisor (handed to `astrea-lab dose-response`):
     /// `astrea dose-response --plants ground,iss --seeds 0,1,2 --hours 12`.
     #[command(disable_help_flag = true)]
@@ -166,6 +174,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Calibrate { args } => hand_over_to_lab("calibrate", &args, cli.log_format),
         Command::DoseResponse { args } => hand_over_to_lab("dose-response", &args, cli.log_format),
         Command::Sweep { args } => hand_over_to_lab("sweep", &args, cli.log_format),
+        Command::Compare { args } => hand_over_to_lab("compare", &args, cli.log_format),
         Command::Top { args } => {
             let path = sibling("astrea-top")?;
             exec(Process::new(&path).arg0("astrea top").args(&args), &path)

@@ -157,6 +157,7 @@ fn astrea_hands_its_subcommands_over_with_their_own_help() {
         ("calibrate", "--seeds"),
         ("dose-response", "--alphas"),
         ("sweep", "run-one"),
+        ("compare", "<A>"),
         ("bench", "pendulum"),
         ("top", "--once"),
     ] {

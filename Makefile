@@ -7,7 +7,8 @@
 export PATH := $(HOME)/.cargo/bin:$(PATH)
 CARGO ?= cargo
 
-.PHONY: demo test fuzz bootstrap build lint bench bench-jitter clean-shm protocol
+.PHONY: demo test fuzz bootstrap build lint bench bench-jitter clean-shm protocol protocol-v2 \
+	protocol-v2-runs crossover-v2
 
 # The paper's ISS orbital-cycle experiment, 6 simulated hours, one repetition, SmolLM2
 # supervisor, the paper's latencies, full speed (`astrea experiment --help` for the rest).
@@ -90,3 +91,40 @@ protocol: build
 	      --speed max --out docs/results/$$s-$$sup --runs-dir $(PROTOCOL_RUNS) || exit $$?; \
 	  done; \
 	done
+
+# The v2 protocol, as pre-registered (docs/preregistration.md): procedure v2 (the violation test
+# `>`), 3 scenarios x 24 h x 5 seeds, the rules and random supervisors, SmolLM2 with freeze,
+# then SmolLM2 with tune on ground and iss-orbital, in that order; then the content control
+# (SmolLM2 against random, seed by seed). Days of one core: run it at low priority, e.g.
+# `nice -n 19 make protocol-v2`; interrupt and re-run to resume. `ASTREA=path/to/astrea` runs
+# another build's binaries (protocol-v2-runs does not build).
+ASTREA ?= target/release/astrea
+V2 := docs/results/v2
+V2_RUNS := docs/results/runs-v2
+V2_FLAGS := --repetitions 5 --seed 0 --latency paper --speed max --violation '>' \
+	--runs-dir $(V2_RUNS) --jobs 2
+protocol-v2: build protocol-v2-runs
+
+protocol-v2-runs:
+	for sup in rules random llm; do \
+	  for s in ground iss-short iss-orbital; do \
+	    $(ASTREA) experiment --scenario $$s --supervisor $$sup $(V2_FLAGS) \
+	      --out $(V2)/$$s-$$sup || exit $$?; \
+	  done; \
+	done
+	for s in ground iss-orbital; do \
+	  $(ASTREA) experiment --scenario $$s --supervisor llm --alpha-semantics tune $(V2_FLAGS) \
+	    --out $(V2)/$$s-llm-tune || exit $$?; \
+	done
+	for s in ground iss-short iss-orbital; do \
+	  $(ASTREA) compare $(V2)/$$s-llm $(V2)/$$s-random --out $(V2)/$$s-llm-vs-random || exit $$?; \
+	done
+	for s in ground iss-orbital; do \
+	  $(ASTREA) compare $(V2)/$$s-llm-tune $(V2)/$$s-llm --out $(V2)/$$s-tune-vs-freeze || exit $$?; \
+	done
+
+# The window x latency crossover map on the ISS (docs/preregistration-crossover.md): 65 runs
+# of 12 h, resumable; then its report.
+crossover-v2: build
+	$(ASTREA) sweep run docs/sweeps/crossover-v2.toml --jobs 2
+	$(ASTREA) sweep report docs/sweeps/crossover-v2.toml

@@ -105,10 +105,17 @@ fn check_comparable(a: &Results, b: &Results) -> anyhow::Result<()> {
         differ.push(format!("{} h vs {} h", fmt_num(a.hours), fmt_num(b.hours)));
     }
     if a.procedure_options != b.procedure_options {
+        let name = |p: &thermal_plant::PlantProcedure| {
+            if p.is_v1() {
+                "v1".to_owned()
+            } else {
+                p.describe()
+            }
+        };
         differ.push(format!(
             "procedure {} vs {}",
-            a.procedure.as_deref().unwrap_or("v1"),
-            b.procedure.as_deref().unwrap_or("v1")
+            name(&a.procedure_options),
+            name(&b.procedure_options)
         ));
     }
     if differ.is_empty() {

@@ -38,7 +38,6 @@ pub fn paper_table(scenario: &str) -> &'static [PaperRow] {
     }
 }
 
-/// Mean ± standard deviation over `n` runs (the mean alone for one run: no spread to show).
 /// A metric of a run: its name and its value (over the first 4 h or not), None when the run
 /// did not record it (the range CPU formula in runs made before it was reported).
 pub(crate) type RunMetric = (&'static str, fn(&RunRow, bool) -> Option<f64>);
@@ -71,6 +70,7 @@ pub(crate) const RUN_METRICS: [RunMetric; 4] = [
     }),
 ];
 
+/// Mean ± standard deviation over `n` runs (the mean alone for one run: no spread to show).
 fn pm(m: MeanStd, n: u32) -> String {
     if m.mean.is_nan() {
         "–".to_owned()

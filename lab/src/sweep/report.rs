@@ -311,7 +311,12 @@ pub fn crossover(cells: &[WindowCell]) -> Crossover {
     if let Some((help, harm)) = first_after(WindowCell::helpful, WindowCell::harmful) {
         return Crossover::Reversed { help, harm };
     }
-    let means: Vec<(f64, f64)> = c.iter().filter_map(|x| Some((x.window, x.mean?))).collect();
+    // A mean of exactly 0 has no sign: a change of sign is looked for across it.
+    let means: Vec<(f64, f64)> = c
+        .iter()
+        .filter_map(|x| Some((x.window, x.mean?)))
+        .filter(|m| m.1 != 0.0)
+        .collect();
     let changes: Vec<(f64, f64)> = means
         .windows(2)
         .filter(|w| w[0].1 * w[1].1 < 0.0)
@@ -324,17 +329,31 @@ pub fn crossover(cells: &[WindowCell]) -> Crossover {
     }
 }
 
-/// One line of the crossover section for a latency model's cells.
-fn crossover_line(result: &Crossover, pairs: usize) -> String {
+/// One line of the crossover section for a latency model's cells: the rule's verdict, then
+/// each window's mean difference in violations with its 95 % CI.
+fn crossover_line(result: &Crossover, pairs: usize, cells: &[WindowCell]) -> String {
     let min = |w: f64| format!("{} min", fmt_num(w));
-    match result {
+    let mut sorted = cells.to_vec();
+    sorted.sort_by(|a, b| a.window.total_cmp(&b.window));
+    let each: Vec<String> = sorted
+        .iter()
+        .map(|c| match (c.mean, c.lo, c.hi) {
+            (Some(m), Some(lo), Some(hi)) => {
+                format!("{}: {m:+.1} [{lo:+.1}, {hi:+.1}]", min(c.window))
+            }
+            (Some(m), ..) => format!("{}: {m:+.1}", min(c.window)),
+            _ => format!("{}: –", min(c.window)),
+        })
+        .collect();
+    let verdict = match result {
         Crossover::Found { harm, help } => format!(
             "crossover between {} (more violations than the baseline) and {} (fewer)",
             min(*harm),
             min(*help)
         ),
         Crossover::Reversed { help, harm } => format!(
-            "reversed: fewer violations than the baseline at {}, more at {}",
+            "no crossover detected at n = {pairs} in the hypothesised direction; reversed: fewer \
+             violations than the baseline at {}, more at {}",
             min(*help),
             min(*harm)
         ),
@@ -350,7 +369,8 @@ fn crossover_line(result: &Crossover, pairs: usize) -> String {
         Crossover::None => {
             format!("no crossover detected at n = {pairs}; the mean difference keeps one sign")
         }
-    }
+    };
+    format!("{verdict} ({})", each.join("; "))
 }
 
 fn opt(x: Option<f64>, digits: usize) -> String {
@@ -431,7 +451,7 @@ pub fn render(
                 })
                 .collect();
             let pairs = cs.iter().map(|c| c.pairs).min().unwrap_or(0);
-            let line = crossover_line(&crossover(&points), pairs);
+            let line = crossover_line(&crossover(&points), pairs, &points);
             let _ = writeln!(s, "- {group}, latency {latency}: {line}.");
         }
     }
@@ -510,8 +530,18 @@ mod tests {
             crossover(&no_ci),
             Crossover::SignChangeOnly(vec![(15.0, 90.0)])
         );
-        assert!(
-            crossover_line(&crossover(&one_sign), 5).contains("no crossover detected at n = 5")
+        let line = crossover_line(&crossover(&one_sign), 5, &one_sign);
+        assert!(line.contains("no crossover detected at n = 5"), "{line}");
+        assert!(line.contains("15 min: +3.0 [-2.0, +8.0]"), "{line}");
+        // A mean of exactly 0 between two signs: still a change of sign.
+        let through_zero = [
+            cell(15.0, 3.0, 5.0),
+            cell(45.0, 0.0, 5.0),
+            cell(90.0, -3.0, 5.0),
+        ];
+        assert_eq!(
+            crossover(&through_zero),
+            Crossover::SignChangeOnly(vec![(15.0, 90.0)])
         );
     }
 }

@@ -599,7 +599,10 @@ fn relu_mask(g: &mut [f32], act: &[f32]) {
 /// Zeroes row `r` of `g` where row `rows[r].0` of the ReLU output `act` is not positive (`g`
 /// holds gathered rows of a batch whose activations are `act`).
 fn relu_mask_rows(g: &mut [f32], act: &[f32], rows: &[(usize, f32)]) {
-    let width = g.len() / rows.len().max(1);
+    if rows.is_empty() {
+        return;
+    }
+    let width = g.len() / rows.len();
     for (g, &(i, _)) in g.chunks_exact_mut(width).zip(rows) {
         relu_mask(g, &act[i * width..(i + 1) * width]);
     }

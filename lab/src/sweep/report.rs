@@ -18,7 +18,6 @@ use serde::Serialize;
 
 use super::{Point, Sweep};
 use crate::collect::{self, RunRow};
-use crate::paired;
 use crate::spec::fmt_num;
 
 /// A metric of the analysis: name, file-name stem, value in a run.
@@ -113,42 +112,43 @@ pub fn cells(points: &[(&Point, RunRow, RunRow, bool)]) -> Vec<CellRow> {
     for p in points {
         by_cell.entry(p.0.cell()).or_default().push(p);
     }
-    let mut rows = Vec::new();
+    // Per cell and metric the per-seed differences, then the reports' own statistics (Holm
+    // across every row of the report).
+    let mut kept = Vec::new();
+    let mut diffs: Vec<crate::report::PairedRow<'_>> = Vec::new();
     for (cell, ps) in &by_cell {
         for (metric, _, value) in METRICS {
-            let d: Vec<f64> = ps
+            let d: Vec<(u64, f64)> = ps
                 .iter()
                 .filter(|p| !p.3)
-                .filter_map(|p| Some(value(&p.2)? - value(&p.1)?))
+                .filter_map(|p| Some((p.0.seed, value(&p.2)? - value(&p.1)?)))
                 .collect();
             if d.is_empty() && ps.iter().all(|p| value(&p.1).is_none()) {
                 continue;
             }
-            let t = paired::paired_t(&d);
-            rows.push(CellRow {
-                cell: cell.clone(),
-                window_min: ps[0].0.window_min,
-                latency: ps[0].0.latency.clone(),
-                metric: metric.to_owned(),
-                pairs: d.len(),
-                identical: ps.iter().filter(|p| p.3).count(),
-                mean_diff: (!d.is_empty()).then(|| d.iter().sum::<f64>() / d.len() as f64),
-                ci_lo: t.map(|t| t.lo),
-                ci_hi: t.map(|t| t.hi),
-                t_p: t.map(|t| t.p),
-                t_p_holm: None,
-                sign_flip_p: (d.len() >= 2).then(|| paired::sign_flip_p(&d)).flatten(),
-                sign_flip_p_holm: None,
-            });
+            kept.push((cell, ps));
+            diffs.push((metric, cell.as_str(), d));
         }
     }
-    let t_holm = paired::holm(&rows.iter().map(|r| r.t_p).collect::<Vec<_>>());
-    let f_holm = paired::holm(&rows.iter().map(|r| r.sign_flip_p).collect::<Vec<_>>());
-    for (k, r) in rows.iter_mut().enumerate() {
-        r.t_p_holm = t_holm[k];
-        r.sign_flip_p_holm = f_holm[k];
-    }
-    rows
+    crate::report::paired_stats(&diffs)
+        .into_iter()
+        .zip(kept)
+        .map(|(st, (cell, ps))| CellRow {
+            cell: cell.clone(),
+            window_min: ps[0].0.window_min,
+            latency: ps[0].0.latency.clone(),
+            metric: st.metric,
+            pairs: st.pairs,
+            identical: ps.iter().filter(|p| p.3).count(),
+            mean_diff: st.mean,
+            ci_lo: st.ci_lo,
+            ci_hi: st.ci_hi,
+            t_p: st.t_p,
+            t_p_holm: st.t_p_holm,
+            sign_flip_p: st.sign_flip_p,
+            sign_flip_p_holm: st.sign_flip_p_holm,
+        })
+        .collect()
 }
 
 /// The group of a cell: every axis but window and latency (one heat map each).

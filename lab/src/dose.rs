@@ -18,6 +18,7 @@ use crate::exec;
 use crate::experiment::ProcedureArgs;
 use crate::figures;
 use crate::paired;
+use crate::report::p_text;
 use crate::spec::{Arm, ExpScenario, Plan, RunSpec, SupervisorKind, fmt_num};
 
 /// `astrea dose-response` arguments.
@@ -328,7 +329,9 @@ pub fn render(rows: &[DoseRow], header: &str, figures: &[String]) -> String {
                     (None, n) => format!("{:+.2}", d.iter().sum::<f64>() / n as f64),
                 };
                 let p = match (t[k], holm[k]) {
-                    (Some(t), Some(h)) => format!("{:.3} ({h:.3})", t.p),
+                    (Some(t), Some(h)) => {
+                        format!("{} ({})", p_text(Some(t.p)), p_text(Some(h)))
+                    }
                     _ => "–".to_owned(),
                 };
                 let _ = writeln!(

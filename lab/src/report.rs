@@ -89,8 +89,13 @@ fn change(base: f64, agentic: f64) -> String {
     }
 }
 
-fn p_text(p: Option<f64>) -> String {
-    p.map_or_else(|| "–".to_owned(), |p| format!("{p:.3}"))
+/// A p-value to three decimals, "< 0.001" below that (never "0.000"), "–" where no test ran.
+pub(crate) fn p_text(p: Option<f64>) -> String {
+    match p {
+        None => "–".to_owned(),
+        Some(p) if p < 0.0005 => "< 0.001".to_owned(),
+        Some(p) => format!("{p:.3}"),
+    }
 }
 
 /// One row of the paired analysis: metric, duration, and (seed, agentic − baseline) per pair.
@@ -194,7 +199,7 @@ pub(crate) fn paired_table(s: &mut String, rows: &[PairedRow<'_>], names: (&str,
         names.0, names.1
     );
     let both = |p: Option<f64>, adj: Option<f64>| match (p, adj) {
-        (Some(p), Some(a)) => format!("{p:.3} ({a:.3})"),
+        (Some(_), Some(_)) => format!("{} ({})", p_text(p), p_text(adj)),
         _ => "–".to_owned(),
     };
     for ((name, dur, d), st) in rows.iter().zip(&stats) {
@@ -491,4 +496,18 @@ pub fn render(
         }
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::p_text;
+
+    #[test]
+    fn a_p_value_below_a_thousandth_is_not_shown_as_zero() {
+        assert_eq!(p_text(Some(0.0004)), "< 0.001");
+        assert_eq!(p_text(Some(0.0006)), "0.001");
+        assert_eq!(p_text(Some(0.0123)), "0.012");
+        assert_eq!(p_text(Some(1.0)), "1.000");
+        assert_eq!(p_text(None), "–");
+    }
 }

@@ -18,6 +18,7 @@ use serde::Serialize;
 
 use super::{Point, Sweep};
 use crate::collect::{self, RunRow};
+use crate::report::p_text;
 use crate::spec::fmt_num;
 
 /// A metric of the analysis: name, file-name stem, value in a run.
@@ -377,10 +378,6 @@ fn opt(x: Option<f64>, digits: usize) -> String {
     x.map_or_else(|| "–".to_owned(), |v| format!("{v:+.digits$}"))
 }
 
-fn p3(x: Option<f64>) -> String {
-    x.map_or_else(|| "–".to_owned(), |v| format!("{v:.3}"))
-}
-
 /// `report.md`.
 pub fn render(
     sweep: &Sweep,
@@ -418,10 +415,10 @@ pub fn render(
             opt(c.mean_diff, 2),
             opt(c.ci_lo, 2),
             opt(c.ci_hi, 2),
-            p3(c.t_p),
-            p3(c.t_p_holm),
-            p3(c.sign_flip_p),
-            p3(c.sign_flip_p_holm)
+            p_text(c.t_p),
+            p_text(c.t_p_holm),
+            p_text(c.sign_flip_p),
+            p_text(c.sign_flip_p_holm)
         );
     }
     let mut groups: BTreeMap<(String, String), Vec<&CellRow>> = BTreeMap::new();

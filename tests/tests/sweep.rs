@@ -103,8 +103,26 @@ fn report_points(spec: &Path, out: &Path) -> Vec<csv::StringRecord> {
     ] {
         assert!(out.join(f).is_file(), "sweep report wrote no {f}");
     }
+    tables_are_rectangular(&std::fs::read_to_string(out.join("report.md")).unwrap());
     let mut r = csv::Reader::from_path(out.join("points.csv")).unwrap();
     r.records().map(Result::unwrap).collect()
+}
+
+/// Every Markdown table of `md` has as many cells in each row as in its header (a `|` inside a
+/// cell's text would add columns and break the table).
+fn tables_are_rectangular(md: &str) {
+    let mut header: Option<(usize, &str)> = None;
+    for line in md.lines() {
+        if !line.starts_with('|') {
+            header = None;
+            continue;
+        }
+        let n = line.matches('|').count();
+        match header {
+            None => header = Some((n, line)),
+            Some((h, head)) => assert_eq!(n, h, "a row unlike its header {head:?}: {line:?}"),
+        }
+    }
 }
 
 #[test]

@@ -194,7 +194,7 @@ impl Point {
     /// The point's cell: everything but the seed, as text (for grouping and tables).
     pub fn cell(&self) -> String {
         format!(
-            "{} | {} | {} | {} | {} h | w{} | {}",
+            "{} · {} · {} · {} · {} h · w{} · {}",
             self.scenario.name(),
             self.supervisor.name(),
             self.alpha_semantics,
@@ -591,7 +591,7 @@ hours = [12]
         assert_eq!(s.runs[p.agentic].dir, exp[1].dir);
         assert_eq!(
             p.cell(),
-            "iss-orbital | rules | freeze | v1 | 12 h | w15 | fixed:0"
+            "iss-orbital · rules · freeze · v1 · 12 h · w15 · fixed:0"
         );
     }
 

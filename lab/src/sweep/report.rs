@@ -155,7 +155,7 @@ pub fn cells(points: &[(&Point, RunRow, RunRow, bool)]) -> Vec<CellRow> {
 /// The group of a cell: every axis but window and latency (one heat map each).
 pub fn group_of(p: &Point) -> String {
     format!(
-        "{} | {} | {} | {} | {} h",
+        "{} · {} · {} · {} · {} h",
         p.scenario.name(),
         p.supervisor.name(),
         p.alpha_semantics,

@@ -109,9 +109,10 @@ fn report_points(spec: &Path, out: &Path) -> Vec<csv::StringRecord> {
 }
 
 /// Every Markdown table of `md` has as many cells in each row as in its header (a `|` inside a
-/// cell's text would add columns and break the table).
+/// cell's text would add columns and break the table), and there is at least one table row.
 fn tables_are_rectangular(md: &str) {
     let mut header: Option<(usize, &str)> = None;
+    let mut rows = 0;
     for line in md.lines() {
         if !line.starts_with('|') {
             header = None;
@@ -120,9 +121,13 @@ fn tables_are_rectangular(md: &str) {
         let n = line.matches('|').count();
         match header {
             None => header = Some((n, line)),
-            Some((h, head)) => assert_eq!(n, h, "a row unlike its header {head:?}: {line:?}"),
+            Some((h, head)) => {
+                assert_eq!(n, h, "a row unlike its header {head:?}: {line:?}");
+                rows += 1;
+            }
         }
     }
+    assert!(rows > 0, "the report has no table rows:\n{md}");
 }
 
 #[test]

@@ -472,12 +472,15 @@ pub fn render(
     let _ = writeln!(s, "## Runs\n");
     let _ = writeln!(
         s,
-        "| arm | rep | seed | violations | episodes | episode steps | CPU % | α decisions accepted | wall s |\n|---|---|---|---|---|---|---|---|---|"
+        "| arm | rep | seed | violations | episodes | episode steps | CPU % (f/f_max) | CPU % (range) | α decisions accepted | wall s |\n|---|---|---|---|---|---|---|---|---|---|"
     );
     for x in runs {
+        let range = x
+            .cpu_util_range_pct
+            .map_or_else(|| "–".to_owned(), |v| format!("{v:.2}"));
         let _ = writeln!(
             s,
-            "| {} | {} | {} | {} | {} | {:.1} | {:.2} | {} | {:.0} |",
+            "| {} | {} | {} | {} | {} | {:.1} | {:.2} | {range} | {} | {:.0} |",
             x.arm.name(),
             x.rep,
             x.seed,

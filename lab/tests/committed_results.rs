@@ -1,4 +1,4 @@
-//! The committed results under `docs/results/` still read with today's types: every merged CSV
+//! The committed results under `docs/results/` and `docs/results/v2/` still read with today's types: every merged CSV
 //! parses into the rows of the `run-record` crate, and `results.json` and `report.md` computed
 //! from the committed CSVs equal the committed ones (the figures are not redrawn here).
 #![allow(clippy::unwrap_used, clippy::expect_used)]
@@ -7,10 +7,14 @@ use std::path::{Path, PathBuf};
 
 use lab::collect::{self, MergedAlpha, MergedEpisode, MergedTelemetry, Results};
 
+/// The experiments' output directories: procedure v1's in `docs/results/`, procedure v2's in
+/// `docs/results/v2/`.
 fn experiments() -> Vec<PathBuf> {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/results");
-    let mut dirs: Vec<PathBuf> = std::fs::read_dir(&root)
-        .unwrap()
+    let mut dirs: Vec<PathBuf> = [root.clone(), root.join("v2")]
+        .iter()
+        .filter(|d| d.is_dir())
+        .flat_map(|d| std::fs::read_dir(d).unwrap())
         .map(|e| e.unwrap().path())
         .filter(|p| p.join("results.json").is_file())
         .collect();

@@ -8,7 +8,7 @@ export PATH := $(HOME)/.cargo/bin:$(PATH)
 CARGO ?= cargo
 
 .PHONY: demo test fuzz bootstrap build lint bench bench-jitter clean-shm protocol protocol-v2 \
-	protocol-v2-runs crossover-v2
+	protocol-v2-runs crossover-v2 reports v2-compare
 
 # The paper's ISS orbital-cycle experiment, 6 simulated hours, one repetition, SmolLM2
 # supervisor, the paper's latencies, full speed (`astrea experiment --help` for the rest).
@@ -116,6 +116,11 @@ protocol-v2-runs:
 	  $(ASTREA) experiment --scenario $$s --supervisor llm --alpha-semantics tune $(V2_FLAGS) \
 	    --out $(V2)/$$s-llm-tune || exit $$?; \
 	done
+	$(MAKE) --no-print-directory v2-compare
+
+# The v2 protocol's controls, from its experiments: SmolLM2 against random (H-content) and
+# tune against freeze, seed by seed.
+v2-compare:
 	for s in ground iss-short iss-orbital; do \
 	  $(ASTREA) compare $(V2)/$$s-llm $(V2)/$$s-random --out $(V2)/$$s-llm-vs-random || exit $$?; \
 	done
@@ -128,3 +133,22 @@ protocol-v2-runs:
 crossover-v2: build
 	$(ASTREA) sweep run docs/sweeps/crossover-v2.toml --jobs 2
 	$(ASTREA) sweep report docs/sweeps/crossover-v2.toml
+
+# Every committed report rendered again from its committed CSVs and run store, with no run
+# made: the experiments (report.md), the comparisons, the dose-response, the crossover map, and
+# the protocol's violation tests under one Holm correction (docs/results/v2-family: all of
+# them; docs/results/v2-family-24h: the 24 h tests alone).
+V2_SETS := ground-rules ground-random ground-llm ground-llm-tune iss-short-rules \
+	iss-short-random iss-short-llm iss-orbital-rules iss-orbital-random iss-orbital-llm \
+	iss-orbital-llm-tune
+reports: build
+	for d in docs/results/*/results.json $(V2)/*/results.json; do \
+	  $(ASTREA) report $$(dirname $$d) >/dev/null || exit $$?; \
+	done
+	$(MAKE) --no-print-directory v2-compare
+	$(ASTREA) dose-response --plants ground,iss --seeds 0,1,2 --hours 12 --violation '>' \
+	  --out docs/results/dose-response-v2 --report-only >/dev/null
+	$(ASTREA) sweep report docs/sweeps/crossover-v2.toml
+	$(ASTREA) family $(addprefix $(V2)/,$(V2_SETS)) --out docs/results/v2-family >/dev/null
+	$(ASTREA) family $(addprefix $(V2)/,$(V2_SETS)) --duration '24 h' \
+	  --out docs/results/v2-family-24h >/dev/null

@@ -55,6 +55,10 @@ pub enum Command {
     /// SmolLM2 against `random`; or one supervisor under two α semantics); writes compare.md
     /// and compare.csv. Exit 2 if they differ in scenario, length or procedure.
     Compare(crate::compare::CompareArgs),
+    /// One metric's paired tests of several experiments under one Holm correction, beside
+    /// each test's value in its own report (the protocol-level family); writes family.md and
+    /// family.csv.
+    Family(crate::family::FamilyArgs),
     /// Re-render results.json, report.md and the figures of an experiment from its CSVs.
     Report {
         /// The experiment's --out directory.
@@ -97,6 +101,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::DoseResponse(args) => crate::dose::run(&args),
         Command::Sweep(cmd) => crate::sweep::run(&cmd),
         Command::Compare(args) => crate::compare::run(&args),
+        Command::Family(args) => crate::family::run(&args),
         Command::Report { dir } => {
             experiment::report_dir(&dir)?;
             Ok(ExitCode::SUCCESS)

@@ -394,6 +394,17 @@ impl Provenance {
             date,
         }
     }
+
+    /// The provenance line every report opens with.
+    pub fn line(&self) -> String {
+        format!(
+            "Made by `{}` (ASTREA {}, commit {}) on {}.",
+            self.command.join(" "),
+            self.version,
+            self.commit.as_deref().unwrap_or("unknown"),
+            self.date
+        )
+    }
 }
 
 /// First-4-hours statistics of both arms.

@@ -18,7 +18,8 @@ use anyhow::Context;
 use ipc_types::exit::Classify;
 
 use crate::collect::{self, MergedEpisode, Results, RunRow};
-use crate::report::{PairedRow, RUN_METRICS, paired_stats, paired_table};
+use crate::paired_table::{Pair, PairedRow, paired_stats, paired_table};
+use crate::report::RUN_METRICS;
 use crate::spec::{Arm, fmt_num};
 
 /// `astrea compare`.
@@ -34,15 +35,16 @@ pub struct CompareArgs {
 }
 
 /// One experiment as the comparison reads it.
-struct Side {
-    dir: PathBuf,
-    results: Results,
-    runs: Vec<RunRow>,
-    episodes: Vec<MergedEpisode>,
+pub(crate) struct Side {
+    pub(crate) dir: PathBuf,
+    pub(crate) results: Results,
+    pub(crate) runs: Vec<RunRow>,
+    pub(crate) episodes: Vec<MergedEpisode>,
 }
 
 impl Side {
-    fn read(dir: &Path) -> anyhow::Result<Side> {
+    /// Reads an experiment's --out directory (exit 2 when it is not one).
+    pub(crate) fn read(dir: &Path) -> anyhow::Result<Side> {
         let path = dir.join("results.json");
         let text = std::fs::read_to_string(&path)
             .with_context(|| {
@@ -195,12 +197,23 @@ fn analyse<'a>(
             continue;
         }
         for &(dur, h4) in &durations {
-            let d = seeds
+            let pairs = seeds
                 .iter()
                 .filter(|s| !identical.contains(s))
-                .filter_map(|&s| Some((s, value(a.agentic(s)?, h4)? - value(b.agentic(s)?, h4)?)))
+                .filter_map(|&seed| {
+                    Some(Pair {
+                        seed,
+                        a: value(a.agentic(seed)?, h4)?,
+                        b: value(b.agentic(seed)?, h4)?,
+                    })
+                })
                 .collect();
-            rows.push((name, dur, d));
+            rows.push(PairedRow {
+                metric: name,
+                duration: dur,
+                pairs,
+                paper: None,
+            });
         }
     }
     (rows, identical, other_baseline)
@@ -222,12 +235,20 @@ pub fn run(args: &CompareArgs) -> anyhow::Result<std::process::ExitCode> {
     let (rows, identical, other_baseline) = analyse(&a, &b, &whole);
     let stats = paired_stats(&rows);
     collect::write_rows(&out.join("compare.csv"), &stats)?;
-    let md = render(&a, &b, &rows, &identical, &other_baseline);
+    let provenance = collect::Provenance::now();
+    let md = render(
+        &a,
+        &b,
+        &rows,
+        &identical,
+        &other_baseline,
+        Some(&provenance),
+    );
     let path = out.join("compare.md");
     std::fs::write(&path, md).with_context(|| format!("cannot write {}", path.display()))?;
     println!(
         "{} pairs ({} identical, counted out). Report: {}",
-        rows.first().map_or(0, |r| r.2.len()),
+        rows.first().map_or(0, |r| r.pairs.len()),
         identical.len(),
         path.display()
     );
@@ -240,6 +261,7 @@ fn render(
     rows: &[PairedRow<'_>],
     identical: &BTreeSet<u64>,
     other_baseline: &[u64],
+    provenance: Option<&collect::Provenance>,
 ) -> String {
     let (la, lb) = (a.label(), b.label());
     let (la, lb) = if la == lb {
@@ -264,6 +286,9 @@ fn render(
         a.dir.display(),
         b.dir.display()
     );
+    if let Some(p) = provenance {
+        let _ = writeln!(s, "{}\n", p.line());
+    }
     let diffs = differences(&a.results, &b.results);
     if !diffs.is_empty() {
         let _ = writeln!(s, "What differs: {}.\n", diffs.join("; "));
@@ -288,8 +313,30 @@ fn render(
             list.join(", ")
         );
     }
-    paired_table(&mut s, rows, (&la, &lb));
+    paired_table(
+        &mut s,
+        rows,
+        (&la, &lb),
+        "every metric × duration row",
+        false,
+    );
+    let _ = writeln!(
+        s,
+        "\nThe paper compares no two supervisors and no two α semantics: it gives no figure to set \
+         beside these rows."
+    );
     s
+}
+
+/// A committed experiment under `docs/results/`, for tests.
+#[cfg(test)]
+pub(crate) fn committed(name: &str) -> Side {
+    Side::read(
+        &Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../docs/results")
+            .join(name),
+    )
+    .unwrap()
 }
 
 #[cfg(test)]
@@ -325,14 +372,7 @@ mod tests {
         );
     }
 
-    fn committed(name: &str) -> Side {
-        Side::read(
-            &Path::new(env!("CARGO_MANIFEST_DIR"))
-                .join("../docs/results")
-                .join(name),
-        )
-        .unwrap()
-    }
+    use super::committed;
 
     #[test]
     fn the_committed_ground_experiments_pair_seed_by_seed() {
@@ -341,11 +381,12 @@ mod tests {
         let (a, b) = (committed("ground-llm"), committed("ground-rules"));
         let (rows, identical, other_baseline) = analyse(&a, &b, "24 h");
         assert!(identical.is_empty() && other_baseline.is_empty());
-        let (_, _, d) = rows
+        let row = rows
             .iter()
-            .find(|(m, dur, _)| *m == "violations" && *dur == "24 h")
+            .find(|r| r.metric == "violations" && r.duration == "24 h")
             .unwrap();
-        assert_eq!(d, &vec![(0, 30.0), (1, 71.0), (2, 50.0)]);
+        let d: Vec<(u64, f64)> = row.pairs.iter().map(|p| (p.seed, p.a - p.b)).collect();
+        assert_eq!(d, vec![(0, 30.0), (1, 71.0), (2, 50.0)]);
         let stats = paired_stats(&rows);
         let v = stats
             .iter()
@@ -356,7 +397,7 @@ mod tests {
         assert!((v.mean.unwrap() - 50.333).abs() < 1e-3);
         assert!((v.t_p.unwrap() - 0.051).abs() < 0.002, "{v:?}");
         assert_eq!(v.sign_flip_p, Some(0.25));
-        assert!(rows.iter().any(|(_, dur, _)| *dur == "first 4 h"));
+        assert!(rows.iter().any(|r| r.duration == "first 4 h"));
     }
 
     #[test]
@@ -364,8 +405,8 @@ mod tests {
         let a = committed("ground-rules");
         let (rows, identical, _) = analyse(&a, &committed("ground-rules"), "24 h");
         assert_eq!(identical, BTreeSet::from([0, 1, 2]));
-        assert!(rows.iter().all(|(_, _, d)| d.is_empty()));
-        let md = render(&a, &a, &rows, &identical, &[]);
+        assert!(rows.iter().all(|r| r.pairs.is_empty()));
+        let md = render(&a, &a, &rows, &identical, &[], None);
         assert!(md.contains("counted out: seed 0, 1, 2"), "{md}");
         assert!(md.contains("A − B"), "{md}");
     }

@@ -10,6 +10,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::{Context, bail};
+use ipc_types::exit::Classify;
 use serde::{Deserialize, Serialize};
 use tracing::info;
 
@@ -18,7 +19,7 @@ use crate::exec;
 use crate::experiment::ProcedureArgs;
 use crate::figures;
 use crate::paired;
-use crate::report::p_text;
+use crate::paired_table::{Pair, PairedRow, mean_ci_cell, p_holm, paired_stats, plain};
 use crate::spec::{Arm, ExpScenario, Plan, RunSpec, SupervisorKind, fmt_num};
 
 /// `astrea dose-response` arguments.
@@ -52,6 +53,10 @@ pub struct DoseArgs {
     /// The run store (default: `runs` next to the output directory).
     #[arg(long)]
     pub runs_dir: Option<PathBuf>,
+    /// Make no run: render dose.md and the figure again from the output directory's dose.csv
+    /// (the other options only name the runs in the report's header).
+    #[arg(long)]
+    pub report_only: bool,
 }
 
 /// One run of the dose-response (a row of `dose.csv`).
@@ -139,10 +144,24 @@ pub fn run(a: &DoseArgs) -> anyhow::Result<ExitCode> {
             "--alphas must be positive numbers (got {x})"
         )));
     }
+    if a.report_only {
+        let path = a.out.join("dose.csv");
+        let rows: Vec<DoseRow> = csv::Reader::from_path(&path)
+            .and_then(|mut r| r.deserialize().collect::<Result<_, _>>())
+            .with_context(|| {
+                format!(
+                    "cannot read {}: --report-only needs a dose-response's dose.csv",
+                    path.display()
+                )
+            })
+            .usage()?;
+        write_report(a, &rows)?;
+        return Ok(ExitCode::SUCCESS);
+    }
     let runs_dir = exec::runs_dir_for(&a.out, a.runs_dir.as_deref());
     let mut specs: Vec<(Option<f64>, RunSpec)> = Vec::new();
     for plant in &a.plants {
-        let p = ipc_types::exit::Classify::usage(scenario(plant))?;
+        let p = scenario(plant).usage()?;
         for &seed in &a.seeds {
             for alpha in std::iter::once(None).chain(a.alphas.iter().copied().map(Some)) {
                 specs.push((alpha, spec_for(a, p, seed, alpha, &runs_dir)?));
@@ -169,6 +188,19 @@ pub fn run(a: &DoseArgs) -> anyhow::Result<ExitCode> {
         }
     }
     collect::write_rows(&a.out.join("dose.csv"), &rows)?;
+    write_report(a, &rows)?;
+    Ok(batch.report_and_exit_code(|i| {
+        let (alpha, s) = &specs[i];
+        format!(
+            "{} α {}",
+            s.key.plant,
+            alpha.map_or_else(|| "auto".to_owned(), |x| x.to_string())
+        )
+    }))
+}
+
+/// Writes dose.md and the figure from the rows.
+fn write_report(a: &DoseArgs, rows: &[DoseRow]) -> anyhow::Result<()> {
     let procedure = a.procedure.resolve()?;
     let header = format!(
         "{} h per run; seeds {}; plant procedure {}",
@@ -184,19 +216,12 @@ pub fn run(a: &DoseArgs) -> anyhow::Result<ExitCode> {
             procedure.describe()
         }
     );
-    let figs = figures::dose_response(&a.out, &curves(&rows))?;
-    let md = render(&rows, &header, &figs);
+    let figs = figures::dose_response(&a.out, &curves(rows))?;
+    let md = render(rows, &header, &figs, Some(&collect::Provenance::now()));
     let md_path = a.out.join("dose.md");
     std::fs::write(&md_path, &md).with_context(|| format!("cannot write {}", md_path.display()))?;
     print!("{md}");
-    Ok(batch.report_and_exit_code(|i| {
-        let (alpha, s) = &specs[i];
-        format!(
-            "{} α {}",
-            s.key.plant,
-            alpha.map_or_else(|| "auto".to_owned(), |x| x.to_string())
-        )
-    }))
+    Ok(())
 }
 
 /// A metric's values against α on one plant: per fixed α (α, mean, 95 % CI low, high) over
@@ -271,16 +296,32 @@ pub fn curves(rows: &[DoseRow]) -> Vec<Curve> {
 }
 
 /// `dose.md`: per plant and metric, each fixed α's paired difference to automatic α.
-pub fn render(rows: &[DoseRow], header: &str, figures: &[String]) -> String {
-    let mut s = String::new();
+pub fn render(
+    rows: &[DoseRow],
+    header: &str,
+    figures: &[String],
+    provenance: Option<&collect::Provenance>,
+) -> String {
+    let mut s =
+        String::from("# α dose-response: α fixed from the first step against automatic α\n\n");
+    if let Some(p) = provenance {
+        let _ = writeln!(s, "{}\n", p.line());
+    }
     let _ = writeln!(
         s,
-        "# α dose-response: α fixed from the first step against automatic α\n\n\
+        "\
          The controller alone, no supervisor; {header}. Per fixed α: the mean over seeds, and \
          each seed's run minus its automatic-α run (same seed: same plant noise, same initial \
          networks), their mean with a 95 % confidence interval and a paired t-test, Holm's \
-         correction across the α of one metric and plant (– with fewer than two pairs or no \
-         variance).\n"
+         correction across the α of one metric and plant (the family of each table; – with fewer \
+         than two pairs or no variance). MDE: the minimum detectable effect, the true mean \
+         difference the row's n and SD of the differences would detect with 80 % power at \
+         two-sided 5 %, {}. r: the correlation of the fixed-α and automatic-α values over the \
+         seeds (near 0, pairing narrows the interval little). Reading: \"no difference \
+         detected\" when the CI holds 0. Only α fixed from the first step is tried here, not α \
+         changed over a run as a supervisor would; the paper gives no fixed-α figure to set \
+         beside these.\n",
+        paired::MDE_FORMULA
     );
     for plant in plants(rows) {
         let _ = writeln!(s, "## {plant}\n");
@@ -294,26 +335,34 @@ pub fn render(rows: &[DoseRow], header: &str, figures: &[String]) -> String {
                 continue;
             }
             let list = alphas(rows, &plant);
-            let diffs: Vec<Vec<f64>> = list
+            let names: Vec<String> = list.iter().map(|&x| fmt_num(x)).collect();
+            let paired_rows: Vec<PairedRow<'_>> = list
                 .iter()
-                .map(|&x| {
-                    rows.iter()
+                .zip(&names)
+                .map(|(&x, name)| PairedRow {
+                    metric,
+                    duration: name,
+                    pairs: rows
+                        .iter()
                         .filter(|r| r.plant == plant && r.alpha == Some(x))
                         .filter_map(|r| {
                             let base = auto.iter().find(|(seed, _)| *seed == r.seed)?.1;
-                            Some(value(r)? - base)
+                            Some(Pair {
+                                seed: r.seed,
+                                a: value(r)?,
+                                b: base,
+                            })
                         })
-                        .collect()
+                        .collect(),
+                    paper: None,
                 })
                 .collect();
-            let t: Vec<Option<paired::PairedT>> =
-                diffs.iter().map(|d| paired::paired_t(d)).collect();
-            let holm = paired::holm(&t.iter().map(|x| x.map(|x| x.p)).collect::<Vec<_>>());
+            let stats = paired_stats(&paired_rows);
             let auto_mean = mean_ci(&auto.iter().map(|x| x.1).collect::<Vec<_>>());
             let _ = writeln!(
                 s,
                 "### {metric}\n\nAutomatic α: {}.\n\n\
-                 | α | runs | mean | fixed − automatic [95 % CI] | paired t p (Holm) |\n|---|---|---|---|---|",
+                 | α | runs | mean | fixed − automatic [95 % CI] | SD | MDE (80 %) | r | paired t p (Holm) | reading |\n|---|---|---|---|---|---|---|---|---|",
                 auto_mean.map_or_else(|| "no run".to_owned(), |(m, _, _)| format!("{m:.2}"))
             );
             for (k, &x) in list.iter().enumerate() {
@@ -322,24 +371,19 @@ pub fn render(rows: &[DoseRow], header: &str, figures: &[String]) -> String {
                     .filter(|r| r.plant == plant && r.alpha == Some(x))
                     .filter_map(value)
                     .collect();
-                let d = &diffs[k];
-                let diff = match (t[k], d.len()) {
-                    (Some(t), _) => format!("{:+.2} [{:+.2}, {:+.2}]", t.mean, t.lo, t.hi),
-                    (None, 0) => "–".to_owned(),
-                    (None, n) => format!("{:+.2}", d.iter().sum::<f64>() / n as f64),
-                };
-                let p = match (t[k], holm[k]) {
-                    (Some(t), Some(h)) => {
-                        format!("{} ({})", p_text(Some(t.p)), p_text(Some(h)))
-                    }
-                    _ => "–".to_owned(),
-                };
+                let st = &stats[k];
+                let diff = mean_ci_cell(st.mean, st.ci_lo, st.ci_hi);
                 let _ = writeln!(
                     s,
-                    "| {} | {} | {:.2} | {diff} | {p} |",
-                    fmt_num(x),
+                    "| {} | {} | {:.2} | {diff} | {} | {} | {} | {} | {} |",
+                    names[k],
                     xs.len(),
-                    MeanStd::of(&xs).mean
+                    MeanStd::of(&xs).mean,
+                    plain(st.sd_diff),
+                    plain(st.mde),
+                    plain(st.arms_r),
+                    p_holm(st.t_p, st.t_p_holm),
+                    st.reading
                 );
             }
             let _ = writeln!(s);
@@ -378,14 +422,18 @@ mod tests {
             rows.push(row("iss", Some(0.1), seed, base + 10 + 2 * seed));
             rows.push(row("iss", Some(0.8), seed, base + 50));
         }
-        let md = render(&rows, "test", &[]);
+        let md = render(&rows, "test", &[], None);
         // Differences 10, 12, 14: mean 12, sd 2, se 2/√3, t = 10.39, two-sided p ≈ 0.0091;
-        // t(0.975, 2) = 4.303, so the interval is 12 ± 4.97.
+        // t(0.975, 2) = 4.303, so the interval is 12 ± 4.97; MDE (4.303 + 1.061)·2/√3 = 6.19;
+        // the fixed and automatic runs rise together (r = 1).
         assert!(
-            md.contains("| 0.1 | 3 | 122.00 | +12.00 [+7.03, +16.97] | 0.009"),
+            md.contains("| 0.1 | 3 | 122.00 | +12.00 [+7.03, +16.97] | 2.00 | 6.19 | 1.00 | 0.009"),
             "{md}"
         );
-        assert!(md.contains("| 0.8 | 3 | 160.00 | +50.00 | – |"), "{md}");
+        assert!(
+            md.contains("| 0.8 | 3 | 160.00 | +50.00 | – | – | 1.00 | – | no variance: no test |"),
+            "{md}"
+        );
         assert!(md.contains("Automatic α: 110.00."), "{md}");
         let c = curves(&rows);
         let v = c.iter().find(|c| c.metric == "violations").unwrap();
@@ -408,6 +456,7 @@ mod tests {
             jobs: None,
             out: "x".into(),
             runs_dir: None,
+            report_only: false,
         };
         let store = Path::new("/s");
         let auto = spec_for(&a, ExpScenario::IssOrbital, 0, None, store).unwrap();

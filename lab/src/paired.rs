@@ -56,6 +56,8 @@ pub struct PairedT {
     pub hi: f64,
     /// Two-sided p-value that the mean difference is 0.
     pub p: f64,
+    /// Sample standard deviation of the differences.
+    pub sd: f64,
 }
 
 /// The paired t-test of differences `d` (None with fewer than two or no variance).
@@ -78,7 +80,98 @@ pub fn paired_t(d: &[f64]) -> Option<PairedT> {
         lo: mean - q * se,
         hi: mean + q * se,
         p: 2.0 * (1.0 - dist.cdf(t.abs())),
+        sd: var.sqrt(),
     })
+}
+
+/// The minimum detectable effect of a paired t-test at 80 % power and two-sided 5 %: the
+/// smallest true mean difference that `n` pairs whose differences have standard deviation `sd`
+/// would detect four times in five, by the usual approximation
+/// (t₀.₉₇₅,ₙ₋₁ + t₀.₈₀,ₙ₋₁)·sd/√n. None with fewer than two pairs or a non-finite `sd`.
+pub fn min_detectable_effect(sd: f64, n: usize) -> Option<f64> {
+    if n < 2 || !sd.is_finite() {
+        return None;
+    }
+    let dist = StudentsT::new(0.0, 1.0, n as f64 - 1.0).ok()?;
+    Some((dist.inverse_cdf(0.975) + dist.inverse_cdf(0.80)) * sd / (n as f64).sqrt())
+}
+
+/// The text of the minimum-detectable-effect formula, for reports' headers.
+pub const MDE_FORMULA: &str = "(t₀.₉₇₅,ₙ₋₁ + t₀.₈₀,ₙ₋₁)·SD/√n";
+
+/// Where a reference effect lies against a confidence interval.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Against {
+    /// The interval lies wholly on one side of it: an effect of that size is ruled out at 95 %.
+    Excluded,
+    /// Inside the interval or on one of its ends: not ruled out.
+    Inside,
+}
+
+impl Against {
+    /// Where `effect` lies against the interval [`lo`, `hi`] (an end counts as inside).
+    pub fn of(lo: f64, hi: f64, effect: f64) -> Self {
+        if effect < lo || effect > hi {
+            Self::Excluded
+        } else {
+            Self::Inside
+        }
+    }
+
+    /// The report's word.
+    pub fn word(self) -> &'static str {
+        match self {
+            Self::Excluded => "excluded",
+            Self::Inside => "inside",
+        }
+    }
+}
+
+/// Pearson's correlation of two equally long samples (None with fewer than three values or
+/// no variance in either): how much pairing by seed can narrow an interval, since the variance
+/// of a difference is var(a) + var(b) − 2·r·sd(a)·sd(b).
+pub fn correlation(a: &[f64], b: &[f64]) -> Option<f64> {
+    if a.len() != b.len() || a.len() < 3 {
+        return None;
+    }
+    let n = a.len() as f64;
+    let (ma, mb) = (a.iter().sum::<f64>() / n, b.iter().sum::<f64>() / n);
+    let (mut sab, mut saa, mut sbb) = (0.0, 0.0, 0.0);
+    for (x, y) in a.iter().zip(b) {
+        sab += (x - ma) * (y - mb);
+        saa += (x - ma).powi(2);
+        sbb += (y - mb).powi(2);
+    }
+    let r = sab / (saa * sbb).sqrt();
+    r.is_finite().then_some(r)
+}
+
+/// The words a report uses for one paired row, from its interval, its Holm-adjusted p and
+/// where the paper's effect lies against it (`paper`: one entry per figure of the paper
+/// compared; empty when the paper gives none): "no difference detected" when the interval holds
+/// 0, else the side it lies on and whether that holds after Holm's correction; "no effect of the
+/// paper's size" only when every paper figure is excluded.
+pub fn reading(lo: f64, hi: f64, holm_p: Option<f64>, paper: &[Against]) -> String {
+    let zero = if lo <= 0.0 && 0.0 <= hi {
+        "no difference detected".to_owned()
+    } else {
+        let side = if lo > 0.0 {
+            "higher (CI above 0"
+        } else {
+            "lower (CI below 0"
+        };
+        match holm_p {
+            Some(p) if p < 0.05 => format!("{side}, holds after Holm)"),
+            _ => format!("{side}, not after Holm)"),
+        }
+    };
+    if paper.is_empty() {
+        zero
+    } else if paper.iter().all(|a| *a == Against::Excluded) {
+        format!("{zero}; no effect of the paper's size")
+    } else {
+        format!("{zero}; the paper's effect not ruled out")
+    }
 }
 
 /// Pairs above which the exact sign-flip test is not enumerated (2²⁰ patterns).
@@ -146,6 +239,68 @@ mod tests {
         assert!((r.p - 0.069_137).abs() < 1e-5, "{r:?}");
         assert_eq!(paired_t(&[2.0]), None);
         assert_eq!(paired_t(&[2.0, 2.0, 2.0]), None);
+    }
+
+    #[test]
+    fn the_detectable_effect_matches_a_hand_computed_case() {
+        // n = 5, SD 10: t(0.975, 4) = 2.776445, t(0.80, 4) = 0.940965 (tables), so
+        // (2.776445 + 0.940965)·10/√5 = 3.717410·4.472136 = 16.6248.
+        let m = min_detectable_effect(10.0, 5).unwrap();
+        assert!((m - 16.6248).abs() < 1e-3, "{m}");
+        // n = 3, SD 4: t(0.975, 2) = 4.302653, t(0.80, 2) = 1.060660: 5.363313·4/√3 = 12.3861.
+        let m = min_detectable_effect(4.0, 3).unwrap();
+        assert!((m - 12.3861).abs() < 1e-3, "{m}");
+        assert_eq!(min_detectable_effect(10.0, 1), None);
+        assert_eq!(min_detectable_effect(f64::NAN, 5), None);
+        // The t-test reports the SD it used: d = 1, 2, 3, 6 has SD √(14/3).
+        let t = paired_t(&[1.0, 2.0, 3.0, 6.0]).unwrap();
+        assert!((t.sd - (14.0f64 / 3.0).sqrt()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn an_effect_is_excluded_only_when_the_interval_lies_wholly_on_one_side() {
+        assert_eq!(Against::of(-10.0, 5.0, -23.0), Against::Excluded);
+        assert_eq!(Against::of(-10.0, 5.0, 7.5), Against::Excluded);
+        assert_eq!(Against::of(-10.0, 5.0, -3.0), Against::Inside);
+        // An interval touching the effect does not exclude it.
+        assert_eq!(Against::of(-23.0, 5.0, -23.0), Against::Inside);
+        assert_eq!(Against::of(-10.0, 16.0, 16.0), Against::Inside);
+        assert_eq!(Against::Excluded.word(), "excluded");
+        let both = [Against::Excluded, Against::Excluded];
+        assert_eq!(
+            reading(-4.0, 2.0, Some(0.3), &both),
+            "no difference detected; no effect of the paper's size"
+        );
+        assert_eq!(
+            reading(-4.0, 2.0, Some(0.3), &[Against::Excluded, Against::Inside]),
+            "no difference detected; the paper's effect not ruled out"
+        );
+        assert_eq!(
+            reading(1.0, 2.0, Some(0.01), &[]),
+            "higher (CI above 0, holds after Holm)"
+        );
+        // A CI off 0 whose test does not survive the correction says so.
+        assert_eq!(
+            reading(-8.5, -0.3, Some(0.08), &both),
+            "lower (CI below 0, not after Holm); no effect of the paper's size"
+        );
+        // An interval ending at 0 holds it.
+        assert_eq!(reading(-3.0, 0.0, None, &[]), "no difference detected");
+        assert_eq!(
+            reading(-3.0, -0.5, None, &[]),
+            "lower (CI below 0, not after Holm)"
+        );
+    }
+
+    #[test]
+    fn the_correlation_matches_a_hand_computed_case() {
+        // a = 1, 2, 3; b = 2, 4, 7: deviations −1, 0, 1 and −2.33, −0.33, 2.67: sab = 5,
+        // saa = 2, sbb = 12.667; r = 5/√25.333 = 0.99340.
+        let r = correlation(&[1.0, 2.0, 3.0], &[2.0, 4.0, 7.0]).unwrap();
+        assert!((r - 0.993_399).abs() < 1e-5, "{r}");
+        assert!((correlation(&[1.0, 2.0, 3.0], &[3.0, 2.0, 1.0]).unwrap() + 1.0).abs() < 1e-12);
+        assert_eq!(correlation(&[1.0, 1.0, 1.0], &[1.0, 2.0, 3.0]), None);
+        assert_eq!(correlation(&[1.0, 2.0], &[1.0, 2.0]), None);
     }
 
     #[test]

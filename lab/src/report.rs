@@ -6,6 +6,7 @@ use std::fmt::Write as _;
 
 use crate::collect::{ArmStats, MeanStd, MergedAlpha, MergedEpisode, Results, RunRow, welch_p};
 use crate::paired;
+use crate::paired_table::{Pair, PairedRow, PaperFigure, paired_table};
 use crate::policies::{POLICIES, PolicyRow};
 use crate::spec::{Arm, fmt_num};
 
@@ -98,22 +99,54 @@ pub(crate) fn p_text(p: Option<f64>) -> String {
     }
 }
 
-/// One row of the paired analysis: metric, duration, and (seed, agentic − baseline) per pair.
-pub(crate) type PairedRow<'a> = (&'a str, &'a str, Vec<(u64, f64)>);
+/// The paper's figure for a row of an experiment of `scenario` with window `window_min` and
+/// `hours` per run: its table's means for the metric (both CPU formulas compare against the
+/// paper's one CPU %) over the duration. None when the experiment is not one the paper ran
+/// (another scenario or window) or the duration is not one of its table's (the paper's runs
+/// were 24 h, so a row over another length has no paper figure).
+pub fn paper_figure(
+    scenario: &str,
+    window_min: f64,
+    hours: f64,
+    metric: &str,
+    duration: &str,
+) -> Option<PaperFigure> {
+    let paper_window = match scenario {
+        "ground" => 60.0,
+        "iss-short" => 15.0,
+        "iss-orbital" => 90.0,
+        _ => return None,
+    };
+    if window_min != paper_window || hours != 24.0 {
+        return None;
+    }
+    let name = if metric.starts_with("CPU %") {
+        "CPU %"
+    } else {
+        metric
+    };
+    paper_table(scenario)
+        .iter()
+        .find(|(m, d, ..)| *m == name && *d == duration)
+        .map(|(_, _, (b, _), (a, _))| PaperFigure {
+            baseline: *b,
+            agentic: *a,
+        })
+}
 
-/// The paired analysis: for each (metric, duration), the per-seed differences agentic −
-/// baseline of the pairs that are not identical step for step (see [`paired`]).
+/// The paired analysis: for each (metric, duration), the per-seed values of the pairs that are
+/// not identical step for step (see [`paired`]).
 fn paired_section(s: &mut String, rows: &[PairedRow<'_>], same: &std::collections::BTreeSet<u64>) {
     let _ = writeln!(s, "\n## Paired by seed\n");
     let _ = writeln!(
         s,
         "Each seed's agentic run against its baseline run (same plant noise, same initial \
          networks): the differences agentic − baseline, their mean with a 95 % confidence \
-         interval, a paired t-test and an exact sign-flip permutation test, both corrected with \
-         Holm's method across the rows below (– with fewer than two pairs, or no variance; with \
-         n pairs the sign-flip p cannot be below 2/2ⁿ, 0.25 for 3 pairs, 0.0625 for 5). \
-         Violations and episode length are nearly one measurement (a day's episode steps are \
-         about fixed, so fewer episodes means longer ones): they move together.\n"
+         interval, a paired t-test and an exact sign-flip permutation test (– with fewer than \
+         two pairs, or no variance; with n pairs the sign-flip p cannot be below 2/2ⁿ, 0.25 for \
+         3 pairs, 0.0625 for 5). Violations and episode length are nearly one measurement (a \
+         day's episode steps are about fixed, so fewer episodes means longer ones): they move \
+         together.\n"
     );
     if same.is_empty() {
         let _ = writeln!(s, "No pair is identical step for step.\n");
@@ -126,105 +159,13 @@ fn paired_section(s: &mut String, rows: &[PairedRow<'_>], same: &std::collection
             list.join(", ")
         );
     }
-    paired_table(s, rows, ("agentic", "baseline"));
-}
-
-/// One row of a paired analysis with its statistics (a row of `compare.csv`).
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
-pub struct PairedStat {
-    /// Metric.
-    pub metric: String,
-    /// Duration (`24 h`, `first 4 h`).
-    pub duration: String,
-    /// Pairs counted.
-    pub pairs: usize,
-    /// Mean difference.
-    pub mean: Option<f64>,
-    /// 95 % CI, low.
-    pub ci_lo: Option<f64>,
-    /// 95 % CI, high.
-    pub ci_hi: Option<f64>,
-    /// Paired t-test p.
-    pub t_p: Option<f64>,
-    /// Paired t-test p, Holm-adjusted across the rows.
-    pub t_p_holm: Option<f64>,
-    /// Exact sign-flip p.
-    pub sign_flip_p: Option<f64>,
-    /// Sign-flip p, Holm-adjusted across the rows.
-    pub sign_flip_p_holm: Option<f64>,
-}
-
-/// The statistics of each row (metric, duration, per-seed differences), Holm across the rows.
-pub(crate) fn paired_stats(rows: &[PairedRow<'_>]) -> Vec<PairedStat> {
-    let values = |d: &[(u64, f64)]| d.iter().map(|x| x.1).collect::<Vec<_>>();
-    let t: Vec<Option<paired::PairedT>> = rows
-        .iter()
-        .map(|(_, _, d)| paired::paired_t(&values(d)))
-        .collect();
-    let flip: Vec<Option<f64>> = rows
-        .iter()
-        .map(|(_, _, d)| {
-            (d.len() >= 2)
-                .then(|| paired::sign_flip_p(&values(d)))
-                .flatten()
-        })
-        .collect();
-    let t_holm = paired::holm(&t.iter().map(|x| x.map(|x| x.p)).collect::<Vec<_>>());
-    let flip_holm = paired::holm(&flip);
-    rows.iter()
-        .enumerate()
-        .map(|(k, (metric, duration, d))| PairedStat {
-            metric: (*metric).to_owned(),
-            duration: (*duration).to_owned(),
-            pairs: d.len(),
-            mean: (!d.is_empty()).then(|| values(d).iter().sum::<f64>() / d.len() as f64),
-            ci_lo: t[k].map(|t| t.lo),
-            ci_hi: t[k].map(|t| t.hi),
-            t_p: t[k].map(|t| t.p),
-            t_p_holm: t_holm[k],
-            sign_flip_p: flip[k],
-            sign_flip_p_holm: flip_holm[k],
-        })
-        .collect()
-}
-
-/// The table of a paired analysis: per row (metric, duration), the per-seed differences
-/// `names.0 − names.1`, their mean with a 95 % CI, the paired t-test and the sign-flip test, both
-/// with Holm's correction across the rows.
-pub(crate) fn paired_table(s: &mut String, rows: &[PairedRow<'_>], names: (&str, &str)) {
-    let stats = paired_stats(rows);
-    let _ = writeln!(
+    paired_table(
         s,
-        "| metric | duration | pairs | differences (seed: {} − {}) | mean [95 % CI] | paired t p (Holm) | sign-flip p (Holm) |\n|---|---|---|---|---|---|---|",
-        names.0, names.1
+        rows,
+        ("agentic", "baseline"),
+        "every metric × duration row",
+        true,
     );
-    let both = |p: Option<f64>, adj: Option<f64>| match (p, adj) {
-        (Some(_), Some(_)) => format!("{} ({})", p_text(p), p_text(adj)),
-        _ => "–".to_owned(),
-    };
-    for ((name, dur, d), st) in rows.iter().zip(&stats) {
-        let list: Vec<String> = d
-            .iter()
-            .map(|(seed, x)| format!("{seed}: {x:+.2}"))
-            .collect();
-        let mean = match (st.mean, st.ci_lo, st.ci_hi) {
-            (Some(m), Some(lo), Some(hi)) => format!("{m:+.2} [{lo:+.2}, {hi:+.2}]"),
-            (Some(m), ..) => format!("{m:+.2}"),
-            (None, ..) => "–".to_owned(),
-        };
-        let _ = writeln!(
-            s,
-            "| {name} | {dur} | {} | {} | {mean} | {} | {} |",
-            d.len(),
-            if list.is_empty() {
-                "–".to_owned()
-            } else {
-                list.join(", ")
-            },
-            both(st.t_p, st.t_p_holm),
-            both(st.sign_flip_p, st.sign_flip_p_holm)
-        );
-    }
 }
 
 /// The non-learning baselines beside the learner's baseline arm, same plant, procedure and
@@ -323,6 +264,49 @@ fn policies_section(
     }
 }
 
+/// The rows of an experiment's paired analysis (every metric the runs recorded × the first 4 h
+/// on the ground and the whole run, named `full`, e.g. `24 h`), with the seeds counted out as
+/// identical step for step.
+pub fn experiment_rows<'a>(
+    r: &Results,
+    runs: &[RunRow],
+    episodes: &[MergedEpisode],
+    full: &'a str,
+) -> (Vec<PairedRow<'a>>, std::collections::BTreeSet<u64>) {
+    let same = paired::identical_seeds(episodes);
+    let pairs = paired::pairs(runs, &same);
+    let mut durations: Vec<(&'a str, bool)> = Vec::new();
+    if r.scenario == "ground" && r.hours > 4.0 {
+        durations.push(("first 4 h", true));
+    }
+    durations.push((full, false));
+    let mut rows = Vec::new();
+    for (name, raw) in RUN_METRICS
+        .into_iter()
+        .filter(|(_, raw)| runs.iter().all(|x| raw(x, false).is_some()))
+    {
+        for &(dur, h4) in &durations {
+            let pairs = pairs
+                .iter()
+                .filter_map(|(base, agentic)| {
+                    Some(Pair {
+                        seed: base.seed,
+                        a: raw(agentic, h4)?,
+                        b: raw(base, h4)?,
+                    })
+                })
+                .collect();
+            rows.push(PairedRow {
+                metric: name,
+                duration: dur,
+                pairs,
+                paper: paper_figure(&r.scenario, r.window_min, r.hours, name, dur),
+            });
+        }
+    }
+    (rows, same)
+}
+
 /// The markdown report.
 pub fn render(
     r: &Results,
@@ -339,14 +323,7 @@ pub fn render(
         r.scenario, r.supervisor
     );
     if let Some(p) = &r.provenance {
-        let _ = writeln!(
-            s,
-            "Made by `{}` (ASTREA {}, commit {}) on {}.\n",
-            p.command.join(" "),
-            p.version,
-            p.commit.as_deref().unwrap_or("unknown"),
-            p.date
-        );
+        let _ = writeln!(s, "{}\n", p.line());
     }
     let _ = writeln!(
         s,
@@ -429,20 +406,7 @@ pub fn render(
         }
     }
     policies_section(&mut s, policies, &b, &durations);
-    let same = paired::identical_seeds(episodes);
-    let pairs = paired::pairs(runs, &same);
-    let mut rows: Vec<PairedRow<'_>> = Vec::new();
-    for (name, raw) in &metrics {
-        for (dur, _, _, h4) in &durations {
-            let d = pairs
-                .iter()
-                .filter_map(|(base, agentic)| {
-                    Some((base.seed, raw(agentic, *h4)? - raw(base, *h4)?))
-                })
-                .collect();
-            rows.push((name, dur, d));
-        }
-    }
+    let (rows, same) = experiment_rows(r, runs, episodes, &full);
     paired_section(&mut s, &rows, &same);
     let _ = writeln!(s, "\n## Supervisor decisions\n");
     let lat = r.llm.latency_s;

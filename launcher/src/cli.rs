@@ -93,6 +93,14 @@ pub enum Command {
         #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
         args: Vec<String>,
     },
+    /// One metric's tests of several experiments under one Holm correction (handed to
+    /// `astrea-lab family`): `astrea family docs/results/v2/* --out docs/results/v2-family`.
+    #[command(disable_help_flag = true)]
+    Family {
+        /// Arguments for `astrea-lab family`; try `astrea family --help`.
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<String>,
+    },
     /// The α dose-response without a supervisor (handed to `astrea-lab dose-response`):
     /// `astrea dose-response --plants ground,iss --seeds 0,1,2 --hours 12`.
     #[command(disable_help_flag = true)]
@@ -175,6 +183,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::DoseResponse { args } => hand_over_to_lab("dose-response", &args, cli.log_format),
         Command::Sweep { args } => hand_over_to_lab("sweep", &args, cli.log_format),
         Command::Compare { args } => hand_over_to_lab("compare", &args, cli.log_format),
+        Command::Family { args } => hand_over_to_lab("family", &args, cli.log_format),
         Command::Top { args } => {
             let path = sibling("astrea-top")?;
             exec(Process::new(&path).arg0("astrea top").args(&args), &path)

@@ -158,6 +158,7 @@ fn astrea_hands_its_subcommands_over_with_their_own_help() {
         ("dose-response", "--alphas"),
         ("sweep", "run-one"),
         ("compare", "<A>"),
+        ("family", "<DIRS>"),
         ("bench", "pendulum"),
         ("top", "--once"),
     ] {

@@ -18,6 +18,7 @@ use serde::Serialize;
 
 use super::{Point, Sweep};
 use crate::collect::{self, RunRow};
+use crate::paired_table::{Pair, PairedRow, paired_stats, paper_cell, plain};
 use crate::report::p_text;
 use crate::spec::fmt_num;
 
@@ -92,6 +93,20 @@ pub struct CellRow {
     pub ci_lo: Option<f64>,
     /// 95 % CI, high.
     pub ci_hi: Option<f64>,
+    /// Sample standard deviation of the differences.
+    pub sd_diff: Option<f64>,
+    /// Minimum detectable effect at 80 % power, two-sided 5 %, for this n and SD.
+    pub mde: Option<f64>,
+    /// Correlation of the baseline and agentic values over the pairs.
+    pub arms_r: Option<f64>,
+    /// The paper's own difference, where the cell is a paper experiment.
+    pub paper_effect: Option<f64>,
+    /// `excluded` or `inside`.
+    pub paper_effect_vs_ci: Option<&'static str>,
+    /// The paper's relative change applied to the cell's baseline mean.
+    pub paper_effect_scaled: Option<f64>,
+    /// `excluded` or `inside`.
+    pub paper_effect_scaled_vs_ci: Option<&'static str>,
     /// Paired t-test p.
     pub t_p: Option<f64>,
     /// Paired t-test p, Holm-adjusted over the report.
@@ -100,6 +115,8 @@ pub struct CellRow {
     pub sign_flip_p: Option<f64>,
     /// Sign-flip p, Holm-adjusted over the report.
     pub sign_flip_p_holm: Option<f64>,
+    /// The words the row allows.
+    pub reading: String,
 }
 
 fn identical(a: &Path, b: &Path) -> bool {
@@ -116,22 +133,40 @@ pub fn cells(points: &[(&Point, RunRow, RunRow, bool)]) -> Vec<CellRow> {
     // Per cell and metric the per-seed differences, then the reports' own statistics (Holm
     // across every row of the report).
     let mut kept = Vec::new();
-    let mut diffs: Vec<crate::report::PairedRow<'_>> = Vec::new();
+    let mut diffs: Vec<PairedRow<'_>> = Vec::new();
     for (cell, ps) in &by_cell {
+        let point = ps[0].0;
         for (metric, _, value) in METRICS {
-            let d: Vec<(u64, f64)> = ps
+            let pairs: Vec<Pair> = ps
                 .iter()
                 .filter(|p| !p.3)
-                .filter_map(|p| Some((p.0.seed, value(&p.2)? - value(&p.1)?)))
+                .filter_map(|p| {
+                    Some(Pair {
+                        seed: p.0.seed,
+                        a: value(&p.2)?,
+                        b: value(&p.1)?,
+                    })
+                })
                 .collect();
-            if d.is_empty() && ps.iter().all(|p| value(&p.1).is_none()) {
+            if pairs.is_empty() && ps.iter().all(|p| value(&p.1).is_none()) {
                 continue;
             }
             kept.push((cell, ps));
-            diffs.push((metric, cell.as_str(), d));
+            diffs.push(PairedRow {
+                metric,
+                duration: cell.as_str(),
+                pairs,
+                paper: crate::report::paper_figure(
+                    point.scenario.name(),
+                    point.window_min,
+                    point.hours,
+                    metric,
+                    &format!("{} h", fmt_num(point.hours)),
+                ),
+            });
         }
     }
-    crate::report::paired_stats(&diffs)
+    paired_stats(&diffs)
         .into_iter()
         .zip(kept)
         .map(|(st, (cell, ps))| CellRow {
@@ -144,10 +179,18 @@ pub fn cells(points: &[(&Point, RunRow, RunRow, bool)]) -> Vec<CellRow> {
             mean_diff: st.mean,
             ci_lo: st.ci_lo,
             ci_hi: st.ci_hi,
+            sd_diff: st.sd_diff,
+            mde: st.mde,
+            arms_r: st.arms_r,
+            paper_effect: st.paper_effect,
+            paper_effect_vs_ci: st.paper_effect_vs_ci,
+            paper_effect_scaled: st.paper_effect_scaled,
+            paper_effect_scaled_vs_ci: st.paper_effect_scaled_vs_ci,
             t_p: st.t_p,
             t_p_holm: st.t_p_holm,
             sign_flip_p: st.sign_flip_p,
             sign_flip_p_holm: st.sign_flip_p_holm,
+            reading: st.reading,
         })
         .collect()
 }
@@ -230,7 +273,13 @@ pub fn write(sweep: &Sweep, out: &Path) -> anyhow::Result<()> {
             .collect();
         figures.extend(crate::figures::sweep_figures(out, k, g, &mine)?);
     }
-    let md = render(sweep, &done, &cell_rows, &figures);
+    let md = render(
+        sweep,
+        &done,
+        &cell_rows,
+        &figures,
+        Some(&collect::Provenance::now()),
+    );
     let path = out.join("report.md");
     std::fs::write(&path, &md).with_context(|| format!("cannot write {}", path.display()))?;
     println!(
@@ -384,30 +433,66 @@ pub fn render(
     done: &[(&Point, RunRow, RunRow, bool)],
     cells: &[CellRow],
     figures: &[String],
+    provenance: Option<&collect::Provenance>,
 ) -> String {
     let mut s = String::new();
+    let tests = cells.iter().filter(|c| c.t_p.is_some()).count();
     let _ = writeln!(
         s,
-        "# Sweep {}\n\n{} of {} points finished (a point is one seed of one cell; its baseline \
+        "# Sweep {}\n\n{}{} of {} points finished (a point is one seed of one cell; its baseline \
          and agentic runs share the seed). Per cell and metric: the differences agentic − \
          baseline over the seeds, their mean with a 95 % confidence interval, a paired t-test \
-         and an exact sign-flip test, both with Holm's correction across the {} tests of this \
-         report (– with fewer than two pairs or no variance). Pairs identical step for step \
-         (the supervisor never changed α) are counted out. Violations and episode length are \
-         nearly one measurement.\n",
+         and an exact sign-flip test (– with fewer than two pairs or no variance). Pairs \
+         identical step for step (the supervisor never changed α) are counted out. Violations \
+         and episode length are nearly one measurement.\n",
         sweep.spec.name,
+        provenance.map_or_else(String::new, |p| format!("{}\n\n", p.line())),
         done.len(),
         sweep.points.len(),
-        cells.iter().filter(|c| c.t_p.is_some()).count()
+    );
+    let with_paper = cells.iter().any(|c| c.paper_effect.is_some());
+    let _ = writeln!(
+        s,
+        "MDE: the minimum detectable effect, the true mean difference the cell's n and SD of the \
+         differences would detect with 80 % power at two-sided 5 %, {}. r: the correlation of \
+         the baseline and agentic values over the pairs (near 0, pairing narrows the interval \
+         little). Holm's correction runs across the {tests} paired t-tests of this report (every \
+         cell × metric), and separately across its sign-flip tests. {} Reading: \"no difference \
+         detected\" when the CI holds 0.\n",
+        crate::paired::MDE_FORMULA,
+        if with_paper {
+            "Paper's effect (own · scaled to the cell's baseline), excluded or inside the CI, \
+             where the cell is one of the paper's experiments (its scenario, window and 24 h)."
+        } else {
+            "No cell is one of the paper's experiments (its scenario and window over 24 h): no \
+             paper effect to set beside them."
+        }
     );
     let _ = writeln!(
         s,
-        "| cell | metric | pairs (identical) | mean agentic − baseline [95 % CI] | paired t p (Holm) | sign-flip p (Holm) |\n|---|---|---|---|---|---|"
+        "| cell | metric | pairs (identical) | mean agentic − baseline [95 % CI] | SD | MDE (80 %) | r |{} paired t p (Holm) | sign-flip p (Holm) | reading |\n|---|---|---|---|---|---|---|{}---|---|---|",
+        if with_paper {
+            " paper's effect (own · scaled) |"
+        } else {
+            ""
+        },
+        if with_paper { "---|" } else { "" }
     );
     for c in cells {
+        let paper = if with_paper {
+            let cell = paper_cell(
+                c.paper_effect,
+                c.paper_effect_vs_ci,
+                c.paper_effect_scaled,
+                c.paper_effect_scaled_vs_ci,
+            );
+            format!(" {cell} |")
+        } else {
+            String::new()
+        };
         let _ = writeln!(
             s,
-            "| {} | {} | {} ({}) | {} [{}, {}] | {} ({}) | {} ({}) |",
+            "| {} | {} | {} ({}) | {} [{}, {}] | {} | {} | {} |{paper} {} ({}) | {} ({}) | {} |",
             c.cell,
             c.metric,
             c.pairs,
@@ -415,10 +500,14 @@ pub fn render(
             opt(c.mean_diff, 2),
             opt(c.ci_lo, 2),
             opt(c.ci_hi, 2),
+            plain(c.sd_diff),
+            plain(c.mde),
+            plain(c.arms_r),
             p_text(c.t_p),
             p_text(c.t_p_holm),
             p_text(c.sign_flip_p),
-            p_text(c.sign_flip_p_holm)
+            p_text(c.sign_flip_p_holm),
+            c.reading
         );
     }
     let mut groups: BTreeMap<(String, String), Vec<&CellRow>> = BTreeMap::new();

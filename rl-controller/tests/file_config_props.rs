@@ -150,6 +150,16 @@ fn assert_valid_is_in_range(c: &SacConfig) -> Result<(), TestCaseError> {
     prop_assert!(c.batch_size >= 1 && c.batch_size <= c.buffer_size);
     prop_assert!((0.0..=1.0).contains(&c.tau) && (0.0..=1.0).contains(&c.gamma));
     prop_assert!(c.train_freq >= 1 && !c.hidden.contains(&0));
+    prop_assert!(
+        !c.hidden.is_empty()
+            && c.hidden.len() <= rl_controller::sac::config::MAX_HIDDEN_LAYERS
+            && c.hidden
+                .iter()
+                .all(|w| *w <= rl_controller::sac::config::MAX_HIDDEN_WIDTH),
+        "{:?}",
+        c.hidden
+    );
+    prop_assert!(c.gradient_steps <= rl_controller::sac::config::MAX_GRADIENT_STEPS);
     prop_assert!(0.0 < c.alpha_min && c.alpha_min < c.alpha_max);
     prop_assert!(c.alpha_min <= c.reset_alpha && c.reset_alpha <= c.alpha_max);
     prop_assert!(c.log_std_min < c.log_std_max, "{c:?}");
@@ -170,12 +180,27 @@ fn assert_typed(text: &str) -> Result<(), TestCaseError> {
     prop_assert_eq!(format!("{parsed:?}"), format!("{again:?}"));
     match parsed {
         Err(e) => prop_assert!(!e.to_string().is_empty()),
-        Ok(cfg) => match cfg.sac.validate() {
-            Ok(()) => assert_valid_is_in_range(&cfg.sac)?,
-            Err(SacConfigError { field, reason }) => {
-                prop_assert!(!field.is_empty() && !reason.is_empty());
+        Ok(cfg) => {
+            // Every reward weight that parsed is finite (checked where it is deserialised).
+            let r = &cfg.reward;
+            let weights = [
+                r.survival,
+                r.utilisation_weight,
+                r.safety_weight,
+                r.safety_band_c,
+                r.violation_penalty,
+            ];
+            prop_assert!(
+                weights.iter().all(|x| x.is_finite()) && r.safety_band_c >= 0.0,
+                "{r:?}"
+            );
+            match cfg.sac.validate() {
+                Ok(()) => assert_valid_is_in_range(&cfg.sac)?,
+                Err(SacConfigError { field, reason }) => {
+                    prop_assert!(!field.is_empty() && !reason.is_empty());
+                }
             }
-        },
+        }
     }
     Ok(())
 }

@@ -30,6 +30,7 @@ pub mod action;
 pub mod baselines;
 #[cfg(test)]
 mod calibration;
+pub mod checked;
 pub mod cli;
 pub mod config;
 pub mod environment;

@@ -20,15 +20,20 @@ use crate::episode::ViolationTest;
 #[serde(deny_unknown_fields)]
 pub struct RewardConfig {
     /// Reward for every step survived without violation. Default 0.1.
+    #[serde(deserialize_with = "crate::checked::finite")]
     pub survival: f64,
     /// Weight of CPU utilisation efficiency (in [0, 1]). Default 1.0: the main objective.
+    #[serde(deserialize_with = "crate::checked::finite")]
     pub utilisation_weight: f64,
     /// Weight of the thermal safety bonus. Default 0.2: a fifth of the utilisation span, so it
     /// keeps the policy off the limit without making throttling pay.
+    #[serde(deserialize_with = "crate::checked::finite")]
     pub safety_weight: f64,
     /// Width of the band below the limit over which the safety bonus falls to 0, K. Default 2.
+    #[serde(deserialize_with = "crate::checked::non_negative")]
     pub safety_band_c: f64,
     /// Penalty of a violating step (terminal). Default 10: ≈ the reward of 10 good steps.
+    #[serde(deserialize_with = "crate::checked::finite")]
     pub violation_penalty: f64,
 }
 

@@ -186,12 +186,14 @@ impl FileConfig {
         let text = std::fs::read_to_string(path)
             .map_err(|e| anyhow::anyhow!("cannot read config {}: {e}", path.display()))?;
         let cfg: Self = toml::from_str(&text).map_err(|e| {
-            // One line: toml's message (it names the key and what is allowed) and where.
+            // One line: toml's message (it names the key and what is allowed, except for a
+            // value refused by its range check, whose key is taken from the line) and where.
             let at = e.span().map_or(String::new(), |span| {
                 let before = &text[..span.start.min(text.len())];
                 let line = before.matches('\n').count() + 1;
                 let column = before.len() - before.rfind('\n').map_or(0, |i| i + 1) + 1;
-                format!(" (line {line}, column {column})")
+                let key = key_at(&text, span.start).map_or(String::new(), |k| format!(", key {k}"));
+                format!(" (line {line}, column {column}{key})")
             });
             anyhow::anyhow!(
                 "config {}: {}{at}",
@@ -208,6 +210,14 @@ impl FileConfig {
     pub fn validate(&self) -> anyhow::Result<()> {
         use anyhow::bail;
         self.sac.validate()?;
+        // The largest plant the messages can describe bounds the dimensions.
+        let (obs, act) = (
+            crate::plant::observation_dim(ipc_types::MAX_SENSORS, ipc_types::MAX_CORES),
+            ipc_types::MAX_CORES,
+        );
+        if let Some(memory) = machine_memory_bytes() {
+            self.sac.check_memory(obs, act, memory)?;
+        }
         let a = self.action.offline_below;
         if !(a.is_finite() && (-1.0..1.0).contains(&a)) {
             bail!(
@@ -239,6 +249,32 @@ impl FileConfig {
         }
         Ok(())
     }
+}
+
+/// The key whose value starts at byte `at` of a TOML text, with its table (`[reward]
+/// violation_penalty`), when the line is a plain `key = value`.
+fn key_at(text: &str, at: usize) -> Option<String> {
+    let at = at.min(text.len());
+    let start = text[..at].rfind('\n').map_or(0, |i| i + 1);
+    let (key, _) = text[start..at].split_once('=')?;
+    let key = key.trim();
+    if key.is_empty() || key.starts_with('#') {
+        return None;
+    }
+    let table = text[..start]
+        .lines()
+        .rev()
+        .map(str::trim)
+        .find(|l| l.starts_with('[') && l.ends_with(']'));
+    Some(table.map_or_else(|| key.to_owned(), |t| format!("{t} {key}")))
+}
+
+/// This machine's memory (`MemTotal` of /proc/meminfo), if it can be read.
+fn machine_memory_bytes() -> Option<u64> {
+    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = text.lines().find(|l| l.starts_with("MemTotal:"))?;
+    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    kib.checked_mul(1024)
 }
 
 /// Which α decisions the loop takes and when they apply.
@@ -303,5 +339,27 @@ mod tests {
         let ok: FileConfig = toml::from_str("[sac]\nbatch_size = 64\n").unwrap();
         assert_eq!(ok.sac.batch_size, 64);
         assert_eq!(ok.control.checkpoint_every_steps, 3600);
+    }
+
+    #[test]
+    fn a_non_finite_reward_or_an_impossible_width_is_refused_with_its_key() {
+        let dir = tempfile::tempdir().unwrap();
+        for (text, want) in [
+            (
+                "[reward]\nsurvival = 0.1\nutilisation_weight = 1.0\nsafety_weight = 0.2\n\
+                 safety_band_c = 2.0\nviolation_penalty = nan\n",
+                "NaN is not allowed: must be a finite number (line 6, column 21, key [reward] \
+                 violation_penalty)",
+            ),
+            (
+                "[sac]\nhidden = [100000000, 100000000]\n",
+                "[sac] hidden: [100000000, 100000000]: needs 1 to 8 layers, each 1 to 16384 wide",
+            ),
+        ] {
+            let path = dir.path().join("c.toml");
+            std::fs::write(&path, text).unwrap();
+            let e = format!("{:#}", FileConfig::load(&path).unwrap_err());
+            assert!(e.contains(want) && e.contains("c.toml"), "{e}");
+        }
     }
 }

@@ -77,9 +77,19 @@ impl Default for SacConfig {
     }
 }
 
+/// The widest hidden layer a config may ask for (a 16384 × 16384 layer is already 1 GiB of
+/// weights per copy).
+pub const MAX_HIDDEN_WIDTH: usize = 16_384;
+
+/// The most hidden layers a config may ask for.
+pub const MAX_HIDDEN_LAYERS: usize = 8;
+
+/// The most gradient steps per phase a config may ask for.
+pub const MAX_GRADIENT_STEPS: usize = 1_000;
+
 /// A hyper-parameter that cannot work.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("invalid SAC setting {field}: {reason}")]
+#[error("[sac] {field}: {reason}")]
 pub struct SacConfigError {
     /// Field name.
     pub field: &'static str,
@@ -108,8 +118,29 @@ impl SacConfig {
         if self.train_freq == 0 {
             return bad("train_freq", "must be at least 1");
         }
-        if self.hidden.contains(&0) {
-            return bad("hidden", "layer widths must be positive");
+        if self.hidden.is_empty()
+            || self.hidden.len() > MAX_HIDDEN_LAYERS
+            || self
+                .hidden
+                .iter()
+                .any(|w| !(1..=MAX_HIDDEN_WIDTH).contains(w))
+        {
+            return Err(SacConfigError {
+                field: "hidden",
+                reason: format!(
+                    "{:?}: needs 1 to {MAX_HIDDEN_LAYERS} layers, each 1 to {MAX_HIDDEN_WIDTH} wide",
+                    self.hidden
+                ),
+            });
+        }
+        if self.gradient_steps > MAX_GRADIENT_STEPS {
+            return Err(SacConfigError {
+                field: "gradient_steps",
+                reason: format!(
+                    "{}: must be at most {MAX_GRADIENT_STEPS}",
+                    self.gradient_steps
+                ),
+            });
         }
         if !(self.initial_alpha.is_finite() && self.initial_alpha > 0.0) {
             return bad("initial_alpha", "must be a positive number");
@@ -137,6 +168,49 @@ impl SacConfig {
         // libtorch takes the count as a C int.
         if self.threads == 0 || i32::try_from(self.threads).is_err() {
             return bad("threads", "must be at least 1 and at most 2147483647");
+        }
+        Ok(())
+    }
+
+    /// About how many bytes the learner and a full replay buffer take for these dimensions:
+    /// the actor (weights, gradients and Adam's two moments), both critics and their targets
+    /// (the same and a target copy), and the ring's observations, next observations, actions,
+    /// rewards and flags, all f32.
+    pub fn memory_bytes(&self, obs_dim: usize, act_dim: usize) -> u128 {
+        let mlp = |inputs: usize, outputs: usize| -> u128 {
+            let mut widths = vec![inputs as u128];
+            widths.extend(self.hidden.iter().map(|&w| w as u128));
+            widths.push(outputs as u128);
+            widths.windows(2).map(|p| p[0] * p[1] + p[1]).sum()
+        };
+        let actor = mlp(obs_dim, 2 * act_dim);
+        let critic = 2 * mlp(obs_dim + act_dim, 1);
+        let nets = 4 * actor + 5 * critic;
+        let replay = self.buffer_size as u128 * (2 * obs_dim + act_dim + 3) as u128;
+        4 * (nets + replay)
+    }
+
+    /// Refuses a learner and replay buffer (at these dimensions) larger than `memory_bytes`.
+    pub fn check_memory(
+        &self,
+        obs_dim: usize,
+        act_dim: usize,
+        memory_bytes: u64,
+    ) -> Result<(), SacConfigError> {
+        let need = self.memory_bytes(obs_dim, act_dim);
+        if need > u128::from(memory_bytes) {
+            let gib = |b: u128| b as f64 / (1u128 << 30) as f64;
+            return Err(SacConfigError {
+                field: "hidden/buffer_size",
+                reason: format!(
+                    "hidden = {:?} with buffer_size = {} needs about {:.1} GiB, more than this \
+                     machine's {:.1} GiB of memory",
+                    self.hidden,
+                    self.buffer_size,
+                    gib(need),
+                    gib(u128::from(memory_bytes))
+                ),
+            });
         }
         Ok(())
     }
@@ -182,7 +256,53 @@ mod tests {
             ..SacConfig::default()
         };
         assert_eq!(c.validate().unwrap_err().field, "reset_alpha");
+        for hidden in [
+            vec![],
+            vec![100_000_000, 100_000_000],
+            vec![0, 8],
+            vec![8; 9],
+        ] {
+            let c = SacConfig {
+                hidden,
+                ..SacConfig::default()
+            };
+            let e = c.validate().unwrap_err();
+            assert_eq!(e.field, "hidden", "{e}");
+        }
+        let e = SacConfig {
+            gradient_steps: 1001,
+            ..SacConfig::default()
+        }
+        .validate()
+        .unwrap_err();
+        assert!(
+            e.to_string().starts_with("[sac] gradient_steps: 1001"),
+            "{e}"
+        );
         let toml_err = toml::from_str::<SacConfig>("learning_rat = 1.0").unwrap_err();
         assert!(toml_err.to_string().contains("learning_rat"), "{toml_err}");
+    }
+
+    #[test]
+    fn the_memory_estimate_counts_the_networks_and_the_ring_by_hand() {
+        // hidden [4], obs 3, act 2: actor 3→4→4 = 16 + 20 = 36 values; one critic 5→4→1 =
+        // 24 + 5 = 29, two 58; nets 4·36 + 5·58 = 434; ring 10·(6 + 2 + 3) = 110; ×4 bytes.
+        let c = SacConfig {
+            hidden: vec![4],
+            buffer_size: 10,
+            ..SacConfig::default()
+        };
+        assert_eq!(c.memory_bytes(3, 2), 4 * (434 + 110));
+        assert!(c.check_memory(3, 2, 4 * 544).is_ok());
+        let e = c.check_memory(3, 2, 4 * 543).unwrap_err();
+        assert_eq!(e.field, "hidden/buffer_size");
+        // The defaults at the largest plant fit in 8 GiB; two layers of 10⁸ need
+        // about 4·10¹⁷ bytes, not in a TiB.
+        assert!(SacConfig::default().check_memory(50, 16, 8 << 30).is_ok());
+        let huge = SacConfig {
+            hidden: vec![100_000_000, 100_000_000],
+            ..SacConfig::default()
+        };
+        assert!(huge.check_memory(50, 16, 1 << 40).is_err());
     }
 }

@@ -22,13 +22,19 @@
 //!
 //! The checkpoint is [`CoreState`] serialised next to the learner's tensors, so a field added
 //! to the state cannot be forgotten in it.
+//!
+//! The learner guards itself: an update whose critic, actor or α loss, or whose α, is not
+//! finite stops learning for the rest of the process, with an error naming it, and puts back
+//! the last weights known to be finite (a copy taken before the first update and every
+//! [`FINITE_COPY_EVERY`] updates after, when its losses were finite). The policy goes on acting
+//! with those weights, and the thermal guard, which never asks the learner, stays in force.
 
 use std::collections::BTreeSet;
 
 use ipc_types::{AlphaDecision, AlphaTool, Telemetry};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use tracing::{info, warn};
+use tracing::{error, info, warn};
 
 use super::config::AlphaSemantics;
 use super::pending::{Pending, PendingQueue};
@@ -40,7 +46,26 @@ use crate::plant::{
     EpisodeEvent, EpisodeTracker, RunMetrics, cpu_utilisation, cpu_utilisation_range, observation,
     observation_dim, peak_c,
 };
-use crate::sac::{AlphaMode, ReplayBuffer, Sac};
+use crate::sac::{AlphaMode, ReplayBuffer, Sac, UpdateStats};
+
+/// Updates between the copies of the learner a diverged update falls back to (a copy is a few
+/// MB with the default widths: every 1000 updates it costs nothing measurable).
+pub const FINITE_COPY_EVERY: u64 = 1000;
+
+/// What is not finite in an update, if anything.
+fn non_finite(s: &UpdateStats) -> Option<&'static str> {
+    if !s.critic_loss.is_finite() {
+        Some("critic loss")
+    } else if !s.actor_loss.is_finite() {
+        Some("actor loss")
+    } else if s.alpha_loss.is_some_and(|x| !x.is_finite()) {
+        Some("α loss")
+    } else if !s.alpha.is_finite() {
+        Some("α")
+    } else {
+        None
+    }
+}
 
 mod outputs;
 #[cfg(test)]
@@ -72,6 +97,10 @@ pub struct ControllerCore {
     reward: f64,
     util: f64,
     last_telemetry: Telemetry,
+    /// The learner as it was at its last update known to be finite (see the module docs).
+    last_finite: Option<(u64, LearnerState)>,
+    /// Why learning stopped, if it did.
+    learning_stopped: Option<String>,
 }
 
 impl ControllerCore {
@@ -140,7 +169,14 @@ impl ControllerCore {
             reward: 0.0,
             util: 0.0,
             last_telemetry: Telemetry::empty(),
+            last_finite: None,
+            learning_stopped: None,
         }
+    }
+
+    /// Why learning stopped (a non-finite update), if it did.
+    pub fn learning_stopped(&self) -> Option<&str> {
+        self.learning_stopped.as_deref()
     }
 
     /// The state a checkpoint stores.
@@ -411,15 +447,49 @@ impl ControllerCore {
 
         // Learn, after the decision has been applied.
         let sac_cfg = &self.cfg.sac;
-        if st.replay.len() >= sac_cfg.learning_starts.max(1)
+        let mut diverged = None;
+        if self.learning_stopped.is_none()
+            && st.replay.len() >= sac_cfg.learning_starts.max(1)
             && st.step % sac_cfg.train_freq as u64 == 0
         {
             for _ in 0..sac_cfg.gradient_steps {
+                if self.last_finite.is_none() {
+                    self.last_finite = Some((self.sac.updates(), LearnerState::capture(&self.sac)));
+                }
                 let batch = st.replay.sample(sac_cfg.batch_size, &mut st.rng);
-                self.sac.update(&batch);
+                let stats = self.sac.update(&batch);
+                if let Some(what) = non_finite(&stats) {
+                    diverged = Some((what, st.step));
+                    break;
+                }
+                if self.sac.updates() % FINITE_COPY_EVERY == 0 {
+                    self.last_finite = Some((self.sac.updates(), LearnerState::capture(&self.sac)));
+                }
             }
         }
+        if let Some((what, step)) = diverged {
+            self.stop_learning(what, step);
+        }
         ended
+    }
+
+    /// Stops learning after a non-finite update and puts back the last finite learner.
+    fn stop_learning(&mut self, what: &str, step: u64) {
+        let update = self.sac.updates();
+        let kept = match self.last_finite.take() {
+            Some((at, copy)) => match copy.restore(&mut self.sac) {
+                Ok(()) => format!("the weights of update {at} put back"),
+                Err(e) => format!("the weights of update {at} could not be put back ({e})"),
+            },
+            None => "no earlier weights to put back".to_owned(),
+        };
+        let reason = format!(
+            "the {what} of update {update} (step {step}) is not finite: learning stopped, {kept}; \
+             the policy goes on acting under the thermal guard (check the [reward] and [sac] \
+             settings)"
+        );
+        error!(update, step, what, "{reason}");
+        self.learning_stopped = Some(reason);
     }
 
     /// Counts a period that overran its wall deadline (measured by the shell).

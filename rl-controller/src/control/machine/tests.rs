@@ -430,3 +430,41 @@ fn the_guard_follows_the_violation_test() {
         assert_eq!(begin.guard, guard, "{test:?}");
     }
 }
+
+#[test]
+fn a_non_finite_update_stops_learning_and_puts_back_finite_weights() {
+    // A NaN reward weight (the config file refuses one; here it is set in code) makes the first
+    // update's critic loss NaN.
+    let mut cfg = config(AlphaMode::Auto, 1.0);
+    cfg.reward.survival = f64::NAN;
+    let mut p = plant();
+    let mut core = ControllerCore::new(cfg, PlantShape::of(&p));
+    let before = LearnerState::capture(core.sac());
+    let mut temps = p.read_sensors_c().unwrap();
+    for _ in 0..60 {
+        let (tele, _) = period(&mut core, &mut p, &mut temps);
+        assert!(tele.alpha.is_finite());
+    }
+    let why = core
+        .learning_stopped()
+        .expect("learning should have stopped");
+    assert!(why.contains("critic loss of update 1"), "{why}");
+    assert!(why.contains("the weights of update 0 put back"), "{why}");
+    // The weights are those from before the first update, all finite, and no update ran after.
+    let after = LearnerState::capture(core.sac());
+    assert_eq!(after.actor, before.actor);
+    assert!(after.critic.iter().all(|x| x.is_finite()));
+    assert_eq!(core.sac().updates(), 0);
+}
+
+#[test]
+fn finite_updates_leave_learning_on() {
+    let mut p = plant();
+    let mut core = ControllerCore::new(config(AlphaMode::Auto, 1.0), PlantShape::of(&p));
+    let mut temps = p.read_sensors_c().unwrap();
+    for _ in 0..60 {
+        period(&mut core, &mut p, &mut temps);
+    }
+    assert_eq!(core.learning_stopped(), None);
+    assert!(core.sac().updates() > 0);
+}

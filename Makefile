@@ -1,13 +1,14 @@
 # ASTREA: two commands do everything on a fresh Debian 12 machine.
 #   make demo   set up, build (release), run the main job
-#   make test   set up, build (release), run the whole test suite
+#   make test   set up, build (release), formatting and clippy, then the whole test suite
+#   make check  the fast inner loop: formatting, clippy and unit tests of the changed crates
 #   make fuzz   the property tests of the parsers of untrusted input at fuzzing scale (below)
 # Tests and the demo share the one release build in target/.
 
 export PATH := $(HOME)/.cargo/bin:$(PATH)
 CARGO ?= cargo
 
-.PHONY: demo test fuzz bootstrap build lint bench bench-jitter clean-shm protocol protocol-v2 \
+.PHONY: demo test check fuzz bootstrap build lint bench bench-jitter clean-shm protocol protocol-v2 \
 	protocol-v2-runs crossover-v2 reports v2-compare
 
 # The paper's ISS orbital-cycle experiment, 6 simulated hours, one repetition, SmolLM2
@@ -15,9 +16,15 @@ CARGO ?= cargo
 demo: build
 	target/release/astrea demo --out results/demo
 
-test: build
+test: build lint
 	scripts/test-deps
 	$(CARGO) test --release --workspace
+
+# The fast inner loop (CONTRIBUTING.md): `cargo fmt --check`, then clippy and the unit tests
+# of the crates the work tree changes (or the last commit, on a clean tree); no end-to-end
+# suite. Needs one `make build` first (it reuses its release build).
+check:
+	scripts/check
 
 build: bootstrap
 	$(CARGO) build --release --workspace --bins
@@ -72,7 +79,8 @@ BENCH_MINUTES ?= 11
 bench-jitter: build
 	scripts/bench-jitter $(BENCH_MINUTES)
 
-# Formatting and lints (not part of `make test`: clippy builds in another profile).
+# Formatting and lints, with warnings as errors (part of `make test`, so CI gates them; the
+# release profile, sharing the build's dependencies).
 lint:
 	$(CARGO) fmt --all -- --check
 	$(CARGO) clippy --release --workspace --all-targets -- -D warnings

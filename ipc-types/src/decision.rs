@@ -131,6 +131,15 @@ pub struct AlphaDecision {
 }
 
 impl AlphaDecision {
+    /// What a latency model reads of this decision.
+    pub fn asked(&self) -> crate::latency::Asked {
+        crate::latency::Asked {
+            asked_at_s: self.asked_at_s,
+            measured_s: self.latency_s,
+            window_id: self.window_id,
+        }
+    }
+
     /// The inference took longer than the window it answers.
     pub const FLAG_LATE: u32 = 1;
 

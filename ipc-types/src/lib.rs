@@ -26,7 +26,9 @@ pub mod decision;
 pub mod exit;
 pub mod fixed_str;
 pub mod heartbeat;
-pub mod latency;
+/// When an accepted α takes effect (defined in `child-args`, where the command lines that
+/// name a latency model are).
+pub use child_args::latency;
 #[cfg(feature = "logging")]
 pub mod logging;
 #[cfg(feature = "logging")]

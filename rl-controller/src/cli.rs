@@ -11,11 +11,12 @@ use ipc_types::logging::LogFormat;
 
 use std::path::PathBuf;
 
+use child_args::{ControllerArgs, PlantKind};
+
 use crate::control::{
-    self, AlphaSemantics, AlphaTiming, ControlConfig, FileConfig, LatencyModel, PlantSpec,
-    RecordConfig, Speed,
+    self, AlphaSemantics, AlphaTiming, ControlConfig, FileConfig, PlantSpec, RecordConfig,
 };
-use crate::plant::{Scenario, SimConfig};
+use crate::plant::SimConfig;
 use crate::sac::AlphaMode;
 use crate::skeleton;
 
@@ -49,69 +50,13 @@ pub struct Cli {
     #[arg(long, value_enum, default_value_t = LogFormat::Text, env = "ASTREA_LOG_FORMAT")]
     pub log_format: LogFormat,
 
-    /// The plant: the RC simulator, or this Linux machine through sysfs.
-    #[arg(long, value_enum, default_value_t = PlantKind::Sim)]
-    pub plant: PlantKind,
-
-    /// Simulated environment: ground lab (60 °C) or ISS orbit (57 °C).
-    #[arg(long, value_enum, default_value_t = ScenarioArg::Iss)]
-    pub scenario: ScenarioArg,
-
-    /// α mode: `auto` tunes α itself (the paper's baseline); `supervised` starts as auto and
-    /// takes each validated supervisor decision (which freezes the tuning).
-    #[arg(long, value_enum, default_value_t = AlphaMode::Auto)]
-    pub mode: AlphaMode,
-
-    /// Simulation speed: `max`, or simulated seconds per wall second (1 = real time).
-    #[arg(long, default_value = "1")]
-    pub speed: Speed,
-
-    /// Simulated hours to run, then stop (default: until SIGTERM).
-    #[arg(long)]
-    pub hours: Option<f64>,
-
-    /// Seed for libtorch, the replay sampler and the simulator.
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
-
-    /// Directory for checkpoints (resumed at start, written every N steps and on SIGTERM).
-    #[arg(long)]
-    pub checkpoint_dir: Option<PathBuf>,
-
-    /// When an accepted α takes effect: real, fixed:<s>, scale:<k> (measured × k), paper (the
-    /// paper's 13 latencies, from its ground experiment with the LLM confined to core 0) or
-    /// paper:<k> (those times k).
-    #[arg(long, default_value = "real")]
-    pub latency: LatencyModel,
-
-    /// The supervisor's window in minutes of mission time; at `--speed max` the controller then
-    /// waits (bounded) at each window's end for the decision it expects, so runs are reproducible.
-    #[arg(long)]
-    pub window_min: Option<f64>,
-
-    /// TOML file with SAC, reward, action, loop and sysfs settings
-    /// (example: rl-controller/config/controller.toml).
-    #[arg(long)]
-    pub config: Option<PathBuf>,
+    /// The run's settings (what the launcher and the lab write; see `child-args`).
+    #[command(flatten)]
+    pub run: ControllerArgs,
 
     /// Print the run's report as one JSON object on stdout when it stops.
     #[arg(long)]
     pub json: bool,
-
-    /// Record the run for an experiment in this directory: episodes.csv, alpha.csv,
-    /// telemetry.csv and, when it stops, run.json (see `astrea experiment`).
-    #[arg(long)]
-    pub record: Option<PathBuf>,
-
-    /// What an accepted α does (overrides `[procedure] alpha` of --config): `freeze` replaces
-    /// α and stops automatic tuning (procedure v1, the default), `tune` writes it into log α
-    /// and tuning goes on, `fixed:<α>` fixes α from the first step (with --mode auto only).
-    #[arg(long)]
-    pub alpha_semantics: Option<AlphaSemantics>,
-
-    /// With --record: seconds of mission time between telemetry rows.
-    #[arg(long, default_value_t = 60.0)]
-    pub record_every_s: f64,
 
     /// The inter-process round trip only: synthetic summaries, α intake, telemetry; no plant.
     #[arg(long)]
@@ -138,24 +83,6 @@ pub struct Cli {
     /// A subcommand instead of the controller itself.
     #[command(subcommand)]
     pub command: Option<Command>,
-}
-
-/// Plants.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum PlantKind {
-    /// The RC simulator.
-    Sim,
-    /// This Linux machine (cpufreq, hotplug, thermal zones).
-    Sysfs,
-}
-
-/// Scenarios of the simulator.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum ScenarioArg {
-    /// Fan-cooled ground lab, 60 °C.
-    Ground,
-    /// ISS external payload, 90-minute orbit, 57 °C.
-    Iss,
 }
 
 /// Subcommands.
@@ -281,24 +208,25 @@ enum Prepared {
 /// that cannot be written is unavailable. `--check-config` stops after this.
 fn prepare(cli: &Cli) -> anyhow::Result<Prepared> {
     let names = ServiceNames::new(&cli.prefix).usage()?;
-    let mut file = match &cli.config {
+    let mut file = match &cli.run.config {
         Some(path) => FileConfig::load(path).usage()?,
         None => FileConfig::default(),
     };
-    if let Some(a) = cli.alpha_semantics {
+    if let Some(a) = cli.run.alpha_semantics {
         file.procedure.alpha = a;
     }
-    if file.procedure.control_period_s.is_some() && cli.plant == PlantKind::Sysfs {
+    if file.procedure.control_period_s.is_some() && cli.run.plant == PlantKind::Sysfs {
         return Err(exit::usage(
             "[procedure] control_period_s is for the simulated plant; on --plant sysfs set [sysfs] control_period_s",
         ));
     }
-    if let (AlphaSemantics::Fixed(a), AlphaMode::Supervised) = (file.procedure.alpha, cli.mode) {
+    if let (AlphaSemantics::Fixed(a), AlphaMode::Supervised) = (file.procedure.alpha, cli.run.mode)
+    {
         return Err(exit::usage(format!(
             "α semantics fixed:{a} fixes α for the whole run, so there is no supervisor to take decisions from: use --mode auto"
         )));
     }
-    if let Some(dir) = &cli.checkpoint_dir {
+    if let Some(dir) = &cli.run.checkpoint_dir {
         prove_writable(dir, false).unavailable()?;
     }
     if cli.skeleton {
@@ -311,12 +239,9 @@ fn prepare(cli: &Cli) -> anyhow::Result<Prepared> {
             exit_after_decisions: cli.exit_after_decisions,
         }));
     }
-    let spec = match cli.plant {
+    let spec = match cli.run.plant {
         PlantKind::Sim => {
-            let scenario = match cli.scenario {
-                ScenarioArg::Ground => Scenario::Ground,
-                ScenarioArg::Iss => Scenario::Iss,
-            };
+            let scenario = cli.run.scenario;
             let mut sim = match &file.plant_config {
                 Some(path) => SimConfig::from_toml_file(path, scenario).usage()?,
                 None => SimConfig::preset(scenario),
@@ -341,29 +266,32 @@ fn prepare(cli: &Cli) -> anyhow::Result<Prepared> {
             )))
         }
     };
-    if let Some(h) = cli.hours {
+    if let Some(h) = cli.run.hours {
         positive("--hours", "hours", h)?;
     }
-    positive("--record-every-s", "seconds", cli.record_every_s)?;
-    if let Some(w) = cli.window_min {
+    positive("--record-every-s", "seconds", cli.run.record_every_s)?;
+    if let Some(w) = cli.run.window_min {
         positive("--window-min", "minutes", w)?;
     }
     Ok(Prepared::Loop(
         Box::new(ControlConfig {
             names,
-            mode: cli.mode,
-            speed: cli.speed,
-            seed: cli.seed,
-            checkpoint_dir: cli.checkpoint_dir.clone(),
-            max_steps: cli.hours.map(|h| (h * 3600.0 / period_s).round() as u64),
+            mode: cli.run.mode,
+            speed: cli.run.speed,
+            seed: cli.run.seed,
+            checkpoint_dir: cli.run.checkpoint_dir.clone(),
+            max_steps: cli
+                .run
+                .hours
+                .map(|h| (h * 3600.0 / period_s).round() as u64),
             timing: AlphaTiming {
-                latency: cli.latency,
-                window_s: cli.window_min.map(|m| m * 60.0),
+                latency: cli.run.latency,
+                window_s: cli.run.window_min.map(|m| m * 60.0),
             },
             file,
-            record: cli.record.clone().map(|dir| RecordConfig {
+            record: cli.run.record.clone().map(|dir| RecordConfig {
                 dir,
-                telemetry_every_s: cli.record_every_s,
+                telemetry_every_s: cli.run.record_every_s,
             }),
         }),
         spec,

@@ -21,25 +21,9 @@ use serde::{Deserialize, Serialize};
 use super::environment::EnvironmentConfig;
 use super::episode::EpisodeConfig;
 
-/// The two environments of the paper.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
-#[serde(rename_all = "lowercase")]
-pub enum Scenario {
-    /// Ground lab: fan-cooled mini-rack, ambient regulated 10 h a day, drifting at night.
-    Ground,
-    /// ISS external payload: no fan, passive heat pipe to a base plate following the orbit.
-    Iss,
-}
-
-impl Scenario {
-    /// The scenario's name as the CLI and the JSON report spell it.
-    pub fn name(self) -> &'static str {
-        match self {
-            Scenario::Ground => "ground",
-            Scenario::Iss => "iss",
-        }
-    }
-}
+/// The two environments of the paper (one type across the workspace: the controller's
+/// `--scenario`, the launcher's `controller.scenario`, the lab's run keys).
+pub use child_args::Scenario;
 
 /// The whole simulator configuration. Field docs give unit, default and reason.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

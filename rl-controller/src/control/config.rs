@@ -2,7 +2,6 @@
 //! (`--config FILE`, see `rl-controller/config/controller.toml`) the rest.
 
 use std::path::{Path, PathBuf};
-use std::str::FromStr;
 
 use serde::{Deserialize, Serialize};
 
@@ -13,92 +12,9 @@ use crate::plant::{
 };
 use crate::sac::SacConfig;
 
-/// How fast a simulation runs.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Speed {
-    /// As fast as the learner allows.
-    Max,
-    /// This many simulated seconds per wall second (1 = real time).
-    Factor(f64),
-}
-
-impl FromStr for Speed {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        if s == "max" {
-            return Ok(Self::Max);
-        }
-        match s.parse::<f64>() {
-            Ok(x) if x.is_finite() && x > 0.0 => Ok(Self::Factor(x)),
-            _ => Err(format!(
-                "bad speed {s:?}: use max or a positive factor such as 1 or 60"
-            )),
-        }
-    }
-}
-
-/// What a supervisor's accepted α does, or that α never moves: a procedure choice the paper
-/// leaves open. `freeze` is procedure v1 (every result committed before it was named).
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
-#[serde(try_from = "String", into = "String")]
-pub enum AlphaSemantics {
-    /// The decision's α replaces α and automatic tuning stops for the rest of the run (v1).
-    #[default]
-    Freeze,
-    /// The decision's α is written into log α and automatic tuning goes on from it.
-    Tune,
-    /// α is this value from the first step and never moves; no supervisor (`--mode auto`).
-    Fixed(f64),
-}
-
-impl FromStr for AlphaSemantics {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        let bad =
-            || format!("bad α semantics {s:?}: use freeze, tune or fixed:<α> such as fixed:0.05");
-        match s {
-            "freeze" => Ok(Self::Freeze),
-            "tune" => Ok(Self::Tune),
-            _ => {
-                let a: f64 = s
-                    .strip_prefix("fixed:")
-                    .ok_or_else(bad)?
-                    .parse()
-                    .map_err(|_| bad())?;
-                if a.is_finite() && a > 0.0 {
-                    Ok(Self::Fixed(a))
-                } else {
-                    Err(format!(
-                        "bad α semantics {s:?}: a fixed α must be a positive number"
-                    ))
-                }
-            }
-        }
-    }
-}
-
-impl std::fmt::Display for AlphaSemantics {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            Self::Freeze => f.write_str("freeze"),
-            Self::Tune => f.write_str("tune"),
-            Self::Fixed(a) => write!(f, "fixed:{a}"),
-        }
-    }
-}
-
-impl TryFrom<String> for AlphaSemantics {
-    type Error = String;
-    fn try_from(s: String) -> Result<Self, Self::Error> {
-        s.parse()
-    }
-}
-
-impl From<AlphaSemantics> for String {
-    fn from(a: AlphaSemantics) -> String {
-        a.to_string()
-    }
-}
+/// How fast a simulation runs, and what an accepted α does: command-line values, defined
+/// once in `child-args`.
+pub use child_args::{AlphaSemantics, Speed};
 
 /// The procedure choices the paper leaves open (`[procedure]`); the defaults are procedure v1.
 /// The plant's options, when given, override the plant's own configuration (`plant_config`

@@ -3,15 +3,10 @@
 
 use serde::{Deserialize, Serialize};
 
-/// How α is governed.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
-#[serde(rename_all = "kebab-case")]
-pub enum AlphaMode {
-    /// Automatic entropy tuning on log α for the whole run (the paper's RL-only baseline).
-    Auto,
-    /// Starts as `auto`; each applied supervisor decision sets α and freezes the tuning.
-    Supervised,
-}
+/// How α is governed: `auto` (automatic tuning on log α for the whole run, the paper's RL-only
+/// baseline) or `supervised` (starts as `auto`; each applied supervisor decision sets α). The
+/// controller's `--mode`, defined with the other command-line values in `child-args`.
+pub use child_args::Mode as AlphaMode;
 
 /// Hyper-parameters of SAC. Defaults follow Stable-Baselines3 2.x `SAC` unless noted.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

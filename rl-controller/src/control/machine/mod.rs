@@ -219,7 +219,7 @@ impl ControllerCore {
                     .cfg
                     .timing
                     .latency
-                    .due_s(d, self.cfg.speed_factor.min(1e9));
+                    .due_s(&d.asked(), self.cfg.speed_factor.min(1e9));
                 self.state.pending.push(Pending::new(due_s, accepted, d));
                 Offer::Queued
             }

@@ -2,12 +2,22 @@
 //! chosen by a model (the wall latency as measured, a fixed or scaled one, or the paper's
 //! measurements from its ground experiment, as they are or scaled), so that simulations can
 //! stand in for slower flight hardware.
-//! It lives here because both the controller (which applies it) and the lab (which checks an
-//! experiment's command line before starting anything) need it.
+//! It lives here because the controller (which applies it), the launcher and the lab (which
+//! check a command line before starting anything and build the controller's) all need it.
 
 use std::str::FromStr;
 
-use crate::AlphaDecision;
+/// What the latency models read of a decision: when it was asked, how long its inference took
+/// on the wall clock, and its window.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Asked {
+    /// Mission time the decision was asked at, s.
+    pub asked_at_s: f64,
+    /// Measured wall latency of the decision, s.
+    pub measured_s: f64,
+    /// The window the decision is for.
+    pub window_id: u64,
+}
 
 /// The 13 decision latencies of the paper's latency figure, s: measured in its ground
 /// experiment (the LLM confined to core 0 of the edge computer), not in flight.
@@ -72,21 +82,34 @@ impl std::fmt::Display for LatencyModel {
     }
 }
 
+impl serde::Serialize for LatencyModel {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_str(self)
+    }
+}
+
+impl<'de> serde::Deserialize<'de> for LatencyModel {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let s = <String as serde::Deserialize>::deserialize(d)?;
+        s.parse().map_err(serde::de::Error::custom)
+    }
+}
+
 impl LatencyModel {
     /// The modelled latency of `d` in mission seconds; `speed` is simulated seconds per wall
     /// second (1 in real time).
-    pub fn latency_s(&self, d: &AlphaDecision, speed: f64) -> f64 {
+    pub fn latency_s(&self, d: &Asked, speed: f64) -> f64 {
         match *self {
-            Self::Real => d.latency_s * speed,
+            Self::Real => d.measured_s * speed,
             Self::Fixed(s) => s,
-            Self::Scale(k) => d.latency_s * k,
+            Self::Scale(k) => d.measured_s * k,
             Self::Paper => paper_latency_s(d),
             Self::PaperTimes(k) => paper_latency_s(d) * k,
         }
     }
 
     /// The mission time at which `d` takes effect.
-    pub fn due_s(&self, d: &AlphaDecision, speed: f64) -> f64 {
+    pub fn due_s(&self, d: &Asked, speed: f64) -> f64 {
         d.asked_at_s + self.latency_s(d, speed)
     }
 
@@ -98,14 +121,13 @@ impl LatencyModel {
 }
 
 /// The paper's latency for `d`'s window (its 13 measurements cycled by window index).
-fn paper_latency_s(d: &AlphaDecision) -> f64 {
+fn paper_latency_s(d: &Asked) -> f64 {
     PAPER_LATENCIES_S[(d.window_id % PAPER_LATENCIES_S.len() as u64) as usize]
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::AlphaTool;
 
     #[test]
     fn parses_every_form_and_rejects_the_rest() {
@@ -130,8 +152,11 @@ mod tests {
 
     #[test]
     fn due_times_follow_the_model() {
-        let mut d = AlphaDecision::new(AlphaTool::Increase, 0.5, 14, 1000.0);
-        d.latency_s = 2.0;
+        let d = Asked {
+            asked_at_s: 1000.0,
+            measured_s: 2.0,
+            window_id: 14,
+        };
         assert_eq!(LatencyModel::Real.due_s(&d, 10.0), 1020.0);
         assert_eq!(LatencyModel::Fixed(45.0).due_s(&d, 10.0), 1045.0);
         assert_eq!(LatencyModel::Scale(100.0).due_s(&d, 10.0), 1200.0);

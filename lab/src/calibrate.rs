@@ -193,9 +193,9 @@ fn plan_for(c: &Candidate, scenario: ExpScenario, seed: u64, hours: f64) -> Plan
         repetitions: 1,
         supervisor: SupervisorKind::Rules,
         model: None,
-        latency: "paper".into(),
+        latency: child_args::LatencyModel::Paper,
         window_min: scenario.default_window_min(),
-        speed: "max".into(),
+        speed: child_args::Speed::Max,
         seed,
         alpha_semantics: None,
         procedure: c.procedure,
@@ -232,7 +232,7 @@ pub fn run(a: &CalibrateArgs) -> anyhow::Result<ExitCode> {
             let r = collect::run_row(s)?;
             rows.push(CalRow {
                 candidate: name.clone(),
-                plant: s.key.plant.clone(),
+                plant: s.key.plant.to_string(),
                 seed: s.key.seed,
                 violations: r.violations,
                 episode_steps: r.episode_steps,

@@ -112,9 +112,9 @@ fn spec_for(
         repetitions: 1,
         supervisor: SupervisorKind::Rules,
         model: None,
-        latency: "paper".into(),
+        latency: child_args::LatencyModel::Paper,
         window_min: plant.default_window_min(),
-        speed: "max".into(),
+        speed: child_args::Speed::Max,
         seed,
         alpha_semantics: None,
         procedure: a.procedure.resolve()?,
@@ -125,7 +125,7 @@ fn spec_for(
         .find(|s| s.key.arm == Arm::Baseline)
         .context("a plan has a baseline run")?;
     if let Some(x) = alpha {
-        s.key.alpha_semantics = Some(format!("fixed:{x}"));
+        s.key.alpha_semantics = Some(child_args::AlphaSemantics::Fixed(x));
         s.dir = store.join(s.key.dir_name());
     }
     Ok(s)
@@ -176,7 +176,7 @@ pub fn run(a: &DoseArgs) -> anyhow::Result<ExitCode> {
         if batch.finished(i) {
             let r = collect::run_row(s)?;
             rows.push(DoseRow {
-                plant: s.key.plant.clone(),
+                plant: s.key.plant.to_string(),
                 alpha: *alpha,
                 seed: s.key.seed,
                 violations: r.violations,
@@ -462,7 +462,10 @@ mod tests {
         let auto = spec_for(&a, ExpScenario::IssOrbital, 0, None, store).unwrap();
         let fixed = spec_for(&a, ExpScenario::IssOrbital, 0, Some(0.1), store).unwrap();
         assert_eq!(auto.key.alpha_semantics, None);
-        assert_eq!(fixed.key.alpha_semantics.as_deref(), Some("fixed:0.1"));
+        assert_eq!(
+            fixed.key.alpha_semantics,
+            Some(child_args::AlphaSemantics::Fixed(0.1))
+        );
         assert_ne!(auto.dir, fixed.dir);
         assert!(
             fixed.dir.to_string_lossy().contains("-baseline-fixed0.1-"),
@@ -476,9 +479,9 @@ mod tests {
             repetitions: 1,
             supervisor: SupervisorKind::Llm,
             model: None,
-            latency: "paper".into(),
+            latency: child_args::LatencyModel::Paper,
             window_min: 15.0,
-            speed: "max".into(),
+            speed: child_args::Speed::Max,
             seed: 0,
             alpha_semantics: None,
             procedure: Default::default(),

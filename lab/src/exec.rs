@@ -388,7 +388,7 @@ fn start(
                 "--log-format",
                 "json",
                 "--backend",
-                kind.backend(),
+                kind.backend().as_str(),
                 "--window-min",
                 &window,
                 "--seed",
@@ -427,71 +427,53 @@ fn window_of(spec: &RunSpec) -> anyhow::Result<String> {
         .to_string())
 }
 
+/// The controller's settings for a run: its key, as the controller's own
+/// [`child_args::ControllerArgs`] (`procedure`: the `[procedure]` file of a non-v1 key).
+pub fn controller_args(
+    spec: &RunSpec,
+    procedure: Option<PathBuf>,
+) -> anyhow::Result<child_args::ControllerArgs> {
+    let k = &spec.key;
+    let mut c = child_args::ControllerArgs {
+        plant: child_args::PlantKind::Sim,
+        scenario: k.plant,
+        speed: k.speed,
+        hours: Some(k.hours),
+        seed: k.seed,
+        record: Some(spec.dir.clone()),
+        config: procedure,
+        alpha_semantics: k.alpha_semantics,
+        ..child_args::ControllerArgs::default()
+    };
+    if k.arm == Arm::Agentic {
+        c.mode = child_args::Mode::Supervised;
+        c.latency = k
+            .latency
+            .context("an agentic run's key names its latency model")?;
+        c.window_min = Some(
+            k.window_min
+                .context("an agentic run's key names its window")?,
+        );
+    }
+    Ok(c)
+}
+
 fn spawn_controller(
     spec: &RunSpec,
     names: &ServiceNames,
     bin: &Path,
 ) -> anyhow::Result<ManagedChild> {
-    let hours = spec.key.hours.to_string();
-    let seed = spec.key.seed.to_string();
-    let dir = spec.dir.to_string_lossy().into_owned();
     let procedure = (!spec.key.procedure.is_v1())
-        .then(|| -> anyhow::Result<String> {
+        .then(|| -> anyhow::Result<PathBuf> {
             std::fs::create_dir_all(&spec.dir)?;
             let path = spec.dir.join("procedure.toml");
             std::fs::write(&path, spec::controller_toml(&spec.key.procedure))
                 .with_context(|| format!("cannot write {}", path.display()))?;
-            Ok(path.to_string_lossy().into_owned())
+            Ok(path)
         })
         .transpose()?;
-    let mut v = args(&[
-        "--prefix",
-        names.prefix(),
-        "--log-format",
-        "json",
-        "--plant",
-        "sim",
-        "--scenario",
-        &spec.key.plant,
-        "--speed",
-        &spec.key.speed,
-        "--hours",
-        &hours,
-        "--seed",
-        &seed,
-        "--record",
-        &dir,
-    ]);
-    if let Some(path) = &procedure {
-        v.extend(args(&["--config", path]));
-    }
-    match spec.key.arm {
-        Arm::Baseline => {
-            v.extend(args(&["--mode", "auto"]));
-            if let Some(a) = &spec.key.alpha_semantics {
-                v.extend(args(&["--alpha-semantics", a]));
-            }
-        }
-        Arm::Agentic => {
-            let window = window_of(spec)?;
-            let latency = spec
-                .key
-                .latency
-                .as_deref()
-                .context("an agentic run's key names its latency model")?;
-            v.extend(args(&[
-                "--mode",
-                "supervised",
-                "--latency",
-                latency,
-                "--window-min",
-                &window,
-            ]));
-            if let Some(a) = &spec.key.alpha_semantics {
-                v.extend(args(&["--alpha-semantics", a]));
-            }
-        }
-    }
+    let mut v = args(&["--prefix", names.prefix(), "--log-format", "json"]);
+    v.extend(controller_args(spec, procedure)?.to_argv());
     Ok(ManagedChild::spawn(
         "rl-controller",
         bin,

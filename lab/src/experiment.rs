@@ -14,8 +14,8 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 use anyhow::{Context, bail};
+use child_args::{AlphaSemantics, LatencyModel, Speed};
 use ipc_types::exit::Classify;
-use ipc_types::latency::LatencyModel;
 use tracing::{info, warn};
 
 use crate::collect::{self, MergedAlpha, MergedEpisode, MergedTelemetry, Meta, Results};
@@ -48,22 +48,22 @@ pub struct ExperimentArgs {
     /// When a decision takes effect: real (measured × speed), fixed:<s>, scale:<k> (measured ×
     /// k), paper (the paper's 13 latencies, from its ground experiment with the LLM on core 0)
     /// or paper:<k> (those times k). A modelled latency (fixed, paper) makes runs reproducible.
-    #[arg(long, default_value = "paper")]
-    pub latency: String,
+    #[arg(long, default_value_t = LatencyModel::Paper)]
+    pub latency: LatencyModel,
     /// The supervisor's window in minutes of mission time (default: the scenario's; `--window`
     /// is the old spelling).
     #[arg(long = "window-min", visible_alias = "window")]
     pub window: Option<f64>,
     /// Simulation speed: max, or simulated seconds per wall second.
-    #[arg(long, default_value = "max")]
-    pub speed: String,
+    #[arg(long, default_value_t = Speed::Max)]
+    pub speed: Speed,
     /// First seed.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// What an accepted α does in the agentic arm: `freeze` replaces α and stops automatic
     /// tuning (procedure v1), `tune` writes it into log α and tuning goes on.
-    #[arg(long, default_value = "freeze")]
-    pub alpha_semantics: String,
+    #[arg(long, default_value_t = AlphaSemantics::Freeze)]
+    pub alpha_semantics: AlphaSemantics,
     /// Both arms: the plant's procedure options.
     #[command(flatten)]
     pub procedure: ProcedureArgs,
@@ -178,28 +178,18 @@ pub fn check(a: &ExperimentArgs) -> anyhow::Result<(Plan, PathBuf, PathBuf)> {
     if !(window_min.is_finite() && window_min > 0.0) {
         bail!("--window-min must be a positive number of minutes (got {window_min})");
     }
-    let latency: LatencyModel = a.latency.parse()?;
-    let speed_ok = a.speed == "max"
-        || a.speed
-            .parse::<f64>()
-            .is_ok_and(|x| x.is_finite() && x > 0.0);
-    if !speed_ok {
-        bail!(
-            "bad --speed {:?}: use max or a positive factor such as 60",
-            a.speed
-        );
-    }
-    if latency == LatencyModel::Real && a.speed == "max" {
+    let latency = a.latency;
+    if latency == LatencyModel::Real && a.speed == Speed::Max {
         bail!(
             "--latency real needs a finite --speed (real latency = wall latency × speed); \
              use a modelled latency (paper, fixed:<s>) with --speed max"
         );
     }
-    let alpha_semantics = match a.alpha_semantics.as_str() {
-        "freeze" => None,
-        "tune" => Some("tune".to_owned()),
-        other => bail!(
-            "bad --alpha-semantics {other:?}: use freeze or tune (a fixed α is the dose-response, \
+    let alpha_semantics = match a.alpha_semantics {
+        AlphaSemantics::Freeze => None,
+        AlphaSemantics::Tune => Some(AlphaSemantics::Tune),
+        other @ AlphaSemantics::Fixed(_) => bail!(
+            "bad --alpha-semantics {other}: use freeze or tune (a fixed α is the dose-response, \
              which has no supervisor)"
         ),
     };
@@ -217,10 +207,7 @@ pub fn check(a: &ExperimentArgs) -> anyhow::Result<(Plan, PathBuf, PathBuf)> {
         None
     };
     let out = a.out.clone().unwrap_or_else(|| {
-        let sem = alpha_semantics
-            .as_deref()
-            .map(|s| format!("-{s}"))
-            .unwrap_or_default();
+        let sem = alpha_semantics.map(|s| format!("-{s}")).unwrap_or_default();
         PathBuf::from("results").join(format!(
             "{}-{}{sem}{}",
             a.scenario.name(),
@@ -236,11 +223,11 @@ pub fn check(a: &ExperimentArgs) -> anyhow::Result<(Plan, PathBuf, PathBuf)> {
             repetitions: a.repetitions,
             supervisor: a.supervisor,
             model,
-            latency: latency.to_string(),
+            latency,
             window_min,
-            speed: a.speed.clone(),
+            speed: a.speed,
             seed: a.seed,
-            alpha_semantics: alpha_semantics.clone(),
+            alpha_semantics,
             procedure,
         },
         out,
@@ -268,7 +255,7 @@ pub fn run(a: &ExperimentArgs) -> anyhow::Result<ExitCode> {
         hours = plan.hours,
         repetitions = plan.repetitions,
         supervisor = plan.supervisor.name(),
-        latency = plan.latency,
+        latency = %plan.latency,
         window_min = plan.window_min,
         out = %out.display(),
         runs_dir = %runs_dir.display(),
@@ -292,10 +279,10 @@ pub fn run(a: &ExperimentArgs) -> anyhow::Result<ExitCode> {
             window_min: plan.window_min,
             limit_c: plan.scenario.limit_c(),
             supervisor: plan.supervisor.name().to_owned(),
-            latency_model: plan.latency.clone(),
+            latency_model: plan.latency.to_string(),
             model: plan.model.as_deref().map(model_id),
             seed: plan.seed,
-            alpha_semantics: plan.alpha_semantics.clone(),
+            alpha_semantics: plan.alpha_semantics.map(|a| a.to_string()),
             procedure: (!plan.procedure.is_v1()).then(|| plan.procedure.describe()),
             procedure_options: plan.procedure,
             provenance: Some(collect::Provenance::now()),
@@ -328,14 +315,18 @@ fn refuse_another_experiment(out: &Path, plan: &Plan) -> anyhow::Result<()> {
     else {
         return Ok(());
     };
+    let (latency, semantics) = (
+        plan.latency.to_string(),
+        plan.alpha_semantics.map(|a| a.to_string()),
+    );
     let ours = (
         plan.scenario.name(),
         plan.hours,
         plan.supervisor.name(),
-        plan.latency.as_str(),
+        latency.as_str(),
         plan.window_min,
         plan.seed,
-        plan.alpha_semantics.as_deref(),
+        semantics.as_deref(),
         plan.procedure,
     );
     let theirs = (

@@ -5,6 +5,7 @@
 
 use std::path::{Path, PathBuf};
 
+use child_args::{AlphaSemantics, Backend, LatencyModel, Scenario, Speed};
 use serde::{Deserialize, Serialize};
 
 /// The paper's experiments.
@@ -30,10 +31,10 @@ impl ExpScenario {
     }
 
     /// The simulated plant (`rl-controller --scenario`).
-    pub fn plant(self) -> &'static str {
+    pub fn plant(self) -> Scenario {
         match self {
-            Self::Ground => "ground",
-            Self::IssShort | Self::IssOrbital => "iss",
+            Self::Ground => Scenario::Ground,
+            Self::IssShort | Self::IssOrbital => Scenario::Iss,
         }
     }
 
@@ -81,12 +82,12 @@ impl SupervisorKind {
     }
 
     /// `llm-supervisor --backend`.
-    pub fn backend(self) -> &'static str {
+    pub fn backend(self) -> Backend {
         match self {
-            Self::Llm => "llama",
-            Self::Rules => "rules",
-            Self::Mock => "mock",
-            Self::Random => "random",
+            Self::Llm => Backend::Llama,
+            Self::Rules => Backend::Rules,
+            Self::Mock => Backend::Mock,
+            Self::Random => Backend::Random,
         }
     }
 }
@@ -119,7 +120,7 @@ pub struct RunKey {
     /// ASTREA's version (a new version re-runs).
     pub astrea_version: String,
     /// The plant (`ground` or `iss`).
-    pub plant: String,
+    pub plant: Scenario,
     /// Simulated hours.
     pub hours: f64,
     /// Seed of the controller (and of the LLM's sampler).
@@ -131,16 +132,16 @@ pub struct RunKey {
     /// Agentic only: the model file (name and size).
     pub model: Option<String>,
     /// Agentic only: the latency model.
-    pub latency: Option<String>,
+    pub latency: Option<LatencyModel>,
     /// Agentic only: the window, minutes.
     pub window_min: Option<f64>,
     /// Simulation speed (`max` or a factor).
-    pub speed: String,
+    pub speed: Speed,
     /// Agentic only: what an accepted α does (`rl-controller --alpha-semantics`); absent for
     /// `freeze`, procedure v1, so that the keys of the runs made before it was named stay the
     /// same.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub alpha_semantics: Option<String>,
+    pub alpha_semantics: Option<AlphaSemantics>,
     /// Both arms: the plant's procedure options (`[procedure]` of the controller's config),
     /// absent when they are procedure v1's, so that older keys stay the same.
     #[serde(default, skip_serializing_if = "PlantProcedure::is_v1")]
@@ -173,7 +174,6 @@ impl RunKey {
                 s.name(),
                 fmt_num(self.window_min.unwrap_or_default()),
                 self.alpha_semantics
-                    .as_deref()
                     .map(|a| format!("-{a}"))
                     .unwrap_or_default()
             ),
@@ -182,8 +182,7 @@ impl RunKey {
                 self.plant,
                 self.seed,
                 self.alpha_semantics
-                    .as_deref()
-                    .map(|a| format!("-{}", a.replace(':', "")))
+                    .map(|a| format!("-{}", a.to_string().replace(':', "")))
                     .unwrap_or_default()
             ),
         }
@@ -239,15 +238,15 @@ pub struct Plan {
     /// The model (LLM only).
     pub model: Option<PathBuf>,
     /// Latency model (`rl-controller --latency`).
-    pub latency: String,
+    pub latency: LatencyModel,
     /// Window, minutes.
     pub window_min: f64,
     /// Simulation speed.
-    pub speed: String,
+    pub speed: Speed,
     /// First seed.
     pub seed: u64,
     /// The agentic arm's α semantics (None: `freeze`, procedure v1).
-    pub alpha_semantics: Option<String>,
+    pub alpha_semantics: Option<AlphaSemantics>,
     /// Both arms: the plant's procedure options.
     pub procedure: PlantProcedure,
 }
@@ -272,7 +271,7 @@ impl Plan {
             let base = RunKey {
                 key_version: 1,
                 astrea_version: env!("CARGO_PKG_VERSION").to_owned(),
-                plant: self.scenario.plant().to_owned(),
+                plant: self.scenario.plant(),
                 hours: self.hours,
                 seed,
                 arm: Arm::Baseline,
@@ -280,7 +279,7 @@ impl Plan {
                 model: None,
                 latency: None,
                 window_min: None,
-                speed: self.speed.clone(),
+                speed: self.speed,
                 alpha_semantics: None,
                 procedure: self.procedure,
             };
@@ -290,9 +289,9 @@ impl Plan {
                 model: (self.supervisor == SupervisorKind::Llm)
                     .then(|| self.model.as_deref().map(model_id))
                     .flatten(),
-                latency: Some(self.latency.clone()),
+                latency: Some(self.latency),
                 window_min: Some(self.window_min),
-                alpha_semantics: self.alpha_semantics.clone(),
+                alpha_semantics: self.alpha_semantics,
                 ..base.clone()
             };
             for key in [base, agentic] {
@@ -318,9 +317,9 @@ mod tests {
             repetitions: 3,
             supervisor,
             model: None,
-            latency: "paper".into(),
+            latency: LatencyModel::Paper,
             window_min: scenario.default_window_min(),
-            speed: "max".into(),
+            speed: Speed::Max,
             seed: 0,
             alpha_semantics: None,
             procedure: PlantProcedure::default(),
@@ -358,7 +357,7 @@ mod tests {
         assert_eq!(back["procedure"], all);
         // α semantics only the agentic arm: the baseline is shared.
         let mut r = p.clone();
-        r.alpha_semantics = Some("tune".into());
+        r.alpha_semantics = Some(child_args::AlphaSemantics::Tune);
         let tune = r.runs(store);
         assert_eq!(v1[0].dir, tune[0].dir);
         assert_ne!(v1[1].dir, tune[1].dir);
@@ -410,7 +409,7 @@ mod tests {
     fn a_different_latency_model_is_a_different_agentic_run() {
         let mut p = plan(ExpScenario::IssOrbital, SupervisorKind::Rules);
         let a = p.runs(Path::new("/s"));
-        p.latency = "fixed:60".into();
+        p.latency = child_args::LatencyModel::Fixed(60.0);
         let b = p.runs(Path::new("/s"));
         assert_eq!(a[0].dir, b[0].dir);
         assert_ne!(a[1].dir, b[1].dir);

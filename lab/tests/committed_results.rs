@@ -74,3 +74,87 @@ fn the_committed_results_are_reproduced_from_their_csvs() {
         );
     }
 }
+
+/// Every committed run's `key.json` reads into today's typed [`lab::spec::RunKey`] and names
+/// the directory it is in: the typed settings write the same key, byte for byte, as the
+/// strings they replaced, so no committed run is made again.
+#[test]
+fn every_committed_run_key_names_its_own_directory() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/results");
+    let mut seen = 0;
+    for store in ["runs", "runs-v2", "runs-crossover-v2"] {
+        let Ok(entries) = std::fs::read_dir(root.join(store)) else {
+            continue;
+        };
+        for e in entries {
+            let dir = e.unwrap().path();
+            let Ok(text) = std::fs::read_to_string(dir.join("key.json")) else {
+                continue;
+            };
+            let key: lab::spec::RunKey =
+                serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", dir.display()));
+            assert_eq!(
+                key.dir_name(),
+                dir.file_name().unwrap().to_string_lossy(),
+                "{}",
+                dir.display()
+            );
+            seen += 1;
+        }
+    }
+    assert!(seen > 100, "only {seen} committed runs found");
+}
+
+/// The launcher's `[controller]` and a lab run of the same settings give the controller the
+/// same words for them: both go through `child_args::ControllerArgs::to_argv`.
+#[test]
+fn a_launcher_config_and_a_lab_run_of_the_same_settings_give_the_same_argv() {
+    let cfg: launcher::config::Config = toml::from_str(
+        "[controller]\nplant = \"sim\"\nscenario = \"ground\"\nmode = \"supervised\"\n\
+         speed = \"max\"\nseed = 3\nlatency = \"paper:3.0\"\n",
+    )
+    .unwrap();
+    let plan = lab::spec::Plan {
+        scenario: lab::spec::ExpScenario::Ground,
+        hours: 24.0,
+        repetitions: 1,
+        supervisor: lab::spec::SupervisorKind::Rules,
+        model: None,
+        latency: "paper:3".parse().unwrap(),
+        window_min: 60.0,
+        speed: child_args::Speed::Max,
+        seed: 3,
+        alpha_semantics: None,
+        procedure: Default::default(),
+    };
+    let agentic = plan
+        .runs(Path::new("/store"))
+        .into_iter()
+        .find(|s| s.key.arm == lab::spec::Arm::Agentic)
+        .unwrap();
+    let from_lab = lab::exec::controller_args(&agentic, None)
+        .unwrap()
+        .to_argv();
+    let from_launcher = cfg.controller.args();
+    for flag in ["plant", "scenario", "mode", "speed", "seed", "latency"] {
+        let of = |v: &[String]| {
+            v.iter()
+                .find(|x| x.starts_with(&format!("--{flag}=")))
+                .cloned()
+        };
+        assert!(
+            of(&from_lab).is_some(),
+            "--{flag} missing from {from_lab:?}"
+        );
+        assert_eq!(of(&from_lab), of(&from_launcher), "--{flag}");
+    }
+    // And the settings themselves are the same values.
+    let (l, c) = (
+        lab::exec::controller_args(&agentic, None).unwrap(),
+        cfg.controller.controller_args(),
+    );
+    assert_eq!(
+        (l.plant, l.scenario, l.mode, l.speed, l.seed, l.latency),
+        (c.plant, c.scenario, c.mode, c.speed, c.seed, c.latency)
+    );
+}

@@ -101,19 +101,11 @@ pub struct Cli {
     pub command: Option<Command>,
 }
 
-/// Backends.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum BackendKind {
-    /// Scripted decisions (CI, fault injection).
-    Mock,
-    /// The system prompt's rules as code.
-    Rules,
-    /// A local GGUF model through llama.cpp, answer forced by the tool grammar.
-    Llama,
-    /// The content-free control: a uniform tool and a uniform α in its range, from `--seed`
-    /// and the window id (reproducible), whatever the window says.
-    Random,
-}
+/// Backends: `mock` (scripted decisions, for CI and fault injection), `rules` (the system
+/// prompt's rules as code), `llama` (a local GGUF model through llama.cpp, the answer forced by
+/// the tool grammar), `random` (the content-free control: a uniform tool and α from `--seed`
+/// and the window id). The word the launcher and the lab write, defined once in `child-args`.
+pub use child_args::Backend as BackendKind;
 
 /// Settings of the llama backend (shared by the supervisor and `eval`).
 #[derive(Debug, Clone, Args)]

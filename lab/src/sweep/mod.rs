@@ -14,6 +14,7 @@
 pub mod report;
 pub mod slurm;
 
+use child_args::{AlphaSemantics, LatencyModel, Speed};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
@@ -104,7 +105,7 @@ pub struct SweepSpec {
 #[serde(deny_unknown_fields, default)]
 pub struct Fixed {
     /// Simulation speed: `max` or a factor.
-    pub speed: String,
+    pub speed: Speed,
     /// The GGUF model for the `llm` supervisor, relative to the spec's directory.
     pub model: Option<PathBuf>,
     /// The plant's procedure options when the `procedure` axis is not given.
@@ -114,7 +115,7 @@ pub struct Fixed {
 impl Default for Fixed {
     fn default() -> Self {
         Fixed {
-            speed: "max".into(),
+            speed: Speed::Max,
             model: None,
             procedure: PlantProcedure::default(),
         }
@@ -132,7 +133,7 @@ pub struct Axes {
     pub supervisor: Vec<SupervisorKind>,
     /// α semantics of the agentic arm (`freeze`, `tune`).
     #[serde(default = "default_alpha_semantics")]
-    pub alpha_semantics: Vec<String>,
+    pub alpha_semantics: Vec<AlphaSemantics>,
     /// Procedure options (default: `fixed.procedure` alone).
     #[serde(default)]
     pub procedure: Vec<PlantProcedure>,
@@ -144,7 +145,7 @@ pub struct Axes {
     pub window_min: Vec<f64>,
     /// Latency models (`paper`, `paper:K`, `fixed:S`, `scale:K`).
     #[serde(default = "default_latency")]
-    pub latency: Vec<String>,
+    pub latency: Vec<LatencyModel>,
     /// Seeds: each point's repetition.
     pub seeds: Vec<u64>,
 }
@@ -153,16 +154,16 @@ fn default_supervisor() -> Vec<SupervisorKind> {
     vec![SupervisorKind::Rules]
 }
 
-fn default_alpha_semantics() -> Vec<String> {
-    vec!["freeze".into()]
+fn default_alpha_semantics() -> Vec<AlphaSemantics> {
+    vec![AlphaSemantics::Freeze]
 }
 
 fn default_hours() -> Vec<f64> {
     vec![24.0]
 }
 
-fn default_latency() -> Vec<String> {
-    vec!["paper".into()]
+fn default_latency() -> Vec<LatencyModel> {
+    vec![LatencyModel::Paper]
 }
 
 /// One point of the grid: one repetition of one experiment.
@@ -173,7 +174,7 @@ pub struct Point {
     /// Supervisor.
     pub supervisor: SupervisorKind,
     /// α semantics.
-    pub alpha_semantics: String,
+    pub alpha_semantics: AlphaSemantics,
     /// Procedure.
     pub procedure: PlantProcedure,
     /// Hours.
@@ -181,7 +182,7 @@ pub struct Point {
     /// Window, minutes.
     pub window_min: f64,
     /// Latency model.
-    pub latency: String,
+    pub latency: LatencyModel,
     /// Seed.
     pub seed: u64,
     /// Index of its baseline run in [`Sweep::runs`].
@@ -303,11 +304,11 @@ impl Sweep {
                                             repetitions: 1,
                                             supervisor,
                                             model: model.clone().unwrap_or_default(),
-                                            latency: latency.clone(),
+                                            latency: *latency,
                                             window: Some(window_min),
-                                            speed: spec.fixed.speed.clone(),
+                                            speed: spec.fixed.speed,
                                             seed,
-                                            alpha_semantics: sem.clone(),
+                                            alpha_semantics: *sem,
                                             procedure: ProcedureArgs::from(*procedure),
                                             jobs: None,
                                             out: Some(base.join("unused")),
@@ -324,11 +325,11 @@ impl Sweep {
                                         points.push(Point {
                                             scenario,
                                             supervisor,
-                                            alpha_semantics: sem.clone(),
+                                            alpha_semantics: *sem,
                                             procedure: plan.procedure,
                                             hours,
                                             window_min,
-                                            latency: plan.latency.clone(),
+                                            latency: plan.latency,
                                             seed,
                                             baseline,
                                             agentic,
@@ -442,7 +443,6 @@ fn plan(c: &Common) -> anyhow::Result<ExitCode> {
                     fmt_num(w),
                     r.key
                         .alpha_semantics
-                        .as_deref()
                         .map(|a| format!(" {a}"))
                         .unwrap_or_default(),
                     r.key.seed
@@ -574,9 +574,9 @@ hours = [12]
             repetitions: 1,
             supervisor: SupervisorKind::Rules,
             model: None,
-            latency: "fixed:0".into(),
+            latency: child_args::LatencyModel::Fixed(0.0),
             window_min: 15.0,
-            speed: "max".into(),
+            speed: child_args::Speed::Max,
             seed: 1,
             alpha_semantics: None,
             procedure: PlantProcedure::default(),
@@ -585,7 +585,7 @@ hours = [12]
         let p = s
             .points
             .iter()
-            .find(|p| p.window_min == 15.0 && p.latency == "fixed:0" && p.seed == 1)
+            .find(|p| p.window_min == 15.0 && p.latency == LatencyModel::Fixed(0.0) && p.seed == 1)
             .unwrap();
         assert_eq!(s.runs[p.baseline].dir, exp[0].dir);
         assert_eq!(s.runs[p.agentic].dir, exp[1].dir);

@@ -172,7 +172,7 @@ pub fn cells(points: &[(&Point, RunRow, RunRow, bool)]) -> Vec<CellRow> {
         .map(|(st, (cell, ps))| CellRow {
             cell: cell.clone(),
             window_min: ps[0].0.window_min,
-            latency: ps[0].0.latency.clone(),
+            latency: ps[0].0.latency.to_string(),
             metric: st.metric,
             pairs: st.pairs,
             identical: ps.iter().filter(|p| p.3).count(),
@@ -231,7 +231,7 @@ pub fn write(sweep: &Sweep, out: &Path) -> anyhow::Result<()> {
         .map(|(p, b, g, same)| PointRow {
             scenario: p.scenario.name().to_owned(),
             supervisor: p.supervisor.name().to_owned(),
-            alpha_semantics: p.alpha_semantics.clone(),
+            alpha_semantics: p.alpha_semantics.to_string(),
             procedure: if p.procedure.is_v1() {
                 "v1".to_owned()
             } else {
@@ -239,7 +239,7 @@ pub fn write(sweep: &Sweep, out: &Path) -> anyhow::Result<()> {
             },
             hours: p.hours,
             window_min: p.window_min,
-            latency: p.latency.clone(),
+            latency: p.latency.to_string(),
             seed: p.seed,
             baseline_violations: b.violations,
             agentic_violations: g.violations,

@@ -29,7 +29,7 @@ use serde::Deserialize;
 
 pub use error::ConfigError;
 use error::placed;
-pub use values::{Backend, Latency, Mode, PlantKind, Scenario, Speed};
+pub use values::{Backend, LatencyModel, Mode, PlantKind, Scenario, Speed};
 
 /// The whole file.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -111,7 +111,8 @@ pub struct ControllerConfig {
     pub config: Option<PathBuf>,
     /// When an accepted α takes effect (`--latency`): `real`, `fixed:<s>`, `scale:<k>`,
     /// `paper` or `paper:<k>`. Default: none (the controller's `real`).
-    pub latency: Option<Latency>,
+    #[serde(deserialize_with = "values::latency")]
+    pub latency: Option<LatencyModel>,
     /// Further arguments passed verbatim. Default `[]`.
     pub extra_args: Vec<String>,
     /// CPUs to pin to, at least one, or `"any"` (not pinned). Default `[0]` (the paper pins
@@ -136,7 +137,7 @@ impl Default for ControllerConfig {
             plant: PlantKind::Sim,
             scenario: Scenario::Iss,
             mode: Mode::Supervised,
-            speed: Speed::real_time(),
+            speed: Speed::REAL_TIME,
             seed: 0,
             checkpoint_dir: PathBuf::from("target/astrea-run/checkpoint"),
             config: None,
@@ -425,32 +426,25 @@ impl ControllerConfig {
         }
     }
 
-    /// The controller's command line (without `--prefix` and `--log-format`).
+    /// The controller's run settings, as the controller's own [`child_args::ControllerArgs`].
+    pub fn controller_args(&self) -> child_args::ControllerArgs {
+        child_args::ControllerArgs {
+            plant: self.plant,
+            scenario: self.scenario,
+            mode: self.mode,
+            speed: self.speed,
+            seed: self.seed,
+            checkpoint_dir: Some(self.checkpoint_dir.clone()),
+            config: self.config.clone(),
+            latency: self.latency.unwrap_or(LatencyModel::Real),
+            ..child_args::ControllerArgs::default()
+        }
+    }
+
+    /// The controller's command line (without `--prefix` and `--log-format`): its settings
+    /// through [`child_args::ControllerArgs::to_argv`], then `extra_args` as written.
     pub fn args(&self) -> Vec<String> {
-        let mut v: Vec<String> = vec![
-            "--plant".into(),
-            self.plant.as_str().into(),
-            "--mode".into(),
-            self.mode.as_str().into(),
-            "--seed".into(),
-            self.seed.to_string(),
-            "--checkpoint-dir".into(),
-            self.checkpoint_dir.display().to_string(),
-        ];
-        if self.plant == PlantKind::Sim {
-            v.extend([
-                "--scenario".into(),
-                self.scenario.as_str().into(),
-                "--speed".into(),
-                self.speed.as_str().into(),
-            ]);
-        }
-        if let Some(c) = &self.config {
-            v.extend(["--config".into(), c.display().to_string()]);
-        }
-        if let Some(l) = &self.latency {
-            v.extend(["--latency".into(), l.as_str().into()]);
-        }
+        let mut v = self.controller_args().to_argv();
         v.extend(self.extra_args.iter().cloned());
         v
     }

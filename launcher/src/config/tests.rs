@@ -37,7 +37,7 @@ fn an_empty_file_is_all_defaults() {
         "controller wins core 0"
     );
     assert_eq!(c.controller.mode, Mode::Supervised);
-    assert_eq!(c.controller.speed.as_str(), "1");
+    assert_eq!(c.controller.speed, Speed::REAL_TIME);
     assert_eq!(c.supervisor.backend, Backend::Llama);
     assert_eq!(c.restart, RestartConfig::default());
     assert_eq!(c.failsafe.managed_cpus.len(), 15);
@@ -209,67 +209,53 @@ fn a_syntax_error_keeps_tomls_message() {
 }
 
 #[test]
-fn every_accepted_spelling_reaches_the_child_as_written() {
+fn every_accepted_spelling_reaches_the_child_as_the_value_it_means() {
     let c = parse(
         "[controller]\nmode = \"auto\"\nscenario = \"ground\"\nspeed = \"1.0\"\n\
          latency = \"fixed:45.0\"\n",
     )
     .unwrap();
     assert_eq!(c.controller.speed.factor(), Some(1.0));
-    assert_eq!(
-        c.controller.latency.as_ref().unwrap().model(),
-        LatencyModel::Fixed(45.0)
-    );
+    assert_eq!(c.controller.latency, Some(LatencyModel::Fixed(45.0)));
+    // The child gets the typed values, each spelled as it prints (the shortest form that
+    // reads back the same value).
     let a = c.controller.args();
-    for pair in [
-        ["--mode", "auto"],
-        ["--scenario", "ground"],
-        ["--speed", "1.0"],
-        ["--latency", "fixed:45.0"],
+    for flag in [
+        "--mode=auto",
+        "--scenario=ground",
+        "--speed=1",
+        "--latency=fixed:45",
     ] {
-        assert!(a.windows(2).any(|w| w == pair), "{pair:?} not in {a:?}");
+        assert!(a.iter().any(|x| x == flag), "{flag} not in {a:?}");
     }
     let c = parse("[controller]\nspeed = \"max\"\n").unwrap();
     assert_eq!(c.controller.speed, Speed::Max);
-    assert!(
-        c.controller
-            .args()
-            .windows(2)
-            .any(|w| w == ["--speed", "max"])
-    );
+    assert!(c.controller.args().iter().any(|x| x == "--speed=max"));
     // A TOML number is taken too.
     let c = parse("[controller]\nspeed = 20\n").unwrap();
-    assert!(
-        c.controller
-            .args()
-            .windows(2)
-            .any(|w| w == ["--speed", "20"])
-    );
+    assert!(c.controller.args().iter().any(|x| x == "--speed=20"));
     for backend in ["llama", "rules", "mock"] {
         let c = parse(&format!("[supervisor]\nbackend = \"{backend}\"\n")).unwrap();
         assert_eq!(c.supervisor.args()[..2], ["--backend", backend]);
     }
 }
 
-/// The defaults give the command lines the launcher has always passed.
+/// The defaults give the settings the launcher has always passed (the controller's own
+/// defaults for the rest), every one spelled out.
 #[test]
-fn the_default_command_lines_are_unchanged() {
+fn the_default_command_lines_carry_the_default_settings() {
     let c = Config::default();
     assert_eq!(
         c.controller.args(),
         [
-            "--plant",
-            "sim",
-            "--mode",
-            "supervised",
-            "--seed",
-            "0",
-            "--checkpoint-dir",
-            "target/astrea-run/checkpoint",
-            "--scenario",
-            "iss",
-            "--speed",
-            "1",
+            "--plant=sim",
+            "--scenario=iss",
+            "--mode=supervised",
+            "--speed=1",
+            "--seed=0",
+            "--checkpoint-dir=target/astrea-run/checkpoint",
+            "--latency=real",
+            "--record-every-s=60",
         ]
     );
     let model = ipc_types::paths::default_model().display().to_string();
@@ -362,7 +348,7 @@ fn sim_toml_shows_the_defaults() {
 fn args_carry_the_settings() {
     let c = parse("[controller]\nspeed = \"20\"\nextra_args = [\"--hours\", \"1\"]\n").unwrap();
     let a = c.controller.args();
-    assert!(a.windows(2).any(|w| w == ["--speed", "20"]));
+    assert!(a.iter().any(|x| x == "--speed=20"));
     assert!(a.ends_with(&["--hours".to_owned(), "1".to_owned()]));
     let s = c.supervisor.args();
     assert!(s.windows(2).any(|w| w[0] == "--model"));

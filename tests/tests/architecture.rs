@@ -106,8 +106,11 @@ fn the_contract_and_the_plant_stay_free_of_the_learner_and_the_model() {
     let g = graph();
     let heavy = ["tch", "torch-sys", "llama-cpp-2", "llama-cpp-sys-2"];
     assert_links_none(&g, "ipc-types", &heavy);
-    for pure in ["thermal-plant", "run-record"] {
+    for pure in ["thermal-plant", "run-record", "child-args"] {
         assert_links_none(&g, pure, &[&heavy[..], &["iceoryx2"]].concat());
     }
+    // The record schema is read by the lab and written by the controller without either
+    // pulling in the plant.
+    assert_links_none(&g, "run-record", &["thermal-plant"]);
     assert_links_none(&g, "lab", &heavy);
 }

@@ -4,8 +4,8 @@
 //! that crosses the same boundaries: what a parent writes on a child's command line. Each value
 //! a child takes (plant, scenario, mode, speed, latency model, α semantics, supervisor backend)
 //! is defined once, in [`values`] and [`latency`], with the same words for clap, serde and
-//! `FromStr`; [`ControllerArgs`] is at once the controller's clap arguments and the argv its
-//! parents build ([`ControllerArgs::to_argv`]), so the launcher's config and the lab's run specs
+//! `FromStr`; [`ControllerArgs`] and [`SupervisorArgs`] are at once each child's clap arguments
+//! and the argv its parents build (`to_argv`), so the launcher's config and the lab's run specs
 //! cannot spell a setting another way than the controller parses it.
 //!
 //! It depends on neither tch nor llama.cpp nor iceoryx2: the launcher, the lab, the plant and
@@ -26,8 +26,10 @@
 
 pub mod controller;
 pub mod latency;
+pub mod supervisor;
 pub mod values;
 
 pub use controller::ControllerArgs;
 pub use latency::LatencyModel;
+pub use supervisor::SupervisorArgs;
 pub use values::{AlphaSemantics, Backend, Mode, PlantKind, Scenario, Speed};

@@ -380,29 +380,8 @@ fn start(
     };
     match (spec.key.arm, spec.key.supervisor, supervisor_bin) {
         (Arm::Agentic, Some(kind), Some(bin)) => {
-            let window = window_of(spec)?;
-            let seed = spec.key.seed.to_string();
-            let mut v = args(&[
-                "--prefix",
-                prefix,
-                "--log-format",
-                "json",
-                "--backend",
-                kind.backend().as_str(),
-                "--window-min",
-                &window,
-                "--seed",
-                &seed,
-            ]);
-            if kind == SupervisorKind::Llm {
-                let model = model.context("the llm supervisor needs --model")?;
-                v.extend(args(&[
-                    "--model",
-                    &model.to_string_lossy(),
-                    "--threads",
-                    "1",
-                ]));
-            }
+            let mut v = args(&["--prefix", prefix, "--log-format", "json"]);
+            v.extend(supervisor_args(spec, kind, model)?.to_argv());
             a.supervisor = Some(ManagedChild::spawn(
                 "llm-supervisor",
                 bin,
@@ -418,13 +397,31 @@ fn start(
     Ok(Started::Running(Box::new(a)))
 }
 
-/// An agentic run's window, minutes, as an argument.
-fn window_of(spec: &RunSpec) -> anyhow::Result<String> {
-    Ok(spec
-        .key
-        .window_min
-        .context("an agentic run's key names its window")?
-        .to_string())
+/// The supervisor's settings for an agentic run of `kind` (`model`: the GGUF file of `llm`).
+pub fn supervisor_args(
+    spec: &RunSpec,
+    kind: SupervisorKind,
+    model: Option<&Path>,
+) -> anyhow::Result<child_args::SupervisorArgs> {
+    Ok(child_args::SupervisorArgs {
+        backend: kind.backend(),
+        window_min: spec
+            .key
+            .window_min
+            .context("an agentic run's key names its window")?,
+        model: match kind {
+            SupervisorKind::Llm => Some(
+                model
+                    .context("the llm supervisor needs --model")?
+                    .to_path_buf(),
+            ),
+            _ => None,
+        },
+        threads: 1,
+        seed: u32::try_from(spec.key.seed)
+            .context("the supervisor's sampler takes a seed below 2³²")?,
+        ..child_args::SupervisorArgs::default()
+    })
 }
 
 /// The controller's settings for a run: its key, as the controller's own

@@ -4,6 +4,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
 
+use child_args::SupervisorArgs;
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use ipc_types::ServiceNames;
 use ipc_types::exit::{self, Classify};
@@ -44,23 +45,9 @@ pub struct Cli {
     #[arg(long, value_enum, default_value_t = LogFormat::Text, env = "ASTREA_LOG_FORMAT")]
     pub log_format: LogFormat,
 
-    /// Which backend decides.
-    #[arg(long, value_enum, default_value_t = BackendKind::Mock)]
-    pub backend: BackendKind,
-
-    /// Window length in minutes of mission time (the paper: 60 ground, 15 or 90 ISS).
-    #[arg(long, default_value_t = 60.0, conflicts_with = "window_s")]
-    pub window_min: f64,
-
-    /// Window length in seconds of mission time (overrides --window-min).
-    #[arg(long)]
-    pub window_s: Option<f64>,
-
-    /// After a restart, a window that closed at most this many seconds of mission time before
-    /// start-up, with no decision seen, is still decided; an older one is lost (default: half
-    /// a window, the latest a decision still lands in the next window).
-    #[arg(long)]
-    pub recover_within_s: Option<f64>,
+    /// The run's settings (what the launcher and the lab write; see `child-args`).
+    #[command(flatten)]
+    pub run: SupervisorArgs,
 
     /// Mock backend: the scripted decisions, e.g. "increase:0.56,moderate:0.3,keep,reset".
     #[arg(long, default_value = DEFAULT_SCRIPT, conflicts_with = "mock_file")]
@@ -110,16 +97,6 @@ pub use child_args::Backend as BackendKind;
 /// Settings of the llama backend (shared by the supervisor and `eval`).
 #[derive(Debug, Clone, Args)]
 pub struct LlamaArgs {
-    /// GGUF model file (any model with a chat template; SmolLM2 here, Qwen2.5 on the board).
-    #[arg(long, default_value_os_t = ipc_types::paths::default_model())]
-    pub model: PathBuf,
-    /// CPU threads for llama.cpp.
-    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(i32).range(1..))]
-    pub threads: i32,
-    /// Base seed of the sampler; a decision's seed is this XOR its window id (also the
-    /// `random` backend's seed).
-    #[arg(long, default_value_t = 0)]
-    pub seed: u32,
     /// Sampling temperature.
     #[arg(long, default_value_t = 0.7)]
     pub temperature: f32,
@@ -139,14 +116,21 @@ pub struct LlamaArgs {
     pub prompt_version: PromptVersion,
 }
 
+/// The model file of a run: `--model`, else the default model.
+pub fn model_of(run: &SupervisorArgs) -> PathBuf {
+    run.model
+        .clone()
+        .unwrap_or_else(ipc_types::paths::default_model)
+}
+
 impl LlamaArgs {
-    /// The backend configuration.
-    pub fn config(&self) -> LlamaConfig {
+    /// The backend configuration, with the run's model, threads and seed.
+    pub fn config(&self, run: &SupervisorArgs) -> LlamaConfig {
         LlamaConfig {
-            model: self.model.clone(),
-            threads: self.threads,
+            model: model_of(run),
+            threads: run.threads,
             n_ctx: self.ctx_size,
-            seed: self.seed,
+            seed: run.seed,
             temperature: self.temperature,
             max_tokens: self.max_tokens,
             limit_c: self.limit_c,
@@ -238,24 +222,24 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         };
     }
     if let Some(Command::Eval(args)) = &cli.command {
-        return run_eval(args, &cli.llama);
+        return run_eval(args, &cli.llama, &cli.run);
     }
-    let window_s = match cli.window_s {
+    let window_s = match cli.run.window_s {
         Some(s) if !(s.is_finite() && s > 0.0) => {
             return Err(exit::usage(format!(
                 "--window-s must be a positive number of seconds (got {s})"
             )));
         }
         Some(s) => s,
-        None if !(cli.window_min.is_finite() && cli.window_min > 0.0) => {
+        None if !(cli.run.window_min.is_finite() && cli.run.window_min > 0.0) => {
             return Err(exit::usage(format!(
                 "--window-min must be a positive number of minutes (got {})",
-                cli.window_min
+                cli.run.window_min
             )));
         }
-        None => cli.window_min * 60.0,
+        None => cli.run.window_min * 60.0,
     };
-    let recover_within_s = cli.recover_within_s.unwrap_or(window_s / 2.0);
+    let recover_within_s = cli.run.recover_within_s.unwrap_or(window_s / 2.0);
     if !(recover_within_s.is_finite() && recover_within_s >= 0.0) {
         return Err(exit::usage(format!(
             "--recover-within-s must be a number of seconds >= 0 (got {recover_within_s})"
@@ -266,8 +250,8 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Some(path) => MockBackend::from_file(path).usage()?,
         None => MockBackend::parse(&cli.mock_script).usage()?,
     };
-    if cli.backend == BackendKind::Llama {
-        if let Some(problem) = llama_check::model_file_problem(&cli.llama.model) {
+    if cli.run.backend == BackendKind::Llama {
+        if let Some(problem) = llama_check::model_file_problem(&model_of(&cli.run)) {
             return Err(exit::unavailable(problem));
         }
         PromptSet::new(cli.llama.prompt_version).usage()?;
@@ -276,7 +260,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         println!("llm-supervisor: configuration ok");
         return Ok(ExitCode::SUCCESS);
     }
-    let worker = match cli.backend {
+    let worker = match cli.run.backend {
         BackendKind::Mock => {
             let m = mock;
             let mut m = m.with_delay(Duration::from_millis(cli.mock_delay_ms));
@@ -292,14 +276,14 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             Ok(())
         }),
         BackendKind::Random => {
-            let mut random = RandomBackend::new(u64::from(cli.llama.seed));
+            let mut random = RandomBackend::new(u64::from(cli.run.seed));
             DecisionWorker::start(move |serve| {
                 serve.run(&mut random);
                 Ok(())
             })
         }
         BackendKind::Llama => {
-            let cfg = cli.llama.config();
+            let cfg = cli.llama.config(&cli.run);
             let version = cli.llama.prompt_version;
             // The model is loaded and the system prompt cached on the worker thread, before
             // the loop starts, while the main thread beats `Starting`; a failure there ends the
@@ -323,7 +307,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         exit_after_decisions: cli.exit_after_decisions,
         startup_wait: Duration::from_millis(100),
     };
-    let name = match cli.backend {
+    let name = match cli.run.backend {
         BackendKind::Mock => "mock",
         BackendKind::Rules => "rules",
         BackendKind::Llama => "llama",
@@ -340,7 +324,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     }
 }
 
-fn run_eval(args: &EvalArgs, llama: &LlamaArgs) -> anyhow::Result<ExitCode> {
+fn run_eval(args: &EvalArgs, llama: &LlamaArgs, run: &SupervisorArgs) -> anyhow::Result<ExitCode> {
     let cfg = EvalConfig {
         cases: args.cases,
         seed: args.seed,
@@ -349,7 +333,7 @@ fn run_eval(args: &EvalArgs, llama: &LlamaArgs) -> anyhow::Result<ExitCode> {
     let result = match args.backend {
         EvalBackend::Rules => eval::run(&cfg, &mut RulesBackend)?,
         EvalBackend::Llama => {
-            let mut lc = llama.config();
+            let mut lc = llama.config(run);
             lc.model = args.model.clone();
             lc.threads = args.threads;
             lc.seed = args.seed;

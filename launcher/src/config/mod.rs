@@ -463,17 +463,21 @@ impl SupervisorConfig {
         }
     }
 
-    /// The supervisor's command line (without `--prefix` and `--log-format`).
-    pub fn args(&self) -> Vec<String> {
-        let mut v: Vec<String> = vec![
-            "--backend".into(),
-            self.backend.as_str().into(),
-            "--window-min".into(),
-            self.window_min.to_string(),
-        ];
-        if self.backend == Backend::Llama {
-            v.extend(["--model".into(), self.model.display().to_string()]);
+    /// The supervisor's run settings, as the supervisor's own [`child_args::SupervisorArgs`]
+    /// (the model only for the llama backend).
+    pub fn supervisor_args(&self) -> child_args::SupervisorArgs {
+        child_args::SupervisorArgs {
+            backend: self.backend,
+            window_min: self.window_min,
+            model: (self.backend == Backend::Llama).then(|| self.model.clone()),
+            ..child_args::SupervisorArgs::default()
         }
+    }
+
+    /// The supervisor's command line (without `--prefix` and `--log-format`): its settings
+    /// through [`child_args::SupervisorArgs::to_argv`], then `extra_args` as written.
+    pub fn args(&self) -> Vec<String> {
+        let mut v = self.supervisor_args().to_argv();
         v.extend(self.extra_args.iter().cloned());
         v
     }

@@ -236,7 +236,7 @@ fn every_accepted_spelling_reaches_the_child_as_the_value_it_means() {
     assert!(c.controller.args().iter().any(|x| x == "--speed=20"));
     for backend in ["llama", "rules", "mock"] {
         let c = parse(&format!("[supervisor]\nbackend = \"{backend}\"\n")).unwrap();
-        assert_eq!(c.supervisor.args()[..2], ["--backend", backend]);
+        assert_eq!(c.supervisor.args()[0], format!("--backend={backend}"));
     }
 }
 
@@ -262,12 +262,11 @@ fn the_default_command_lines_carry_the_default_settings() {
     assert_eq!(
         c.supervisor.args(),
         [
-            "--backend",
-            "llama",
-            "--window-min",
-            "15",
-            "--model",
-            model.as_str(),
+            "--backend=llama".to_owned(),
+            "--window-min=15".to_owned(),
+            format!("--model={model}"),
+            "--threads=1".to_owned(),
+            "--seed=0".to_owned(),
         ]
     );
 }
@@ -351,7 +350,7 @@ fn args_carry_the_settings() {
     assert!(a.iter().any(|x| x == "--speed=20"));
     assert!(a.ends_with(&["--hours".to_owned(), "1".to_owned()]));
     let s = c.supervisor.args();
-    assert!(s.windows(2).any(|w| w[0] == "--model"));
+    assert!(s.iter().any(|x| x.starts_with("--model=")));
 }
 
 #[test]

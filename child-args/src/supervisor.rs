@@ -1,0 +1,85 @@
+//! [`SupervisorArgs`]: the supervisor's run settings, at once `llm-supervisor`'s clap arguments
+//! and what the launcher and the lab build and turn into an argv with
+//! [`SupervisorArgs::to_argv`].
+
+use std::path::PathBuf;
+
+use crate::values::Backend;
+
+/// The settings of one supervisor run (everything but the prefix and the log format, and the
+/// supervisor's own tools: the mock's script and delays, `--check-config`, `eval`, and the
+/// llama backend's sampling settings).
+#[derive(Debug, Clone, PartialEq, clap::Args)]
+pub struct SupervisorArgs {
+    /// Which backend decides.
+    #[arg(long, value_enum, default_value_t = Backend::Mock)]
+    pub backend: Backend,
+
+    /// Window length in minutes of mission time (the paper: 60 ground, 15 or 90 ISS).
+    #[arg(long, default_value_t = 60.0, conflicts_with = "window_s")]
+    pub window_min: f64,
+
+    /// Window length in seconds of mission time (overrides --window-min).
+    #[arg(long)]
+    pub window_s: Option<f64>,
+
+    /// After a restart, a window that closed at most this many seconds of mission time before
+    /// start-up, with no decision seen, is still decided; an older one is lost (default: half
+    /// a window, the latest a decision still lands in the next window).
+    #[arg(long)]
+    pub recover_within_s: Option<f64>,
+
+    /// GGUF model file for the llama backend (any model with a chat template; SmolLM2 here,
+    /// Qwen2.5 on the board). Default: SmolLM2-135M-Instruct in the models directory
+    /// (`$ASTREA_MODELS_DIR`, else `models/` of the installation).
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+
+    /// CPU threads for llama.cpp.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(i32).range(1..))]
+    pub threads: i32,
+
+    /// Base seed of the sampler; a decision's seed is this XOR its window id (also the
+    /// `random` backend's seed).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u32,
+}
+
+impl Default for SupervisorArgs {
+    /// What the supervisor does with no arguments.
+    fn default() -> Self {
+        Self {
+            backend: Backend::Mock,
+            window_min: 60.0,
+            window_s: None,
+            recover_within_s: None,
+            model: None,
+            threads: 1,
+            seed: 0,
+        }
+    }
+}
+
+impl SupervisorArgs {
+    /// The command line that gives back these settings when the supervisor parses it, as
+    /// `--flag=value` (see [`crate::ControllerArgs::to_argv`]); `--window-min` is left out when
+    /// `window_s` is set (the two exclude each other).
+    pub fn to_argv(&self) -> Vec<String> {
+        let mut v: Vec<String> = Vec::new();
+        let mut put = |flag: &str, value: String| v.push(format!("--{flag}={value}"));
+        put("backend", self.backend.to_string());
+        match self.window_s {
+            Some(s) => put("window-s", s.to_string()),
+            None => put("window-min", self.window_min.to_string()),
+        }
+        if let Some(r) = self.recover_within_s {
+            put("recover-within-s", r.to_string());
+        }
+        if let Some(m) = &self.model {
+            put("model", m.display().to_string());
+        }
+        put("threads", self.threads.to_string());
+        put("seed", self.seed.to_string());
+        v
+    }
+}

@@ -4,13 +4,12 @@
 //!
 //! ```no_run
 //! use iceoryx2::prelude::*;
-//! use ipc_types::{Inbox, ServiceNames, Telemetry, services::open_telemetry};
+//! use ipc_types::{ServiceNames, services::{TELEMETRY, WATCH_BUFFER}};
 //!
 //! # fn main() -> Result<(), Box<dyn std::error::Error>> {
 //! let node = NodeBuilder::new().create::<ipc::Service>()?;
 //! let names = ServiceNames::default();
-//! let sub = open_telemetry(&node, &names)?.subscriber_builder().create()?;
-//! let mut inbox = Inbox::new(sub, names.telemetry());
+//! let mut inbox = TELEMETRY.inbox(&node, &names, WATCH_BUFFER)?;
 //! while let Some(t) = inbox.receive()? {
 //!     println!("step {} at {} s", t.step, t.mission_time_s);
 //! }
@@ -64,7 +63,7 @@ pub struct Inbox<T: Message> {
 
 impl<T: Message> Inbox<T> {
     /// Wraps `subscriber` of the service `service` (its name, for errors).
-    pub fn new(subscriber: Subscriber<ipc::Service, T, ()>, service: String) -> Self {
+    pub(crate) fn new(subscriber: Subscriber<ipc::Service, T, ()>, service: String) -> Self {
         Self {
             subscriber,
             service,
@@ -119,21 +118,15 @@ impl<T: Message> Inbox<T> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::services::{TELEMETRY_QOS, open_telemetry};
+    use crate::services::{FULL_BUFFER, TELEMETRY};
     use crate::{SCHEMA_VERSION, ServiceNames};
 
     #[test]
     fn samples_of_another_schema_are_dropped_and_counted() {
         let names = ServiceNames::new(&format!("inbox-test-{}", std::process::id())).unwrap();
         let node = NodeBuilder::new().create::<ipc::Service>().unwrap();
-        let service = open_telemetry(&node, &names).unwrap();
-        let publisher = service.publisher_builder().create().unwrap();
-        let sub = service
-            .subscriber_builder()
-            .buffer_size(TELEMETRY_QOS.max_buffer)
-            .create()
-            .unwrap();
-        let mut inbox = Inbox::new(sub, names.telemetry());
+        let publisher = TELEMETRY.publisher(&node, &names).unwrap();
+        let mut inbox = TELEMETRY.inbox(&node, &names, FULL_BUFFER).unwrap();
         let mut good = Telemetry::empty();
         good.step = 7;
         let mut bad = good;

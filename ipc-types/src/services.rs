@@ -110,22 +110,22 @@ impl ServiceNames {
 
     /// `<prefix>/episode-summary`.
     pub fn episode_summary(&self) -> String {
-        format!("{}/episode-summary", self.prefix)
+        EPISODE_SUMMARY.full_name(self)
     }
 
     /// `<prefix>/alpha`.
     pub fn alpha(&self) -> String {
-        format!("{}/alpha", self.prefix)
+        ALPHA.full_name(self)
     }
 
     /// `<prefix>/telemetry`.
     pub fn telemetry(&self) -> String {
-        format!("{}/telemetry", self.prefix)
+        TELEMETRY.full_name(self)
     }
 
     /// `<prefix>/heartbeat`.
     pub fn heartbeat(&self) -> String {
-        format!("{}/heartbeat", self.prefix)
+        HEARTBEAT.full_name(self)
     }
 }
 
@@ -183,8 +183,9 @@ pub const HEARTBEAT_QOS: Qos = Qos {
     max_subscribers: 8,
 };
 
-/// Opens (or creates) a service with `qos`.
-pub fn open<T>(
+/// Opens (or creates) a service with `qos` (through a [`ServiceSpec`] only, so the name and the
+/// QoS always belong together).
+fn open<T>(
     node: &Node<ipc::Service>,
     name: &str,
     qos: Qos,
@@ -210,37 +211,106 @@ where
         })
 }
 
-/// Opens `<prefix>/episode-summary`.
-pub fn open_episode_summary(
-    node: &Node<ipc::Service>,
-    names: &ServiceNames,
-) -> Result<PortFactory<ipc::Service, EpisodeSummary, ()>, ServiceError> {
-    open(node, &names.episode_summary(), EPISODE_SUMMARY_QOS)
+/// One service, declared once: its name under the prefix, its payload type and its QoS.
+/// Publishers, subscribers and [`Inbox`](crate::Inbox)es are made from it, so a port cannot be
+/// opened with another service's settings or name, and a subscriber's buffer cannot exceed
+/// what the service allows (it is clamped to `qos.max_buffer`).
+#[derive(Debug)]
+pub struct ServiceSpec<T> {
+    /// The name after `<prefix>/`.
+    pub name: &'static str,
+    /// Its quality of service.
+    pub qos: Qos,
+    payload: std::marker::PhantomData<fn() -> T>,
 }
 
-/// Opens `<prefix>/alpha`.
-pub fn open_alpha(
-    node: &Node<ipc::Service>,
-    names: &ServiceNames,
-) -> Result<PortFactory<ipc::Service, AlphaDecision, ()>, ServiceError> {
-    open(node, &names.alpha(), ALPHA_QOS)
+impl<T> ServiceSpec<T> {
+    const fn new(name: &'static str, qos: Qos) -> Self {
+        Self {
+            name,
+            qos,
+            payload: std::marker::PhantomData,
+        }
+    }
+
+    /// `<prefix>/<name>`.
+    pub fn full_name(&self, names: &ServiceNames) -> String {
+        format!("{}/{}", names.prefix(), self.name)
+    }
 }
 
-/// Opens `<prefix>/telemetry`.
-pub fn open_telemetry(
-    node: &Node<ipc::Service>,
-    names: &ServiceNames,
-) -> Result<PortFactory<ipc::Service, Telemetry, ()>, ServiceError> {
-    open(node, &names.telemetry(), TELEMETRY_QOS)
+impl<T: std::fmt::Debug + ZeroCopySend + 'static> ServiceSpec<T> {
+    /// Opens (or creates) the service under `names`.
+    pub fn open(
+        &self,
+        node: &Node<ipc::Service>,
+        names: &ServiceNames,
+    ) -> Result<PortFactory<ipc::Service, T, ()>, ServiceError> {
+        open(node, &self.full_name(names), self.qos)
+    }
+
+    /// A publisher on the service.
+    pub fn publisher(
+        &self,
+        node: &Node<ipc::Service>,
+        names: &ServiceNames,
+    ) -> Result<iceoryx2::port::publisher::Publisher<ipc::Service, T, ()>, ServiceError> {
+        self.open(node, names)?
+            .publisher_builder()
+            .create()
+            .map_err(port_error(self.full_name(names)))
+    }
+
+    /// A plain subscriber with a buffer of `buffer` samples (at most the service's
+    /// `max_buffer`), for the receivers that only count or wake on samples.
+    pub fn subscriber(
+        &self,
+        node: &Node<ipc::Service>,
+        names: &ServiceNames,
+        buffer: usize,
+    ) -> Result<iceoryx2::port::subscriber::Subscriber<ipc::Service, T, ()>, ServiceError> {
+        self.open(node, names)?
+            .subscriber_builder()
+            .buffer_size(buffer.clamp(1, self.qos.max_buffer))
+            .create()
+            .map_err(port_error(self.full_name(names)))
+    }
 }
 
-/// Opens `<prefix>/heartbeat`.
-pub fn open_heartbeat(
-    node: &Node<ipc::Service>,
-    names: &ServiceNames,
-) -> Result<PortFactory<ipc::Service, Heartbeat, ()>, ServiceError> {
-    open(node, &names.heartbeat(), HEARTBEAT_QOS)
+impl<T: crate::receive::Message> ServiceSpec<T> {
+    /// An [`Inbox`](crate::Inbox) on the service, named after it, with a buffer of `buffer`
+    /// samples (at most the service's `max_buffer`).
+    pub fn inbox(
+        &self,
+        node: &Node<ipc::Service>,
+        names: &ServiceNames,
+        buffer: usize,
+    ) -> Result<crate::Inbox<T>, ServiceError> {
+        Ok(crate::Inbox::new(
+            self.subscriber(node, names, buffer)?,
+            self.full_name(names),
+        ))
+    }
 }
+
+/// `<prefix>/episode-summary`: controller → supervisor.
+pub const EPISODE_SUMMARY: ServiceSpec<EpisodeSummary> =
+    ServiceSpec::new("episode-summary", EPISODE_SUMMARY_QOS);
+/// `<prefix>/alpha`: supervisor → controller.
+pub const ALPHA: ServiceSpec<AlphaDecision> = ServiceSpec::new("alpha", ALPHA_QOS);
+/// `<prefix>/telemetry`: controller → anyone.
+pub const TELEMETRY: ServiceSpec<Telemetry> = ServiceSpec::new("telemetry", TELEMETRY_QOS);
+/// `<prefix>/heartbeat`: every process → the launcher.
+pub const HEARTBEAT: ServiceSpec<Heartbeat> = ServiceSpec::new("heartbeat", HEARTBEAT_QOS);
+
+/// A subscriber's buffer that keeps every sample the service can hold: a receiver that must
+/// miss none (the supervisor's summaries, the controller's decisions, heartbeats).
+pub const FULL_BUFFER: usize = usize::MAX;
+
+/// The buffer of a receiver that only watches the latest telemetry (the supervisor's view of
+/// the controller's step, the launcher's progress): 16 samples, about a second at the
+/// fastest simulated speeds between two drains.
+pub const WATCH_BUFFER: usize = 16;
 
 /// Maps a port-creation error of service `name` into [`ServiceError::Port`].
 pub fn port_error<E: std::fmt::Debug>(name: String) -> impl FnOnce(E) -> ServiceError {
@@ -265,11 +335,7 @@ impl HeartbeatPublisher {
         names: &ServiceNames,
         role: crate::ProcessRole,
     ) -> Result<Self, ServiceError> {
-        let service = open_heartbeat(node, names)?;
-        let publisher = service
-            .publisher_builder()
-            .create()
-            .map_err(port_error(names.heartbeat()))?;
+        let publisher = HEARTBEAT.publisher(node, names)?;
         Ok(Self {
             publisher,
             role,
@@ -341,13 +407,29 @@ mod tests {
     fn a_sample_crosses_real_shared_memory() {
         let node = NodeBuilder::new().create::<ipc::Service>().unwrap();
         let names = ServiceNames::new(&format!("ipc-types-test/{}", std::process::id())).unwrap();
-        let service = open_episode_summary(&node, &names).unwrap();
-        let publisher = service.publisher_builder().create().unwrap();
-        let subscriber = service.subscriber_builder().create().unwrap();
+        let publisher = EPISODE_SUMMARY.publisher(&node, &names).unwrap();
+        let subscriber = EPISODE_SUMMARY.subscriber(&node, &names, 2).unwrap();
         let mut s = EpisodeSummary::empty(11);
         s.iterations = 42;
         publisher.send_copy(s).unwrap();
         let got = subscriber.receive().unwrap().unwrap();
         assert_eq!(*got, s);
+    }
+
+    #[test]
+    fn a_spec_names_its_service_under_the_prefix_and_bounds_the_buffer() {
+        let names = ServiceNames::new(&format!("spec-test/{}", std::process::id())).unwrap();
+        assert_eq!(
+            ALPHA.full_name(&names),
+            format!("spec-test/{}/alpha", std::process::id())
+        );
+        assert_eq!(TELEMETRY.full_name(&names), names.telemetry());
+        let node = NodeBuilder::new().create::<ipc::Service>().unwrap();
+        // More than the service allows is clamped to it, so the subscriber still opens.
+        let inbox = ALPHA.inbox(&node, &names, FULL_BUFFER).unwrap();
+        assert_eq!(inbox.service(), names.alpha());
+        assert_eq!(inbox.subscriber().buffer_size(), ALPHA_QOS.max_buffer);
+        let watch = TELEMETRY.inbox(&node, &names, WATCH_BUFFER).unwrap();
+        assert_eq!(watch.subscriber().buffer_size(), WATCH_BUFFER);
     }
 }

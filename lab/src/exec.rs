@@ -11,9 +11,7 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use iceoryx2::prelude::*;
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
-use ipc_types::services::{
-    HEARTBEAT_QOS, TELEMETRY_QOS, open_heartbeat, open_telemetry, port_error,
-};
+use ipc_types::services::{FULL_BUFFER, HEARTBEAT, TELEMETRY};
 use ipc_types::{Heartbeat, Inbox, ProcessRole, ProcessState, ServiceNames, Telemetry};
 use tracing::{info, warn};
 
@@ -349,22 +347,8 @@ fn start(
     )
     .context("writing key.json")?;
     let names = ServiceNames::new(prefix)?;
-    let telemetry = Inbox::new(
-        open_telemetry(node, &names)?
-            .subscriber_builder()
-            .buffer_size(TELEMETRY_QOS.max_buffer)
-            .create()
-            .map_err(port_error(names.telemetry()))?,
-        names.telemetry(),
-    );
-    let heartbeats = Inbox::new(
-        open_heartbeat(node, &names)?
-            .subscriber_builder()
-            .buffer_size(HEARTBEAT_QOS.max_buffer)
-            .create()
-            .map_err(port_error(names.heartbeat()))?,
-        names.heartbeat(),
-    );
+    let telemetry = TELEMETRY.inbox(node, &names, FULL_BUFFER)?;
+    let heartbeats = HEARTBEAT.inbox(node, &names, FULL_BUFFER)?;
     let mut a = Active {
         claim,
         spec: spec.clone(),

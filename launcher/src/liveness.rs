@@ -16,7 +16,7 @@
 use std::time::Duration;
 
 use iceoryx2::prelude::*;
-use ipc_types::services::{HEARTBEAT_QOS, ServiceError, open_heartbeat, port_error};
+use ipc_types::services::{FULL_BUFFER, HEARTBEAT, ServiceError};
 use ipc_types::{Heartbeat, Inbox, ProcessRole, ProcessState, ServiceNames};
 
 /// Why a child is considered dead although its process exists.
@@ -101,13 +101,8 @@ pub struct Heartbeats {
 impl Heartbeats {
     /// Subscribes.
     pub fn new(node: &Node<ipc::Service>, names: &ServiceNames) -> Result<Self, ServiceError> {
-        let sub = open_heartbeat(node, names)?
-            .subscriber_builder()
-            .buffer_size(HEARTBEAT_QOS.max_buffer)
-            .create()
-            .map_err(port_error(names.heartbeat()))?;
         Ok(Self {
-            sub: Inbox::new(sub, names.heartbeat()),
+            sub: HEARTBEAT.inbox(node, names, FULL_BUFFER)?,
         })
     }
 

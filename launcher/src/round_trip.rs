@@ -7,8 +7,8 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
 use iceoryx2::prelude::*;
-use ipc_types::services::{ALPHA_QOS, open_alpha, open_telemetry, port_error};
-use ipc_types::{Inbox, ServiceNames, Telemetry};
+use ipc_types::services::{ALPHA, FULL_BUFFER, TELEMETRY, WATCH_BUFFER};
+use ipc_types::{ServiceNames, Telemetry};
 
 use crate::child::{ManagedChild, sibling};
 
@@ -36,21 +36,8 @@ pub fn run(cfg: &DemoConfig) -> anyhow::Result<()> {
     let node = NodeBuilder::new()
         .create::<ipc::Service>()
         .context("cannot create the iceoryx2 node (is /dev/shm writable?)")?;
-    let mut telemetry = Inbox::new(
-        open_telemetry(&node, &names)?
-            .subscriber_builder()
-            .create()
-            .map_err(port_error(names.telemetry()))?,
-        names.telemetry(),
-    );
-    let mut decisions = Inbox::new(
-        open_alpha(&node, &names)?
-            .subscriber_builder()
-            .buffer_size(ALPHA_QOS.max_buffer)
-            .create()
-            .map_err(port_error(names.alpha()))?,
-        names.alpha(),
-    );
+    let mut telemetry = TELEMETRY.inbox(&node, &names, WATCH_BUFFER)?;
+    let mut decisions = ALPHA.inbox(&node, &names, FULL_BUFFER)?;
 
     let common = |extra: &[&str]| -> Vec<String> {
         let mut v = vec![

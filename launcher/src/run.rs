@@ -267,15 +267,9 @@ pub fn run(config_path: &Path) -> Result<u8, RunError> {
     })?;
     let mut heartbeats =
         Heartbeats::new(&node, &names).map_err(|e| RunError::Ipc(e.to_string()))?;
-    let mut telemetry = ipc_types::Inbox::new(
-        ipc_types::services::open_telemetry(&node, &names)
-            .map_err(|e| RunError::Ipc(e.to_string()))?
-            .subscriber_builder()
-            .buffer_size(16)
-            .create()
-            .map_err(|e| RunError::Ipc(format!("telemetry subscriber: {e:?}")))?,
-        names.telemetry(),
-    );
+    let mut telemetry = ipc_types::services::TELEMETRY
+        .inbox(&node, &names, ipc_types::services::WATCH_BUFFER)
+        .map_err(|e| RunError::Ipc(e.to_string()))?;
     let mut seen = Seen::default();
     // Registered after iceoryx2's own handler, which its first `wait` installs (replacing any
     // handler before it: a SIGINT was then seen only by iceoryx2 and logged as SIGTERM), so

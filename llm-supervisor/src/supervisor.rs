@@ -17,13 +17,10 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use iceoryx2::prelude::*;
 use ipc_types::services::{
-    ALPHA_QOS, EPISODE_SUMMARY_QOS, HEARTBEAT_QOS, open_alpha, open_episode_summary,
-    open_heartbeat, open_telemetry, port_error,
+    ALPHA, EPISODE_SUMMARY, FULL_BUFFER, HEARTBEAT, TELEMETRY, WATCH_BUFFER,
 };
 use ipc_types::termination::Termination;
-use ipc_types::{
-    AlphaDecision, HeartbeatPublisher, Inbox, ProcessRole, ProcessState, ServiceNames,
-};
+use ipc_types::{AlphaDecision, HeartbeatPublisher, ProcessRole, ProcessState, ServiceNames};
 use tracing::{info, warn};
 
 use crate::schedule::{Closed, Schedule, is_late};
@@ -102,43 +99,11 @@ pub fn run(
     // The ports are opened once the backend is ready, so a restarted supervisor receives the
     // summary history at that moment, as if it had loaded instantly (a summary buffer filling
     // during a long load would drop the oldest).
-    let mut summary_sub = Inbox::new(
-        open_episode_summary(&node, names)?
-            .subscriber_builder()
-            .buffer_size(EPISODE_SUMMARY_QOS.max_buffer)
-            .create()
-            .map_err(port_error(names.episode_summary()))?,
-        names.episode_summary(),
-    );
-    let alpha_service = open_alpha(&node, names)?;
-    let mut alpha_sub = Inbox::new(
-        alpha_service
-            .subscriber_builder()
-            .buffer_size(ALPHA_QOS.max_buffer)
-            .create()
-            .map_err(port_error(names.alpha()))?,
-        names.alpha(),
-    );
-    let alpha_pub = alpha_service
-        .publisher_builder()
-        .create()
-        .map_err(port_error(names.alpha()))?;
-    let mut telemetry_sub = Inbox::new(
-        open_telemetry(&node, names)?
-            .subscriber_builder()
-            .buffer_size(16)
-            .create()
-            .map_err(port_error(names.telemetry()))?,
-        names.telemetry(),
-    );
-    let mut heartbeat_sub = Inbox::new(
-        open_heartbeat(&node, names)?
-            .subscriber_builder()
-            .buffer_size(HEARTBEAT_QOS.max_buffer)
-            .create()
-            .map_err(port_error(names.heartbeat()))?,
-        names.heartbeat(),
-    );
+    let mut summary_sub = EPISODE_SUMMARY.inbox(&node, names, FULL_BUFFER)?;
+    let mut alpha_sub = ALPHA.inbox(&node, names, FULL_BUFFER)?;
+    let alpha_pub = ALPHA.publisher(&node, names)?;
+    let mut telemetry_sub = TELEMETRY.inbox(&node, names, WATCH_BUFFER)?;
+    let mut heartbeat_sub = HEARTBEAT.inbox(&node, names, FULL_BUFFER)?;
     info!(
         prefix = names.prefix(),
         backend,

@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
-use ipc_types::services::{open_alpha, open_episode_summary, open_heartbeat, open_telemetry};
+use ipc_types::services::{ALPHA, EPISODE_SUMMARY, FULL_BUFFER, HEARTBEAT, TELEMETRY};
 use ipc_types::{
     AlphaDecision, EpisodeSummary, Heartbeat, ProcessRole, ProcessState, ServiceNames, Telemetry,
 };
@@ -45,28 +45,10 @@ struct FakeController {
 impl FakeController {
     fn new(names: &ServiceNames) -> Self {
         let node = NodeBuilder::new().create::<ipc::Service>().unwrap();
-        let summaries = open_episode_summary(&node, names)
-            .unwrap()
-            .publisher_builder()
-            .create()
-            .unwrap();
-        let telemetry = open_telemetry(&node, names)
-            .unwrap()
-            .publisher_builder()
-            .create()
-            .unwrap();
-        let alpha = open_alpha(&node, names)
-            .unwrap()
-            .subscriber_builder()
-            .buffer_size(16)
-            .create()
-            .unwrap();
-        let heartbeats = open_heartbeat(&node, names)
-            .unwrap()
-            .subscriber_builder()
-            .buffer_size(16)
-            .create()
-            .unwrap();
+        let summaries = EPISODE_SUMMARY.publisher(&node, names).unwrap();
+        let telemetry = TELEMETRY.publisher(&node, names).unwrap();
+        let alpha = ALPHA.subscriber(&node, names, FULL_BUFFER).unwrap();
+        let heartbeats = HEARTBEAT.subscriber(&node, names, FULL_BUFFER).unwrap();
         Self {
             node,
             summaries,

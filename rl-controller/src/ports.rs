@@ -4,10 +4,7 @@
 use anyhow::Context;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::prelude::*;
-use ipc_types::services::{
-    ALPHA_QOS, HEARTBEAT_QOS, open_alpha, open_episode_summary, open_heartbeat, open_telemetry,
-    port_error,
-};
+use ipc_types::services::{ALPHA, EPISODE_SUMMARY, FULL_BUFFER, HEARTBEAT, TELEMETRY};
 use ipc_types::{
     AlphaDecision, EpisodeSummary, Heartbeat, HeartbeatPublisher, Inbox, ProcessRole, ServiceNames,
     Telemetry,
@@ -36,31 +33,17 @@ impl ControllerPorts {
             .name(&"rl-controller".try_into().context("node name")?)
             .create::<ipc::Service>()
             .context("cannot create the iceoryx2 node (is /dev/shm writable?)")?;
-        let summary = open_episode_summary(&node, names)?
-            .publisher_builder()
-            .create()
-            .map_err(port_error(names.episode_summary()))?;
-        let telemetry = open_telemetry(&node, names)?
-            .publisher_builder()
-            .create()
-            .map_err(port_error(names.telemetry()))?;
-        let alpha = open_alpha(&node, names)?
-            .subscriber_builder()
-            .buffer_size(ALPHA_QOS.max_buffer)
-            .create()
-            .map_err(port_error(names.alpha()))?;
-        let heartbeats = open_heartbeat(&node, names)?
-            .subscriber_builder()
-            .buffer_size(HEARTBEAT_QOS.max_buffer)
-            .create()
-            .map_err(port_error(names.heartbeat()))?;
+        let summary = EPISODE_SUMMARY.publisher(&node, names)?;
+        let telemetry = TELEMETRY.publisher(&node, names)?;
+        let alpha = ALPHA.inbox(&node, names, FULL_BUFFER)?;
+        let heartbeats = HEARTBEAT.inbox(&node, names, FULL_BUFFER)?;
         let heartbeat = HeartbeatPublisher::new(&node, names, ProcessRole::Controller)?;
         Ok(Self {
             node,
             summary,
             telemetry,
-            alpha: Inbox::new(alpha, names.alpha()),
-            heartbeats: Inbox::new(heartbeats, names.heartbeat()),
+            alpha,
+            heartbeats,
             heartbeat,
         })
     }

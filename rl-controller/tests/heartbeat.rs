@@ -6,20 +6,14 @@ use std::process::Command;
 use std::time::{Duration, Instant};
 
 use iceoryx2::prelude::*;
-use ipc_types::services::{HEARTBEAT_QOS, open_heartbeat};
-use ipc_types::{Inbox, ProcessRole, ProcessState, ServiceNames};
+use ipc_types::services::{FULL_BUFFER, HEARTBEAT};
+use ipc_types::{ProcessRole, ProcessState, ServiceNames};
 
 #[test]
 fn the_controller_beats_starting_then_running_then_stopping() {
     let names = ServiceNames::new(&format!("hb-states-{}", std::process::id())).unwrap();
     let node = NodeBuilder::new().create::<ipc::Service>().unwrap();
-    let sub = open_heartbeat(&node, &names)
-        .unwrap()
-        .subscriber_builder()
-        .buffer_size(HEARTBEAT_QOS.max_buffer)
-        .create()
-        .unwrap();
-    let mut inbox = Inbox::new(sub, names.heartbeat());
+    let mut inbox = HEARTBEAT.inbox(&node, &names, FULL_BUFFER).unwrap();
     let run = format!(
         "--plant sim --scenario iss --speed 20 --hours 0.005 --log-format json --prefix {}",
         names.prefix()

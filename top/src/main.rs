@@ -21,10 +21,7 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use clap::Parser;
 use iceoryx2::prelude::*;
-use ipc_types::services::{
-    ALPHA_QOS, EPISODE_SUMMARY_QOS, HEARTBEAT_QOS, TELEMETRY_QOS, open_alpha, open_episode_summary,
-    open_heartbeat, open_telemetry,
-};
+use ipc_types::services::{ALPHA, EPISODE_SUMMARY, FULL_BUFFER, HEARTBEAT, TELEMETRY};
 use ipc_types::{Inbox, ServiceNames};
 use ratatui::crossterm::event::{self, Event, KeyCode, KeyModifiers};
 
@@ -75,44 +72,11 @@ struct Inboxes {
 
 impl Inboxes {
     fn open(node: &Node<ipc::Service>, names: &ServiceNames) -> anyhow::Result<Inboxes> {
-        let e = |s: String| {
-            move |err: iceoryx2::port::subscriber::SubscriberCreateError| {
-                anyhow::anyhow!("cannot subscribe to {s}: {err:?}")
-            }
-        };
         Ok(Inboxes {
-            telemetry: Inbox::new(
-                open_telemetry(node, names)?
-                    .subscriber_builder()
-                    .buffer_size(TELEMETRY_QOS.max_buffer)
-                    .create()
-                    .map_err(e(names.telemetry()))?,
-                names.telemetry(),
-            ),
-            heartbeat: Inbox::new(
-                open_heartbeat(node, names)?
-                    .subscriber_builder()
-                    .buffer_size(HEARTBEAT_QOS.max_buffer)
-                    .create()
-                    .map_err(e(names.heartbeat()))?,
-                names.heartbeat(),
-            ),
-            summary: Inbox::new(
-                open_episode_summary(node, names)?
-                    .subscriber_builder()
-                    .buffer_size(EPISODE_SUMMARY_QOS.max_buffer)
-                    .create()
-                    .map_err(e(names.episode_summary()))?,
-                names.episode_summary(),
-            ),
-            alpha: Inbox::new(
-                open_alpha(node, names)?
-                    .subscriber_builder()
-                    .buffer_size(ALPHA_QOS.max_buffer)
-                    .create()
-                    .map_err(e(names.alpha()))?,
-                names.alpha(),
-            ),
+            telemetry: TELEMETRY.inbox(node, names, FULL_BUFFER)?,
+            heartbeat: HEARTBEAT.inbox(node, names, FULL_BUFFER)?,
+            summary: EPISODE_SUMMARY.inbox(node, names, FULL_BUFFER)?,
+            alpha: ALPHA.inbox(node, names, FULL_BUFFER)?,
         })
     }
 

@@ -96,38 +96,49 @@ impl Default for ControllerArgs {
 }
 
 impl ControllerArgs {
-    /// The command line that gives back these settings when the controller parses it: every
-    /// setting spelled out as `--flag=value` (so that a value starting with `-`, a path such
-    /// as `-run`, is not read as a flag), numbers as Rust prints them (the shortest text that
-    /// reads back the same value). Paths must be UTF-8 (they are written with `Path::display`).
+    /// The command line that gives back these settings when the controller parses it: each
+    /// setting that differs from the controller's own default, as `--flag=value` (so that a
+    /// value starting with `-`, a path such as `-run`, is not read as a flag), numbers as Rust
+    /// prints them (the shortest text that reads back the same value). A setting left at its
+    /// default is not written, so a parent's `extra_args` may still give it (the launcher
+    /// refuses one that repeats a written flag). Paths must be UTF-8 (`Path::display`).
     pub fn to_argv(&self) -> Vec<String> {
+        let d = Self::default();
         let mut v: Vec<String> = Vec::new();
-        let mut put = |flag: &str, value: String| v.push(format!("--{flag}={value}"));
-        put("plant", self.plant.to_string());
-        put("scenario", self.scenario.to_string());
-        put("mode", self.mode.to_string());
-        put("speed", self.speed.to_string());
+        let mut put = |flag: &str, differs: bool, value: &dyn std::fmt::Display| {
+            if differs {
+                v.push(format!("--{flag}={value}"));
+            }
+        };
+        put("plant", self.plant != d.plant, &self.plant);
+        put("scenario", self.scenario != d.scenario, &self.scenario);
+        put("mode", self.mode != d.mode, &self.mode);
+        put("speed", self.speed != d.speed, &self.speed);
         if let Some(h) = self.hours {
-            put("hours", h.to_string());
+            put("hours", true, &h);
         }
-        put("seed", self.seed.to_string());
-        if let Some(d) = &self.checkpoint_dir {
-            put("checkpoint-dir", d.display().to_string());
+        put("seed", self.seed != d.seed, &self.seed);
+        if let Some(p) = &self.checkpoint_dir {
+            put("checkpoint-dir", true, &p.display());
         }
-        put("latency", self.latency.to_string());
+        put("latency", self.latency != d.latency, &self.latency);
         if let Some(w) = self.window_min {
-            put("window-min", w.to_string());
+            put("window-min", true, &w);
         }
         if let Some(c) = &self.config {
-            put("config", c.display().to_string());
+            put("config", true, &c.display());
         }
         if let Some(r) = &self.record {
-            put("record", r.display().to_string());
+            put("record", true, &r.display());
         }
         if let Some(a) = self.alpha_semantics {
-            put("alpha-semantics", a.to_string());
+            put("alpha-semantics", true, &a);
         }
-        put("record-every-s", self.record_every_s.to_string());
+        put(
+            "record-every-s",
+            self.record_every_s != d.record_every_s,
+            &self.record_every_s,
+        );
         v
     }
 }

@@ -33,3 +33,9 @@ pub use controller::ControllerArgs;
 pub use latency::LatencyModel;
 pub use supervisor::SupervisorArgs;
 pub use values::{AlphaSemantics, Backend, Mode, PlantKind, Scenario, Speed};
+
+/// The flag of an argv word: `--threads` for `--threads=2` or `--threads`; None for a value.
+pub fn flag_of(word: &str) -> Option<&str> {
+    word.starts_with("--")
+        .then(|| word.split_once('=').map_or(word, |(f, _)| f))
+}

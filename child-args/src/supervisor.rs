@@ -61,25 +61,35 @@ impl Default for SupervisorArgs {
 }
 
 impl SupervisorArgs {
-    /// The command line that gives back these settings when the supervisor parses it, as
-    /// `--flag=value` (see [`crate::ControllerArgs::to_argv`]); `--window-min` is left out when
-    /// `window_s` is set (the two exclude each other).
+    /// The command line that gives back these settings when the supervisor parses it: each
+    /// setting that differs from the supervisor's default, as `--flag=value` (see
+    /// [`crate::ControllerArgs::to_argv`]); `--window-min` is left out when `window_s` is set
+    /// (the two exclude each other).
     pub fn to_argv(&self) -> Vec<String> {
+        let d = Self::default();
         let mut v: Vec<String> = Vec::new();
-        let mut put = |flag: &str, value: String| v.push(format!("--{flag}={value}"));
-        put("backend", self.backend.to_string());
+        let mut put = |flag: &str, differs: bool, value: &dyn std::fmt::Display| {
+            if differs {
+                v.push(format!("--{flag}={value}"));
+            }
+        };
+        put("backend", self.backend != d.backend, &self.backend);
         match self.window_s {
-            Some(s) => put("window-s", s.to_string()),
-            None => put("window-min", self.window_min.to_string()),
+            Some(s) => put("window-s", true, &s),
+            None => put(
+                "window-min",
+                self.window_min != d.window_min,
+                &self.window_min,
+            ),
         }
         if let Some(r) = self.recover_within_s {
-            put("recover-within-s", r.to_string());
+            put("recover-within-s", true, &r);
         }
         if let Some(m) = &self.model {
-            put("model", m.display().to_string());
+            put("model", true, &m.display());
         }
-        put("threads", self.threads.to_string());
-        put("seed", self.seed.to_string());
+        put("threads", self.threads != d.threads, &self.threads);
+        put("seed", self.seed != d.seed, &self.seed);
         v
     }
 }

@@ -136,18 +136,22 @@ fn a_launcher_config_and_a_lab_run_of_the_same_settings_give_the_same_argv() {
         .unwrap()
         .to_argv();
     let from_launcher = cfg.controller.args();
-    for flag in ["plant", "scenario", "mode", "speed", "seed", "latency"] {
-        let of = |v: &[String]| {
-            v.iter()
-                .find(|x| x.starts_with(&format!("--{flag}=")))
-                .cloned()
-        };
+    let of = |v: &[String], flag: &str| {
+        v.iter()
+            .find(|x| x.starts_with(&format!("--{flag}=")))
+            .cloned()
+    };
+    // Settings away from the controller's defaults are written, in the same words by both.
+    for flag in ["scenario", "mode", "speed", "seed", "latency"] {
         assert!(
-            of(&from_lab).is_some(),
+            of(&from_lab, flag).is_some(),
             "--{flag} missing from {from_lab:?}"
         );
-        assert_eq!(of(&from_lab), of(&from_launcher), "--{flag}");
+        assert_eq!(of(&from_lab, flag), of(&from_launcher, flag), "--{flag}");
     }
+    // The simulator is the controller's default plant: neither writes it.
+    assert_eq!(of(&from_lab, "plant"), None);
+    assert_eq!(of(&from_launcher, "plant"), None);
     // And the settings themselves are the same values.
     let (l, c) = (
         lab::exec::controller_args(&agentic, None).unwrap(),

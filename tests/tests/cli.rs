@@ -469,3 +469,31 @@ fn an_experiment_records_how_it_was_made_and_its_out_is_not_overwritten_by_anoth
             .unwrap();
     assert_eq!(replaced["hours"], 0.25);
 }
+
+/// The command lines the launcher builds from each shipped config (its typed keys through
+/// `child-args`, then `extra_args`) are accepted by the children's own parsers: no flag
+/// repeated, none unknown (clap's refusals end with its "Usage:" line; a refusal for another
+/// reason, a missing sysfs tree or model on this machine, is not a parse error).
+#[test]
+fn the_shipped_configs_give_argvs_the_children_parse() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../launcher/config");
+    for name in ["sim.toml", "payload.toml", "jitter.toml"] {
+        let cfg = launcher::config::Config::load(&dir.join(name)).unwrap();
+        for (child, args) in [
+            ("rl-controller", cfg.controller.args()),
+            ("llm-supervisor", cfg.supervisor.args()),
+        ] {
+            let out = std::process::Command::new(bin(child))
+                .args(&args)
+                .arg("--check-config")
+                .current_dir(dir.join("../.."))
+                .output()
+                .unwrap();
+            let stderr = String::from_utf8_lossy(&out.stderr);
+            assert!(
+                !stderr.contains("Usage:"),
+                "{name}: {child} {args:?} refused by its parser:\n{stderr}"
+            );
+        }
+    }
+}

@@ -310,6 +310,11 @@ impl Config {
         };
         check_cpus("controller.cpus", &self.controller.cpus)?;
         check_placement("controller", &self.controller.placement())?;
+        check_extra_args(
+            "controller",
+            &self.controller.controller_args().to_argv(),
+            &self.controller.extra_args,
+        )?;
         check_binary(bin_dir, "rl-controller")?;
         if self.controller.plant == PlantKind::Sysfs {
             // The fail-safe writes under its sysfs root: the CPUs must exist in that tree (this
@@ -331,6 +336,11 @@ impl Config {
         if self.supervisor.enabled {
             check_cpus("supervisor.cpus", &self.supervisor.cpus)?;
             check_placement("supervisor", &self.supervisor.placement())?;
+            check_extra_args(
+                "supervisor",
+                &self.supervisor.supervisor_args().to_argv(),
+                &self.supervisor.extra_args,
+            )?;
             check_binary(bin_dir, "llm-supervisor")?;
             // The model file is the supervisor's to judge (`llm-supervisor --check-config`,
             // asked by `astrea run` after this check): one code path decides what loads.
@@ -369,6 +379,29 @@ fn invalid(field: impl Into<String>, message: &str) -> ConfigError {
     ConfigError::Invalid {
         field: field.into(),
         message: message.to_owned(),
+    }
+}
+
+/// Refuses `extra_args` that repeat a flag the launcher already writes from the table's typed
+/// keys (`written`): the child would refuse the repeated flag and never start.
+fn check_extra_args(table: &str, written: &[String], extra: &[String]) -> Result<(), ConfigError> {
+    let ours: Vec<&str> = written
+        .iter()
+        .filter_map(|w| child_args::flag_of(w))
+        .collect();
+    match extra
+        .iter()
+        .filter_map(|w| child_args::flag_of(w))
+        .find(|f| ours.contains(f))
+    {
+        Some(flag) => Err(invalid(
+            format!("{table}.extra_args"),
+            &format!(
+                "repeats {flag}, which the launcher already passes from the [{table}] keys: \
+                 set it there, or drop it from extra_args"
+            ),
+        )),
+        None => Ok(()),
     }
 }
 

@@ -220,42 +220,37 @@ fn every_accepted_spelling_reaches_the_child_as_the_value_it_means() {
     // The child gets the typed values, each spelled as it prints (the shortest form that
     // reads back the same value).
     let a = c.controller.args();
-    for flag in [
-        "--mode=auto",
-        "--scenario=ground",
-        "--speed=1",
-        "--latency=fixed:45",
-    ] {
+    for flag in ["--scenario=ground", "--latency=fixed:45"] {
         assert!(a.iter().any(|x| x == flag), "{flag} not in {a:?}");
     }
+    // Auto mode and real time are the controller's own defaults: not written.
+    assert!(
+        !a.iter()
+            .any(|x| x.starts_with("--mode") || x.starts_with("--speed")),
+        "{a:?}"
+    );
     let c = parse("[controller]\nspeed = \"max\"\n").unwrap();
     assert_eq!(c.controller.speed, Speed::Max);
     assert!(c.controller.args().iter().any(|x| x == "--speed=max"));
     // A TOML number is taken too.
     let c = parse("[controller]\nspeed = 20\n").unwrap();
     assert!(c.controller.args().iter().any(|x| x == "--speed=20"));
-    for backend in ["llama", "rules", "mock"] {
+    for backend in ["llama", "rules", "random"] {
         let c = parse(&format!("[supervisor]\nbackend = \"{backend}\"\n")).unwrap();
         assert_eq!(c.supervisor.args()[0], format!("--backend={backend}"));
     }
 }
 
-/// The defaults give the settings the launcher has always passed (the controller's own
-/// defaults for the rest), every one spelled out.
+/// The defaults give the settings the launcher has always passed; what equals the child's own
+/// default is not written.
 #[test]
-fn the_default_command_lines_carry_the_default_settings() {
+fn the_default_command_lines_carry_only_what_differs_from_the_childs_defaults() {
     let c = Config::default();
     assert_eq!(
         c.controller.args(),
         [
-            "--plant=sim",
-            "--scenario=iss",
             "--mode=supervised",
-            "--speed=1",
-            "--seed=0",
             "--checkpoint-dir=target/astrea-run/checkpoint",
-            "--latency=real",
-            "--record-every-s=60",
         ]
     );
     let model = ipc_types::paths::default_model().display().to_string();
@@ -265,8 +260,6 @@ fn the_default_command_lines_carry_the_default_settings() {
             "--backend=llama".to_owned(),
             "--window-min=15".to_owned(),
             format!("--model={model}"),
-            "--threads=1".to_owned(),
-            "--seed=0".to_owned(),
         ]
     );
 }
@@ -367,4 +360,29 @@ fn an_empty_cpu_list_is_refused_and_any_means_not_pinned() {
     let c = parse("[controller]\ncpus = \"any\"\n[supervisor]\ncpus = [1, 0]\n").unwrap();
     assert!(c.controller.cpus.is_empty());
     assert_eq!(c.supervisor.cpus, vec![1, 0]);
+}
+
+#[test]
+fn extra_args_that_repeat_a_written_flag_are_refused_with_the_table() {
+    let b = bins();
+    // A key left at the child's default is not written, so extra_args may still give it (the
+    // shipped payload config passes the supervisor `--threads 1` this way).
+    let ok = parse("[supervisor]\nextra_args = [\"--threads\", \"1\"]\n").unwrap();
+    assert!(ok.validate(&[0, 1], b.path()).is_ok());
+    let c =
+        parse("[controller]\nscenario = \"ground\"\nextra_args = [\"--scenario=iss\"]\n").unwrap();
+    let err = c.validate(&[0, 1], b.path()).unwrap_err();
+    assert_eq!(err.exit_code(), ipc_types::exit::USAGE);
+    let msg = err.to_string();
+    assert!(
+        msg.contains("controller.extra_args") && msg.contains("repeats --scenario"),
+        "{msg}"
+    );
+    let c =
+        parse("[supervisor]\nwindow_min = 90.0\nextra_args = [\"--window-min\", \"5\"]\n").unwrap();
+    let msg = c.validate(&[0, 1], b.path()).unwrap_err().to_string();
+    assert!(
+        msg.contains("supervisor.extra_args") && msg.contains("--window-min"),
+        "{msg}"
+    );
 }

@@ -165,6 +165,18 @@ pub fn run(args: &FamilyArgs) -> anyhow::Result<std::process::ExitCode> {
         .map(|d| Side::read(d))
         .collect::<anyhow::Result<Vec<_>>>()?;
     let rows = rows(&sides, &args.metric, &args.duration);
+    if rows.is_empty() {
+        return Err(ipc_types::exit::usage(format!(
+            "no paired test of {} over {} in these experiments (their durations: `24 h`, and \
+             `first 4 h` on the ground): nothing written",
+            args.metric,
+            if args.duration.is_empty() {
+                "any duration".to_owned()
+            } else {
+                args.duration.join(", ")
+            }
+        )));
+    }
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
     crate::collect::write_rows(&args.out.join("family.csv"), &rows)?;
@@ -191,11 +203,18 @@ mod tests {
         // Ground has two durations, the ISS one: three tests.
         let durations: Vec<&str> = rows.iter().map(|r| r.duration.as_str()).collect();
         assert_eq!(durations, ["first 4 h", "24 h", "24 h"]);
-        let ps: Vec<Option<f64>> = rows.iter().map(|r| r.t_p).collect();
-        assert_eq!(
-            rows.iter().map(|r| r.t_p_holm_family).collect::<Vec<_>>(),
-            paired::holm(&ps)
-        );
+        // Holm by hand over the three p-values (ground 4 h 0.040, ground 24 h 0.0093, ISS
+        // orbital 0.967): the smallest times 3, the next times 2 (0.080), the largest times 1
+        // but not below the one before.
+        let p: Vec<f64> = rows.iter().map(|r| r.t_p.unwrap()).collect();
+        let fam: Vec<f64> = rows.iter().map(|r| r.t_p_holm_family.unwrap()).collect();
+        assert!(p[1] < p[0] && p[0] < p[2], "{p:?}");
+        assert!((fam[1] - 3.0 * p[1]).abs() < 1e-12, "{fam:?}");
+        assert!((fam[0] - 2.0 * p[0]).abs() < 1e-12, "{fam:?}");
+        assert!((fam[2] - p[2].max(2.0 * p[0])).abs() < 1e-12, "{fam:?}");
+        // Across the family, the ground's 24 h test is adjusted less than in its own report of
+        // 8 tests: the family here is smaller.
+        assert!(fam[1] < rows[1].t_p_holm_report.unwrap());
         // Each report has 8 (ground) or 4 (ISS) t-tests of its own.
         assert_eq!(rows[0].report_tests, 8);
         assert_eq!(rows[2].report_tests, 4);
@@ -204,5 +223,26 @@ mod tests {
         assert!(metric_name("violation").is_err());
         let md = render(&rows, "violations", "Made by a test.");
         assert!(md.contains("across the 3 tests of this table"), "{md}");
+    }
+
+    #[test]
+    fn a_family_with_no_test_is_refused_and_writes_nothing() {
+        let out = tempfile::tempdir().unwrap().path().join("family");
+        let args = FamilyArgs {
+            dirs: vec![
+                std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+                    .join("../docs/results/v2/iss-short-llm"),
+            ],
+            metric: "violations".to_owned(),
+            duration: vec!["first 4 h".to_owned()],
+            out: out.clone(),
+        };
+        let e = run(&args).unwrap_err();
+        assert_eq!(ipc_types::exit::code_of(&e), ipc_types::exit::USAGE);
+        assert!(
+            format!("{e:#}").contains("no paired test of violations over first 4 h"),
+            "{e:#}"
+        );
+        assert!(!out.exists());
     }
 }

@@ -131,7 +131,8 @@ pub fn paired_stats(rows: &[PairedRow<'_>]) -> Vec<PairedStat> {
         .map(|(k, row)| {
             let d = row.diffs();
             let n = d.len();
-            let mean_of = |xs: &[f64]| (!xs.is_empty()).then(|| xs.iter().sum::<f64>() / n as f64);
+            let mean_of =
+                |xs: &[f64]| (!xs.is_empty()).then(|| xs.iter().sum::<f64>() / xs.len() as f64);
             let b: Vec<f64> = row.pairs.iter().map(|p| p.b).collect();
             let a: Vec<f64> = row.pairs.iter().map(|p| p.a).collect();
             let b_mean = mean_of(&b);

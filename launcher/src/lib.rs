@@ -18,3 +18,4 @@ pub mod notify;
 pub mod restart;
 pub mod round_trip;
 pub mod run;
+mod slot;

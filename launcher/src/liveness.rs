@@ -17,7 +17,7 @@ use std::time::Duration;
 
 use iceoryx2::prelude::*;
 use ipc_types::services::{FULL_BUFFER, HEARTBEAT, ServiceError};
-use ipc_types::{Heartbeat, Inbox, ProcessRole, ProcessState, ServiceNames};
+use ipc_types::{Heartbeat, Inbox, ProcessRole, ProcessState, ReceiveError, ServiceNames};
 
 /// Why a child is considered dead although its process exists.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -108,9 +108,9 @@ impl Heartbeats {
 
     /// Every beat received since the last call, as (role, pid, state); beats of another schema
     /// version (dropped and counted by the [`Inbox`]) or an unknown role are skipped.
-    pub fn drain(&mut self) -> Result<Vec<(ProcessRole, u32, Option<ProcessState>)>, String> {
+    pub fn drain(&mut self) -> Result<Vec<(ProcessRole, u32, Option<ProcessState>)>, ReceiveError> {
         let mut out = Vec::new();
-        while let Some(hb) = self.sub.receive().map_err(|e| e.to_string())? {
+        while let Some(hb) = self.sub.receive()? {
             if let Some(role) = hb.role() {
                 out.push((role, hb.pid, hb.state()));
             }

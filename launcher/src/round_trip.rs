@@ -2,10 +2,11 @@
 //! `llm-supervisor` processes over iceoryx2 (synthetic summaries, the mock supervisor), watched
 //! from the launcher: a quick check that the two processes talk on this machine.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
+use child_args::{Backend, SupervisorArgs};
 use iceoryx2::prelude::*;
 use ipc_types::services::{ALPHA, FULL_BUFFER, TELEMETRY, WATCH_BUFFER};
 use ipc_types::{ServiceNames, Telemetry};
@@ -38,42 +39,13 @@ pub fn run(cfg: &DemoConfig) -> anyhow::Result<()> {
         .context("cannot create the iceoryx2 node (is /dev/shm writable?)")?;
     let mut telemetry = TELEMETRY.inbox(&node, &names, WATCH_BUFFER)?;
     let mut decisions = ALPHA.inbox(&node, &names, FULL_BUFFER)?;
-
-    let common = |extra: &[&str]| -> Vec<String> {
-        let mut v = vec![
-            "--prefix".to_owned(),
-            prefix.clone(),
-            "--log-format".into(),
-            "json".into(),
-        ];
-        v.extend(extra.iter().map(|s| (*s).to_owned()));
-        v
-    };
-    let window = format!("{}", cfg.window_s);
     let sup_log = cfg.log_dir.join("llm-supervisor.log");
     let ctl_log = cfg.log_dir.join("rl-controller.log");
-    let supervisor = ManagedChild::spawn(
-        "llm-supervisor",
-        &sibling("llm-supervisor")?,
-        &common(&["--backend", "mock", "--window-s", &window]),
-        &sup_log,
-    )?;
-    let controller = ManagedChild::spawn(
-        "rl-controller",
-        &sibling("rl-controller")?,
-        &common(&["--skeleton"]),
-        &ctl_log,
-    )?;
-    println!(
-        "started llm-supervisor (pid {}) and rl-controller (pid {}) under prefix {prefix}",
-        supervisor.pid(),
-        controller.pid()
-    );
+    let mut children = spawn(cfg, &prefix, &ctl_log, &sup_log)?;
 
     let started = Instant::now();
     let mut last: Option<Telemetry> = None;
     let mut outcome = Ok(());
-    let mut children = [controller, supervisor];
     while node.wait(Duration::from_millis(50)).is_ok() {
         while let Some(d) = decisions.receive()? {
             println!(
@@ -90,36 +62,12 @@ pub fn run(cfg: &DemoConfig) -> anyhow::Result<()> {
         if last.is_some_and(|t| t.counters.alpha_accepted >= cfg.decisions) {
             break;
         }
-        if let Some((name, status)) = children.iter_mut().find_map(|c| {
-            c.try_wait()
-                .ok()
-                .flatten()
-                .map(|s| (c.name().to_owned(), s))
-        }) {
-            outcome = Err(anyhow::anyhow!(
-                "{name} exited early ({status}); see {}",
-                cfg.log_dir.display()
-            ));
-            break;
-        }
-        if started.elapsed() > cfg.timeout {
-            outcome = Err(anyhow::anyhow!(
-                "no {} applied decisions within {:?}; see the logs in {}",
-                cfg.decisions,
-                cfg.timeout,
-                cfg.log_dir.display()
-            ));
+        if let Err(e) = still_going(cfg, &mut children, started) {
+            outcome = Err(e);
             break;
         }
     }
-    for child in children {
-        let name = child.name().to_owned();
-        let (status, killed) = child.stop(Duration::from_secs(5))?;
-        println!(
-            "stopped {name}: {status}{}",
-            if killed { " (killed after 5 s)" } else { "" }
-        );
-    }
+    stop(children)?;
     outcome?;
     let Some(t) = last else {
         bail!("no telemetry received");
@@ -132,5 +80,89 @@ pub fn run(cfg: &DemoConfig) -> anyhow::Result<()> {
         t.alpha
     );
     println!("logs: {} and {}", ctl_log.display(), sup_log.display());
+    Ok(())
+}
+
+/// Starts the mock supervisor and the skeleton controller under `prefix`, the controller
+/// first in the returned pair (it stops first).
+fn spawn(
+    cfg: &DemoConfig,
+    prefix: &str,
+    ctl_log: &Path,
+    sup_log: &Path,
+) -> anyhow::Result<[ManagedChild; 2]> {
+    let common = |mut run: Vec<String>| -> Vec<String> {
+        let mut v = vec![
+            "--prefix".to_owned(),
+            prefix.to_owned(),
+            "--log-format".into(),
+            "json".into(),
+        ];
+        v.append(&mut run);
+        v
+    };
+    let mock = SupervisorArgs {
+        backend: Backend::Mock,
+        window_s: Some(cfg.window_s),
+        ..SupervisorArgs::default()
+    };
+    let supervisor = ManagedChild::spawn(
+        "llm-supervisor",
+        &sibling("llm-supervisor")?,
+        &common(mock.to_argv()),
+        sup_log,
+    )?;
+    let controller = ManagedChild::spawn(
+        "rl-controller",
+        &sibling("rl-controller")?,
+        &common(vec!["--skeleton".to_owned()]),
+        ctl_log,
+    )?;
+    println!(
+        "started llm-supervisor (pid {}) and rl-controller (pid {}) under prefix {prefix}",
+        supervisor.pid(),
+        controller.pid()
+    );
+    Ok([controller, supervisor])
+}
+
+/// An error if a child exited early or the demo ran out of time.
+fn still_going(
+    cfg: &DemoConfig,
+    children: &mut [ManagedChild],
+    started: Instant,
+) -> anyhow::Result<()> {
+    if let Some((name, status)) = children.iter_mut().find_map(|c| {
+        c.try_wait()
+            .ok()
+            .flatten()
+            .map(|s| (c.name().to_owned(), s))
+    }) {
+        bail!(
+            "{name} exited early ({status}); see {}",
+            cfg.log_dir.display()
+        );
+    }
+    if started.elapsed() > cfg.timeout {
+        bail!(
+            "no {} applied decisions within {:?}; see the logs in {}",
+            cfg.decisions,
+            cfg.timeout,
+            cfg.log_dir.display()
+        );
+    }
+    Ok(())
+}
+
+/// Stops every child (SIGTERM, 5 s, SIGKILL), saying how each ended.
+fn stop(children: [ManagedChild; 2]) -> anyhow::Result<()> {
+    for child in children {
+        let name = child.name().to_owned();
+        let (status, killed) = child.stop(Duration::from_secs(5))?;
+        println!(
+            "stopped {name}: {status}{}",
+            if killed { " (killed after 5 s)" } else { "" }
+        );
+    }
     Ok(())
 }

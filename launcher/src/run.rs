@@ -17,23 +17,21 @@
 //! [`EXIT_ERROR`], [`EXIT_CONFIG`] (also clap's for a bad command line), [`EXIT_UNAVAILABLE`].
 
 use std::path::{Path, PathBuf};
-use std::process::ExitStatus;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use iceoryx2::prelude::*;
-use ipc_types::{ProcessRole, ProcessState, ServiceNames};
-use std::os::unix::process::ExitStatusExt;
-use tracing::{error, info, warn};
+use ipc_types::{Inbox, ProcessRole, ServiceNames};
+use tracing::{info, warn};
 
 use crate::affinity;
-use crate::child::{ChildError, ManagedChild};
-use crate::config::{Config, ConfigError, Placement, PlantKind};
-use crate::failsafe;
-use crate::liveness::{Heartbeats, Silence, Watch};
+use crate::child::ChildError;
+use crate::config::{Config, ConfigError, PlantKind};
+use crate::liveness::Heartbeats;
 use crate::notify::Notifier;
-use crate::restart::{RestartTracker, secs};
+use crate::restart::secs;
+use crate::slot::{ChildSpec, Slot};
 
 /// Stopped on SIGTERM/SIGINT; every child stopped and reaped.
 pub const EXIT_OK: u8 = ipc_types::exit::OK;
@@ -113,28 +111,6 @@ impl RunError {
     }
 }
 
-/// One supervised child: how to start it, its current incarnation, its restart history.
-struct Slot {
-    name: &'static str,
-    role: ProcessRole,
-    program: PathBuf,
-    args: Vec<String>,
-    placement: Placement,
-    log: PathBuf,
-    /// Length of the log file when the current child started: what it wrote since.
-    log_from: u64,
-    child: Option<ManagedChild>,
-    watch: Option<Watch>,
-    started_at: Duration,
-    restart_at: Option<Duration>,
-    tracker: RestartTracker,
-    starts: u64,
-    /// Write the fail-safe state when this child dies.
-    failsafe: bool,
-    /// The current child has beaten `running` (or `busy`).
-    running: bool,
-}
-
 /// Loads the config and checks it against this machine, then asks each child to check the
 /// settings it will be given (`--check-config`); returns the config with the binaries'
 /// directory. Every error names the file and the key: parsing refuses unknown keys and every
@@ -153,19 +129,6 @@ fn load(config_path: &Path) -> Result<(Config, PathBuf), RunError> {
         check_child(&child, config_path)?;
     }
     Ok((cfg, bin_dir))
-}
-
-/// A child as the config describes it: what to run and where.
-struct ChildSpec {
-    name: &'static str,
-    /// The config table that configures it.
-    table: &'static str,
-    role: ProcessRole,
-    program: PathBuf,
-    args: Vec<String>,
-    placement: Placement,
-    log: PathBuf,
-    failsafe: bool,
 }
 
 /// The children the config starts, with their command lines as spawned.
@@ -257,51 +220,13 @@ pub fn run(config_path: &Path) -> Result<u8, RunError> {
         path: cfg.log_dir.clone(),
         source,
     })?;
-
     // Stale resources of processes killed before this start (a previous launcher's children).
     let cleaned = ipc_types::services::clean_dead_nodes();
-    let node = NodeBuilder::new().create::<ipc::Service>().map_err(|e| {
-        RunError::Ipc(format!(
-            "cannot create a node (is /dev/shm writable?): {e:?}"
-        ))
-    })?;
-    let mut heartbeats =
-        Heartbeats::new(&node, &names).map_err(|e| RunError::Ipc(e.to_string()))?;
-    let mut telemetry = ipc_types::services::TELEMETRY
-        .inbox(&node, &names, ipc_types::services::WATCH_BUFFER)
-        .map_err(|e| RunError::Ipc(e.to_string()))?;
-    let mut seen = Seen::default();
-    // Registered after iceoryx2's own handler, which its first `wait` installs (replacing any
-    // handler before it: a SIGINT was then seen only by iceoryx2 and logged as SIGTERM), so
-    // that the two are chained and each signal sets its own flag. A signal before this point
-    // is a request to stop, of unknown kind: it reads as SIGTERM.
-    let early = node.wait(Duration::ZERO).is_err();
-    let term = Arc::new(AtomicBool::new(early));
-    let int = Arc::new(AtomicBool::new(false));
-    signal_hook::flag::register(signal_hook::consts::SIGTERM, Arc::clone(&term))
-        .map_err(RunError::Signals)?;
-    signal_hook::flag::register(signal_hook::consts::SIGINT, Arc::clone(&int))
-        .map_err(RunError::Signals)?;
-
+    let mut ports = Ports::open(&names)?;
+    let stop = StopRequest::install(&ports.node)?;
     let mut slots: Vec<Slot> = children(&cfg, &bin_dir)
         .into_iter()
-        .map(|c| Slot {
-            name: c.name,
-            role: c.role,
-            program: c.program,
-            args: c.args,
-            placement: c.placement,
-            log: c.log,
-            log_from: 0,
-            child: None,
-            watch: None,
-            started_at: Duration::ZERO,
-            restart_at: Some(Duration::ZERO),
-            tracker: RestartTracker::new(cfg.restart.clone()),
-            starts: 0,
-            failsafe: c.failsafe,
-            running: false,
-        })
+        .map(|spec| Slot::new(spec, cfg.restart.clone()))
         .collect();
     info!(
         config = %config_path.display(),
@@ -313,68 +238,27 @@ pub fn run(config_path: &Path) -> Result<u8, RunError> {
     );
 
     let mut notifier = Notifier::from_env();
+    let mut seen = Seen::default();
     let origin = Instant::now();
     // iceoryx2's wait also ends on a termination request.
-    while node.wait(TICK).is_ok() {
-        if term.load(Ordering::Relaxed) || int.load(Ordering::Relaxed) {
-            break;
-        }
+    while ports.node.wait(TICK).is_ok() && !stop.requested() {
         let now = origin.elapsed();
-        match heartbeats.drain() {
-            Ok(beats) => {
-                for (role, pid, state) in beats {
-                    for s in slots.iter_mut().filter(|s| s.role == role) {
-                        if let Some(w) = s.watch.as_mut() {
-                            w.beat(pid, now);
-                        }
-                        let current = s.child.as_ref().is_some_and(|c| c.pid() == pid);
-                        if current
-                            && matches!(state, Some(ProcessState::Running | ProcessState::Busy))
-                        {
-                            s.running = true;
-                        }
-                    }
-                }
-            }
-            Err(e) => warn!(error = e, "cannot read heartbeats"),
-        }
-        // Ready once every child runs, or has failed its first start and waits for its restart
-        // (a supervisor without its model must not keep the controller's service "starting").
-        if slots
-            .iter()
-            .all(|s| s.running || (s.starts > 0 && s.child.is_none()))
-        {
+        ports.credit_heartbeats(&mut slots, now);
+        if slots.iter().all(Slot::is_settled) {
             notifier.ready();
         }
         notifier.tick(Instant::now());
-        while let Ok(Some(t)) = telemetry.receive() {
-            seen.observe(&t);
-        }
+        ports.observe_telemetry(&mut seen);
         for slot in &mut slots {
-            supervise(slot, now, &cfg)?;
+            slot.supervise(now, &cfg.failsafe)?;
         }
     }
-    let signal = if int.load(Ordering::Relaxed) {
-        "SIGINT"
-    } else {
-        "SIGTERM"
-    };
-    info!(signal, "stopping");
+    info!(signal = stop.signal(), "stopping");
     notifier.stopping();
     let grace = secs(cfg.shutdown.grace_s);
     // Controller first: it writes its checkpoint, and its last summaries reach the supervisor.
     for slot in &mut slots {
-        if let Some(child) = slot.child.take() {
-            let pid = child.pid();
-            let (status, killed) = child.stop(grace)?;
-            info!(
-                name = slot.name,
-                pid,
-                status = %status,
-                killed,
-                "child stopped"
-            );
-        }
+        slot.stop(grace)?;
     }
     let cleaned = ipc_types::services::clean_dead_nodes();
     info!(
@@ -386,6 +270,89 @@ pub fn run(config_path: &Path) -> Result<u8, RunError> {
         "launcher stopped"
     );
     Ok(EXIT_OK)
+}
+
+/// The launcher's node and what it receives: every child's heartbeats, the controller's
+/// telemetry.
+struct Ports {
+    node: Node<ipc::Service>,
+    heartbeats: Heartbeats,
+    telemetry: Inbox<ipc_types::Telemetry>,
+}
+
+impl Ports {
+    fn open(names: &ServiceNames) -> Result<Self, RunError> {
+        let node = NodeBuilder::new().create::<ipc::Service>().map_err(|e| {
+            RunError::Ipc(format!(
+                "cannot create a node (is /dev/shm writable?): {e:?}"
+            ))
+        })?;
+        let heartbeats = Heartbeats::new(&node, names).map_err(|e| RunError::Ipc(e.to_string()))?;
+        let telemetry = ipc_types::services::TELEMETRY
+            .inbox(&node, names, ipc_types::services::WATCH_BUFFER)
+            .map_err(|e| RunError::Ipc(e.to_string()))?;
+        Ok(Self {
+            node,
+            heartbeats,
+            telemetry,
+        })
+    }
+
+    /// Credits every heartbeat received since the last tick to the slot of its role.
+    fn credit_heartbeats(&mut self, slots: &mut [Slot], now: Duration) {
+        match self.heartbeats.drain() {
+            Ok(beats) => {
+                for (role, pid, state) in beats {
+                    for s in slots.iter_mut() {
+                        s.credit(role, pid, state, now);
+                    }
+                }
+            }
+            Err(e) => warn!(error = %e, "cannot read heartbeats"),
+        }
+    }
+
+    fn observe_telemetry(&mut self, seen: &mut Seen) {
+        while let Ok(Some(t)) = self.telemetry.receive() {
+            seen.observe(&t);
+        }
+    }
+}
+
+/// SIGTERM and SIGINT, each setting its own flag.
+struct StopRequest {
+    term: Arc<AtomicBool>,
+    int: Arc<AtomicBool>,
+}
+
+impl StopRequest {
+    /// Registered after iceoryx2's own handler, which its first `wait` installs (replacing any
+    /// handler before it: a SIGINT was then seen only by iceoryx2 and logged as SIGTERM), so
+    /// that the two are chained and each signal sets its own flag. A signal before this point
+    /// is a request to stop, of unknown kind: it reads as SIGTERM.
+    fn install(node: &Node<ipc::Service>) -> Result<Self, RunError> {
+        let early = node.wait(Duration::ZERO).is_err();
+        let term = Arc::new(AtomicBool::new(early));
+        let int = Arc::new(AtomicBool::new(false));
+        signal_hook::flag::register(signal_hook::consts::SIGTERM, Arc::clone(&term))
+            .map_err(RunError::Signals)?;
+        signal_hook::flag::register(signal_hook::consts::SIGINT, Arc::clone(&int))
+            .map_err(RunError::Signals)?;
+        Ok(Self { term, int })
+    }
+
+    fn requested(&self) -> bool {
+        self.term.load(Ordering::Relaxed) || self.int.load(Ordering::Relaxed)
+    }
+
+    /// The signal that asked to stop, for the log.
+    fn signal(&self) -> &'static str {
+        if self.int.load(Ordering::Relaxed) {
+            "SIGINT"
+        } else {
+            "SIGTERM"
+        }
+    }
 }
 
 /// What the launcher saw of the controller's telemetry, over all its incarnations (for the
@@ -409,167 +376,6 @@ impl Seen {
         }
         self.deadline_overruns = t.counters.deadline_overruns;
     }
-}
-
-/// One tick for one child: reap or kill it if dead, restart it when due.
-fn supervise(slot: &mut Slot, now: Duration, cfg: &Config) -> Result<(), RunError> {
-    if let Some(child) = slot.child.as_mut() {
-        let exited = child.try_wait()?;
-        let silence = match exited {
-            Some(_) => None,
-            None => slot.watch.as_ref().and_then(|w| w.verdict(now)),
-        };
-        let status = match (exited, silence) {
-            (Some(status), _) => Some(status),
-            (None, Some(silence)) => {
-                let (silent_s, never) = match silence {
-                    Silence::NeverBeat { waited } => (waited.as_secs_f64(), true),
-                    Silence::Stopped { silent } => (silent.as_secs_f64(), false),
-                };
-                warn!(
-                    name = slot.name,
-                    pid = child.pid(),
-                    silent_s,
-                    never_beat = never,
-                    "heartbeat lost"
-                );
-                match slot.child.take() {
-                    Some(c) => Some(c.kill()?),
-                    None => None,
-                }
-            }
-            (None, None) => None,
-        };
-        if let Some(status) = status {
-            let pid = slot.watch.as_ref().map_or(0, Watch::pid);
-            slot.child = None;
-            slot.watch = None;
-            on_death(slot, now, pid, status, cfg);
-        }
-    }
-    if slot.child.is_none() && slot.restart_at.is_some_and(|t| now >= t) {
-        slot.restart_at = None;
-        start(slot, now);
-    }
-    Ok(())
-}
-
-fn on_death(slot: &mut Slot, now: Duration, pid: u32, status: ExitStatus, cfg: &Config) {
-    let ran_for = now.saturating_sub(slot.started_at);
-    if status.success() {
-        info!(
-            name = slot.name,
-            pid,
-            status = %status,
-            code = status.code(),
-            ran_s = ran_for.as_secs_f64(),
-            "child exited"
-        );
-    } else {
-        // The reason is in the child's own words, at the end of what it wrote to its log.
-        let written = crate::child::read_from(&slot.log, slot.log_from);
-        let lines = crate::child::error_lines(&written, slot.name);
-        error!(
-            name = slot.name,
-            pid,
-            status = %status,
-            code = status.code(),
-            signal = status.signal(),
-            ran_s = ran_for.as_secs_f64(),
-            child_error = lines.join("; "),
-            log = %slot.log.display(),
-            "child exited"
-        );
-    }
-    if slot.failsafe {
-        let (done, errors) = failsafe::apply(&cfg.failsafe.sysfs_root, &cfg.failsafe.managed_cpus);
-        for e in &errors {
-            error!(error = %e, "fail-safe state not written");
-        }
-        info!(
-            cpus = ?done.iter().map(|c| c.cpu).collect::<Vec<_>>(),
-            set = ?done.iter().map(|c| c.set.to_string()).collect::<Vec<_>>(),
-            errors = errors.len(),
-            "failsafe applied"
-        );
-    }
-    // The child is reaped: its node can now be recognised as dead and removed.
-    let cleaned = ipc_types::services::clean_dead_nodes();
-    let d = slot.tracker.on_death(now, ran_for, status.code());
-    info!(
-        name = slot.name,
-        delay_s = d.delay.as_secs_f64(),
-        reason = d.reason.name(),
-        restarts_in_period = d.restarts_in_period,
-        stale_nodes_cleaned = cleaned,
-        "restart scheduled"
-    );
-    slot.restart_at = Some(now + d.delay);
-}
-
-fn start(slot: &mut Slot, now: Duration) {
-    let placement = slot.placement.clone();
-    slot.log_from = std::fs::metadata(&slot.log).map_or(0, |m| m.len());
-    let spawned = ManagedChild::spawn_with(
-        slot.name,
-        &slot.program,
-        &slot.args,
-        &slot.log,
-        true,
-        |cmd| {
-            cmd.envs(&placement.env);
-            affinity::apply_on_exec(cmd, &placement);
-        },
-    );
-    slot.started_at = now;
-    slot.starts += 1;
-    match spawned {
-        Ok(child) => {
-            let pid = child.pid();
-            let (applied, warnings) = affinity::check(pid, &placement);
-            info!(
-                name = slot.name,
-                pid,
-                start = slot.starts,
-                cpus = applied.as_ref().map(|a| cpu_list(&a.cpus)),
-                nice = applied.as_ref().map(|a| a.nice),
-                fifo = applied.as_ref().map(|a| a.fifo),
-                log = %slot.log.display(),
-                "child started"
-            );
-            for w in warnings {
-                warn!(name = slot.name, pid, warning = w, "placement not applied");
-            }
-            slot.watch = Some(Watch::new(
-                pid,
-                now,
-                secs(placement.heartbeat_timeout_s),
-                secs(placement.startup_timeout_s),
-            ));
-            slot.child = Some(child);
-            slot.running = false;
-        }
-        Err(e) => {
-            error!(name = slot.name, error = %e, "cannot start child");
-            let d = slot.tracker.on_death(now, Duration::ZERO, None);
-            info!(
-                name = slot.name,
-                delay_s = d.delay.as_secs_f64(),
-                reason = d.reason.name(),
-                restarts_in_period = d.restarts_in_period,
-                "restart scheduled"
-            );
-            slot.restart_at = Some(now + d.delay);
-        }
-    }
-}
-
-/// `[0, 1, 3]` as `"0,1,3"`, for logs.
-fn cpu_list(cpus: &[usize]) -> String {
-    cpus.iter()
-        .map(ToString::to_string)
-        .collect::<Vec<_>>()
-        .join(",")
 }
 
 #[cfg(test)]

@@ -177,8 +177,8 @@ pub struct Decision {
 /// One process as its heartbeats show it.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Process {
-    /// `starting`, `running`, `busy`, `stopping`.
-    pub state: String,
+    /// What its last beat said.
+    pub state: Shown,
     /// Its pid.
     pub pid: u32,
     /// Beats seen from it.
@@ -379,10 +379,7 @@ impl State {
 
     /// A heartbeat, at wall time `now_wall_s` (s since `astrea top` started).
     pub fn heartbeat(&mut self, h: &Heartbeat, now_wall_s: f64) {
-        let state = h.state().map_or_else(
-            || format!("state {}", h.state),
-            |s| state_name(s).to_owned(),
-        );
+        let state = h.state().map_or(Shown::Unknown(h.state), Shown::Known);
         let p = Process {
             state,
             pid: h.pid,
@@ -429,13 +426,44 @@ fn push<T>(q: &mut VecDeque<T>, x: T, cap: usize) {
     q.push_back(x);
 }
 
-/// A state's name as the protocol documents it.
-pub fn state_name(s: ProcessState) -> &'static str {
-    match s {
-        ProcessState::Starting => "starting",
-        ProcessState::Running => "running",
-        ProcessState::Busy => "busy",
-        ProcessState::Stopping => "stopping",
+/// A process state as a heartbeat carries it: one this build knows, or the code of one it
+/// does not (a newer protocol). Shown, and serialised, by the protocol's name (`running`) or
+/// as `state <code>`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Shown {
+    /// A state of this build's protocol.
+    Known(ProcessState),
+    /// An unknown state code.
+    Unknown(u32),
+}
+
+impl Shown {
+    /// Running or busy: the process is doing its work.
+    pub fn is_working(self) -> bool {
+        matches!(
+            self,
+            Self::Known(ProcessState::Running | ProcessState::Busy)
+        )
+    }
+}
+
+impl std::fmt::Display for Shown {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Known(state) => f.write_str(match state {
+                ProcessState::Starting => "starting",
+                ProcessState::Running => "running",
+                ProcessState::Busy => "busy",
+                ProcessState::Stopping => "stopping",
+            }),
+            Self::Unknown(code) => write!(f, "state {code}"),
+        }
+    }
+}
+
+impl Serialize for Shown {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        serializer.collect_str(self)
     }
 }
 
@@ -513,6 +541,22 @@ mod tests {
     }
 
     #[test]
+    fn a_state_code_this_build_does_not_know_is_shown_by_its_code_and_not_as_working() {
+        let mut s = State::new("p", 5.0, (0.01, 1.0), None);
+        let mut hb = Heartbeat::new(ProcessRole::Controller, ProcessState::Running, 1, 0.0, 1);
+        s.heartbeat(&hb, 0.0);
+        let running = s.snapshot(0.0).controller.unwrap().state;
+        assert!(running.is_working());
+        assert_eq!(serde_json::to_value(running).unwrap(), "running");
+        hb.state = 9;
+        s.heartbeat(&hb, 0.0);
+        let unknown = s.snapshot(0.0).controller.unwrap().state;
+        assert_eq!(unknown, Shown::Unknown(9));
+        assert!(!unknown.is_working());
+        assert_eq!(serde_json::to_value(unknown).unwrap(), "state 9");
+    }
+
+    #[test]
     fn heartbeats_age_and_go_stale_and_a_restart_clears_the_history() {
         let mut s = State::new("p", 5.0, (0.01, 1.0), None);
         s.heartbeat(
@@ -521,7 +565,7 @@ mod tests {
         );
         let sup = s.snapshot(12.0).supervisor.unwrap();
         assert_eq!(
-            (sup.state.as_str(), sup.pid, sup.seq, sup.stale),
+            (sup.state.to_string().as_str(), sup.pid, sup.seq, sup.stale),
             ("busy", std::process::id(), 7, false)
         );
         assert!((sup.age_s - 2.0).abs() < 1e-9);

@@ -19,7 +19,7 @@ fn process_span(name: &str, p: Option<&Process>) -> Vec<Span<'static>> {
         Some(p) => {
             let colour = if p.stale {
                 Color::Red
-            } else if p.state == "running" || p.state == "busy" {
+            } else if p.state.is_working() {
                 Color::Green
             } else {
                 Color::Yellow

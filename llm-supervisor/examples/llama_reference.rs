@@ -38,7 +38,7 @@ fn main() {
     let tg: usize = args.get(3).map_or(45, |s| s.parse().unwrap());
     let reps: usize = args.get(4).map_or(3, |s| s.parse().unwrap());
 
-    let backend = llm_supervisor::backend::llama::runtime().unwrap();
+    let backend = llm_supervisor::backend::llama_runtime::runtime().unwrap();
     let model =
         LlamaModel::load_from_file(backend, &model_path, &LlamaModelParams::default()).unwrap();
     let n_vocab = model.n_vocab();

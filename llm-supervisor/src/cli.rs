@@ -1,6 +1,6 @@
 //! Command line of `llm-supervisor`.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Duration;
 
@@ -12,6 +12,7 @@ use ipc_types::logging::LogFormat;
 
 use crate::backend::BackendError;
 use crate::backend::llama::{LlamaConfig, LlamaEngine};
+use crate::backend::llama_runtime::model_file_problem;
 use crate::backend::mock::{DEFAULT_SCRIPT, MockBackend};
 use crate::backend::random::RandomBackend;
 use crate::backend::rules::RulesBackend;
@@ -198,72 +199,104 @@ pub enum EvalBackend {
 /// Runs the command line.
 pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     ipc_types::logging::init(cli.log_format);
-    if let Some(Command::SelfTest {
-        model,
-        tokens,
-        threads,
-    }) = &cli.command
-    {
-        return match llama_check::generate_greedy(
+    match &cli.command {
+        Some(Command::SelfTest {
             model,
-            "The capital of France is",
-            *tokens,
-            *threads,
-        ) {
-            Ok(g) => {
-                println!(
-                    "llama.cpp ok: {} prompt tokens, {} generated: {:?}",
-                    g.prompt_tokens, g.generated_tokens, g.text
-                );
-                Ok(ExitCode::SUCCESS)
-            }
-            Err(e @ LlamaCheckError::Missing(_)) => Err(e).unavailable(),
-            Err(e) => Err(e.into()),
-        };
+            tokens,
+            threads,
+        }) => return self_test(model, *tokens, *threads),
+        Some(Command::Eval(args)) => return run_eval(args, &cli.llama, &cli.run),
+        None => {}
     }
-    if let Some(Command::Eval(args)) = &cli.command {
-        return run_eval(args, &cli.llama, &cli.run);
+    let cfg = supervisor_config(&cli)?;
+    let mock = mock_backend(&cli)?;
+    check_llama(&cli)?;
+    if cli.check_config {
+        println!("llm-supervisor: configuration ok");
+        return Ok(ExitCode::SUCCESS);
     }
-    let window_s = match cli.run.window_s {
-        Some(s) if !(s.is_finite() && s > 0.0) => {
-            return Err(exit::usage(format!(
-                "--window-s must be a positive number of seconds (got {s})"
-            )));
+    let worker = start_worker(&cli, mock)?;
+    match supervisor::run(&cfg, backend_name(cli.run.backend), worker) {
+        Ok(_) => Ok(ExitCode::SUCCESS),
+        Err(err) => Err(classify_run_error(err)),
+    }
+}
+
+/// `llm-supervisor self-test`: loads `model` and greedily generates `tokens` tokens.
+fn self_test(model: &Path, tokens: usize, threads: i32) -> anyhow::Result<ExitCode> {
+    match llama_check::generate_greedy(model, "The capital of France is", tokens, threads) {
+        Ok(g) => {
+            println!(
+                "llama.cpp ok: {} prompt tokens, {} generated: {:?}",
+                g.prompt_tokens, g.generated_tokens, g.text
+            );
+            Ok(ExitCode::SUCCESS)
         }
-        Some(s) => s,
-        None if !(cli.run.window_min.is_finite() && cli.run.window_min > 0.0) => {
-            return Err(exit::usage(format!(
-                "--window-min must be a positive number of minutes (got {})",
-                cli.run.window_min
-            )));
-        }
-        None => cli.run.window_min * 60.0,
-    };
+        Err(e @ LlamaCheckError::Missing(_)) => Err(e).unavailable(),
+        Err(e) => Err(e.into()),
+    }
+}
+
+/// The loop's settings from the command line: the window, the freshness bound after a restart
+/// and the service names, each checked (a bad one is a usage error).
+fn supervisor_config(cli: &Cli) -> anyhow::Result<SupervisorConfig> {
+    let window_s = window_s(&cli.run)?;
     let recover_within_s = cli.run.recover_within_s.unwrap_or(window_s / 2.0);
     if !(recover_within_s.is_finite() && recover_within_s >= 0.0) {
         return Err(exit::usage(format!(
             "--recover-within-s must be a number of seconds >= 0 (got {recover_within_s})"
         )));
     }
-    let names = ServiceNames::new(&cli.prefix).usage()?;
-    let mock = match &cli.mock_file {
-        Some(path) => MockBackend::from_file(path).usage()?,
-        None => MockBackend::parse(&cli.mock_script).usage()?,
-    };
+    Ok(SupervisorConfig {
+        names: ServiceNames::new(&cli.prefix).usage()?,
+        window_s,
+        recover_within_s,
+        period: Duration::from_millis(cli.period_ms),
+        exit_after_decisions: cli.exit_after_decisions,
+        startup_wait: Duration::from_millis(100),
+    })
+}
+
+/// The window length, s: `--window-s`, else `--window-min` in seconds; positive.
+fn window_s(run: &SupervisorArgs) -> anyhow::Result<f64> {
+    match run.window_s {
+        Some(s) if !(s.is_finite() && s > 0.0) => Err(exit::usage(format!(
+            "--window-s must be a positive number of seconds (got {s})"
+        ))),
+        Some(s) => Ok(s),
+        None if !(run.window_min.is_finite() && run.window_min > 0.0) => Err(exit::usage(format!(
+            "--window-min must be a positive number of minutes (got {})",
+            run.window_min
+        ))),
+        None => Ok(run.window_min * 60.0),
+    }
+}
+
+/// The mock script, parsed whatever the backend, so that a bad one is refused in every run.
+fn mock_backend(cli: &Cli) -> anyhow::Result<MockBackend> {
+    match &cli.mock_file {
+        Some(path) => MockBackend::from_file(path).usage(),
+        None => MockBackend::parse(&cli.mock_script).usage(),
+    }
+}
+
+/// For the llama backend, the model file's presence and GGUF header (unavailable otherwise)
+/// and the prompts (a usage error otherwise); nothing is loaded.
+fn check_llama(cli: &Cli) -> anyhow::Result<()> {
     if cli.run.backend == BackendKind::Llama {
-        if let Some(problem) = llama_check::model_file_problem(&model_of(&cli.run)) {
+        if let Some(problem) = model_file_problem(&model_of(&cli.run)) {
             return Err(exit::unavailable(problem));
         }
         PromptSet::new(cli.llama.prompt_version).usage()?;
     }
-    if cli.check_config {
-        println!("llm-supervisor: configuration ok");
-        return Ok(ExitCode::SUCCESS);
-    }
-    let worker = match cli.run.backend {
+    Ok(())
+}
+
+/// Starts the worker thread that builds the chosen backend and then serves it.
+fn start_worker(cli: &Cli, mock: MockBackend) -> Result<DecisionWorker, WorkerError> {
+    match cli.run.backend {
         BackendKind::Mock => {
-            let m = mock;
-            let mut m = m.with_delay(Duration::from_millis(cli.mock_delay_ms));
+            let mut m = mock.with_delay(Duration::from_millis(cli.mock_delay_ms));
             let load = Duration::from_millis(cli.mock_load_ms);
             DecisionWorker::start(move |serve| {
                 std::thread::sleep(load);
@@ -297,30 +330,27 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 Ok(())
             })
         }
-    };
-    let worker = worker?;
-    let cfg = SupervisorConfig {
-        names,
-        window_s,
-        recover_within_s,
-        period: Duration::from_millis(cli.period_ms),
-        exit_after_decisions: cli.exit_after_decisions,
-        startup_wait: Duration::from_millis(100),
-    };
-    let name = match cli.run.backend {
+    }
+}
+
+/// The backend's name in the logs.
+fn backend_name(kind: BackendKind) -> &'static str {
+    match kind {
         BackendKind::Mock => "mock",
         BackendKind::Rules => "rules",
         BackendKind::Llama => "llama",
         BackendKind::Random => "random",
-    };
-    match supervisor::run(&cfg, name, worker) {
-        Ok(_) => Ok(ExitCode::SUCCESS),
-        Err(err) => match err.downcast_ref::<WorkerError>() {
-            Some(WorkerError::Init(BackendError::ModelUnavailable(_))) => {
-                Err(exit::classified(exit::ExitClass::Unavailable, err))
-            }
-            _ => Err(err),
-        },
+    }
+}
+
+/// A model that turned out unavailable while loading exits as unavailable; any other failure
+/// of the loop as it is.
+fn classify_run_error(err: anyhow::Error) -> anyhow::Error {
+    match err.downcast_ref::<WorkerError>() {
+        Some(WorkerError::Init(BackendError::ModelUnavailable(_))) => {
+            exit::classified(exit::ExitClass::Unavailable, err)
+        }
+        _ => err,
     }
 }
 

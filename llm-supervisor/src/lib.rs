@@ -17,6 +17,7 @@ pub mod cli;
 pub mod eval;
 pub mod grammar;
 pub mod llama_check;
+pub mod ports;
 pub mod prompt;
 pub mod schedule;
 pub mod supervisor;

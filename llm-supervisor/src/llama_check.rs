@@ -10,30 +10,7 @@ use llama_cpp_2::model::LlamaModel;
 use llama_cpp_2::model::params::LlamaModelParams;
 use llama_cpp_2::sampling::LlamaSampler;
 
-/// What is wrong with a model path before llama.cpp sees it: missing, a directory, unreadable,
-/// or not a GGUF file (its first four bytes are not `GGUF`). None when it looks like a model.
-pub fn model_file_problem(path: &Path) -> Option<String> {
-    use std::io::Read as _;
-    let p = path.display();
-    if path.is_dir() {
-        return Some(format!(
-            "model path {p} is a directory, not a GGUF file: give the .gguf file itself (--model PATH)"
-        ));
-    }
-    if !path.exists() {
-        return Some(format!(
-            "model file {p} does not exist; run scripts/bootstrap to fetch SmolLM2, or give --model PATH"
-        ));
-    }
-    let mut magic = [0u8; 4];
-    match std::fs::File::open(path).and_then(|mut f| f.read_exact(&mut magic)) {
-        Err(e) => Some(format!("cannot load {p}: cannot read it ({e})")),
-        Ok(()) if &magic != b"GGUF" => Some(format!(
-            "cannot load {p}: it is not a GGUF file (it does not start with \"GGUF\"); is it a complete .gguf model?"
-        )),
-        Ok(()) => None,
-    }
-}
+use crate::backend::llama_runtime::{model_file_problem, runtime};
 
 /// Why the check failed.
 #[derive(Debug, thiserror::Error)]
@@ -71,7 +48,7 @@ pub fn generate_greedy(
     if let Some(problem) = model_file_problem(model_path) {
         return Err(LlamaCheckError::Missing(problem));
     }
-    let backend = crate::backend::llama::runtime().map_err(llama("backend init"))?;
+    let backend = runtime().map_err(llama("backend init"))?;
     let model = LlamaModel::load_from_file(backend, model_path, &LlamaModelParams::default())
         .map_err(llama("loading the model"))?;
     let params = LlamaContextParams::default()

@@ -12,17 +12,15 @@
 //! take seconds), the main thread already beats, with state `Starting`; a signal then stops the
 //! process without waiting for the load.
 
+use std::ops::ControlFlow;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use iceoryx2::prelude::*;
-use ipc_types::services::{
-    ALPHA, EPISODE_SUMMARY, FULL_BUFFER, HEARTBEAT, TELEMETRY, WATCH_BUFFER,
-};
 use ipc_types::termination::Termination;
-use ipc_types::{AlphaDecision, HeartbeatPublisher, ProcessRole, ProcessState, ServiceNames};
+use ipc_types::{AlphaDecision, ProcessRole, ProcessState, ServiceNames};
 use tracing::{info, warn};
 
+use crate::ports::{StartupPorts, SupervisorPorts};
 use crate::schedule::{Closed, Schedule, is_late};
 use crate::window::Offer;
 use crate::worker::{DecisionWorker, Finished};
@@ -76,84 +74,129 @@ pub fn run(
     backend: &str,
     mut worker: DecisionWorker,
 ) -> anyhow::Result<SupervisorReport> {
-    let node = NodeBuilder::new()
-        .name(&"llm-supervisor".try_into().context("node name")?)
-        .create::<ipc::Service>()
-        .context("cannot create the iceoryx2 node (is /dev/shm writable?)")?;
-    let names = &cfg.names;
-    let mut heartbeat = HeartbeatPublisher::new(&node, names, ProcessRole::Supervisor)?;
+    let mut startup = StartupPorts::open(&cfg.names)?;
     // Before the model loads: a SIGTERM during the load must not be lost to a later SIGCONT.
-    let stop = Termination::register(&node).context("installing the SIGTERM handler")?;
-    if !wait_for_backend(
-        &node,
-        &stop,
-        &mut heartbeat,
-        &mut worker,
-        backend,
-        cfg.period,
-    )? {
-        let _ = heartbeat.beat(ProcessState::Stopping, 0.0);
+    let stop = Termination::register(&startup.node).context("installing the SIGTERM handler")?;
+    if !wait_for_backend(&mut startup, &stop, &mut worker, backend, cfg.period)? {
+        let _ = startup.heartbeat.beat(ProcessState::Stopping, 0.0);
         info!(backend, "supervisor stopped while its backend was loading");
         return Ok(SupervisorReport::default());
     }
-    // The ports are opened once the backend is ready, so a restarted supervisor receives the
-    // summary history at that moment, as if it had loaded instantly (a summary buffer filling
-    // during a long load would drop the oldest).
-    let mut summary_sub = EPISODE_SUMMARY.inbox(&node, names, FULL_BUFFER)?;
-    let mut alpha_sub = ALPHA.inbox(&node, names, FULL_BUFFER)?;
-    let alpha_pub = ALPHA.publisher(&node, names)?;
-    let mut telemetry_sub = TELEMETRY.inbox(&node, names, WATCH_BUFFER)?;
-    let mut heartbeat_sub = HEARTBEAT.inbox(&node, names, FULL_BUFFER)?;
+    // The ports are opened once the backend is ready (see crate::ports).
+    let ports = startup.open_rest(&cfg.names)?;
     info!(
-        prefix = names.prefix(),
+        prefix = cfg.names.prefix(),
         backend,
         window_s = cfg.window_s,
         "supervisor started"
     );
+    let mut supervisor = Supervisor::new(cfg, ports, worker);
+    while stop.wait(&supervisor.ports.node, cfg.period) {
+        if supervisor.step()?.is_break() {
+            break;
+        }
+    }
+    Ok(supervisor.shut_down())
+}
 
-    let mut sched = Schedule::new(cfg.window_s).with_freshness(cfg.recover_within_s);
-    let mut report = SupervisorReport::default();
-    let started = Instant::now();
-    // Mission time at which the job in flight was asked.
-    let mut asked_at_s = 0.0_f64;
+/// The loop's state between two periods.
+struct Supervisor<'c> {
+    cfg: &'c SupervisorConfig,
+    ports: SupervisorPorts,
+    worker: DecisionWorker,
+    sched: Schedule,
+    report: SupervisorReport,
+    started: Instant,
+    /// Mission time at which the job in flight was asked.
+    asked_at_s: f64,
+}
 
-    'outer: while stop.wait(&node, cfg.period) {
-        let state = if worker.busy() {
+impl<'c> Supervisor<'c> {
+    fn new(cfg: &'c SupervisorConfig, ports: SupervisorPorts, worker: DecisionWorker) -> Self {
+        Self {
+            cfg,
+            ports,
+            worker,
+            sched: Schedule::new(cfg.window_s).with_freshness(cfg.recover_within_s),
+            report: SupervisorReport::default(),
+            started: Instant::now(),
+            asked_at_s: 0.0,
+        }
+    }
+
+    /// One period: beat, follow the clocks, take the summaries, publish a finished answer and
+    /// ask the next window. Breaks once `exit_after_decisions` decisions are published.
+    fn step(&mut self) -> anyhow::Result<ControlFlow<()>> {
+        self.beat();
+        // Clocks first, so that a summary published before a clock sample is always seen
+        // before that sample closes its window.
+        self.follow_clocks()?;
+        if !self.settled() {
+            return Ok(ControlFlow::Continue(()));
+        }
+        self.take_summaries()?;
+        log_closed(&self.sched.tick());
+        if self.publish_finished()?.is_break() {
+            return Ok(ControlFlow::Break(()));
+        }
+        self.ask_next()?;
+        Ok(ControlFlow::Continue(()))
+    }
+
+    /// Beats `Busy` while the model answers, `Running` otherwise.
+    fn beat(&mut self) {
+        let state = if self.worker.busy() {
             ProcessState::Busy
         } else {
             ProcessState::Running
         };
-        let _ = heartbeat.beat(state, sched.now_s());
+        let _ = self.ports.heartbeat.beat(state, self.sched.now_s());
+    }
 
-        // Clocks first, so that a summary published before a clock sample is always seen
-        // before that sample closes its window.
-        while let Some(t) = telemetry_sub.receive()? {
-            sched.observe_time(t.mission_time_s);
+    /// Drains the controller's mission time (telemetry, its heartbeats) and the decisions
+    /// already on `<prefix>/alpha`.
+    fn follow_clocks(&mut self) -> anyhow::Result<()> {
+        let ports = &mut self.ports;
+        while let Some(t) = ports.telemetry.receive()? {
+            self.sched.observe_time(t.mission_time_s);
         }
-        while let Some(hb) = heartbeat_sub.receive()? {
+        while let Some(hb) = ports.heartbeats.receive()? {
             if hb.role() == Some(ProcessRole::Controller) {
-                sched.observe_time(hb.mission_time_s);
+                self.sched.observe_time(hb.mission_time_s);
             }
         }
-        while let Some(d) = alpha_sub.receive()? {
-            sched.observe_decision(d.window_id);
+        while let Some(d) = ports.decided.receive()? {
+            self.sched.observe_decision(d.window_id);
         }
-        if !sched.settled() {
-            if sched.start_s().is_none() && started.elapsed() < cfg.startup_wait {
-                continue;
-            }
-            sched.settle();
-            info!(
-                start_mission_time_s = sched.start_s(),
-                "start-up: windows that ended before this are not decided"
-            );
-        }
+        Ok(())
+    }
 
-        let dropped_before = summary_sub.wrong_schema();
-        while let Some(summary) = summary_sub.receive()? {
-            let (offer, closed) = sched.offer(summary);
+    /// Whether the start-up is settled; settles it once the controller's clock is known or
+    /// `startup_wait` has passed.
+    fn settled(&mut self) -> bool {
+        if self.sched.settled() {
+            return true;
+        }
+        if self.sched.start_s().is_none() && self.started.elapsed() < self.cfg.startup_wait {
+            return false;
+        }
+        self.sched.settle();
+        info!(
+            start_mission_time_s = self.sched.start_s(),
+            "start-up: windows that ended before this are not decided"
+        );
+        true
+    }
+
+    /// Drains `<prefix>/episode-summary` into the windows, logging what is dropped and what
+    /// closes.
+    fn take_summaries(&mut self) -> anyhow::Result<()> {
+        let summaries = &mut self.ports.summaries;
+        let dropped_before = summaries.wrong_schema();
+        while let Some(summary) = summaries.receive()? {
+            let (offer, closed) = self.sched.offer(summary);
             match offer {
-                Offer::Added | Offer::Closed(_) => report.summaries += 1,
+                Offer::Added | Offer::Closed(_) => self.report.summaries += 1,
                 Offer::Duplicate => {}
                 Offer::Late => warn!(
                     seq = summary.seq,
@@ -162,64 +205,137 @@ pub fn run(
                 Offer::WrongSchema(e) => warn!(
                     seq = summary.seq,
                     error = %e,
-                    dropped = sched.collector().wrong_schema,
+                    dropped = self.sched.collector().wrong_schema,
                     "summary dropped"
                 ),
             }
             log_closed(&closed);
         }
-        if summary_sub.wrong_schema() > dropped_before {
+        if summaries.wrong_schema() > dropped_before {
             warn!(
-                error = ?summary_sub.last_wrong_schema(),
-                dropped = summary_sub.wrong_schema(),
+                error = ?summaries.last_wrong_schema(),
+                dropped = summaries.wrong_schema(),
                 "summary of another schema version dropped"
             );
         }
-        log_closed(&sched.tick());
+        Ok(())
+    }
 
-        if let Some(finished) = worker.poll()? {
-            if let Some(d) = publish(&alpha_pub, finished, asked_at_s, &sched, cfg, &mut report)? {
-                sched.observe_decision(d.window_id);
-            }
-            if cfg
-                .exit_after_decisions
-                .is_some_and(|n| report.decisions >= n)
-            {
-                break 'outer;
-            }
+    /// Publishes the worker's answer if it has finished; breaks once `exit_after_decisions`
+    /// decisions are published.
+    fn publish_finished(&mut self) -> anyhow::Result<ControlFlow<()>> {
+        let Some(finished) = self.worker.poll()? else {
+            return Ok(ControlFlow::Continue(()));
+        };
+        if let Some(d) = self.publish(finished)? {
+            self.sched.observe_decision(d.window_id);
         }
-        if !worker.busy()
-            && let Some(window) = sched.take_queued()
+        if self
+            .cfg
+            .exit_after_decisions
+            .is_some_and(|n| self.report.decisions >= n)
         {
-            asked_at_s = sched.now_s().max(window.end_s);
+            return Ok(ControlFlow::Break(()));
+        }
+        Ok(ControlFlow::Continue(()))
+    }
+
+    /// Hands the queued window, if any, to the worker when it is idle.
+    fn ask_next(&mut self) -> anyhow::Result<()> {
+        if !self.worker.busy()
+            && let Some(window) = self.sched.take_queued()
+        {
+            self.asked_at_s = self.sched.now_s().max(window.end_s);
             info!(
                 window = window.window_id,
                 episodes = window.episodes,
-                asked_at_s,
+                asked_at_s = self.asked_at_s,
                 "window closed, asking the model"
             );
-            worker.submit(window)?;
+            self.worker.submit(window)?;
         }
+        Ok(())
     }
-    let _ = heartbeat.beat(ProcessState::Stopping, sched.now_s());
-    report.empty_windows = sched.counts.empty;
-    report.past_windows = sched.counts.past;
-    report.lost_windows = sched.counts.lost;
-    report.skipped_busy = sched.counts.skipped_busy;
-    report.wrong_schema = summary_sub.wrong_schema() + sched.collector().wrong_schema;
-    info!(
-        decisions = report.decisions,
-        late = report.late,
-        empty_windows = report.empty_windows,
-        failures = report.failures,
-        past_windows = report.past_windows,
-        lost_windows = report.lost_windows,
-        skipped_busy = report.skipped_busy,
-        duplicates = sched.collector().duplicates,
-        wrong_schema = report.wrong_schema,
-        "supervisor stopped"
-    );
-    Ok(report)
+
+    /// Beats `Stopping`, completes the report from the schedule's counts and logs it.
+    fn shut_down(mut self) -> SupervisorReport {
+        let sched = &self.sched;
+        let _ = self
+            .ports
+            .heartbeat
+            .beat(ProcessState::Stopping, sched.now_s());
+        let report = &mut self.report;
+        report.empty_windows = sched.counts.empty;
+        report.past_windows = sched.counts.past;
+        report.lost_windows = sched.counts.lost;
+        report.skipped_busy = sched.counts.skipped_busy;
+        report.wrong_schema = self.ports.summaries.wrong_schema() + sched.collector().wrong_schema;
+        info!(
+            decisions = report.decisions,
+            late = report.late,
+            empty_windows = report.empty_windows,
+            failures = report.failures,
+            past_windows = report.past_windows,
+            lost_windows = report.lost_windows,
+            skipped_busy = report.skipped_busy,
+            duplicates = sched.collector().duplicates,
+            wrong_schema = report.wrong_schema,
+            "supervisor stopped"
+        );
+        self.report
+    }
+
+    /// Stamps a finished answer and publishes it; returns the decision if there was one.
+    fn publish(&mut self, f: Finished) -> anyhow::Result<Option<AlphaDecision>> {
+        let (asked_at_s, report) = (self.asked_at_s, &mut self.report);
+        let w = &f.window;
+        let r = match f.result {
+            Ok(r) => r,
+            Err(e) => {
+                report.failures += 1;
+                warn!(window = w.window_id, error = %e, "no decision for this window");
+                return Ok(None);
+            }
+        };
+        let mut d = AlphaDecision::new(r.tool, r.alpha, w.window_id, asked_at_s)
+            .with_justification(&r.justification);
+        d.latency_s = f.elapsed.as_secs_f64();
+        d.prompt_tokens = r.prompt_tokens;
+        d.generated_tokens = r.generated_tokens;
+        d.prompt_tokens_per_s = r.prompt_tokens_per_s;
+        d.gen_tokens_per_s = r.gen_tokens_per_s;
+        let late = is_late(
+            asked_at_s,
+            self.sched.now_s(),
+            d.latency_s,
+            self.cfg.window_s,
+        );
+        if late {
+            d.flags |= AlphaDecision::FLAG_LATE;
+            report.late += 1;
+        }
+        self.ports
+            .alpha
+            .send_copy(d)
+            .context("publishing an α decision")?;
+        report.decisions += 1;
+        info!(
+            window = w.window_id,
+            episodes = w.episodes,
+            tool = r.tool.name(),
+            alpha = d.alpha,
+            latency_s = d.latency_s,
+            late,
+            prompt_tokens = r.prompt_tokens,
+            generated_tokens = r.generated_tokens,
+            forced_tokens = r.forced_tokens,
+            prompt_tps = r.prompt_tokens_per_s,
+            gen_tps = r.gen_tokens_per_s,
+            justification = r.justification,
+            "decision published"
+        );
+        Ok(Some(d))
+    }
 }
 
 /// While the worker builds its backend (loading a model, computing the cached prompt prefix),
@@ -228,9 +344,8 @@ pub fn run(
 /// like one stopped later. Returns `false` when a termination signal came first; the init's
 /// failure (e.g. [`crate::backend::BackendError::ModelUnavailable`]) is the error.
 fn wait_for_backend(
-    node: &Node<ipc::Service>,
+    startup: &mut StartupPorts,
     stop: &Termination,
-    heartbeat: &mut HeartbeatPublisher,
     worker: &mut DecisionWorker,
     backend: &str,
     period: Duration,
@@ -242,7 +357,7 @@ fn wait_for_backend(
     info!(backend, "backend loading");
     loop {
         // Mission time is not followed yet (the ports open after the load): 0.
-        let _ = heartbeat.beat(ProcessState::Starting, 0.0);
+        let _ = startup.heartbeat.beat(ProcessState::Starting, 0.0);
         if worker.wait_ready(period)? {
             info!(
                 backend,
@@ -251,7 +366,7 @@ fn wait_for_backend(
             );
             return Ok(true);
         }
-        if !stop.wait(node, Duration::ZERO) {
+        if !stop.wait(&startup.node, Duration::ZERO) {
             return Ok(false);
         }
     }
@@ -273,54 +388,4 @@ fn log_closed(events: &[Closed]) {
             Closed::Queued(_) => {}
         }
     }
-}
-
-/// Stamps a finished answer and publishes it; returns the decision if there was one.
-fn publish(
-    alpha_pub: &iceoryx2::port::publisher::Publisher<ipc::Service, AlphaDecision, ()>,
-    f: Finished,
-    asked_at_s: f64,
-    sched: &Schedule,
-    cfg: &SupervisorConfig,
-    report: &mut SupervisorReport,
-) -> anyhow::Result<Option<AlphaDecision>> {
-    let w = &f.window;
-    let r = match f.result {
-        Ok(r) => r,
-        Err(e) => {
-            report.failures += 1;
-            warn!(window = w.window_id, error = %e, "no decision for this window");
-            return Ok(None);
-        }
-    };
-    let mut d = AlphaDecision::new(r.tool, r.alpha, w.window_id, asked_at_s)
-        .with_justification(&r.justification);
-    d.latency_s = f.elapsed.as_secs_f64();
-    d.prompt_tokens = r.prompt_tokens;
-    d.generated_tokens = r.generated_tokens;
-    d.prompt_tokens_per_s = r.prompt_tokens_per_s;
-    d.gen_tokens_per_s = r.gen_tokens_per_s;
-    let late = is_late(asked_at_s, sched.now_s(), d.latency_s, cfg.window_s);
-    if late {
-        d.flags |= AlphaDecision::FLAG_LATE;
-        report.late += 1;
-    }
-    alpha_pub.send_copy(d).context("publishing an α decision")?;
-    report.decisions += 1;
-    info!(
-        window = w.window_id,
-        episodes = w.episodes,
-        tool = r.tool.name(),
-        alpha = d.alpha,
-        latency_s = d.latency_s,
-        late,
-        prompt_tokens = r.prompt_tokens,
-        generated_tokens = r.generated_tokens,
-        forced_tokens = r.forced_tokens,
-        prompt_tps = r.prompt_tokens_per_s,
-        gen_tps = r.gen_tokens_per_s,
-        justification = r.justification,
-        "decision published"
-    );
-    Ok(Some(d))
 }

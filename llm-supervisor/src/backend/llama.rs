@@ -18,12 +18,10 @@
 
 use std::num::NonZeroU32;
 use std::path::PathBuf;
-use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
 use llama_cpp_2::context::LlamaContext;
 use llama_cpp_2::context::params::LlamaContextParams;
-use llama_cpp_2::llama_backend::LlamaBackend;
 use llama_cpp_2::llama_batch::LlamaBatch;
 use llama_cpp_2::model::params::LlamaModelParams;
 use llama_cpp_2::model::{LlamaChatMessage, LlamaChatTemplate, LlamaModel};
@@ -33,6 +31,7 @@ use llama_cpp_2::token::data::LlamaTokenData;
 use llama_cpp_2::token::data_array::LlamaTokenDataArray;
 use tracing::{debug, info, warn};
 
+use super::llama_runtime::{model_file_problem, runtime};
 use super::{Backend, BackendError, Recommendation};
 use crate::grammar::ToolGrammar;
 use crate::prompt::PromptSet;
@@ -72,19 +71,6 @@ impl Default for LlamaConfig {
     }
 }
 
-/// llama.cpp's process-wide backend: initialised once, shared by every engine in the process.
-pub fn runtime() -> Result<&'static LlamaBackend, BackendError> {
-    static RUNTIME: OnceLock<Result<LlamaBackend, String>> = OnceLock::new();
-    RUNTIME
-        .get_or_init(|| {
-            // llama.cpp's logs go through tracing (quiet below warn, see ipc_types::logging).
-            llama_cpp_2::send_logs_to_tracing(llama_cpp_2::LogOptions::default());
-            LlamaBackend::init().map_err(|e| e.to_string())
-        })
-        .as_ref()
-        .map_err(|e| BackendError::Failed(format!("llama.cpp backend init: {e}")))
-}
-
 fn failed<E: std::fmt::Display>(what: &'static str) -> impl FnOnce(E) -> BackendError {
     move |e| BackendError::Failed(format!("{what}: {e}"))
 }
@@ -108,7 +94,7 @@ impl LlamaEngine {
     /// Loads the model. A missing or unloadable file is [`BackendError::ModelUnavailable`].
     pub fn load(cfg: LlamaConfig) -> Result<Self, BackendError> {
         let path = &cfg.model;
-        if let Some(problem) = crate::llama_check::model_file_problem(path) {
+        if let Some(problem) = model_file_problem(path) {
             return Err(BackendError::ModelUnavailable(problem));
         }
         let backend = runtime()?;
@@ -243,6 +229,35 @@ impl LlamaSession<'_> {
         w: &WindowStats,
         cached: bool,
     ) -> Result<(String, Recommendation), BackendError> {
+        let (prefix, suffix_tokens) = self.prompt(w, cached)?;
+        let mut timing = Timing::default();
+        let (idx, pos) = self.feed_prompt(&prefix, &suffix_tokens, cached, &mut timing)?;
+        let seed = self.engine.cfg.seed ^ (w.window_id as u32);
+        let text = self.generate(idx, pos, seed, &mut timing)?;
+        debug!(
+            window = w.window_id,
+            cached,
+            answer = text,
+            prompt_tokens = timing.prompt_tokens,
+            prompt_s = timing.prompt.as_secs_f64(),
+            sampled = timing.sampled,
+            sampling_s = timing.sampling.as_secs_f64(),
+            forced = timing.forced,
+            forced_s = timing.forced_time.as_secs_f64(),
+            rejected = timing.rejected,
+            "model answer"
+        );
+        let r = recommendation(&text, w.current_alpha, &timing)?;
+        Ok((text, r))
+    }
+
+    /// The prompt of window `w`: the prefix for its thermal limit (the configured one when the
+    /// window reports none), in the KV cache when `cached`, and the tokens after it.
+    fn prompt(
+        &mut self,
+        w: &WindowStats,
+        cached: bool,
+    ) -> Result<(Prefix, Vec<LlamaToken>), BackendError> {
         let limit_c = if w.limit_c.is_finite() {
             w.limit_c
         } else {
@@ -262,24 +277,34 @@ impl LlamaSession<'_> {
         let suffix = full.strip_prefix(prefix.text.as_str()).ok_or_else(|| {
             BackendError::Failed("the chat template does not start with its cached prefix".into())
         })?;
-        let vocab = self.engine.model.vocab();
-        let suffix_tokens = vocab.tokenize(suffix.as_bytes(), false, true);
-        let mut timing = Timing::default();
+        let suffix_tokens = self
+            .engine
+            .model
+            .vocab()
+            .tokenize(suffix.as_bytes(), false, true);
+        Ok((prefix, suffix_tokens))
+    }
+
+    /// Decodes the prompt: with `cached`, the KV cache trimmed back to the prefix and only the
+    /// suffix; otherwise the whole prompt from position 0 (which puts the prefix back in the KV
+    /// cache). Records the prompt's tokens and time; returns as [`LlamaSession::feed`].
+    fn feed_prompt(
+        &mut self,
+        prefix: &Prefix,
+        suffix_tokens: &[LlamaToken],
+        cached: bool,
+        timing: &mut Timing,
+    ) -> Result<(i32, usize), BackendError> {
         let started = Instant::now();
         let (idx, pos) = if cached {
             let n = u32::try_from(prefix.tokens.len()).map_err(failed("prefix length"))?;
             self.ctx
                 .clear_kv_cache_seq(Some(0), Some(n), None)
                 .map_err(failed("trimming the KV cache"))?;
-            self.feed(&suffix_tokens, prefix.tokens.len())?
+            self.feed(suffix_tokens, prefix.tokens.len())?
         } else {
             self.ctx.clear_kv_cache();
-            let all: Vec<LlamaToken> = prefix
-                .tokens
-                .iter()
-                .chain(&suffix_tokens)
-                .copied()
-                .collect();
+            let all: Vec<LlamaToken> = prefix.tokens.iter().chain(suffix_tokens).copied().collect();
             let r = self.feed(&all, 0)?;
             // The KV cache now holds the prefix again at 0..n.
             if let Some(p) = self.prefix.as_mut() {
@@ -294,40 +319,7 @@ impl LlamaSession<'_> {
             prefix.tokens.len() + suffix_tokens.len()
         })
         .unwrap_or(u32::MAX);
-        let seed = self.engine.cfg.seed ^ (w.window_id as u32);
-        let text = self.generate(idx, pos, seed, &mut timing)?;
-        debug!(
-            window = w.window_id,
-            cached,
-            answer = text,
-            prompt_tokens = timing.prompt_tokens,
-            prompt_s = timing.prompt.as_secs_f64(),
-            sampled = timing.sampled,
-            sampling_s = timing.sampling.as_secs_f64(),
-            forced = timing.forced,
-            forced_s = timing.forced_time.as_secs_f64(),
-            rejected = timing.rejected,
-            "model answer"
-        );
-        let a = parse_answer(&text, w.current_alpha).map_err(failed("the model's answer"))?;
-        let rate = |n: u32, d: Duration| {
-            if d.is_zero() {
-                0.0
-            } else {
-                (f64::from(n) / d.as_secs_f64()) as f32
-            }
-        };
-        let r = Recommendation {
-            tool: a.tool,
-            alpha: a.alpha,
-            justification: a.justification,
-            prompt_tokens: timing.prompt_tokens,
-            generated_tokens: timing.sampled,
-            forced_tokens: timing.forced,
-            prompt_tokens_per_s: rate(timing.prompt_tokens, timing.prompt),
-            gen_tokens_per_s: rate(timing.gen_steps, timing.sampling),
-        };
-        Ok((text, r))
+        Ok((idx, pos))
     }
 
     /// Renders the chat for `limit_c` twice and keeps the common beginning as the prefix
@@ -519,6 +511,33 @@ impl LlamaSession<'_> {
             .selected_token()
             .ok_or_else(|| BackendError::Failed("the grammar allows no token".into()))
     }
+}
+
+/// The recommendation in the model's answer `text` (`current_alpha` for keep), with the
+/// answer's token counts and rates.
+fn recommendation(
+    text: &str,
+    current_alpha: f64,
+    timing: &Timing,
+) -> Result<Recommendation, BackendError> {
+    let a = parse_answer(text, current_alpha).map_err(failed("the model's answer"))?;
+    let rate = |n: u32, d: Duration| {
+        if d.is_zero() {
+            0.0
+        } else {
+            (f64::from(n) / d.as_secs_f64()) as f32
+        }
+    };
+    Ok(Recommendation {
+        tool: a.tool,
+        alpha: a.alpha,
+        justification: a.justification,
+        prompt_tokens: timing.prompt_tokens,
+        generated_tokens: timing.sampled,
+        forced_tokens: timing.forced,
+        prompt_tokens_per_s: rate(timing.prompt_tokens, timing.prompt),
+        gen_tokens_per_s: rate(timing.gen_steps, timing.sampling),
+    })
 }
 
 /// On a rejected token, the grammar is first applied to this many likeliest candidates.

@@ -1,6 +1,8 @@
 //! Decision backends: given a closed window, recommend α through one of the five tools.
 //!
-//! - [`llama`]: a local GGUF model through llama.cpp, its answer forced by a grammar;
+//! - [`llama`]: a local GGUF model through llama.cpp, its answer forced by a grammar (on
+//!   [`llama_runtime`], llama.cpp's runtime and the model-file check it shares with
+//!   [`crate::llama_check`]);
 //! - [`rules`]: the system prompt's rules as code;
 //! - [`mock`]: scripted decisions, for CI and fault tests;
 //! - [`random`]: the content-free control (uniform tool, uniform α in its range, seeded).
@@ -8,6 +10,7 @@
 //! Backends run on the supervisor's worker thread ([`crate::worker`]), never in its main loop.
 
 pub mod llama;
+pub mod llama_runtime;
 pub mod mock;
 pub mod random;
 pub mod rules;

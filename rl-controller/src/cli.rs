@@ -208,24 +208,7 @@ enum Prepared {
 /// that cannot be written is unavailable. `--check-config` stops after this.
 fn prepare(cli: &Cli) -> anyhow::Result<Prepared> {
     let names = ServiceNames::new(&cli.prefix).usage()?;
-    let mut file = match &cli.run.config {
-        Some(path) => FileConfig::load(path).usage()?,
-        None => FileConfig::default(),
-    };
-    if let Some(a) = cli.run.alpha_semantics {
-        file.procedure.alpha = a;
-    }
-    if file.procedure.control_period_s.is_some() && cli.run.plant == PlantKind::Sysfs {
-        return Err(exit::usage(
-            "[procedure] control_period_s is for the simulated plant; on --plant sysfs set [sysfs] control_period_s",
-        ));
-    }
-    if let (AlphaSemantics::Fixed(a), AlphaMode::Supervised) = (file.procedure.alpha, cli.run.mode)
-    {
-        return Err(exit::usage(format!(
-            "α semantics fixed:{a} fixes α for the whole run, so there is no supervisor to take decisions from: use --mode auto"
-        )));
-    }
+    let file = file_config(cli)?;
     if let Some(dir) = &cli.run.checkpoint_dir {
         prove_writable(dir, false).unavailable()?;
     }
@@ -239,40 +222,12 @@ fn prepare(cli: &Cli) -> anyhow::Result<Prepared> {
             exit_after_decisions: cli.exit_after_decisions,
         }));
     }
-    let spec = match cli.run.plant {
-        PlantKind::Sim => {
-            let scenario = cli.run.scenario;
-            let mut sim = match &file.plant_config {
-                Some(path) => SimConfig::from_toml_file(path, scenario).usage()?,
-                None => SimConfig::preset(scenario),
-            };
-            file.procedure.plant().apply_to(&mut sim);
-            PlantSpec::Sim(Box::new(sim))
-        }
-        PlantKind::Sysfs => PlantSpec::Sysfs(file.sysfs.clone().ok_or_else(|| {
-            exit::usage("--plant sysfs needs a [sysfs] section in --config (see rl-controller/config/controller.toml)")
-        })?),
-    };
+    let spec = plant_spec(cli, &file)?;
     let period_s = match &spec {
         PlantSpec::Sim(c) => c.control_period_s,
         PlantSpec::Sysfs(c) => c.control_period_s,
     };
-    let positive = |flag: &str, unit: &str, v: f64| {
-        if v.is_finite() && v > 0.0 {
-            Ok(())
-        } else {
-            Err(exit::usage(format!(
-                "{flag} must be a positive number of {unit} (got {v})"
-            )))
-        }
-    };
-    if let Some(h) = cli.run.hours {
-        positive("--hours", "hours", h)?;
-    }
-    positive("--record-every-s", "seconds", cli.run.record_every_s)?;
-    if let Some(w) = cli.run.window_min {
-        positive("--window-min", "minutes", w)?;
-    }
+    check_positive_flags(cli)?;
     Ok(Prepared::Loop(
         Box::new(ControlConfig {
             names,
@@ -296,6 +251,70 @@ fn prepare(cli: &Cli) -> anyhow::Result<Prepared> {
         }),
         spec,
     ))
+}
+
+/// `--config` (or the defaults) with `--alpha-semantics` applied, refused when its settings
+/// contradict the command line.
+fn file_config(cli: &Cli) -> anyhow::Result<FileConfig> {
+    let mut file = match &cli.run.config {
+        Some(path) => FileConfig::load(path).usage()?,
+        None => FileConfig::default(),
+    };
+    if let Some(a) = cli.run.alpha_semantics {
+        file.procedure.alpha = a;
+    }
+    if file.procedure.control_period_s.is_some() && cli.run.plant == PlantKind::Sysfs {
+        return Err(exit::usage(
+            "[procedure] control_period_s is for the simulated plant; on --plant sysfs set [sysfs] control_period_s",
+        ));
+    }
+    if let (AlphaSemantics::Fixed(a), AlphaMode::Supervised) = (file.procedure.alpha, cli.run.mode)
+    {
+        return Err(exit::usage(format!(
+            "α semantics fixed:{a} fixes α for the whole run, so there is no supervisor to take decisions from: use --mode auto"
+        )));
+    }
+    Ok(file)
+}
+
+/// The plant `--plant` asks for: the simulator (its preset or `plant_config`, with the
+/// `[procedure]` overrides) or the `[sysfs]` machine.
+fn plant_spec(cli: &Cli, file: &FileConfig) -> anyhow::Result<PlantSpec> {
+    Ok(match cli.run.plant {
+        PlantKind::Sim => {
+            let scenario = cli.run.scenario;
+            let mut sim = match &file.plant_config {
+                Some(path) => SimConfig::from_toml_file(path, scenario).usage()?,
+                None => SimConfig::preset(scenario),
+            };
+            file.procedure.plant().apply_to(&mut sim);
+            PlantSpec::Sim(Box::new(sim))
+        }
+        PlantKind::Sysfs => PlantSpec::Sysfs(file.sysfs.clone().ok_or_else(|| {
+            exit::usage("--plant sysfs needs a [sysfs] section in --config (see rl-controller/config/controller.toml)")
+        })?),
+    })
+}
+
+/// `--hours`, `--record-every-s` and `--window-min` must be positive numbers.
+fn check_positive_flags(cli: &Cli) -> anyhow::Result<()> {
+    let positive = |flag: &str, unit: &str, v: f64| {
+        if v.is_finite() && v > 0.0 {
+            Ok(())
+        } else {
+            Err(exit::usage(format!(
+                "{flag} must be a positive number of {unit} (got {v})"
+            )))
+        }
+    };
+    if let Some(h) = cli.run.hours {
+        positive("--hours", "hours", h)?;
+    }
+    positive("--record-every-s", "seconds", cli.run.record_every_s)?;
+    if let Some(w) = cli.run.window_min {
+        positive("--window-min", "minutes", w)?;
+    }
+    Ok(())
 }
 
 /// Proves that checkpoints can be written under `dir` before the first step, so that a run
@@ -342,28 +361,11 @@ fn prove_writable(dir: &std::path::Path, create: bool) -> anyhow::Result<()> {
         })
 }
 
+/// Runs one benchmark and prints its report.
 fn run_bench(b: BenchCommand) -> anyhow::Result<()> {
     let cfg = crate::sac::SacConfig::default();
     match b {
-        BenchCommand::Pendulum { steps, seed, json } => {
-            let bar = indicatif::ProgressBar::new(steps as u64);
-            bar.set_style(indicatif::ProgressStyle::with_template(
-                "{bar:40} {pos}/{len} steps, last return {msg} [{elapsed} < {eta}]",
-            )?);
-            let r = crate::bench::pendulum(&cfg, steps, seed, |done, ret| {
-                bar.set_position(done as u64);
-                bar.set_message(format!("{ret:.0}"));
-            });
-            bar.finish_and_clear();
-            if json {
-                println!("{}", serde_json::to_string(&r)?);
-            } else {
-                println!(
-                    "pendulum: {} steps, seed {}: mean return of the last 10 episodes {:.1} ({:.1} s)",
-                    r.steps, r.seed, r.final_return, r.wall_s
-                );
-            }
-        }
+        BenchCommand::Pendulum { steps, seed, json } => bench_pendulum(&cfg, steps, seed, json),
         BenchCommand::Sac {
             obs,
             act,
@@ -388,6 +390,7 @@ fn run_bench(b: BenchCommand) -> anyhow::Result<()> {
                     r.threads
                 );
             }
+            Ok(())
         }
         BenchCommand::Checkpoint {
             transitions,
@@ -422,7 +425,34 @@ fn run_bench(b: BenchCommand) -> anyhow::Result<()> {
             } else {
                 print_checkpoint_bench(&r);
             }
+            Ok(())
         }
+    }
+}
+
+/// `bench pendulum`, with a progress bar while it trains.
+fn bench_pendulum(
+    cfg: &crate::sac::SacConfig,
+    steps: usize,
+    seed: u64,
+    json: bool,
+) -> anyhow::Result<()> {
+    let bar = indicatif::ProgressBar::new(steps as u64);
+    bar.set_style(indicatif::ProgressStyle::with_template(
+        "{bar:40} {pos}/{len} steps, last return {msg} [{elapsed} < {eta}]",
+    )?);
+    let r = crate::bench::pendulum(cfg, steps, seed, |done, ret| {
+        bar.set_position(done as u64);
+        bar.set_message(format!("{ret:.0}"));
+    });
+    bar.finish_and_clear();
+    if json {
+        println!("{}", serde_json::to_string(&r)?);
+    } else {
+        println!(
+            "pendulum: {} steps, seed {}: mean return of the last 10 episodes {:.1} ({:.1} s)",
+            r.steps, r.seed, r.final_return, r.wall_s
+        );
     }
     Ok(())
 }

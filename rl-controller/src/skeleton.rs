@@ -10,7 +10,9 @@
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use ipc_types::{EpisodeSummary, ProcessState, ServiceNames, Telemetry, validate::check_schema};
+use ipc_types::{
+    AlphaDecision, EpisodeSummary, ProcessState, ServiceNames, Telemetry, validate::check_schema,
+};
 use tracing::{info, warn};
 
 use crate::alpha_intake::{AlphaIntake, cause_name};
@@ -76,27 +78,7 @@ pub fn run(cfg: &SkeletonConfig) -> anyhow::Result<SkeletonReport> {
         step += 1;
 
         while let Some(decision) = alpha_sub.receive()? {
-            match intake.offer(&decision, mission_time_s) {
-                Ok(accepted) => {
-                    if let Some(a) = accepted.alpha {
-                        alpha = a;
-                    }
-                    info!(
-                        window = accepted.window,
-                        tool = accepted.tool.name(),
-                        alpha,
-                        latency_s = decision.latency_s,
-                        justification = decision.justification.to_string_lossy(),
-                        "alpha applied"
-                    );
-                }
-                Err(err) => warn!(
-                    window = decision.window_id,
-                    cause = cause_name(&err),
-                    error = %err,
-                    "alpha rejected"
-                ),
-            }
+            offer(&mut intake, &decision, mission_time_s, &mut alpha);
         }
 
         if Instant::now() >= next_summary {
@@ -111,19 +93,12 @@ pub fn run(cfg: &SkeletonConfig) -> anyhow::Result<SkeletonReport> {
             last_end_s = mission_time_s;
         }
 
-        let mut t = Telemetry::empty();
-        t.step = step;
-        t.episode = seq;
-        t.mission_time_s = mission_time_s;
-        t.alpha = alpha;
-        t.counters.alpha_accepted = intake.accepted();
-        t.counters.alpha_rejected = intake.rejected_total();
-        t.counters.summaries_published = seq;
+        let t = telemetry(step, seq, mission_time_s, alpha, &intake);
         if let Err(e) = telemetry_pub.send_copy(t) {
             warn!(error = ?e, "telemetry not sent");
         }
         if let Err(e) = heartbeat.beat(ProcessState::Running, mission_time_s) {
-            warn!(error = e, "heartbeat not sent");
+            warn!(error = %e, "heartbeat not sent");
         }
 
         if cfg
@@ -146,6 +121,50 @@ pub fn run(cfg: &SkeletonConfig) -> anyhow::Result<SkeletonReport> {
         "controller stopped"
     );
     Ok(report)
+}
+
+/// One decision through the intake: applied to `alpha` (and logged) or rejected (logged).
+fn offer(intake: &mut AlphaIntake, decision: &AlphaDecision, mission_time_s: f64, alpha: &mut f64) {
+    match intake.offer(decision, mission_time_s) {
+        Ok(accepted) => {
+            if let Some(a) = accepted.alpha {
+                *alpha = a;
+            }
+            info!(
+                window = accepted.window,
+                tool = accepted.tool.name(),
+                alpha = *alpha,
+                latency_s = decision.latency_s,
+                justification = decision.justification.to_string_lossy(),
+                "alpha applied"
+            );
+        }
+        Err(err) => warn!(
+            window = decision.window_id,
+            cause = cause_name(&err),
+            error = %err,
+            "alpha rejected"
+        ),
+    }
+}
+
+/// The period's telemetry: step, summaries so far, α and the intake's counters.
+fn telemetry(
+    step: u64,
+    seq: u64,
+    mission_time_s: f64,
+    alpha: f64,
+    intake: &AlphaIntake,
+) -> Telemetry {
+    let mut t = Telemetry::empty();
+    t.step = step;
+    t.episode = seq;
+    t.mission_time_s = mission_time_s;
+    t.alpha = alpha;
+    t.counters.alpha_accepted = intake.accepted();
+    t.counters.alpha_rejected = intake.rejected_total();
+    t.counters.summaries_published = seq;
+    t
 }
 
 /// A summary with made-up but well-formed metrics (the skeleton has no plant).

@@ -24,7 +24,9 @@ use rl_controller::checkpoint::{
     plant_to_json,
 };
 use rl_controller::control::machine::{CoreConfig, PlantShape};
-use rl_controller::control::{AlphaSemantics, AlphaTiming, ControllerCore, LatencyModel};
+use rl_controller::control::{
+    AlphaSemantics, AlphaTiming, ControllerCore, LatencyModel, ResumeError,
+};
 use rl_controller::plant::{
     ActionMap, EpisodeConfig, RewardConfig, Scenario, SimConfig, observation_dim, sim::SimPlant,
 };
@@ -442,7 +444,7 @@ fn assert_typed(bytes: &[u8], must_refuse: bool) -> Result<(), TestCaseError> {
                 }
             }
             let (cfg, shape) = core_config();
-            let _: Result<ControllerCore, String> =
+            let _: Result<ControllerCore, ResumeError> =
                 ControllerCore::resume(cfg, shape, &ckpt.learner, ckpt.core);
         }
     }

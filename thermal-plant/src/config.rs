@@ -20,6 +20,9 @@ use serde::{Deserialize, Serialize};
 
 use super::environment::EnvironmentConfig;
 use super::episode::EpisodeConfig;
+// Defined in `error.rs`, which the files of a configuration's parts share, and re-exported
+// here, where it has always been public.
+pub use crate::error::ConfigError;
 
 /// The two environments of the paper (one type across the workspace: the controller's
 /// `--scenario`, the launcher's `controller.scenario`, the lab's run keys).
@@ -168,35 +171,6 @@ impl SensorPlacement {
             Self::Board => "board",
         }
     }
-}
-
-/// Errors loading or validating a [`SimConfig`].
-#[derive(Debug, thiserror::Error)]
-pub enum ConfigError {
-    /// The configuration file could not be read.
-    #[error("cannot read plant config {path}: {source}")]
-    Read {
-        /// The file.
-        path: std::path::PathBuf,
-        /// The I/O error.
-        source: std::io::Error,
-    },
-    /// The TOML is malformed or names an unknown field or a wrong type.
-    #[error("invalid plant config{}: {source}", path.as_ref().map(|p| format!(" {}", p.display())).unwrap_or_default())]
-    Parse {
-        /// The file, when loaded from one.
-        path: Option<std::path::PathBuf>,
-        /// The TOML error (it names the offending key).
-        source: toml::de::Error,
-    },
-    /// A value is out of its physical range.
-    #[error("invalid plant config: `{field}` {reason}")]
-    Invalid {
-        /// The offending field, as a TOML path.
-        field: &'static str,
-        /// What is wrong with it.
-        reason: String,
-    },
 }
 
 impl SimConfig {

@@ -15,7 +15,7 @@ use std::f64::consts::PI;
 
 use serde::{Deserialize, Serialize};
 
-use super::config::ConfigError;
+use crate::error::ConfigError;
 
 /// Seconds in a day: the ground profile's period.
 pub const DAY_S: f64 = 86_400.0;

@@ -21,7 +21,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::config::ConfigError;
+use crate::error::ConfigError;
 
 /// Episode rules.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -35,6 +35,7 @@ pub mod cli;
 pub mod config;
 pub mod environment;
 pub mod episode;
+mod error;
 pub mod metrics;
 pub mod observation;
 pub mod power;
@@ -48,10 +49,11 @@ pub mod thermal;
 pub mod twin;
 
 pub use action::ActionMap;
-pub use config::{ConfigError, Scenario, SensorPlacement, SimConfig};
+pub use config::{Scenario, SensorPlacement, SimConfig};
 pub use episode::{
     CooldownEnd, EpisodeConfig, EpisodeEvent, EpisodeSummary, EpisodeTracker, ViolationTest,
 };
+pub use error::ConfigError;
 pub use metrics::{RunMetrics, cpu_utilisation, cpu_utilisation_range};
 pub use observation::{observation, observation_dim};
 pub use procedure::PlantProcedure;

@@ -20,11 +20,12 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use super::config::{ConfigError, InitialState, Scenario, SimConfig};
+use super::config::{InitialState, Scenario, SimConfig};
 use super::power::PowerModel;
 use super::sensors;
 use super::thermal::{NodeTemps, RcNetwork};
 use super::{CoreSetting, Plant, PlantError};
+use crate::error::ConfigError;
 
 /// Errors of the simulated plant.
 #[derive(Debug, thiserror::Error)]

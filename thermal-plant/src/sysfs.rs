@@ -236,38 +236,8 @@ impl SysfsPlant {
                 domain_has_unmanaged: false,
             });
         }
-        let managed: BTreeSet<usize> = cfg.managed_cpus.iter().copied().collect();
-        for (i, rel) in related.iter().enumerate() {
-            cpus[i].domain = cfg
-                .managed_cpus
-                .iter()
-                .enumerate()
-                .filter(|(_, n)| rel.contains(n))
-                .map(|(j, _)| j)
-                .collect();
-            cpus[i].domain_has_unmanaged = rel.iter().any(|n| !managed.contains(n));
-        }
-        let mut opp_khz = if cfg.opp_khz.is_empty() {
-            available[0].1.clone()
-        } else {
-            cfg.opp_khz.clone()
-        };
-        opp_khz.sort_unstable();
-        opp_khz.dedup();
-        if opp_khz.is_empty() {
-            return Err(SysfsError::Parse {
-                path: available[0].0.clone(),
-                content: String::new(),
-            });
-        }
-        for (path, freqs) in &available {
-            if let Some(&missing) = opp_khz.iter().find(|f| !freqs.contains(f)) {
-                return Err(SysfsError::FrequencyNotInTable {
-                    path: path.clone(),
-                    freq_khz: missing,
-                });
-            }
-        }
+        link_domains(&cfg.managed_cpus, &related, &mut cpus);
+        let opp_khz = operating_points(&cfg, &available)?;
         let zones = discover_zones(&cfg)?;
         let mask = cpu_root.join("online");
         let n = cpus.len();
@@ -480,6 +450,53 @@ impl Plant for SysfsPlant {
     fn enter_safe_state(&mut self) -> Result<(), PlantError> {
         Ok(self.safe_state()?)
     }
+}
+
+/// Fills in each managed CPU's cpufreq domain (the managed CPUs of its `related_cpus`, by
+/// index) and whether the domain also drives a CPU that is not managed.
+fn link_domains(managed_cpus: &[usize], related: &[BTreeSet<usize>], cpus: &mut [Cpu]) {
+    let managed: BTreeSet<usize> = managed_cpus.iter().copied().collect();
+    for (i, rel) in related.iter().enumerate() {
+        cpus[i].domain = managed_cpus
+            .iter()
+            .enumerate()
+            .filter(|(_, n)| rel.contains(n))
+            .map(|(j, _)| j)
+            .collect();
+        cpus[i].domain_has_unmanaged = rel.iter().any(|n| !managed.contains(n));
+    }
+}
+
+/// The operating-point table: the configured one, or the first managed CPU's available
+/// frequencies, sorted and deduplicated; refused if empty or if a managed CPU lacks one of its
+/// frequencies. `available` holds each managed CPU's `scaling_available_frequencies` (path and
+/// values), at least one.
+fn operating_points(
+    cfg: &SysfsConfig,
+    available: &[(PathBuf, Vec<u32>)],
+) -> Result<Vec<u32>, SysfsError> {
+    let mut opp_khz = if cfg.opp_khz.is_empty() {
+        available[0].1.clone()
+    } else {
+        cfg.opp_khz.clone()
+    };
+    opp_khz.sort_unstable();
+    opp_khz.dedup();
+    if opp_khz.is_empty() {
+        return Err(SysfsError::Parse {
+            path: available[0].0.clone(),
+            content: String::new(),
+        });
+    }
+    for (path, freqs) in available {
+        if let Some(&missing) = opp_khz.iter().find(|f| !freqs.contains(f)) {
+            return Err(SysfsError::FrequencyNotInTable {
+                path: path.clone(),
+                freq_khz: missing,
+            });
+        }
+    }
+    Ok(opp_khz)
 }
 
 fn discover_zones(cfg: &SysfsConfig) -> Result<Vec<PathBuf>, SysfsError> {

@@ -44,6 +44,7 @@ use serde::{Deserialize, Serialize};
 use crate::control::CoreState;
 use crate::plant::SimPlant;
 use crate::sac::adam::AdamState;
+use crate::sac::flat::LengthMismatch;
 use crate::sac::{ReplayBuffer, ReplayPosition, Sac, SacConfig, Transitions};
 
 /// Magic of the head.
@@ -224,6 +225,31 @@ pub enum CheckpointError {
     },
 }
 
+/// Why [`LearnerState::restore`] refused a learner's state: it was taken from networks of other
+/// shapes. Resume with the plant and the `[sac]` widths the checkpoint was made with, or start
+/// fresh.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum RestoreError {
+    /// The learner's observation or action width is not the controller's.
+    #[error("checkpoint is for obs {obs_dim} / act {act_dim}, the controller has {controller:?}")]
+    Shape {
+        /// The checkpoint's observation width.
+        obs_dim: usize,
+        /// The checkpoint's action width.
+        act_dim: usize,
+        /// The controller's (observation, action) widths.
+        controller: (usize, usize),
+    },
+    /// A parameter or optimiser buffer has another length (other hidden-layer widths).
+    #[error("{what}: {mismatch}")]
+    Length {
+        /// Which buffer: `actor`, `critic`, `target critic`, `log α` or an optimiser.
+        what: &'static str,
+        /// The lengths.
+        mismatch: LengthMismatch,
+    },
+}
+
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> CheckpointError + '_ {
     move |source| CheckpointError::Io {
         path: path.to_path_buf(),
@@ -252,16 +278,16 @@ impl LearnerState {
     }
 
     /// Writes the state into `sac`, which must have the same shapes.
-    pub fn restore(&self, sac: &mut Sac) -> Result<(), String> {
+    pub fn restore(&self, sac: &mut Sac) -> Result<(), RestoreError> {
         if sac.dims() != (self.obs_dim, self.act_dim) {
-            return Err(format!(
-                "checkpoint is for obs {} / act {}, the controller has {:?}",
-                self.obs_dim,
-                self.act_dim,
-                sac.dims()
-            ));
+            return Err(RestoreError::Shape {
+                obs_dim: self.obs_dim,
+                act_dim: self.act_dim,
+                controller: sac.dims(),
+            });
         }
-        let e = |what: &str, err: crate::sac::flat::LengthMismatch| format!("{what}: {err}");
+        let e =
+            |what: &'static str, mismatch: LengthMismatch| RestoreError::Length { what, mismatch };
         sac.actor
             .params
             .load(&self.actor)
@@ -411,9 +437,9 @@ pub fn decode_segment(bytes: &[u8], path: &Path) -> Result<Transitions, Checkpoi
         path,
     )?;
     run.check(run.obs_dim as usize, run.act_dim as usize)
-        .map_err(|reason| CheckpointError::Corrupt {
+        .map_err(|e| CheckpointError::Corrupt {
             path: path.to_path_buf(),
-            reason,
+            reason: e.to_string(),
         })?;
     Ok(run)
 }
@@ -525,7 +551,7 @@ pub fn load(dir: &Path) -> Result<Loaded, CheckpointError> {
         }
     }
     let rebuilt = if problems.is_empty() {
-        ReplayBuffer::rebuild(&ckpt.replay, &runs).map_err(|e| problems.push(e))
+        ReplayBuffer::rebuild(&ckpt.replay, &runs).map_err(|e| problems.push(e.to_string()))
     } else {
         Err(())
     };

@@ -345,5 +345,16 @@ fn restoring_into_other_shapes_is_refused() {
     let sac = small_sac();
     let state = LearnerState::capture(&sac);
     let mut other = Sac::new(&sac.config().clone(), 4, 2, AlphaMode::Auto);
-    assert!(state.restore(&mut other).unwrap_err().contains("obs 3"));
+    let err = state.restore(&mut other).unwrap_err();
+    assert!(
+        matches!(
+            err,
+            RestoreError::Shape {
+                controller: (4, 2),
+                ..
+            }
+        ),
+        "{err:?}"
+    );
+    assert!(err.to_string().contains("obs 3"), "{err}");
 }

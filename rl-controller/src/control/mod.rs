@@ -1,17 +1,18 @@
 //! The control loop: a core without I/O ([`machine`]: guard → act → learn, one decision per
-//! control period) inside a thin shell (`run.rs`: ports, plant, timing, signals, files) that
-//! never waits on the supervisor in real time.
+//! control period) inside a thin shell (`run.rs`: ports, plant, signals, files; `pacing.rs`:
+//! the wall clock) that never waits on the supervisor in real time.
 
 pub mod config;
 mod deviation;
 pub mod latency;
 pub mod machine;
+mod pacing;
 mod pending;
 pub mod record;
 mod run;
 
 pub use config::{AlphaSemantics, AlphaTiming, FileConfig, LoopConfig, ProcedureConfig, Speed};
 pub use latency::LatencyModel;
-pub use machine::{ControllerCore, CoreState};
+pub use machine::{ControllerCore, CoreState, ResumeError};
 pub use record::{FirstHours, RunReport};
 pub use run::{ControlConfig, PlantSpec, RecordConfig, run};

@@ -5,12 +5,14 @@
 //!    wait (bounded) for a decision the core expects;
 //! 2. [`ControllerCore::begin_period`]: due decisions applied, then the hard thermal guard, or
 //!    the policy's action, or the cool-down; the shell applies the answer to the plant;
-//! 3. advance the plant one period (simulation) or sleep to the next deadline (hardware);
+//! 3. advance the plant one period, then wait for its end (`pacing.rs`: to the next
+//!    deadline when paced, not at all at full speed);
 //! 4. read the sensors; [`ControllerCore::end_period`]: reward, episode, replay, summary, then
 //!    one SAC update (after the decision has been applied);
 //! 5. telemetry and heartbeat; a checkpoint every N steps (snapshot here, written on the
 //!    checkpoint thread while the loop goes on) and on SIGTERM (written before exiting).
 
+use std::ops::ControlFlow;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
@@ -22,10 +24,10 @@ use tracing::{info, info_span, warn};
 
 use super::RunReport;
 use super::config::{AlphaTiming, FileConfig, Speed};
-use super::deviation::Deviations;
 use super::machine::{
     Actuation, ControllerCore, CoreConfig, Offer, PeriodEnd, PeriodStart, PlantShape,
 };
+use super::pacing::{self, Pacer};
 use super::record::Recorder;
 use crate::checkpoint::{self, LearnerState, Loaded, SegmentRef, Snapshot, Writer, Written};
 use crate::plant::{EpisodeConfig, Plant, SimConfig, SimPlant, SysfsConfig, SysfsPlant};
@@ -93,11 +95,12 @@ fn make_plant(
 }
 
 /// The plant and the core, fresh or from the checkpoint in `cfg.checkpoint_dir`, and the
-/// segments that checkpoint names. A corrupt checkpoint is set aside and the run starts
-/// fresh; so does one made for other shapes.
+/// segments that checkpoint names, for a loop paced at `speed_factor`. A corrupt checkpoint is
+/// set aside and the run starts fresh; so does one made for other shapes.
 fn start(
     cfg: &ControlConfig,
     spec: &PlantSpec,
+    speed_factor: f64,
 ) -> anyhow::Result<(Box<dyn Plant>, ControllerCore, Vec<SegmentRef>)> {
     let mut resumed = None;
     if let Some(dir) = &cfg.checkpoint_dir {
@@ -132,11 +135,6 @@ fn start(
     };
     let plant = make_plant(spec, cfg.seed, resumed_plant)?;
     let shape = PlantShape::of(plant.as_ref());
-    let speed_factor = match (spec, cfg.speed) {
-        (PlantSpec::Sysfs(_), _) => 1.0,
-        (_, Speed::Factor(x)) => x,
-        (_, Speed::Max) => f64::INFINITY,
-    };
     let core_cfg = CoreConfig {
         mode: cfg.mode,
         seed: cfg.seed,
@@ -166,7 +164,8 @@ fn start(
                     );
                     core
                 }
-                Err(reason) => {
+                Err(e) => {
+                    let reason = e.to_string();
                     warn!(
                         reason,
                         "checkpoint does not fit this controller: fresh start"
@@ -185,6 +184,10 @@ struct Shell<'a> {
     cfg: &'a ControlConfig,
     ports: ControllerPorts,
     plant: Box<dyn Plant>,
+    /// The last reading of the sensors.
+    temps: Vec<f64>,
+    /// Wall-clock pacing and how late the periods started.
+    pacer: Pacer,
     recorder: Option<Recorder>,
     supervisor_seen: Option<Instant>,
     /// α decisions of another schema version dropped so far (counted into the core).
@@ -314,50 +317,24 @@ fn log_written(w: &Written) {
     );
 }
 
-/// Runs the control loop until SIGTERM/SIGINT or `max_steps`.
+/// Runs the control loop until SIGTERM/SIGINT or `max_steps`: set up, one period after
+/// another, shut down.
 pub fn run(cfg: &ControlConfig, spec: &PlantSpec) -> anyhow::Result<RunReport> {
     let started = Instant::now();
-    cfg.file.sac.validate()?;
-    tch::set_num_threads(cfg.file.sac.threads as i32);
-    info!(config = ?cfg.file.sac, mode = ?cfg.mode, "SAC hyper-parameters");
-    // The ports first, so that the launcher hears `starting` while the learner is built and a
-    // checkpoint is read (mission time is not known yet: 0).
-    let mut ports = ControllerPorts::open(&cfg.names)?;
-    let stop = Termination::register(&ports.node).context("installing the SIGTERM handler")?;
-    let _ = ports.heartbeat.beat(ProcessState::Starting, 0.0);
-    let (plant, mut core, durable) = start(cfg, spec)?;
-    let shape = core.shape().clone();
-    let recorder = match &cfg.record {
-        Some(r) => Some(Recorder::create(&r.dir, r.telemetry_every_s)?),
-        None => None,
-    };
-    let mut shell = Shell {
-        cfg,
-        ports,
-        plant,
-        recorder,
-        supervisor_seen: None,
-        alpha_wrong_schema: 0,
-        stop,
-        writer: cfg
-            .checkpoint_dir
-            .clone()
-            .map(|dir| Writer::new(dir, durable)),
-        checkpoint_due: false,
-    };
-    let speed_factor = match (spec, cfg.speed) {
-        (PlantSpec::Sysfs(_), _) => 1.0,
-        (_, Speed::Factor(x)) => x,
-        (_, Speed::Max) => f64::INFINITY,
-    };
-    let wall_period = speed_factor
-        .is_finite()
-        .then(|| Duration::from_secs_f64(shape.period_s / speed_factor));
-    let mut temps = shell.plant.read_sensors_c()?;
-    let mut next_deadline = Instant::now() + wall_period.unwrap_or_default();
-    let mut deviations = Deviations::new();
+    let (mut shell, mut core) = Shell::open(cfg, spec)?;
     let span = info_span!("control", prefix = cfg.names.prefix(), mode = ?cfg.mode);
     let _enter = span.enter();
+    log_started(cfg, &core);
+    while !shell.all_steps_done(&core) {
+        if shell.period(&mut core)?.is_break() {
+            break;
+        }
+    }
+    shell.shut_down(core, started)
+}
+
+fn log_started(cfg: &ControlConfig, core: &ControllerCore) {
+    let shape = core.shape();
     info!(
         obs_dim = core.state().replay.dims().0,
         act_dim = shape.n_cores,
@@ -368,122 +345,9 @@ pub fn run(cfg: &ControlConfig, spec: &PlantSpec) -> anyhow::Result<RunReport> {
         latency = %cfg.timing.latency, window_s = ?cfg.timing.window_s, step = core.step(),
         "controller started"
     );
+}
 
-    loop {
-        if cfg.max_steps.is_some_and(|m| core.step() >= m) {
-            break;
-        }
-        let period_started = Instant::now();
-        let now_s = shell.plant.mission_time_s();
-
-        // 1. α intake, never blocking in real time.
-        shell.drain_alpha(&mut core, now_s)?;
-        shell.await_decisions(&mut core, now_s)?;
-        if shell.stop.requested() {
-            break;
-        }
-
-        // 2. Due decisions, then guard, act or cool down.
-        let begin = core.begin_period(&PeriodStart {
-            now_s,
-            temps_c: &temps,
-            settings: shell.plant.settings(),
-        });
-        if let Some(r) = shell.recorder.as_mut() {
-            for row in &begin.applied {
-                r.alpha(row)?;
-            }
-        }
-        match &begin.actuation {
-            Actuation::Safe => shell.plant.enter_safe_state()?,
-            Actuation::Apply(settings) => shell.plant.apply(settings)?,
-        }
-
-        // 3. Advance.
-        shell.plant.step()?;
-        let node = &shell.ports.node;
-        if let Some(p) = wall_period {
-            let now = Instant::now();
-            if now > next_deadline {
-                core.count_deadline_overrun();
-                deviations.record(now - next_deadline);
-                next_deadline = now + p;
-                // No time left to sleep, but the node is still waited on: iceoryx2 does its
-                // bookkeeping there.
-                shell.stop.wait(node, Duration::ZERO);
-            } else {
-                shell.stop.wait(node, next_deadline - now);
-                if !shell.stop.requested() {
-                    deviations.record(Instant::now().saturating_duration_since(next_deadline));
-                }
-                next_deadline += p;
-            }
-        } else {
-            shell.stop.wait(node, Duration::ZERO);
-        }
-
-        // 4. The outcome, then learning.
-        temps = shell.plant.read_sensors_c()?;
-        let t_s = shell.plant.mission_time_s();
-        let end = PeriodEnd {
-            time_s: t_s,
-            temps_c: &temps,
-            settings: shell.plant.settings(),
-        };
-        if let Some(ended) = core.end_period(&end) {
-            if let Some(r) = shell.recorder.as_mut() {
-                r.episode(&ended.row)?;
-            }
-            shell
-                .ports
-                .summary
-                .send_copy(ended.wire)
-                .context("publishing an episode summary")?;
-        }
-
-        // 5. Telemetry, heartbeat, checkpoint.
-        let period_ms = period_started.elapsed().as_secs_f32() * 1e3;
-        let t = core.telemetry(&end, period_ms);
-        if let Err(e) = shell.ports.telemetry.send_copy(t) {
-            warn!(error = ?e, "telemetry not sent");
-        }
-        if let Some(r) = shell.recorder.as_mut()
-            && r.telemetry_due(t_s)
-        {
-            let sim = shell.plant.as_sim();
-            r.telemetry(&core.telemetry_row(
-                &end,
-                sim.map(SimPlant::environment_temp_c),
-                sim.and_then(|p| p.config().environment.sun_weight(t_s)),
-            ))?;
-        }
-        let _ = shell.ports.heartbeat.beat(ProcessState::Running, t_s);
-        // Deliver the summary history to a (re)started supervisor now, not only at the next
-        // episode's end (iceoryx2 sends history on the next send or update_connections).
-        if let Err(e) = shell.ports.summary.update_connections() {
-            warn!(error = ?e, "summary publisher could not update its connections");
-        }
-        let every = cfg.file.control.checkpoint_every_steps;
-        shell.checkpoint(&core, every > 0 && core.step() % every == 0)?;
-        if shell.stop.requested() {
-            break;
-        }
-    }
-
-    let mission_time_s = shell.plant.mission_time_s();
-    let _ = shell
-        .ports
-        .heartbeat
-        .beat(ProcessState::Stopping, mission_time_s);
-    shell.final_checkpoint(&core)?;
-    // On hardware, leave the cores in the safe state.
-    if shell.plant.as_sim().is_none() {
-        shell.plant.enter_safe_state()?;
-    }
-    let completed = cfg.max_steps.is_some_and(|m| core.step() >= m);
-    let (mut report, open_episode) =
-        core.finish(mission_time_s, started.elapsed().as_secs_f64(), completed);
-    report.period = deviations.summary();
+fn log_stopped(report: &RunReport) {
     let dev = report.period;
     info!(
         steps = report.steps,
@@ -499,12 +363,194 @@ pub fn run(cfg: &ControlConfig, spec: &PlantSpec) -> anyhow::Result<RunReport> {
         wall_s = report.wall_s,
         "controller stopped"
     );
-    if let Some(mut r) = shell.recorder.take() {
-        if let Some(row) = &open_episode {
-            r.episode(row)?;
-        }
-        let path = r.finish(&report)?;
-        info!(path = %path.display(), completed = report.completed, "run recorded");
+}
+
+/// The period's outcome as the core takes it.
+fn period_end<'p>(plant: &'p dyn Plant, temps_c: &'p [f64], time_s: f64) -> PeriodEnd<'p> {
+    PeriodEnd {
+        time_s,
+        temps_c,
+        settings: plant.settings(),
     }
-    Ok(report)
+}
+
+impl<'a> Shell<'a> {
+    /// Sets up: the learner's threads, the ports (first, so that the launcher hears
+    /// `starting` while the learner is built and a checkpoint is read; mission time is not
+    /// known yet: 0), the plant and the core, the recorder, the first reading, the pacer.
+    fn open(cfg: &'a ControlConfig, spec: &PlantSpec) -> anyhow::Result<(Self, ControllerCore)> {
+        cfg.file.sac.validate()?;
+        tch::set_num_threads(cfg.file.sac.threads as i32);
+        info!(config = ?cfg.file.sac, mode = ?cfg.mode, "SAC hyper-parameters");
+        let mut ports = ControllerPorts::open(&cfg.names)?;
+        let stop = Termination::register(&ports.node).context("installing the SIGTERM handler")?;
+        let _ = ports.heartbeat.beat(ProcessState::Starting, 0.0);
+        let factor = pacing::speed_factor(matches!(spec, PlantSpec::Sysfs(_)), cfg.speed);
+        let (plant, core, durable) = start(cfg, spec, factor)?;
+        let recorder = match &cfg.record {
+            Some(r) => Some(Recorder::create(&r.dir, r.telemetry_every_s)?),
+            None => None,
+        };
+        let writer = cfg
+            .checkpoint_dir
+            .clone()
+            .map(|dir| Writer::new(dir, durable));
+        let temps = plant.read_sensors_c()?;
+        let pacer = Pacer::new(factor, core.shape().period_s, Instant::now());
+        let shell = Shell {
+            cfg,
+            ports,
+            plant,
+            temps,
+            pacer,
+            recorder,
+            supervisor_seen: None,
+            alpha_wrong_schema: 0,
+            stop,
+            writer,
+            checkpoint_due: false,
+        };
+        Ok((shell, core))
+    }
+
+    /// Whether the run has done the steps it was asked for.
+    fn all_steps_done(&self, core: &ControllerCore) -> bool {
+        self.cfg.max_steps.is_some_and(|m| core.step() >= m)
+    }
+
+    /// One control period, steps 1 to 5 of the module documentation; `Break` when a stop was
+    /// requested.
+    fn period(&mut self, core: &mut ControllerCore) -> anyhow::Result<ControlFlow<()>> {
+        let period_started = Instant::now();
+        let now_s = self.plant.mission_time_s();
+        // 1. α intake, never blocking in real time.
+        self.drain_alpha(core, now_s)?;
+        self.await_decisions(core, now_s)?;
+        if self.stop.requested() {
+            return Ok(ControlFlow::Break(()));
+        }
+        // 2. Due decisions, then guard, act or cool down.
+        self.actuate(core, now_s)?;
+        // 3. Advance.
+        self.advance(core)?;
+        // 4. The outcome, then learning.
+        let t_s = self.conclude(core)?;
+        // 5. Telemetry, heartbeat, checkpoint.
+        self.publish(core, t_s, period_started)?;
+        Ok(if self.stop.requested() {
+            ControlFlow::Break(())
+        } else {
+            ControlFlow::Continue(())
+        })
+    }
+
+    /// Step 2: the core's answer for the period (decisions applied are recorded), applied to
+    /// the plant.
+    fn actuate(&mut self, core: &mut ControllerCore, now_s: f64) -> anyhow::Result<()> {
+        let begin = core.begin_period(&PeriodStart {
+            now_s,
+            temps_c: &self.temps,
+            settings: self.plant.settings(),
+        });
+        if let Some(r) = self.recorder.as_mut() {
+            for row in &begin.applied {
+                r.alpha(row)?;
+            }
+        }
+        match &begin.actuation {
+            Actuation::Safe => self.plant.enter_safe_state()?,
+            Actuation::Apply(settings) => self.plant.apply(settings)?,
+        }
+        Ok(())
+    }
+
+    /// Step 3: the plant advances one period, then the pacer waits for its end (an overrun is
+    /// counted into the core).
+    fn advance(&mut self, core: &mut ControllerCore) -> anyhow::Result<()> {
+        self.plant.step()?;
+        if self.pacer.wait(&self.stop, &self.ports.node) {
+            core.count_deadline_overrun();
+        }
+        Ok(())
+    }
+
+    /// Step 4: reads the sensors and hands the outcome to the core (reward, episode, replay,
+    /// learning); an episode that ended is recorded and published. Returns the mission time.
+    fn conclude(&mut self, core: &mut ControllerCore) -> anyhow::Result<f64> {
+        self.temps = self.plant.read_sensors_c()?;
+        let t_s = self.plant.mission_time_s();
+        let end = period_end(self.plant.as_ref(), &self.temps, t_s);
+        if let Some(ended) = core.end_period(&end) {
+            if let Some(r) = self.recorder.as_mut() {
+                r.episode(&ended.row)?;
+            }
+            self.ports
+                .summary
+                .send_copy(ended.wire)
+                .context("publishing an episode summary")?;
+        }
+        Ok(t_s)
+    }
+
+    /// Step 5: telemetry (published, and recorded when due), heartbeat, the summary history
+    /// for a (re)started supervisor, and a checkpoint every N steps.
+    fn publish(
+        &mut self,
+        core: &mut ControllerCore,
+        t_s: f64,
+        period_started: Instant,
+    ) -> anyhow::Result<()> {
+        let end = period_end(self.plant.as_ref(), &self.temps, t_s);
+        let period_ms = period_started.elapsed().as_secs_f32() * 1e3;
+        let t = core.telemetry(&end, period_ms);
+        if let Err(e) = self.ports.telemetry.send_copy(t) {
+            warn!(error = ?e, "telemetry not sent");
+        }
+        if let Some(r) = self.recorder.as_mut()
+            && r.telemetry_due(t_s)
+        {
+            let sim = self.plant.as_sim();
+            r.telemetry(&core.telemetry_row(
+                &end,
+                sim.map(SimPlant::environment_temp_c),
+                sim.and_then(|p| p.config().environment.sun_weight(t_s)),
+            ))?;
+        }
+        let _ = self.ports.heartbeat.beat(ProcessState::Running, t_s);
+        // Deliver the summary history to a (re)started supervisor now, not only at the next
+        // episode's end (iceoryx2 sends history on the next send or update_connections).
+        if let Err(e) = self.ports.summary.update_connections() {
+            warn!(error = ?e, "summary publisher could not update its connections");
+        }
+        let every = self.cfg.file.control.checkpoint_every_steps;
+        self.checkpoint(core, every > 0 && core.step() % every == 0)
+    }
+
+    /// Shuts down: `stopping`, the last checkpoint, the safe state on hardware, the report
+    /// (logged, and recorded with the episode still open).
+    fn shut_down(mut self, core: ControllerCore, started: Instant) -> anyhow::Result<RunReport> {
+        let mission_time_s = self.plant.mission_time_s();
+        let _ = self
+            .ports
+            .heartbeat
+            .beat(ProcessState::Stopping, mission_time_s);
+        self.final_checkpoint(&core)?;
+        // On hardware, leave the cores in the safe state.
+        if self.plant.as_sim().is_none() {
+            self.plant.enter_safe_state()?;
+        }
+        let completed = self.all_steps_done(&core);
+        let (mut report, open_episode) =
+            core.finish(mission_time_s, started.elapsed().as_secs_f64(), completed);
+        report.period = self.pacer.deviations().summary();
+        log_stopped(&report);
+        if let Some(mut r) = self.recorder.take() {
+            if let Some(row) = &open_episode {
+                r.episode(row)?;
+            }
+            let path = r.finish(&report)?;
+            info!(path = %path.display(), completed = report.completed, "run recorded");
+        }
+        Ok(report)
+    }
 }

@@ -16,4 +16,4 @@ mod span;
 
 pub use agent::{Sac, UpdateStats};
 pub use config::{AlphaMode, SacConfig};
-pub use replay::{Batch, ReplayBuffer, ReplayPosition, Transitions};
+pub use replay::{Batch, RebuildError, ReplayBuffer, ReplayPosition, RunError, Transitions};

@@ -164,10 +164,10 @@ impl ReplayBuffer {
     /// The buffer of `position` rebuilt from runs that cover every transition it stores, each
     /// put back in its slot, so that sampling goes on exactly as before. Runs may overlap each
     /// other and reach outside the stored range.
-    pub fn rebuild(position: &ReplayPosition, runs: &[Transitions]) -> Result<Self, String> {
+    pub fn rebuild(position: &ReplayPosition, runs: &[Transitions]) -> Result<Self, RebuildError> {
         let mut r = Self::new(position.capacity, position.obs_dim, position.act_dim);
         if position.capacity == 0 {
-            return Err("replay capacity 0".into());
+            return Err(RebuildError::ZeroCapacity);
         }
         for run in runs {
             run.check(position.obs_dim, position.act_dim)?;
@@ -177,9 +177,7 @@ impl ReplayBuffer {
         // so what is allocated never exceeds what was read.
         let held: u64 = runs.iter().map(|r| r.len() as u64).sum();
         if held < len {
-            return Err(format!(
-                "the ring holds {len} transitions, the stored runs only {held}"
-            ));
+            return Err(RebuildError::TooFew { len, held });
         }
         let len = len as usize;
         let (o, a) = (position.obs_dim, position.act_dim);
@@ -214,11 +212,11 @@ impl ReplayBuffer {
             let missing = (r.oldest()..r.pushed)
                 .find(|&n| r.slot(n) == i)
                 .unwrap_or(0);
-            return Err(format!(
-                "transition {missing} of {}..{} is in none of the stored runs",
-                r.oldest(),
-                r.pushed
-            ));
+            return Err(RebuildError::Missing {
+                missing,
+                oldest: r.oldest(),
+                pushed: r.pushed,
+            });
         }
         Ok(r)
     }
@@ -348,13 +346,15 @@ impl Transitions {
     }
 
     /// Refuses a run whose arrays do not fit its count and the given dimensions.
-    pub fn check(&self, obs_dim: usize, act_dim: usize) -> Result<(), String> {
+    pub fn check(&self, obs_dim: usize, act_dim: usize) -> Result<(), RunError> {
         let n = self.len();
         if (self.obs_dim as usize, self.act_dim as usize) != (obs_dim, act_dim) {
-            return Err(format!(
-                "transitions of obs {} / act {}, the buffer has obs {obs_dim} / act {act_dim}",
-                self.obs_dim, self.act_dim
-            ));
+            return Err(RunError::Shape {
+                run_obs: self.obs_dim,
+                run_act: self.act_dim,
+                obs_dim,
+                act_dim,
+            });
         }
         let sizes = [
             (self.obs.len(), n.checked_mul(obs_dim)),
@@ -365,12 +365,66 @@ impl Transitions {
         if sizes.iter().any(|&(have, want)| Some(have) != want)
             || self.first.checked_add(n as u64).is_none()
         {
-            return Err(format!(
-                "a run of {n} transitions has arrays of other lengths"
-            ));
+            return Err(RunError::Lengths { n });
         }
         Ok(())
     }
+}
+
+/// Why [`Transitions::check`] refused a run: it is damaged, or from a buffer of other widths.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum RunError {
+    /// The run's observation or action width is not the buffer's.
+    #[error(
+        "transitions of obs {run_obs} / act {run_act}, the buffer has obs {obs_dim} / act {act_dim}"
+    )]
+    Shape {
+        /// The run's observation width.
+        run_obs: u32,
+        /// The run's action width.
+        run_act: u32,
+        /// The buffer's observation width.
+        obs_dim: usize,
+        /// The buffer's action width.
+        act_dim: usize,
+    },
+    /// The run's arrays do not hold `n` transitions of its widths (or its numbers overflow).
+    #[error("a run of {n} transitions has arrays of other lengths")]
+    Lengths {
+        /// Transitions the run claims.
+        n: usize,
+    },
+}
+
+/// Why [`ReplayBuffer::rebuild`] could not put a ring back together from its stored runs: the
+/// checkpoint's replay segments do not match its head. [`crate::checkpoint::load`] then resumes
+/// with the transitions that are intact.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum RebuildError {
+    /// The stored position has no room for any transition.
+    #[error("replay capacity 0")]
+    ZeroCapacity,
+    /// A stored run is damaged or of other widths.
+    #[error(transparent)]
+    Run(#[from] RunError),
+    /// The runs hold fewer transitions than the ring.
+    #[error("the ring holds {len} transitions, the stored runs only {held}")]
+    TooFew {
+        /// Transitions in the ring.
+        len: u64,
+        /// Transitions in the runs.
+        held: u64,
+    },
+    /// A transition of the ring is in none of the runs.
+    #[error("transition {missing} of {oldest}..{pushed} is in none of the stored runs")]
+    Missing {
+        /// Its number.
+        missing: u64,
+        /// Number of the ring's oldest transition.
+        oldest: u64,
+        /// Transitions ever pushed (the ring ends before this number).
+        pushed: u64,
+    },
 }
 
 #[cfg(test)]
@@ -457,21 +511,40 @@ mod tests {
         let r = pushed(10, 23);
         let mut late = r.transitions_since(15);
         let err = ReplayBuffer::rebuild(&r.position(), &[late.clone()]).unwrap_err();
-        assert!(err.contains("only 8"), "{err}");
+        assert_eq!(err, RebuildError::TooFew { len: 10, held: 8 });
+        assert!(err.to_string().contains("only 8"), "{err}");
         let err = ReplayBuffer::rebuild(&r.position(), &[late.clone(), late.clone()]).unwrap_err();
-        assert!(err.contains("transition 13 "), "{err}");
+        assert_eq!(
+            err,
+            RebuildError::Missing {
+                missing: 13,
+                oldest: 13,
+                pushed: 23
+            }
+        );
+        assert!(err.to_string().contains("transition 13 "), "{err}");
         late.flags.pop();
         let err = ReplayBuffer::rebuild(&r.position(), &[late]).unwrap_err();
-        assert!(err.contains("other lengths"), "{err}");
+        assert_eq!(err, RebuildError::Run(RunError::Lengths { n: 8 }));
+        assert!(err.to_string().contains("other lengths"), "{err}");
         let other = pushed(10, 23).transitions_since(0);
         let pos = ReplayPosition {
             obs_dim: 3,
             ..r.position()
         };
+        let err = ReplayBuffer::rebuild(&pos, &[other]).unwrap_err();
         assert!(
-            ReplayBuffer::rebuild(&pos, &[other])
-                .unwrap_err()
-                .contains("obs 2")
+            matches!(err, RebuildError::Run(RunError::Shape { .. })),
+            "{err:?}"
+        );
+        assert!(err.to_string().contains("obs 2"), "{err}");
+        let empty = ReplayPosition {
+            capacity: 0,
+            ..r.position()
+        };
+        assert_eq!(
+            ReplayBuffer::rebuild(&empty, &[]),
+            Err(RebuildError::ZeroCapacity)
         );
     }
 }

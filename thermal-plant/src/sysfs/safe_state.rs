@@ -241,11 +241,25 @@ impl Writer<'_> {
             Err(e) => e,
         };
         // 4. Offline instead.
+        self.offline_instead(cpu, err, hotplug, &online, &cap)
+    }
+
+    /// Step 4, for a CPU whose cap could not be written (`err`): takes it offline through its
+    /// `online` file (if the kernel can `hotplug` it); each failure is reported with what to
+    /// do about it.
+    fn offline_instead(
+        &mut self,
+        cpu: usize,
+        err: SysfsError,
+        hotplug: bool,
+        online: &Path,
+        cap: &Path,
+    ) -> SafeSetting {
         let offline = if hotplug {
-            set_online(&online, self.mask.as_deref(), cpu, false)
+            set_online(online, self.mask.as_deref(), cpu, false)
         } else {
             Err(SysfsError::MissingFile {
-                path: online.clone(),
+                path: online.to_path_buf(),
             })
         };
         match offline {

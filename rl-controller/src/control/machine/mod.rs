@@ -40,11 +40,11 @@ use super::config::AlphaSemantics;
 use super::pending::{Pending, PendingQueue};
 use super::record::{AlphaRow, episode_row};
 use crate::alpha_intake::{AlphaIntake, cause_name};
-use crate::checkpoint::{CountersState, LearnerState};
-use crate::plant::episode::EpisodeEnd;
+use crate::checkpoint::{CountersState, LearnerState, RestoreError};
+use crate::plant::episode::{EpisodeEnd, EpisodeSummary};
 use crate::plant::{
-    EpisodeEvent, EpisodeTracker, RunMetrics, cpu_utilisation, cpu_utilisation_range, observation,
-    observation_dim, peak_c,
+    CoreSetting, EpisodeEvent, EpisodeTracker, RunMetrics, cpu_utilisation, cpu_utilisation_range,
+    observation, observation_dim, peak_c,
 };
 use crate::sac::{AlphaMode, ReplayBuffer, Sac, UpdateStats};
 
@@ -76,6 +76,26 @@ pub use types::{
     Actuation, Begin, CoreConfig, CoreState, EndedEpisode, Offer, PeriodEnd, PeriodStart,
     PlantShape,
 };
+
+/// Why [`ControllerCore::resume`] refused a checkpoint: it was made for another controller.
+/// The run starts fresh instead; to resume it, run with the plant and `[sac]` settings (network
+/// widths) the checkpoint was made with.
+#[derive(Debug, thiserror::Error)]
+pub enum ResumeError {
+    /// The replay buffer's observation or action width is not the plant's.
+    #[error("replay buffer is for obs/act {replay:?}, the controller has ({obs_dim}, {act_dim})")]
+    ReplayShape {
+        /// The buffer's (observation, action) widths.
+        replay: (usize, usize),
+        /// The controller's observation width (from the plant's sensors and cores).
+        obs_dim: usize,
+        /// The controller's action width (the plant's managed cores).
+        act_dim: usize,
+    },
+    /// The learner's tensors do not fit the networks.
+    #[error(transparent)]
+    Learner(#[from] RestoreError),
+}
 
 /// State of one period between its two calls (never in a checkpoint: checkpoints are taken
 /// between periods).
@@ -135,14 +155,14 @@ impl ControllerCore {
         shape: PlantShape,
         learner: &LearnerState,
         state: CoreState,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, ResumeError> {
         let obs_dim = observation_dim(shape.n_sensors, shape.n_cores);
         if state.replay.dims() != (obs_dim, shape.n_cores) {
-            return Err(format!(
-                "replay buffer is for obs/act {:?}, the controller has ({obs_dim}, {})",
-                state.replay.dims(),
-                shape.n_cores
-            ));
+            return Err(ResumeError::ReplayShape {
+                replay: state.replay.dims(),
+                obs_dim,
+                act_dim: shape.n_cores,
+            });
         }
         tch::manual_seed(cfg.seed as i64);
         let mut sac = Sac::new(&cfg.sac, obs_dim, shape.n_cores, cfg.mode);
@@ -284,6 +304,35 @@ impl ControllerCore {
     /// The first half of a period: due decisions, then guard, act or cool down.
     pub fn begin_period(&mut self, input: &PeriodStart<'_>) -> Begin {
         let now_s = input.now_s;
+        let applied = self.apply_due_decisions(now_s);
+        let peak = peak_c(input.temps_c);
+        let guard = self
+            .cfg
+            .episode
+            .violation
+            .violates(peak, self.shape.limit_c);
+        let (actuation, action) = if guard {
+            self.state.counters.guard_trips += 1;
+            (Actuation::Safe, None)
+        } else if self.state.tracker.try_start(peak, now_s) {
+            let (settings, a) = self.act(input, peak);
+            (Actuation::Apply(settings), Some(a))
+        } else {
+            (Actuation::Safe, None)
+        };
+        self.open = Some(OpenPeriod {
+            peak_c: peak,
+            action,
+        });
+        Begin {
+            actuation,
+            applied,
+            guard,
+        }
+    }
+
+    /// Applies the decisions due at `now_s` to the learner's α, in order; their record rows.
+    fn apply_due_decisions(&mut self, now_s: f64) -> Vec<AlphaRow> {
         let mut applied = Vec::new();
         for p in self.state.pending.take_due(now_s) {
             let alpha = match (p.tool, p.alpha) {
@@ -315,56 +364,37 @@ impl ControllerCore {
                 status: "applied".to_owned(),
             });
         }
+        applied
+    }
 
-        let peak = peak_c(input.temps_c);
+    /// In an episode, under the guard: observes, then acts (uniformly at random during the
+    /// warm-up, else the policy). The core settings to apply and the action they come from.
+    fn act(&mut self, input: &PeriodStart<'_>, peak: f64) -> (Vec<CoreSetting>, Vec<f32>) {
         let prev_peak = self.state.prev_peak_c.unwrap_or(peak);
         let n_opps = self.shape.opp_table_khz.len();
-        let mut action = None;
-        let guard = self
-            .cfg
-            .episode
-            .violation
-            .violates(peak, self.shape.limit_c);
-        let actuation = if guard {
-            self.state.counters.guard_trips += 1;
-            Actuation::Safe
-        } else if self.state.tracker.try_start(peak, now_s) {
-            if self.state.tracker.steps_in_episode() == 0 {
-                self.state.episode_reward = 0.0;
-            }
-            observation(
-                input.temps_c,
-                input.settings,
-                n_opps,
-                self.shape.limit_c,
-                peak - prev_peak,
-                &mut self.obs,
-            );
-            let warm_up =
-                self.state.replay.len() < self.cfg.sac.learning_starts && self.sac.updates() == 0;
-            let a: Vec<f32> = if warm_up {
-                (0..self.shape.n_cores)
-                    .map(|_| self.state.rng.random_range(-1.0f32..=1.0))
-                    .collect()
-            } else {
-                self.sac.act(&self.obs, false)
-            };
-            let mut settings = Vec::with_capacity(self.shape.n_cores);
-            self.cfg.action.to_settings(&a, n_opps, &mut settings);
-            action = Some(a);
-            Actuation::Apply(settings)
-        } else {
-            Actuation::Safe
-        };
-        self.open = Some(OpenPeriod {
-            peak_c: peak,
-            action,
-        });
-        Begin {
-            actuation,
-            applied,
-            guard,
+        if self.state.tracker.steps_in_episode() == 0 {
+            self.state.episode_reward = 0.0;
         }
+        observation(
+            input.temps_c,
+            input.settings,
+            n_opps,
+            self.shape.limit_c,
+            peak - prev_peak,
+            &mut self.obs,
+        );
+        let warm_up =
+            self.state.replay.len() < self.cfg.sac.learning_starts && self.sac.updates() == 0;
+        let a: Vec<f32> = if warm_up {
+            (0..self.shape.n_cores)
+                .map(|_| self.state.rng.random_range(-1.0f32..=1.0))
+                .collect()
+        } else {
+            self.sac.act(&self.obs, false)
+        };
+        let mut settings = Vec::with_capacity(self.shape.n_cores);
+        self.cfg.action.to_settings(&a, n_opps, &mut settings);
+        (settings, a)
     }
 
     /// The second half of a period: the outcome, the episode's end if it ended, then one SAC
@@ -374,8 +404,6 @@ impl ControllerCore {
             peak_c: peak_c(end.temps_c),
             action: None,
         });
-        let limit_c = self.shape.limit_c;
-        let n_opps = self.shape.opp_table_khz.len();
         let util = cpu_utilisation(end.settings, &self.shape.opp_table_khz);
         let t_s = end.time_s;
         let new_peak = peak_c(end.temps_c);
@@ -384,69 +412,102 @@ impl ControllerCore {
         let util_range = cpu_utilisation_range(end.settings, &self.shape.opp_table_khz);
         st.metrics.record_step(t_s, util, util_range, new_peak);
         st.step += 1;
-        let mut reward = 0.0;
-        let mut ended = None;
-        if let Some(action) = open.action {
-            reward = self
-                .cfg
-                .reward
-                .reward(new_peak, limit_c, util, self.cfg.episode.violation);
-            st.episode_reward += reward;
-            let event = st.tracker.record_step(new_peak, util, t_s);
-            let (terminated, truncated) = match &event {
-                EpisodeEvent::Ended(s) => (
-                    s.end == EpisodeEnd::Terminated,
-                    s.end == EpisodeEnd::Truncated,
-                ),
-                EpisodeEvent::Continuing => (false, false),
-            };
-            observation(
-                end.temps_c,
-                end.settings,
-                n_opps,
-                limit_c,
-                new_peak - open.peak_c,
-                &mut self.next_obs,
-            );
-            st.replay.push(
-                &self.obs,
-                &action,
-                reward as f32,
-                &self.next_obs,
-                terminated,
-                truncated,
-            );
-            if let EpisodeEvent::Ended(s) = event {
-                st.metrics.record_episode(&s);
-                if s.violated {
-                    st.counters.violations += 1;
-                }
-                let alpha = self.sac.alpha();
-                let row = episode_row(&s, alpha, st.episode_reward);
-                let wire = outputs::wire_summary(&s, limit_c, alpha, st.episode_reward);
-                st.counters.summaries_published += 1;
-                if let Some(window_s) = self.cfg.timing.window_s {
-                    st.expected.insert((s.end_time_s / window_s).floor() as u64);
-                }
-                info!(
-                    episode = s.index,
-                    steps = s.iterations,
-                    violated = s.violated,
-                    start_time_s = s.start_time_s,
-                    end_time_s = s.end_time_s,
-                    peak_c = s.peak_c,
-                    cpu_util_pct = 100.0 * s.mean_cpu_util,
-                    alpha,
-                    "episode ended"
-                );
-                ended = Some(EndedEpisode { row, wire });
-            }
-        }
+        let (reward, ended) = match &open.action {
+            Some(action) => self.record_transition(end, open.peak_c, action, new_peak, util),
+            None => (0.0, None),
+        };
         self.reward = reward;
         self.util = util;
-
         // Learn, after the decision has been applied.
+        self.learn();
+        ended
+    }
+
+    /// In an episode: the period's reward, its step of the episode, its transition in the
+    /// replay buffer; the reward, and the episode if it ended.
+    fn record_transition(
+        &mut self,
+        end: &PeriodEnd<'_>,
+        old_peak: f64,
+        action: &[f32],
+        new_peak: f64,
+        util: f64,
+    ) -> (f64, Option<EndedEpisode>) {
+        let limit_c = self.shape.limit_c;
+        let n_opps = self.shape.opp_table_khz.len();
+        let st = &mut self.state;
+        let reward = self
+            .cfg
+            .reward
+            .reward(new_peak, limit_c, util, self.cfg.episode.violation);
+        st.episode_reward += reward;
+        let event = st.tracker.record_step(new_peak, util, end.time_s);
+        let (terminated, truncated) = match &event {
+            EpisodeEvent::Ended(s) => (
+                s.end == EpisodeEnd::Terminated,
+                s.end == EpisodeEnd::Truncated,
+            ),
+            EpisodeEvent::Continuing => (false, false),
+        };
+        observation(
+            end.temps_c,
+            end.settings,
+            n_opps,
+            limit_c,
+            new_peak - old_peak,
+            &mut self.next_obs,
+        );
+        st.replay.push(
+            &self.obs,
+            action,
+            reward as f32,
+            &self.next_obs,
+            terminated,
+            truncated,
+        );
+        let ended = match event {
+            EpisodeEvent::Ended(s) => Some(self.episode_ended(&s)),
+            EpisodeEvent::Continuing => None,
+        };
+        (reward, ended)
+    }
+
+    /// Books an episode that ended (metrics, counters, the window whose decision is now
+    /// expected) and makes its record row and wire summary.
+    fn episode_ended(&mut self, s: &EpisodeSummary) -> EndedEpisode {
+        let limit_c = self.shape.limit_c;
+        let st = &mut self.state;
+        st.metrics.record_episode(s);
+        if s.violated {
+            st.counters.violations += 1;
+        }
+        let alpha = self.sac.alpha();
+        let row = episode_row(s, alpha, st.episode_reward);
+        let wire = outputs::wire_summary(s, limit_c, alpha, st.episode_reward);
+        st.counters.summaries_published += 1;
+        if let Some(window_s) = self.cfg.timing.window_s {
+            st.expected.insert((s.end_time_s / window_s).floor() as u64);
+        }
+        info!(
+            episode = s.index,
+            steps = s.iterations,
+            violated = s.violated,
+            start_time_s = s.start_time_s,
+            end_time_s = s.end_time_s,
+            peak_c = s.peak_c,
+            cpu_util_pct = 100.0 * s.mean_cpu_util,
+            alpha,
+            "episode ended"
+        );
+        EndedEpisode { row, wire }
+    }
+
+    /// The SAC update of the period, when one is due and learning has not stopped: a copy of
+    /// the learner kept every [`FINITE_COPY_EVERY`] updates, learning stopped at the first
+    /// update that is not finite.
+    fn learn(&mut self) {
         let sac_cfg = &self.cfg.sac;
+        let st = &mut self.state;
         let mut diverged = None;
         if self.learning_stopped.is_none()
             && st.replay.len() >= sac_cfg.learning_starts.max(1)
@@ -470,7 +531,6 @@ impl ControllerCore {
         if let Some((what, step)) = diverged {
             self.stop_learning(what, step);
         }
-        ended
     }
 
     /// Stops learning after a non-finite update and puts back the last finite learner.

@@ -296,10 +296,15 @@ fn a_checkpoint_for_other_shapes_is_refused() {
     let state = core.state().clone();
     let mut other = shape;
     other.n_cores -= 1;
+    let n = other.n_cores;
     let err = ControllerCore::resume(config(AlphaMode::Auto, 1.0), other, &learner, state)
         .err()
         .unwrap();
-    assert!(err.contains("replay buffer"), "{err}");
+    assert!(
+        matches!(err, ResumeError::ReplayShape { act_dim, .. } if act_dim == n),
+        "{err:?}"
+    );
+    assert!(err.to_string().contains("replay buffer"), "{err}");
 }
 
 #[test]

@@ -345,16 +345,26 @@ impl HeartbeatPublisher {
     }
 
     /// Sends one beat. A failed send is returned, not fatal: liveness is the launcher's concern.
-    pub fn beat(&mut self, state: crate::ProcessState, mission_time_s: f64) -> Result<(), String> {
+    pub fn beat(
+        &mut self,
+        state: crate::ProcessState,
+        mission_time_s: f64,
+    ) -> Result<(), BeatError> {
         let uptime_ms = u64::try_from(self.started.elapsed().as_millis()).unwrap_or(u64::MAX);
         let hb = Heartbeat::new(self.role, state, self.seq, mission_time_s, uptime_ms);
         self.seq += 1;
         self.publisher
             .send_copy(hb)
             .map(|_| ())
-            .map_err(|e| format!("{e:?}"))
+            .map_err(|e| BeatError(format!("{e:?}")))
     }
 }
+
+/// A heartbeat could not be sent (iceoryx2's reason): the launcher will see the beat missing
+/// and, after its timeout, restart the process.
+#[derive(Debug, thiserror::Error)]
+#[error("iceoryx2 refused the heartbeat: {0}")]
+pub struct BeatError(pub String);
 
 /// Removes the resources of every dead iceoryx2 node on this machine (a crashed process that
 /// has been reaped). Returns how many dead nodes were cleaned.

@@ -47,8 +47,8 @@ impl ExitClass {
 
 /// An error with the class that decides its exit code. Its message is the wrapped error's.
 #[derive(Debug)]
+#[expect(missing_docs)]
 pub struct ExitError {
-    /// The class.
     pub class: ExitClass,
     /// What went wrong.
     pub error: anyhow::Error,

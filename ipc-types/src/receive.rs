@@ -46,8 +46,8 @@ message!(AlphaDecision, EpisodeSummary, Heartbeat, Telemetry);
 /// Receiving failed in iceoryx2 itself (not a bad message: those are dropped and counted).
 #[derive(Debug, thiserror::Error)]
 #[error("receiving from {service}: {reason}")]
+#[expect(missing_docs)]
 pub struct ReceiveError {
-    /// The service.
     pub service: String,
     /// iceoryx2's error.
     pub reason: String,

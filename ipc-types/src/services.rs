@@ -18,8 +18,8 @@ pub enum ServicePrefixError {
     Empty,
     /// Too long for iceoryx2's service names once a suffix is added.
     #[error("the service prefix {prefix:?} is {len} bytes long; at most {max} are allowed")]
+    #[expect(missing_docs)]
     TooLong {
-        /// The prefix.
         prefix: String,
         /// Its length in bytes.
         len: usize,
@@ -30,10 +30,8 @@ pub enum ServicePrefixError {
     #[error(
         "the service prefix {prefix:?} may only contain letters, digits, '_', '-', '.' and inner '/'"
     )]
-    BadCharacter {
-        /// The prefix.
-        prefix: String,
-    },
+    #[expect(missing_docs)]
+    BadCharacter { prefix: String },
 }
 
 /// A failure to open or create one of ASTREA's services.

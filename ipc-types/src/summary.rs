@@ -27,6 +27,7 @@ use crate::SCHEMA_VERSION;
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[type_name("astrea.EpisodeSummary")]
 #[repr(C)]
+#[expect(missing_docs)]
 pub struct EpisodeSummary {
     /// Must equal [`SCHEMA_VERSION`].
     pub schema_version: u32,
@@ -54,7 +55,6 @@ pub struct EpisodeSummary {
     pub limit_c: f64,
     /// α in use when the episode ended.
     pub alpha: f64,
-    /// Sum of rewards.
     pub reward_sum: f64,
 }
 

@@ -57,6 +57,7 @@ pub struct Counters {
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[type_name("astrea.Telemetry")]
 #[repr(C)]
+#[expect(missing_docs)]
 pub struct Telemetry {
     /// Must equal [`SCHEMA_VERSION`].
     pub schema_version: u32,
@@ -74,7 +75,6 @@ pub struct Telemetry {
     pub episode_step: u32,
     /// Zero; keeps the following f64 aligned without implicit padding.
     pub reserved0: u32,
-    /// Mission time, s.
     pub mission_time_s: f64,
     /// SAC α in use.
     pub alpha: f64,

@@ -150,8 +150,8 @@ impl Default for AlphaCheck {
 
 /// A decision that passed every check.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[expect(missing_docs)]
 pub struct AcceptedAlpha {
-    /// The tool.
     pub tool: AlphaTool,
     /// The α to set, or `None` for [`AlphaTool::Keep`] (nothing changes).
     pub alpha: Option<f64>,

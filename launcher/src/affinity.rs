@@ -57,10 +57,10 @@ pub fn apply_on_exec(cmd: &mut Command, p: &Placement) {
 
 /// What a child actually got, read back from the kernel.
 #[derive(Debug, Clone, PartialEq, Eq)]
+#[expect(missing_docs)]
 pub struct Applied {
     /// CPUs it may run on.
     pub cpus: Vec<usize>,
-    /// Its nice value.
     pub nice: i32,
     /// Whether it runs under SCHED_FIFO.
     pub fifo: bool,

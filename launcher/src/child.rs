@@ -24,26 +24,26 @@ pub enum ChildError {
     },
     /// The log file cannot be created.
     #[error("cannot create log file {path}: {source}")]
+    #[expect(missing_docs)]
     Log {
         /// Log path.
         path: PathBuf,
-        /// Cause.
         source: std::io::Error,
     },
     /// `spawn` failed.
     #[error("cannot start {name}: {source}")]
+    #[expect(missing_docs)]
     Spawn {
         /// Program name.
         name: String,
-        /// Cause.
         source: std::io::Error,
     },
     /// `waitpid` failed.
     #[error("cannot wait for {name}: {source}")]
+    #[expect(missing_docs)]
     Wait {
         /// Program name.
         name: String,
-        /// Cause.
         source: std::io::Error,
     },
 }

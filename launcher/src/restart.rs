@@ -21,12 +21,12 @@ pub const EXIT_MODEL_UNAVAILABLE: i32 = 3;
 
 /// Why a restart waits as long as it does.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[expect(missing_docs)]
 pub enum DelayReason {
     /// Exponential backoff.
     Backoff,
     /// The intensity cap was exceeded.
     Intensity,
-    /// The model is unavailable.
     ModelUnavailable,
 }
 

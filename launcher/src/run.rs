@@ -63,10 +63,9 @@ pub enum RunError {
     },
     /// The log directory cannot be created.
     #[error("cannot create the log directory {path}: {source}")]
+    #[expect(missing_docs)]
     LogDir {
-        /// The directory.
         path: PathBuf,
-        /// Cause.
         source: std::io::Error,
     },
     /// iceoryx2 cannot be used.

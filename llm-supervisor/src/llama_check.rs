@@ -29,10 +29,9 @@ fn llama<E: std::fmt::Display>(what: &'static str) -> impl FnOnce(E) -> LlamaChe
 
 /// What the check produced.
 #[derive(Debug, Clone)]
+#[expect(missing_docs)]
 pub struct Generated {
-    /// Tokens in the prompt.
     pub prompt_tokens: usize,
-    /// Tokens generated.
     pub generated_tokens: usize,
     /// The generated text.
     pub text: String,

@@ -76,26 +76,25 @@ pub const DANGER_MARGIN_C: f64 = 1.0;
 pub enum PromptError {
     /// A template does not parse or does not render.
     #[error("prompt template {name}: {source}")]
+    #[expect(missing_docs)]
     Template {
         /// Template name.
         name: &'static str,
-        /// Cause.
         source: minijinja::Error,
     },
     /// `tools.json` is not valid JSON.
     #[error("prompts/{version}/tools.json: {source}")]
+    #[expect(missing_docs)]
     Tools {
-        /// The version.
         version: PromptVersion,
-        /// Cause.
         source: serde_json::Error,
     },
     /// A value the prompt needs is not a finite number.
     #[error("cannot render the prompt: {what} is {value}")]
+    #[expect(missing_docs)]
     NotFinite {
         /// Which value.
         what: &'static str,
-        /// The value.
         value: f64,
     },
 }

@@ -67,8 +67,8 @@ pub enum ToolCallError {
     UnexpectedAlpha(AlphaTool),
     /// α outside the tool's range.
     #[error("alpha {alpha} is outside the range of {tool}")]
+    #[expect(missing_docs)]
     OutOfRange {
-        /// Tool.
         tool: AlphaTool,
         /// α given.
         alpha: f64,

@@ -77,6 +77,7 @@ pub struct EpisodeRow {
 
 /// One decision from the supervisor (a row of [`ALPHA_CSV`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[expect(missing_docs)]
 pub struct AlphaRow {
     /// The window it answers.
     pub window: u64,
@@ -84,7 +85,6 @@ pub struct AlphaRow {
     pub asked_at_s: f64,
     /// Mission time it took effect, s (empty if rejected).
     pub applied_at_s: Option<f64>,
-    /// Tool name.
     pub tool: String,
     /// α in force after it (empty if rejected).
     pub alpha: Option<f64>,
@@ -135,6 +135,7 @@ pub struct TelemetryRow {
 
 /// What the loop reports when it stops ([`RUN_JSON`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[expect(missing_docs)]
 pub struct RunReport {
     /// Control steps done (including those before a resume).
     pub steps: u64,
@@ -158,7 +159,6 @@ pub struct RunReport {
     pub alpha_accepted: u64,
     /// Decisions rejected.
     pub alpha_rejected: u64,
-    /// Deadline overruns.
     pub deadline_overruns: u64,
     /// α at the end.
     pub final_alpha: f64,
@@ -189,8 +189,8 @@ pub struct PeriodDeviation {
 /// Metrics over the first hours of mission time (the paper's early window, 4 h; stored as
 /// `first_4h`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[expect(missing_docs)]
 pub struct FirstHours {
-    /// Violations.
     pub violations: u64,
     /// Mean episode duration, steps.
     pub episode_steps_mean: f64,
@@ -205,12 +205,11 @@ pub struct FirstHours {
 /// underlying cause as the error's source.
 #[derive(Debug, thiserror::Error)]
 #[error("{action} {}", path.display())]
+#[expect(missing_docs)]
 pub struct RecordError {
     /// What failed: `cannot create`, `cannot write`, `cannot read`, `malformed`, …
     pub action: &'static str,
-    /// The file.
     pub path: PathBuf,
-    /// The cause.
     #[source]
     pub cause: Cause,
 }

@@ -7,8 +7,8 @@
 pub enum ConfigError {
     /// The configuration file could not be read.
     #[error("cannot read plant config {path}: {source}")]
+    #[expect(missing_docs)]
     Read {
-        /// The file.
         path: std::path::PathBuf,
         /// The I/O error.
         source: std::io::Error,

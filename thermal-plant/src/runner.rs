@@ -27,10 +27,10 @@ use super::{CoreSetting, Plant, PlantError, peak_c};
 
 /// The one-line result of a baseline run (what `astrea plant --json` prints).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[expect(missing_docs)]
 pub struct PolicyReport {
     /// `ground` or `iss`.
     pub scenario: String,
-    /// The policy's name.
     pub policy: String,
     /// Simulated hours.
     pub hours: f64,

@@ -96,10 +96,10 @@ pub struct SimPlant {
 /// The serialised form of a [`SimPlant`]: its configuration and state; derived tables are rebuilt.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
+#[expect(missing_docs)]
 pub struct SimSnapshot {
     /// The configuration.
     pub config: SimConfig,
-    /// The state.
     pub state: SimState,
 }
 

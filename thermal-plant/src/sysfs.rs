@@ -73,30 +73,28 @@ impl Default for SysfsConfig {
 pub enum SysfsError {
     /// A file the backend needs does not exist.
     #[error("{path}: missing (is this kernel built with cpufreq, CPU hotplug and thermal zones?)")]
-    MissingFile {
-        /// The file.
-        path: PathBuf,
-    },
+    #[expect(missing_docs)]
+    MissingFile { path: PathBuf },
     /// A file the backend must write cannot be written.
     #[error("{path}: not writable ({reason})")]
+    #[expect(missing_docs)]
     NotWritable {
-        /// The file.
         path: PathBuf,
         /// Why.
         reason: String,
     },
     /// Reading or writing failed.
     #[error("{path}: {source}")]
+    #[expect(missing_docs)]
     Io {
-        /// The file.
         path: PathBuf,
         /// The I/O error.
         source: std::io::Error,
     },
     /// A file's content is not what the kernel writes there.
     #[error("{path}: cannot parse {content:?}")]
+    #[expect(missing_docs)]
     Parse {
-        /// The file.
         path: PathBuf,
         /// What it contained.
         content: String,

@@ -25,10 +25,9 @@ use crate::{CoreSetting, Plant, PlantError, SimPlant};
 pub enum TwinError {
     /// A file of the tree could not be written.
     #[error("sysfs twin: cannot write {path}: {source}")]
+    #[expect(missing_docs)]
     Write {
-        /// The file.
         path: PathBuf,
-        /// Cause.
         source: std::io::Error,
     },
     /// The simulator refused.

@@ -22,7 +22,6 @@ pub const DECISIONS: usize = 32;
 /// One core.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Core {
-    /// Online.
     pub online: bool,
     /// Frequency, MHz (0 offline).
     pub freq_mhz: f64,
@@ -31,11 +30,9 @@ pub struct Core {
 /// The controller's latest telemetry, decoded.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Plant {
-    /// Mission time, s.
     pub mission_time_s: f64,
     /// Control step.
     pub step: u64,
-    /// Episode number.
     pub episode: u64,
     /// Step within it.
     pub episode_step: u32,
@@ -49,7 +46,6 @@ pub struct Plant {
     pub sensors_c: Vec<f64>,
     /// Their maximum, °C.
     pub peak_c: f64,
-    /// Cores.
     pub cores: Vec<Core>,
     /// α in use.
     pub alpha: f64,
@@ -143,7 +139,6 @@ pub enum Fate {
     /// Decided before `astrea top` started watching: its fate is not known here (the α
     /// service keeps the last decisions for late subscribers).
     Earlier,
-    /// Rejected.
     Rejected {
         /// Why (the controller's check, re-derived).
         cause: String,
@@ -153,13 +148,11 @@ pub enum Fate {
 /// One α decision.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Decision {
-    /// Window.
     pub window: u64,
     /// Tool name (or the unknown code).
     pub tool: String,
     /// α.
     pub alpha: f64,
-    /// Justification.
     pub justification: String,
     /// Asked at, mission s.
     pub asked_at_s: f64,
@@ -179,11 +172,9 @@ pub struct Decision {
 pub struct Process {
     /// What its last beat said.
     pub state: Shown,
-    /// Its pid.
     pub pid: u32,
     /// Beats seen from it.
     pub seq: u64,
-    /// Its mission time, s.
     pub mission_time_s: f64,
     /// Seconds since its last beat (filled in by [`State::snapshot`]).
     pub age_s: f64,
@@ -206,7 +197,6 @@ pub struct Snapshot {
     pub peak_history: Vec<(f64, f64)>,
     /// α history: (mission s, α).
     pub alpha_history: Vec<(f64, f64)>,
-    /// The last episode.
     pub last_episode: Option<Episode>,
     /// Decisions, oldest first.
     pub decisions: Vec<Decision>,

@@ -14,24 +14,23 @@ use super::values::IS_NOT_ONE_OF;
 pub enum ConfigError {
     /// The file cannot be read.
     #[error("cannot read the config file {path}: {source}")]
+    #[expect(missing_docs)]
     Read {
-        /// The file.
         path: PathBuf,
-        /// Cause.
         source: std::io::Error,
     },
     /// Not valid TOML (or an error toml could not place on a key).
     #[error("bad config file {path}: {message}")]
+    #[expect(missing_docs)]
     Parse {
-        /// The file.
         path: PathBuf,
         /// toml's message, with line and column.
         message: String,
     },
     /// A key the file may not have (a misspelt or unknown key).
     #[error("{path}: {key}: {message} (line {line}, column {column})")]
+    #[expect(missing_docs)]
     BadKey {
-        /// The file.
         path: PathBuf,
         /// The dotted TOML path, e.g. `controller.nicenes`.
         key: String,
@@ -45,8 +44,8 @@ pub enum ConfigError {
     /// A value not allowed for its key: `test.toml: controller.mode = "supervized" is not one
     /// of: auto, supervised (line 2, column 8)`.
     #[error("{path}: {key} = {value} {reason} (line {line}, column {column})")]
+    #[expect(missing_docs)]
     BadValue {
-        /// The file.
         path: PathBuf,
         /// The dotted TOML path, e.g. `controller.mode`.
         key: String,
@@ -65,10 +64,10 @@ pub enum ConfigError {
         "{field}: CPU {cpu} is not available on this machine (available: {available:?}); \
          fix the list or run on the payload"
     )]
+    #[expect(missing_docs)]
     NoSuchCpu {
         /// Which setting named it.
         field: &'static str,
-        /// The CPU.
         cpu: usize,
         /// The CPUs this process may use.
         available: Vec<usize>,

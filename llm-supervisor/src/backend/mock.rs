@@ -22,20 +22,19 @@ pub enum ScriptError {
     Empty,
     /// An item does not parse.
     #[error("mock script item {index} {item:?}: {reason}")]
+    #[expect(missing_docs)]
     BadItem {
         /// 1-based position.
         index: usize,
-        /// The item.
         item: String,
         /// What is wrong.
         reason: String,
     },
     /// The script file cannot be read.
     #[error("cannot read mock script {path}: {source}")]
+    #[expect(missing_docs)]
     Io {
-        /// File.
         path: String,
-        /// Cause.
         source: std::io::Error,
     },
 }

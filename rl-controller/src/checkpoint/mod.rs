@@ -115,8 +115,8 @@ impl SegmentRef {
 /// What [`decode`] returns is the head alone (an empty ring in `core.replay`); [`load`] puts
 /// the transitions back from the segments.
 #[derive(Debug, Clone, Serialize, Deserialize)]
+#[expect(missing_docs)]
 pub struct Checkpoint {
-    /// The learner.
     pub learner: LearnerState,
     /// The control core: replay buffer, episode tracker, metrics, counters, α intake, pending
     /// decisions, the running episode's reward sum, step count, random stream.
@@ -178,8 +178,8 @@ pub struct CheckpointRef<'a> {
 
 /// Counters that survive restarts.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[expect(missing_docs)]
 pub struct CountersState {
-    /// Deadline overruns.
     pub deadline_overruns: u64,
     /// α decisions accepted.
     pub alpha_accepted: u64,
@@ -187,9 +187,7 @@ pub struct CountersState {
     pub alpha_rejected: u64,
     /// Thermal violations.
     pub violations: u64,
-    /// Guard trips.
     pub guard_trips: u64,
-    /// Summaries published.
     pub summaries_published: u64,
 }
 
@@ -198,10 +196,9 @@ pub struct CountersState {
 pub enum CheckpointError {
     /// Filesystem failure, with the path.
     #[error("checkpoint {path}: {source}")]
+    #[expect(missing_docs)]
     Io {
-        /// File or directory.
         path: PathBuf,
-        /// Cause.
         source: std::io::Error,
     },
     /// Serialisation failed (a bug).
@@ -209,16 +206,16 @@ pub enum CheckpointError {
     Encode(String),
     /// The file is not a valid checkpoint.
     #[error("checkpoint {path} is corrupt: {reason}")]
+    #[expect(missing_docs)]
     Corrupt {
-        /// File.
         path: PathBuf,
         /// What is wrong.
         reason: String,
     },
     /// The file is valid but made for other shapes.
     #[error("checkpoint {path} does not fit this controller: {reason}")]
+    #[expect(missing_docs)]
     Mismatch {
-        /// File.
         path: PathBuf,
         /// What differs.
         reason: String,

@@ -68,8 +68,8 @@ pub struct ControlConfig {
 
 /// `--record DIR`: see [`super::record`].
 #[derive(Debug, Clone)]
+#[expect(missing_docs)]
 pub struct RecordConfig {
-    /// The directory.
     pub dir: PathBuf,
     /// Seconds of mission time between telemetry rows.
     pub telemetry_every_s: f64,

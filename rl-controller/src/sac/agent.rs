@@ -24,10 +24,9 @@ use super::replay::Batch;
 
 /// Losses and α of one update.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[expect(missing_docs)]
 pub struct UpdateStats {
-    /// Critic loss.
     pub critic_loss: f64,
-    /// Actor loss.
     pub actor_loss: f64,
     /// Entropy-coefficient loss (auto mode only).
     pub alpha_loss: Option<f64>,

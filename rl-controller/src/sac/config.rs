@@ -85,8 +85,8 @@ pub const MAX_GRADIENT_STEPS: usize = 1_000;
 /// A hyper-parameter that cannot work.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("[sac] {field}: {reason}")]
+#[expect(missing_docs)]
 pub struct SacConfigError {
-    /// Field name.
     pub field: &'static str,
     /// What is wrong.
     pub reason: String,

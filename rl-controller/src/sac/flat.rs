@@ -14,10 +14,10 @@ use tch::{Device, Kind, Tensor};
 
 /// Shape and offset of one parameter inside the flat buffer.
 #[derive(Debug, Clone, PartialEq, Eq)]
+#[expect(missing_docs)]
 pub struct Slot {
     /// Offset in elements.
     pub offset: i64,
-    /// Shape.
     pub shape: Vec<i64>,
 }
 

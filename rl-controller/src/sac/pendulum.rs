@@ -96,10 +96,10 @@ impl Pendulum {
 
 /// What `astrea bench pendulum --json` prints.
 #[derive(Debug, Clone, Serialize)]
+#[expect(missing_docs)]
 pub struct PendulumReport {
     /// Environment steps.
     pub steps: usize,
-    /// Seed.
     pub seed: u64,
     /// Mean return of the last 10 finished episodes.
     pub final_return: f64,

@@ -8,12 +8,12 @@ use tch::Tensor;
 /// A minibatch as tensors: obs `[B, O]`, act `[B, A]`, reward `[B, 1]`, next_obs `[B, O]`,
 /// terminated `[B, 1]` (1.0 or 0.0).
 #[derive(Debug)]
+#[expect(missing_docs)]
 pub struct Batch {
     /// Observations.
     pub obs: Tensor,
     /// Actions taken, in [−1, 1].
     pub act: Tensor,
-    /// Rewards.
     pub reward: Tensor,
     /// Next observations (the real next state, also for truncated steps).
     pub next_obs: Tensor,
@@ -310,8 +310,8 @@ pub struct ReplayPosition {
 
 /// Consecutive transitions numbered `first ..`, copied out of a ring.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[expect(missing_docs)]
 pub struct Transitions {
-    /// Number of the first.
     pub first: u64,
     /// Observation dimensions.
     pub obs_dim: u32,
@@ -321,7 +321,6 @@ pub struct Transitions {
     pub obs: Vec<f32>,
     /// Actions, `act_dim` each.
     pub act: Vec<f32>,
-    /// Rewards.
     pub reward: Vec<f32>,
     /// Next observations, `obs_dim` each.
     pub next_obs: Vec<f32>,

@@ -6,7 +6,7 @@
 use std::path::PathBuf;
 
 use crate::latency::LatencyModel;
-use crate::values::{AlphaSemantics, Mode, PlantKind, Scenario, Speed};
+use crate::values::{AlphaSemantics, Kernels, Mode, PlantKind, Scenario, Speed};
 
 /// The settings of one controller run (everything but the prefix and the log format, which
 /// every child takes alike, and the controller's own tools: `--skeleton`, `--check-config`,
@@ -72,6 +72,12 @@ pub struct ControllerArgs {
     /// With --record: seconds of mission time between telemetry rows.
     #[arg(long, default_value_t = 60.0)]
     pub record_every_s: f64,
+
+    /// The learner's numerical kernels: `portable` gives one run per seed on every x86-64 CPU
+    /// with AVX2 and FMA (and refuses to start on one without); `native` is this CPU's fastest
+    /// (MKL and AVX-512 where it has them), reproducible on this CPU only.
+    #[arg(long, value_enum, default_value_t = Kernels::Portable)]
+    pub kernels: Kernels,
 }
 
 impl Default for ControllerArgs {
@@ -91,6 +97,7 @@ impl Default for ControllerArgs {
             record: None,
             alpha_semantics: None,
             record_every_s: 60.0,
+            kernels: Kernels::Portable,
         }
     }
 }
@@ -139,6 +146,7 @@ impl ControllerArgs {
             self.record_every_s != d.record_every_s,
             &self.record_every_s,
         );
+        put("kernels", self.kernels != d.kernels, &self.kernels);
         v
     }
 }

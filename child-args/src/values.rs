@@ -174,6 +174,18 @@ choice! {
 }
 
 choice! {
+    /// The controller's `--kernels`: which numerical kernels the learner computes with.
+    pub enum Kernels {
+        /// One choice for every x86-64 CPU with AVX2 and FMA (the `gemm` crate's products,
+        /// libtorch held to its AVX2 kernels), so that a seed gives one run on all of them.
+        Portable => "portable",
+        /// The fastest for this CPU (MKL's products and AVX-512 loops where it has AVX-512):
+        /// reproducible on this CPU only.
+        Native => "native",
+    }
+}
+
+choice! {
     /// The supervisor's `--backend`.
     pub enum Backend {
         /// A local GGUF model through llama.cpp.

@@ -160,6 +160,9 @@ pub enum BenchCommand {
 /// Runs the command line.
 pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     ipc_types::logging::init(cli.log_format);
+    // Before the first tensor op: libtorch and MKL read their kernel settings at first use.
+    let kernels = crate::sac::kernels::select(cli.run.kernels).unavailable()?;
+    tracing::info!(?kernels, "numerical kernels");
     match cli.command {
         Some(Command::SelfTest) => {
             let sum = crate::torch_check::matmul_sum();

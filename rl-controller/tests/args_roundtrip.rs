@@ -7,7 +7,9 @@
 
 use std::path::PathBuf;
 
-use child_args::{AlphaSemantics, ControllerArgs, LatencyModel, Mode, PlantKind, Scenario, Speed};
+use child_args::{
+    AlphaSemantics, ControllerArgs, Kernels, LatencyModel, Mode, PlantKind, Scenario, Speed,
+};
 use clap::Parser;
 use proptest::prelude::*;
 use rl_controller::cli::Cli;
@@ -62,12 +64,13 @@ fn args() -> impl Strategy<Value = ControllerArgs> {
             path(),
             semantics,
             positive(),
+            prop::sample::select(vec![Kernels::Portable, Kernels::Native]),
         ),
     )
         .prop_map(
             |(
                 (plant, scenario, mode, speed, hours, seed, checkpoint_dir),
-                (latency, window_min, config, record, alpha_semantics, record_every_s),
+                (latency, window_min, config, record, alpha_semantics, record_every_s, kernels),
             )| ControllerArgs {
                 plant,
                 scenario,
@@ -82,6 +85,7 @@ fn args() -> impl Strategy<Value = ControllerArgs> {
                 record,
                 alpha_semantics,
                 record_every_s,
+                kernels,
             },
         )
 }

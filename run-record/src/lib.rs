@@ -171,6 +171,50 @@ pub struct RunReport {
     pub period: Option<PeriodDeviation>,
 }
 
+/// The machine a run was made on and the numerical kernels it used (the `machine` object of
+/// [`RUN_JSON`], beside the [`RunReport`]'s fields; absent in records made before it was
+/// written, and every field defaults, so such records still read).
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Machine {
+    /// The CPU's model name (`/proc/cpuinfo`), empty if unknown.
+    #[serde(default)]
+    pub cpu_model: String,
+    /// Whether the CPU has AVX2.
+    #[serde(default)]
+    pub avx2: bool,
+    /// Whether the CPU has FMA.
+    #[serde(default)]
+    pub fma: bool,
+    /// Whether the CPU has AVX-512F.
+    #[serde(default)]
+    pub avx512f: bool,
+    /// The controller's `--kernels`: `portable` or `native`.
+    #[serde(default)]
+    pub kernels: String,
+    /// What computed the learner's matrix products: `gemm` or `libtorch`.
+    #[serde(default)]
+    pub products: String,
+    /// Whether the learner's own loops took their AVX-512 paths.
+    #[serde(default)]
+    pub avx512_loops: bool,
+    /// The `ATEN_CPU_CAPABILITY` libtorch's elementwise kernels were held to (None: libtorch's
+    /// own choice for the CPU).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub aten_cpu_capability: Option<String>,
+    /// The `MKL_CBWR` MKL was held to (None: MKL's own choice for the CPU).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mkl_cbwr: Option<String>,
+}
+
+/// What [`RUN_JSON`] holds: the report's fields, then the machine's.
+#[derive(Serialize)]
+struct RunJson<'a> {
+    #[serde(flatten)]
+    report: &'a RunReport,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    machine: Option<&'a Machine>,
+}
+
 /// How far from its scheduled instant each control period started, over one invocation in
 /// real time: the deviation is the wake-up instant minus the deadline (late is positive; an
 /// overrun's period starts at once, late by the overrun).
@@ -337,7 +381,12 @@ impl Recorder {
 
     /// Flushes and syncs the CSVs, then writes [`RUN_JSON`] atomically (temporary file, fsync,
     /// rename). Returns its path.
-    pub fn finish(mut self, report: &RunReport) -> Result<PathBuf> {
+    pub fn finish(self, report: &RunReport) -> Result<PathBuf> {
+        self.finish_on(report, None)
+    }
+
+    /// [`Self::finish`], with the machine the run was made on in [`RUN_JSON`] (as `machine`).
+    pub fn finish_on(mut self, report: &RunReport, machine: Option<&Machine>) -> Result<PathBuf> {
         let dir = self.dir.clone();
         for (w, name) in [
             (&mut self.episodes, EPISODES_CSV),
@@ -354,7 +403,7 @@ impl Recorder {
         let path = dir.join(RUN_JSON);
         let tmp = dir.join(RUN_JSON_PARTIAL);
         let mut f = File::create(&tmp).map_err(|e| RecordError::new("cannot create", &tmp, e))?;
-        serde_json::to_writer_pretty(&mut f, report)
+        serde_json::to_writer_pretty(&mut f, &RunJson { report, machine })
             .map_err(|e| RecordError::new("cannot write", &tmp, e))?;
         f.write_all(b"\n")
             .map_err(|e| RecordError::new("cannot write", &tmp, e))?;
@@ -409,6 +458,22 @@ pub fn read_alpha(dir: &Path) -> Result<Vec<AlphaRow>> {
 /// The telemetry recorded in the run directory `dir`.
 pub fn read_telemetry(dir: &Path) -> Result<Vec<TelemetryRow>> {
     read_csv(&dir.join(TELEMETRY_CSV))
+}
+
+/// The machine recorded in the run directory `dir`'s [`RUN_JSON`] (None in records made before
+/// it was written).
+pub fn read_machine(dir: &Path) -> Result<Option<Machine>> {
+    #[derive(Deserialize)]
+    struct Only {
+        #[serde(default)]
+        machine: Option<Machine>,
+    }
+    let path = dir.join(RUN_JSON);
+    let text =
+        std::fs::read_to_string(&path).map_err(|e| RecordError::new("cannot read", &path, e))?;
+    serde_json::from_str::<Only>(&text)
+        .map(|o| o.machine)
+        .map_err(|e| RecordError::new("malformed", &path, e))
 }
 
 /// The report of the run directory `dir` (an error if the run never finished writing it).
@@ -651,6 +716,32 @@ mod tests {
             RUN_JSON_AS_WRITTEN
         );
         assert!(!out.path().join(RUN_JSON_PARTIAL).exists());
+    }
+
+    #[test]
+    fn the_machine_is_written_beside_the_report_and_old_records_have_none() {
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::write(dir.path().join(RUN_JSON), RUN_JSON_AS_WRITTEN).unwrap();
+        assert_eq!(read_machine(dir.path()).unwrap(), None);
+        let machine = Machine {
+            cpu_model: "AMD EPYC".into(),
+            avx2: true,
+            fma: true,
+            kernels: "portable".into(),
+            products: "gemm".into(),
+            aten_cpu_capability: Some("avx2".into()),
+            ..Machine::default()
+        };
+        let out = tempfile::tempdir().unwrap();
+        Recorder::create(out.path(), 60.0)
+            .unwrap()
+            .finish_on(&report(), Some(&machine))
+            .unwrap();
+        assert_eq!(read_report(out.path()).unwrap(), report());
+        assert_eq!(read_machine(out.path()).unwrap(), Some(machine));
+        let partial = r#"{"machine": {"cpu_model": "x"}}"#;
+        std::fs::write(dir.path().join(RUN_JSON), partial).unwrap();
+        assert_eq!(read_machine(dir.path()).unwrap().unwrap().cpu_model, "x");
     }
 
     #[test]

@@ -548,7 +548,7 @@ impl<'a> Shell<'a> {
             if let Some(row) = &open_episode {
                 r.episode(row)?;
             }
-            let path = r.finish(&report)?;
+            let path = r.finish_on(&report, Some(&crate::sac::kernels::machine()))?;
             info!(path = %path.display(), completed = report.completed, "run recorded");
         }
         Ok(report)

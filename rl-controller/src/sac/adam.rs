@@ -184,8 +184,9 @@ impl Coeffs {
 
     fn run_best(self, p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32]) {
         #[cfg(target_arch = "x86_64")]
-        if std::is_x86_feature_detected!("avx512f") {
-            // SAFETY: the CPU has AVX-512F, checked just above.
+        if super::kernels::avx512_loops() {
+            // SAFETY: the kernels take the AVX-512 loops only where the CPU has AVX-512F
+            // (`kernels.rs`).
             return unsafe { self.run_avx512(p, g, m, v) };
         }
         self.run(p, g, m, v);

@@ -187,7 +187,7 @@ impl Backprop {
         let twin = |buf: &Tensor| [0, 1].map(|c| Net::critic(&critic.params, buf, c, o, a));
         let (lo, hi) = actor.log_std_bounds();
         Backprop {
-            backend: Backend::for_this_cpu(),
+            backend: super::kernels::active().products,
             batch: b,
             act: a as usize,
             log_std_bounds: (lo as f32, hi as f32),
@@ -589,8 +589,9 @@ fn relu_mask(g: &mut [f32], act: &[f32]) {
         body(g, act);
     }
     #[cfg(target_arch = "x86_64")]
-    if std::is_x86_feature_detected!("avx512f") {
-        // SAFETY: the CPU has AVX-512F, checked just above.
+    if super::kernels::avx512_loops() {
+        // SAFETY: the kernels take the AVX-512 loops only where the CPU has AVX-512F
+        // (`kernels.rs`).
         return unsafe { avx512(g, act) };
     }
     body(g, act);
@@ -636,8 +637,9 @@ fn add_bias(out: &mut [f32], bias: &[f32], relu: bool) {
         body(out, bias, relu);
     }
     #[cfg(target_arch = "x86_64")]
-    if std::is_x86_feature_detected!("avx512f") {
-        // SAFETY: the CPU has AVX-512F, checked just above.
+    if super::kernels::avx512_loops() {
+        // SAFETY: the kernels take the AVX-512 loops only where the CPU has AVX-512F
+        // (`kernels.rs`).
         return unsafe { avx512(out, bias, relu) };
     }
     body(out, bias, relu);

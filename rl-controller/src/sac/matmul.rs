@@ -1,6 +1,6 @@
 //! The learner's matrix products: `dst = op(a)·op(b)` (or `dst += …`) on the memory of the
-//! learner's own tensors, by the [`gemm`] crate where the CPU has no AVX-512, by libtorch's MKL
-//! where it has.
+//! learner's own tensors, by the [`gemm`] crate, or by libtorch's MKL under `--kernels native`
+//! where the CPU has AVX-512 (`kernels.rs` chooses).
 //!
 //! Why not always libtorch: on an AVX2 machine (the 2-core AMD EPYC of the project's
 //! benchmarks) MKL's products at the update's shapes run at 80–88 GFLOP/s where every side is
@@ -8,8 +8,11 @@
 //! and with β = 0 it first scales the output by zero in a separate pass; `gemm` runs those
 //! small-sided products at 73–80 GFLOP/s and writes the output once (the comparison is in
 //! `docs/learner.md`). `gemm` has its AVX-512 kernels only on nightly Rust, so where the CPU has
-//! AVX-512, MKL's AVX-512 kernels stay faster and are kept. The choice depends only on the
-//! CPU, never on timing, so a seed gives the same run on one machine every time.
+//! AVX-512, MKL's AVX-512 kernels stay faster: `--kernels native` takes them there. The
+//! default, `--kernels portable`, takes `gemm` on every CPU, so that a seed gives one run on
+//! every x86-64 CPU with AVX2 and FMA (`gemm`'s k-blocking, which would depend on the L1
+//! cache, is one block for the learner's inner dimensions up to 512). The choice never
+//! depends on timing.
 //!
 //! Both compute the same products; they round differently in the last bits (the learner's
 //! tests check the update against autograd to a relative 1e-5).
@@ -35,7 +38,8 @@ pub enum Backend {
 }
 
 impl Backend {
-    /// The backend for this CPU: libtorch where it has AVX-512, `gemm` elsewhere.
+    /// The backend `--kernels native` takes on this CPU: libtorch where it has AVX-512,
+    /// `gemm` elsewhere.
     pub fn for_this_cpu() -> Backend {
         #[cfg(target_arch = "x86_64")]
         if std::is_x86_feature_detected!("avx512f") {

@@ -9,6 +9,7 @@ pub mod config;
 pub mod critic;
 pub mod flat;
 mod fpu;
+pub mod kernels;
 pub mod matmul;
 pub mod pendulum;
 pub mod replay;

@@ -26,6 +26,11 @@ pub enum PolicyKind {
     BangBang,
     /// Linux `power_allocator`-style PID on the power budget.
     Pid,
+    /// Not a baseline but the plant's limit: model-predictive on the simulator's true state and
+    /// RC model, the environment held at its current temperature (see [`crate::oracle`]).
+    Oracle,
+    /// The oracle that also knows the environment's future over its horizon.
+    OracleFuture,
 }
 
 impl PolicyKind {
@@ -36,6 +41,8 @@ impl PolicyKind {
             PolicyKind::AllMin => "all-min",
             PolicyKind::BangBang => "bang-bang",
             PolicyKind::Pid => "pid",
+            PolicyKind::Oracle => "oracle",
+            PolicyKind::OracleFuture => "oracle-future",
         }
     }
 }

@@ -1,6 +1,6 @@
 //! The `plant` command: run a baseline on the simulator and print the paper's metrics.
 //!
-//! `astrea plant --scenario ground|iss --policy all-max|all-min|bang-bang|pid --hours H
+//! `astrea plant --scenario ground|iss --policy all-max|all-min|bang-bang|pid|oracle|oracle-future --hours H
 //! [--seed S] [--config FILE] [--json]` prints one JSON object (see
 //! [`PolicyReport`]) with `--json`, a table otherwise.
 //! `--print-config` prints the effective plant configuration as TOML and exits.
@@ -20,7 +20,8 @@ pub struct Args {
     /// Environment preset.
     #[arg(long, value_enum)]
     pub scenario: Scenario,
-    /// Baseline policy.
+    /// Baseline policy, or `oracle` / `oracle-future`: the model-predictive bound that reads
+    /// the simulator's true state (docs/oracle.md).
     #[arg(long, value_enum, default_value = "all-max")]
     pub policy: PolicyKind,
     /// Simulated hours of mission time.
@@ -172,6 +173,18 @@ mod tests {
         assert_eq!(a.policy, PolicyKind::BangBang);
         assert_eq!((a.hours, a.seed, a.json), (2.0, 3, true));
         assert!(Args::try_parse_from(["plant", "--scenario", "mars"]).is_err());
+        for (name, kind) in [
+            ("oracle", PolicyKind::Oracle),
+            ("oracle-future", PolicyKind::OracleFuture),
+        ] {
+            let a =
+                Args::try_parse_from(["plant", "--scenario", "ground", "--policy", name]).unwrap();
+            assert_eq!(a.policy, kind);
+            assert_eq!(kind.name(), name);
+        }
+        assert!(
+            Args::try_parse_from(["plant", "--scenario", "iss", "--policy", "oracle2"]).is_err()
+        );
     }
 
     #[test]

@@ -38,6 +38,7 @@ pub mod episode;
 mod error;
 pub mod metrics;
 pub mod observation;
+pub mod oracle;
 pub mod power;
 pub mod procedure;
 pub mod reward;

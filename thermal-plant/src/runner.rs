@@ -1,5 +1,5 @@
-//! Runs a baseline policy on the simulator under the episode rules and reports the paper's
-//! metrics.
+//! Runs a baseline policy (or a model-based oracle, [`crate::oracle`]) on the simulator under
+//! the episode rules and reports the paper's metrics.
 //!
 //! Each control step: read the sensors; during cool-down hold the safe state until the peak is
 //! below `limit − margin`, then start an episode (the policy is reset) and let the policy act;
@@ -21,6 +21,7 @@ use super::baselines::{
 use super::config::{Scenario, SimConfig};
 use super::episode::{EpisodeEvent, EpisodeTracker};
 use super::metrics::{RunMetrics, cpu_utilisation, cpu_utilisation_range};
+use super::oracle::{Oracle, OracleConfig};
 use super::power::PowerModel;
 use super::sim::{SimError, SimPlant};
 use super::{CoreSetting, Plant, PlantError, peak_c};
@@ -75,9 +76,10 @@ impl PolicyReport {
 }
 
 /// Builds a baseline for a plant configuration (the PID's power table comes from the SoC power
-/// model, with leakage at the control temperature, like the kernel's energy model).
-pub fn make_policy(kind: PolicyKind, cfg: &SimConfig) -> Box<dyn Policy> {
-    match kind {
+/// model, with leakage at the control temperature, like the kernel's energy model). `None` for
+/// the oracles, which need the plant itself (see [`Controller`]).
+pub fn make_policy(kind: PolicyKind, cfg: &SimConfig) -> Option<Box<dyn Policy>> {
+    Some(match kind {
         PolicyKind::AllMax => Box::new(AllMax),
         PolicyKind::AllMin => Box::new(AllMin),
         PolicyKind::BangBang => Box::new(BangBang::new(BangBangConfig::default())),
@@ -90,10 +92,60 @@ pub fn make_policy(kind: PolicyKind, cfg: &SimConfig) -> Box<dyn Policy> {
                 .collect();
             Box::new(Pid::new(pid_cfg, table, cfg.num_managed_cores()))
         }
+        PolicyKind::Oracle | PolicyKind::OracleFuture => return None,
+    })
+}
+
+/// What decides the settings each step: a baseline, which sees the sensor readings only, or a
+/// model-based oracle, which reads the simulator itself.
+pub enum Controller {
+    /// A non-learning baseline on the readings.
+    Baseline(Box<dyn Policy>),
+    /// The model-predictive oracle (read access to the simulator's state and parameters).
+    Oracle(Oracle),
+}
+
+impl Controller {
+    /// The controller for `kind` on a plant built from `cfg`.
+    pub fn new(kind: PolicyKind, cfg: &SimConfig, plant: &SimPlant) -> Controller {
+        match (kind, make_policy(kind, cfg)) {
+            (_, Some(policy)) => Controller::Baseline(policy),
+            (PolicyKind::OracleFuture, None) => {
+                Controller::Oracle(Oracle::new(OracleConfig::future(), plant))
+            }
+            (_, None) => Controller::Oracle(Oracle::new(OracleConfig::default(), plant)),
+        }
+    }
+
+    fn reset(&mut self) {
+        match self {
+            Controller::Baseline(p) => p.reset(),
+            Controller::Oracle(o) => o.reset(),
+        }
+    }
+
+    fn act(
+        &mut self,
+        plant: &SimPlant,
+        temps_c: &[f64],
+        out: &mut [CoreSetting],
+    ) -> Result<(), SimError> {
+        match self {
+            Controller::Baseline(p) => {
+                let input = PolicyInput {
+                    temps_c,
+                    limit_c: plant.limit_c(),
+                    num_opps: plant.opp_table_khz().len(),
+                };
+                p.act(&input, out);
+                Ok(())
+            }
+            Controller::Oracle(o) => o.act(plant, out),
+        }
     }
 }
 
-/// Runs a baseline on a scenario's preset for `hours` of mission time.
+/// Runs a baseline (or an oracle) on a scenario's preset for `hours` of mission time.
 pub fn run_policy(
     scenario: Scenario,
     policy: PolicyKind,
@@ -107,34 +159,38 @@ pub fn run_policy(
     ))
 }
 
-/// Runs a baseline on any configuration; returns the full metrics (including the first 4 h).
+/// Runs a baseline (or an oracle) on any configuration; returns the full metrics (including
+/// the first 4 h).
 pub fn simulate(
     cfg: SimConfig,
     policy: PolicyKind,
     hours: f64,
     seed: u64,
 ) -> Result<RunMetrics, SimError> {
-    let mut policy = make_policy(policy, &cfg);
-    let steps = (hours * 3600.0 / cfg.control_period_s).round().max(0.0) as u64;
-    let mut plant = SimPlant::new(cfg, seed)?;
+    let plant = SimPlant::new(cfg.clone(), seed)?;
+    let controller = Controller::new(policy, &cfg, &plant);
+    simulate_with(plant, controller, hours)
+}
+
+/// Runs `controller` on `plant` for `hours` of mission time under the episode rules.
+pub fn simulate_with(
+    mut plant: SimPlant,
+    mut controller: Controller,
+    hours: f64,
+) -> Result<RunMetrics, SimError> {
+    let steps = (hours * 3600.0 / plant.control_period_s()).round().max(0.0) as u64;
     let mut tracker = EpisodeTracker::new(plant.config().episode.clone(), plant.limit_c());
     let mut metrics = RunMetrics::new();
     let mut settings = vec![CoreSetting::SAFE; plant.num_managed_cores()];
     let table = plant.opp_table_khz().to_vec();
-    let limit_c = plant.limit_c();
     let mut temps = plant.read_sensors_c().map_err(sim_error)?;
     for _ in 0..steps {
         let was_running = tracker.is_running();
         if tracker.try_start(peak_c(&temps), plant.mission_time_s()) {
             if !was_running {
-                policy.reset();
+                controller.reset();
             }
-            let input = PolicyInput {
-                temps_c: &temps,
-                limit_c,
-                num_opps: table.len(),
-            };
-            policy.act(&input, &mut settings);
+            controller.act(&plant, &temps, &mut settings)?;
             plant.apply(&settings).map_err(sim_error)?;
         } else {
             plant.enter_safe_state().map_err(sim_error)?;
@@ -155,7 +211,8 @@ pub fn simulate(
     Ok(metrics)
 }
 
-fn sim_error(e: PlantError) -> SimError {
+/// A [`PlantError`] of a [`SimPlant`] as the simulator's own error.
+pub(crate) fn sim_error(e: PlantError) -> SimError {
     match e {
         PlantError::Sim(e) => e,
         // A SimPlant only ever returns simulator errors.

@@ -21,6 +21,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::config::{InitialState, Scenario, SimConfig};
+use super::environment::EnvironmentConfig;
 use super::power::PowerModel;
 use super::sensors;
 use super::thermal::{NodeTemps, RcNetwork};
@@ -207,6 +208,17 @@ impl SimPlant {
     /// Environment temperature (ambient air or base plate) now, °C.
     pub fn environment_temp_c(&self) -> f64 {
         self.cfg.environment.temp_c(self.mission_time_s())
+    }
+
+    /// A copy of this plant whose environment stays at its temperature now for ever after: the
+    /// model a forecaster that knows the plant but not the environment's future steps forward
+    /// (the `oracle` policy). Everything else (temperatures, settings, noise stream) is the same.
+    pub fn with_environment_held(&self) -> SimPlant {
+        let mut held = self.clone();
+        held.cfg.environment = EnvironmentConfig::Constant {
+            temp_c: self.environment_temp_c(),
+        };
+        held
     }
 
     /// Total electrical (= thermal) power at the current temperatures and settings, W.

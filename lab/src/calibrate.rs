@@ -254,6 +254,9 @@ pub fn run(a: &CalibrateArgs) -> anyhow::Result<ExitCode> {
     Ok(batch.report_and_exit_code(|i| format!("{} on {}", specs[i].0, specs[i].1.key.plant)))
 }
 
+/// A candidate's scores, f/f_max and range formula (see [`score`]).
+type Scores = (Option<f64>, Option<f64>);
+
 /// The calibration table: each candidate's values next to the paper's, and its score under
 /// each CPU formula, best first.
 pub fn render(rows: &[CalRow], hours: f64, seeds: &[u64]) -> String {
@@ -268,6 +271,40 @@ pub fn render(rows: &[CalRow], hours: f64, seeds: &[u64]) -> String {
         crate::spec::fmt_num(hours),
         seeds.join(", ")
     );
+    table_head(&mut s);
+    let candidates = grid();
+    let mut scored: Vec<(&str, Scores)> = Vec::new();
+    for c in &candidates {
+        let mine: Vec<&CalRow> = rows.iter().filter(|r| r.candidate == c.name).collect();
+        if !mine.is_empty() {
+            scored.push((&c.name, candidate_row(&mut s, &c.name, &mine)));
+        }
+    }
+    let complete = scored.iter().filter(|c| c.1.0.is_some()).count();
+    let _ = writeln!(
+        s,
+        "\nCPU cells: f/f_max / range. A candidate without runs on both plants has no score (–); \
+         ∞: a target at zero (e.g. no violation in the ground's first 4 h), whose log ratio is \
+         unbounded, so the candidate cannot be chosen. Candidates scored: {complete} of {}{}.",
+        candidates.len(),
+        if complete < candidates.len() {
+            " (the calibration is not complete: the lowest D below is provisional)"
+        } else {
+            ""
+        }
+    );
+    if let Some((d, name, formula)) = lowest(&scored) {
+        let _ = writeln!(
+            s,
+            "\nLowest D: **{name}** with the {} CPU formula, D = {d:.3}.",
+            formula.name()
+        );
+    }
+    s
+}
+
+/// The table's header: a column per target, with the paper's value, then both scores.
+fn table_head(s: &mut String) {
     let mut header = String::from("| candidate |");
     let mut rule = String::from("|---|");
     for (plant, window, metric, paper) in TARGETS {
@@ -282,79 +319,53 @@ pub fn render(rows: &[CalRow], hours: f64, seeds: &[u64]) -> String {
     header += " D f/f_max | D range |";
     rule += "---|---|";
     let _ = writeln!(s, "{header}\n{rule}");
-    let mut scored: Vec<(String, Option<f64>, Option<f64>)> = Vec::new();
-    let mut names: Vec<&str> = Vec::new();
-    for c in grid() {
-        if let Some(n) = rows
-            .iter()
-            .find(|r| r.candidate == c.name)
-            .map(|r| r.candidate.as_str())
-        {
-            names.push(n);
-        }
-    }
-    for name in names {
-        let mine: Vec<&CalRow> = rows.iter().filter(|r| r.candidate == name).collect();
-        let mut line = format!("| {name} |");
-        for (plant, window, metric, _) in TARGETS {
-            let xs: Vec<&&CalRow> = mine.iter().filter(|r| r.plant == plant).collect();
-            let cell = if xs.is_empty() {
-                "–".to_owned()
-            } else {
-                let mean = |f: Formula| {
-                    xs.iter().map(|r| r.value(window, metric, f)).sum::<f64>() / xs.len() as f64
-                };
-                match metric {
-                    Metric::Cpu => {
-                        format!("{:.1} / {:.1}", mean(Formula::Ratio), mean(Formula::Range))
-                    }
-                    _ => format!("{:.1}", mean(Formula::Ratio)),
-                }
-            };
-            let _ = write!(line, " {cell} |");
-        }
-        let (d_ratio, d_range) = (score(&mine, Formula::Ratio), score(&mine, Formula::Range));
-        let f = |d: Option<f64>| match d {
-            None => "–".to_owned(),
-            Some(d) if d.is_infinite() => "∞".to_owned(),
-            Some(d) => format!("{d:.3}"),
-        };
-        let _ = writeln!(line, " {} | {} |", f(d_ratio), f(d_range));
-        s += &line;
-        scored.push((name.to_owned(), d_ratio, d_range));
-    }
-    let complete = scored.iter().filter(|c| c.1.is_some()).count();
-    let _ = writeln!(
-        s,
-        "\nCPU cells: f/f_max / range. A candidate without runs on both plants has no score (–); \
-         ∞: a target at zero (e.g. no violation in the ground's first 4 h), whose log ratio is \
-         unbounded, so the candidate cannot be chosen. Candidates scored: {complete} of {}{}.",
-        grid().len(),
-        if complete < grid().len() {
-            " (the calibration is not complete: the lowest D below is provisional)"
+}
+
+/// One candidate's row (`mine`: its runs): per target the mean over its seeds (CPU by both
+/// formulas), then its scores, which it returns.
+fn candidate_row(s: &mut String, name: &str, mine: &[&CalRow]) -> Scores {
+    let mut line = format!("| {name} |");
+    for (plant, window, metric, _) in TARGETS {
+        let xs: Vec<&&CalRow> = mine.iter().filter(|r| r.plant == plant).collect();
+        let cell = if xs.is_empty() {
+            "–".to_owned()
         } else {
-            ""
-        }
-    );
-    let best = scored
+            let mean = |f: Formula| {
+                xs.iter().map(|r| r.value(window, metric, f)).sum::<f64>() / xs.len() as f64
+            };
+            match metric {
+                Metric::Cpu => {
+                    format!("{:.1} / {:.1}", mean(Formula::Ratio), mean(Formula::Range))
+                }
+                _ => format!("{:.1}", mean(Formula::Ratio)),
+            }
+        };
+        let _ = write!(line, " {cell} |");
+    }
+    let (d_ratio, d_range) = (score(mine, Formula::Ratio), score(mine, Formula::Range));
+    let f = |d: Option<f64>| match d {
+        None => "–".to_owned(),
+        Some(d) if d.is_infinite() => "∞".to_owned(),
+        Some(d) => format!("{d:.3}"),
+    };
+    let _ = writeln!(line, " {} | {} |", f(d_ratio), f(d_range));
+    *s += &line;
+    (d_ratio, d_range)
+}
+
+/// The lowest finite score of any candidate under either formula: (D, candidate, formula).
+fn lowest<'a>(scored: &[(&'a str, Scores)]) -> Option<(f64, &'a str, Formula)> {
+    scored
         .iter()
-        .flat_map(|(n, a, b)| {
+        .flat_map(|&(n, (a, b))| {
             [
-                a.map(|d| (d, n.clone(), Formula::Ratio)),
-                b.map(|d| (d, n.clone(), Formula::Range)),
+                a.map(|d| (d, n, Formula::Ratio)),
+                b.map(|d| (d, n, Formula::Range)),
             ]
         })
         .flatten()
         .filter(|c| c.0.is_finite())
-        .min_by(|x, y| x.0.total_cmp(&y.0));
-    if let Some((d, name, formula)) = best {
-        let _ = writeln!(
-            s,
-            "\nLowest D: **{name}** with the {} CPU formula, D = {d:.3}.",
-            formula.name()
-        );
-    }
-    s
+        .min_by(|x, y| x.0.total_cmp(&y.0))
 }
 
 #[cfg(test)]

@@ -319,9 +319,10 @@ impl LlmStats {
     }
 }
 
-/// `results.json`.
+/// `results.json`: an experiment's settings and `S`, what its runs came to ([`Stats`]; nothing
+/// in [`Meta`], the settings alone).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Results {
+pub struct Results<S = Stats> {
     /// Scenario name.
     pub scenario: String,
     /// Simulated hours per run.
@@ -336,18 +337,10 @@ pub struct Results {
     pub supervisor: String,
     /// The latency model.
     pub latency_model: String,
-    /// The controller alone.
-    pub baseline: ArmStats,
-    /// Controller plus supervisor.
-    pub agentic: ArmStats,
-    /// The supervisor's decisions, all repetitions.
-    pub llm: LlmStats,
-    /// Sum of the runs' wall times, s (elapsed time is about this over `--jobs`).
-    pub wall_s: f64,
-    /// The same metrics over the first 4 h of each run.
-    pub first_4h: FirstHours,
-    /// Finished repetitions per arm (fewer than `repetitions` while a protocol is in parts).
-    pub finished: Finished,
+    /// What the runs came to; `results.json` has it between the settings it recorded from the
+    /// first and those added since.
+    #[serde(flatten)]
+    pub stats: S,
     /// The model file (LLM only).
     pub model: Option<String>,
     /// First seed.
@@ -425,50 +418,33 @@ pub struct Finished {
     pub agentic: u32,
 }
 
-/// The parts of `results.json` that do not come from the runs.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Meta {
-    /// Scenario name.
-    pub scenario: String,
-    /// Hours.
-    pub hours: f64,
-    /// Repetitions.
-    pub repetitions: u32,
-    /// Window, minutes.
-    pub window_min: f64,
-    /// Limit, °C.
-    pub limit_c: f64,
-    /// Supervisor name.
-    pub supervisor: String,
-    /// Latency model.
-    pub latency_model: String,
-    /// Model.
-    pub model: Option<String>,
-    /// First seed.
-    pub seed: u64,
-    /// The agentic arm's α semantics (None: `freeze`).
-    pub alpha_semantics: Option<String>,
-    /// The plant's procedure options that differ from procedure v1's.
-    pub procedure: Option<String>,
-    /// The plant's procedure options.
-    pub procedure_options: thermal_plant::PlantProcedure,
-    /// How the experiment was made.
-    pub provenance: Option<Provenance>,
+/// The parts of `results.json` that do not come from the runs: an experiment's settings, from
+/// its plan or (for `astrea report`) from its `results.json`.
+pub type Meta = Results<()>;
+
+/// What an experiment's runs came to, as `results.json` records it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Stats {
+    /// The controller alone.
+    pub baseline: ArmStats,
+    /// Controller plus supervisor.
+    pub agentic: ArmStats,
+    /// The supervisor's decisions, all repetitions.
+    pub llm: LlmStats,
+    /// Sum of the runs' wall times, s (elapsed time is about this over `--jobs`).
+    pub wall_s: f64,
+    /// The same metrics over the first 4 h of each run.
+    pub first_4h: FirstHours,
+    /// Finished repetitions per arm (fewer than `repetitions` while a protocol is in parts).
+    pub finished: Finished,
 }
 
-impl Results {
+impl Stats {
     /// Aggregates the run rows and decisions.
-    pub fn new(meta: Meta, runs: &[RunRow], alpha: &[MergedAlpha]) -> Self {
+    pub fn of(runs: &[RunRow], alpha: &[MergedAlpha]) -> Self {
         let arm = |a: Arm| -> Vec<&RunRow> { runs.iter().filter(|r| r.arm == a).collect() };
         let (b, g) = (arm(Arm::Baseline), arm(Arm::Agentic));
         Self {
-            scenario: meta.scenario,
-            hours: meta.hours,
-            repetitions: meta.repetitions,
-            window_min: meta.window_min,
-            limit_c: meta.limit_c,
-            supervisor: meta.supervisor,
-            latency_model: meta.latency_model,
             baseline: ArmStats::of(&b, false),
             agentic: ArmStats::of(&g, false),
             llm: LlmStats::of(alpha),
@@ -481,31 +457,40 @@ impl Results {
                 baseline: b.len() as u32,
                 agentic: g.len() as u32,
             },
-            model: meta.model,
-            seed: meta.seed,
-            alpha_semantics: meta.alpha_semantics,
-            procedure: meta.procedure,
-            procedure_options: meta.procedure_options,
-            provenance: meta.provenance,
         }
     }
+}
 
-    /// The metadata back (for `astrea report`).
+impl Results {
+    /// The settings with the statistics of the run rows and decisions.
+    pub fn new(meta: Meta, runs: &[RunRow], alpha: &[MergedAlpha]) -> Self {
+        meta.with_stats(Stats::of(runs, alpha))
+    }
+
+    /// The settings alone (for `astrea report`).
     pub fn meta(&self) -> Meta {
-        Meta {
-            scenario: self.scenario.clone(),
+        self.clone().with_stats(())
+    }
+}
+
+impl<S> Results<S> {
+    /// The same settings with `stats`.
+    fn with_stats<T>(self, stats: T) -> Results<T> {
+        Results {
+            scenario: self.scenario,
             hours: self.hours,
             repetitions: self.repetitions,
             window_min: self.window_min,
             limit_c: self.limit_c,
-            supervisor: self.supervisor.clone(),
-            latency_model: self.latency_model.clone(),
-            model: self.model.clone(),
+            supervisor: self.supervisor,
+            latency_model: self.latency_model,
+            stats,
+            model: self.model,
             seed: self.seed,
-            alpha_semantics: self.alpha_semantics.clone(),
-            procedure: self.procedure.clone(),
+            alpha_semantics: self.alpha_semantics,
+            procedure: self.procedure,
             procedure_options: self.procedure_options,
-            provenance: self.provenance.clone(),
+            provenance: self.provenance,
         }
     }
 }

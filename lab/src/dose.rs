@@ -17,7 +17,7 @@ use tracing::info;
 use crate::collect::{self, MeanStd};
 use crate::exec;
 use crate::experiment::ProcedureArgs;
-use crate::figures;
+use crate::figures::{self, Curve};
 use crate::paired;
 use crate::paired_table::{Pair, PairedRow, mean_ci_cell, p_holm, paired_stats, plain};
 use crate::spec::{Arm, ExpScenario, Plan, RunSpec, SupervisorKind, fmt_num};
@@ -224,20 +224,6 @@ fn write_report(a: &DoseArgs, rows: &[DoseRow]) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// A metric's values against α on one plant: per fixed α (α, mean, 95 % CI low, high) over
-/// seeds, and automatic α's (mean, low, high).
-#[derive(Debug, Clone, PartialEq)]
-pub struct Curve {
-    /// Plant.
-    pub plant: String,
-    /// Metric name.
-    pub metric: &'static str,
-    /// Per fixed α.
-    pub points: Vec<(f64, f64, f64, f64)>,
-    /// Automatic α.
-    pub auto: Option<(f64, f64, f64)>,
-}
-
 /// The mean and its 95 % t interval (the mean alone, as both ends, for one value).
 fn mean_ci(xs: &[f64]) -> Option<(f64, f64, f64)> {
     if xs.is_empty() {
@@ -325,74 +311,76 @@ pub fn render(
     );
     for plant in plants(rows) {
         let _ = writeln!(s, "## {plant}\n");
-        for (metric, value) in METRICS {
-            let auto: Vec<(u64, f64)> = rows
-                .iter()
-                .filter(|r| r.plant == plant && r.alpha.is_none())
-                .filter_map(|r| Some((r.seed, value(r)?)))
-                .collect();
-            if auto.is_empty() && rows.iter().all(|r| value(r).is_none()) {
-                continue;
-            }
-            let list = alphas(rows, &plant);
-            let names: Vec<String> = list.iter().map(|&x| fmt_num(x)).collect();
-            let paired_rows: Vec<PairedRow<'_>> = list
-                .iter()
-                .zip(&names)
-                .map(|(&x, name)| PairedRow {
-                    metric,
-                    duration: name,
-                    pairs: rows
-                        .iter()
-                        .filter(|r| r.plant == plant && r.alpha == Some(x))
-                        .filter_map(|r| {
-                            let base = auto.iter().find(|(seed, _)| *seed == r.seed)?.1;
-                            Some(Pair {
-                                seed: r.seed,
-                                a: value(r)?,
-                                b: base,
-                            })
-                        })
-                        .collect(),
-                    paper: None,
-                })
-                .collect();
-            let stats = paired_stats(&paired_rows);
-            let auto_mean = mean_ci(&auto.iter().map(|x| x.1).collect::<Vec<_>>());
-            let _ = writeln!(
-                s,
-                "### {metric}\n\nAutomatic α: {}.\n\n\
-                 | α | runs | mean | fixed − automatic [95 % CI] | SD | MDE (80 %) | r | paired t p (Holm) | reading |\n|---|---|---|---|---|---|---|---|---|",
-                auto_mean.map_or_else(|| "no run".to_owned(), |(m, _, _)| format!("{m:.2}"))
-            );
-            for (k, &x) in list.iter().enumerate() {
-                let xs: Vec<f64> = rows
-                    .iter()
-                    .filter(|r| r.plant == plant && r.alpha == Some(x))
-                    .filter_map(value)
-                    .collect();
-                let st = &stats[k];
-                let diff = mean_ci_cell(st.mean, st.ci_lo, st.ci_hi);
-                let _ = writeln!(
-                    s,
-                    "| {} | {} | {:.2} | {diff} | {} | {} | {} | {} | {} |",
-                    names[k],
-                    xs.len(),
-                    MeanStd::of(&xs).mean,
-                    plain(st.sd_diff),
-                    plain(st.mde),
-                    plain(st.arms_r),
-                    p_holm(st.t_p, st.t_p_holm),
-                    st.reading
-                );
-            }
-            let _ = writeln!(s);
+        for metric in METRICS {
+            metric_table(&mut s, rows, &plant, metric);
         }
     }
-    for fig in figures {
-        let _ = writeln!(s, "![{fig}]({fig}.png) ([SVG]({fig}.svg))\n");
-    }
+    crate::report::figure_links(&mut s, figures);
     s
+}
+
+/// One metric's table on one plant: automatic α's mean, then per fixed α its runs, mean and
+/// paired difference to automatic α (nothing where no run recorded the metric).
+fn metric_table(s: &mut String, rows: &[DoseRow], plant: &str, (metric, value): Metric) {
+    let auto: Vec<(u64, f64)> = rows
+        .iter()
+        .filter(|r| r.plant == plant && r.alpha.is_none())
+        .filter_map(|r| Some((r.seed, value(r)?)))
+        .collect();
+    if auto.is_empty() && rows.iter().all(|r| value(r).is_none()) {
+        return;
+    }
+    let list = alphas(rows, plant);
+    let names: Vec<String> = list.iter().map(|&x| fmt_num(x)).collect();
+    let paired_rows: Vec<PairedRow<'_>> = list
+        .iter()
+        .zip(&names)
+        .map(|(&x, name)| PairedRow {
+            metric,
+            duration: name,
+            pairs: rows
+                .iter()
+                .filter(|r| r.plant == plant && r.alpha == Some(x))
+                .filter_map(|r| {
+                    let base = auto.iter().find(|(seed, _)| *seed == r.seed)?.1;
+                    Some(Pair {
+                        seed: r.seed,
+                        a: value(r)?,
+                        b: base,
+                    })
+                })
+                .collect(),
+            paper: None,
+        })
+        .collect();
+    let stats = paired_stats(&paired_rows);
+    let auto_mean = mean_ci(&auto.iter().map(|x| x.1).collect::<Vec<_>>());
+    let _ = writeln!(
+        s,
+        "### {metric}\n\nAutomatic α: {}.\n\n\
+         | α | runs | mean | fixed − automatic [95 % CI] | SD | MDE (80 %) | r | paired t p (Holm) | reading |\n|---|---|---|---|---|---|---|---|---|",
+        auto_mean.map_or_else(|| "no run".to_owned(), |(m, _, _)| format!("{m:.2}"))
+    );
+    for ((&x, name), st) in list.iter().zip(&names).zip(&stats) {
+        let xs: Vec<f64> = rows
+            .iter()
+            .filter(|r| r.plant == plant && r.alpha == Some(x))
+            .filter_map(value)
+            .collect();
+        let diff = mean_ci_cell(st.mean, st.ci_lo, st.ci_hi);
+        let _ = writeln!(
+            s,
+            "| {name} | {} | {:.2} | {diff} | {} | {} | {} | {} | {} |",
+            xs.len(),
+            MeanStd::of(&xs).mean,
+            plain(st.sd_diff),
+            plain(st.mde),
+            plain(st.arms_r),
+            p_holm(st.t_p, st.t_p_holm),
+            st.reading
+        );
+    }
+    let _ = writeln!(s);
 }
 
 #[cfg(test)]

@@ -174,128 +174,203 @@ pub fn execute(
     jobs: usize,
     stop: &AtomicBool,
 ) -> anyhow::Result<Vec<Outcome>> {
-    let controller_bin = sibling("rl-controller")?;
-    let supervisor_bin = if specs.iter().any(|s| s.key.arm == Arm::Agentic) {
-        Some(sibling("llm-supervisor")?)
-    } else {
-        None
-    };
-    let node = NodeBuilder::new()
-        .create::<ipc::Service>()
-        .context("cannot create the iceoryx2 node (is /dev/shm writable?)")?;
-    let multi = MultiProgress::with_draw_target(ProgressDrawTarget::stderr());
-    let mut outcomes: Vec<Option<Outcome>> = specs
-        .iter()
-        .map(|s| finished(s).then_some(Outcome::Found))
-        .collect();
-    let todo: Vec<usize> = (0..specs.len())
-        .filter(|&i| outcomes[i].is_none())
-        .collect();
-    for (i, s) in specs.iter().enumerate() {
-        if outcomes[i].is_some() {
-            multi.suspend(
-                || info!(run = %s.label(), dir = %s.dir.display(), "finished earlier: skipped"),
-            );
-        }
-    }
-    let overall = multi.add(ProgressBar::new(todo.len() as u64));
-    overall.set_style(ProgressStyle::with_template(
-        "runs {pos}/{len} finished [{elapsed_precise}]",
-    )?);
-    let style =
-        ProgressStyle::with_template("{prefix:28} {bar:30} {msg} [{elapsed_precise} < {eta}]")?;
+    let (mut runner, todo) = Runner::new(model, specs)?;
     let mut queue = todo.into_iter();
-    let mut active: Vec<(usize, Active)> = Vec::new();
-    let pid = std::process::id();
-
     loop {
         // Start runs while there are free slots.
-        while active.len() < jobs.max(1) && !stop.load(Ordering::Relaxed) {
+        while runner.active.len() < jobs.max(1) && !stop.load(Ordering::Relaxed) {
             let Some(i) = queue.next() else { break };
-            let spec = &specs[i];
-            match start(
-                model,
-                spec,
-                &format!("astrea-exp-{pid}-{i}"),
-                &node,
-                &controller_bin,
-                supervisor_bin.as_deref(),
-            ) {
-                Ok(Started::Held) => {
-                    multi.suspend(|| info!(run = %spec.label(), dir = %spec.dir.display(), "claimed by another live task: skipped"));
-                    outcomes[i] = Some(Outcome::Claimed);
-                }
-                Ok(Started::Finished) => outcomes[i] = Some(Outcome::Found),
-                Ok(Started::Running(a)) => {
-                    let mut a = *a;
-                    let total_s = spec.key.hours * 3600.0;
-                    a.bar = multi.insert_before(&overall, ProgressBar::new(total_s as u64));
-                    a.bar.set_style(style.clone());
-                    a.bar.set_prefix(spec.label());
-                    a.bar.set_message(format!("0/{} h", spec.key.hours));
-                    multi.suspend(
-                        || info!(run = %spec.label(), dir = %spec.dir.display(), "run started"),
-                    );
-                    active.push((i, a));
-                }
-                Err(e) => {
-                    multi.suspend(|| warn!(run = %spec.label(), error = %format!("{e:#}"), "run could not start"));
-                    outcomes[i] = Some(Outcome::Failed(format!("{e:#}")));
-                }
-            }
+            runner.start(i);
         }
-        if active.is_empty() {
+        if runner.active.is_empty() {
             break;
         }
         if stop.load(Ordering::Relaxed) {
-            for (i, a) in active.drain(..) {
-                a.bar.abandon_with_message("interrupted");
-                stop_children(a);
-                outcomes[i] = Some(Outcome::Interrupted);
-            }
+            runner.interrupt_all();
             break;
         }
         std::thread::sleep(Duration::from_millis(50));
+        runner.poll_all();
+    }
+    Ok(runner.finish())
+}
+
+/// The runs of one [`execute`]: what each spec came to, the runs under way and their progress
+/// bars.
+struct Runner<'a> {
+    model: Option<&'a Path>,
+    specs: &'a [RunSpec],
+    node: Node<ipc::Service>,
+    controller_bin: PathBuf,
+    /// Only when a spec is agentic.
+    supervisor_bin: Option<PathBuf>,
+    multi: MultiProgress,
+    /// Runs over, of those to do.
+    overall: ProgressBar,
+    /// The style of each run's own bar.
+    style: ProgressStyle,
+    /// Each spec's outcome, once it has one.
+    outcomes: Vec<Option<Outcome>>,
+    /// The runs under way, with their spec's index.
+    active: Vec<(usize, Active)>,
+}
+
+impl<'a> Runner<'a> {
+    /// Finds the children's binaries, opens the iceoryx2 node and the progress bars; returns
+    /// the runner, with the specs found finished earlier marked so, and the indices of the
+    /// others, to do.
+    fn new(model: Option<&'a Path>, specs: &'a [RunSpec]) -> anyhow::Result<(Self, Vec<usize>)> {
+        let controller_bin = sibling("rl-controller")?;
+        let supervisor_bin = if specs.iter().any(|s| s.key.arm == Arm::Agentic) {
+            Some(sibling("llm-supervisor")?)
+        } else {
+            None
+        };
+        let node = NodeBuilder::new()
+            .create::<ipc::Service>()
+            .context("cannot create the iceoryx2 node (is /dev/shm writable?)")?;
+        let multi = MultiProgress::with_draw_target(ProgressDrawTarget::stderr());
+        let outcomes: Vec<Option<Outcome>> = specs
+            .iter()
+            .map(|s| finished(s).then_some(Outcome::Found))
+            .collect();
+        let todo: Vec<usize> = (0..specs.len())
+            .filter(|&i| outcomes[i].is_none())
+            .collect();
+        for (i, s) in specs.iter().enumerate() {
+            if outcomes[i].is_some() {
+                multi.suspend(
+                    || info!(run = %s.label(), dir = %s.dir.display(), "finished earlier: skipped"),
+                );
+            }
+        }
+        let overall = multi.add(ProgressBar::new(todo.len() as u64));
+        overall.set_style(ProgressStyle::with_template(
+            "runs {pos}/{len} finished [{elapsed_precise}]",
+        )?);
+        let style =
+            ProgressStyle::with_template("{prefix:28} {bar:30} {msg} [{elapsed_precise} < {eta}]")?;
+        let runner = Runner {
+            model,
+            specs,
+            node,
+            controller_bin,
+            supervisor_bin,
+            multi,
+            overall,
+            style,
+            outcomes,
+            active: Vec::new(),
+        };
+        Ok((runner, todo))
+    }
+
+    /// Starts spec `i`: it runs (with its bar), or is held by another task, finished meanwhile
+    /// or failed to start.
+    fn start(&mut self, i: usize) {
+        let spec = &self.specs[i];
+        let prefix = format!("astrea-exp-{}-{i}", std::process::id());
+        let started = start(
+            self.model,
+            spec,
+            &prefix,
+            &self.node,
+            &self.controller_bin,
+            self.supervisor_bin.as_deref(),
+        );
+        match started {
+            Ok(Started::Held) => {
+                self.multi.suspend(|| info!(run = %spec.label(), dir = %spec.dir.display(), "claimed by another live task: skipped"));
+                self.outcomes[i] = Some(Outcome::Claimed);
+            }
+            Ok(Started::Finished) => self.outcomes[i] = Some(Outcome::Found),
+            Ok(Started::Running(a)) => {
+                let mut a = *a;
+                let total_s = spec.key.hours * 3600.0;
+                a.bar = self
+                    .multi
+                    .insert_before(&self.overall, ProgressBar::new(total_s as u64));
+                a.bar.set_style(self.style.clone());
+                a.bar.set_prefix(spec.label());
+                a.bar.set_message(format!("0/{} h", spec.key.hours));
+                self.multi.suspend(
+                    || info!(run = %spec.label(), dir = %spec.dir.display(), "run started"),
+                );
+                self.active.push((i, a));
+            }
+            Err(e) => {
+                self.multi.suspend(
+                    || warn!(run = %spec.label(), error = %format!("{e:#}"), "run could not start"),
+                );
+                self.outcomes[i] = Some(Outcome::Failed(format!("{e:#}")));
+            }
+        }
+    }
+
+    /// Looks at every run under way once; those that are over leave, their children stopped.
+    fn poll_all(&mut self) {
         let mut k = 0;
-        while k < active.len() {
-            let (i, a) = &mut active[k];
+        while k < self.active.len() {
+            let (_, a) = &mut self.active[k];
             a.claim.refresh();
-            match poll(a, &controller_bin) {
+            match poll(a, &self.controller_bin) {
                 Ok(None) => k += 1,
                 Ok(Some(outcome)) => {
-                    let (i, a) = (*i, active.swap_remove(k).1);
-                    match &outcome {
-                        Outcome::Done => {
-                            a.bar
-                                .finish_with_message(format!("done, {} violations", a.violations));
-                            multi.suspend(|| info!(run = %a.spec.label(), violations = a.violations, "run finished"));
-                        }
-                        other => {
-                            a.bar.abandon_with_message(format!("{other:?}"));
-                            multi.suspend(|| warn!(run = %a.spec.label(), outcome = ?other, "run did not finish"));
-                        }
-                    }
-                    overall.inc(1);
-                    stop_children(a);
-                    outcomes[i] = Some(outcome);
+                    let (i, a) = self.active.swap_remove(k);
+                    self.over(i, a, outcome);
                 }
                 Err(e) => {
-                    let (i, a) = (*i, active.swap_remove(k).1);
+                    let (i, a) = self.active.swap_remove(k);
                     a.bar.abandon_with_message("failed");
-                    multi.suspend(
+                    self.multi.suspend(
                         || warn!(run = %a.spec.label(), error = %format!("{e:#}"), "run failed"),
                     );
                     stop_children(a);
-                    outcomes[i] = Some(Outcome::Failed(format!("{e:#}")));
+                    self.outcomes[i] = Some(Outcome::Failed(format!("{e:#}")));
                 }
             }
         }
     }
-    overall.finish_and_clear();
-    Ok(outcomes
-        .into_iter()
-        .map(|o| o.unwrap_or(Outcome::Interrupted))
-        .collect())
+
+    /// Spec `i`'s run `a` is over with `outcome`.
+    fn over(&mut self, i: usize, a: Active, outcome: Outcome) {
+        match &outcome {
+            Outcome::Done => {
+                a.bar
+                    .finish_with_message(format!("done, {} violations", a.violations));
+                self.multi.suspend(
+                    || info!(run = %a.spec.label(), violations = a.violations, "run finished"),
+                );
+            }
+            other => {
+                a.bar.abandon_with_message(format!("{other:?}"));
+                self.multi.suspend(
+                    || warn!(run = %a.spec.label(), outcome = ?other, "run did not finish"),
+                );
+            }
+        }
+        self.overall.inc(1);
+        stop_children(a);
+        self.outcomes[i] = Some(outcome);
+    }
+
+    /// Stops every run under way (on a signal): they will be run again next time.
+    fn interrupt_all(&mut self) {
+        for (i, a) in self.active.drain(..) {
+            a.bar.abandon_with_message("interrupted");
+            stop_children(a);
+            self.outcomes[i] = Some(Outcome::Interrupted);
+        }
+    }
+
+    /// Each spec's outcome; one that never started was interrupted.
+    fn finish(self) -> Vec<Outcome> {
+        self.overall.finish_and_clear();
+        self.outcomes
+            .into_iter()
+            .map(|o| o.unwrap_or(Outcome::Interrupted))
+            .collect()
+    }
 }
 
 /// What starting a run came to.

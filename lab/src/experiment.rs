@@ -280,6 +280,7 @@ pub fn run(a: &ExperimentArgs) -> anyhow::Result<ExitCode> {
             limit_c: plan.scenario.limit_c(),
             supervisor: plan.supervisor.name().to_owned(),
             latency_model: plan.latency.to_string(),
+            stats: (),
             model: plan.model.as_deref().map(model_id),
             seed: plan.seed,
             alpha_semantics: plan.alpha_semantics.map(|a| a.to_string()),
@@ -415,7 +416,7 @@ pub fn render(out: &Path, meta: Meta, fresh_policies: bool) -> anyhow::Result<Pa
             runs: &runs,
         },
     )?;
-    let md = report::render(&results, &runs, &alpha, &episodes, &policy_rows, &figs);
+    let md = report::render(&results, &runs, &alpha, &episodes, &policy_rows, &figs)?;
     let report = out.join("report.md");
     std::fs::write(&report, md).with_context(|| format!("cannot write {}", report.display()))?;
     Ok(report)

@@ -13,8 +13,8 @@ use serde::Serialize;
 
 use crate::compare::Side;
 use crate::paired;
-use crate::paired_table::{mean_ci_cell, paired_stats, plain};
-use crate::report::{RUN_METRICS, experiment_rows, p_text};
+use crate::paired_table::{mean_ci_cell, p_text, paired_stats, plain};
+use crate::report::{RUN_METRICS, experiment_rows};
 use crate::spec::fmt_num;
 
 /// `astrea family` arguments.

@@ -13,7 +13,6 @@ use std::fmt::Write as _;
 use serde::Serialize;
 
 use crate::paired::{self, Against};
-use crate::report::p_text;
 
 /// One pair: the seed, and the values of the two sides (the difference is `a − b`; `b` is the
 /// baseline side).
@@ -174,6 +173,15 @@ pub fn paired_stats(rows: &[PairedRow<'_>]) -> Vec<PairedStat> {
         .collect()
 }
 
+/// A p-value to three decimals, "< 0.001" below that (never "0.000"), "–" where no test ran.
+pub(crate) fn p_text(p: Option<f64>) -> String {
+    match p {
+        None => "–".to_owned(),
+        Some(p) if p < 0.0005 => "< 0.001".to_owned(),
+        Some(p) => format!("{p:.3}"),
+    }
+}
+
 /// A number with a sign and two decimals, "–" for none.
 pub fn signed(x: Option<f64>) -> String {
     x.map_or_else(|| "–".to_owned(), |v| format!("{v:+.2}"))
@@ -315,6 +323,15 @@ pub fn paired_table(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_p_value_below_a_thousandth_is_not_shown_as_zero() {
+        assert_eq!(p_text(Some(0.0004)), "< 0.001");
+        assert_eq!(p_text(Some(0.0006)), "0.001");
+        assert_eq!(p_text(Some(0.0123)), "0.012");
+        assert_eq!(p_text(Some(1.0)), "1.000");
+        assert_eq!(p_text(None), "–");
+    }
 
     #[test]
     fn a_row_carries_its_detectable_effect_and_the_papers_effect_against_its_interval() {

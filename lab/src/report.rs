@@ -1,12 +1,16 @@
 //! `report.md`: the paper-style table (mean ± std over repetitions; ground also over the first
 //! 4 h), Welch's t-test per metric, the paper's own figures next to ours, the supervisor's
-//! decisions, and one line per run.
+//! decisions, and one line per run. The layout and the prose are the template
+//! `report.md.jinja`; this file computes and formats what fills it.
 
+use std::collections::{BTreeMap, BTreeSet};
 use std::fmt::Write as _;
 
-use crate::collect::{ArmStats, MeanStd, MergedAlpha, MergedEpisode, Results, RunRow, welch_p};
+use serde::Serialize;
+
+use crate::collect::{MeanStd, MergedAlpha, MergedEpisode, Provenance, Results, RunRow, welch_p};
 use crate::paired;
-use crate::paired_table::{Pair, PairedRow, PaperFigure, paired_table};
+use crate::paired_table::{Pair, PairedRow, PaperFigure, p_text, paired_table};
 use crate::policies::{POLICIES, PolicyRow};
 use crate::spec::{Arm, fmt_num};
 
@@ -90,12 +94,11 @@ fn change(base: f64, agentic: f64) -> String {
     }
 }
 
-/// A p-value to three decimals, "< 0.001" below that (never "0.000"), "–" where no test ran.
-pub(crate) fn p_text(p: Option<f64>) -> String {
-    match p {
-        None => "–".to_owned(),
-        Some(p) if p < 0.0005 => "< 0.001".to_owned(),
-        Some(p) => format!("{p:.3}"),
+/// The Markdown that shows each figure (by name, without extension) as its PNG with a link to
+/// its SVG, a paragraph each.
+pub(crate) fn figure_links(s: &mut String, figures: &[String]) {
+    for f in figures {
+        let _ = writeln!(s, "![{f}]({f}.png) ([SVG]({f}.svg))\n");
     }
 }
 
@@ -134,136 +137,6 @@ pub fn paper_figure(
         })
 }
 
-/// The paired analysis: for each (metric, duration), the per-seed values of the pairs that are
-/// not identical step for step (see [`paired`]).
-fn paired_section(s: &mut String, rows: &[PairedRow<'_>], same: &std::collections::BTreeSet<u64>) {
-    let _ = writeln!(s, "\n## Paired by seed\n");
-    let _ = writeln!(
-        s,
-        "Each seed's agentic run against its baseline run (same plant noise, same initial \
-         networks): the differences agentic − baseline, their mean with a 95 % confidence \
-         interval, a paired t-test and an exact sign-flip permutation test (– with fewer than \
-         two pairs, or no variance; with n pairs the sign-flip p cannot be below 2/2ⁿ, 0.25 for \
-         3 pairs, 0.0625 for 5). Violations and episode length are nearly one measurement (a \
-         day's episode steps are about fixed, so fewer episodes means longer ones): they move \
-         together.\n"
-    );
-    if same.is_empty() {
-        let _ = writeln!(s, "No pair is identical step for step.\n");
-    } else {
-        let list: Vec<String> = same.iter().map(u64::to_string).collect();
-        let _ = writeln!(
-            s,
-            "Identical step for step to their baseline (the supervisor never changed α), \
-             counted out: seed {}.\n",
-            list.join(", ")
-        );
-    }
-    paired_table(
-        s,
-        rows,
-        ("agentic", "baseline"),
-        "every metric × duration row",
-        true,
-    );
-}
-
-/// The non-learning baselines beside the learner's baseline arm, same plant, procedure and
-/// seeds.
-fn policies_section(
-    s: &mut String,
-    policies: &[PolicyRow],
-    sac: &[&RunRow],
-    durations: &[(&str, ArmStats, ArmStats, bool)],
-) {
-    if policies.is_empty() {
-        return;
-    }
-    let seeds: std::collections::BTreeSet<u64> = policies.iter().map(|p| p.seed).collect();
-    let _ = writeln!(
-        s,
-        "\n## Non-learning baselines\n\nThe same plant, procedure and seeds ({}) under a \
-         thermostat with hysteresis (bang-bang) and Linux's power-allocator PID, beside SAC's \
-         baseline arm (mean ± standard deviation over seeds):\n\n\
-         | controller | duration | violations | episode steps | CPU % (f/f_max) | CPU % (range) |\n\
-         |---|---|---|---|---|---|",
-        seeds
-            .iter()
-            .map(u64::to_string)
-            .collect::<Vec<_>>()
-            .join(", ")
-    );
-    for (dur, _, _, h4) in durations {
-        type Row<'a> = (String, Vec<[Option<f64>; 4]>);
-        let mut rows: Vec<Row<'_>> = Vec::new();
-        rows.push((
-            "SAC (baseline arm)".to_owned(),
-            sac.iter()
-                .map(|x| {
-                    if *h4 {
-                        [
-                            Some(x.violations_4h as f64),
-                            Some(x.episode_steps_4h),
-                            Some(x.cpu_util_pct_4h),
-                            x.cpu_util_range_pct_4h,
-                        ]
-                    } else {
-                        [
-                            Some(x.violations as f64),
-                            Some(x.episode_steps),
-                            Some(x.cpu_util_pct),
-                            x.cpu_util_range_pct,
-                        ]
-                    }
-                })
-                .collect(),
-        ));
-        for kind in POLICIES {
-            rows.push((
-                kind.name().to_owned(),
-                policies
-                    .iter()
-                    .filter(|p| p.policy == kind.name())
-                    .map(|p| {
-                        if *h4 {
-                            [
-                                Some(p.violations_4h as f64),
-                                Some(p.episode_steps_4h),
-                                Some(p.cpu_util_pct_4h),
-                                Some(p.cpu_util_range_pct_4h),
-                            ]
-                        } else {
-                            [
-                                Some(p.violations as f64),
-                                Some(p.episode_steps),
-                                Some(p.cpu_util_pct),
-                                Some(p.cpu_util_range_pct),
-                            ]
-                        }
-                    })
-                    .collect(),
-            ));
-        }
-        for (name, values) in rows {
-            let cell = |k: usize| -> String {
-                let xs: Option<Vec<f64>> = values.iter().map(|v| v[k]).collect();
-                match xs {
-                    Some(xs) if !xs.is_empty() => pm(MeanStd::of(&xs), xs.len() as u32),
-                    _ => "–".to_owned(),
-                }
-            };
-            let _ = writeln!(
-                s,
-                "| {name} | {dur} | {} | {} | {} | {} |",
-                cell(0),
-                cell(1),
-                cell(2),
-                cell(3)
-            );
-        }
-    }
-}
-
 /// The rows of an experiment's paired analysis (every metric the runs recorded × the first 4 h
 /// on the ground and the whole run, named `full`, e.g. `24 h`), with the seeds counted out as
 /// identical step for step.
@@ -272,19 +145,12 @@ pub fn experiment_rows<'a>(
     runs: &[RunRow],
     episodes: &[MergedEpisode],
     full: &'a str,
-) -> (Vec<PairedRow<'a>>, std::collections::BTreeSet<u64>) {
+) -> (Vec<PairedRow<'a>>, BTreeSet<u64>) {
     let same = paired::identical_seeds(episodes);
     let pairs = paired::pairs(runs, &same);
-    let mut durations: Vec<(&'a str, bool)> = Vec::new();
-    if r.scenario == "ground" && r.hours > 4.0 {
-        durations.push(("first 4 h", true));
-    }
-    durations.push((full, false));
+    let durations = durations(r, full);
     let mut rows = Vec::new();
-    for (name, raw) in RUN_METRICS
-        .into_iter()
-        .filter(|(_, raw)| runs.iter().all(|x| raw(x, false).is_some()))
-    {
+    for (name, raw) in recorded_metrics(runs) {
         for &(dur, h4) in &durations {
             let pairs = pairs
                 .iter()
@@ -307,7 +173,69 @@ pub fn experiment_rows<'a>(
     (rows, same)
 }
 
-/// The markdown report.
+/// `report.md`'s layout and prose; [`render`] fills it with a [`View`].
+const TEMPLATE: &str = include_str!("report.md.jinja");
+
+/// What `report.md.jinja` is filled with: every number already formatted as the report shows
+/// it, so that the template holds the layout and the prose, and this file the arithmetic.
+#[derive(Serialize)]
+struct View<'a> {
+    /// The results; the template shows their names, counts and seeds as they are.
+    r: &'a Results,
+    /// The provenance line, where the results record how they were made.
+    provenance: Option<String>,
+    /// Hours per run, as [`fmt_num`] writes numbers (`24`, `0.5`).
+    hours: String,
+    /// The supervisor's window, minutes, as `hours`.
+    window: String,
+    /// The thermal limit, °C, as `hours`.
+    limit: String,
+    /// The model file; None, and not mentioned, but for the LLM supervisor.
+    model: Option<&'a str>,
+    /// The agentic arm's α semantics; `freeze` where the results name none (procedure v1).
+    alpha_semantics: &'a str,
+    /// The plant's procedure; v1's own description where the results name none.
+    procedure: &'a str,
+    /// The table of means: metric, duration, baseline, agentic, change, p.
+    means: Vec<[String; 6]>,
+    /// The paper's table: metric, duration, baseline, agentic, change (none for a scenario the
+    /// paper did not run).
+    paper: Vec<[String; 5]>,
+    /// The seeds of the non-learning baselines.
+    policy_seeds: BTreeSet<u64>,
+    /// Their table: controller, duration, violations, episode steps, both CPU formulas (none
+    /// without policy runs).
+    policies: Vec<[String; 6]>,
+    /// The seeds whose two runs are identical step for step.
+    identical: BTreeSet<u64>,
+    /// The paired analysis's header and table, without its last line break.
+    paired_table: String,
+    /// The supervisor's decisions: counts, latencies, the tools it called.
+    decisions: Decisions,
+    /// The table of runs: arm, repetition, seed, violations, episodes, episode steps, both CPU
+    /// formulas, α decisions accepted, wall s.
+    runs: Vec<[String; 10]>,
+    /// The figures' names, without extension (none: no Figures section).
+    figures: &'a [String],
+}
+
+/// The supervisor's decisions as the report gives them.
+#[derive(Serialize)]
+struct Decisions {
+    /// Decisions the controller received, all repetitions.
+    received: u64,
+    /// Of those, the ones it accepted.
+    accepted: u64,
+    /// Asked → applied, mission s: p50, p90, max.
+    latency: [String; 3],
+    /// Inference wall time, s: p50, max.
+    inference: [String; 2],
+    /// `tool count` per tool, by name.
+    tools: Vec<String>,
+}
+
+/// The markdown report: the template filled from the results, the runs, the decisions and the
+/// policy runs (an error only where the template names a value the view does not have).
 pub fn render(
     r: &Results,
     runs: &[RunRow],
@@ -315,166 +243,240 @@ pub fn render(
     episodes: &[MergedEpisode],
     policies: &[PolicyRow],
     figures: &[String],
-) -> String {
-    let mut s = String::new();
-    let _ = writeln!(
-        s,
-        "# ASTREA experiment: {} — baseline against agentic ({} supervisor)\n",
-        r.scenario, r.supervisor
-    );
-    if let Some(p) = &r.provenance {
-        let _ = writeln!(s, "{}\n", p.line());
-    }
-    let _ = writeln!(
-        s,
-        "{} h per run, {} repetition(s) asked, {} baseline and {} agentic finished; seeds from {}; \
-         window {} min; limit {} °C; latency model `{}`{}.\n",
-        fmt_num(r.hours),
-        r.repetitions,
-        r.finished.baseline,
-        r.finished.agentic,
-        r.seed,
-        fmt_num(r.window_min),
-        fmt_num(r.limit_c),
-        r.latency_model,
-        r.model
-            .as_ref()
-            .map(|m| format!("; model {m}"))
-            .unwrap_or_default()
-            + &format!(
-                "; α semantics `{}`; plant procedure {}",
-                r.alpha_semantics.as_deref().unwrap_or("freeze"),
-                r.procedure
-                    .as_deref()
-                    .unwrap_or("v1 (sensors hotspot, violation >=)")
-            )
-    );
-    let _ = writeln!(
-        s,
-        "Mean ± sample standard deviation over repetitions; p: Welch's two-sided t-test, \
-         baseline against agentic (– with fewer than two runs per arm or no variance). CPU % \
-         is the managed capacity in use, by two formulas the paper leaves open: f/f_max counts \
-         an online core at its lowest frequency as f_min/f_max (procedure v1), range counts it \
-         as zero ((f − f_min)/(f_max − f_min)).\n"
-    );
-    let _ = writeln!(
-        s,
-        "| metric | duration | baseline | agentic | change | p |\n|---|---|---|---|---|---|"
-    );
-    let by_arm = |a: Arm| -> Vec<&RunRow> { runs.iter().filter(|x| x.arm == a).collect() };
-    let (b, g) = (by_arm(Arm::Baseline), by_arm(Arm::Agentic));
-    let mut durations: Vec<(&str, ArmStats, ArmStats, bool)> = Vec::new();
-    if r.scenario == "ground" && r.hours > 4.0 {
-        durations.push(("first 4 h", r.first_4h.baseline, r.first_4h.agentic, true));
-    }
+) -> anyhow::Result<String> {
     let full = format!("{} h", fmt_num(r.hours));
-    durations.push((&full, r.baseline, r.agentic, false));
-    let metrics: Vec<RunMetric> = RUN_METRICS
+    let durations = durations(r, &full);
+    let baseline: Vec<&RunRow> = runs.iter().filter(|x| x.arm == Arm::Baseline).collect();
+    let (rows, same) = experiment_rows(r, runs, episodes, &full);
+    let mut paired = String::new();
+    paired_table(
+        &mut paired,
+        &rows,
+        ("agentic", "baseline"),
+        "every metric × duration row",
+        true,
+    );
+    let view = View {
+        r,
+        provenance: r.provenance.as_ref().map(Provenance::line),
+        hours: fmt_num(r.hours),
+        window: fmt_num(r.window_min),
+        limit: fmt_num(r.limit_c),
+        model: r.model.as_deref(),
+        alpha_semantics: r.alpha_semantics.as_deref().unwrap_or("freeze"),
+        procedure: r
+            .procedure
+            .as_deref()
+            .unwrap_or("v1 (sensors hotspot, violation >=)"),
+        means: mean_rows(r, runs, &durations),
+        paper: paper_rows(&r.scenario),
+        policy_seeds: policies.iter().map(|p| p.seed).collect(),
+        policies: policy_rows(policies, &baseline, &durations),
+        identical: same,
+        // The template ends the table's last line.
+        paired_table: paired.strip_suffix('\n').unwrap_or(&paired).to_owned(),
+        decisions: decisions(r, alpha),
+        runs: runs.iter().map(run_cells).collect(),
+        figures,
+    };
+    fill(TEMPLATE, &view)
+}
+
+/// Renders a Markdown template: no escaping, a line holding only a block tag leaves nothing,
+/// and a value the template names but the view lacks is an error.
+fn fill(template: &str, view: &impl Serialize) -> anyhow::Result<String> {
+    let mut env = minijinja::Environment::new();
+    env.set_auto_escape_callback(|_| minijinja::AutoEscape::None);
+    env.set_trim_blocks(true);
+    env.set_lstrip_blocks(true);
+    env.set_keep_trailing_newline(true);
+    env.set_undefined_behavior(minijinja::UndefinedBehavior::Strict);
+    Ok(env.render_str(template, view)?)
+}
+
+/// The durations an experiment is reported over: the first 4 h on the ground (when the runs
+/// are longer), and the whole run, named `full` (e.g. `24 h`); true for the first 4 h.
+fn durations<'a>(r: &Results, full: &'a str) -> Vec<(&'a str, bool)> {
+    let mut durations = Vec::new();
+    if r.scenario == "ground" && r.hours > 4.0 {
+        durations.push(("first 4 h", true));
+    }
+    durations.push((full, false));
+    durations
+}
+
+/// The metrics every run recorded.
+fn recorded_metrics(runs: &[RunRow]) -> impl Iterator<Item = RunMetric> + '_ {
+    RUN_METRICS
         .into_iter()
         .filter(|(_, raw)| runs.iter().all(|x| raw(x, false).is_some()))
-        .collect();
-    let (nb, ng) = (r.finished.baseline, r.finished.agentic);
-    for (name, raw) in &metrics {
-        for (dur, _, _, h4) in &durations {
-            let xs: Vec<f64> = b.iter().filter_map(|x| raw(x, *h4)).collect();
-            let ys: Vec<f64> = g.iter().filter_map(|x| raw(x, *h4)).collect();
-            let (base, agentic) = (MeanStd::of(&xs), MeanStd::of(&ys));
-            let _ = writeln!(
-                s,
-                "| {name} | {dur} | {} | {} | {} | {} |",
-                pm(base, nb),
-                pm(agentic, ng),
-                change(base.mean, agentic.mean),
-                p_text(welch_p(&xs, &ys))
-            );
-        }
-    }
+}
 
-    let paper = paper_table(&r.scenario);
-    if !paper.is_empty() {
-        let _ = writeln!(
-            s,
-            "\nThe paper's figures for this experiment (flight hardware, 24 h, 3 runs):\n\n\
-             | metric | duration | baseline | agentic | change |\n|---|---|---|---|---|"
-        );
-        for (m, d, (bm, bs), (am, as_)) in paper {
-            let _ = writeln!(
-                s,
-                "| {m} | {d} | {bm:.2} ± {bs:.2} | {am:.2} ± {as_:.2} | {} |",
-                change(*bm, *am)
-            );
+/// The table of means: per metric and duration each arm's mean ± standard deviation, the
+/// change and Welch's p.
+fn mean_rows(r: &Results, runs: &[RunRow], durations: &[(&str, bool)]) -> Vec<[String; 6]> {
+    let mut rows = Vec::new();
+    for (name, raw) in recorded_metrics(runs) {
+        for &(dur, h4) in durations {
+            let of = |arm: Arm| -> Vec<f64> {
+                runs.iter()
+                    .filter(|x| x.arm == arm)
+                    .filter_map(|x| raw(x, h4))
+                    .collect()
+            };
+            let (xs, ys) = (of(Arm::Baseline), of(Arm::Agentic));
+            let (base, agentic) = (MeanStd::of(&xs), MeanStd::of(&ys));
+            rows.push([
+                name.to_owned(),
+                dur.to_owned(),
+                pm(base, r.stats.finished.baseline),
+                pm(agentic, r.stats.finished.agentic),
+                change(base.mean, agentic.mean),
+                p_text(welch_p(&xs, &ys)),
+            ]);
         }
     }
-    policies_section(&mut s, policies, &b, &durations);
-    let (rows, same) = experiment_rows(r, runs, episodes, &full);
-    paired_section(&mut s, &rows, &same);
-    let _ = writeln!(s, "\n## Supervisor decisions\n");
-    let lat = r.llm.latency_s;
+    rows
+}
+
+/// The paper's table for `scenario`, as the report shows it.
+fn paper_rows(scenario: &str) -> Vec<[String; 5]> {
+    paper_table(scenario)
+        .iter()
+        .map(|(m, d, (bm, bs), (am, as_))| {
+            [
+                (*m).to_owned(),
+                (*d).to_owned(),
+                format!("{bm:.2} ± {bs:.2}"),
+                format!("{am:.2} ± {as_:.2}"),
+                change(*bm, *am),
+            ]
+        })
+        .collect()
+}
+
+/// The non-learning baselines beside the learner's baseline arm (`sac`), same plant,
+/// procedure and seeds: per duration a row for SAC and one per policy. None without policy
+/// runs.
+fn policy_rows(
+    policies: &[PolicyRow],
+    sac: &[&RunRow],
+    durations: &[(&str, bool)],
+) -> Vec<[String; 6]> {
+    if policies.is_empty() {
+        return Vec::new();
+    }
+    let mut rows = Vec::new();
+    for &(dur, h4) in durations {
+        let values: Vec<[Option<f64>; 4]> = sac.iter().map(|x| run_values(x, h4)).collect();
+        rows.push(controller_row("SAC (baseline arm)", dur, &values));
+        for kind in POLICIES {
+            let values: Vec<[Option<f64>; 4]> = policies
+                .iter()
+                .filter(|p| p.policy == kind.name())
+                .map(|p| policy_values(p, h4))
+                .collect();
+            rows.push(controller_row(kind.name(), dur, &values));
+        }
+    }
+    rows
+}
+
+/// A run's violations, mean episode steps and CPU % by both formulas, over the first 4 h
+/// (`h4`) or the whole run.
+fn run_values(x: &RunRow, h4: bool) -> [Option<f64>; 4] {
+    if h4 {
+        [
+            Some(x.violations_4h as f64),
+            Some(x.episode_steps_4h),
+            Some(x.cpu_util_pct_4h),
+            x.cpu_util_range_pct_4h,
+        ]
+    } else {
+        [
+            Some(x.violations as f64),
+            Some(x.episode_steps),
+            Some(x.cpu_util_pct),
+            x.cpu_util_range_pct,
+        ]
+    }
+}
+
+/// [`run_values`] of a policy run.
+fn policy_values(p: &PolicyRow, h4: bool) -> [Option<f64>; 4] {
+    if h4 {
+        [
+            Some(p.violations_4h as f64),
+            Some(p.episode_steps_4h),
+            Some(p.cpu_util_pct_4h),
+            Some(p.cpu_util_range_pct_4h),
+        ]
+    } else {
+        [
+            Some(p.violations as f64),
+            Some(p.episode_steps),
+            Some(p.cpu_util_pct),
+            Some(p.cpu_util_range_pct),
+        ]
+    }
+}
+
+/// One controller's row: its name, the duration, and each metric's mean ± standard deviation
+/// over its runs ("–" without runs or where a run lacks the metric).
+fn controller_row(name: &str, dur: &str, values: &[[Option<f64>; 4]]) -> [String; 6] {
+    let cell = |k: usize| -> String {
+        let xs: Option<Vec<f64>> = values.iter().map(|v| v[k]).collect();
+        match xs {
+            Some(xs) if !xs.is_empty() => pm(MeanStd::of(&xs), xs.len() as u32),
+            _ => "–".to_owned(),
+        }
+    };
+    [
+        name.to_owned(),
+        dur.to_owned(),
+        cell(0),
+        cell(1),
+        cell(2),
+        cell(3),
+    ]
+}
+
+/// The supervisor's decisions: counts, latency and inference percentiles to one decimal ("–"
+/// for none), and how often each tool was called.
+fn decisions(r: &Results, alpha: &[MergedAlpha]) -> Decisions {
     let f = |x: Option<f64>| x.map_or_else(|| "–".to_owned(), |v| format!("{v:.1}"));
+    let lat = r.stats.llm.latency_s;
     let mut inference: Vec<f64> = alpha.iter().map(|a| a.row.inference_s).collect();
     inference.sort_by(f64::total_cmp);
-    let _ = writeln!(
-        s,
-        "{} decisions received, {} accepted by the controller. Asked → applied (mission s): \
-         p50 {}, p90 {}, max {}. Inference wall time (s): p50 {}, max {}.\n",
-        r.llm.decisions,
-        r.llm.valid,
-        f(lat.p50),
-        f(lat.p90),
-        f(lat.max),
-        f(crate::collect::percentile(&inference, 0.5)),
-        f(inference.last().copied()),
-    );
-    let mut tools: std::collections::BTreeMap<&str, u64> = std::collections::BTreeMap::new();
+    let mut tools: BTreeMap<&str, u64> = BTreeMap::new();
     for a in alpha {
         *tools.entry(a.row.tool.as_str()).or_default() += 1;
     }
-    if !tools.is_empty() {
-        let list: Vec<String> = tools.iter().map(|(t, n)| format!("{t} {n}")).collect();
-        let _ = writeln!(s, "Tools: {}.\n", list.join(", "));
+    Decisions {
+        received: r.stats.llm.decisions,
+        accepted: r.stats.llm.valid,
+        latency: [f(lat.p50), f(lat.p90), f(lat.max)],
+        inference: [
+            f(crate::collect::percentile(&inference, 0.5)),
+            f(inference.last().copied()),
+        ],
+        tools: tools.iter().map(|(t, n)| format!("{t} {n}")).collect(),
     }
-    let _ = writeln!(s, "## Runs\n");
-    let _ = writeln!(
-        s,
-        "| arm | rep | seed | violations | episodes | episode steps | CPU % (f/f_max) | CPU % (range) | α decisions accepted | wall s |\n|---|---|---|---|---|---|---|---|---|---|"
-    );
-    for x in runs {
-        let range = x
-            .cpu_util_range_pct
-            .map_or_else(|| "–".to_owned(), |v| format!("{v:.2}"));
-        let _ = writeln!(
-            s,
-            "| {} | {} | {} | {} | {} | {:.1} | {:.2} | {range} | {} | {:.0} |",
-            x.arm.name(),
-            x.rep,
-            x.seed,
-            x.violations,
-            x.episodes,
-            x.episode_steps,
-            x.cpu_util_pct,
-            x.alpha_accepted,
-            x.wall_s
-        );
-    }
-    if !figures.is_empty() {
-        let _ = writeln!(s, "\n## Figures\n");
-        for fig in figures {
-            let _ = writeln!(s, "![{fig}]({fig}.png) ([SVG]({fig}.svg))\n");
-        }
-    }
-    s
 }
 
-#[cfg(test)]
-mod tests {
-    use super::p_text;
-
-    #[test]
-    fn a_p_value_below_a_thousandth_is_not_shown_as_zero() {
-        assert_eq!(p_text(Some(0.0004)), "< 0.001");
-        assert_eq!(p_text(Some(0.0006)), "0.001");
-        assert_eq!(p_text(Some(0.0123)), "0.012");
-        assert_eq!(p_text(Some(1.0)), "1.000");
-        assert_eq!(p_text(None), "–");
-    }
+/// A run's row in the table of runs.
+fn run_cells(x: &RunRow) -> [String; 10] {
+    [
+        x.arm.name().to_owned(),
+        x.rep.to_string(),
+        x.seed.to_string(),
+        x.violations.to_string(),
+        x.episodes.to_string(),
+        format!("{:.1}", x.episode_steps),
+        format!("{:.2}", x.cpu_util_pct),
+        x.cpu_util_range_pct
+            .map_or_else(|| "–".to_owned(), |v| format!("{v:.2}")),
+        x.alpha_accepted.to_string(),
+        format!("{:.0}", x.wall_s),
+    ]
 }

@@ -66,7 +66,8 @@ fn the_committed_results_are_reproduced_from_their_csvs() {
         let policies = lab::policies::read(&dir)
             .unwrap()
             .unwrap_or_else(|| panic!("{name}: no policies.csv"));
-        let report = lab::report::render(&results, &runs, &alpha, &episodes, &policies, &figures);
+        let report =
+            lab::report::render(&results, &runs, &alpha, &episodes, &policies, &figures).unwrap();
         assert_eq!(
             report,
             std::fs::read_to_string(dir.join("report.md")).unwrap(),

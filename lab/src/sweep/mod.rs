@@ -253,94 +253,15 @@ impl Sweep {
 
     /// Expands a spec whose relative paths are relative to `base`.
     pub fn expand(spec: SweepSpec, base: PathBuf, runs_dir: PathBuf) -> anyhow::Result<Sweep> {
-        let a = &spec.axes;
-        for (name, empty) in [
-            ("axes.scenario", a.scenario.is_empty()),
-            ("axes.supervisor", a.supervisor.is_empty()),
-            ("axes.alpha_semantics", a.alpha_semantics.is_empty()),
-            ("axes.hours", a.hours.is_empty()),
-            ("axes.latency", a.latency.is_empty()),
-            ("axes.seeds", a.seeds.is_empty()),
-        ] {
-            if empty {
-                bail!("{name} is empty: give at least one value");
-            }
-        }
+        check_axes(&spec.axes)?;
         let model = spec.fixed.model.as_ref().map(|m| base.join(m));
-        if a.supervisor.contains(&SupervisorKind::Llm) && model.is_none() {
+        if spec.axes.supervisor.contains(&SupervisorKind::Llm) && model.is_none() {
             bail!("the llm supervisor needs fixed.model (a GGUF file, relative to the spec)");
         }
-        let procedures = if a.procedure.is_empty() {
-            vec![spec.fixed.procedure]
-        } else {
-            a.procedure.clone()
-        };
         let mut points = Vec::new();
         let mut runs: Vec<RunSpec> = Vec::new();
-        let index_of = |r: RunSpec, runs: &mut Vec<RunSpec>| -> usize {
-            if let Some(i) = runs.iter().position(|x| x.dir == r.dir) {
-                i
-            } else {
-                runs.push(r);
-                runs.len() - 1
-            }
-        };
-        for &scenario in &a.scenario {
-            let windows = if a.window_min.is_empty() {
-                vec![scenario.default_window_min()]
-            } else {
-                a.window_min.clone()
-            };
-            for &supervisor in &a.supervisor {
-                for sem in &a.alpha_semantics {
-                    for procedure in &procedures {
-                        for &hours in &a.hours {
-                            for &window_min in &windows {
-                                for latency in &a.latency {
-                                    for &seed in &a.seeds {
-                                        let args = ExperimentArgs {
-                                            scenario,
-                                            hours,
-                                            repetitions: 1,
-                                            supervisor,
-                                            model: model.clone().unwrap_or_default(),
-                                            latency: *latency,
-                                            window: Some(window_min),
-                                            speed: spec.fixed.speed,
-                                            seed,
-                                            alpha_semantics: *sem,
-                                            procedure: ProcedureArgs::from(*procedure),
-                                            jobs: None,
-                                            out: Some(base.join("unused")),
-                                            runs_dir: Some(runs_dir.clone()),
-                                            replace: false,
-                                        };
-                                        let (plan, _, _) = experiment::check(&args)?;
-                                        let [b, g]: [RunSpec; 2] =
-                                            plan.runs(&runs_dir).try_into().map_err(|_| {
-                                                anyhow::anyhow!("a repetition is two runs")
-                                            })?;
-                                        let baseline = index_of(b, &mut runs);
-                                        let agentic = index_of(g, &mut runs);
-                                        points.push(Point {
-                                            scenario,
-                                            supervisor,
-                                            alpha_semantics: *sem,
-                                            procedure: plan.procedure,
-                                            hours,
-                                            window_min,
-                                            latency: plan.latency,
-                                            seed,
-                                            baseline,
-                                            agentic,
-                                        });
-                                    }
-                                }
-                            }
-                        }
-                    }
-                }
-            }
+        for args in experiments(&spec, &base, &runs_dir, model.as_deref()) {
+            points.push(point(&args, &runs_dir, &mut runs)?);
         }
         Ok(Sweep {
             spec,
@@ -361,6 +282,111 @@ impl Sweep {
                 .unwrap_or_else(|| PathBuf::from(&self.spec.name)),
         )
     }
+}
+
+/// Refuses a spec with an empty axis (no point at all).
+fn check_axes(a: &Axes) -> anyhow::Result<()> {
+    for (name, empty) in [
+        ("axes.scenario", a.scenario.is_empty()),
+        ("axes.supervisor", a.supervisor.is_empty()),
+        ("axes.alpha_semantics", a.alpha_semantics.is_empty()),
+        ("axes.hours", a.hours.is_empty()),
+        ("axes.latency", a.latency.is_empty()),
+        ("axes.seeds", a.seeds.is_empty()),
+    ] {
+        if empty {
+            bail!("{name} is empty: give at least one value");
+        }
+    }
+    Ok(())
+}
+
+/// Every combination of the axes, as the one-repetition experiment it is, in the order of the
+/// expansion (the seed varying fastest).
+fn experiments(
+    spec: &SweepSpec,
+    base: &Path,
+    runs_dir: &Path,
+    model: Option<&Path>,
+) -> Vec<ExperimentArgs> {
+    let a = &spec.axes;
+    let procedures = if a.procedure.is_empty() {
+        vec![spec.fixed.procedure]
+    } else {
+        a.procedure.clone()
+    };
+    let mut out = Vec::new();
+    for &scenario in &a.scenario {
+        let windows = if a.window_min.is_empty() {
+            vec![scenario.default_window_min()]
+        } else {
+            a.window_min.clone()
+        };
+        for &supervisor in &a.supervisor {
+            for &alpha_semantics in &a.alpha_semantics {
+                for procedure in &procedures {
+                    for &hours in &a.hours {
+                        for &window_min in &windows {
+                            for &latency in &a.latency {
+                                for &seed in &a.seeds {
+                                    out.push(ExperimentArgs {
+                                        scenario,
+                                        hours,
+                                        repetitions: 1,
+                                        supervisor,
+                                        model: model.map(Path::to_path_buf).unwrap_or_default(),
+                                        latency,
+                                        window: Some(window_min),
+                                        speed: spec.fixed.speed,
+                                        seed,
+                                        alpha_semantics,
+                                        procedure: ProcedureArgs::from(*procedure),
+                                        jobs: None,
+                                        out: Some(base.join("unused")),
+                                        runs_dir: Some(runs_dir.to_path_buf()),
+                                        replace: false,
+                                    });
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+    out
+}
+
+/// The point of one combination, its two runs numbered in `runs` (a run already there, such as
+/// a baseline shared by every window and latency, keeps its number).
+fn point(args: &ExperimentArgs, runs_dir: &Path, runs: &mut Vec<RunSpec>) -> anyhow::Result<Point> {
+    let (plan, _, _) = experiment::check(args)?;
+    let [b, g]: [RunSpec; 2] = plan
+        .runs(runs_dir)
+        .try_into()
+        .map_err(|_| anyhow::anyhow!("a repetition is two runs"))?;
+    let mut number = |r: RunSpec| -> usize {
+        if let Some(i) = runs.iter().position(|x| x.dir == r.dir) {
+            i
+        } else {
+            runs.push(r);
+            runs.len() - 1
+        }
+    };
+    let baseline = number(b);
+    let agentic = number(g);
+    Ok(Point {
+        scenario: args.scenario,
+        supervisor: args.supervisor,
+        alpha_semantics: args.alpha_semantics,
+        procedure: plan.procedure,
+        hours: args.hours,
+        window_min: plan.window_min,
+        latency: plan.latency,
+        seed: args.seed,
+        baseline,
+        agentic,
+    })
 }
 
 /// Where a run stands.

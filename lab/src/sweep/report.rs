@@ -9,17 +9,18 @@
 //! For each group and latency model the report also applies the crossover rule of the map's
 //! pre-registration (`docs/preregistration-crossover.md`) to violations ([`crossover`]).
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::fmt::Write as _;
 use std::path::Path;
 
 use anyhow::Context;
 use serde::Serialize;
+use serde::ser::{SerializeStruct, Serializer};
 
 use super::{Point, Sweep};
 use crate::collect::{self, RunRow};
-use crate::paired_table::{Pair, PairedRow, paired_stats, paper_cell, plain};
-use crate::report::p_text;
+use crate::figures::CellDiff;
+use crate::paired_table::{Pair, PairedRow, PairedStat, p_text, paired_stats, paper_cell, plain};
 use crate::spec::fmt_num;
 
 /// A metric of the analysis: name, file-name stem, value in a run.
@@ -72,51 +73,70 @@ pub struct PointRow {
     pub identical: bool,
 }
 
-/// One cell and metric (a row of `cells.csv`).
-#[derive(Debug, Clone, PartialEq, Serialize)]
+/// One cell and metric (a row of `cells.csv`): its paired statistics and where the cell lies
+/// on the map.
+#[derive(Debug, Clone, PartialEq)]
 pub struct CellRow {
-    /// The cell (every axis but the seed).
-    pub cell: String,
     /// Window, minutes.
     pub window_min: f64,
     /// Latency model.
     pub latency: String,
-    /// Metric.
-    pub metric: String,
-    /// Pairs counted (identical pairs are counted out).
-    pub pairs: usize,
-    /// Pairs identical step for step.
+    /// Pairs identical step for step, counted out of `stat`.
     pub identical: usize,
-    /// Mean difference agentic − baseline.
-    pub mean_diff: Option<f64>,
-    /// 95 % CI, low.
-    pub ci_lo: Option<f64>,
-    /// 95 % CI, high.
-    pub ci_hi: Option<f64>,
-    /// Sample standard deviation of the differences.
-    pub sd_diff: Option<f64>,
-    /// Minimum detectable effect at 80 % power, two-sided 5 %, for this n and SD.
-    pub mde: Option<f64>,
-    /// Correlation of the baseline and agentic values over the pairs.
-    pub arms_r: Option<f64>,
-    /// The paper's own difference, where the cell is a paper experiment.
-    pub paper_effect: Option<f64>,
-    /// `excluded` or `inside`.
-    pub paper_effect_vs_ci: Option<&'static str>,
-    /// The paper's relative change applied to the cell's baseline mean.
-    pub paper_effect_scaled: Option<f64>,
-    /// `excluded` or `inside`.
-    pub paper_effect_scaled_vs_ci: Option<&'static str>,
-    /// Paired t-test p.
-    pub t_p: Option<f64>,
-    /// Paired t-test p, Holm-adjusted over the report.
-    pub t_p_holm: Option<f64>,
-    /// Sign-flip p.
-    pub sign_flip_p: Option<f64>,
-    /// Sign-flip p, Holm-adjusted over the report.
-    pub sign_flip_p_holm: Option<f64>,
-    /// The words the row allows.
-    pub reading: String,
+    /// The statistics of the cell's pairs; their `duration` is the cell.
+    pub stat: PairedStat,
+}
+
+impl CellRow {
+    /// The cell (every axis but the seed).
+    pub fn cell(&self) -> &str {
+        &self.stat.duration
+    }
+
+    /// The cell's paired difference, as the sweep's figures draw it.
+    fn diff(&self) -> CellDiff<'_> {
+        CellDiff {
+            metric: &self.stat.metric,
+            window_min: self.window_min,
+            latency: &self.latency,
+            pairs: self.stat.pairs,
+            mean: self.stat.mean,
+            lo: self.stat.ci_lo,
+            hi: self.stat.ci_hi,
+        }
+    }
+}
+
+/// `cells.csv`'s columns: the cell and where it lies, then the statistics (the mean named
+/// `mean_diff`, no baseline mean). The csv writer cannot flatten `stat` into the row, so the
+/// columns are listed here, once.
+impl Serialize for CellRow {
+    fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        let st = &self.stat;
+        let mut row = serializer.serialize_struct("CellRow", 21)?;
+        row.serialize_field("cell", &st.duration)?;
+        row.serialize_field("window_min", &self.window_min)?;
+        row.serialize_field("latency", &self.latency)?;
+        row.serialize_field("metric", &st.metric)?;
+        row.serialize_field("pairs", &st.pairs)?;
+        row.serialize_field("identical", &self.identical)?;
+        row.serialize_field("mean_diff", &st.mean)?;
+        row.serialize_field("ci_lo", &st.ci_lo)?;
+        row.serialize_field("ci_hi", &st.ci_hi)?;
+        row.serialize_field("sd_diff", &st.sd_diff)?;
+        row.serialize_field("mde", &st.mde)?;
+        row.serialize_field("arms_r", &st.arms_r)?;
+        row.serialize_field("paper_effect", &st.paper_effect)?;
+        row.serialize_field("paper_effect_vs_ci", &st.paper_effect_vs_ci)?;
+        row.serialize_field("paper_effect_scaled", &st.paper_effect_scaled)?;
+        row.serialize_field("paper_effect_scaled_vs_ci", &st.paper_effect_scaled_vs_ci)?;
+        row.serialize_field("t_p", &st.t_p)?;
+        row.serialize_field("t_p_holm", &st.t_p_holm)?;
+        row.serialize_field("sign_flip_p", &st.sign_flip_p)?;
+        row.serialize_field("sign_flip_p_holm", &st.sign_flip_p_holm)?;
+        row.serialize_field("reading", &st.reading)?;
+        row.end()
+    }
 }
 
 fn identical(a: &Path, b: &Path) -> bool {
@@ -124,34 +144,65 @@ fn identical(a: &Path, b: &Path) -> bool {
     matches!((read(a), read(b)), (Some(x), Some(y)) if x == y && !x.is_empty())
 }
 
+/// A point whose two runs finished.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FinishedPoint<'a> {
+    /// The point.
+    pub point: &'a Point,
+    /// Its baseline run's summary.
+    pub baseline: RunRow,
+    /// Its agentic run's summary.
+    pub agentic: RunRow,
+    /// Whether the two runs are the same step for step (the supervisor never changed α):
+    /// such a pair is counted out of the statistics.
+    pub identical: bool,
+}
+
+/// The points of `sweep` whose two runs finished, in the order of the expansion.
+fn finished_points(sweep: &Sweep) -> anyhow::Result<Vec<FinishedPoint<'_>>> {
+    let mut done = Vec::new();
+    for point in &sweep.points {
+        let (b, g) = (&sweep.runs[point.baseline], &sweep.runs[point.agentic]);
+        if crate::exec::finished(b) && crate::exec::finished(g) {
+            done.push(FinishedPoint {
+                point,
+                baseline: collect::run_row(b)?,
+                agentic: collect::run_row(g)?,
+                identical: identical(&b.dir, &g.dir),
+            });
+        }
+    }
+    Ok(done)
+}
+
 /// The cells' statistics (Holm over all of them), from the finished points.
-pub fn cells(points: &[(&Point, RunRow, RunRow, bool)]) -> Vec<CellRow> {
-    let mut by_cell: BTreeMap<String, Vec<&(&Point, RunRow, RunRow, bool)>> = BTreeMap::new();
+pub fn cells(points: &[FinishedPoint<'_>]) -> Vec<CellRow> {
+    let mut by_cell: BTreeMap<String, Vec<&FinishedPoint<'_>>> = BTreeMap::new();
     for p in points {
-        by_cell.entry(p.0.cell()).or_default().push(p);
+        by_cell.entry(p.point.cell()).or_default().push(p);
     }
     // Per cell and metric the per-seed differences, then the reports' own statistics (Holm
     // across every row of the report).
     let mut kept = Vec::new();
     let mut diffs: Vec<PairedRow<'_>> = Vec::new();
     for (cell, ps) in &by_cell {
-        let point = ps[0].0;
+        let point = ps[0].point;
         for (metric, _, value) in METRICS {
             let pairs: Vec<Pair> = ps
                 .iter()
-                .filter(|p| !p.3)
+                .filter(|p| !p.identical)
                 .filter_map(|p| {
                     Some(Pair {
-                        seed: p.0.seed,
-                        a: value(&p.2)?,
-                        b: value(&p.1)?,
+                        seed: p.point.seed,
+                        a: value(&p.agentic)?,
+                        b: value(&p.baseline)?,
                     })
                 })
                 .collect();
-            if pairs.is_empty() && ps.iter().all(|p| value(&p.1).is_none()) {
+            if pairs.is_empty() && ps.iter().all(|p| value(&p.baseline).is_none()) {
                 continue;
             }
-            kept.push((cell, ps));
+            kept.push(ps);
             diffs.push(PairedRow {
                 metric,
                 duration: cell.as_str(),
@@ -169,28 +220,11 @@ pub fn cells(points: &[(&Point, RunRow, RunRow, bool)]) -> Vec<CellRow> {
     paired_stats(&diffs)
         .into_iter()
         .zip(kept)
-        .map(|(st, (cell, ps))| CellRow {
-            cell: cell.clone(),
-            window_min: ps[0].0.window_min,
-            latency: ps[0].0.latency.to_string(),
-            metric: st.metric,
-            pairs: st.pairs,
-            identical: ps.iter().filter(|p| p.3).count(),
-            mean_diff: st.mean,
-            ci_lo: st.ci_lo,
-            ci_hi: st.ci_hi,
-            sd_diff: st.sd_diff,
-            mde: st.mde,
-            arms_r: st.arms_r,
-            paper_effect: st.paper_effect,
-            paper_effect_vs_ci: st.paper_effect_vs_ci,
-            paper_effect_scaled: st.paper_effect_scaled,
-            paper_effect_scaled_vs_ci: st.paper_effect_scaled_vs_ci,
-            t_p: st.t_p,
-            t_p_holm: st.t_p_holm,
-            sign_flip_p: st.sign_flip_p,
-            sign_flip_p_holm: st.sign_flip_p_holm,
-            reading: st.reading,
+        .map(|(stat, ps)| CellRow {
+            window_min: ps[0].point.window_min,
+            latency: ps[0].point.latency.to_string(),
+            identical: ps.iter().filter(|p| p.identical).count(),
+            stat,
         })
         .collect()
 }
@@ -211,24 +245,11 @@ pub fn group_of(p: &Point) -> String {
     )
 }
 
-/// Writes the report of `sweep` into `out`.
-pub fn write(sweep: &Sweep, out: &Path) -> anyhow::Result<()> {
-    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
-    let mut done: Vec<(&Point, RunRow, RunRow, bool)> = Vec::new();
-    for p in &sweep.points {
-        let (b, g) = (&sweep.runs[p.baseline], &sweep.runs[p.agentic]);
-        if crate::exec::finished(b) && crate::exec::finished(g) {
-            done.push((
-                p,
-                collect::run_row(b)?,
-                collect::run_row(g)?,
-                identical(&b.dir, &g.dir),
-            ));
-        }
-    }
-    let point_rows: Vec<PointRow> = done
-        .iter()
-        .map(|(p, b, g, same)| PointRow {
+impl PointRow {
+    /// The row of a finished point.
+    fn of(done: &FinishedPoint<'_>) -> Self {
+        let (p, b, g) = (done.point, &done.baseline, &done.agentic);
+        PointRow {
             scenario: p.scenario.name().to_owned(),
             supervisor: p.supervisor.name().to_owned(),
             alpha_semantics: p.alpha_semantics.to_string(),
@@ -249,30 +270,20 @@ pub fn write(sweep: &Sweep, out: &Path) -> anyhow::Result<()> {
             agentic_cpu_util_pct: g.cpu_util_pct,
             baseline_cpu_util_range_pct: b.cpu_util_range_pct,
             agentic_cpu_util_range_pct: g.cpu_util_range_pct,
-            identical: *same,
-        })
-        .collect();
+            identical: done.identical,
+        }
+    }
+}
+
+/// Writes the report of `sweep` into `out`.
+pub fn write(sweep: &Sweep, out: &Path) -> anyhow::Result<()> {
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    let done = finished_points(sweep)?;
+    let point_rows: Vec<PointRow> = done.iter().map(PointRow::of).collect();
     collect::write_rows(&out.join("points.csv"), &point_rows)?;
     let cell_rows = cells(&done);
     collect::write_rows(&out.join("cells.csv"), &cell_rows)?;
-    let mut groups: Vec<String> = Vec::new();
-    for (p, ..) in &done {
-        let g = group_of(p);
-        if !groups.contains(&g) {
-            groups.push(g);
-        }
-    }
-    let mut figures = Vec::new();
-    for (k, g) in groups.iter().enumerate() {
-        let mine: Vec<&CellRow> = cell_rows
-            .iter()
-            .filter(|c| {
-                done.iter()
-                    .any(|(p, ..)| group_of(p) == *g && p.cell() == c.cell)
-            })
-            .collect();
-        figures.extend(crate::figures::sweep_figures(out, k, g, &mine)?);
-    }
+    let figures = draw_figures(out, &done, &cell_rows)?;
     let md = render(
         sweep,
         &done,
@@ -282,18 +293,45 @@ pub fn write(sweep: &Sweep, out: &Path) -> anyhow::Result<()> {
     );
     let path = out.join("report.md");
     std::fs::write(&path, &md).with_context(|| format!("cannot write {}", path.display()))?;
+    let cells: BTreeSet<&str> = cell_rows.iter().map(CellRow::cell).collect();
     println!(
         "{} of {} points finished; {} cells. Report: {}",
         done.len(),
         sweep.points.len(),
-        cell_rows
-            .iter()
-            .map(|c| &c.cell)
-            .collect::<std::collections::BTreeSet<_>>()
-            .len(),
+        cells.len(),
         path.display()
     );
     Ok(())
+}
+
+/// Draws the figures of each group of cells (in the order the groups first appear among the
+/// finished points) into `out`; returns their names.
+fn draw_figures(
+    out: &Path,
+    done: &[FinishedPoint<'_>],
+    cell_rows: &[CellRow],
+) -> anyhow::Result<Vec<String>> {
+    let mut groups: Vec<String> = Vec::new();
+    for d in done {
+        let g = group_of(d.point);
+        if !groups.contains(&g) {
+            groups.push(g);
+        }
+    }
+    let metrics = METRICS.map(|(name, stem, _)| (name, stem));
+    let mut figures = Vec::new();
+    for (k, g) in groups.iter().enumerate() {
+        let mine: Vec<CellDiff<'_>> = cell_rows
+            .iter()
+            .filter(|c| {
+                done.iter()
+                    .any(|d| group_of(d.point) == *g && d.point.cell() == c.cell())
+            })
+            .map(CellRow::diff)
+            .collect();
+        figures.extend(crate::figures::sweep_figures(out, k, g, &mine, &metrics)?);
+    }
+    Ok(figures)
 }
 
 /// What the violations of one latency model's cells, ordered by window, show.
@@ -430,27 +468,44 @@ fn opt(x: Option<f64>, digits: usize) -> String {
 /// `report.md`.
 pub fn render(
     sweep: &Sweep,
-    done: &[(&Point, RunRow, RunRow, bool)],
+    done: &[FinishedPoint<'_>],
     cells: &[CellRow],
     figures: &[String],
     provenance: Option<&collect::Provenance>,
 ) -> String {
     let mut s = String::new();
-    let tests = cells.iter().filter(|c| c.t_p.is_some()).count();
+    intro(&mut s, sweep, done.len(), cells, provenance);
+    cell_table(&mut s, cells);
+    crossover_section(&mut s, done, cells);
+    if !figures.is_empty() {
+        let _ = writeln!(s, "\n## Figures\n");
+        crate::report::figure_links(&mut s, figures);
+    }
+    s
+}
+
+/// The report's title and its two opening paragraphs: what was finished and how each cell is
+/// analysed.
+fn intro(
+    s: &mut String,
+    sweep: &Sweep,
+    finished: usize,
+    cells: &[CellRow],
+    provenance: Option<&collect::Provenance>,
+) {
     let _ = writeln!(
         s,
-        "# Sweep {}\n\n{}{} of {} points finished (a point is one seed of one cell; its baseline \
-         and agentic runs share the seed). Per cell and metric: the differences agentic − \
-         baseline over the seeds, their mean with a 95 % confidence interval, a paired t-test \
-         and an exact sign-flip test (– with fewer than two pairs or no variance). Pairs \
-         identical step for step (the supervisor never changed α) are counted out. Violations \
-         and episode length are nearly one measurement.\n",
+        "# Sweep {}\n\n{}{finished} of {} points finished (a point is one seed of one cell; its \
+         baseline and agentic runs share the seed). Per cell and metric: the differences \
+         agentic − baseline over the seeds, their mean with a 95 % confidence interval, a \
+         paired t-test and an exact sign-flip test (– with fewer than two pairs or no \
+         variance). Pairs identical step for step (the supervisor never changed α) are counted \
+         out. Violations and episode length are nearly one measurement.\n",
         sweep.spec.name,
         provenance.map_or_else(String::new, |p| format!("{}\n\n", p.line())),
-        done.len(),
         sweep.points.len(),
     );
-    let with_paper = cells.iter().any(|c| c.paper_effect.is_some());
+    let tests = cells.iter().filter(|c| c.stat.t_p.is_some()).count();
     let _ = writeln!(
         s,
         "MDE: the minimum detectable effect, the true mean difference the cell's n and SD of the \
@@ -460,7 +515,7 @@ pub fn render(
          cell × metric), and separately across its sign-flip tests. {} Reading: \"no difference \
          detected\" when the CI holds 0.\n",
         crate::paired::MDE_FORMULA,
-        if with_paper {
+        if with_paper(cells) {
             "Paper's effect (own · scaled to the cell's baseline), excluded or inside the CI, \
              where the cell is one of the paper's experiments (its scenario, window and 24 h)."
         } else {
@@ -468,6 +523,16 @@ pub fn render(
              paper effect to set beside them."
         }
     );
+}
+
+/// Whether a cell is one of the paper's experiments: then the table has the paper's effect.
+fn with_paper(cells: &[CellRow]) -> bool {
+    cells.iter().any(|c| c.stat.paper_effect.is_some())
+}
+
+/// The table of every cell and metric.
+fn cell_table(s: &mut String, cells: &[CellRow]) {
+    let with_paper = with_paper(cells);
     let _ = writeln!(
         s,
         "| cell | metric | pairs (identical) | mean agentic − baseline [95 % CI] | SD | MDE (80 %) | r |{} paired t p (Holm) | sign-flip p (Holm) | reading |\n|---|---|---|---|---|---|---|{}---|---|---|",
@@ -479,12 +544,13 @@ pub fn render(
         if with_paper { "---|" } else { "" }
     );
     for c in cells {
+        let st = &c.stat;
         let paper = if with_paper {
             let cell = paper_cell(
-                c.paper_effect,
-                c.paper_effect_vs_ci,
-                c.paper_effect_scaled,
-                c.paper_effect_scaled_vs_ci,
+                st.paper_effect,
+                st.paper_effect_vs_ci,
+                st.paper_effect_scaled,
+                st.paper_effect_scaled_vs_ci,
             );
             format!(" {cell} |")
         } else {
@@ -493,61 +559,59 @@ pub fn render(
         let _ = writeln!(
             s,
             "| {} | {} | {} ({}) | {} [{}, {}] | {} | {} | {} |{paper} {} ({}) | {} ({}) | {} |",
-            c.cell,
-            c.metric,
-            c.pairs,
+            c.cell(),
+            st.metric,
+            st.pairs,
             c.identical,
-            opt(c.mean_diff, 2),
-            opt(c.ci_lo, 2),
-            opt(c.ci_hi, 2),
-            plain(c.sd_diff),
-            plain(c.mde),
-            plain(c.arms_r),
-            p_text(c.t_p),
-            p_text(c.t_p_holm),
-            p_text(c.sign_flip_p),
-            p_text(c.sign_flip_p_holm),
-            c.reading
+            opt(st.mean, 2),
+            opt(st.ci_lo, 2),
+            opt(st.ci_hi, 2),
+            plain(st.sd_diff),
+            plain(st.mde),
+            plain(st.arms_r),
+            p_text(st.t_p),
+            p_text(st.t_p_holm),
+            p_text(st.sign_flip_p),
+            p_text(st.sign_flip_p_holm),
+            st.reading
         );
     }
+}
+
+/// The crossover rule applied to each group's violations, per latency model.
+fn crossover_section(s: &mut String, done: &[FinishedPoint<'_>], cells: &[CellRow]) {
     let mut groups: BTreeMap<(String, String), Vec<&CellRow>> = BTreeMap::new();
-    for c in cells.iter().filter(|c| c.metric == METRICS[0].0) {
-        if let Some((p, ..)) = done.iter().find(|(p, ..)| p.cell() == c.cell) {
+    for c in cells.iter().filter(|c| c.stat.metric == METRICS[0].0) {
+        if let Some(d) = done.iter().find(|d| d.point.cell() == c.cell()) {
             groups
-                .entry((group_of(p), c.latency.clone()))
+                .entry((group_of(d.point), c.latency.clone()))
                 .or_default()
                 .push(c);
         }
     }
-    if !groups.is_empty() {
-        let _ = writeln!(
-            s,
-            "\n## Crossover\n\nThe pre-registered rule (docs/preregistration-crossover.md), on \
-             violations: a crossover only where one window's 95 % CI of agentic − baseline is \
-             entirely above 0 and a longer window's entirely below 0.\n"
-        );
-        for ((group, latency), cs) in &groups {
-            let points: Vec<_> = cs
-                .iter()
-                .map(|c| WindowCell {
-                    window: c.window_min,
-                    mean: c.mean_diff,
-                    lo: c.ci_lo,
-                    hi: c.ci_hi,
-                })
-                .collect();
-            let pairs = cs.iter().map(|c| c.pairs).min().unwrap_or(0);
-            let line = crossover_line(&crossover(&points), pairs, &points);
-            let _ = writeln!(s, "- {group}, latency {latency}: {line}.");
-        }
+    if groups.is_empty() {
+        return;
     }
-    if !figures.is_empty() {
-        let _ = writeln!(s, "\n## Figures\n");
-        for f in figures {
-            let _ = writeln!(s, "![{f}]({f}.png) ([SVG]({f}.svg))\n");
-        }
+    let _ = writeln!(
+        s,
+        "\n## Crossover\n\nThe pre-registered rule (docs/preregistration-crossover.md), on \
+         violations: a crossover only where one window's 95 % CI of agentic − baseline is \
+         entirely above 0 and a longer window's entirely below 0.\n"
+    );
+    for ((group, latency), cs) in &groups {
+        let points: Vec<WindowCell> = cs
+            .iter()
+            .map(|c| WindowCell {
+                window: c.window_min,
+                mean: c.stat.mean,
+                lo: c.stat.ci_lo,
+                hi: c.stat.ci_hi,
+            })
+            .collect();
+        let pairs = cs.iter().map(|c| c.stat.pairs).min().unwrap_or(0);
+        let line = crossover_line(&crossover(&points), pairs, &points);
+        let _ = writeln!(s, "- {group}, latency {latency}: {line}.");
     }
-    s
 }
 
 #[cfg(test)]

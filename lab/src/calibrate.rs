@@ -118,12 +118,11 @@ impl Formula {
 
 /// One finished calibration run (a row of `calibration.csv`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[expect(missing_docs)]
 pub struct CalRow {
-    /// Candidate name.
     pub candidate: String,
     /// `ground` or `iss`.
     pub plant: String,
-    /// Seed.
     pub seed: u64,
     /// Violations, 24 h.
     pub violations: u64,
@@ -188,6 +187,7 @@ pub fn score(rows: &[&CalRow], formula: Formula) -> Option<f64> {
 
 fn plan_for(c: &Candidate, scenario: ExpScenario, seed: u64, hours: f64) -> Plan {
     Plan {
+        kernels: child_args::Kernels::Portable,
         scenario,
         hours,
         repetitions: 1,

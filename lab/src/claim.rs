@@ -28,8 +28,8 @@ pub const STALE: Duration = Duration::from_secs(120);
 
 /// Who holds a claim.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[expect(missing_docs)]
 pub struct Holder {
-    /// Host name.
     pub host: String,
     /// Process id on that host.
     pub pid: u32,

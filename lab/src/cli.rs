@@ -65,7 +65,8 @@ pub enum Command {
         dir: PathBuf,
     },
     /// Run the simulated thermal plant under a non-learning policy (all-max, all-min,
-    /// bang-bang, pid) and report the paper's metrics.
+    /// bang-bang, pid, or the oracles that know the plant: oracle, oracle-future) and report
+    /// the paper's metrics.
     Plant(thermal_plant::cli::Args),
     /// What `make demo` runs: `astrea experiment --scenario iss-orbital --hours 6
     /// --repetitions 1 --supervisor llm --latency paper --speed max --out results/demo`.
@@ -111,6 +112,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Demo { out, model } => experiment::run(&ExperimentArgs {
+            kernels: child_args::Kernels::Portable,
             scenario: ExpScenario::IssOrbital,
             hours: 6.0,
             repetitions: 1,

@@ -14,16 +14,15 @@ use crate::spec::{Arm, RunSpec};
 
 /// One run's figures, as `runs.csv` stores them.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[expect(missing_docs)]
 pub struct RunRow {
     /// `baseline` or `agentic`.
     pub arm: Arm,
     /// Repetition, from 0.
     pub rep: u32,
-    /// Seed.
     pub seed: u64,
     /// Thermal violations over the run.
     pub violations: u64,
-    /// Episodes.
     pub episodes: u64,
     /// Mean episode duration, steps.
     pub episode_steps: f64,
@@ -207,8 +206,8 @@ pub fn read_merged<T: serde::de::DeserializeOwned>(path: &Path) -> anyhow::Resul
 
 /// Mean and sample standard deviation.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[expect(missing_docs)]
 pub struct MeanStd {
-    /// Mean.
     pub mean: f64,
     /// Sample standard deviation (n − 1; 0 for one value).
     pub std: f64,
@@ -322,8 +321,8 @@ impl LlmStats {
 /// `results.json`: an experiment's settings and `S`, what its runs came to ([`Stats`]; nothing
 /// in [`Meta`], the settings alone).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[expect(missing_docs)]
 pub struct Results<S = Stats> {
-    /// Scenario name.
     pub scenario: String,
     /// Simulated hours per run.
     pub hours: f64,
@@ -335,7 +334,6 @@ pub struct Results<S = Stats> {
     pub limit_c: f64,
     /// `llm`, `rules`, `random` or `mock`.
     pub supervisor: String,
-    /// The latency model.
     pub latency_model: String,
     /// What the runs came to; `results.json` has it between the settings it recorded from the
     /// first and those added since.
@@ -402,10 +400,9 @@ impl Provenance {
 
 /// First-4-hours statistics of both arms.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[expect(missing_docs)]
 pub struct FirstHours {
-    /// Baseline.
     pub baseline: ArmStats,
-    /// Agentic.
     pub agentic: ArmStats,
 }
 
@@ -590,6 +587,7 @@ mod tests {
     fn recorded_runs_merge_into_tagged_rows() {
         let root = tempfile::tempdir().unwrap();
         let plan = Plan {
+            kernels: child_args::Kernels::Portable,
             scenario: ExpScenario::IssShort,
             hours: 0.1,
             repetitions: 1,

@@ -61,14 +61,13 @@ pub struct DoseArgs {
 
 /// One run of the dose-response (a row of `dose.csv`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[expect(missing_docs)]
 pub struct DoseRow {
     /// `ground` or `iss`.
     pub plant: String,
     /// The fixed α; None for automatic α.
     pub alpha: Option<f64>,
-    /// Seed.
     pub seed: u64,
-    /// Violations.
     pub violations: u64,
     /// Mean episode steps.
     pub episode_steps: f64,
@@ -107,6 +106,7 @@ fn spec_for(
     store: &Path,
 ) -> anyhow::Result<RunSpec> {
     let plan = Plan {
+        kernels: child_args::Kernels::Portable,
         scenario: plant,
         hours: a.hours,
         repetitions: 1,
@@ -462,6 +462,7 @@ mod tests {
         );
         // The automatic run is the experiments' baseline run of the same seed and hours.
         let plan = Plan {
+            kernels: child_args::Kernels::Portable,
             scenario: ExpScenario::IssShort,
             hours: 12.0,
             repetitions: 1,

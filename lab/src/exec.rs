@@ -499,6 +499,7 @@ pub fn controller_args(
         record: Some(spec.dir.clone()),
         config: procedure,
         alpha_semantics: k.alpha_semantics,
+        kernels: k.kernels.unwrap_or(child_args::Kernels::Portable),
         ..child_args::ControllerArgs::default()
     };
     if k.arm == Arm::Agentic {

@@ -14,7 +14,7 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 use anyhow::{Context, bail};
-use child_args::{AlphaSemantics, LatencyModel, Speed};
+use child_args::{AlphaSemantics, Kernels, LatencyModel, Speed};
 use ipc_types::exit::Classify;
 use tracing::{info, warn};
 
@@ -67,6 +67,11 @@ pub struct ExperimentArgs {
     /// Both arms: the plant's procedure options.
     #[command(flatten)]
     pub procedure: ProcedureArgs,
+    /// Both arms: the controller's kernels. `portable` (default) computes alike on every
+    /// x86-64 machine with AVX2 and FMA; `native` takes the CPU's fastest (MKL and AVX-512
+    /// where it has them), whose runs repeat on that kind of CPU only and get keys of their own.
+    #[arg(long, default_value_t = Kernels::Portable)]
+    pub kernels: Kernels,
     /// Runs at once (default: the number of cores).
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..256))]
     pub jobs: Option<u64>,
@@ -229,6 +234,7 @@ pub fn check(a: &ExperimentArgs) -> anyhow::Result<(Plan, PathBuf, PathBuf)> {
             seed: a.seed,
             alpha_semantics,
             procedure,
+            kernels: a.kernels,
         },
         out,
         runs_dir,

@@ -48,18 +48,15 @@ fn metric_name(s: &str) -> Result<String, String> {
 
 /// One test of the family (a row of `family.csv`).
 #[derive(Debug, Clone, PartialEq, Serialize)]
+#[expect(missing_docs)]
 pub struct FamilyRow {
     /// The experiment's directory name.
     pub experiment: String,
-    /// Scenario.
     pub scenario: String,
-    /// Supervisor.
     pub supervisor: String,
     /// α semantics.
     pub alpha_semantics: String,
-    /// Duration.
     pub duration: String,
-    /// Pairs.
     pub pairs: usize,
     /// Mean difference agentic − baseline.
     pub mean: Option<f64>,

@@ -49,8 +49,8 @@ impl PaperFigure {
 
 /// One row of a paired analysis: a metric over a duration, its pairs, the paper's figure.
 #[derive(Debug, Clone, PartialEq)]
+#[expect(missing_docs)]
 pub struct PairedRow<'a> {
-    /// Metric.
     pub metric: &'a str,
     /// Duration (`24 h`, `first 4 h`) or, in a sweep, the cell.
     pub duration: &'a str,
@@ -69,12 +69,11 @@ impl PairedRow<'_> {
 
 /// One row of a paired analysis with its statistics (a row of `compare.csv`).
 #[derive(Debug, Clone, PartialEq, Serialize)]
+#[expect(missing_docs)]
 pub struct PairedStat {
-    /// Metric.
     pub metric: String,
     /// Duration (`24 h`, `first 4 h`).
     pub duration: String,
-    /// Pairs counted.
     pub pairs: usize,
     /// Mean difference.
     pub mean: Option<f64>,

@@ -20,6 +20,7 @@ pub const POLICIES: [PolicyKind; 2] = [PolicyKind::BangBang, PolicyKind::Pid];
 
 /// One policy run (a row of `policies.csv`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[expect(missing_docs)]
 pub struct PolicyRow {
     /// `bang-bang` or `pid`.
     pub policy: String,
@@ -27,7 +28,6 @@ pub struct PolicyRow {
     pub seed: u64,
     /// Violations over the run.
     pub violations: u64,
-    /// Episodes.
     pub episodes: u64,
     /// Mean episode steps.
     pub episode_steps: f64,

@@ -5,7 +5,7 @@
 
 use std::path::{Path, PathBuf};
 
-use child_args::{AlphaSemantics, Backend, LatencyModel, Scenario, Speed};
+use child_args::{AlphaSemantics, Backend, Kernels, LatencyModel, Scenario, Speed};
 use serde::{Deserialize, Serialize};
 
 /// The paper's experiments.
@@ -114,6 +114,7 @@ impl Arm {
 
 /// Everything that decides the outcome of one run. Two runs with equal keys are the same run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[expect(missing_docs)]
 pub struct RunKey {
     /// Bumped when the meaning of a key changes.
     pub key_version: u32,
@@ -125,7 +126,6 @@ pub struct RunKey {
     pub hours: f64,
     /// Seed of the controller (and of the LLM's sampler).
     pub seed: u64,
-    /// The arm.
     pub arm: Arm,
     /// Agentic only: the supervisor.
     pub supervisor: Option<SupervisorKind>,
@@ -146,6 +146,11 @@ pub struct RunKey {
     /// absent when they are procedure v1's, so that older keys stay the same.
     #[serde(default, skip_serializing_if = "PlantProcedure::is_v1")]
     pub procedure: PlantProcedure,
+    /// Both arms: the controller's kernels (`rl-controller --kernels`) when they are the
+    /// per-CPU `native` ones, whose numerics differ between machines; absent for `portable`,
+    /// the one choice every AVX2+FMA machine computes alike, so older keys stay the same.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub kernels: Option<Kernels>,
 }
 
 pub use thermal_plant::PlantProcedure;
@@ -200,8 +205,8 @@ pub fn fmt_num(x: f64) -> String {
 
 /// One run of the experiment.
 #[derive(Debug, Clone, PartialEq)]
+#[expect(missing_docs)]
 pub struct RunSpec {
-    /// Its key.
     pub key: RunKey,
     /// Repetition index, from 0.
     pub rep: u32,
@@ -226,8 +231,8 @@ impl RunSpec {
 
 /// The settings of one experiment, resolved.
 #[derive(Debug, Clone, PartialEq)]
+#[expect(missing_docs)]
 pub struct Plan {
-    /// The scenario.
     pub scenario: ExpScenario,
     /// Simulated hours per run.
     pub hours: f64,
@@ -249,6 +254,8 @@ pub struct Plan {
     pub alpha_semantics: Option<AlphaSemantics>,
     /// Both arms: the plant's procedure options.
     pub procedure: PlantProcedure,
+    /// Both arms: the controller's kernels.
+    pub kernels: Kernels,
 }
 
 /// How a model file enters a key: its name and size (hashing 100 MB–1 GB at every start would
@@ -282,6 +289,7 @@ impl Plan {
                 speed: self.speed,
                 alpha_semantics: None,
                 procedure: self.procedure,
+                kernels: (self.kernels != Kernels::Portable).then_some(self.kernels),
             };
             let agentic = RunKey {
                 arm: Arm::Agentic,
@@ -323,6 +331,34 @@ mod tests {
             seed: 0,
             alpha_semantics: None,
             procedure: PlantProcedure::default(),
+            kernels: Kernels::Portable,
+        }
+    }
+
+    #[test]
+    fn native_kernels_make_other_runs_and_portable_keeps_the_old_keys() {
+        let store = Path::new("/store");
+        let p = plan(ExpScenario::IssShort, SupervisorKind::Mock);
+        let portable = p.runs(store);
+        for r in &portable {
+            let json = serde_json::to_string(&r.key).unwrap();
+            assert!(
+                !json.contains("kernels"),
+                "a portable key gained a field: {json}"
+            );
+        }
+        let native = Plan {
+            kernels: Kernels::Native,
+            ..p.clone()
+        }
+        .runs(store);
+        assert_eq!(native.len(), portable.len());
+        for (n, q) in native.iter().zip(&portable) {
+            assert_eq!(n.key.kernels, Some(Kernels::Native));
+            assert_ne!(
+                n.dir, q.dir,
+                "a native run would share a portable run's directory"
+            );
         }
     }
 

@@ -11,10 +11,9 @@ use super::{AGENTIC, BASELINE, Chart, ensure_font, err, range};
 /// A metric's values against α on one plant: per fixed α (α, mean, 95 % CI low, high) over
 /// seeds, and automatic α's (mean, low, high).
 #[derive(Debug, Clone, PartialEq)]
+#[expect(missing_docs)]
 pub struct Curve {
-    /// Plant.
     pub plant: String,
-    /// Metric name.
     pub metric: &'static str,
     /// Per fixed α.
     pub points: Vec<(f64, f64, f64, f64)>,

@@ -84,6 +84,7 @@ pub struct Common {
 /// A sweep spec, as written.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
+#[expect(missing_docs)]
 pub struct SweepSpec {
     /// A name, for the report and the Slurm job.
     pub name: String,
@@ -96,7 +97,6 @@ pub struct SweepSpec {
     /// Settings shared by every point.
     #[serde(default)]
     pub fixed: Fixed,
-    /// The axes.
     pub axes: Axes,
 }
 
@@ -168,22 +168,18 @@ fn default_latency() -> Vec<LatencyModel> {
 
 /// One point of the grid: one repetition of one experiment.
 #[derive(Debug, Clone, PartialEq)]
+#[expect(missing_docs)]
 pub struct Point {
-    /// Scenario.
     pub scenario: ExpScenario,
-    /// Supervisor.
     pub supervisor: SupervisorKind,
     /// α semantics.
     pub alpha_semantics: AlphaSemantics,
-    /// Procedure.
     pub procedure: PlantProcedure,
-    /// Hours.
     pub hours: f64,
     /// Window, minutes.
     pub window_min: f64,
     /// Latency model.
     pub latency: LatencyModel,
-    /// Seed.
     pub seed: u64,
     /// Index of its baseline run in [`Sweep::runs`].
     pub baseline: usize,
@@ -213,8 +209,8 @@ impl Point {
 
 /// A spec, expanded.
 #[derive(Debug, Clone)]
+#[expect(missing_docs)]
 pub struct Sweep {
-    /// The spec.
     pub spec: SweepSpec,
     /// The spec file's directory (relative paths in the spec are relative to it).
     pub base: PathBuf,
@@ -330,6 +326,7 @@ fn experiments(
                             for &latency in &a.latency {
                                 for &seed in &a.seeds {
                                     out.push(ExperimentArgs {
+                                        kernels: child_args::Kernels::Portable,
                                         scenario,
                                         hours,
                                         repetitions: 1,
@@ -595,6 +592,7 @@ hours = [12]
         // The same run as `astrea experiment --scenario iss-orbital --hours 12 --window 15
         // --latency fixed:0 --supervisor rules --seed 1 --repetitions 1`.
         let plan = Plan {
+            kernels: child_args::Kernels::Portable,
             scenario: ExpScenario::IssOrbital,
             hours: 12.0,
             repetitions: 1,

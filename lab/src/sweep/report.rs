@@ -36,26 +36,21 @@ pub const METRICS: [Metric; 4] = [
 
 /// One point whose two runs finished (a row of `points.csv`).
 #[derive(Debug, Clone, Serialize)]
+#[expect(missing_docs)]
 pub struct PointRow {
-    /// Scenario.
     pub scenario: String,
-    /// Supervisor.
     pub supervisor: String,
     /// α semantics.
     pub alpha_semantics: String,
     /// Procedure (`v1` or its options).
     pub procedure: String,
-    /// Hours.
     pub hours: f64,
     /// Window, minutes.
     pub window_min: f64,
     /// Latency model.
     pub latency: String,
-    /// Seed.
     pub seed: u64,
-    /// Baseline violations.
     pub baseline_violations: u64,
-    /// Agentic violations.
     pub agentic_violations: u64,
     /// Baseline mean episode steps.
     pub baseline_episode_steps: f64,
@@ -65,9 +60,7 @@ pub struct PointRow {
     pub baseline_cpu_util_pct: f64,
     /// Agentic CPU % (f/f_max).
     pub agentic_cpu_util_pct: f64,
-    /// Baseline CPU % (range).
     pub baseline_cpu_util_range_pct: Option<f64>,
-    /// Agentic CPU % (range).
     pub agentic_cpu_util_range_pct: Option<f64>,
     /// Whether the two runs are the same step for step.
     pub identical: bool,
@@ -146,8 +139,8 @@ fn identical(a: &Path, b: &Path) -> bool {
 
 /// A point whose two runs finished.
 #[derive(Debug, Clone, PartialEq)]
+#[expect(missing_docs)]
 pub struct FinishedPoint<'a> {
-    /// The point.
     pub point: &'a Point,
     /// Its baseline run's summary.
     pub baseline: RunRow,

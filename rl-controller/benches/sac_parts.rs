@@ -32,6 +32,10 @@ fn time(name: &str, n: usize, mut f: impl FnMut()) -> f64 {
     best
 }
 
+#[expect(
+    clippy::too_many_lines,
+    reason = "a probe: one timed line per part of the update, in the update's order"
+)]
 fn main() {
     tch::set_num_threads(1);
     tch::manual_seed(0);

@@ -165,6 +165,10 @@ fn sigterm_writes_a_checkpoint_and_a_restart_resumes_from_it() {
 /// set aside, no segment lost, and at least the step of the last checkpoint the run logged as
 /// written. The ring is small, so segments are also dropped as it overwrites them.
 #[test]
+#[expect(
+    clippy::too_many_lines,
+    reason = "one end-to-end scenario, read top to bottom as the steps it checks"
+)]
 fn a_kill_during_a_checkpoint_write_resumes_from_the_last_complete_checkpoint() {
     use rand::{Rng, SeedableRng};
     let dir = tempfile::tempdir().unwrap();

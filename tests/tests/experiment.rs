@@ -220,6 +220,10 @@ fn astrea_plant_runs_a_baseline_in_the_lab_without_the_learner() {
 }
 
 #[test]
+#[expect(
+    clippy::too_many_lines,
+    reason = "one end-to-end scenario, read top to bottom as the steps it checks"
+)]
 fn an_experiment_writes_its_files_reproducibly_resumes_and_re_renders() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let root = tempfile::tempdir().unwrap();

@@ -187,6 +187,10 @@ fn u64_of(r: &Value, key: &str) -> u64 {
 /// is decided with every summary published while the supervisor was down, no window is decided
 /// twice, and decisions resume after the kill during inference.
 #[test]
+#[expect(
+    clippy::too_many_lines,
+    reason = "one end-to-end scenario, read top to bottom as the steps it checks"
+)]
 fn supervisor_killed_repeatedly_controller_unaffected_summaries_recovered_decisions_resume() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let mut run = Run::start(

@@ -116,6 +116,10 @@ fn the_python_structures_have_the_rust_layouts() {
 }
 
 #[test]
+#[expect(
+    clippy::too_many_lines,
+    reason = "one end-to-end scenario, read top to bottom as the steps it checks"
+)]
 fn the_python_client_reads_telemetry_and_its_decisions_are_checked_by_the_controller() {
     let py = python();
     let dir = tempfile::tempdir().unwrap();

@@ -131,6 +131,10 @@ fn tables_are_rectangular(md: &str) {
 }
 
 #[test]
+#[expect(
+    clippy::too_many_lines,
+    reason = "one end-to-end scenario, read top to bottom as the steps it checks"
+)]
 fn an_interrupted_local_sweep_resumes_and_its_report_sees_every_point() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let tmp = tempfile::tempdir().unwrap();
@@ -252,6 +256,10 @@ struct PrivateSlurm {
 }
 
 impl PrivateSlurm {
+    #[expect(
+        clippy::too_many_lines,
+        reason = "the private Slurm's configuration, written in the order its daemons read it"
+    )]
     fn start(dir: &Path) -> PrivateSlurm {
         let missing: Vec<&str> = [
             "munged",

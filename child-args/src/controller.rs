@@ -6,7 +6,7 @@
 use std::path::PathBuf;
 
 use crate::latency::LatencyModel;
-use crate::values::{AlphaSemantics, Kernels, Mode, PlantKind, Scenario, Speed};
+use crate::values::{AlphaSemantics, Kernels, Learner, Mode, PlantKind, Scenario, Speed};
 
 /// The settings of one controller run (everything but the prefix and the log format, which
 /// every child takes alike, and the controller's own tools: `--skeleton`, `--check-config`,
@@ -78,6 +78,13 @@ pub struct ControllerArgs {
     /// (MKL and AVX-512 where it has them), reproducible on this CPU only.
     #[arg(long, value_enum, default_value_t = Kernels::Portable)]
     pub kernels: Kernels,
+
+    /// What learns the settings (overrides `[procedure] learner` of --config; absent: the
+    /// file's, else `sac`): `sac` (plain SAC, the paper's baseline), `sac-lagrangian` (SAC on
+    /// reward − λ·cost, λ by dual ascent) or `residual-pid` (the PID's setting plus a bounded
+    /// learned residual). Settings in `[learner]` (docs/learner.md).
+    #[arg(long, value_enum)]
+    pub learner: Option<Learner>,
 }
 
 impl Default for ControllerArgs {
@@ -98,6 +105,7 @@ impl Default for ControllerArgs {
             alpha_semantics: None,
             record_every_s: 60.0,
             kernels: Kernels::Portable,
+            learner: None,
         }
     }
 }
@@ -147,6 +155,9 @@ impl ControllerArgs {
             &self.record_every_s,
         );
         put("kernels", self.kernels != d.kernels, &self.kernels);
+        if let Some(l) = self.learner {
+            put("learner", true, &l);
+        }
         v
     }
 }

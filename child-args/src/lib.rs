@@ -32,7 +32,7 @@ pub mod values;
 pub use controller::ControllerArgs;
 pub use latency::LatencyModel;
 pub use supervisor::SupervisorArgs;
-pub use values::{AlphaSemantics, Backend, Kernels, Mode, PlantKind, Scenario, Speed};
+pub use values::{AlphaSemantics, Backend, Kernels, Learner, Mode, PlantKind, Scenario, Speed};
 
 /// The flag of an argv word: `--threads` for `--threads=2` or `--threads`; None for a value.
 pub fn flag_of(word: &str) -> Option<&str> {

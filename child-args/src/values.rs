@@ -186,6 +186,34 @@ choice! {
 }
 
 choice! {
+    /// The controller's `--learner` (and `[procedure] learner`): what learns the core settings.
+    /// Each keeps SAC's entropy coefficient α, tuned automatically, and takes the supervisor's
+    /// α unchanged (docs/learner.md, "Learner options").
+    pub enum Learner {
+        /// Plain SAC: the policy's action is the setting (the paper's baseline, the default).
+        Sac => "sac",
+        /// SAC on reward − λ·cost, λ ≥ 0 learned by dual ascent towards a target cost rate.
+        SacLagrangian => "sac-lagrangian",
+        /// The Linux `power_allocator`-style PID's setting plus a bounded residual SAC learns.
+        ResidualPid => "residual-pid",
+    }
+}
+
+impl Default for Learner {
+    /// Plain SAC.
+    fn default() -> Self {
+        Self::Sac
+    }
+}
+
+impl Learner {
+    /// Whether this is plain SAC (the default, which configs and argv leave out).
+    pub fn is_sac(&self) -> bool {
+        *self == Self::Sac
+    }
+}
+
+choice! {
     /// The supervisor's `--backend`.
     pub enum Backend {
         /// A local GGUF model through llama.cpp.

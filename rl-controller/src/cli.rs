@@ -256,7 +256,7 @@ fn prepare(cli: &Cli) -> anyhow::Result<Prepared> {
     ))
 }
 
-/// `--config` (or the defaults) with `--alpha-semantics` applied, refused when its settings
+/// `--config` (or the defaults) with `--alpha-semantics` and `--learner` applied, refused when its settings
 /// contradict the command line.
 fn file_config(cli: &Cli) -> anyhow::Result<FileConfig> {
     let mut file = match &cli.run.config {
@@ -265,6 +265,16 @@ fn file_config(cli: &Cli) -> anyhow::Result<FileConfig> {
     };
     if let Some(a) = cli.run.alpha_semantics {
         file.procedure.alpha = a;
+    }
+    if let Some(l) = cli.run.learner {
+        file.procedure.learner = l;
+    }
+    if file.procedure.learner == child_args::Learner::ResidualPid
+        && cli.run.plant == PlantKind::Sysfs
+    {
+        return Err(exit::usage(
+            "--learner residual-pid is for the simulated plant (the PID's power table comes from its model)",
+        ));
     }
     if file.procedure.control_period_s.is_some() && cli.run.plant == PlantKind::Sysfs {
         return Err(exit::usage(

@@ -7,8 +7,10 @@
 
 use std::path::PathBuf;
 
+use child_args::values::Choice;
 use child_args::{
-    AlphaSemantics, ControllerArgs, Kernels, LatencyModel, Mode, PlantKind, Scenario, Speed,
+    AlphaSemantics, ControllerArgs, Kernels, LatencyModel, Learner, Mode, PlantKind, Scenario,
+    Speed,
 };
 use clap::Parser;
 use proptest::prelude::*;
@@ -66,11 +68,13 @@ fn args() -> impl Strategy<Value = ControllerArgs> {
             positive(),
             prop::sample::select(vec![Kernels::Portable, Kernels::Native]),
         ),
+        prop::option::of(prop::sample::select(Learner::ALL.to_vec())),
     )
         .prop_map(
             |(
                 (plant, scenario, mode, speed, hours, seed, checkpoint_dir),
                 (latency, window_min, config, record, alpha_semantics, record_every_s, kernels),
+                learner,
             )| ControllerArgs {
                 plant,
                 scenario,
@@ -86,6 +90,7 @@ fn args() -> impl Strategy<Value = ControllerArgs> {
                 alpha_semantics,
                 record_every_s,
                 kernels,
+                learner,
             },
         )
 }

@@ -115,6 +115,7 @@ fn core_config() -> (CoreConfig, PlantShape) {
         },
         speed_factor: 1.0,
         alpha: AlphaSemantics::Freeze,
+        learner: Default::default(),
     };
     let shape = PlantShape {
         n_cores: 2,

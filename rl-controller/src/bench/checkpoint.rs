@@ -96,6 +96,7 @@ fn core_config(seed: u64) -> (CoreConfig, SimConfig) {
         },
         speed_factor: 1.0,
         alpha: AlphaSemantics::Freeze,
+        learner: Default::default(),
     };
     (cfg, sim)
 }

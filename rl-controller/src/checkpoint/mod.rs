@@ -42,6 +42,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::control::CoreState;
+use crate::control::learner::LearnerVariantState;
 use crate::plant::SimPlant;
 use crate::sac::adam::AdamState;
 use crate::sac::flat::LengthMismatch;
@@ -403,17 +404,33 @@ fn encode_payload<T: Serialize>(value: &T) -> Result<Vec<u8>, CheckpointError> {
         .map_err(|e| CheckpointError::Encode(e.to_string()))
 }
 
-/// Encodes a head with header and CRC.
+/// Encodes a head with header and CRC: the [`CheckpointRef`], then the learner options' state
+/// ([`CoreState::variant`]) when it is not the default (plain SAC's heads are as they were).
 pub fn encode(ckpt: &CheckpointRef<'_>) -> Result<Vec<u8>, CheckpointError> {
-    Ok(frame(MAGIC, FORMAT_VERSION, &encode_payload(ckpt)?))
+    let mut payload = encode_payload(ckpt)?;
+    if ckpt.core.variant != LearnerVariantState::default() {
+        payload.extend(encode_payload(&ckpt.core.variant)?);
+    }
+    Ok(frame(MAGIC, FORMAT_VERSION, &payload))
 }
 
-/// Decodes and checks a head's bytes (the ring in `core.replay` is empty).
+/// Decodes and checks a head's bytes (the ring in `core.replay` is empty). The learner
+/// options' state after the rest is read when present; a head without it (plain SAC's, or one
+/// written before the learner options) gets the default.
 pub fn decode(bytes: &[u8], path: &Path) -> Result<Checkpoint, CheckpointError> {
-    decode_payload(
-        unframe(bytes, MAGIC, FORMAT_VERSION, "checkpoint", path)?,
-        path,
+    let payload = unframe(bytes, MAGIC, FORMAT_VERSION, "checkpoint", path)?;
+    let (mut ckpt, used) = bincode::serde::borrow_decode_from_slice::<Checkpoint, _>(
+        payload,
+        bincode::config::standard(),
     )
+    .map_err(|e| CheckpointError::Corrupt {
+        path: path.to_path_buf(),
+        reason: format!("does not decode: {e}"),
+    })?;
+    if used < payload.len() {
+        ckpt.core.variant = decode_payload(&payload[used..], path)?;
+    }
+    Ok(ckpt)
 }
 
 /// Encodes a replay segment with header and CRC.

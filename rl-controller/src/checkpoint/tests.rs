@@ -64,6 +64,7 @@ fn core_state(capacity: usize, transitions: usize) -> CoreState {
         prev_peak_c: Some(50.25),
         worst_period_ms: 3.5,
         rng: rand::SeedableRng::seed_from_u64(9),
+        variant: Default::default(),
     }
 }
 

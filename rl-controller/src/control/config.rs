@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use super::latency::LatencyModel;
+use super::learner::{Learner, LearnerConfig};
 use crate::plant::{
     ActionMap, CooldownEnd, PlantProcedure, RewardConfig, SensorPlacement, SysfsConfig,
     ViolationTest,
@@ -36,6 +37,10 @@ pub struct ProcedureConfig {
     /// The control period, s (simulation only; v1: the plant config's, 1 s in the presets).
     /// On `--plant sysfs` the period is `[sysfs] control_period_s`.
     pub control_period_s: Option<f64>,
+    /// What learns the settings: `sac` (plain SAC, the default), `sac-lagrangian` or
+    /// `residual-pid` (simulation only); `--learner` overrides it. Settings in `[learner]`.
+    #[serde(skip_serializing_if = "Learner::is_sac")]
+    pub learner: Learner,
 }
 
 impl ProcedureConfig {
@@ -65,6 +70,9 @@ pub struct FileConfig {
     pub control: LoopConfig,
     /// Procedure options (defaults: procedure v1).
     pub procedure: ProcedureConfig,
+    /// The settings of the learner options (`[procedure] learner`; see docs/learner.md).
+    #[serde(skip_serializing_if = "LearnerConfig::is_default")]
+    pub learner: LearnerConfig,
     /// The Linux backend (used with `--plant sysfs`).
     pub sysfs: Option<SysfsConfig>,
     /// A simulated-plant parameter file (TOML, see docs/plant.md), instead of the preset.
@@ -126,6 +134,7 @@ impl FileConfig {
     pub fn validate(&self) -> anyhow::Result<()> {
         use anyhow::bail;
         self.sac.validate()?;
+        self.learner.validate()?;
         // The largest plant the messages can describe bounds the dimensions.
         let (obs, act) = (
             crate::plant::observation_dim(ipc_types::MAX_SENSORS, ipc_types::MAX_CORES),

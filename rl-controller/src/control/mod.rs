@@ -5,6 +5,7 @@
 pub mod config;
 mod deviation;
 pub mod latency;
+pub mod learner;
 pub mod machine;
 mod pacing;
 mod pending;

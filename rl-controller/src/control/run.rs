@@ -24,6 +24,7 @@ use tracing::{info, info_span, warn};
 
 use super::RunReport;
 use super::config::{AlphaTiming, FileConfig, Speed};
+use super::learner::{Learner, LearnerSetup};
 use super::machine::{
     Actuation, ControllerCore, CoreConfig, Offer, PeriodEnd, PeriodStart, PlantShape,
 };
@@ -94,6 +95,21 @@ fn make_plant(
     })
 }
 
+/// The learner of `cfg` for `plant`; `residual-pid` needs a simulated plant (the PID's power
+/// table comes from its configuration).
+fn learner_setup(cfg: &ControlConfig, plant: &dyn Plant) -> anyhow::Result<LearnerSetup> {
+    let kind = cfg.file.procedure.learner;
+    let pid_plant = plant.as_sim().map(|s| Box::new(s.config().clone()));
+    if kind == Learner::ResidualPid && pid_plant.is_none() {
+        anyhow::bail!("--learner residual-pid needs the simulated plant (--plant sim)");
+    }
+    Ok(LearnerSetup {
+        kind,
+        cfg: cfg.file.learner.clone(),
+        pid_plant: pid_plant.filter(|_| kind == Learner::ResidualPid),
+    })
+}
+
 /// The plant and the core, fresh or from the checkpoint in `cfg.checkpoint_dir`, and the
 /// segments that checkpoint names, for a loop paced at `speed_factor`. A corrupt checkpoint is
 /// set aside and the run starts fresh; so does one made for other shapes.
@@ -148,6 +164,7 @@ fn start(
         timing: cfg.timing,
         speed_factor,
         alpha: cfg.file.procedure.alpha,
+        learner: learner_setup(cfg, plant.as_ref())?,
     };
     let mut durable = Vec::new();
     let core = match resumed {

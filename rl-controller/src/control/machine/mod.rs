@@ -37,6 +37,7 @@ use rand_chacha::ChaCha8Rng;
 use tracing::{error, info, warn};
 
 use super::config::AlphaSemantics;
+use super::learner::{self, Learner, LearnerVariantState, ResidualPid};
 use super::pending::{Pending, PendingQueue};
 use super::record::{AlphaRow, episode_row};
 use crate::alpha_intake::{AlphaIntake, cause_name};
@@ -121,6 +122,8 @@ pub struct ControllerCore {
     last_finite: Option<(u64, LearnerState)>,
     /// Why learning stopped, if it did.
     learning_stopped: Option<String>,
+    /// `residual-pid`'s PID (None for the other learners).
+    residual: Option<ResidualPid>,
 }
 
 impl ControllerCore {
@@ -144,6 +147,7 @@ impl ControllerCore {
             prev_peak_c: None,
             worst_period_ms: 0.0,
             rng: ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x5eed),
+            variant: LearnerVariantState::new(&cfg.learner),
         };
         Self::assemble(cfg, shape, sac, state)
     }
@@ -178,6 +182,13 @@ impl ControllerCore {
         // from the seed and the step, so a fresh run and a resumed one are each reproducible.
         tch::manual_seed((cfg.seed ^ state.step.wrapping_mul(0x9e37_79b9)) as i64);
         let obs_dim = observation_dim(shape.n_sensors, shape.n_cores);
+        let residual = ResidualPid::new(
+            &cfg.learner,
+            shape.limit_c,
+            shape.opp_table_khz.len(),
+            shape.n_cores,
+            &state.variant.pid_peaks,
+        );
         Self {
             cfg,
             shape,
@@ -191,6 +202,7 @@ impl ControllerCore {
             last_telemetry: Telemetry::empty(),
             last_finite: None,
             learning_stopped: None,
+            residual,
         }
     }
 
@@ -374,6 +386,9 @@ impl ControllerCore {
         let n_opps = self.shape.opp_table_khz.len();
         if self.state.tracker.steps_in_episode() == 0 {
             self.state.episode_reward = 0.0;
+            if let Some(r) = self.residual.as_mut() {
+                r.reset(&mut self.state.variant.pid_peaks);
+            }
         }
         observation(
             input.temps_c,
@@ -393,7 +408,15 @@ impl ControllerCore {
             self.sac.act(&self.obs, false)
         };
         let mut settings = Vec::with_capacity(self.shape.n_cores);
-        self.cfg.action.to_settings(&a, n_opps, &mut settings);
+        match self.residual.as_mut() {
+            Some(r) => r.settings(
+                &mut self.state.variant.pid_peaks,
+                input.temps_c,
+                &a,
+                &mut settings,
+            ),
+            None => self.cfg.action.to_settings(&a, n_opps, &mut settings),
+        }
         (settings, a)
     }
 
@@ -440,6 +463,19 @@ impl ControllerCore {
             .cfg
             .reward
             .reward(new_peak, limit_c, util, self.cfg.episode.violation);
+        let learned = match self.cfg.learner.kind {
+            Learner::SacLagrangian => {
+                let l = &self.cfg.learner.cfg;
+                let c = learner::cost(
+                    new_peak,
+                    limit_c,
+                    l.cost_margin_c,
+                    self.cfg.episode.violation,
+                );
+                st.variant.penalised(reward, c, l)
+            }
+            Learner::Sac | Learner::ResidualPid => reward,
+        };
         st.episode_reward += reward;
         let event = st.tracker.record_step(new_peak, util, end.time_s);
         let (terminated, truncated) = match &event {
@@ -460,7 +496,7 @@ impl ControllerCore {
         st.replay.push(
             &self.obs,
             action,
-            reward as f32,
+            learned as f32,
             &self.next_obs,
             terminated,
             truncated,
@@ -499,6 +535,13 @@ impl ControllerCore {
             alpha,
             "episode ended"
         );
+        if self.cfg.learner.kind == Learner::SacLagrangian {
+            info!(
+                episode = s.index,
+                lambda = st.variant.lambda,
+                "λ of sac-lagrangian"
+            );
+        }
         EndedEpisode { row, wire }
     }
 

@@ -32,6 +32,7 @@ fn config(mode: AlphaMode, speed_factor: f64) -> CoreConfig {
         },
         speed_factor,
         alpha: AlphaSemantics::Freeze,
+        learner: Default::default(),
     }
 }
 
@@ -472,4 +473,72 @@ fn finite_updates_leave_learning_on() {
     }
     assert_eq!(core.learning_stopped(), None);
     assert!(core.sac().updates() > 0);
+}
+
+fn learner_config(kind: Learner, cfg: learner::LearnerConfig) -> CoreConfig {
+    CoreConfig {
+        learner: learner::LearnerSetup {
+            kind,
+            cfg,
+            pid_plant: Some(Box::new(SimConfig::preset(Scenario::Iss))),
+        },
+        ..config(AlphaMode::Auto, f64::INFINITY)
+    }
+}
+
+#[test]
+fn residual_pid_with_a_zero_bound_is_the_pid_step_for_step() {
+    use crate::plant::CoreSetting;
+    use crate::plant::baselines::{PolicyInput, PolicyKind};
+    let cfg = learner_config(
+        Learner::ResidualPid,
+        learner::LearnerConfig {
+            residual_bound_opps: 0.0,
+            ..Default::default()
+        },
+    );
+    let mut pid =
+        crate::plant::runner::make_policy(PolicyKind::Pid, &SimConfig::preset(Scenario::Iss))
+            .unwrap();
+    let mut p = plant();
+    let shape = PlantShape::of(&p);
+    let mut core = ControllerCore::new(cfg, shape.clone());
+    let mut temps = p.read_sensors_c().unwrap();
+    let (mut applied, mut seen) = (0, BTreeSet::new());
+    for _ in 0..600 {
+        let new_episode = !core.state().tracker.is_running();
+        let begin = core.begin_period(&PeriodStart {
+            now_s: p.mission_time_s(),
+            temps_c: &temps,
+            settings: p.settings(),
+        });
+        match &begin.actuation {
+            Actuation::Safe => p.enter_safe_state().unwrap(),
+            Actuation::Apply(s) => {
+                if new_episode {
+                    pid.reset();
+                }
+                let mut want = vec![CoreSetting::SAFE; shape.n_cores];
+                let input = PolicyInput {
+                    temps_c: &temps,
+                    limit_c: shape.limit_c,
+                    num_opps: shape.opp_table_khz.len(),
+                };
+                pid.act(&input, &mut want);
+                assert_eq!(s, &want, "step {}", core.step());
+                applied += 1;
+                seen.insert(want[0].opp_index);
+                p.apply(s).unwrap();
+            }
+        }
+        p.step().unwrap();
+        temps = p.read_sensors_c().unwrap();
+        core.end_period(&PeriodEnd {
+            time_s: p.mission_time_s(),
+            temps_c: &temps,
+            settings: p.settings(),
+        });
+    }
+    assert!(applied > 300, "{applied} steps acted");
+    assert!(seen.len() > 1, "the PID regulated: settings {seen:?}");
 }

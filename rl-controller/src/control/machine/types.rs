@@ -9,6 +9,7 @@ use serde::{Deserialize, Serialize};
 use crate::alpha_intake::AlphaIntake;
 use crate::checkpoint::CountersState;
 use crate::control::config::{AlphaSemantics, AlphaTiming};
+use crate::control::learner::{LearnerSetup, LearnerVariantState};
 use crate::control::pending::PendingQueue;
 use crate::control::record::{AlphaRow, EpisodeRow};
 use crate::plant::{
@@ -65,6 +66,8 @@ pub struct CoreConfig {
     pub speed_factor: f64,
     /// What an accepted α does (or that α is fixed).
     pub alpha: AlphaSemantics,
+    /// The learner (plain SAC by default) and its settings.
+    pub learner: LearnerSetup,
 }
 
 /// Everything that changes from one period to the next, besides the learner's tensors. It is
@@ -100,6 +103,11 @@ pub struct CoreState {
     pub worst_period_ms: f32,
     /// Warm-up actions and replay sampling.
     pub rng: ChaCha8Rng,
+    /// The learner options' state (the PID's inputs, λ). Not in this serialised form: a
+    /// checkpoint's head stores it after the rest, only when it is not the default, so that
+    /// heads written before it existed still load ([`crate::checkpoint`]).
+    #[serde(skip)]
+    pub variant: LearnerVariantState,
 }
 
 impl CoreState {
@@ -120,6 +128,7 @@ impl CoreState {
             prev_peak_c,
             worst_period_ms,
             rng,
+            variant,
         } = self;
         CoreState {
             step: *step,
@@ -135,6 +144,7 @@ impl CoreState {
             prev_peak_c: *prev_peak_c,
             worst_period_ms: *worst_period_ms,
             rng: rng.clone(),
+            variant: variant.clone(),
         }
     }
 }

@@ -188,6 +188,7 @@ pub fn score(rows: &[&CalRow], formula: Formula) -> Option<f64> {
 fn plan_for(c: &Candidate, scenario: ExpScenario, seed: u64, hours: f64) -> Plan {
     Plan {
         kernels: child_args::Kernels::Portable,
+        learner: child_args::Learner::Sac,
         scenario,
         hours,
         repetitions: 1,

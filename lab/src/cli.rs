@@ -113,6 +113,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         }
         Command::Demo { out, model } => experiment::run(&ExperimentArgs {
             kernels: child_args::Kernels::Portable,
+            learner: child_args::Learner::Sac,
             scenario: ExpScenario::IssOrbital,
             hours: 6.0,
             repetitions: 1,

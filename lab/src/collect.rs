@@ -588,6 +588,7 @@ mod tests {
         let root = tempfile::tempdir().unwrap();
         let plan = Plan {
             kernels: child_args::Kernels::Portable,
+            learner: child_args::Learner::Sac,
             scenario: ExpScenario::IssShort,
             hours: 0.1,
             repetitions: 1,

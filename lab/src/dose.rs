@@ -107,6 +107,7 @@ fn spec_for(
 ) -> anyhow::Result<RunSpec> {
     let plan = Plan {
         kernels: child_args::Kernels::Portable,
+        learner: child_args::Learner::Sac,
         scenario: plant,
         hours: a.hours,
         repetitions: 1,
@@ -463,6 +464,7 @@ mod tests {
         // The automatic run is the experiments' baseline run of the same seed and hours.
         let plan = Plan {
             kernels: child_args::Kernels::Portable,
+            learner: child_args::Learner::Sac,
             scenario: ExpScenario::IssShort,
             hours: 12.0,
             repetitions: 1,

@@ -500,6 +500,7 @@ pub fn controller_args(
         config: procedure,
         alpha_semantics: k.alpha_semantics,
         kernels: k.kernels.unwrap_or(child_args::Kernels::Portable),
+        learner: k.learner,
         ..child_args::ControllerArgs::default()
     };
     if k.arm == Arm::Agentic {

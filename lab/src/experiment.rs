@@ -14,7 +14,7 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 use anyhow::{Context, bail};
-use child_args::{AlphaSemantics, Kernels, LatencyModel, Speed};
+use child_args::{AlphaSemantics, Kernels, LatencyModel, Learner, Speed};
 use ipc_types::exit::Classify;
 use tracing::{info, warn};
 
@@ -72,6 +72,10 @@ pub struct ExperimentArgs {
     /// where it has them), whose runs repeat on that kind of CPU only and get keys of their own.
     #[arg(long, default_value_t = Kernels::Portable)]
     pub kernels: Kernels,
+    /// Both arms: the controller's learner: `sac` (plain SAC, the paper's baseline),
+    /// `sac-lagrangian` or `residual-pid` (docs/learner.md). Another learner makes other runs.
+    #[arg(long, default_value_t = Learner::Sac)]
+    pub learner: Learner,
     /// Runs at once (default: the number of cores).
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..256))]
     pub jobs: Option<u64>,
@@ -235,6 +239,7 @@ pub fn check(a: &ExperimentArgs) -> anyhow::Result<(Plan, PathBuf, PathBuf)> {
             alpha_semantics,
             procedure,
             kernels: a.kernels,
+            learner: a.learner,
         },
         out,
         runs_dir,

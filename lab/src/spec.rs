@@ -5,7 +5,7 @@
 
 use std::path::{Path, PathBuf};
 
-use child_args::{AlphaSemantics, Backend, Kernels, LatencyModel, Scenario, Speed};
+use child_args::{AlphaSemantics, Backend, Kernels, LatencyModel, Learner, Scenario, Speed};
 use serde::{Deserialize, Serialize};
 
 /// The paper's experiments.
@@ -151,6 +151,10 @@ pub struct RunKey {
     /// the one choice every AVX2+FMA machine computes alike, so older keys stay the same.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub kernels: Option<Kernels>,
+    /// Both arms: the controller's learner (`rl-controller --learner`) when it is not plain
+    /// `sac`, the paper's; absent for `sac`, so older keys stay the same.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub learner: Option<Learner>,
 }
 
 pub use thermal_plant::PlantProcedure;
@@ -256,6 +260,8 @@ pub struct Plan {
     pub procedure: PlantProcedure,
     /// Both arms: the controller's kernels.
     pub kernels: Kernels,
+    /// Both arms: the controller's learner.
+    pub learner: Learner,
 }
 
 /// How a model file enters a key: its name and size (hashing 100 MB–1 GB at every start would
@@ -290,6 +296,7 @@ impl Plan {
                 alpha_semantics: None,
                 procedure: self.procedure,
                 kernels: (self.kernels != Kernels::Portable).then_some(self.kernels),
+                learner: (self.learner != Learner::Sac).then_some(self.learner),
             };
             let agentic = RunKey {
                 arm: Arm::Agentic,
@@ -332,6 +339,32 @@ mod tests {
             alpha_semantics: None,
             procedure: PlantProcedure::default(),
             kernels: Kernels::Portable,
+            learner: Learner::Sac,
+        }
+    }
+
+    #[test]
+    fn another_learner_makes_other_runs_and_sac_keeps_the_old_keys() {
+        let store = Path::new("/store");
+        let p = plan(ExpScenario::Ground, SupervisorKind::Rules);
+        let sac = p.runs(store);
+        for r in &sac {
+            let json = serde_json::to_string(&r.key).unwrap();
+            assert!(
+                !json.contains("learner"),
+                "a sac key gained a field: {json}"
+            );
+        }
+        for learner in [Learner::SacLagrangian, Learner::ResidualPid] {
+            let other = Plan {
+                learner,
+                ..p.clone()
+            }
+            .runs(store);
+            for (o, s) in other.iter().zip(&sac) {
+                assert_eq!(o.key.learner, Some(learner));
+                assert_ne!(o.dir, s.dir, "{learner} would share a sac run's directory");
+            }
         }
     }
 

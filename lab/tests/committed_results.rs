@@ -117,6 +117,7 @@ fn a_launcher_config_and_a_lab_run_of_the_same_settings_give_the_same_argv() {
     .unwrap();
     let plan = lab::spec::Plan {
         kernels: child_args::Kernels::Portable,
+        learner: child_args::Learner::Sac,
         scenario: lab::spec::ExpScenario::Ground,
         hours: 24.0,
         repetitions: 1,

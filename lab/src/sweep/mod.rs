@@ -327,6 +327,7 @@ fn experiments(
                                 for &seed in &a.seeds {
                                     out.push(ExperimentArgs {
                                         kernels: child_args::Kernels::Portable,
+                                        learner: child_args::Learner::Sac,
                                         scenario,
                                         hours,
                                         repetitions: 1,
@@ -593,6 +594,7 @@ hours = [12]
         // --latency fixed:0 --supervisor rules --seed 1 --repetitions 1`.
         let plan = Plan {
             kernels: child_args::Kernels::Portable,
+            learner: child_args::Learner::Sac,
             scenario: ExpScenario::IssOrbital,
             hours: 12.0,
             repetitions: 1,

@@ -208,6 +208,20 @@ pub fn p_holm(p: Option<f64>, adj: Option<f64>) -> String {
     }
 }
 
+/// The paper's-effect column of a row (` cell |`), or nothing where the table has none.
+pub fn paper_column(st: &PairedStat, with_paper: bool) -> String {
+    if !with_paper {
+        return String::new();
+    }
+    let cell = paper_cell(
+        st.paper_effect,
+        st.paper_effect_vs_ci,
+        st.paper_effect_scaled,
+        st.paper_effect_scaled_vs_ci,
+    );
+    format!(" {cell} |")
+}
+
 /// The paper's effect cell: its own difference and the scaled one, each with its word ("–"
 /// where the paper gives no figure).
 pub fn paper_cell(
@@ -287,17 +301,7 @@ pub fn paired_table(
             .map(|p| format!("{}: {:+.2}", p.seed, p.a - p.b))
             .collect();
         let mean = mean_ci_cell(st.mean, st.ci_lo, st.ci_hi);
-        let paper = if with_paper {
-            let cell = paper_cell(
-                st.paper_effect,
-                st.paper_effect_vs_ci,
-                st.paper_effect_scaled,
-                st.paper_effect_scaled_vs_ci,
-            );
-            format!(" {cell} |")
-        } else {
-            String::new()
-        };
+        let paper = paper_column(st, with_paper);
         let _ = writeln!(
             s,
             "| {} | {} | {} | {} | {mean} | {} | {} | {} |{paper} {} | {} | {} |",

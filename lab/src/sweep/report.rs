@@ -20,7 +20,7 @@ use serde::ser::{SerializeStruct, Serializer};
 use super::{Point, Sweep};
 use crate::collect::{self, RunRow};
 use crate::figures::CellDiff;
-use crate::paired_table::{Pair, PairedRow, PairedStat, p_text, paired_stats, paper_cell, plain};
+use crate::paired_table::{Pair, PairedRow, PairedStat, p_text, paired_stats, paper_column, plain};
 use crate::spec::fmt_num;
 
 /// A metric of the analysis: name, file-name stem, value in a run.
@@ -538,17 +538,7 @@ fn cell_table(s: &mut String, cells: &[CellRow]) {
     );
     for c in cells {
         let st = &c.stat;
-        let paper = if with_paper {
-            let cell = paper_cell(
-                st.paper_effect,
-                st.paper_effect_vs_ci,
-                st.paper_effect_scaled,
-                st.paper_effect_scaled_vs_ci,
-            );
-            format!(" {cell} |")
-        } else {
-            String::new()
-        };
+        let paper = paper_column(st, with_paper);
         let _ = writeln!(
             s,
             "| {} | {} | {} ({}) | {} [{}, {}] | {} | {} | {} |{paper} {} ({}) | {} ({}) | {} |",

@@ -162,7 +162,14 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     ipc_types::logging::init(cli.log_format);
     // Before the first tensor op: libtorch and MKL read their kernel settings at first use.
     let kernels = crate::sac::kernels::select(cli.run.kernels).unavailable()?;
-    tracing::info!(?kernels, "numerical kernels");
+    tracing::info!(
+        kernels = %kernels.kernels,
+        products = kernels.products.name(),
+        avx512_loops = kernels.avx512_loops,
+        aten_cpu_capability = kernels.aten_cpu_capability.as_deref(),
+        mkl_cbwr = kernels.mkl_cbwr.as_deref(),
+        "numerical kernels"
+    );
     match cli.command {
         Some(Command::SelfTest) => {
             let sum = crate::torch_check::matmul_sum();

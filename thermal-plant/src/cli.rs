@@ -11,7 +11,8 @@ use anyhow::{Context, bail};
 
 use super::baselines::PolicyKind;
 use super::config::{Scenario, SimConfig};
-use super::runner::{PolicyReport, simulate};
+use super::oracle::{Objective, OracleConfig};
+use super::runner::{PolicyReport, simulate, simulate_oracle};
 
 /// Arguments of the `plant` command.
 #[derive(Debug, Clone, clap::Parser)]
@@ -24,6 +25,11 @@ pub struct Args {
     /// the simulator's true state (docs/oracle.md).
     #[arg(long, value_enum, default_value = "all-max")]
     pub policy: PolicyKind,
+    /// `oracle` / `oracle-future` only: the CPU formula the oracle maximises, `ratio`
+    /// (`f/f_max`) or `range` (`(f − f_min)/(f_max − f_min)`, procedure v2's headline); the
+    /// report names it `oracle-range` / `oracle-future-range`.
+    #[arg(long, value_enum, default_value = "ratio")]
+    pub objective: Objective,
     /// Simulated hours of mission time.
     #[arg(long, default_value_t = 24.0)]
     pub hours: f64,
@@ -74,9 +80,29 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         return run_twin(root, cfg, &args);
     }
     let scenario = cfg.scenario;
-    let metrics = simulate(cfg, args.policy, args.hours, args.seed)
-        .context("running the plant simulation")?;
-    let report = PolicyReport::from_metrics(scenario, args.policy, args.hours, &metrics);
+    let (metrics, name) = match (args.policy, args.objective) {
+        (PolicyKind::Oracle | PolicyKind::OracleFuture, objective) => {
+            let base = if args.policy == PolicyKind::Oracle {
+                OracleConfig::default()
+            } else {
+                OracleConfig::future()
+            };
+            let oracle = base.with_objective(objective);
+            let name = oracle.name();
+            let m = simulate_oracle(cfg, oracle, args.hours, args.seed);
+            (m.context("running the plant simulation")?, name)
+        }
+        (policy, Objective::Ratio) => {
+            let m = simulate(cfg, policy, args.hours, args.seed);
+            (m.context("running the plant simulation")?, policy.name())
+        }
+        (policy, Objective::Range) => bail!(
+            "--objective is the oracles' option; `{}` does not maximise anything",
+            policy.name()
+        ),
+    };
+    let mut report = PolicyReport::from_metrics(scenario, args.policy, args.hours, &metrics);
+    report.policy = name.to_string();
     if args.json {
         println!(
             "{}",
@@ -204,6 +230,38 @@ mod tests {
         assert!(
             err.contains("limit_celsius") && err.contains("p.toml"),
             "{err}"
+        );
+    }
+
+    #[test]
+    fn an_objective_is_for_the_oracles_only() {
+        let a = Args::try_parse_from([
+            "plant",
+            "--scenario",
+            "iss",
+            "--policy",
+            "pid",
+            "--objective",
+            "range",
+            "--hours",
+            "0.01",
+        ])
+        .unwrap();
+        let err = format!("{:#}", run(a).unwrap_err());
+        assert!(err.contains("--objective") && err.contains("pid"), "{err}");
+        let a = Args::try_parse_from([
+            "plant",
+            "--scenario",
+            "iss",
+            "--policy",
+            "oracle",
+            "--objective",
+            "range",
+        ])
+        .unwrap();
+        assert_eq!(a.objective, Objective::Range);
+        assert!(
+            Args::try_parse_from(["plant", "--scenario", "iss", "--objective", "speed"]).is_err()
         );
     }
 }

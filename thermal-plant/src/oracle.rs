@@ -16,13 +16,22 @@
 //! - `oracle-future` also knows the environment's coming values: its forecast is the simulator's
 //!   own step, bit for bit, so on a noise-free plant it never violates, with no guard at all.
 //!
-//! Candidates are a ladder of settings ordered by CPU utilisation (the ratio formula, procedure
-//! v1): first the managed cores come online one by one at the lowest operating point, then one
-//! core at a time moves up one operating point (k cores at point j + 1, the others at j). Each
-//! rung raises one core's power, so the forecast temperatures rise along the ladder and the
-//! highest passing rung is found by a galloping search from the last step's rung (a few
-//! forecasts per step). Because power is convex in frequency, spreading a power budget evenly
-//! (adjacent operating points only) gives the most frequency for it.
+//! Candidates are a ladder of settings ordered by CPU utilisation under the oracle's
+//! [`Objective`], each rung drawing more power than the one below, so the forecast temperatures
+//! rise along the ladder and the highest passing rung is found by a galloping search from the
+//! last step's rung (a few forecasts per step).
+//!
+//! - [`Objective::Ratio`] (`f/f_max`, procedure v1; the default): first the managed cores come
+//!   online one by one at the lowest operating point, then one core at a time moves up one
+//!   operating point (k cores at point j + 1, the others at j). Because power is convex in
+//!   frequency, spreading a power budget evenly (adjacent operating points only) gives the most
+//!   frequency for it.
+//! - [`Objective::Range`] (`(f − f_min)/(f_max − f_min)`, procedure v2's headline formula): an
+//!   online core at the lowest point counts 0, as an offline one does, but draws power, so the
+//!   ladder is indexed by the total number L of operating-point steps above the lowest over the
+//!   managed cores (the utilisation is L over its maximum on an evenly spaced table), and rung L
+//!   is the number k of online cores, each at L/k steps (adjacent points), that draws the least
+//!   power for it under the plant's power model at the limit temperature.
 //!
 //! A forecast reading passes when `quantise(T + margin)` is no violation under the plant's own
 //! test, with `T` the true temperature of the hottest sensed node and
@@ -42,6 +51,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::config::SensorPlacement;
+use super::power::PowerModel;
 use super::sensors::quantise;
 use super::sim::{SimError, SimPlant};
 use super::{CoreSetting, Plant};
@@ -72,6 +82,31 @@ pub struct OracleConfig {
     /// minutes filter that before it reaches a hot spot; with σ = 0 it gave no violation in
     /// 24 h of either scenario (docs/oracle.md).
     pub env_hold_guard_c: f64,
+    /// Which CPU utilisation the ladder maximises. Default `ratio` (the ladder of
+    /// docs/oracle.md); `range` for procedure v2's headline formula.
+    #[serde(default)]
+    pub objective: Objective,
+}
+
+/// The utilisation formula an oracle maximises (`thermal_plant::metrics`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum Objective {
+    /// `f/f_max` per core, offline 0 (procedure v1).
+    #[default]
+    Ratio,
+    /// `(f − f_min)/(f_max − f_min)` per core, offline 0 (procedure v2's headline).
+    Range,
+}
+
+impl Objective {
+    /// The objective as configs and the CLI spell it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Objective::Ratio => "ratio",
+            Objective::Range => "range",
+        }
+    }
 }
 
 impl Default for OracleConfig {
@@ -82,6 +117,7 @@ impl Default for OracleConfig {
             fallback_steps: 10,
             noise_margin_sd: 5.0,
             env_hold_guard_c: 0.01,
+            objective: Objective::Ratio,
         }
     }
 }
@@ -93,6 +129,21 @@ impl OracleConfig {
             knows_future: true,
             ..OracleConfig::default()
         }
+    }
+
+    /// `oracle` or `oracle-future`, with `-range` for [`Objective::Range`].
+    pub fn name(&self) -> &'static str {
+        match (self.knows_future, self.objective) {
+            (false, Objective::Ratio) => "oracle",
+            (true, Objective::Ratio) => "oracle-future",
+            (false, Objective::Range) => "oracle-range",
+            (true, Objective::Range) => "oracle-future-range",
+        }
+    }
+
+    /// These settings with another objective.
+    pub fn with_objective(self, objective: Objective) -> Self {
+        OracleConfig { objective, ..self }
     }
 
     /// The margin a forecast reading must keep below the violation threshold, K.
@@ -112,6 +163,9 @@ pub struct Oracle {
     cfg: OracleConfig,
     managed: usize,
     num_opps: usize,
+    /// [`Objective::Range`] only: the online cores of each rung (index: steps above the
+    /// lowest operating point, summed over the managed cores).
+    range_online: Vec<usize>,
     /// The rung chosen last step: where the next search starts.
     last_rung: usize,
 }
@@ -119,32 +173,44 @@ pub struct Oracle {
 impl Oracle {
     /// An oracle for `plant`'s shape (managed cores, operating points).
     pub fn new(cfg: OracleConfig, plant: &SimPlant) -> Oracle {
+        let (managed, num_opps) = (plant.num_managed_cores(), plant.opp_table_khz().len());
+        let range_online = match cfg.objective {
+            Objective::Ratio => Vec::new(),
+            Objective::Range => {
+                let model = PowerModel::new(&plant.config().soc);
+                range_ladder(&model, managed, num_opps, plant.config().limit_c)
+            }
+        };
         Oracle {
             cfg,
-            managed: plant.num_managed_cores(),
-            num_opps: plant.opp_table_khz().len(),
+            managed,
+            num_opps,
+            range_online,
             last_rung: 0,
         }
     }
 
-    /// `oracle` or `oracle-future`.
+    /// `oracle` or `oracle-future`, with `-range` for [`Objective::Range`].
     pub fn name(&self) -> &'static str {
-        if self.cfg.knows_future {
-            "oracle-future"
-        } else {
-            "oracle"
-        }
+        self.cfg.name()
     }
 
     /// The highest rung of the ladder: every managed core online at the top operating point.
     pub fn top_rung(&self) -> usize {
-        self.managed * self.num_opps
+        match self.cfg.objective {
+            Objective::Ratio => self.managed * self.num_opps,
+            Objective::Range => self.managed * (self.num_opps - 1),
+        }
     }
 
     /// The settings of one rung of the ladder (rung 0: every managed core offline), written
     /// into `out` (one per managed core).
     pub fn rung_settings(&self, rung: usize, out: &mut [CoreSetting]) {
         let rung = rung.min(self.top_rung());
+        if self.cfg.objective == Objective::Range {
+            spread(rung, self.range_online[rung], out);
+            return;
+        }
         let m = self.managed;
         for (i, s) in out.iter_mut().enumerate() {
             *s = if rung <= m {
@@ -245,6 +311,48 @@ impl Oracle {
         }
         Ok(true)
     }
+}
+
+/// `steps` operating-point steps above the lowest spread over the first `online` of `out` as
+/// evenly as they go (the first `steps % online` one step higher); the rest offline.
+fn spread(steps: usize, online: usize, out: &mut [CoreSetting]) {
+    for (i, s) in out.iter_mut().enumerate() {
+        *s = if i < online {
+            CoreSetting {
+                online: true,
+                opp_index: steps / online + usize::from(i < steps % online),
+            }
+        } else {
+            CoreSetting {
+                online: false,
+                opp_index: 0,
+            }
+        };
+    }
+}
+
+/// For each total L of steps above the lowest operating point (0 to `managed · (num_opps − 1)`),
+/// the number of online cores that carries it, at adjacent points, for the least power at
+/// `temp_c` (ties: fewer cores). L = 0 is every managed core offline.
+fn range_ladder(model: &PowerModel, managed: usize, num_opps: usize, temp_c: f64) -> Vec<usize> {
+    let top = num_opps - 1;
+    let power = |steps: usize, online: usize| -> f64 {
+        let (base, extra) = (steps / online, steps % online);
+        let on: f64 = (0..online)
+            .map(|i| model.core_w(base + usize::from(i < extra), true, temp_c))
+            .sum();
+        on + (managed - online) as f64 * model.core_w(0, false, temp_c)
+    };
+    (0..=managed * top)
+        .map(|steps| {
+            if steps == 0 {
+                return 0;
+            }
+            (steps.div_ceil(top)..=managed)
+                .min_by(|&a, &b| power(steps, a).total_cmp(&power(steps, b)))
+                .unwrap_or(managed)
+        })
+        .collect()
 }
 
 /// The true (noise-free, unquantised) temperature of the hottest sensed node, °C: the core hot
@@ -462,5 +570,70 @@ mod tests {
         };
         let t = oracle(&crate::SimConfig::preset(Scenario::Iss), tight, 24.0);
         assert!(t.full.violations > 20, "{t:?}");
+    }
+
+    #[test]
+    fn the_range_ladder_raises_the_range_utilisation_every_rung_for_more_power() {
+        use crate::metrics::cpu_utilisation_range;
+        let plant = SimPlant::preset(Scenario::Iss, 0).unwrap();
+        let o = Oracle::new(
+            OracleConfig::default().with_objective(Objective::Range),
+            &plant,
+        );
+        let model = PowerModel::new(&plant.config().soc);
+        let table = plant.opp_table_khz().to_vec();
+        let limit = plant.config().limit_c;
+        let mut s = vec![CoreSetting::SAFE; 15];
+        let (mut prev_u, mut prev_w) = (-1.0, -1.0);
+        let mut online_counts = Vec::new();
+        for rung in 0..=o.top_rung() {
+            o.rung_settings(rung, &mut s);
+            let u = cpu_utilisation_range(&s, &table);
+            let w: f64 = s
+                .iter()
+                .map(|c| model.core_w(c.opp_index, c.online, limit))
+                .sum();
+            assert!(
+                u > prev_u && w > prev_w,
+                "rung {rung}: {u} {w} after {prev_u} {prev_w}"
+            );
+            assert!(s.iter().all(|c| c.online || c.opp_index == 0));
+            online_counts.push(s.iter().filter(|c| c.online).count());
+            (prev_u, prev_w) = (u, w);
+        }
+        assert_eq!(o.top_rung(), 150);
+        assert!(s.iter().all(|c| c.online && c.opp_index == 10));
+        o.rung_settings(0, &mut s);
+        assert!(s.iter().all(|c| !c.online));
+        // Not simply "every core online": some rungs leave cores offline to save their power.
+        assert!(
+            online_counts[1..150].iter().any(|&k| k < 15),
+            "{online_counts:?}"
+        );
+        assert_eq!(o.name(), "oracle-range");
+    }
+
+    #[test]
+    fn the_range_oracle_is_safe_noise_free_and_beats_the_ratio_oracle_on_its_own_formula() {
+        for scenario in [Scenario::Ground, Scenario::Iss] {
+            let cfg = noise_free(scenario);
+            let ratio = oracle(&cfg, OracleConfig::future(), HOURS);
+            let range = oracle(
+                &cfg,
+                OracleConfig::future().with_objective(Objective::Range),
+                HOURS,
+            );
+            eprintln!(
+                "{}: ratio oracle {:.2} % range, range oracle {:.2} % range",
+                scenario.name(),
+                ratio.full.cpu_util_range_pct(),
+                range.full.cpu_util_range_pct()
+            );
+            assert_eq!(range.full.violations, 0, "{scenario:?}");
+            assert!(
+                range.full.cpu_util_range_pct() > ratio.full.cpu_util_range_pct(),
+                "{scenario:?}"
+            );
+        }
     }
 }

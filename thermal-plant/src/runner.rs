@@ -172,6 +172,19 @@ pub fn simulate(
     simulate_with(plant, controller, hours)
 }
 
+/// Runs an oracle with settings `oracle` on any configuration (as [`simulate`] does for the
+/// oracles' defaults).
+pub fn simulate_oracle(
+    cfg: SimConfig,
+    oracle: OracleConfig,
+    hours: f64,
+    seed: u64,
+) -> Result<RunMetrics, SimError> {
+    let plant = SimPlant::new(cfg, seed)?;
+    let controller = Controller::Oracle(Oracle::new(oracle, &plant));
+    simulate_with(plant, controller, hours)
+}
+
 /// Runs `controller` on `plant` for `hours` of mission time under the episode rules.
 pub fn simulate_with(
     mut plant: SimPlant,

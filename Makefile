@@ -9,7 +9,7 @@ export PATH := $(HOME)/.cargo/bin:$(PATH)
 CARGO ?= cargo
 
 .PHONY: demo test check fuzz bootstrap build lint bench bench-jitter clean-shm protocol protocol-v2 \
-	protocol-v2-runs crossover-v2 reports v2-compare
+	protocol-v2-runs crossover-v2 learners-v1 reports v2-compare
 
 # The paper's ISS orbital-cycle experiment, 6 simulated hours, one repetition, SmolLM2
 # supervisor, the paper's latencies, full speed (`astrea experiment --help` for the rest).
@@ -142,10 +142,23 @@ crossover-v2: build
 	$(ASTREA) sweep run docs/sweeps/crossover-v2.toml --jobs 2
 	$(ASTREA) sweep report docs/sweeps/crossover-v2.toml
 
+# The learners against PID and the oracles, as pre-registered (docs/preregistration-learners.md):
+# sac, residual-pid and sac-lagrangian x ground and ISS x seeds 0-9 x 24 h, procedure v2, in
+# procedure v2's run store (plain SAC's seeds 0-4 are the v2 protocol's baseline runs, reused by
+# their keys); PID, bang-bang and the oracles in-process. Hours of two cores: run it at low
+# priority, e.g. `nice -n 19 make learners-v1`; interrupt and re-run to resume. No build, like
+# protocol-v2-runs (`ASTREA=path/to/astrea`).
+LEARNERS_V1 := docs/results/learners-v1
+LEARNERS_V1_FLAGS := --plants ground,iss --seeds 0,1,2,3,4,5,6,7,8,9 --hours 24 \
+	--learners sac,residual-pid,sac-lagrangian --violation '>'
+learners-v1:
+	$(ASTREA) learners $(LEARNERS_V1_FLAGS) --jobs 2 --out $(LEARNERS_V1) --runs-dir $(V2_RUNS)
+
 # Every committed report rendered again from its committed CSVs and run store, with no run
-# made: the experiments (report.md), the comparisons, the dose-response, the crossover map, and
-# the protocol's violation tests under one Holm correction (docs/results/v2-family: all of
-# them; docs/results/v2-family-24h: the 24 h tests alone).
+# made: the experiments (report.md), the comparisons, the dose-response, the crossover map, the
+# protocol's violation tests under one Holm correction (docs/results/v2-family: all of them;
+# docs/results/v2-family-24h: the 24 h tests alone), and the learners' comparison once its
+# runs.csv is committed.
 V2_SETS := ground-rules ground-random ground-llm ground-llm-tune iss-short-rules \
 	iss-short-random iss-short-llm iss-orbital-rules iss-orbital-random iss-orbital-llm \
 	iss-orbital-llm-tune
@@ -160,3 +173,7 @@ reports: build
 	$(ASTREA) family $(addprefix $(V2)/,$(V2_SETS)) --out docs/results/v2-family >/dev/null
 	$(ASTREA) family $(addprefix $(V2)/,$(V2_SETS)) --duration '24 h' \
 	  --out docs/results/v2-family-24h >/dev/null
+	if [ -f $(LEARNERS_V1)/runs.csv ]; then \
+	  $(ASTREA) learners $(LEARNERS_V1_FLAGS) --out $(LEARNERS_V1) --runs-dir $(V2_RUNS) \
+	    --report-only >/dev/null || exit $$?; \
+	fi

@@ -46,6 +46,13 @@ pub enum Command {
     /// dose.md and a figure of each metric against α. Resumable with the same --out. Exit
     /// codes as `experiment`.
     DoseResponse(crate::dose::DoseArgs),
+    /// The learners against each other and against the non-learning controllers, no
+    /// supervisor: per plant × learner × seed a controller-alone run (the experiments' baseline
+    /// arm, reused by its key), PID, bang-bang and the oracles in-process; each paired by seed
+    /// with PID and the oracle, the pre-registered goal judged; writes runs.csv, paired.csv,
+    /// results.json, report.md and the Pareto figure. Resumable with the same --out; exit
+    /// codes as `experiment`.
+    Learners(crate::learners::LearnersArgs),
     /// Sweeps: a grid of experiments from a TOML spec (docs/sweeps/README.md), run here
     /// (`run`), as a Slurm job array (`slurm`, whose tasks call `run-one`), planned (`plan`)
     /// and reported (`report`), all through one run store.
@@ -100,6 +107,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Experiment(args) => experiment::run(&args),
         Command::Calibrate(args) => crate::calibrate::run(&args),
         Command::DoseResponse(args) => crate::dose::run(&args),
+        Command::Learners(args) => crate::learners::run(&args),
         Command::Sweep(cmd) => crate::sweep::run(&cmd),
         Command::Compare(args) => crate::compare::run(&args),
         Command::Family(args) => crate::family::run(&args),

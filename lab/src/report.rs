@@ -284,7 +284,7 @@ pub fn render(
 
 /// Renders a Markdown template: no escaping, a line holding only a block tag leaves nothing,
 /// and a value the template names but the view lacks is an error.
-fn fill(template: &str, view: &impl Serialize) -> anyhow::Result<String> {
+pub(crate) fn fill(template: &str, view: &impl Serialize) -> anyhow::Result<String> {
     let mut env = minijinja::Environment::new();
     env.set_auto_escape_callback(|_| minijinja::AutoEscape::None);
     env.set_trim_blocks(true);

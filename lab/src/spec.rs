@@ -219,14 +219,18 @@ pub struct RunSpec {
 }
 
 impl RunSpec {
-    /// A short label for progress bars and logs.
+    /// A short label for progress bars and logs (the learner named when it is not `sac`).
     pub fn label(&self) -> String {
         format!(
-            "{} rep {} (seed {})",
+            "{}{} rep {} (seed {})",
             match self.key.supervisor {
                 Some(s) => format!("agentic/{}", s.name()),
                 None => "baseline".to_owned(),
             },
+            self.key
+                .learner
+                .map(|l| format!(" {l}"))
+                .unwrap_or_default(),
             self.rep,
             self.key.seed
         )

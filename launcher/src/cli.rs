@@ -109,6 +109,14 @@ pub enum Command {
         #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
         args: Vec<String>,
     },
+    /// The learners against each other, PID and the oracle, no supervisor (handed to
+    /// `astrea-lab learners`): `astrea learners --plants ground,iss --seeds 0,1,2 --hours 24`.
+    #[command(disable_help_flag = true)]
+    Learners {
+        /// Arguments for `astrea-lab learners`; try `astrea learners --help`.
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<String>,
+    },
     /// Re-render results.json, report.md and the figures of an experiment from its CSVs
     /// (handed to `astrea-lab report`): `astrea report DIR`, DIR the experiment's --out.
     #[command(disable_help_flag = true)]
@@ -181,6 +189,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Report { args } => hand_over_to_lab("report", &args, cli.log_format),
         Command::Calibrate { args } => hand_over_to_lab("calibrate", &args, cli.log_format),
         Command::DoseResponse { args } => hand_over_to_lab("dose-response", &args, cli.log_format),
+        Command::Learners { args } => hand_over_to_lab("learners", &args, cli.log_format),
         Command::Sweep { args } => hand_over_to_lab("sweep", &args, cli.log_format),
         Command::Compare { args } => hand_over_to_lab("compare", &args, cli.log_format),
         Command::Family { args } => hand_over_to_lab("family", &args, cli.log_format),

@@ -156,6 +156,7 @@ fn astrea_hands_its_subcommands_over_with_their_own_help() {
         ("plant", "--policy"),
         ("calibrate", "--seeds"),
         ("dose-response", "--alphas"),
+        ("learners", "--oracle-margins-sd"),
         ("sweep", "run-one"),
         ("compare", "<A>"),
         ("family", "<DIRS>"),

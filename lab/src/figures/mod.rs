@@ -4,8 +4,9 @@
 //! updates as dashed lines, the paper's figure; temperature with the orbit phase; α over time),
 //! its decisions and runs (`runs.rs`: the decision latencies, the paper's bar chart; each
 //! repetition's violations, episode length and CPU per arm, pairs joined by seed), the
-//! dose-response panels (`dose.rs`, from [`Curve`]s) and the sweep's heat maps and window plots
-//! (`sweep.rs`, from [`CellDiff`]s). Every repetition is drawn (thin lines); counts are drawn on
+//! dose-response panels (`dose.rs`, from [`Curve`]s), the sweep's heat maps and window plots
+//! (`sweep.rs`, from [`CellDiff`]s) and the learners' Pareto panels (`pareto.rs`, from
+//! [`ParetoSet`]s). Every repetition is drawn (thin lines); counts are drawn on
 //! integer ticks.
 //!
 //! This module holds what they share: the font, the colours of the two arms, the house style
@@ -24,6 +25,7 @@ macro_rules! save_both {
 
 mod dose;
 mod experiment;
+mod pareto;
 mod runs;
 mod series;
 mod sweep;
@@ -38,6 +40,9 @@ use plotters::prelude::*;
 
 pub use dose::{Curve, dose_response};
 pub use experiment::{FigureData, draw_all};
+pub use pareto::{
+    Formula as ParetoFormula, ParetoSet, Role as ParetoRole, SQRT_ABOVE_PER_DAY, pareto,
+};
 pub use series::{alpha_update_indices, mean_length_by_index};
 pub use sweep::{CellDiff, sweep_figures};
 

@@ -3,12 +3,13 @@
 #   make test   set up, build (release), formatting and clippy, then the whole test suite
 #   make check  the fast inner loop: formatting, clippy and unit tests of the changed crates
 #   make fuzz   the property tests of the parsers of untrusted input at fuzzing scale (below)
+#   make aarch64  every binary for the flight board (64-bit ARM, Cortex-A72) into target-aarch64/
 # Tests and the demo share the one release build in target/.
 
 export PATH := $(HOME)/.cargo/bin:$(PATH)
 CARGO ?= cargo
 
-.PHONY: demo test check fuzz bootstrap build lint bench bench-jitter clean-shm protocol protocol-v2 \
+.PHONY: demo test check fuzz bootstrap build aarch64 bootstrap-aarch64 lint bench bench-jitter clean-shm protocol protocol-v2 \
 	protocol-v2-runs crossover-v2 learners-v1 reports v2-compare
 
 # The paper's ISS orbital-cycle experiment, 6 simulated hours, one repetition, SmolLM2
@@ -31,6 +32,16 @@ build: bootstrap
 
 bootstrap:
 	scripts/bootstrap
+
+# The flight build (docs/flight.md): Debian 12's Rust 1.96 and aarch64 cross compilers, the
+# aarch64 libtorch and a qemu prefix that looks like a Cortex-A72 (scripts/bootstrap-aarch64),
+# then every binary for aarch64-unknown-linux-gnu into target-aarch64/ (scripts/build-aarch64).
+# The x86-64 build in target/ is not touched.
+aarch64: bootstrap bootstrap-aarch64
+	scripts/build-aarch64
+
+bootstrap-aarch64:
+	scripts/bootstrap-aarch64
 
 # Property tests of every parser of untrusted input, at fuzzing scale. `make test` runs the
 # same properties with proptest's 256 cases each and a fixed seed; this runs FUZZ_INPUTS

@@ -155,6 +155,16 @@ pub struct RunKey {
     /// `sac`, the paper's; absent for `sac`, so older keys stay the same.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub learner: Option<Learner>,
+    /// The architecture the controller runs on when it is not x86-64 (`aarch64`): its
+    /// portable kernels differ from x86-64's (`rl-controller/src/sac/kernels.rs`), so its runs
+    /// are other runs; absent on x86-64, so older keys stay the same.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub arch: Option<String>,
+}
+
+/// [`RunKey::arch`] for the architecture this binary was built for.
+pub fn key_arch() -> Option<String> {
+    (std::env::consts::ARCH != "x86_64").then(|| std::env::consts::ARCH.to_owned())
 }
 
 pub use thermal_plant::PlantProcedure;
@@ -301,6 +311,7 @@ impl Plan {
                 procedure: self.procedure,
                 kernels: (self.kernels != Kernels::Portable).then_some(self.kernels),
                 learner: (self.learner != Learner::Sac).then_some(self.learner),
+                arch: key_arch(),
             };
             let agentic = RunKey {
                 arm: Arm::Agentic,
@@ -369,6 +380,33 @@ mod tests {
                 assert_eq!(o.key.learner, Some(learner));
                 assert_ne!(o.dir, s.dir, "{learner} would share a sac run's directory");
             }
+        }
+    }
+
+    #[test]
+    fn an_aarch64_run_is_another_run_and_x86_64_keys_name_no_architecture() {
+        let store = Path::new("/store");
+        let runs = plan(ExpScenario::IssShort, SupervisorKind::Mock).runs(store);
+        #[cfg(target_arch = "x86_64")]
+        for r in &runs {
+            assert_eq!(key_arch(), None);
+            let json = serde_json::to_string(&r.key).unwrap();
+            assert!(
+                !json.contains("arch"),
+                "an x86-64 key gained a field: {json}"
+            );
+        }
+        for r in &runs {
+            let mut other = r.key.clone();
+            other.arch = Some(
+                if r.key.arch.is_some() {
+                    "riscv64"
+                } else {
+                    "aarch64"
+                }
+                .into(),
+            );
+            assert_ne!(other.dir_name(), r.key.dir_name());
         }
     }
 

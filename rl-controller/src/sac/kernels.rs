@@ -11,7 +11,11 @@
 //!   exist only on nightly Rust), the learner's loops without their AVX-512 paths, libtorch held
 //!   to its AVX2 kernels (`ATEN_CPU_CAPABILITY=avx2`) and MKL, which computes the acting
 //!   forward's products, to its AVX2 code path (`MKL_CBWR=AVX2,STRICT`). The same on every
-//!   x86-64 CPU with AVX2 and FMA; refused (an error at start) on one without.
+//!   x86-64 CPU with AVX2 and FMA; refused (an error at start) on one without. On aarch64 (the
+//!   flight board) it is `gemm`'s NEON products and libtorch held to its DEFAULT kernels
+//!   (`ATEN_CPU_CAPABILITY=default`, no SVE), the same on every ARMv8 CPU; there is no MKL. An
+//!   aarch64 run and an x86-64 run of one seed differ (other kernels), so the lab's run key
+//!   names the architecture when it is not x86-64.
 //! - [`Kernels::Native`]: what is fastest here: MKL's products and the AVX-512 loops where the
 //!   CPU has AVX-512, `gemm` elsewhere, libtorch and MKL left to their own choice.
 //!
@@ -25,6 +29,8 @@ use super::matmul::Backend;
 
 /// The capability libtorch's elementwise kernels are held to under [`Kernels::Portable`].
 pub const PORTABLE_ATEN_CPU_CAPABILITY: &str = "avx2";
+/// The same on aarch64: the kernels every ARMv8 CPU runs (no SVE).
+pub const PORTABLE_ATEN_CPU_CAPABILITY_AARCH64: &str = "default";
 /// MKL's conditional numerical reproducibility mode under [`Kernels::Portable`].
 pub const PORTABLE_MKL_CBWR: &str = "COMPATIBLE,STRICT";
 
@@ -37,6 +43,8 @@ pub struct Features {
     pub fma: bool,
     /// AVX-512F.
     pub avx512f: bool,
+    /// An aarch64 CPU (the x86 features are then all false).
+    pub aarch64: bool,
 }
 
 impl Features {
@@ -48,15 +56,22 @@ impl Features {
                 avx2: std::is_x86_feature_detected!("avx2"),
                 fma: std::is_x86_feature_detected!("fma"),
                 avx512f: std::is_x86_feature_detected!("avx512f"),
+                aarch64: false,
             }
         }
         #[cfg(not(target_arch = "x86_64"))]
-        Features::default()
+        Features {
+            aarch64: cfg!(target_arch = "aarch64"),
+            ..Features::default()
+        }
     }
 
     /// What [`Kernels::Portable`] needs and these features lack (empty: nothing).
     fn portable_lacks(self) -> Vec<&'static str> {
         let mut lacks = Vec::new();
+        if self.aarch64 {
+            return lacks;
+        }
         if !cfg!(target_arch = "x86_64") {
             lacks.push("x86-64");
         }
@@ -73,7 +88,8 @@ impl Features {
 /// `--kernels portable` on a CPU that cannot run it.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 #[error(
-    "--kernels portable needs an x86-64 CPU with AVX2 and FMA, and this one lacks {lacks}; \
+    "--kernels portable needs an aarch64 CPU or an x86-64 one with AVX2 and FMA, and this one \
+     lacks {lacks}; \
      `--kernels native` runs here anyway, but its runs are reproducible on this CPU only"
 )]
 pub struct Unsupported {
@@ -112,6 +128,15 @@ impl Selection {
                 if !lacks.is_empty() {
                     return Err(Unsupported {
                         lacks: lacks.join(", "),
+                    });
+                }
+                if features.aarch64 {
+                    return Ok(Selection {
+                        kernels,
+                        products: Backend::Gemm,
+                        avx512_loops: false,
+                        aten_cpu_capability: Some(PORTABLE_ATEN_CPU_CAPABILITY_AARCH64.to_owned()),
+                        mkl_cbwr: None,
                     });
                 }
                 Ok(Selection {
@@ -193,6 +218,10 @@ pub fn active() -> &'static Selection {
 
 /// Whether the learner's loops take their AVX-512 paths (see [`Selection::avx512_loops`]).
 #[inline]
+#[cfg_attr(
+    not(target_arch = "x86_64"),
+    expect(dead_code, reason = "the loops' x86-64 paths ask")
+)]
 pub(crate) fn avx512_loops() -> bool {
     active().avx512_loops
 }
@@ -234,12 +263,32 @@ mod tests {
         avx2: true,
         fma: true,
         avx512f: false,
+        aarch64: false,
     };
     const AVX512: Features = Features {
         avx2: true,
         fma: true,
         avx512f: true,
+        aarch64: false,
     };
+    const AARCH64: Features = Features {
+        avx2: false,
+        fma: false,
+        avx512f: false,
+        aarch64: true,
+    };
+
+    #[test]
+    fn portable_on_aarch64_is_gemm_and_libtorchs_default_kernels_without_mkl() {
+        let a = Selection::for_cpu(Kernels::Portable, AARCH64, |_| Some("sve256".into())).unwrap();
+        assert_eq!((a.products, a.avx512_loops), (Backend::Gemm, false));
+        assert_eq!(a.aten_cpu_capability.as_deref(), Some("default"));
+        assert_eq!(a.mkl_cbwr, None);
+        assert_ne!(
+            a,
+            Selection::for_cpu(Kernels::Portable, AVX2, none).unwrap()
+        );
+    }
 
     fn none(_: &str) -> Option<String> {
         None

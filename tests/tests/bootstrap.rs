@@ -14,15 +14,13 @@ use astrea_e2e::repo_root;
 
 const MODEL: &str = "SmolLM2-135M-Instruct.Q4_1.gguf";
 
-/// A temporary root with `scripts/bootstrap` copied in.
+/// A temporary root with `scripts/bootstrap` and the steps it sources copied in.
 fn sandbox() -> tempfile::TempDir {
     let dir = tempfile::tempdir().unwrap();
-    std::fs::create_dir_all(dir.path().join("scripts")).unwrap();
-    std::fs::copy(
-        repo_root().join("scripts/bootstrap"),
-        dir.path().join("scripts/bootstrap"),
-    )
-    .unwrap();
+    std::fs::create_dir_all(dir.path().join("scripts/lib")).unwrap();
+    for file in ["scripts/bootstrap", "scripts/lib/common.sh"] {
+        std::fs::copy(repo_root().join(file), dir.path().join(file)).unwrap();
+    }
     dir
 }
 

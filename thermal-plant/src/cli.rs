@@ -1,7 +1,7 @@
 //! The `plant` command: run a baseline on the simulator and print the paper's metrics.
 //!
 //! `astrea plant --scenario ground|iss --policy all-max|all-min|bang-bang|pid|oracle|oracle-future --hours H
-//! [--seed S] [--config FILE] [--json]` prints one JSON object (see
+//! [--objective ratio|range] [--seed S] [--config FILE] [--json]` prints one JSON object (see
 //! [`PolicyReport`]) with `--json`, a table otherwise.
 //! `--print-config` prints the effective plant configuration as TOML and exits.
 

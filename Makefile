@@ -1,6 +1,7 @@
 # ASTREA: two commands do everything on a fresh Debian 12 machine.
 #   make demo   set up, build (release), run the main job
-#   make test   set up, build (release), formatting and clippy, then the whole test suite
+#   make test   set up, build (release), formatting and clippy, the aarch64 launcher, controller
+#               and supervisor for the emulated tests, then the whole test suite
 #   make check  the fast inner loop: formatting, clippy and unit tests of the changed crates
 #   make fuzz   the property tests of the parsers of untrusted input at fuzzing scale (below)
 #   make aarch64  every binary for the flight board (64-bit ARM, Cortex-A72) into target-aarch64/
@@ -10,7 +11,7 @@
 export PATH := $(HOME)/.cargo/bin:$(PATH)
 CARGO ?= cargo
 
-.PHONY: demo test check fuzz bootstrap build aarch64 bootstrap-aarch64 deb lint bench bench-jitter budget clean-shm protocol protocol-v2 \
+.PHONY: demo test check fuzz bootstrap build aarch64 bootstrap-aarch64 emulated-build deb lint bench bench-jitter budget clean-shm protocol protocol-v2 \
 	protocol-v2-runs crossover-v2 learners-v1 reports v2-compare
 
 # The paper's ISS orbital-cycle experiment, 6 simulated hours, one repetition, SmolLM2
@@ -18,7 +19,7 @@ CARGO ?= cargo
 demo: build
 	target/release/astrea demo --out results/demo
 
-test: build lint
+test: build lint emulated-build
 	scripts/test-deps
 	$(CARGO) test --release --workspace
 
@@ -49,6 +50,14 @@ bootstrap-aarch64:
 # {amd64,arm64}.deb, each checked by lintian (scripts/deb; `make test` packs and installs amd64).
 deb: build
 	scripts/deb
+
+# What the emulated end-to-end tests (tests/tests/emulated.rs) that `make test` runs need for
+# aarch64, into target-aarch64/: the launcher, the controller and the supervisor (`make aarch64`
+# builds every binary). The tests register, and remove, the binfmt_misc entry through which the
+# aarch64 launcher execs its aarch64 children; they need root.
+EMULATED_PACKAGES := -p launcher -p rl-controller -p llm-supervisor
+emulated-build: bootstrap-aarch64
+	ASTREA_AARCH64_PACKAGES="$(EMULATED_PACKAGES)" scripts/build-aarch64
 
 # Property tests of every parser of untrusted input, at fuzzing scale. `make test` runs the
 # same properties with proptest's 256 cases each and a fixed seed; this runs FUZZ_INPUTS
@@ -93,7 +102,10 @@ fuzz: bootstrap
 
 # The controller in real time beside SmolLM2 deciding every minute, both on core 0, for
 # BENCH_MINUTES minutes (scripts/bench-jitter): the control period's deviation from its deadline.
+# JITTER_FIFO=50 runs the controller under SCHED_FIFO, JITTER_LOAD=cpu keeps the other CPUs busy
+# (stress-ng, installed if missing), e.g. `make bench-jitter JITTER_FIFO=50 JITTER_LOAD=cpu`.
 BENCH_MINUTES ?= 11
+export JITTER_FIFO JITTER_LOAD
 bench-jitter: build
 	scripts/bench-jitter $(BENCH_MINUTES)
 

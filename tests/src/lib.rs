@@ -17,6 +17,9 @@ use nix::sys::signal::{Signal, kill};
 use nix::unistd::Pid;
 use serde_json::Value;
 
+pub mod emulation;
+pub mod launch;
+
 /// Directory of the binaries under test.
 pub fn bin_dir() -> PathBuf {
     if let Some(dir) = std::env::var_os("ASTREA_BIN_DIR") {
@@ -74,7 +77,18 @@ impl Proc {
 
     /// As [`Proc::start`], with extra environment variables.
     pub fn start_env(name: &str, args: &[&str], dir: &Path, env: &[(&str, &str)]) -> Self {
-        let mut command = Command::new(bin(name));
+        Self::start_at(&bin(name), name, args, dir, env)
+    }
+
+    /// As [`Proc::start_env`], for the binary at `program` (another build's), named `name`.
+    pub fn start_at(
+        program: &Path,
+        name: &str,
+        args: &[&str],
+        dir: &Path,
+        env: &[(&str, &str)],
+    ) -> Self {
+        let mut command = Command::new(program);
         command
             .args(args)
             .envs(env.iter().copied())

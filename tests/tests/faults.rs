@@ -8,179 +8,15 @@
 
 use std::os::unix::fs::PermissionsExt;
 use std::path::{Path, PathBuf};
-use std::process::{Command, ExitStatus};
+use std::process::Command;
 use std::sync::Mutex;
 use std::time::Duration;
 
-use astrea_e2e::{
-    Proc, bin, bin_dir, events_in, pid_exists, records_in, unique_prefix, wait_until,
-};
+use astrea_e2e::launch::{PATIENCE, Run, Twin, kill9, ts, u64_of};
+use astrea_e2e::{bin, bin_dir, events_in, pid_exists, wait_until};
 use nix::sys::signal::Signal;
-use serde_json::Value;
 
-const PATIENCE: Duration = Duration::from_secs(120);
 static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
-
-/// Controller speed, simulated seconds per wall second.
-const SPEED: &str = "40";
-
-struct Run {
-    dir: tempfile::TempDir,
-    prefix: String,
-    launcher: Proc,
-}
-
-impl Run {
-    /// Writes the config (`supervisor` and `restart` are TOML table bodies) and starts
-    /// `astrea run`.
-    fn start(test: &str, supervisor: &str, restart: &str) -> Self {
-        Self::start_with(test, "cpus = \"any\"\n", supervisor, restart)
-    }
-
-    fn start_with(test: &str, controller: &str, supervisor: &str, restart: &str) -> Self {
-        let dir = tempfile::tempdir().unwrap();
-        let d = dir.path().display();
-        // Short episodes (a step cap of 15) so that summaries flow; a checkpoint every 50 steps
-        // so that a controller killed with -9 has one to resume from.
-        std::fs::write(dir.path().join("plant.toml"), "[episode]\nstep_cap = 15\n").unwrap();
-        let file =
-            format!("plant_config = \"{d}/plant.toml\"\n[control]\ncheckpoint_every_steps = 50\n");
-        Self::start_in(dir, test, controller, &file, supervisor, restart, &[])
-    }
-
-    /// As [`Run::start_with`], with the controller's own config file `controller_file`.
-    fn start_in(
-        dir: tempfile::TempDir,
-        test: &str,
-        controller: &str,
-        controller_file: &str,
-        supervisor: &str,
-        restart: &str,
-        env: &[(&str, &str)],
-    ) -> Self {
-        let prefix = unique_prefix(test);
-        let d = dir.path().display();
-        std::fs::write(dir.path().join("controller.toml"), controller_file).unwrap();
-        let config = format!(
-            r#"prefix = "{prefix}"
-log_dir = "{d}/logs"
-bin_dir = "{bins}"
-[controller]
-scenario = "iss"
-speed = "{SPEED}"
-checkpoint_dir = "{d}/ckpt"
-config = "{d}/controller.toml"
-extra_args = ["--json"]
-nice = 0
-heartbeat_timeout_s = 10.0
-{controller}
-[supervisor]
-cpus = "any"
-nice = 0
-{supervisor}
-[restart]
-{restart}
-[shutdown]
-grace_s = 20.0
-"#,
-            bins = bin_dir().display()
-        );
-        let path = dir.path().join("astrea.toml");
-        std::fs::write(&path, config).unwrap();
-        let launcher = Proc::start_env(
-            "astrea",
-            &["run", "--config", path.to_str().unwrap()],
-            dir.path(),
-            env,
-        );
-        Self {
-            dir,
-            prefix,
-            launcher,
-        }
-    }
-
-    fn log(&self, name: &str) -> PathBuf {
-        self.dir.path().join("logs").join(format!("{name}.log"))
-    }
-
-    /// The launcher's events `message` about child `name`.
-    fn about(&self, message: &str, name: &str) -> Vec<Value> {
-        self.launcher
-            .events(message)
-            .into_iter()
-            .filter(|r| r["name"] == name)
-            .collect()
-    }
-
-    /// Waits until the launcher has logged `n` events `message` about `name`.
-    fn wait_about(&mut self, message: &str, name: &str, n: usize) -> Vec<Value> {
-        wait_until(PATIENCE, &format!("{n}× {message:?} for {name}"), || {
-            if let Some(s) = self.launcher.try_wait() {
-                panic!("launcher exited ({s}):\n{}", self.launcher.log_text());
-            }
-            let found = self.about(message, name);
-            (found.len() >= n).then_some(found)
-        })
-    }
-
-    /// Waits until the child log `name` holds `n` records `message`.
-    fn wait_child(&mut self, name: &str, message: &str, n: usize) -> Vec<Value> {
-        let log = self.log(name);
-        wait_until(
-            PATIENCE,
-            &format!("{n}× {message:?} in {name}'s log"),
-            || {
-                if let Some(s) = self.launcher.try_wait() {
-                    panic!("launcher exited ({s}):\n{}", self.launcher.log_text());
-                }
-                let found = events_in(&log, message);
-                (found.len() >= n).then_some(found)
-            },
-        )
-    }
-
-    /// The pid of the newest incarnation of `name`.
-    fn pid(&self, name: &str) -> u32 {
-        let started = self.about("child started", name);
-        started.last().unwrap()["pid"].as_u64().unwrap() as u32
-    }
-
-    fn episodes(&self) -> usize {
-        events_in(&self.log("rl-controller"), "episode ended").len()
-    }
-
-    /// SIGTERM to the launcher; waits for it.
-    fn stop(&mut self) -> ExitStatus {
-        self.launcher.signal(Signal::SIGTERM);
-        self.launcher.wait_exit(PATIENCE)
-    }
-
-    /// The controller's final report (`--json` on its stdout, which goes to its log).
-    fn controller_report(&self) -> Value {
-        records_in(&self.log("rl-controller"))
-            .into_iter()
-            .rfind(|r| r.get("deadline_overruns").is_some())
-            .expect("the controller printed its report")
-    }
-}
-
-fn kill9(pid: u32) {
-    nix::sys::signal::kill(nix::unistd::Pid::from_raw(pid as i32), Signal::SIGKILL).unwrap();
-}
-
-/// Seconds of a log record's RFC 3339 timestamp (monotonic within a run, enough for ordering).
-fn ts(r: &Value) -> f64 {
-    let t = r["timestamp"].as_str().unwrap();
-    let (date, time) = t.trim_end_matches('Z').split_once('T').unwrap();
-    let d: Vec<f64> = date.split('-').map(|x| x.parse().unwrap()).collect();
-    let h: Vec<f64> = time.split(':').map(|x| x.parse().unwrap()).collect();
-    ((d[0] * 372.0 + d[1] * 31.0 + d[2]) * 24.0 + h[0]) * 3600.0 + h[1] * 60.0 + h[2]
-}
-
-fn u64_of(r: &Value, key: &str) -> u64 {
-    r[key].as_u64().unwrap_or_else(|| panic!("no {key} in {r}"))
-}
 
 /// kill -9 the supervisor three times while a window fills, then once while it infers: the
 /// controller runs on (one incarnation, episodes keep ending), the window open during the kills
@@ -587,73 +423,6 @@ fn the_launcher_speaks_sd_notify_ready_watchdog_stopping() {
     );
 }
 
-/// The sysfs twin (`astrea plant --twin`) of the simulated ISS plant at 20× real time (the
-/// controller's 1 s period becomes 50 ms of wall time), in `dir/twin`.
-struct Twin {
-    _proc: Proc,
-    root: PathBuf,
-}
-
-impl Twin {
-    fn start(dir: &Path) -> Twin {
-        let root = dir.join("twin");
-        let r = root.display().to_string();
-        let proc = Proc::start(
-            "astrea",
-            &[
-                "plant",
-                "--scenario",
-                "iss",
-                "--twin",
-                &r,
-                "--speed",
-                "20",
-                "--hours",
-                "4",
-            ],
-            dir,
-        );
-        let zone = root.join("sys/class/thermal/thermal_zone0/temp");
-        wait_until(PATIENCE, "the twin's tree", || zone.exists().then_some(()));
-        Twin { _proc: proc, root }
-    }
-
-    fn cpu_file(&self, n: usize, f: &str) -> PathBuf {
-        self.root.join(format!("sys/devices/system/cpu/cpu{n}/{f}"))
-    }
-
-    fn cpu(&self, n: usize, f: &str) -> String {
-        std::fs::read_to_string(self.cpu_file(n, f))
-            .unwrap()
-            .trim()
-            .to_owned()
-    }
-
-    /// `astrea run` with `plant = "sysfs"` on the twin (a checkpoint every 20 steps), the mock
-    /// supervisor, and the fail-safe on cpu1–15; a restart 8 s after a death, so that the
-    /// fail-safe's files can be read before it.
-    fn run(&self, dir: tempfile::TempDir, name: &str) -> Run {
-        let r = self.root.display().to_string();
-        let controller_file = format!(
-            "[sysfs]\nroot = \"{r}\"\ncontrol_period_s = 0.05\n[control]\ncheckpoint_every_steps = 20\n"
-        );
-        let managed: Vec<String> = (1..16).map(|c| c.to_string()).collect();
-        let failsafe = format!(
-            "[failsafe]\nsysfs_root = \"{r}\"\nmanaged_cpus = [{}]\n",
-            managed.join(", ")
-        );
-        Run::start_in(
-            dir,
-            name,
-            "plant = \"sysfs\"\ncpus = \"any\"\n",
-            &controller_file,
-            "backend = \"mock\"\nwindow_min = 0.1\n",
-            &format!("initial_delay_s = 8.0\n{failsafe}"),
-            &[],
-        )
-    }
-}
-
 /// The flight path end to end without hardware: the sysfs twin (the simulated ISS plant behind
 /// a sysfs tree, `astrea plant --twin`) driven by the real `astrea run` with `plant = "sysfs"`:
 /// the controller acts through the twin's files; kill -9 of the supervisor leaves them to the
@@ -664,25 +433,12 @@ fn the_flight_path_drives_the_sysfs_twin_and_the_failsafe_writes_its_files() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
     let twin = Twin::start(dir.path());
-    let cpu = |n: usize, f: &str| twin.cpu(n, f);
-    let (lowest, top) = (
-        cpu(1, "cpufreq/cpuinfo_min_freq"),
-        cpu(1, "cpufreq/cpuinfo_max_freq"),
-    );
     let mut run = twin.run(dir, "twin");
     let ctl = "rl-controller";
     let sup = "llm-supervisor";
     run.wait_child(ctl, "checkpoint written", 2);
-    // The controller acts through the files (warm-up actions: random caps and hotplug).
-    let caps: Vec<String> = (1..16)
-        .map(|c| cpu(c, "cpufreq/scaling_max_freq"))
-        .collect();
-    let online: Vec<String> = (1..16).map(|c| cpu(c, "online")).collect();
-    assert!(
-        caps.iter().any(|c| *c != top && *c != lowest) || online.iter().any(|o| o == "0"),
-        "the controller wrote nothing: caps {caps:?}, online {online:?}"
-    );
-    assert!(cpu(1, "cpufreq/scaling_cur_freq").parse::<u32>().is_ok());
+    // The controller acts through the files.
+    twin.assert_written();
 
     // kill -9 of the supervisor: restarted, no fail-safe, the controller runs on.
     let first_ctl = run.pid(ctl);
@@ -702,21 +458,7 @@ fn the_flight_path_drives_the_sysfs_twin_and_the_failsafe_writes_its_files() {
 
     // kill -9 of the controller: the fail-safe state is in the twin's files before the restart
     // (8 s later, time enough to read them on a loaded machine).
-    kill9(first_ctl);
-    let applied = wait_until(PATIENCE, "the fail-safe", || {
-        let a = run.launcher.events("failsafe applied");
-        (!a.is_empty()).then_some(a)
-    });
-    assert_eq!(applied[0]["errors"], 0, "{}", applied[0]);
-    assert_eq!(
-        run.about("child started", ctl).len(),
-        1,
-        "restarted before the check"
-    );
-    for c in 1..16 {
-        assert_eq!(cpu(c, "online"), "1", "cpu{c}");
-        assert_eq!(cpu(c, "cpufreq/scaling_max_freq"), lowest, "cpu{c}");
-    }
+    twin.kill_controller_into_safe_state(&mut run);
     run.wait_child(ctl, "resumed from checkpoint", 1);
     assert!(run.stop().success(), "{}", run.launcher.log_text());
     drop(twin);

@@ -264,10 +264,11 @@ fn sim_args<'a>(prefix: &'a str, config: &'a Path, ckpt: &'a Path, hours: &'a st
     ]
 }
 
-/// The controller's config file for the emulated runs, in `dir`.
+/// The controller's config file for the emulated runs, in `dir`: `rest` (top-level keys first,
+/// then tables) and the small learner.
 fn small_config(dir: &Path, rest: &str) -> std::path::PathBuf {
     let path = dir.join("controller.toml");
-    std::fs::write(&path, format!("{SMALL_SAC}{rest}")).unwrap();
+    std::fs::write(&path, format!("{rest}{SMALL_SAC}")).unwrap();
     path
 }
 
@@ -373,8 +374,18 @@ fn one_smollm2_decision_by_the_aarch64_supervisor_is_applied_by_the_aarch64_cont
     );
     supervisor.wait_for("supervisor started", 1, PATIENCE);
     let loaded_s = began.elapsed().as_secs_f64();
-    // The controller waits for the decision as long as it takes the emulated model.
-    let config = small_config(dir.path(), "[control]\nalpha_wait_max_s = 3600.0\n");
+    // The controller waits for the decision as long as it takes the emulated model. Episodes
+    // are cut at 15 steps, so that the first window has summaries to decide on (a window
+    // without any is kept without asking the model).
+    let plant = dir.path().join("plant.toml");
+    std::fs::write(&plant, "[episode]\nstep_cap = 15\n").unwrap();
+    let config = small_config(
+        dir.path(),
+        &format!(
+            "plant_config = \"{}\"\n[control]\nalpha_wait_max_s = 3600.0\n",
+            plant.display()
+        ),
+    );
     let ckpt = dir.path().join("ckpt");
     let mut args = sim_args(&prefix, &config, &ckpt, "0.05");
     let mode = args.iter().position(|a| *a == "auto").unwrap();

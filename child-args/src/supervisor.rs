@@ -35,6 +35,14 @@ pub struct SupervisorArgs {
     #[arg(long)]
     pub model: Option<PathBuf>,
 
+    /// Directory where the llama backend keeps the system prompt's computed state, one entry
+    /// per model, prompt version and thermal limit (`prefix-<key>.kv` and `.json`); a start
+    /// that finds a sound entry loads it instead of decoding the prompt (on the board, about a
+    /// minute of core 0). Unset: decoded at every start. A missing, corrupt or stale entry is
+    /// decoded and written again; an unwritable directory is a warning.
+    #[arg(long)]
+    pub prompt_cache: Option<PathBuf>,
+
     /// CPU threads for llama.cpp.
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(i32).range(1..))]
     pub threads: i32,
@@ -54,6 +62,7 @@ impl Default for SupervisorArgs {
             window_s: None,
             recover_within_s: None,
             model: None,
+            prompt_cache: None,
             threads: 1,
             seed: 0,
         }
@@ -87,6 +96,9 @@ impl SupervisorArgs {
         }
         if let Some(m) = &self.model {
             put("model", true, &m.display());
+        }
+        if let Some(c) = &self.prompt_cache {
+            put("prompt-cache", true, &c.display());
         }
         put("threads", self.threads != d.threads, &self.threads);
         put("seed", self.seed != d.seed, &self.seed);

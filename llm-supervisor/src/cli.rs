@@ -135,6 +135,7 @@ impl LlamaArgs {
             temperature: self.temperature,
             max_tokens: self.max_tokens,
             limit_c: self.limit_c,
+            prompt_cache: run.prompt_cache.clone(),
         }
     }
 }
@@ -156,6 +157,28 @@ pub enum Command {
     },
     /// Evaluate a backend on generated windows spanning the utilisation regimes.
     Eval(EvalArgs),
+    /// Compute the system prompt's state for a model into a prompt cache and exit, one entry per
+    /// limit (e.g. on the ground for a payload image: an entry computed on x86-64 loads on
+    /// aarch64). Prints one JSON line per entry. The prompt version and context length are the
+    /// ones given before the subcommand (`--prompt-version`, `--ctx-size`).
+    PromptCache(PromptCacheArgs),
+}
+
+/// `llm-supervisor prompt-cache`.
+#[derive(Debug, Clone, Args)]
+pub struct PromptCacheArgs {
+    /// The cache directory (created if missing), as the supervisor's `--prompt-cache`.
+    #[arg(long)]
+    pub dir: PathBuf,
+    /// GGUF model file.
+    #[arg(long, default_value_os_t = ipc_types::paths::default_model())]
+    pub model: PathBuf,
+    /// Thermal limits whose system prompt to cache, °C, comma-separated.
+    #[arg(long, value_delimiter = ',', default_value = "60")]
+    pub limits: Vec<f64>,
+    /// Threads for llama.cpp.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(i32).range(1..))]
+    pub threads: i32,
 }
 
 /// `llm-supervisor eval`.
@@ -206,6 +229,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             threads,
         }) => return self_test(model, *tokens, *threads),
         Some(Command::Eval(args)) => return run_eval(args, &cli.llama, &cli.run),
+        Some(Command::PromptCache(args)) => return run_prompt_cache(args, &cli.llama, &cli.run),
         None => {}
     }
     let cfg = supervisor_config(&cli)?;
@@ -382,5 +406,47 @@ fn run_eval(args: &EvalArgs, llama: &LlamaArgs, run: &SupervisorArgs) -> anyhow:
         serde_json::to_string_pretty(&result)?
     };
     println!("{text}");
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `llm-supervisor prompt-cache`: each limit's prefix loaded from the cache, or decoded and
+/// written to it; a cache that could not be written is an error here (it is all this does).
+fn run_prompt_cache(
+    args: &PromptCacheArgs,
+    llama: &LlamaArgs,
+    run: &SupervisorArgs,
+) -> anyhow::Result<ExitCode> {
+    let Some(&first) = args.limits.first() else {
+        return Err(exit::usage("--limits needs at least one limit"));
+    };
+    if let Some(bad) = args.limits.iter().find(|l| !l.is_finite()) {
+        return Err(exit::usage(format!("--limits: {bad} is not a temperature")));
+    }
+    let mut lc = llama.config(run);
+    lc.model = args.model.clone();
+    lc.threads = args.threads;
+    lc.limit_c = first;
+    lc.prompt_cache = Some(args.dir.clone());
+    let engine = match LlamaEngine::load(lc) {
+        Ok(e) => e,
+        Err(e @ BackendError::ModelUnavailable(_)) => return Err(e).unavailable(),
+        Err(e) => return Err(e.into()),
+    };
+    let mut session = engine.session(PromptSet::new(llama.prompt_version)?)?;
+    for &limit_c in &args.limits {
+        let entry = session.prepare(limit_c)?;
+        anyhow::ensure!(
+            entry.kv.is_file() && entry.json.is_file(),
+            "the prompt cache entry {} could not be written (see the warning above)",
+            entry.kv.display()
+        );
+        let line = serde_json::json!({
+            "limit_c": limit_c,
+            "prefix_tokens": session.prefix_tokens(),
+            "from_cache": session.prefix_from_cache(),
+            "file": entry.kv,
+        });
+        println!("{line}");
+    }
     Ok(ExitCode::SUCCESS)
 }

@@ -27,11 +27,21 @@ fn args() -> impl Strategy<Value = SupervisorArgs> {
         prop::option::of(number()),
         prop::option::of(number()),
         prop::option::of("[a-zA-Z0-9_./ é-]{1,24}".prop_map(PathBuf::from)),
+        prop::option::of("[a-zA-Z0-9_./ é-]{1,24}".prop_map(PathBuf::from)),
         1i32..=i32::MAX,
         any::<u32>(),
     )
         .prop_map(
-            |(backend, window_min, window_s, recover_within_s, model, threads, seed)| {
+            |(
+                backend,
+                window_min,
+                window_s,
+                recover_within_s,
+                model,
+                prompt_cache,
+                threads,
+                seed,
+            )| {
                 SupervisorArgs {
                     backend,
                     // With --window-s the minutes are not written, so they read back as the
@@ -40,6 +50,7 @@ fn args() -> impl Strategy<Value = SupervisorArgs> {
                     window_s,
                     recover_within_s,
                     model,
+                    prompt_cache,
                     threads,
                     seed,
                 }

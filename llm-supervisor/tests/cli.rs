@@ -115,3 +115,41 @@ fn eval_of_the_rules_prints_the_documented_json() {
     assert!(v["uncached_latency_s"]["p50"].is_number());
     assert!(v["rss_mb"].as_f64().unwrap() > 0.0);
 }
+
+/// `prompt-cache`: a limit that is not a temperature is a usage error and a missing model is
+/// "unavailable", each before anything is written; a cache that cannot be written fails the
+/// command (writing it is all it does) naming the entry.
+#[test]
+fn prompt_cache_refuses_bad_limits_a_missing_model_and_an_unwritable_directory() {
+    let dir = tempfile::tempdir().unwrap();
+    let cache = dir.path().join("cache");
+    let out = bin()
+        .args(["prompt-cache", "--limits", "60,nan", "--dir"])
+        .arg(&cache)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2), "{out:?}");
+    assert!(String::from_utf8_lossy(&out.stderr).contains("not a temperature"));
+    let out = bin()
+        .args(["prompt-cache", "--model", "/nonexistent/m.gguf", "--dir"])
+        .arg(&cache)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(3), "{out:?}");
+    assert!(!cache.exists(), "nothing written");
+    let file = dir.path().join("a-file");
+    std::fs::write(&file, b"").unwrap();
+    let model = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../models/SmolLM2-135M-Instruct.Q4_1.gguf");
+    let out = bin()
+        .args(["prompt-cache", "--model"])
+        .arg(&model)
+        .arg("--dir")
+        .arg(&file)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1), "{out:?}");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("could not be written"), "{stderr}");
+    assert!(out.stdout.is_empty());
+}

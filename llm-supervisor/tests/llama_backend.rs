@@ -168,16 +168,7 @@ fn window_4_gets_a_valid_reproducible_decision_with_its_measurements() {
 fn window_4_with(v: PromptVersion) {
     let mut s = engine().session(PromptSet::new(v).unwrap()).unwrap();
     assert!(s.prefix_tokens() > 300, "prefix {}", s.prefix_tokens());
-    let w = WindowStats {
-        window_id: 3,
-        end_s: 4.0 * 3600.0,
-        episodes: 5,
-        avg_duration_steps: 5.6,
-        avg_gradient: 0.1553,
-        avg_danger_pct: 0.7,
-        current_alpha: 0.56,
-        limit_c: 60.0,
-    };
+    let w = window_4();
     let (text, r) = s.answer(&w, true).unwrap();
     assert!(in_range(r.tool, r.alpha), "{text}");
     assert!(!r.justification.is_empty() && !r.justification.contains('\n'));
@@ -235,4 +226,84 @@ fn a_missing_or_corrupt_model_is_model_unavailable() {
         matches!(err, BackendError::ModelUnavailable(ref m) if m.contains("cannot load")),
         "{err}"
     );
+}
+
+fn window_4() -> WindowStats {
+    WindowStats {
+        window_id: 3,
+        end_s: 4.0 * 3600.0,
+        episodes: 5,
+        avg_duration_steps: 5.6,
+        avg_gradient: 0.1553,
+        avg_danger_pct: 0.7,
+        current_alpha: 0.56,
+        limit_c: 60.0,
+    }
+}
+
+/// The prompt cache: a second start loads the prefix instead of decoding it and answers as a
+/// start without a cache does; a corrupt entry, an entry llama.cpp refuses and an unwritable
+/// directory each fall back to decoding with the same answer.
+#[test]
+fn the_prompt_cache_is_used_when_sound_and_decoded_again_when_not() {
+    let _g = lock();
+    let v = PromptVersion::V2;
+    let w = window_4();
+    let want = engine()
+        .session(PromptSet::new(v).unwrap())
+        .unwrap()
+        .answer(&w, true)
+        .unwrap()
+        .0;
+    let dir = tempfile::tempdir().unwrap();
+    let with_cache = |cache: PathBuf| {
+        LlamaEngine::load(LlamaConfig {
+            model: model_path(),
+            prompt_cache: Some(cache),
+            ..LlamaConfig::default()
+        })
+        .unwrap()
+    };
+    let cached = with_cache(dir.path().join("cache"));
+    let start = |answer: bool| {
+        let mut s = cached.session(PromptSet::new(v).unwrap()).unwrap();
+        let entry = s.prepare(60.0).unwrap();
+        let from_cache = s.prefix_from_cache();
+        if answer {
+            assert_eq!(
+                s.answer(&w, true).unwrap().0,
+                want,
+                "from cache: {from_cache}"
+            );
+        }
+        (from_cache, entry)
+    };
+    // First start: decoded and written; second: loaded, the same answer.
+    let (from_cache, entry) = start(true);
+    assert!(!from_cache && entry.kv.is_file() && entry.json.is_file());
+    assert!(start(true).0, "the second start loads the entry");
+    // A changed byte in the state: refused by its digest, decoded, written again.
+    let mut bytes = std::fs::read(&entry.kv).unwrap();
+    let mid = bytes.len() / 2;
+    bytes[mid] ^= 0x55;
+    std::fs::write(&entry.kv, &bytes).unwrap();
+    assert!(!start(true).0, "a corrupt entry is not used");
+    assert!(start(false).0, "and it was written again");
+    // A file that is not a state at all but carries the recorded digest: llama.cpp refuses it.
+    let junk = b"not a llama.cpp state file";
+    std::fs::write(&entry.kv, junk).unwrap();
+    let mut side: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&entry.json).unwrap()).unwrap();
+    side["kv_sha256"] = llm_supervisor::backend::prompt_cache::sha256_hex(junk).into();
+    side["kv_bytes"] = junk.len().into();
+    std::fs::write(&entry.json, side.to_string()).unwrap();
+    assert!(!start(true).0, "a state llama.cpp refuses is not used");
+    assert!(start(false).0);
+    // A cache that cannot be written (its directory is a file): a warning, the same answer.
+    let file = dir.path().join("a-file");
+    std::fs::write(&file, b"").unwrap();
+    let unwritable = with_cache(file);
+    let mut s = unwritable.session(PromptSet::new(v).unwrap()).unwrap();
+    assert!(!s.prefix_from_cache());
+    assert_eq!(s.answer(&w, true).unwrap().0, want);
 }

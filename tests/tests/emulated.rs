@@ -332,16 +332,40 @@ fn a_checkpoint_written_on_x86_64_resumes_on_aarch64() {
     );
 }
 
+/// The system prompt's state computed on the ground: the native build prepares a prompt cache
+/// in `dir` for both plants' limits (seconds here, many minutes emulated); returns its path.
+fn prompt_cache_from_the_ground(dir: &Path, model: &Path) -> std::path::PathBuf {
+    let cache = dir.join("prompt-cache");
+    let prepared = std::process::Command::new(astrea_e2e::bin("llm-supervisor"))
+        .args(["prompt-cache", "--limits", "60,57", "--model"])
+        .arg(model)
+        .arg("--dir")
+        .arg(&cache)
+        .output()
+        .unwrap();
+    assert!(
+        prepared.status.success(),
+        "{}",
+        String::from_utf8_lossy(&prepared.stderr)
+    );
+    cache
+}
+
 /// One real decision of SmolLM2-135M by the aarch64 llama.cpp build under qemu, accepted by the
-/// aarch64 controller: the supervisor (llama backend, the default model, loaded and its system
-/// prompt cached before the controller starts, as the lab orders them) decides the first
-/// one-minute window of a supervised controller at full speed, which waits for it; the
-/// controller applies that tool and α.
+/// aarch64 controller: the supervisor (llama backend, the default model, loaded before the
+/// controller starts, as the lab orders them) decides the first one-minute window of a
+/// supervised controller at full speed, which waits for it; the controller applies that tool
+/// and α.
 ///
-/// Ignored in `make test`: under qemu the system prompt alone took 8 min of CPU time here, and
-/// the decision more than a further 13 min of wall time on a loaded machine (docs/flight.md).
+/// The system prompt's state comes from a prompt cache the native build prepares, as a payload
+/// image's would be prepared on the ground: decoding it under qemu takes some 8 min of CPU
+/// (docs/flight.md), the decision itself (the window's part of the prompt and the answer) a
+/// few. So this also shows that an entry computed on x86-64 is accepted on aarch64.
 #[test]
-#[ignore = "an emulated SmolLM2 decision takes 10 min or more (docs/flight.md); run with --ignored"]
+#[expect(
+    clippy::too_many_lines,
+    reason = "one end-to-end scenario, read top to bottom as the steps it checks"
+)]
 fn one_smollm2_decision_by_the_aarch64_supervisor_is_applied_by_the_aarch64_controller() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let began = Instant::now();
@@ -353,6 +377,7 @@ fn one_smollm2_decision_by_the_aarch64_supervisor_is_applied_by_the_aarch64_cont
         "{} missing: run scripts/bootstrap",
         model.display()
     );
+    let cache = prompt_cache_from_the_ground(dir.path(), &model);
     let prefix = unique_prefix("emulated-llm");
     let mut supervisor = Proc::start_at(
         &arm.bin("llm-supervisor"),
@@ -364,6 +389,8 @@ fn one_smollm2_decision_by_the_aarch64_supervisor_is_applied_by_the_aarch64_cont
             "llama",
             "--model",
             model.to_str().unwrap(),
+            "--prompt-cache",
+            cache.to_str().unwrap(),
             "--window-min",
             "1",
             "--exit-after-decisions",
@@ -372,6 +399,8 @@ fn one_smollm2_decision_by_the_aarch64_supervisor_is_applied_by_the_aarch64_cont
         dir.path(),
         &arm.env(),
     );
+    // The aarch64 build loads the entry made on x86-64 rather than decoding the prompt.
+    supervisor.wait_for("system prompt loaded from the prompt cache", 1, PATIENCE);
     supervisor.wait_for("supervisor started", 1, PATIENCE);
     let loaded_s = began.elapsed().as_secs_f64();
     // The controller waits for the decision as long as it takes the emulated model. Episodes
@@ -412,6 +441,13 @@ fn one_smollm2_decision_by_the_aarch64_supervisor_is_applied_by_the_aarch64_cont
         );
     }
     assert!(supervisor.wait_exit(PATIENCE).success());
+    // Whatever limit the window reported, its prompt came from the cache, never decoded here.
+    for never in [
+        "no prompt cache entry yet; decoding the system prompt",
+        "prompt cache entry not used; decoding the system prompt and writing it again",
+    ] {
+        assert!(supervisor.events(never).is_empty(), "{never}");
+    }
     assert!(
         controller.wait_exit(PATIENCE).success(),
         "{}",

@@ -166,6 +166,9 @@ pub struct SupervisorConfig {
     /// `models/` in the working directory, else in the installation's `models/` (above the
     /// binaries).
     pub model: PathBuf,
+    /// Directory of the prompt cache (llama only): the system prompt's computed state, loaded
+    /// at a restart instead of decoded again (`llm-supervisor --prompt-cache`). Default: none.
+    pub prompt_cache: Option<PathBuf>,
     /// Window, minutes of mission time. Default 15 (the ISS short cycle; one orbit is 90).
     pub window_min: f64,
     /// Further arguments passed verbatim (e.g. `["--mock-script", "increase:0.5"]`). Default `[]`.
@@ -192,6 +195,7 @@ impl Default for SupervisorConfig {
             enabled: true,
             backend: Backend::Llama,
             model: ipc_types::paths::default_model(),
+            prompt_cache: None,
             window_min: 15.0,
             extra_args: Vec::new(),
             cpus: vec![0],
@@ -497,12 +501,16 @@ impl SupervisorConfig {
     }
 
     /// The supervisor's run settings, as the supervisor's own [`child_args::SupervisorArgs`]
-    /// (the model only for the llama backend).
+    /// (the model and the prompt cache only for the llama backend).
     pub fn supervisor_args(&self) -> child_args::SupervisorArgs {
         child_args::SupervisorArgs {
             backend: self.backend,
             window_min: self.window_min,
             model: (self.backend == Backend::Llama).then(|| self.model.clone()),
+            prompt_cache: self
+                .prompt_cache
+                .clone()
+                .filter(|_| self.backend == Backend::Llama),
             ..child_args::SupervisorArgs::default()
         }
     }

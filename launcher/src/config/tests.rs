@@ -326,6 +326,21 @@ fn the_shipped_configs_parse() {
     assert_eq!(payload.supervisor.backend, Backend::Llama);
     // One window per ISS orbit.
     assert_eq!(payload.supervisor.window_min, 90.0);
+    // The prompt cache in the package's state directory, passed to the llama supervisor only.
+    let cache = "/var/lib/astrea/prompt-cache";
+    assert_eq!(
+        payload.supervisor.prompt_cache.as_deref(),
+        Some(Path::new(cache))
+    );
+    assert!(
+        payload
+            .supervisor
+            .args()
+            .contains(&format!("--prompt-cache={cache}"))
+    );
+    let mut mock = payload.supervisor.clone();
+    mock.backend = Backend::Mock;
+    assert!(!mock.args().iter().any(|a| a.starts_with("--prompt-cache")));
     // The Debian package's simulation config (launcher/deb/sim.toml, /etc/astrea/sim.toml).
     let deb = Path::new(env!("CARGO_MANIFEST_DIR")).join("deb/sim.toml");
     let deb = Config::load(&deb).unwrap_or_else(|e| panic!("deb/sim.toml: {e}"));

@@ -32,6 +32,7 @@ use llama_cpp_2::token::data_array::LlamaTokenDataArray;
 use tracing::{debug, info, warn};
 
 use super::llama_runtime::{model_file_problem, runtime};
+use super::prompt_cache::{self, Entry, Identity, Miss};
 use super::{Backend, BackendError, Recommendation};
 use crate::grammar::ToolGrammar;
 use crate::prompt::PromptSet;
@@ -55,6 +56,9 @@ pub struct LlamaConfig {
     pub max_tokens: u32,
     /// Thermal limit the system prompt is cached for at start, °C (default 60).
     pub limit_c: f64,
+    /// Directory of the prompt cache ([`super::prompt_cache`]); `None`: the prefix is decoded at
+    /// every start (default).
+    pub prompt_cache: Option<PathBuf>,
 }
 
 impl Default for LlamaConfig {
@@ -67,6 +71,7 @@ impl Default for LlamaConfig {
             temperature: 0.7,
             max_tokens: 128,
             limit_c: 60.0,
+            prompt_cache: None,
         }
     }
 }
@@ -145,6 +150,7 @@ impl LlamaEngine {
             grammar,
             prompts,
             prefix: None,
+            prefix_loaded: false,
             batch: LlamaBatch::new(self.cfg.n_ctx as usize, 1),
         };
         let started = Instant::now();
@@ -153,6 +159,7 @@ impl LlamaEngine {
         info!(
             prompt_version = s.prompts.version().name(),
             prefix_tokens = n,
+            from_prompt_cache = s.prefix_loaded,
             elapsed_s = started.elapsed().as_secs_f64(),
             "system prompt cached"
         );
@@ -202,6 +209,8 @@ pub struct LlamaSession<'m> {
     grammar: ToolGrammar,
     prompts: PromptSet,
     prefix: Option<Prefix>,
+    /// Whether the last prefix put in the KV cache came from the prompt cache.
+    prefix_loaded: bool,
     batch: LlamaBatch<'static>,
 }
 
@@ -220,6 +229,22 @@ impl LlamaSession<'_> {
     /// Tokens in the cached prefix (0 before the first one is computed).
     pub fn prefix_tokens(&self) -> usize {
         self.prefix.as_ref().map_or(0, |p| p.tokens.len())
+    }
+
+    /// Whether the prefix now in the KV cache was loaded from the prompt cache (not decoded).
+    pub fn prefix_from_cache(&self) -> bool {
+        self.prefix_loaded
+    }
+
+    /// Puts the prefix for `limit_c` in the KV cache (from the prompt cache when it has a sound
+    /// entry, else decoded and written to it) and returns its entry; an error without a
+    /// prompt cache.
+    pub fn prepare(&mut self, limit_c: f64) -> Result<Entry, BackendError> {
+        self.ensure_prefix(limit_c)?;
+        self.prefix
+            .as_ref()
+            .and_then(|p| self.cache_entry(p))
+            .ok_or_else(|| BackendError::Failed("no prompt cache is configured".into()))
     }
 
     /// Answers a window. `cached`: reuse the prefix's KV state; otherwise decode the whole
@@ -306,10 +331,11 @@ impl LlamaSession<'_> {
             self.ctx.clear_kv_cache();
             let all: Vec<LlamaToken> = prefix.tokens.iter().chain(suffix_tokens).copied().collect();
             let r = self.feed(&all, 0)?;
-            // The KV cache now holds the prefix again at 0..n.
+            // The KV cache now holds the prefix again at 0..n, decoded.
             if let Some(p) = self.prefix.as_mut() {
                 p.in_kv = true;
             }
+            self.prefix_loaded = false;
             r
         };
         timing.prompt = started.elapsed();
@@ -362,12 +388,89 @@ impl LlamaSession<'_> {
             return Ok(());
         }
         let tokens = p.tokens.clone();
+        let entry = self.cache_entry(p);
         self.ctx.clear_kv_cache();
-        self.feed(&tokens, 0)?;
+        self.prefix_loaded = match &entry {
+            Some(e) => self.load_cached(e, &tokens),
+            None => false,
+        };
+        if !self.prefix_loaded {
+            self.ctx.clear_kv_cache();
+            self.feed(&tokens, 0)?;
+            if let Some(e) = &entry {
+                self.save_cached(e, &tokens);
+            }
+        }
         if let Some(p) = self.prefix.as_mut() {
             p.in_kv = true;
         }
         Ok(())
+    }
+
+    /// The prompt cache's entry for prefix `p`, when there is a cache.
+    fn cache_entry(&self, p: &Prefix) -> Option<Entry> {
+        let cfg = &self.engine.cfg;
+        let dir = cfg.prompt_cache.as_ref()?;
+        let model = &self.engine.model;
+        let identity = Identity {
+            format: prompt_cache::FORMAT,
+            model_bytes: std::fs::metadata(&cfg.model).map_or(0, |m| m.len()),
+            model_params: model.n_params(),
+            model_layers: model.n_layer(),
+            model_embd: model.n_embd(),
+            model_vocab: model.n_vocab(),
+            prompt_version: self.prompts.version().name().to_owned(),
+            limit_c: p.limit_c,
+            prefix_sha256: prompt_cache::sha256_hex(p.text.as_bytes()),
+            prefix_tokens: p.tokens.len(),
+        };
+        Some(Entry::new(dir, identity))
+    }
+
+    /// Loads entry `e` into sequence 0 if it is sound and holds `tokens`; false (with the
+    /// reason logged) otherwise, the KV cache then to be refilled by decoding.
+    fn load_cached(&mut self, e: &Entry, tokens: &[LlamaToken]) -> bool {
+        let why = match e.check() {
+            Ok(()) => match self.ctx.state_seq_load_file(&e.kv, 0, tokens.len() + 1) {
+                Ok((got, _)) if got == tokens => {
+                    info!(file = %e.kv.display(), tokens = got.len(), "system prompt loaded from the prompt cache");
+                    return true;
+                }
+                Ok((got, _)) => format!(
+                    "it holds {} other tokens than the prefix's {}",
+                    got.len(),
+                    tokens.len()
+                ),
+                Err(err) => format!("llama.cpp refused it ({err})"),
+            },
+            Err(Miss::Absent) => {
+                info!(file = %e.kv.display(), "no prompt cache entry yet; decoding the system prompt");
+                return false;
+            }
+            Err(m) => m.to_string(),
+        };
+        warn!(file = %e.kv.display(), reason = %why, "prompt cache entry not used; decoding the system prompt and writing it again");
+        false
+    }
+
+    /// Writes the prefix now in sequence 0 as entry `e`; a failure is a warning.
+    fn save_cached(&self, e: &Entry, tokens: &[LlamaToken]) {
+        let dir = e.kv.parent().unwrap_or_else(|| std::path::Path::new("."));
+        let written = std::fs::create_dir_all(dir)
+            .map_err(|err| err.to_string())
+            .and_then(|()| {
+                self.ctx
+                    .state_seq_save_file(e.kv_tmp(), 0, tokens)
+                    .map_err(|err| format!("llama.cpp could not write it ({err})"))
+            })
+            .and_then(|_| e.publish().map_err(|err| err.to_string()));
+        match written {
+            Ok(()) => info!(file = %e.kv.display(), "system prompt written to the prompt cache"),
+            Err(why) => {
+                let _ = std::fs::remove_file(e.kv_tmp());
+                warn!(dir = %dir.display(), reason = %why, "the prompt cache cannot be written; going on without it");
+            }
+        }
     }
 
     /// Decodes `tokens` at positions `pos0..`, in batches; returns the logits index of the last

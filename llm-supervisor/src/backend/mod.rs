@@ -12,6 +12,7 @@
 pub mod llama;
 pub mod llama_runtime;
 pub mod mock;
+pub mod prompt_cache;
 pub mod random;
 pub mod rules;
 

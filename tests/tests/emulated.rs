@@ -391,6 +391,9 @@ fn one_smollm2_decision_by_the_aarch64_supervisor_is_applied_by_the_aarch64_cont
             model.to_str().unwrap(),
             "--prompt-cache",
             cache.to_str().unwrap(),
+            // Both cores: nothing else runs beside this test (one emulated test at a time).
+            "--threads",
+            "2",
             "--window-min",
             "1",
             "--exit-after-decisions",

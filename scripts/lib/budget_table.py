@@ -252,9 +252,20 @@ ip, iu = period_and_update("a72", insn, N_A72, "insn", "aarch64 instructions", "
 idc = diff(insn("a72-llm-cases2"), insn("a72-llm-cases1"), 1)
 row("a72_insn_per_decision", "aarch64 instructions per SmolLM2 decision", idc, "insn",
     ["a72-llm-cases2", "a72-llm-cases1"], "eval of 2 windows − eval of 1 window")
+i1 = insn("a72-llm-cases1")
+istart = diff(i1, idc, 1)
+row("a72_insn_supervisor_start", "aarch64 instructions, supervisor start-up decoding the system prompt",
+    istart, "insn", ["a72-llm-cases1", "a72-llm-cases2"], "eval of 1 window − one decision")
+icached = insn("a72-llm-start-cached")
+row("a72_insn_supervisor_start_cached", "aarch64 instructions, supervisor start-up from the prompt cache",
+    icached, "insn", ["a72-llm-start-cached"],
+    "`prompt-cache` loading the model and an entry prepared on x86-64, then exiting")
 for key, what, n, runs in (("period", "control period", ip, ["a72-decide-2N", "a72-decide-N"]),
                            ("update", "SAC update", iu, ["a72-learn-N", "a72-decide-N"]),
-                           ("decision", "SmolLM2 decision", idc, ["a72-llm-cases2", "a72-llm-cases1"])):
+                           ("decision", "SmolLM2 decision", idc, ["a72-llm-cases2", "a72-llm-cases1"]),
+                           ("start", "supervisor start-up", istart, ["a72-llm-cases1", "a72-llm-cases2"]),
+                           ("start_cached", "supervisor start-up from the prompt cache", icached,
+                            ["a72-llm-start-cached"])):
     for hz in CLOCKS_HZ:
         ghz = hz / 1e9
         est = None if n is None else n / (A72_IPC_EST * hz)

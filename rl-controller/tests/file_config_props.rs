@@ -63,6 +63,7 @@ mod texts {
                 "checkpoint_every_steps",
                 "alpha_wait_max_s",
                 "supervisor_stale_s",
+                "wake_early_ms",
             ],
         ),
         (

@@ -91,6 +91,29 @@ pub struct LoopConfig {
     pub alpha_wait_max_s: f64,
     /// A supervisor whose last heartbeat is older than this is treated as gone, wall s. Default 5.
     pub supervisor_stale_s: f64,
+    /// Paced loops (hardware, or a simulation at a finite speed): end each period's sleep this
+    /// long before its deadline and spin on the clock to it, ms, so that a wake-up up to this
+    /// much late does not delay the period; costs up to this much CPU per period; 0 sleeps to
+    /// the deadline. At most 100. Default: [`REAL_TIME_WAKE_EARLY_MS`] when the loop runs in
+    /// real time (hardware, or a simulation at speed 1), 0 otherwise.
+    pub wake_early_ms: Option<f64>,
+}
+
+/// The default early wake-up of a real-time loop, ms: with it the period's start stayed within
+/// 0.03 ms of its deadline at p99 and 1 ms at worst beside SmolLM2 with the other core busy,
+/// against 0.2 and 2.2 ms without (docs/flight.md, "The control period under load").
+pub const REAL_TIME_WAKE_EARLY_MS: f64 = 2.0;
+
+impl LoopConfig {
+    /// The early wake-up for a loop at `factor` simulated seconds per wall second.
+    pub fn wake_early(&self, factor: f64) -> std::time::Duration {
+        let ms = match self.wake_early_ms {
+            Some(ms) => ms,
+            None if factor == 1.0 => REAL_TIME_WAKE_EARLY_MS,
+            None => 0.0,
+        };
+        std::time::Duration::from_secs_f64(ms / 1000.0)
+    }
 }
 
 impl Default for LoopConfig {
@@ -99,6 +122,7 @@ impl Default for LoopConfig {
             checkpoint_every_steps: 3600,
             alpha_wait_max_s: 120.0,
             supervisor_stale_s: 5.0,
+            wake_early_ms: None,
         }
     }
 }
@@ -162,6 +186,11 @@ impl FileConfig {
                 bail!("[control] {key} = {v}: must be a positive number of seconds");
             }
         }
+        if let Some(w) = c.wake_early_ms
+            && !(w.is_finite() && (0.0..=100.0).contains(&w))
+        {
+            bail!("[control] wake_early_ms = {w}: must be a number of milliseconds from 0 to 100");
+        }
         if let Some(t) = self.procedure.cooldown_min_s
             && !(t.is_finite() && t >= 0.0)
         {
@@ -224,6 +253,28 @@ mod tests {
         assert_eq!(cfg.control, LoopConfig::default());
         assert_eq!(cfg.reward, RewardConfig::default());
         assert_eq!(cfg.action, ActionMap::default());
+    }
+
+    #[test]
+    fn a_real_time_loop_wakes_early_by_default_and_a_set_value_holds_at_any_speed() {
+        let ms = std::time::Duration::from_millis;
+        let d = LoopConfig::default();
+        assert_eq!(d.wake_early(1.0), ms(2));
+        assert_eq!(d.wake_early(60.0), ms(0));
+        assert_eq!(d.wake_early(f64::INFINITY), ms(0));
+        let set: FileConfig = toml::from_str("[control]\nwake_early_ms = 0.5\n").unwrap();
+        assert_eq!(
+            set.control.wake_early(60.0),
+            std::time::Duration::from_micros(500)
+        );
+        let off: FileConfig = toml::from_str("[control]\nwake_early_ms = 0\n").unwrap();
+        assert_eq!(off.control.wake_early(1.0), ms(0));
+        for bad in ["-1", "101", "nan"] {
+            let f: FileConfig =
+                toml::from_str(&format!("[control]\nwake_early_ms = {bad}\n")).unwrap();
+            let err = f.validate().unwrap_err().to_string();
+            assert!(err.contains("wake_early_ms"), "{err}");
+        }
     }
 
     #[test]

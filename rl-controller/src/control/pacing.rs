@@ -4,6 +4,12 @@
 //! to a deadline one wall period (`period_s / factor`) after the last; a period that ends past
 //! its deadline is an overrun, and the next deadline is then a whole period from that moment
 //! (no catching up). How late each paced period starts is kept in [`Deviations`].
+//!
+//! **Waking early.** A sleeper's wake-up can come late for reasons outside the program (the
+//! scheduler's wake-up latency, a virtual CPU the host has descheduled while idle). With
+//! `[control] wake_early_ms` the loop sleeps to that long before the deadline and then spins
+//! on the clock to the deadline itself, so a wake-up up to that much late costs nothing; the
+//! price is up to that much CPU per period. A period never starts before its deadline.
 
 use std::time::{Duration, Instant};
 
@@ -41,6 +47,8 @@ pub(super) struct Pacer {
     wall_period: Option<Duration>,
     next_deadline: Instant,
     deviations: Deviations,
+    /// How long before a deadline the sleep ends and the spin begins.
+    wake_early: Duration,
 }
 
 impl Pacer {
@@ -54,7 +62,14 @@ impl Pacer {
             wall_period,
             next_deadline: now + wall_period.unwrap_or_default(),
             deviations: Deviations::new(),
+            wake_early: Duration::ZERO,
         }
+    }
+
+    /// The same pacer, sleeping to `early` before each deadline and spinning from there.
+    pub(super) fn waking_early(mut self, early: Duration) -> Self {
+        self.wake_early = early;
+        self
     }
 
     /// What to do at `now`, the end of a period. An overrun is recorded as the period's
@@ -102,12 +117,37 @@ impl Pacer {
                 true
             }
             Wait::Sleep(d) => {
-                stop.wait(node, d);
-                let stopped = stop.requested();
-                self.woke(Instant::now(), stopped);
+                self.sleep_to_deadline(
+                    d,
+                    |t| {
+                        stop.wait(node, t);
+                    },
+                    || stop.requested(),
+                );
                 false
             }
         }
+    }
+
+    /// After [`Wait::Sleep`]`(d)`: `sleep`s to the early wake-up point (all of `d` without
+    /// one), then spins on the clock to the deadline unless `stopped`, then [`Pacer::woke`].
+    fn sleep_to_deadline(
+        &mut self,
+        d: Duration,
+        mut sleep: impl FnMut(Duration),
+        stopped: impl Fn() -> bool,
+    ) {
+        let deadline = self.next_deadline;
+        let asleep = d.saturating_sub(self.wake_early);
+        if !asleep.is_zero() || self.wake_early.is_zero() {
+            sleep(asleep);
+        }
+        if !self.wake_early.is_zero() {
+            while Instant::now() < deadline && !stopped() {
+                std::hint::spin_loop();
+            }
+        }
+        self.woke(Instant::now(), stopped());
     }
 
     /// How late the paced periods started.
@@ -175,6 +215,51 @@ mod tests {
         let d = p.deviations().summary().unwrap();
         assert_eq!(d.periods, 1);
         assert!((d.max_ms - 150.0).abs() < 0.2, "{d:?}");
+    }
+
+    /// Waking early: the sleep ends `early` before the deadline, the period starts at the
+    /// deadline, never before it, and a stop during the spin ends it at once.
+    #[test]
+    fn waking_early_sleeps_short_and_starts_at_the_deadline() {
+        let t0 = Instant::now();
+        let mut p = Pacer::new(50.0, 1.0, t0).waking_early(5 * MS);
+        let Wait::Sleep(d) = p.plan(Instant::now()) else {
+            panic!("a paced period with time left sleeps");
+        };
+        let deadline = t0 + 20 * MS;
+        let mut slept = Vec::new();
+        p.sleep_to_deadline(d, |t| slept.push(t), || false);
+        assert!(Instant::now() >= deadline, "started before its deadline");
+        assert_eq!(slept.len(), 1);
+        assert!(
+            slept[0] <= 15 * MS && slept[0] + 6 * MS >= d.saturating_sub(MS),
+            "{slept:?}"
+        );
+        assert_eq!(p.deviations().summary().unwrap().periods, 1);
+        // Less time left than the early margin: no sleep at all, only the spin.
+        let mut p = Pacer::new(50.0, 1.0, t0).waking_early(30 * MS);
+        let Wait::Sleep(d) = p.plan(t0) else { panic!() };
+        let mut slept = 0;
+        p.sleep_to_deadline(d, |_| slept += 1, || false);
+        assert_eq!(slept, 0);
+        assert!(Instant::now() >= t0 + 20 * MS);
+        // A stop during the spin: it ends, and the period is not counted.
+        let mut p = Pacer::new(1.0, 1.0, Instant::now()).waking_early(Duration::from_secs(2));
+        let Wait::Sleep(d) = p.plan(Instant::now()) else {
+            panic!()
+        };
+        p.sleep_to_deadline(d, |_| {}, || true);
+        assert_eq!(p.deviations().summary(), None);
+    }
+
+    /// Without an early margin the whole time left is slept.
+    #[test]
+    fn without_waking_early_the_whole_time_is_slept() {
+        let t0 = Instant::now();
+        let mut p = Pacer::new(10.0, 1.0, t0);
+        let mut slept = Vec::new();
+        p.sleep_to_deadline(70 * MS, |t| slept.push(t), || false);
+        assert_eq!(slept, [70 * MS]);
     }
 
     #[test]

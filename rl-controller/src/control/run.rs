@@ -413,7 +413,8 @@ impl<'a> Shell<'a> {
             .clone()
             .map(|dir| Writer::new(dir, durable));
         let temps = plant.read_sensors_c()?;
-        let pacer = Pacer::new(factor, core.shape().period_s, Instant::now());
+        let pacer = Pacer::new(factor, core.shape().period_s, Instant::now())
+            .waking_early(cfg.file.control.wake_early(factor));
         let shell = Shell {
             cfg,
             ports,

@@ -240,18 +240,8 @@ fn finite(what: &'static str, value: f64) -> Result<(), PromptError> {
 mod tests {
     use super::*;
 
-    /// The paper's user-prompt sample ("Window #4").
-    pub(crate) fn window4() -> WindowStats {
-        WindowStats {
-            window_id: 3,
-            end_s: 4.0 * 3600.0,
-            episodes: 5,
-            avg_duration_steps: 5.6,
-            avg_gradient: 0.1553,
-            avg_danger_pct: 0.7,
-            current_alpha: 0.56,
-            limit_c: 60.0,
-        }
+    fn window4() -> WindowStats {
+        WindowStats::paper_window_4()
     }
 
     fn expected(v: PromptVersion, name: &str) -> String {

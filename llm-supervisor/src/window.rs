@@ -35,6 +35,21 @@ impl WindowStats {
     pub fn is_empty(&self) -> bool {
         self.episodes == 0
     }
+
+    /// The paper's user-prompt sample ("Window #4": 5 episodes of 5.6 steps, α 0.56, 60 °C),
+    /// the window the prompt snapshots and the model tests are written against.
+    pub fn paper_window_4() -> Self {
+        Self {
+            window_id: 3,
+            end_s: 4.0 * 3600.0,
+            episodes: 5,
+            avg_duration_steps: 5.6,
+            avg_gradient: 0.1553,
+            avg_danger_pct: 0.7,
+            current_alpha: 0.56,
+            limit_c: 60.0,
+        }
+    }
 }
 
 /// What happened to one offered summary.

@@ -229,16 +229,7 @@ fn a_missing_or_corrupt_model_is_model_unavailable() {
 }
 
 fn window_4() -> WindowStats {
-    WindowStats {
-        window_id: 3,
-        end_s: 4.0 * 3600.0,
-        episodes: 5,
-        avg_duration_steps: 5.6,
-        avg_gradient: 0.1553,
-        avg_danger_pct: 0.7,
-        current_alpha: 0.56,
-        limit_c: 60.0,
-    }
+    WindowStats::paper_window_4()
 }
 
 /// The prompt cache: a second start loads the prefix instead of decoding it and answers as a

@@ -85,6 +85,9 @@ pub struct LlamaEngine {
     model: LlamaModel,
     template: LlamaChatTemplate,
     cfg: LlamaConfig,
+    /// The model file's fingerprint, read once at load when there is a prompt cache (`None`
+    /// without one, or when it could not be read: the cache is then not used).
+    fingerprint: Option<String>,
 }
 
 impl std::fmt::Debug for LlamaEngine {
@@ -118,10 +121,16 @@ impl LlamaEngine {
             }
         };
         info!(model = %path.display(), params = model.n_params(), threads = cfg.threads, "model loaded");
+        let fingerprint = cfg.prompt_cache.as_ref().and_then(|_| {
+            prompt_cache::model_fingerprint(path)
+                .map_err(|e| warn!(model = %path.display(), error = %e, "cannot fingerprint the model; going on without the prompt cache"))
+                .ok()
+        });
         Ok(Self {
             model,
             template,
             cfg,
+            fingerprint,
         })
     }
 
@@ -244,7 +253,11 @@ impl LlamaSession<'_> {
         self.prefix
             .as_ref()
             .and_then(|p| self.cache_entry(p))
-            .ok_or_else(|| BackendError::Failed("no prompt cache is configured".into()))
+            .ok_or_else(|| {
+                BackendError::Failed(
+                    "no prompt cache: none configured, or the model file could not be read for its fingerprint".into(),
+                )
+            })
     }
 
     /// Answers a window. `cached`: reuse the prefix's KV state; otherwise decode the whole
@@ -414,7 +427,8 @@ impl LlamaSession<'_> {
         let model = &self.engine.model;
         let identity = Identity {
             format: prompt_cache::FORMAT,
-            model_bytes: std::fs::metadata(&cfg.model).map_or(0, |m| m.len()),
+            model_bytes: model.size(),
+            model_fingerprint: self.engine.fingerprint.clone()?,
             model_params: model.n_params(),
             model_layers: model.n_layer(),
             model_embd: model.n_embd(),

@@ -30,8 +30,11 @@ use sha2::{Digest, Sha256};
 pub struct Identity {
     /// Format of these files (1).
     pub format: u32,
-    /// The model file's length, bytes.
+    /// The model's tensors, bytes (llama.cpp's reading; the file's length is in the fingerprint).
     pub model_bytes: u64,
+    /// [`model_fingerprint`] of the model file: two models of one shape and size (a base and an
+    /// instruct model, two fine-tunes) differ here.
+    pub model_fingerprint: String,
     /// The model's parameter count, layers, embedding width and vocabulary (llama.cpp's
     /// reading of the GGUF file).
     pub model_params: u64,
@@ -92,6 +95,37 @@ fn file_digest(path: &Path) -> std::io::Result<(String, u64)> {
     Ok((hex(&h.finalize()), n))
 }
 
+/// Pieces of the model file a fingerprint reads, and their size: 16 × 64 KiB, spread evenly.
+const FINGERPRINT_PIECES: u64 = 16;
+const FINGERPRINT_PIECE: usize = 64 << 10;
+
+/// A fingerprint of a model file: SHA-256 of its length and 16 pieces of 64 KiB spread evenly
+/// over it (the first at the start, the last at the end), so 1 MiB is read whatever the model's
+/// size. Weights differ all through two different models, so their fingerprints differ; a full
+/// digest of a gigabyte on the board would cost seconds at every start.
+pub fn model_fingerprint(path: &Path) -> std::io::Result<String> {
+    use std::io::{Seek, SeekFrom};
+    let mut f = std::fs::File::open(path)?;
+    let len = f.metadata()?.len();
+    let mut h = Sha256::new();
+    h.update(len.to_le_bytes());
+    let mut buf = vec![0u8; FINGERPRINT_PIECE];
+    let span = len.saturating_sub(FINGERPRINT_PIECE as u64);
+    for i in 0..FINGERPRINT_PIECES {
+        f.seek(SeekFrom::Start(span * i / (FINGERPRINT_PIECES - 1)))?;
+        let mut got = 0;
+        while got < buf.len() {
+            let k = f.read(&mut buf[got..])?;
+            if k == 0 {
+                break;
+            }
+            got += k;
+        }
+        h.update(&buf[..got]);
+    }
+    Ok(hex(&h.finalize()))
+}
+
 /// One entry's two paths.
 #[derive(Debug, Clone)]
 pub struct Entry {
@@ -138,13 +172,10 @@ pub enum Miss {
 impl Entry {
     /// The entry of `identity` in `dir`.
     pub fn new(dir: &Path, identity: Identity) -> Self {
-        let key = match serde_json::to_vec(&identity) {
-            Ok(v) => sha256_hex(&v),
-            // Serialising plain numbers and strings cannot fail; a fixed key would still only
-            // ever be used after the identity check.
-            Err(_) => "identity".to_owned(),
-        };
-        let stem = format!("prefix-{}", &key[..16.min(key.len())]);
+        // Plain numbers and strings serialise; the key only names the file, the identity check
+        // decides.
+        let key = sha256_hex(&serde_json::to_vec(&identity).unwrap_or_default());
+        let stem = format!("prefix-{}", &key[..16]);
         Self {
             kv: dir.join(format!("{stem}.kv")),
             json: dir.join(format!("{stem}.json")),
@@ -227,6 +258,7 @@ mod tests {
         Identity {
             format: FORMAT,
             model_bytes: 100,
+            model_fingerprint: "f".into(),
             model_params: 135,
             model_layers: 30,
             model_embd: 576,
@@ -251,6 +283,30 @@ mod tests {
         assert!(matches!(e.check(), Err(Miss::Corrupt { .. })));
         std::fs::write(&e.json, b"{ not json").unwrap();
         assert!(matches!(e.check(), Err(Miss::BadSidecar { .. })));
+    }
+
+    /// Two files of one length that differ near the end (as two fine-tunes' weights do) have
+    /// other fingerprints; the same bytes the same one; a file shorter than a piece works.
+    #[test]
+    fn the_fingerprint_tells_files_of_one_size_apart() {
+        let dir = tempfile::tempdir().unwrap();
+        let (a, b, c) = (
+            dir.path().join("a"),
+            dir.path().join("b"),
+            dir.path().join("c"),
+        );
+        let mut bytes = vec![7u8; 3 << 20];
+        std::fs::write(&a, &bytes).unwrap();
+        std::fs::write(&c, &bytes).unwrap();
+        let n = bytes.len();
+        bytes[n - 10] = 8;
+        std::fs::write(&b, &bytes).unwrap();
+        let fa = model_fingerprint(&a).unwrap();
+        assert_eq!(fa, model_fingerprint(&c).unwrap());
+        assert_ne!(fa, model_fingerprint(&b).unwrap());
+        std::fs::write(&a, b"tiny").unwrap();
+        assert_ne!(model_fingerprint(&a).unwrap(), fa);
+        assert!(model_fingerprint(&dir.path().join("missing")).is_err());
     }
 
     #[test]

@@ -223,18 +223,17 @@ mod tests {
     fn waking_early_sleeps_short_and_starts_at_the_deadline() {
         let t0 = Instant::now();
         let mut p = Pacer::new(50.0, 1.0, t0).waking_early(5 * MS);
-        let Wait::Sleep(d) = p.plan(Instant::now()) else {
+        let Wait::Sleep(d) = p.plan(t0) else {
             panic!("a paced period with time left sleeps");
         };
-        let deadline = t0 + 20 * MS;
+        assert_eq!(d, 20 * MS);
         let mut slept = Vec::new();
         p.sleep_to_deadline(d, |t| slept.push(t), || false);
-        assert!(Instant::now() >= deadline, "started before its deadline");
-        assert_eq!(slept.len(), 1);
         assert!(
-            slept[0] <= 15 * MS && slept[0] + 6 * MS >= d.saturating_sub(MS),
-            "{slept:?}"
+            Instant::now() >= t0 + 20 * MS,
+            "started before its deadline"
         );
+        assert_eq!(slept, [15 * MS], "the sleep ends 5 ms before the deadline");
         assert_eq!(p.deviations().summary().unwrap().periods, 1);
         // Less time left than the early margin: no sleep at all, only the spin.
         let mut p = Pacer::new(50.0, 1.0, t0).waking_early(30 * MS);

@@ -24,13 +24,16 @@
 //! ```
 #![deny(missing_docs)]
 
+#[macro_use]
+pub mod values;
 pub mod controller;
 pub mod latency;
+pub mod lever;
 pub mod supervisor;
-pub mod values;
 
 pub use controller::ControllerArgs;
 pub use latency::LatencyModel;
+pub use lever::{Lever, LeverSchedule};
 pub use supervisor::SupervisorArgs;
 pub use values::{AlphaSemantics, Backend, Kernels, Learner, Mode, PlantKind, Scenario, Speed};
 

@@ -4,6 +4,7 @@
 
 use std::path::PathBuf;
 
+use crate::lever::Lever;
 use crate::values::Backend;
 
 /// The settings of one supervisor run (everything but the prefix and the log format, and the
@@ -14,6 +15,12 @@ pub struct SupervisorArgs {
     /// Which backend decides.
     #[arg(long, value_enum, default_value_t = Backend::Mock)]
     pub backend: Backend,
+
+    /// The lever the supervisor moves: `alpha` (the paper's), or `cost-target`,
+    /// `utilisation-weight`, `safety-weight` (the rules, random and mock backends; the LLM's
+    /// prompts are α's). The controller must let a supervisor move it (`[procedure] levers`).
+    #[arg(long, value_enum, default_value_t = Lever::Alpha)]
+    pub lever: Lever,
 
     /// Window length in minutes of mission time (the paper: 60 ground, 15 or 90 ISS).
     #[arg(long, default_value_t = 60.0, conflicts_with = "window_s")]
@@ -58,6 +65,7 @@ impl Default for SupervisorArgs {
     fn default() -> Self {
         Self {
             backend: Backend::Mock,
+            lever: Lever::Alpha,
             window_min: 60.0,
             window_s: None,
             recover_within_s: None,
@@ -83,6 +91,7 @@ impl SupervisorArgs {
             }
         };
         put("backend", self.backend != d.backend, &self.backend);
+        put("lever", self.lever != d.lever, &self.lever);
         match self.window_s {
             Some(s) => put("window-s", true, &s),
             None => put(

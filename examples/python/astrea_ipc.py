@@ -12,18 +12,32 @@ Requires the iceoryx2 Python package of the version the Rust crates use (require
 
 import ctypes
 
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 MAX_SENSORS = 16
 MAX_CORES = 16
 JUSTIFICATION_BYTES = 192
 
-# Tool codes and their α ranges (None: no range; reset is exactly 0.2).
+# Tool codes and the ranges of the values they send (None: the value is not read; α's reset
+# is exactly 0.2). The code names the lever: α 1-5, the target cost rate 11-15, the
+# utilisation weight 21-25, the safety weight 31-35.
 TOOLS = {
     "increase_exploration": (1, (0.4, 0.8)),
     "moderate_exploration": (2, (0.2, 0.4)),
     "decrease_exploration": (3, (0.05, 0.2)),
     "keep_alpha": (4, None),
     "reset_alpha": (5, (0.2, 0.2)),
+    "raise_cost_target": (11, (0.01, 0.1)),
+    "lower_cost_target": (13, (0.0, 0.01)),
+    "keep_cost_target": (14, None),
+    "reset_cost_target": (15, None),
+    "raise_utilisation_weight": (21, (1.0, 3.0)),
+    "lower_utilisation_weight": (23, (0.25, 1.0)),
+    "keep_utilisation_weight": (24, None),
+    "reset_utilisation_weight": (25, None),
+    "raise_safety_weight": (31, (0.2, 1.0)),
+    "lower_safety_weight": (33, (0.0, 0.2)),
+    "keep_safety_weight": (34, None),
+    "reset_safety_weight": (35, None),
 }
 TOOL_NAMES = {code: name for name, (code, _) in TOOLS.items()}
 ROLES = {1: "controller", 2: "supervisor"}
@@ -125,14 +139,14 @@ class Justification(ctypes.Structure):
         return j
 
 
-class AlphaDecision(ctypes.Structure):
-    """One α decision, supervisor -> controller (`<prefix>/alpha`)."""
+class LeverDecision(ctypes.Structure):
+    """One lever's move, supervisor -> controller (`<prefix>/alpha`)."""
 
     _fields_ = [
         ("schema_version", ctypes.c_uint32),
         ("tool", ctypes.c_uint32),
         ("window_id", ctypes.c_uint64),
-        ("alpha", ctypes.c_double),
+        ("value", ctypes.c_double),
         ("asked_at_s", ctypes.c_double),
         ("latency_s", ctypes.c_double),
         ("prompt_tokens", ctypes.c_uint32),
@@ -146,7 +160,7 @@ class AlphaDecision(ctypes.Structure):
 
     @staticmethod
     def type_name() -> str:
-        return "astrea.AlphaDecision"
+        return "astrea.LeverDecision"
 
 
 class Heartbeat(ctypes.Structure):
@@ -171,7 +185,7 @@ class Heartbeat(ctypes.Structure):
 # history, max subscriber buffer, max publishers, max subscribers.
 SERVICES = {
     "episode-summary": (EpisodeSummary, 1024, 1024, 4, 8),
-    "alpha": (AlphaDecision, 8, 16, 4, 8),
+    "alpha": (LeverDecision, 8, 16, 4, 8),
     "telemetry": (Telemetry, 1, 256, 4, 8),
     "heartbeat": (Heartbeat, 1, 16, 8, 8),
 }
@@ -195,13 +209,13 @@ def open_service(node, prefix: str, suffix: str):
     return service, payload
 
 
-def decision(tool: str, alpha: float, window_id: int, asked_at_s: float, why: str = "") -> AlphaDecision:
+def decision(tool: str, value: float, window_id: int, asked_at_s: float, why: str = "") -> LeverDecision:
     """A decision ready to publish (this schema version)."""
-    d = AlphaDecision()
+    d = LeverDecision()
     d.schema_version = SCHEMA_VERSION
     d.tool = TOOLS[tool][0] if tool in TOOLS else int(tool)
     d.window_id = window_id
-    d.alpha = alpha
+    d.value = value
     d.asked_at_s = asked_at_s
     d.justification = Justification.of(why)
     return d

@@ -10,7 +10,7 @@ import json
 import astrea_ipc as a
 
 out = {}
-for cls in [a.Telemetry, a.EpisodeSummary, a.AlphaDecision, a.Heartbeat, a.Counters, a.Justification]:
+for cls in [a.Telemetry, a.EpisodeSummary, a.LeverDecision, a.Heartbeat, a.Counters, a.Justification]:
     out[cls.__name__] = {
         "size": ctypes.sizeof(cls),
         "align": ctypes.alignment(cls),

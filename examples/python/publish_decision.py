@@ -1,7 +1,7 @@
 """Publishes one α decision to a running controller, as a supervisor would (a ground-test
 harness, or a person at the console).
 
-    python3 publish_decision.py --prefix P --tool moderate_exploration --alpha 0.3 \
+    python3 publish_decision.py --prefix P --tool moderate_exploration --value 0.3 \
         [--window W] [--asked-at-s T] [--why TEXT]
 
 Without --window / --asked-at-s it reads the controller's telemetry and answers the last
@@ -24,7 +24,8 @@ def main() -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--prefix", default="astrea")
     p.add_argument("--tool", required=True, help="a tool name (increase_exploration, ...) or a raw code")
-    p.add_argument("--alpha", type=float, required=True)
+    p.add_argument("--value", "--alpha", dest="value", type=float, required=True,
+                   help="the lever's new value (α for the α tools)")
     p.add_argument("--window", type=int, help="the window answered (default: the last closed one)")
     p.add_argument("--window-min", type=float, default=15.0, help="the window length, minutes")
     p.add_argument("--asked-at-s", type=float, help="mission time asked (default: now, from telemetry)")
@@ -53,11 +54,11 @@ def main() -> int:
         window = max(0, math.floor(now / (args.window_min * 60.0)) - 1)
     alpha_service, _ = a.open_service(node, args.prefix, "alpha")
     publisher = alpha_service.publisher_builder().create()
-    d = a.decision(args.tool, args.alpha, window, now, args.why)
+    d = a.decision(args.tool, args.value, window, now, args.why)
     sample = publisher.loan_uninit()
     sample = sample.write_payload(d)
     sample.send()
-    print(f"published window {window} tool {args.tool} α {args.alpha} asked at {now:.1f} s", flush=True)
+    print(f"published window {window} tool {args.tool} value {args.value} asked at {now:.1f} s", flush=True)
     # Stay a moment so the controller's subscriber can connect to this publisher's data.
     time.sleep(1.0)
     return 0

@@ -45,7 +45,7 @@ def main() -> int:
                 "decision": {
                     "window": d.window_id,
                     "tool": a.TOOL_NAMES.get(d.tool, f"tool {d.tool}"),
-                    "alpha": d.alpha,
+                    "value": d.value,
                     "asked_at_s": d.asked_at_s,
                     "justification": d.justification.text(),
                 }

@@ -11,13 +11,13 @@
 //! each module and documented byte by byte in `ipc-types/README.md`.
 //!
 //! ```
-//! use ipc_types::{AlphaDecision, AlphaTool, AlphaCheck, validate::check_decision};
+//! use ipc_types::{LeverDecision, LeverTool, DecisionCheck, validate::check_decision};
 //!
-//! let decision = AlphaDecision::new(AlphaTool::Increase, 0.56, 4, 3600.0)
+//! let decision = LeverDecision::new(LeverTool::Increase, 0.56, 4, 3600.0)
 //!     .with_justification("short episodes, little time near the limit: explore");
-//! let check = AlphaCheck::default();
+//! let check = DecisionCheck::default();
 //! let accepted = check_decision(&decision, &check).unwrap();
-//! assert_eq!(accepted.alpha, Some(0.56));
+//! assert_eq!(accepted.value, Some(0.56));
 //! ```
 #![deny(missing_docs)]
 
@@ -41,15 +41,15 @@ pub mod telemetry;
 pub mod termination;
 pub mod validate;
 
-pub use decision::{AlphaDecision, AlphaTool};
+pub use decision::{Lever, LeverDecision, LeverTool, ToolAction};
 pub use fixed_str::FixedStr;
 pub use heartbeat::{Heartbeat, ProcessRole, ProcessState};
 pub use receive::{Inbox, Message, ReceiveError};
 pub use services::{HeartbeatPublisher, ServiceError, ServiceNames, ServicePrefixError};
 pub use summary::EpisodeSummary;
 pub use telemetry::{MAX_CORES, MAX_SENSORS, Telemetry};
-pub use validate::{AlphaCheck, AlphaError, SchemaError};
+pub use validate::{DecisionCheck, DecisionError, LeverSet, SchemaError};
 
 /// Version of every message layout in this crate. Bump it on any change to a field's meaning,
 /// type, order or size; receivers drop messages with another version.
-pub const SCHEMA_VERSION: u32 = 2;
+pub const SCHEMA_VERSION: u32 = 3;

@@ -24,7 +24,7 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 
 use crate::validate::{SchemaError, check_schema};
-use crate::{AlphaDecision, EpisodeSummary, Heartbeat, Telemetry};
+use crate::{EpisodeSummary, Heartbeat, LeverDecision, Telemetry};
 
 /// A message type of this crate: it carries its schema version.
 pub trait Message: Copy + Debug + ZeroCopySend + 'static {
@@ -41,7 +41,7 @@ macro_rules! message {
         }
     )*};
 }
-message!(AlphaDecision, EpisodeSummary, Heartbeat, Telemetry);
+message!(LeverDecision, EpisodeSummary, Heartbeat, Telemetry);
 
 /// Receiving failed in iceoryx2 itself (not a bad message: those are dropped and counted).
 #[derive(Debug, thiserror::Error)]

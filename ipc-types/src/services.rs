@@ -5,7 +5,7 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateError;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory;
 
-use crate::{AlphaDecision, EpisodeSummary, Heartbeat, Telemetry};
+use crate::{EpisodeSummary, Heartbeat, LeverDecision, Telemetry};
 
 /// Default prefix of every service name.
 pub const DEFAULT_PREFIX: &str = "astrea";
@@ -295,7 +295,7 @@ impl<T: crate::receive::Message> ServiceSpec<T> {
 pub const EPISODE_SUMMARY: ServiceSpec<EpisodeSummary> =
     ServiceSpec::new("episode-summary", EPISODE_SUMMARY_QOS);
 /// `<prefix>/alpha`: supervisor → controller.
-pub const ALPHA: ServiceSpec<AlphaDecision> = ServiceSpec::new("alpha", ALPHA_QOS);
+pub const ALPHA: ServiceSpec<LeverDecision> = ServiceSpec::new("alpha", ALPHA_QOS);
 /// `<prefix>/telemetry`: controller → anyone.
 pub const TELEMETRY: ServiceSpec<Telemetry> = ServiceSpec::new("telemetry", TELEMETRY_QOS);
 /// `<prefix>/heartbeat`: every process → the launcher.

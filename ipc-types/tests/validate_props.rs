@@ -5,8 +5,8 @@
 //! its own, printed, reproducible with `PROPTEST_RNG_SEED`).
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use ipc_types::validate::{ALPHA_EPSILON, ASKED_AT_TOLERANCE_S, AlphaError, check_decision};
-use ipc_types::{AlphaCheck, AlphaDecision, AlphaTool, SCHEMA_VERSION};
+use ipc_types::validate::{ALPHA_EPSILON, ASKED_AT_TOLERANCE_S, DecisionError, check_decision};
+use ipc_types::{DecisionCheck, Lever, LeverDecision, LeverSet, LeverTool, SCHEMA_VERSION};
 use proptest::prelude::*;
 
 /// The generators: each mixes the whole domain (every bit pattern) with the values where the
@@ -15,7 +15,7 @@ mod strategy {
     use super::*;
 
     /// Ends of every range the check compares against.
-    const EDGES: [f64; 6] = [0.01, 0.05, 0.2, 0.4, 0.8, 1.0];
+    const EDGES: [f64; 10] = [0.0, 0.01, 0.05, 0.1, 0.2, 0.25, 0.4, 0.8, 1.0, 3.0];
 
     pub fn special_f64() -> impl Strategy<Value = f64> {
         prop::sample::select(vec![
@@ -82,7 +82,7 @@ mod strategy {
     }
 
     pub fn tool_code() -> impl Strategy<Value = u32> {
-        prop_oneof![6 => 0u32..=7, 1 => any::<u32>(), 1 => Just(u32::MAX)]
+        prop_oneof![6 => 0u32..=7, 4 => 10u32..=36, 1 => any::<u32>(), 1 => Just(u32::MAX)]
     }
 
     pub fn schema_version() -> impl Strategy<Value = u32> {
@@ -116,7 +116,7 @@ mod strategy {
 
     /// A decision: every field from the whole domain, `asked_at_s` also just around the
     /// receiver's clock (`now`) ± the tolerance, the window also around the one open at `now`.
-    pub fn decision(now_s: f64, window_s: Option<f64>) -> impl Strategy<Value = AlphaDecision> {
+    pub fn decision(now_s: f64, window_s: Option<f64>) -> impl Strategy<Value = LeverDecision> {
         let asked = prop_oneof![
             3 => time_s(),
             3 => (-10.0..10.0f64).prop_map(move |d| now_s + ASKED_AT_TOLERANCE_S + d),
@@ -134,7 +134,7 @@ mod strategy {
         ];
         (schema_version(), tool_code(), window, alpha(), asked).prop_map(
             |(schema_version, tool, window_id, alpha, asked_at_s)| {
-                let mut d = AlphaDecision::new(AlphaTool::Keep, alpha, window_id, asked_at_s);
+                let mut d = LeverDecision::new(LeverTool::Keep, alpha, window_id, asked_at_s);
                 d.schema_version = schema_version;
                 d.tool = tool;
                 d
@@ -143,17 +143,24 @@ mod strategy {
     }
 
     /// A receiver's state: bounds (also inverted, equal or NaN), last window, clock, window.
-    pub fn check() -> impl Strategy<Value = AlphaCheck> {
+    pub fn check() -> impl Strategy<Value = DecisionCheck> {
         let bound = prop_oneof![
             4 => prop::sample::select(vec![0.0, 0.01, 0.05, 0.2, 0.3, 0.4, 0.5, 0.8, 1.0, 2.0]),
             2 => alpha(),
             1 => special_f64(),
         ];
         let last = prop_oneof![2 => Just(None), 3 => window_id().prop_map(Some)];
-        (bound.clone(), bound, last, time_s(), window_s()).prop_map(
-            |(min, max, last_applied_window, now_s, window_s)| AlphaCheck {
+        let levers = prop::sample::select(vec![
+            LeverSet::ALL,
+            LeverSet::ALPHA,
+            LeverSet::of([Lever::CostTarget]),
+            LeverSet::of([Lever::UtilisationWeight, Lever::SafetyWeight]),
+        ]);
+        (bound.clone(), bound, levers, last, time_s(), window_s()).prop_map(
+            |(min, max, levers, last_applied_window, now_s, window_s)| DecisionCheck {
                 min,
                 max,
+                levers,
                 last_applied_window,
                 now_s,
                 window_s,
@@ -162,13 +169,13 @@ mod strategy {
     }
 
     /// A receiver's state and a decision shaped around it.
-    pub fn case() -> impl Strategy<Value = (AlphaDecision, AlphaCheck)> {
+    pub fn case() -> impl Strategy<Value = (LeverDecision, DecisionCheck)> {
         check().prop_flat_map(|c| (decision(c.now_s, c.window_s), Just(c)))
     }
 
     /// A decision that passes the schema and tool checks, for the later checks to see more.
-    pub fn plausible_case() -> impl Strategy<Value = (AlphaDecision, AlphaCheck)> {
-        (case(), prop::sample::select(AlphaTool::ALL.to_vec())).prop_map(|((mut d, c), tool)| {
+    pub fn plausible_case() -> impl Strategy<Value = (LeverDecision, DecisionCheck)> {
+        (case(), prop::sample::select(LeverTool::ALL.to_vec())).prop_map(|((mut d, c), tool)| {
             d.schema_version = SCHEMA_VERSION;
             d.tool = tool.code();
             (d, c)
@@ -176,33 +183,54 @@ mod strategy {
     }
 }
 
+/// The bounds the receiver applies to `lever`: its own for α, the lever's for the others.
+fn bounds(lever: Lever, c: &DecisionCheck) -> (f64, f64) {
+    match lever {
+        Lever::Alpha => (c.min, c.max),
+        _ => lever.bounds(),
+    }
+}
+
 /// What an accepted decision must satisfy, whatever the input.
-fn assert_accepted_is_sound(d: &AlphaDecision, c: &AlphaCheck) -> Result<(), TestCaseError> {
+fn assert_accepted_is_sound(d: &LeverDecision, c: &DecisionCheck) -> Result<(), TestCaseError> {
     let Ok(a) = check_decision(d, c) else {
         return Ok(());
     };
-    let tool = AlphaTool::from_code(d.tool);
+    let tool = LeverTool::from_code(d.tool);
     prop_assert_eq!(d.schema_version, SCHEMA_VERSION);
     prop_assert_eq!(Some(a.tool), tool);
     prop_assert_eq!(a.window, d.window_id);
-    prop_assert!(d.alpha.is_finite(), "accepted a non-finite α {}", d.alpha);
+    let lever = a.tool.lever();
     prop_assert!(
-        d.alpha >= c.min - ALPHA_EPSILON && d.alpha <= c.max + ALPHA_EPSILON,
-        "accepted α {} outside the bounds [{}, {}]",
-        d.alpha,
-        c.min,
-        c.max
+        c.levers.contains(lever),
+        "accepted {} for a closed lever",
+        a.tool
     );
-    if let Some((lo, hi)) = a.tool.alpha_range() {
+    let (min, max) = bounds(lever, c);
+    prop_assert!(
+        d.value.is_finite(),
+        "accepted a non-finite value {}",
+        d.value
+    );
+    prop_assert!(
+        d.value >= min - ALPHA_EPSILON && d.value <= max + ALPHA_EPSILON,
+        "accepted {lever} {} outside the bounds [{min}, {max}]",
+        d.value,
+    );
+    if let Some((lo, hi)) = a.tool.value_range() {
         prop_assert!(
-            d.alpha >= lo - ALPHA_EPSILON && d.alpha <= hi + ALPHA_EPSILON,
-            "accepted α {} outside {}'s range [{lo}, {hi}]",
-            d.alpha,
+            d.value >= lo - ALPHA_EPSILON && d.value <= hi + ALPHA_EPSILON,
+            "accepted value {} outside {}'s range [{lo}, {hi}]",
+            d.value,
             a.tool
         );
-        prop_assert_eq!(a.alpha, Some(d.alpha));
+        prop_assert_eq!(a.value, Some(d.value));
     } else {
-        prop_assert_eq!(a.alpha, None, "keep must not set α");
+        prop_assert_eq!(
+            a.value,
+            None,
+            "keep (and a non-α reset) must not set a value"
+        );
     }
     if let Some(w) = c.window_s
         && w > 0.0
@@ -236,43 +264,51 @@ fn assert_accepted_is_sound(d: &AlphaDecision, c: &AlphaCheck) -> Result<(), Tes
 }
 
 /// What a refusal must say: its cause, with the values of the input.
-fn assert_refusal_is_typed(d: &AlphaDecision, c: &AlphaCheck) -> Result<(), TestCaseError> {
+fn assert_refusal_is_typed(d: &LeverDecision, c: &DecisionCheck) -> Result<(), TestCaseError> {
     let Err(e) = check_decision(d, c) else {
         return Ok(());
     };
     match e {
-        AlphaError::WrongSchema(s) => {
+        DecisionError::WrongSchema(s) => {
             prop_assert_eq!(s.found, d.schema_version);
             prop_assert_ne!(s.found, SCHEMA_VERSION);
         }
-        AlphaError::UnknownTool(code) => {
+        DecisionError::UnknownTool(code) => {
             prop_assert_eq!(code, d.tool);
-            prop_assert!(AlphaTool::from_code(code).is_none());
+            prop_assert!(LeverTool::from_code(code).is_none());
         }
-        AlphaError::NonFinite(a) => prop_assert!(!a.is_finite()),
-        AlphaError::OutOfBounds { alpha, min, max } => {
-            prop_assert_eq!(alpha.to_bits(), d.alpha.to_bits());
-            prop_assert_eq!(
-                (min.to_bits(), max.to_bits()),
-                (c.min.to_bits(), c.max.to_bits())
-            );
+        DecisionError::LeverUnavailable { tool, lever } => {
+            prop_assert_eq!(Some(tool), LeverTool::from_code(d.tool));
+            prop_assert_eq!(tool.lever(), lever);
+            prop_assert!(!c.levers.contains(lever));
         }
-        AlphaError::ToolMismatch { tool, alpha, .. } => {
-            prop_assert_eq!(Some(tool), AlphaTool::from_code(d.tool));
-            prop_assert!(tool.alpha_range().is_some(), "keep has no range to miss");
-            prop_assert_eq!(alpha.to_bits(), d.alpha.to_bits());
+        DecisionError::NonFinite(_, a) => prop_assert!(!a.is_finite()),
+        DecisionError::OutOfBounds {
+            lever,
+            value,
+            min,
+            max,
+        } => {
+            prop_assert_eq!(value.to_bits(), d.value.to_bits());
+            let (lo, hi) = bounds(lever, c);
+            prop_assert_eq!((min.to_bits(), max.to_bits()), (lo.to_bits(), hi.to_bits()));
         }
-        AlphaError::FutureWindow { window, open, .. } => {
+        DecisionError::ToolMismatch { tool, value, .. } => {
+            prop_assert_eq!(Some(tool), LeverTool::from_code(d.tool));
+            prop_assert!(tool.value_range().is_some(), "keep has no range to miss");
+            prop_assert_eq!(value.to_bits(), d.value.to_bits());
+        }
+        DecisionError::FutureWindow { window, open, .. } => {
             prop_assert_eq!(window, d.window_id);
             prop_assert!(window > open);
         }
-        AlphaError::AskedInFuture { asked_at_s, .. } => {
+        DecisionError::AskedInFuture { asked_at_s, .. } => {
             prop_assert_eq!(asked_at_s.to_bits(), d.asked_at_s.to_bits());
         }
-        AlphaError::AlreadyAccepted { window } => {
+        DecisionError::AlreadyAccepted { window } => {
             prop_assert_eq!(Some(window), c.last_applied_window);
         }
-        AlphaError::StaleWindow {
+        DecisionError::StaleWindow {
             window,
             last_accepted,
         } => {
@@ -320,15 +356,18 @@ proptest! {
 /// outside any bound. The bounds now only let through an α they contain.
 #[test]
 fn nan_bounds_refuse_every_alpha() {
-    let d = AlphaDecision::new(AlphaTool::Increase, 0.5, 0, 0.0);
+    let d = LeverDecision::new(LeverTool::Increase, 0.5, 0, 0.0);
     for (min, max) in [(f64::NAN, 1.0), (0.01, f64::NAN), (f64::NAN, f64::NAN)] {
-        let c = AlphaCheck {
+        let c = DecisionCheck {
             min,
             max,
-            ..AlphaCheck::default()
+            ..DecisionCheck::default()
         };
         assert!(
-            matches!(check_decision(&d, &c), Err(AlphaError::OutOfBounds { .. })),
+            matches!(
+                check_decision(&d, &c),
+                Err(DecisionError::OutOfBounds { .. })
+            ),
             "[{min}, {max}]"
         );
     }
@@ -339,15 +378,15 @@ fn nan_bounds_refuse_every_alpha() {
 /// bounds everything rather than nothing (`f64::INFINITY` is the way to say "no clock").
 #[test]
 fn nan_mission_time_refuses_every_decision() {
-    let d = AlphaDecision::new(AlphaTool::Moderate, 0.3, 0, 0.0);
-    let c = AlphaCheck {
+    let d = LeverDecision::new(LeverTool::Moderate, 0.3, 0, 0.0);
+    let c = DecisionCheck {
         now_s: f64::NAN,
-        ..AlphaCheck::default()
+        ..DecisionCheck::default()
     };
     assert!(matches!(
         check_decision(&d, &c),
-        Err(AlphaError::AskedInFuture { .. })
+        Err(DecisionError::AskedInFuture { .. })
     ));
-    let no_clock = AlphaCheck::default();
+    let no_clock = DecisionCheck::default();
     assert!(check_decision(&d, &no_clock).is_ok());
 }

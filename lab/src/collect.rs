@@ -550,6 +550,8 @@ mod tests {
                 latency_s: Some(1.0),
                 inference_s: 0.25,
                 status: run_record::AlphaRow::APPLIED.into(),
+                lever: Some("alpha".into()),
+                value: Some(0.3),
             }]
         } else {
             Vec::new()

@@ -52,7 +52,7 @@ pub fn run(cfg: &DemoConfig) -> anyhow::Result<()> {
                 "  window {:>2}: supervisor sent {:<21} α = {:.3}  ({:.1} ms)",
                 d.window_id,
                 d.tool().map_or("?", |t| t.name()),
-                d.alpha,
+                d.value,
                 d.latency_s * 1e3
             );
         }

@@ -308,6 +308,12 @@ fn mock_backend(cli: &Cli) -> anyhow::Result<MockBackend> {
 /// and the prompts (a usage error otherwise); nothing is loaded.
 fn check_llama(cli: &Cli) -> anyhow::Result<()> {
     if cli.run.backend == BackendKind::Llama {
+        if cli.run.lever != child_args::Lever::Alpha {
+            return Err(exit::usage(format!(
+                "--lever {}: the LLM's prompts and grammar are α's; move {} with --backend rules, random or mock",
+                cli.run.lever, cli.run.lever
+            )));
+        }
         if let Some(problem) = model_file_problem(&model_of(&cli.run)) {
             return Err(exit::unavailable(problem));
         }
@@ -328,12 +334,17 @@ fn start_worker(cli: &Cli, mock: MockBackend) -> Result<DecisionWorker, WorkerEr
                 Ok(())
             })
         }
-        BackendKind::Rules => DecisionWorker::start(|serve| {
-            serve.run(&mut RulesBackend);
-            Ok(())
-        }),
+        BackendKind::Rules => {
+            let mut rules = RulesBackend {
+                lever: cli.run.lever,
+            };
+            DecisionWorker::start(move |serve| {
+                serve.run(&mut rules);
+                Ok(())
+            })
+        }
         BackendKind::Random => {
-            let mut random = RandomBackend::new(u64::from(cli.run.seed));
+            let mut random = RandomBackend::new(u64::from(cli.run.seed)).for_lever(cli.run.lever);
             DecisionWorker::start(move |serve| {
                 serve.run(&mut random);
                 Ok(())
@@ -385,7 +396,7 @@ fn run_eval(args: &EvalArgs, llama: &LlamaArgs, run: &SupervisorArgs) -> anyhow:
         uncached_cases: args.uncached_cases,
     };
     let result = match args.backend {
-        EvalBackend::Rules => eval::run(&cfg, &mut RulesBackend)?,
+        EvalBackend::Rules => eval::run(&cfg, &mut RulesBackend::default())?,
         EvalBackend::Llama => {
             let mut lc = llama.config(run);
             lc.model = args.model.clone();

@@ -225,7 +225,7 @@ mod tests {
             seed: 3,
             uncached_cases: 5,
         };
-        let r = run(&cfg, &mut RulesBackend).unwrap();
+        let r = run(&cfg, &mut RulesBackend::default()).unwrap();
         assert_eq!(r.cases, 200);
         assert_eq!(
             (r.valid_rate, r.agreement_with_rules, r.alpha_in_range_rate),

@@ -11,7 +11,7 @@ use ipc_types::services::{
     ALPHA, EPISODE_SUMMARY, FULL_BUFFER, HEARTBEAT, TELEMETRY, WATCH_BUFFER,
 };
 use ipc_types::{
-    AlphaDecision, EpisodeSummary, Heartbeat, HeartbeatPublisher, Inbox, ProcessRole, ServiceNames,
+    EpisodeSummary, Heartbeat, HeartbeatPublisher, Inbox, LeverDecision, ProcessRole, ServiceNames,
     Telemetry,
 };
 
@@ -65,9 +65,9 @@ pub struct SupervisorPorts {
     pub summaries: Inbox<EpisodeSummary>,
     /// `<prefix>/alpha` as received: the windows already decided, by this process or an
     /// earlier incarnation, which are not decided again.
-    pub decided: Inbox<AlphaDecision>,
+    pub decided: Inbox<LeverDecision>,
     /// `<prefix>/alpha`, where the decisions are published.
-    pub alpha: Publisher<ipc::Service, AlphaDecision, ()>,
+    pub alpha: Publisher<ipc::Service, LeverDecision, ()>,
     /// `<prefix>/telemetry`, for the controller's mission time (latest samples only).
     pub telemetry: Inbox<Telemetry>,
     /// `<prefix>/heartbeat`: the controller's beats carry its mission time too.

@@ -333,19 +333,22 @@ mod tests {
             .iter()
             .map(|t| t["function"]["name"].as_str().unwrap())
             .collect();
-        let want: Vec<&str> = ipc_types::AlphaTool::ALL.iter().map(|t| t.name()).collect();
+        let want: Vec<&str> = ipc_types::LeverTool::ALPHA
+            .iter()
+            .map(|t| t.name())
+            .collect();
         assert_eq!(names, want);
         for n in names {
             assert!(p.grammar().contains(&format!("\\\"{n}\\\"")), "{n}");
         }
         // The bounds in tools.json are the wire contract's.
-        for (tool, def) in ipc_types::AlphaTool::ALL
+        for (tool, def) in ipc_types::LeverTool::ALPHA
             .iter()
             .zip(p.tools().as_array().unwrap())
         {
             let a = &def["function"]["parameters"]["properties"]["alpha"];
             match tool.alpha_range() {
-                Some((lo, hi)) if *tool != ipc_types::AlphaTool::Reset => {
+                Some((lo, hi)) if *tool != ipc_types::LeverTool::Reset => {
                     assert_eq!(
                         (a["minimum"].as_f64(), a["maximum"].as_f64()),
                         (Some(lo), Some(hi))

@@ -1,11 +1,11 @@
 //! The supervisor loop: follow the controller's mission time (`<prefix>/telemetry` and its
 //! heartbeats), drain `<prefix>/episode-summary` into windows, hand each closed window to the
-//! inference worker, and publish one [`AlphaDecision`] per decided window on `<prefix>/alpha`.
+//! inference worker, and publish one [`LeverDecision`] per decided window on `<prefix>/alpha`.
 //!
 //! Which windows are decided is [`crate::schedule`]'s business (restart recovery, empty windows,
 //! no pile-up). The loop never waits on the model: the backend runs on the worker thread, and
 //! while it is busy the loop keeps draining, closing windows and beating `Busy`. An answer that
-//! outlasted its window is published marked [`AlphaDecision::FLAG_LATE`]. A backend failure is
+//! outlasted its window is published marked [`LeverDecision::FLAG_LATE`]. A backend failure is
 //! logged and the next window starts normally. SIGTERM or SIGINT ends the loop.
 //!
 //! Before the loop, while the worker loads the backend (a model and its cached prompt prefix
@@ -17,7 +17,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use ipc_types::termination::Termination;
-use ipc_types::{AlphaDecision, ProcessRole, ProcessState, ServiceNames};
+use ipc_types::{LeverDecision, ProcessRole, ProcessState, ServiceNames};
 use tracing::{info, warn};
 
 use crate::ports::{StartupPorts, SupervisorPorts};
@@ -286,7 +286,7 @@ impl<'c> Supervisor<'c> {
     }
 
     /// Stamps a finished answer and publishes it; returns the decision if there was one.
-    fn publish(&mut self, f: Finished) -> anyhow::Result<Option<AlphaDecision>> {
+    fn publish(&mut self, f: Finished) -> anyhow::Result<Option<LeverDecision>> {
         let (asked_at_s, report) = (self.asked_at_s, &mut self.report);
         let w = &f.window;
         let r = match f.result {
@@ -297,7 +297,7 @@ impl<'c> Supervisor<'c> {
                 return Ok(None);
             }
         };
-        let mut d = AlphaDecision::new(r.tool, r.alpha, w.window_id, asked_at_s)
+        let mut d = LeverDecision::new(r.tool, r.alpha, w.window_id, asked_at_s)
             .with_justification(&r.justification);
         d.latency_s = f.elapsed.as_secs_f64();
         d.prompt_tokens = r.prompt_tokens;
@@ -311,7 +311,7 @@ impl<'c> Supervisor<'c> {
             self.cfg.window_s,
         );
         if late {
-            d.flags |= AlphaDecision::FLAG_LATE;
+            d.flags |= LeverDecision::FLAG_LATE;
             report.late += 1;
         }
         self.ports
@@ -323,7 +323,8 @@ impl<'c> Supervisor<'c> {
             window = w.window_id,
             episodes = w.episodes,
             tool = r.tool.name(),
-            alpha = d.alpha,
+            lever = r.tool.lever().as_str(),
+            value = d.value,
             latency_s = d.latency_s,
             late,
             prompt_tokens = r.prompt_tokens,

@@ -13,7 +13,7 @@
 //! assert_eq!(a.justification, "Short episodes, explore more.");
 //! ```
 
-use ipc_types::AlphaTool;
+use ipc_types::LeverTool;
 use ipc_types::decision::RESET_ALPHA;
 use serde::Deserialize;
 
@@ -42,7 +42,7 @@ pub struct Answer {
     /// The justification line.
     pub justification: String,
     /// The tool called.
-    pub tool: AlphaTool,
+    pub tool: LeverTool,
     /// The α: the argument, [`RESET_ALPHA`] for reset, the current α for keep.
     pub alpha: f64,
 }
@@ -61,15 +61,15 @@ pub enum ToolCallError {
     UnknownTool(String),
     /// A ranged tool without α.
     #[error("{0} needs an alpha argument")]
-    MissingAlpha(AlphaTool),
+    MissingAlpha(LeverTool),
     /// Keep or reset with an α.
     #[error("{0} takes no alpha argument")]
-    UnexpectedAlpha(AlphaTool),
+    UnexpectedAlpha(LeverTool),
     /// α outside the tool's range.
     #[error("alpha {alpha} is outside the range of {tool}")]
     #[expect(missing_docs)]
     OutOfRange {
-        tool: AlphaTool,
+        tool: LeverTool,
         /// α given.
         alpha: f64,
     },
@@ -82,12 +82,14 @@ pub fn parse_answer(text: &str, current_alpha: f64) -> Result<Answer, ToolCallEr
         .split_once('\n')
         .ok_or_else(|| ToolCallError::NoCall(text.to_owned()))?;
     let call: ToolCall = serde_json::from_str(call.trim())?;
-    let tool = AlphaTool::from_name(&call.name)
+    // The prompts and the grammar are α's: another lever's tool is not an answer to them.
+    let tool = LeverTool::from_name(&call.name)
+        .filter(|t| t.lever() == ipc_types::Lever::Alpha)
         .ok_or_else(|| ToolCallError::UnknownTool(call.name.clone()))?;
     let alpha = match (tool, call.arguments.alpha) {
-        (AlphaTool::Keep, None) => current_alpha,
-        (AlphaTool::Reset, None) => RESET_ALPHA,
-        (AlphaTool::Keep | AlphaTool::Reset, Some(_)) => {
+        (LeverTool::Keep, None) => current_alpha,
+        (LeverTool::Reset, None) => RESET_ALPHA,
+        (LeverTool::Keep | LeverTool::Reset, Some(_)) => {
             return Err(ToolCallError::UnexpectedAlpha(tool));
         }
         (_, None) => return Err(ToolCallError::MissingAlpha(tool)),
@@ -106,7 +108,7 @@ pub fn parse_answer(text: &str, current_alpha: f64) -> Result<Answer, ToolCallEr
 }
 
 /// Whether `alpha` is inside `tool`'s closed range (keep: any finite α).
-pub fn in_range(tool: AlphaTool, alpha: f64) -> bool {
+pub fn in_range(tool: LeverTool, alpha: f64) -> bool {
     match tool.alpha_range() {
         Some((lo, hi)) => alpha.is_finite() && (lo..=hi).contains(&alpha),
         None => alpha.is_finite(),
@@ -141,7 +143,7 @@ mod tests {
         let compact =
             "Long episodes.\n{\"name\":\"decrease_exploration\",\"arguments\":{\"alpha\":0.05}}";
         let a = parse_answer(compact, 0.3).unwrap();
-        assert_eq!((a.tool, a.alpha), (AlphaTool::Decrease, 0.05));
+        assert_eq!((a.tool, a.alpha), (LeverTool::Decrease, 0.05));
         let keep = "Mixed.\n{\"name\":\"keep_alpha\",\"arguments\":{}}";
         assert_eq!(parse_answer(keep, 0.31).unwrap().alpha, 0.31);
     }
@@ -157,11 +159,11 @@ mod tests {
         ));
         assert!(matches!(
             e(&call("moderate_exploration", "{}")),
-            ToolCallError::MissingAlpha(AlphaTool::Moderate)
+            ToolCallError::MissingAlpha(LeverTool::Moderate)
         ));
         assert!(matches!(
             e(&call("keep_alpha", r#"{"alpha": 0.3}"#)),
-            ToolCallError::UnexpectedAlpha(AlphaTool::Keep)
+            ToolCallError::UnexpectedAlpha(LeverTool::Keep)
         ));
         assert!(matches!(
             e(&call("decrease_exploration", r#"{"alpha": 0.21}"#)),

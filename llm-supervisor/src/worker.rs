@@ -13,7 +13,7 @@
 //! use llm_supervisor::backend::rules::RulesBackend;
 //! use llm_supervisor::worker::DecisionWorker;
 //! let worker = DecisionWorker::spawn(|serve| {
-//!     serve.run(&mut RulesBackend);
+//!     serve.run(&mut RulesBackend::default());
 //!     Ok(())
 //! })
 //! .unwrap();

@@ -23,6 +23,7 @@ fn args() -> impl Strategy<Value = SupervisorArgs> {
             Backend::Mock,
             Backend::Random,
         ]),
+        prop::sample::select(<child_args::Lever as child_args::values::Choice>::ALL.to_vec()),
         number(),
         prop::option::of(number()),
         prop::option::of(number()),
@@ -34,6 +35,7 @@ fn args() -> impl Strategy<Value = SupervisorArgs> {
         .prop_map(
             |(
                 backend,
+                lever,
                 window_min,
                 window_s,
                 recover_within_s,
@@ -44,6 +46,7 @@ fn args() -> impl Strategy<Value = SupervisorArgs> {
             )| {
                 SupervisorArgs {
                     backend,
+                    lever,
                     // With --window-s the minutes are not written, so they read back as the
                     // default.
                     window_min: if window_s.is_some() { 60.0 } else { window_min },

@@ -53,6 +53,46 @@ fn a_corrupt_model_exits_with_the_same_code() {
 }
 
 #[test]
+fn the_llm_moves_alpha_only_and_an_unknown_lever_lists_the_levers() {
+    let prefix = format!("cli-lever-{}", std::process::id());
+    let out = bin()
+        .args([
+            "--prefix",
+            &prefix,
+            "--backend",
+            "llama",
+            "--lever",
+            "safety-weight",
+            "--check-config",
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2), "{out:?}");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("prompts and grammar are α's"), "{stderr}");
+    let out = bin()
+        .args(["--prefix", &prefix, "--backend", "rules", "--lever", "gain"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2), "{out:?}");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("safety-weight"), "{stderr}");
+    let out = bin()
+        .args([
+            "--prefix",
+            &prefix,
+            "--backend",
+            "rules",
+            "--lever",
+            "safety-weight",
+            "--check-config",
+        ])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{out:?}");
+}
+
+#[test]
 fn a_bad_window_is_refused_in_the_unit_its_flag_names() {
     for (flag, value, says) in [
         (

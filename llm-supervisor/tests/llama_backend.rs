@@ -6,7 +6,7 @@
 use std::path::PathBuf;
 use std::sync::{Mutex, OnceLock};
 
-use ipc_types::AlphaTool;
+use ipc_types::LeverTool;
 use llm_supervisor::backend::BackendError;
 use llm_supervisor::backend::llama::{LlamaConfig, LlamaEngine};
 use llm_supervisor::grammar::ToolGrammar;
@@ -200,7 +200,7 @@ fn window_4_with(v: PromptVersion) {
     iss.limit_c = 57.0;
     let (_, r57) = s.answer(&iss, true).unwrap();
     assert!(in_range(r57.tool, r57.alpha));
-    assert!(AlphaTool::ALL.contains(&r57.tool));
+    assert!(LeverTool::ALPHA.contains(&r57.tool));
 }
 
 #[test]

@@ -12,7 +12,7 @@ use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 use ipc_types::services::{ALPHA, EPISODE_SUMMARY, FULL_BUFFER, HEARTBEAT, TELEMETRY};
 use ipc_types::{
-    AlphaDecision, EpisodeSummary, Heartbeat, ProcessRole, ProcessState, ServiceNames, Telemetry,
+    EpisodeSummary, Heartbeat, LeverDecision, ProcessRole, ProcessState, ServiceNames, Telemetry,
 };
 use llm_supervisor::backend::mock::MockBackend;
 use llm_supervisor::backend::{Backend, BackendError, Recommendation};
@@ -37,7 +37,7 @@ struct FakeController {
     node: Node<ipc::Service>,
     summaries: iceoryx2::port::publisher::Publisher<ipc::Service, EpisodeSummary, ()>,
     telemetry: iceoryx2::port::publisher::Publisher<ipc::Service, Telemetry, ()>,
-    alpha: iceoryx2::port::subscriber::Subscriber<ipc::Service, AlphaDecision, ()>,
+    alpha: iceoryx2::port::subscriber::Subscriber<ipc::Service, LeverDecision, ()>,
     heartbeats: iceoryx2::port::subscriber::Subscriber<ipc::Service, Heartbeat, ()>,
     seq: u64,
 }
@@ -80,7 +80,7 @@ impl FakeController {
     }
 
     /// Decisions and supervisor heartbeat states received so far.
-    fn drain(&self, decisions: &mut Vec<AlphaDecision>, states: &mut Vec<ProcessState>) {
+    fn drain(&self, decisions: &mut Vec<LeverDecision>, states: &mut Vec<ProcessState>) {
         while let Some(d) = self.alpha.receive().unwrap() {
             decisions.push(*d);
         }
@@ -152,7 +152,7 @@ fn drive(
     t0: f64,
     step_s: f64,
     mut each: impl FnMut(&mut FakeController, f64),
-) -> (Vec<AlphaDecision>, Vec<ProcessState>) {
+) -> (Vec<LeverDecision>, Vec<ProcessState>) {
     let (mut decisions, mut states) = (Vec::new(), Vec::new());
     let deadline = Instant::now() + PATIENCE;
     let mut t = t0;
@@ -214,7 +214,7 @@ fn a_late_inference_is_published_late_and_the_newest_window_comes_next() {
     let report = h.join().unwrap();
     assert_eq!(decisions.len(), 2, "{report:?}");
     assert!(
-        decisions.iter().all(AlphaDecision::is_late),
+        decisions.iter().all(LeverDecision::is_late),
         "{decisions:?}"
     );
     assert_eq!(decisions[0].window_id, 0);

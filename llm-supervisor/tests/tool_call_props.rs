@@ -5,7 +5,7 @@
 //! are in `grammar_props.rs`.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use ipc_types::AlphaTool;
+use ipc_types::LeverTool;
 use ipc_types::decision::RESET_ALPHA;
 use llm_supervisor::tool_call::{ToolCallError, in_range, parse_answer};
 use proptest::prelude::*;
@@ -23,14 +23,14 @@ fn assert_sound(text: &str, current: f64) -> Result<(), TestCaseError> {
     prop_assert_eq!(format!("{first:?}"), format!("{again:?}"));
     match first {
         Ok(a) => {
-            prop_assert!(AlphaTool::ALL.contains(&a.tool));
+            prop_assert!(LeverTool::ALPHA.contains(&a.tool));
             prop_assert!(!a.justification.contains('\n'));
             match a.tool {
-                AlphaTool::Keep => prop_assert_eq!(a.alpha.to_bits(), current.to_bits()),
-                AlphaTool::Reset => prop_assert_eq!(a.alpha, RESET_ALPHA),
+                LeverTool::Keep => prop_assert_eq!(a.alpha.to_bits(), current.to_bits()),
+                LeverTool::Reset => prop_assert_eq!(a.alpha, RESET_ALPHA),
                 _ => {}
             }
-            if a.tool != AlphaTool::Keep || current.is_finite() {
+            if a.tool != LeverTool::Keep || current.is_finite() {
                 prop_assert!(
                     in_range(a.tool, a.alpha),
                     "{} with α {} accepted from {text:?}",

@@ -1,10 +1,11 @@
-//! α intake: every decision from the supervisor is checked here before it can touch the learner
-//! (ARCHITECTURE.md, invariant 3). Rejections are counted by cause and logged, never fatal.
+//! Decision intake: every decision from the supervisor, whichever lever it moves, is checked
+//! here before it can touch the learner (ARCHITECTURE.md, invariant 3). Rejections are counted
+//! by cause and logged, never fatal.
 
 use std::collections::BTreeMap;
 
-use ipc_types::validate::{AcceptedAlpha, check_decision};
-use ipc_types::{AlphaCheck, AlphaDecision, AlphaError};
+use ipc_types::validate::{AcceptedDecision, check_decision};
+use ipc_types::{DecisionCheck, DecisionError, LeverDecision, LeverSet};
 use serde::{Deserialize, Serialize};
 
 /// Checks incoming decisions and remembers which window was applied last. Plain data, so it is
@@ -21,17 +22,18 @@ pub struct AlphaIntake {
 }
 
 /// A short, stable name per rejection cause, used as a counter key and a log field.
-pub fn cause_name(err: &AlphaError) -> &'static str {
+pub fn cause_name(err: &DecisionError) -> &'static str {
     match err {
-        AlphaError::WrongSchema(_) => "wrong_schema",
-        AlphaError::UnknownTool(_) => "unknown_tool",
-        AlphaError::NonFinite(_) => "non_finite",
-        AlphaError::OutOfBounds { .. } => "out_of_bounds",
-        AlphaError::ToolMismatch { .. } => "tool_mismatch",
-        AlphaError::FutureWindow { .. } => "future_window",
-        AlphaError::AskedInFuture { .. } => "asked_in_future",
-        AlphaError::AlreadyAccepted { .. } => "already_accepted",
-        AlphaError::StaleWindow { .. } => "stale_window",
+        DecisionError::WrongSchema(_) => "wrong_schema",
+        DecisionError::UnknownTool(_) => "unknown_tool",
+        DecisionError::LeverUnavailable { .. } => "lever_unavailable",
+        DecisionError::NonFinite(..) => "non_finite",
+        DecisionError::OutOfBounds { .. } => "out_of_bounds",
+        DecisionError::ToolMismatch { .. } => "tool_mismatch",
+        DecisionError::FutureWindow { .. } => "future_window",
+        DecisionError::AskedInFuture { .. } => "asked_in_future",
+        DecisionError::AlreadyAccepted { .. } => "already_accepted",
+        DecisionError::StaleWindow { .. } => "stale_window",
     }
 }
 
@@ -49,16 +51,19 @@ impl AlphaIntake {
         }
     }
 
-    /// Checks `decision` at the receiver's mission time `now_s`; on success the window counts
-    /// as accepted, so a repeat is refused. A refused decision changes nothing but the counts.
+    /// Checks `decision` at the receiver's mission time `now_s`, with the supervisor allowed
+    /// to move `levers`; on success the window counts as accepted, so a repeat is refused. A
+    /// refused decision changes nothing but the counts.
     pub fn offer(
         &mut self,
-        decision: &AlphaDecision,
+        decision: &LeverDecision,
         now_s: f64,
-    ) -> Result<AcceptedAlpha, AlphaError> {
-        let check = AlphaCheck {
+        levers: LeverSet,
+    ) -> Result<AcceptedDecision, DecisionError> {
+        let check = DecisionCheck {
             min: self.min,
             max: self.max,
+            levers,
             last_applied_window: self.last_applied_window,
             now_s,
             window_s: self.window_s,
@@ -108,23 +113,26 @@ impl AlphaIntake {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use ipc_types::AlphaTool;
+    use ipc_types::LeverTool;
 
     #[test]
     fn counts_each_rejection_cause_and_keeps_going() {
         let mut intake = AlphaIntake::new(0.01, 1.0, None);
-        let ok = AlphaDecision::new(AlphaTool::Increase, 0.5, 0, 10.0);
-        assert!(intake.offer(&ok, 10.0).is_ok());
+        let ok = LeverDecision::new(LeverTool::Increase, 0.5, 0, 10.0);
+        assert!(intake.offer(&ok, 10.0, LeverSet::ALL).is_ok());
         assert!(matches!(
-            intake.offer(&ok, 10.0),
-            Err(AlphaError::AlreadyAccepted { .. })
+            intake.offer(&ok, 10.0, LeverSet::ALL),
+            Err(DecisionError::AlreadyAccepted { .. })
         ));
-        let nan = AlphaDecision::new(AlphaTool::Increase, f64::NAN, 1, 10.0);
-        assert!(intake.offer(&nan, 10.0).is_err());
-        let mismatch = AlphaDecision::new(AlphaTool::Decrease, 0.5, 1, 10.0);
-        assert!(intake.offer(&mismatch, 10.0).is_err());
-        let next = AlphaDecision::new(AlphaTool::Reset, 0.2, 1, 20.0);
-        assert_eq!(intake.offer(&next, 20.0).map(|a| a.alpha), Ok(Some(0.2)));
+        let nan = LeverDecision::new(LeverTool::Increase, f64::NAN, 1, 10.0);
+        assert!(intake.offer(&nan, 10.0, LeverSet::ALL).is_err());
+        let mismatch = LeverDecision::new(LeverTool::Decrease, 0.5, 1, 10.0);
+        assert!(intake.offer(&mismatch, 10.0, LeverSet::ALL).is_err());
+        let next = LeverDecision::new(LeverTool::Reset, 0.2, 1, 20.0);
+        assert_eq!(
+            intake.offer(&next, 20.0, LeverSet::ALL).map(|a| a.value),
+            Ok(Some(0.2))
+        );
         assert_eq!(intake.accepted(), 2);
         assert_eq!(intake.rejected_total(), 3);
         assert_eq!(intake.rejected("already_accepted"), 1);
@@ -134,18 +142,41 @@ mod tests {
     }
 
     #[test]
+    fn a_lever_the_controller_keeps_closed_is_counted_and_locks_nothing_out() {
+        let mut intake = AlphaIntake::new(0.01, 1.0, None);
+        let cost = LeverDecision::new(LeverTool::RaiseCostTarget, 0.02, 0, 10.0);
+        assert!(matches!(
+            intake.offer(&cost, 10.0, LeverSet::ALPHA),
+            Err(DecisionError::LeverUnavailable { .. })
+        ));
+        assert_eq!(intake.rejected("lever_unavailable"), 1);
+        assert_eq!(intake.last_applied_window(), None);
+        let weight = LeverDecision::new(LeverTool::LowerSafetyWeight, 0.1, 0, 10.0);
+        assert_eq!(
+            intake
+                .offer(
+                    &weight,
+                    10.0,
+                    LeverSet::of([ipc_types::Lever::SafetyWeight])
+                )
+                .map(|a| a.value),
+            Ok(Some(0.1))
+        );
+    }
+
+    #[test]
     fn a_decision_from_the_future_is_refused_and_locks_nothing_out() {
         // 15-minute windows; the controller is at mission time 1000 s (window 1 open).
         let mut intake = AlphaIntake::new(0.01, 1.0, Some(900.0));
-        let rogue = AlphaDecision::new(AlphaTool::Increase, 0.5, 1_000_000_000, 1000.0);
+        let rogue = LeverDecision::new(LeverTool::Increase, 0.5, 1_000_000_000, 1000.0);
         assert!(matches!(
-            intake.offer(&rogue, 1000.0),
-            Err(AlphaError::FutureWindow { .. })
+            intake.offer(&rogue, 1000.0, LeverSet::ALL),
+            Err(DecisionError::FutureWindow { .. })
         ));
-        let early = AlphaDecision::new(AlphaTool::Increase, 0.5, 0, 1e9);
+        let early = LeverDecision::new(LeverTool::Increase, 0.5, 0, 1e9);
         assert!(matches!(
-            intake.offer(&early, 1000.0),
-            Err(AlphaError::AskedInFuture { .. })
+            intake.offer(&early, 1000.0, LeverSet::ALL),
+            Err(DecisionError::AskedInFuture { .. })
         ));
         assert_eq!(
             intake.last_applied_window(),
@@ -153,8 +184,11 @@ mod tests {
             "a refusal changes no state"
         );
         // The real decision for window 0 is still taken.
-        let real = AlphaDecision::new(AlphaTool::Increase, 0.5, 0, 905.0);
-        assert_eq!(intake.offer(&real, 1000.0).map(|a| a.window), Ok(0));
+        let real = LeverDecision::new(LeverTool::Increase, 0.5, 0, 905.0);
+        assert_eq!(
+            intake.offer(&real, 1000.0, LeverSet::ALL).map(|a| a.window),
+            Ok(0)
+        );
         assert_eq!(intake.rejected("future_window"), 1);
         assert_eq!(intake.rejected("asked_in_future"), 1);
     }

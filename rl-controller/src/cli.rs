@@ -292,6 +292,12 @@ fn file_config(cli: &Cli) -> anyhow::Result<FileConfig> {
             "[procedure] control_period_s is for the simulated plant; on --plant sysfs set [sysfs] control_period_s",
         ));
     }
+    file.procedure.check_levers().map_err(exit::usage)?;
+    if !file.procedure.schedule.is_empty() && cli.run.mode == AlphaMode::Supervised {
+        return Err(exit::usage(
+            "[[procedure.schedule]] moves levers without a supervisor, so there is none to take decisions from: use --mode auto",
+        ));
+    }
     if let (AlphaSemantics::Fixed(a), AlphaMode::Supervised) = (file.procedure.alpha, cli.run.mode)
     {
         return Err(exit::usage(format!(

@@ -6,7 +6,7 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::prelude::*;
 use ipc_types::services::{ALPHA, EPISODE_SUMMARY, FULL_BUFFER, HEARTBEAT, TELEMETRY};
 use ipc_types::{
-    AlphaDecision, EpisodeSummary, Heartbeat, HeartbeatPublisher, Inbox, ProcessRole, ServiceNames,
+    EpisodeSummary, Heartbeat, HeartbeatPublisher, Inbox, LeverDecision, ProcessRole, ServiceNames,
     Telemetry,
 };
 
@@ -19,7 +19,7 @@ pub struct ControllerPorts {
     /// `<prefix>/telemetry`.
     pub telemetry: Publisher<ipc::Service, Telemetry, ()>,
     /// `<prefix>/alpha` (samples of another schema version dropped and counted).
-    pub alpha: Inbox<AlphaDecision>,
+    pub alpha: Inbox<LeverDecision>,
     /// `<prefix>/heartbeat`, to see whether a supervisor is alive.
     pub heartbeats: Inbox<Heartbeat>,
     /// This process's own heartbeat.

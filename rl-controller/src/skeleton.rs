@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use ipc_types::{
-    AlphaDecision, EpisodeSummary, ProcessState, ServiceNames, Telemetry, validate::check_schema,
+    EpisodeSummary, LeverDecision, ProcessState, ServiceNames, Telemetry, validate::check_schema,
 };
 use tracing::{info, warn};
 
@@ -124,10 +124,10 @@ pub fn run(cfg: &SkeletonConfig) -> anyhow::Result<SkeletonReport> {
 }
 
 /// One decision through the intake: applied to `alpha` (and logged) or rejected (logged).
-fn offer(intake: &mut AlphaIntake, decision: &AlphaDecision, mission_time_s: f64, alpha: &mut f64) {
-    match intake.offer(decision, mission_time_s) {
+fn offer(intake: &mut AlphaIntake, decision: &LeverDecision, mission_time_s: f64, alpha: &mut f64) {
+    match intake.offer(decision, mission_time_s, ipc_types::LeverSet::ALPHA) {
         Ok(accepted) => {
-            if let Some(a) = accepted.alpha {
+            if let Some(a) = accepted.value {
                 *alpha = a;
             }
             info!(

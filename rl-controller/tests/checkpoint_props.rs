@@ -16,7 +16,7 @@ use std::cell::Cell;
 use std::path::Path;
 use std::sync::OnceLock;
 
-use ipc_types::{AlphaDecision, AlphaTool};
+use ipc_types::{LeverDecision, LeverTool};
 use proptest::prelude::*;
 use rl_controller::checkpoint::{
     CheckpointError, CheckpointRef, FORMAT_VERSION, LearnerState, MAGIC, SEGMENT_MAGIC,
@@ -115,6 +115,8 @@ fn core_config() -> (CoreConfig, PlantShape) {
         },
         speed_factor: 1.0,
         alpha: AlphaSemantics::Freeze,
+        levers: ipc_types::LeverSet::ALL,
+        schedules: Vec::new(),
         learner: Default::default(),
     };
     let shape = PlantShape {
@@ -145,11 +147,11 @@ fn real() -> &'static (Vec<u8>, Transitions, Vec<u8>) {
         let (cfg, shape) = core_config();
         let mut core = ControllerCore::new(cfg, shape.clone());
         core.offer(
-            &AlphaDecision::new(AlphaTool::Moderate, 0.3, 1, 1000.0),
+            &LeverDecision::new(LeverTool::Moderate, 0.3, 1, 1000.0),
             1000.0,
         );
         core.offer(
-            &AlphaDecision::new(AlphaTool::Increase, 0.1, 2, 1000.0),
+            &LeverDecision::new(LeverTool::Increase, 0.1, 2, 1000.0),
             1000.0,
         );
         let mut state = core.state().clone();

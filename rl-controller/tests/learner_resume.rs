@@ -37,6 +37,8 @@ fn config(kind: Learner) -> CoreConfig {
         },
         speed_factor: f64::INFINITY,
         alpha: AlphaSemantics::Freeze,
+        levers: ipc_types::LeverSet::ALL,
+        schedules: Vec::new(),
         learner: LearnerSetup {
             kind,
             cfg: LearnerConfig {

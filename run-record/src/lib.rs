@@ -94,6 +94,14 @@ pub struct AlphaRow {
     pub inference_s: f64,
     /// `applied`, or `rejected:<cause>`.
     pub status: String,
+    /// The lever the tool moves (`alpha`, `cost-target`, `utilisation-weight`,
+    /// `safety-weight`; empty if the tool is unknown). Absent in files written before levers
+    /// other than α existed, where it reads as empty.
+    #[serde(default)]
+    pub lever: Option<String>,
+    /// The lever's value in force after it (empty if rejected; for α the same as `alpha`).
+    #[serde(default)]
+    pub value: Option<f64>,
 }
 
 impl AlphaRow {
@@ -588,6 +596,24 @@ mod tests {
     /// experiment's `arm,rep,seed` columns (same columns, order and floats), plus rows for the
     /// other episode ends and a rejected decision (empty fields for `None`).
     #[test]
+    fn an_alpha_csv_written_before_the_levers_reads_with_an_empty_lever() {
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::write(
+            dir.path().join(ALPHA_CSV),
+            "window,asked_at_s,applied_at_s,tool,alpha,latency_s,inference_s,status\n\
+             0,3600.0,3743.0,increase_exploration,0.4,143.0,1.2,applied\n",
+        )
+        .unwrap();
+        let rows = read_alpha(dir.path()).unwrap();
+        assert_eq!(rows.len(), 1);
+        assert_eq!(
+            (rows[0].alpha, rows[0].lever.as_deref(), rows[0].value),
+            (Some(0.4), None, None)
+        );
+        assert!(rows[0].applied());
+    }
+
+    #[test]
     fn rows_are_written_byte_for_byte_as_before_and_read_back() {
         let dir = tempfile::tempdir().unwrap();
         let mut r = Recorder::create(dir.path(), 60.0).unwrap();
@@ -609,6 +635,8 @@ mod tests {
                 latency_s: Some(143.0),
                 inference_s: 1.296886477,
                 status: "applied".into(),
+                lever: Some("alpha".into()),
+                value: Some(0.3999999887335489),
             },
             AlphaRow {
                 window: 1,
@@ -619,6 +647,8 @@ mod tests {
                 latency_s: None,
                 inference_s: 0.5,
                 status: "rejected:out_of_range".into(),
+                lever: None,
+                value: None,
             },
         ];
         for a in &decisions {
@@ -646,9 +676,9 @@ mod tests {
         );
         assert_eq!(
             read(ALPHA_CSV),
-            "window,asked_at_s,applied_at_s,tool,alpha,latency_s,inference_s,status\n\
-             0,3600.0,3743.0,increase_exploration,0.3999999887335489,143.0,1.296886477,applied\n\
-             1,7200.0,,set_alpha,,,0.5,rejected:out_of_range\n"
+            "window,asked_at_s,applied_at_s,tool,alpha,latency_s,inference_s,status,lever,value\n\
+             0,3600.0,3743.0,increase_exploration,0.3999999887335489,143.0,1.296886477,applied,alpha,0.3999999887335489\n\
+             1,7200.0,,set_alpha,,,0.5,rejected:out_of_range,,\n"
         );
         assert_eq!(
             read(TELEMETRY_CSV),

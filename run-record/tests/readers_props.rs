@@ -119,9 +119,16 @@ mod files {
             ),
             (any::<String>(), "applied|rejected:[a-z_]{1,16}|[ -~]{0,8}"),
             (prop::option::of(number()), number()),
+            (prop::option::of("[a-z-]{1,20}"), prop::option::of(number())),
         )
             .prop_map(
-                |(window, (asked_at_s, applied_at_s, alpha), (tool, status), (latency_s, inf))| {
+                |(
+                    window,
+                    (asked_at_s, applied_at_s, alpha),
+                    (tool, status),
+                    (latency_s, inf),
+                    (lever, value),
+                )| {
                     AlphaRow {
                         window,
                         asked_at_s,
@@ -131,6 +138,8 @@ mod files {
                         latency_s,
                         inference_s: inf,
                         status,
+                        lever,
+                        value,
                     }
                 },
             )

@@ -16,7 +16,7 @@ use std::time::Duration;
 
 use astrea_e2e::{recording_controller, repo_root, unique_prefix, wait_until};
 use ipc_types::telemetry::Counters;
-use ipc_types::{AlphaDecision, EpisodeSummary, FixedStr, Heartbeat, Telemetry};
+use ipc_types::{EpisodeSummary, FixedStr, Heartbeat, LeverDecision, Telemetry};
 use serde_json::Value;
 
 fn examples() -> PathBuf {
@@ -93,10 +93,10 @@ fn the_python_structures_have_the_rust_layouts() {
             avg_gradient_c_per_step, peak_temp_c, cpu_util_pct, limit_c, alpha, reward_sum),
     );
     check(
-        "AlphaDecision",
-        size_of::<AlphaDecision>(),
-        align_of::<AlphaDecision>(),
-        &fields!(AlphaDecision: schema_version, tool, window_id, alpha, asked_at_s, latency_s,
+        "LeverDecision",
+        size_of::<LeverDecision>(),
+        align_of::<LeverDecision>(),
+        &fields!(LeverDecision: schema_version, tool, window_id, value, asked_at_s, latency_s,
             prompt_tokens, generated_tokens, prompt_tokens_per_s, gen_tokens_per_s, flags,
             justification),
     );
@@ -174,7 +174,7 @@ fn the_python_client_reads_telemetry_and_its_decisions_are_checked_by_the_contro
                 &prefix,
                 "--tool",
                 tool,
-                "--alpha",
+                "--value",
                 alpha,
                 "--window-min",
                 "1",
@@ -228,11 +228,12 @@ fn the_python_client_reads_telemetry_and_its_decisions_are_checked_by_the_contro
     let lines: Vec<&str> = alpha.lines().skip(1).collect();
     assert_eq!(lines.len(), 2, "{alpha}");
     assert!(
-        lines[0].contains("moderate_exploration") && lines[0].ends_with(",applied"),
+        lines[0].contains("moderate_exploration") && lines[0].ends_with(",applied,alpha,0.3"),
         "{alpha}"
     );
     assert!(
-        lines[1].contains("decrease_exploration") && lines[1].ends_with("rejected:tool_mismatch"),
+        lines[1].contains("decrease_exploration")
+            && lines[1].ends_with("rejected:tool_mismatch,alpha,"),
         "{alpha}"
     );
 }

@@ -67,7 +67,7 @@ struct Inboxes {
     telemetry: Inbox<ipc_types::Telemetry>,
     heartbeat: Inbox<ipc_types::Heartbeat>,
     summary: Inbox<ipc_types::EpisodeSummary>,
-    alpha: Inbox<ipc_types::AlphaDecision>,
+    alpha: Inbox<ipc_types::LeverDecision>,
 }
 
 impl Inboxes {

@@ -10,8 +10,8 @@
 
 use std::collections::VecDeque;
 
-use ipc_types::validate::{AlphaCheck, check_decision};
-use ipc_types::{AlphaDecision, EpisodeSummary, Heartbeat, ProcessRole, ProcessState, Telemetry};
+use ipc_types::validate::{DecisionCheck, check_decision};
+use ipc_types::{EpisodeSummary, Heartbeat, LeverDecision, ProcessRole, ProcessState, Telemetry};
 use serde::Serialize;
 
 /// How many points of peak and α history are kept.
@@ -327,16 +327,17 @@ impl State {
     }
 
     /// An α decision.
-    pub fn decision(&mut self, d: &AlphaDecision) {
+    pub fn decision(&mut self, d: &LeverDecision) {
         let now_s = self
             .plant
             .as_ref()
             .map_or(f64::INFINITY, |p| p.mission_time_s);
         let check = check_decision(
             d,
-            &AlphaCheck {
+            &DecisionCheck {
                 min: self.alpha_min,
                 max: self.alpha_max,
+                levers: ipc_types::LeverSet::ALL,
                 last_applied_window: self.last_accepted_window,
                 now_s,
                 window_s: self.window_s,
@@ -351,7 +352,7 @@ impl State {
                 tool: d
                     .tool()
                     .map_or_else(|| format!("tool {}", d.tool), |t| t.name().to_owned()),
-                alpha: d.alpha,
+                alpha: d.value,
                 justification: d.justification.to_string_lossy(),
                 asked_at_s: d.asked_at_s,
                 latency_s: d.latency_s,
@@ -460,7 +461,7 @@ impl Serialize for Shown {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use ipc_types::AlphaTool;
+    use ipc_types::LeverTool;
 
     fn telemetry(step: u64, alpha: f64, accepted: u64, rejected: u64) -> Telemetry {
         let mut t = Telemetry::empty();
@@ -481,7 +482,7 @@ mod tests {
     fn decisions_follow_the_controllers_counters_and_alpha() {
         let mut s = State::new("p", 5.0, (0.01, 1.0), Some(60.0));
         // A decision kept by the service from before top started: its fate is unknown.
-        s.decision(&AlphaDecision::new(AlphaTool::Keep, 0.3, 0, 30.0));
+        s.decision(&LeverDecision::new(LeverTool::Keep, 0.3, 0, 30.0));
         assert_eq!(s.snapshot(0.0).decisions[0].fate, Fate::Earlier);
         s.telemetry(&telemetry(100, 0.3, 0, 0));
         let p = s.snapshot(0.0).plant.unwrap();
@@ -500,10 +501,10 @@ mod tests {
             ]
         );
         s.decision(
-            &AlphaDecision::new(AlphaTool::Increase, 0.5, 0, 60.0).with_justification("hot"),
+            &LeverDecision::new(LeverTool::Increase, 0.5, 0, 60.0).with_justification("hot"),
         );
         // A tool/α mismatch: the controller will refuse it, and top says why.
-        s.decision(&AlphaDecision::new(AlphaTool::Decrease, 0.9, 1, 100.0));
+        s.decision(&LeverDecision::new(LeverTool::Decrease, 0.9, 1, 100.0));
         assert!(
             s.snapshot(0.0)
                 .decisions

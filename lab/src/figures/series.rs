@@ -359,6 +359,8 @@ mod tests {
                 latency_s: Some(10.0),
                 inference_s: 0.1,
                 status: "applied".into(),
+                lever: Some("alpha".into()),
+                value: Some(0.5),
             },
         };
         assert_eq!(alpha_update_indices(&e, &[a]), vec![2.0]);

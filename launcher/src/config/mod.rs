@@ -161,6 +161,9 @@ pub struct SupervisorConfig {
     pub enabled: bool,
     /// `"llama"`, `"rules"` or `"mock"`. Default `"llama"`.
     pub backend: Backend,
+    /// The lever it moves: `"alpha"` (default), `"cost-target"`, `"utilisation-weight"`,
+    /// `"safety-weight"` (not with `"llama"`: the LLM's prompts are α's).
+    pub lever: child_args::Lever,
     /// GGUF file (llama only; checked by `llm-supervisor --check-config`: present, GGUF).
     /// Default: `$ASTREA_MODELS_DIR/SmolLM2-135M-Instruct.Q4_1.gguf`, else that file under
     /// `models/` in the working directory, else in the installation's `models/` (above the
@@ -194,6 +197,7 @@ impl Default for SupervisorConfig {
         Self {
             enabled: true,
             backend: Backend::Llama,
+            lever: child_args::Lever::Alpha,
             model: ipc_types::paths::default_model(),
             prompt_cache: None,
             window_min: 15.0,
@@ -505,6 +509,7 @@ impl SupervisorConfig {
     pub fn supervisor_args(&self) -> child_args::SupervisorArgs {
         child_args::SupervisorArgs {
             backend: self.backend,
+            lever: self.lever,
             window_min: self.window_min,
             model: (self.backend == Backend::Llama).then(|| self.model.clone()),
             prompt_cache: self

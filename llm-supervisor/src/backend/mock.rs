@@ -1,14 +1,15 @@
 //! The mock backend: a scripted sequence of decisions, cycled, for CI and fault tests.
 //!
-//! A script is a list of `tool:alpha` items (`increase:0.56`, `moderate:0.3`, `decrease:0.1`,
-//! `keep`, `reset`), separated by commas or newlines; `#` starts a comment in a script file.
+//! A script is a list of `tool:value` items (`increase:0.56`, `moderate:0.3`, `decrease:0.1`,
+//! `keep`, `reset`, or any tool's full name such as `raise_safety_weight:0.6` or
+//! `reset_cost_target`), separated by commas or newlines; `#` starts a comment in a script file.
 //! Values are not range-checked here on purpose: a script may contain invalid decisions to test
 //! the controller's own validation.
 
 use std::path::Path;
 use std::time::Duration;
 
-use ipc_types::AlphaTool;
+use ipc_types::LeverTool;
 use ipc_types::decision::RESET_ALPHA;
 
 use super::{Backend, BackendError, Recommendation};
@@ -42,7 +43,7 @@ pub enum ScriptError {
 /// Scripted decisions, cycled forever.
 #[derive(Debug, Clone)]
 pub struct MockBackend {
-    script: Vec<(AlphaTool, f64)>,
+    script: Vec<(LeverTool, f64)>,
     next: usize,
     delay: Duration,
 }
@@ -71,24 +72,28 @@ impl MockBackend {
                 None => (item, None),
             };
             let tool = match name {
-                "increase" | "increase_exploration" => AlphaTool::Increase,
-                "moderate" | "moderate_exploration" => AlphaTool::Moderate,
-                "decrease" | "decrease_exploration" => AlphaTool::Decrease,
-                "keep" | "keep_alpha" => AlphaTool::Keep,
-                "reset" | "reset_alpha" => AlphaTool::Reset,
-                _ => {
-                    return Err(bad(
-                        "unknown tool; use increase, moderate, decrease, keep or reset",
-                    ));
-                }
+                "increase" | "increase_exploration" => LeverTool::Increase,
+                "moderate" | "moderate_exploration" => LeverTool::Moderate,
+                "decrease" | "decrease_exploration" => LeverTool::Decrease,
+                "keep" | "keep_alpha" => LeverTool::Keep,
+                "reset" | "reset_alpha" => LeverTool::Reset,
+                other => LeverTool::from_name(other).ok_or_else(|| {
+                    bad("unknown tool; use increase, moderate, decrease, keep, reset or a tool's full name (raise_safety_weight, …)")
+                })?,
             };
             let alpha = match (tool, value) {
-                (_, Some(v)) => v.parse::<f64>().map_err(|_| bad("α is not a number"))?,
-                (AlphaTool::Reset, None) => RESET_ALPHA,
+                (_, Some(v)) => v
+                    .parse::<f64>()
+                    .map_err(|_| bad("the value is not a number"))?,
+                (LeverTool::Reset, None) => RESET_ALPHA,
+                // The other levers' keep and reset send the lever's default (not read).
+                (t, None) if t.lever() != ipc_types::Lever::Alpha && t.value_range().is_none() => {
+                    t.lever().default_value()
+                }
                 // Keep without a value echoes the window's current α, filled in when the
                 // decision is made; NaN marks "not given" until then.
-                (AlphaTool::Keep, None) => f64::NAN,
-                (_, None) => return Err(bad("this tool needs an α, e.g. increase:0.5")),
+                (LeverTool::Keep, None) => f64::NAN,
+                (_, None) => return Err(bad("this tool needs a value, e.g. increase:0.5")),
             };
             items.push((tool, alpha));
         }
@@ -126,7 +131,7 @@ impl Backend for MockBackend {
     fn recommend(&mut self, window: &WindowStats) -> Result<Recommendation, BackendError> {
         let (tool, mut alpha) = self.script[self.next % self.script.len()];
         self.next += 1;
-        if tool == AlphaTool::Keep && alpha.is_nan() {
+        if tool == LeverTool::Keep && alpha.is_nan() {
             alpha = window.current_alpha;
         }
         if !self.delay.is_zero() {
@@ -157,24 +162,45 @@ mod tests {
         }
     }
 
-    #[test]
-    fn cycles_through_the_script() {
-        let mut m = MockBackend::parse("increase:0.5\nkeep # comment\n, reset").unwrap();
-        let got: Vec<_> = (0..4)
+    /// The next `n` decisions' tools and values, with the window's α at 0.33.
+    fn next(m: &mut MockBackend, n: usize) -> Vec<(LeverTool, f64)> {
+        (0..n)
             .map(|_| {
                 let r = m.recommend(&window(0.33)).unwrap();
                 (r.tool, r.alpha)
             })
-            .collect();
+            .collect()
+    }
+
+    #[test]
+    fn cycles_through_the_script() {
+        let mut m = MockBackend::parse("increase:0.5\nkeep # comment\n, reset").unwrap();
         assert_eq!(
-            got,
+            next(&mut m, 4),
             vec![
-                (AlphaTool::Increase, 0.5),
-                (AlphaTool::Keep, 0.33),
-                (AlphaTool::Reset, 0.2),
-                (AlphaTool::Increase, 0.5)
+                (LeverTool::Increase, 0.5),
+                (LeverTool::Keep, 0.33),
+                (LeverTool::Reset, 0.2),
+                (LeverTool::Increase, 0.5)
             ]
         );
+    }
+
+    #[test]
+    fn scripts_name_the_other_levers_tools_in_full() {
+        let mut m =
+            MockBackend::parse("raise_safety_weight:0.6,reset_cost_target,keep_utilisation_weight")
+                .unwrap();
+        assert_eq!(
+            next(&mut m, 3),
+            vec![
+                (LeverTool::RaiseSafetyWeight, 0.6),
+                (LeverTool::ResetCostTarget, 0.01),
+                (LeverTool::KeepUtilisationWeight, 1.0),
+            ]
+        );
+        let err = MockBackend::parse("lower_safety_weight").unwrap_err();
+        assert!(err.to_string().contains("needs"), "{err}");
     }
 
     #[test]
@@ -196,7 +222,7 @@ mod tests {
             "{err}"
         );
         let err = MockBackend::parse("moderate").unwrap_err();
-        assert!(err.to_string().contains("needs an α"), "{err}");
+        assert!(err.to_string().contains("needs a value"), "{err}");
         let err = MockBackend::parse("moderate:abc").unwrap_err();
         assert!(err.to_string().contains("not a number"), "{err}");
         assert!(MockBackend::parse(DEFAULT_SCRIPT).is_ok());

@@ -16,7 +16,7 @@ pub mod prompt_cache;
 pub mod random;
 pub mod rules;
 
-use ipc_types::AlphaTool;
+use ipc_types::LeverTool;
 
 use crate::window::WindowStats;
 
@@ -24,7 +24,7 @@ use crate::window::WindowStats;
 #[derive(Debug, Clone, PartialEq)]
 pub struct Recommendation {
     /// Tool called.
-    pub tool: AlphaTool,
+    pub tool: LeverTool,
     /// α argument (for Keep: the current α).
     pub alpha: f64,
     /// One line of justification.
@@ -45,7 +45,7 @@ pub struct Recommendation {
 
 impl Recommendation {
     /// A recommendation with no token accounting (non-LLM backends).
-    pub fn plain(tool: AlphaTool, alpha: f64, justification: impl Into<String>) -> Self {
+    pub fn plain(tool: LeverTool, alpha: f64, justification: impl Into<String>) -> Self {
         Self {
             tool,
             alpha,

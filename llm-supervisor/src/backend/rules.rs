@@ -17,8 +17,21 @@
 //! the midpoint when it is higher (the prompt: a gradient above 0.1 is "fast change", to be used
 //! "for decision nuance"; heating fast argues for less exploration), rounded to two decimals:
 //! increase 0.60 / 0.50, moderate 0.30 / 0.25, decrease 0.13 / 0.09.
+//!
+//! The other levers (our rules; the paper has none): short episodes that end in violations
+//! (low) ask for more caution, long ones near the limit (high) for less, in between or mixed
+//! keeps:
+//!
+//! | lever | low | high | medium, mixed |
+//! |---|---|---|---|
+//! | `safety-weight` | raise | lower | keep |
+//! | `utilisation-weight` | lower | raise | keep |
+//! | `cost-target` | lower | raise | keep |
+//!
+//! each at the midpoint of the tool's range (rounded to 3 decimals); a keep or a reset sends
+//! the lever's default, which the controller does not read.
 
-use ipc_types::AlphaTool;
+use ipc_types::{Lever, LeverTool};
 
 use super::{Backend, BackendError, Recommendation};
 use crate::window::WindowStats;
@@ -72,15 +85,15 @@ pub fn classify(w: &WindowStats) -> Utilisation {
 }
 
 /// The rules' decision for a window: tool and α.
-pub fn decide(w: &WindowStats) -> (AlphaTool, f64) {
+pub fn decide(w: &WindowStats) -> (LeverTool, f64) {
     let tool = match classify(w) {
-        Utilisation::Low => AlphaTool::Increase,
-        Utilisation::Medium => AlphaTool::Moderate,
-        Utilisation::High => AlphaTool::Decrease,
-        Utilisation::Mixed => return (AlphaTool::Keep, w.current_alpha),
+        Utilisation::Low => LeverTool::Increase,
+        Utilisation::Medium => LeverTool::Moderate,
+        Utilisation::High => LeverTool::Decrease,
+        Utilisation::Mixed => return (LeverTool::Keep, w.current_alpha),
     };
     let Some((lo, hi)) = tool.alpha_range() else {
-        return (AlphaTool::Keep, w.current_alpha);
+        return (LeverTool::Keep, w.current_alpha);
     };
     let mid = (lo + hi) / 2.0;
     let alpha = if w.avg_gradient > FAST_GRADIENT_C_PER_STEP {
@@ -91,9 +104,54 @@ pub fn decide(w: &WindowStats) -> (AlphaTool, f64) {
     (tool, ((alpha * 100.0).round() / 100.0).clamp(lo, hi))
 }
 
-/// The rules as a [`Backend`].
-#[derive(Debug, Clone, Copy, Default)]
-pub struct RulesBackend;
+/// The rules' decision for `lever` (α: [`decide`]; the others: the table of the module docs).
+pub fn decide_lever(w: &WindowStats, lever: Lever) -> (LeverTool, f64) {
+    let (raise, lower, keep) = match lever {
+        Lever::Alpha => return decide(w),
+        Lever::CostTarget => (
+            LeverTool::RaiseCostTarget,
+            LeverTool::LowerCostTarget,
+            LeverTool::KeepCostTarget,
+        ),
+        Lever::UtilisationWeight => (
+            LeverTool::RaiseUtilisationWeight,
+            LeverTool::LowerUtilisationWeight,
+            LeverTool::KeepUtilisationWeight,
+        ),
+        Lever::SafetyWeight => (
+            LeverTool::RaiseSafetyWeight,
+            LeverTool::LowerSafetyWeight,
+            LeverTool::KeepSafetyWeight,
+        ),
+    };
+    let cautious = lever == Lever::SafetyWeight;
+    let tool = match (classify(w), cautious) {
+        (Utilisation::Low, true) | (Utilisation::High, false) => raise,
+        (Utilisation::High, true) | (Utilisation::Low, false) => lower,
+        _ => keep,
+    };
+    let value = tool
+        .value_range()
+        .map_or(lever.default_value(), |(lo, hi)| {
+            (((lo + hi) / 2.0 * 1000.0).round() / 1000.0).clamp(lo, hi)
+        });
+    (tool, value)
+}
+
+/// The rules as a [`Backend`], for one lever (α by default).
+#[derive(Debug, Clone, Copy)]
+pub struct RulesBackend {
+    /// The lever the rules move.
+    pub lever: Lever,
+}
+
+impl Default for RulesBackend {
+    fn default() -> Self {
+        Self {
+            lever: Lever::Alpha,
+        }
+    }
+}
 
 impl Backend for RulesBackend {
     fn name(&self) -> &'static str {
@@ -101,7 +159,7 @@ impl Backend for RulesBackend {
     }
 
     fn recommend(&mut self, w: &WindowStats) -> Result<Recommendation, BackendError> {
-        let (tool, alpha) = decide(w);
+        let (tool, alpha) = decide_lever(w, self.lever);
         let why = format!(
             "rules: duration {:.1} steps ({:?}), danger {:.1}% ({:?}), gradient {:.4}",
             w.avg_duration_steps,
@@ -135,19 +193,19 @@ mod tests {
     #[test]
     fn the_paper_sample_is_low_utilisation_so_increase() {
         // Window #4: 5.6 steps, 0.7 % in the danger zone, gradient 0.1553 (fast).
-        assert_eq!(decide(&w(5.6, 0.7, 0.1553)), (AlphaTool::Increase, 0.5));
-        assert_eq!(decide(&w(5.6, 0.7, 0.05)), (AlphaTool::Increase, 0.6));
+        assert_eq!(decide(&w(5.6, 0.7, 0.1553)), (LeverTool::Increase, 0.5));
+        assert_eq!(decide(&w(5.6, 0.7, 0.05)), (LeverTool::Increase, 0.6));
     }
 
     #[test]
     fn classes_and_their_tools() {
-        assert_eq!(decide(&w(30.0, 40.0, 0.05)), (AlphaTool::Moderate, 0.3));
-        assert_eq!(decide(&w(30.0, 40.0, 0.2)), (AlphaTool::Moderate, 0.25));
-        assert_eq!(decide(&w(100.0, 80.0, 0.05)), (AlphaTool::Decrease, 0.13));
-        assert_eq!(decide(&w(100.0, 80.0, 0.2)), (AlphaTool::Decrease, 0.09));
+        assert_eq!(decide(&w(30.0, 40.0, 0.05)), (LeverTool::Moderate, 0.3));
+        assert_eq!(decide(&w(30.0, 40.0, 0.2)), (LeverTool::Moderate, 0.25));
+        assert_eq!(decide(&w(100.0, 80.0, 0.05)), (LeverTool::Decrease, 0.13));
+        assert_eq!(decide(&w(100.0, 80.0, 0.2)), (LeverTool::Decrease, 0.09));
         // Mixed: keep the current α.
-        assert_eq!(decide(&w(100.0, 5.0, 0.05)), (AlphaTool::Keep, 0.33));
-        assert_eq!(decide(&w(5.0, 40.0, 0.05)), (AlphaTool::Keep, 0.33));
+        assert_eq!(decide(&w(100.0, 5.0, 0.05)), (LeverTool::Keep, 0.33));
+        assert_eq!(decide(&w(5.0, 40.0, 0.05)), (LeverTool::Keep, 0.33));
     }
 
     #[test]
@@ -160,6 +218,42 @@ mod tests {
         assert_eq!(danger_class(20.0), Utilisation::Medium);
         assert_eq!(danger_class(60.0), Utilisation::Medium);
         assert_eq!(danger_class(61.0), Utilisation::High);
+    }
+
+    #[test]
+    fn the_other_levers_move_towards_caution_after_short_episodes_and_away_after_long_ones() {
+        let short = w(5.6, 0.7, 0.05);
+        let long = w(100.0, 80.0, 0.05);
+        let mixed = w(100.0, 5.0, 0.05);
+        assert_eq!(
+            decide_lever(&short, Lever::SafetyWeight),
+            (LeverTool::RaiseSafetyWeight, 0.6)
+        );
+        assert_eq!(
+            decide_lever(&long, Lever::SafetyWeight),
+            (LeverTool::LowerSafetyWeight, 0.1)
+        );
+        assert_eq!(
+            decide_lever(&short, Lever::UtilisationWeight),
+            (LeverTool::LowerUtilisationWeight, 0.625)
+        );
+        assert_eq!(
+            decide_lever(&long, Lever::UtilisationWeight),
+            (LeverTool::RaiseUtilisationWeight, 2.0)
+        );
+        assert_eq!(
+            decide_lever(&short, Lever::CostTarget),
+            (LeverTool::LowerCostTarget, 0.005)
+        );
+        assert_eq!(
+            decide_lever(&long, Lever::CostTarget),
+            (LeverTool::RaiseCostTarget, 0.055)
+        );
+        assert_eq!(
+            decide_lever(&mixed, Lever::CostTarget).0,
+            LeverTool::KeepCostTarget
+        );
+        assert_eq!(decide_lever(&short, Lever::Alpha), decide(&short));
     }
 
     #[test]

@@ -1,7 +1,7 @@
 //! The generators of the model's answers, valid and not, shared by `tool_call_props.rs` (the
 //! parser) and `grammar_props.rs` (the grammar).
 
-use ipc_types::AlphaTool;
+use ipc_types::LeverTool;
 use proptest::prelude::*;
 
 /// Pieces of the answer's syntax, inserted by the mutations.
@@ -54,7 +54,7 @@ pub fn justification(max_chars: usize) -> impl Strategy<Value = String> {
 }
 
 /// α as the model writes it inside `tool`'s range: one or two decimals, both ends included.
-pub fn alpha_text(tool: AlphaTool) -> BoxedStrategy<String> {
+pub fn alpha_text(tool: LeverTool) -> BoxedStrategy<String> {
     let (lo, hi) = tool.alpha_range().unwrap_or((0.0, 1.0));
     let (lo, hi) = ((lo * 100.0).round() as u32, (hi * 100.0).round() as u32);
     (lo..=hi, any::<bool>())
@@ -92,9 +92,9 @@ pub fn valid_in(max_chars: usize, compact: bool) -> impl Strategy<Value = String
 
 /// A valid answer after the line `why`, in v2's compact JSON or v1's.
 pub fn answer(why: impl Strategy<Value = String>, compact: bool) -> impl Strategy<Value = String> {
-    (why, prop::sample::select(AlphaTool::ALL.to_vec())).prop_flat_map(move |(why, tool)| {
+    (why, prop::sample::select(LeverTool::ALPHA.to_vec())).prop_flat_map(move |(why, tool)| {
         let args = match tool {
-            AlphaTool::Keep | AlphaTool::Reset => Just("{}".to_owned()).boxed(),
+            LeverTool::Keep | LeverTool::Reset => Just("{}".to_owned()).boxed(),
             _ => alpha_text(tool)
                 .prop_map(|a| format!("{{\"alpha\": {a}}}"))
                 .boxed(),
@@ -135,7 +135,7 @@ pub fn any_alpha_call() -> impl Strategy<Value = String> {
     ];
     (
         justification(40),
-        prop::sample::select(AlphaTool::ALL.to_vec()),
+        prop::sample::select(LeverTool::ALPHA.to_vec()),
         number,
     )
         .prop_map(|(why, tool, a)| {

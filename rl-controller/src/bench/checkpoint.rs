@@ -96,6 +96,8 @@ fn core_config(seed: u64) -> (CoreConfig, SimConfig) {
         },
         speed_factor: 1.0,
         alpha: AlphaSemantics::Freeze,
+        levers: ipc_types::LeverSet::ALL,
+        schedules: Vec::new(),
         learner: Default::default(),
     };
     (cfg, sim)

@@ -87,6 +87,7 @@ impl LearnerStep {
         let reward = self.reward.reward(peak, self.limit_c, util, self.violation);
         learner::learned_reward(
             &self.setup,
+            None,
             &mut self.variant,
             reward,
             peak,

@@ -43,6 +43,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::control::CoreState;
 use crate::control::learner::LearnerVariantState;
+use crate::control::levers::LeverState;
 use crate::plant::SimPlant;
 use crate::sac::adam::AdamState;
 use crate::sac::flat::LengthMismatch;
@@ -405,18 +406,24 @@ fn encode_payload<T: Serialize>(value: &T) -> Result<Vec<u8>, CheckpointError> {
 }
 
 /// Encodes a head with header and CRC: the [`CheckpointRef`], then the learner options' state
-/// ([`CoreState::variant`]) when it is not the default (plain SAC's heads are as they were).
+/// ([`CoreState::variant`]) when it or the levers' state is not the default, then the levers'
+/// state ([`CoreState::levers`]) when it is not the default (plain SAC's heads are as they
+/// were).
 pub fn encode(ckpt: &CheckpointRef<'_>) -> Result<Vec<u8>, CheckpointError> {
     let mut payload = encode_payload(ckpt)?;
-    if ckpt.core.variant != LearnerVariantState::default() {
+    let levers = ckpt.core.levers != LeverState::default();
+    if levers || ckpt.core.variant != LearnerVariantState::default() {
         payload.extend(encode_payload(&ckpt.core.variant)?);
+    }
+    if levers {
+        payload.extend(encode_payload(&ckpt.core.levers)?);
     }
     Ok(frame(MAGIC, FORMAT_VERSION, &payload))
 }
 
 /// Decodes and checks a head's bytes (the ring in `core.replay` is empty). The learner
-/// options' state after the rest is read when present; a head without it (plain SAC's, or one
-/// written before the learner options) gets the default.
+/// options' state and the levers' state after the rest are read when present; a head without
+/// them (plain SAC's, or one written before they existed) gets the defaults.
 pub fn decode(bytes: &[u8], path: &Path) -> Result<Checkpoint, CheckpointError> {
     let payload = unframe(bytes, MAGIC, FORMAT_VERSION, "checkpoint", path)?;
     let (mut ckpt, used) = bincode::serde::borrow_decode_from_slice::<Checkpoint, _>(
@@ -428,7 +435,18 @@ pub fn decode(bytes: &[u8], path: &Path) -> Result<Checkpoint, CheckpointError> 
         reason: format!("does not decode: {e}"),
     })?;
     if used < payload.len() {
-        ckpt.core.variant = decode_payload(&payload[used..], path)?;
+        let rest = &payload[used..];
+        let (variant, used) =
+            bincode::serde::borrow_decode_from_slice(rest, bincode::config::standard()).map_err(
+                |e| CheckpointError::Corrupt {
+                    path: path.to_path_buf(),
+                    reason: format!("the learner options' state does not decode: {e}"),
+                },
+            )?;
+        ckpt.core.variant = variant;
+        if used < rest.len() {
+            ckpt.core.levers = decode_payload(&rest[used..], path)?;
+        }
     }
     Ok(ckpt)
 }

@@ -45,8 +45,8 @@ fn core_state(capacity: usize, transitions: usize) -> CoreState {
     let mut replay = ReplayBuffer::new(capacity, 3, 2);
     push(&mut replay, transitions);
     let mut intake = AlphaIntake::new(0.01, 1.0, Some(900.0));
-    let d = ipc_types::AlphaDecision::new(ipc_types::AlphaTool::Moderate, 0.3, 7, 10.0);
-    intake.offer(&d, 7000.0).unwrap();
+    let d = ipc_types::LeverDecision::new(ipc_types::LeverTool::Moderate, 0.3, 7, 10.0);
+    intake.offer(&d, 7000.0, ipc_types::LeverSet::ALL).unwrap();
     CoreState {
         step: 42,
         replay,
@@ -65,6 +65,13 @@ fn core_state(capacity: usize, transitions: usize) -> CoreState {
         worst_period_ms: 3.5,
         rng: rand::SeedableRng::seed_from_u64(9),
         variant: Default::default(),
+        // A lever moved (and a violation remembered), so the round trip carries the levers'
+        // state after a default learner options' state.
+        levers: crate::control::levers::LeverState {
+            safety_weight: Some(0.6),
+            violations_s: vec![100.0],
+            ..Default::default()
+        },
     }
 }
 

@@ -12,6 +12,9 @@ use crate::plant::{
     ViolationTest,
 };
 use crate::sac::SacConfig;
+use child_args::LeverSchedule;
+use child_args::values::Choice;
+use ipc_types::{Lever, LeverSet};
 
 /// How fast a simulation runs, and what an accepted α does: command-line values, defined
 /// once in `child-args`.
@@ -20,7 +23,7 @@ pub use child_args::{AlphaSemantics, Speed};
 /// The procedure choices the paper leaves open (`[procedure]`); the defaults are procedure v1.
 /// The plant's options, when given, override the plant's own configuration (`plant_config`
 /// or the scenario preset); absent, that configuration's value stands.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
 pub struct ProcedureConfig {
     /// What an accepted α does: `freeze` (v1), `tune`, or `fixed:<α>` (no supervisor).
@@ -41,9 +44,45 @@ pub struct ProcedureConfig {
     /// `residual-pid` (simulation only); `--learner` overrides it. Settings in `[learner]`.
     #[serde(skip_serializing_if = "Learner::is_sac")]
     pub learner: Learner,
+    /// The levers a supervisor may move besides α (`cost-target`, `utilisation-weight`,
+    /// `safety-weight`). Absent: every lever the learner has (the target cost rate only with
+    /// `sac-lagrangian`); `[]`: α alone, the paper's supervisor.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub levers: Option<Vec<Lever>>,
+    /// Levers moved by schedule, without a supervisor (`--mode auto`): `[[procedure.schedule]]`
+    /// tables, at most one per lever (see `config/controller.toml`).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub schedule: Vec<LeverSchedule>,
 }
 
 impl ProcedureConfig {
+    /// Refuses a lever the learner does not have (the target cost rate without
+    /// `sac-lagrangian`) in `levers` or a schedule: checked once the command line's
+    /// `--learner` is applied.
+    pub fn check_levers(&self) -> Result<(), String> {
+        let lagrangian = self.learner == Learner::SacLagrangian;
+        let list = self.levers.iter().flatten();
+        for lever in self.schedule.iter().map(|s| &s.lever).chain(list) {
+            if *lever == Lever::CostTarget && !lagrangian {
+                return Err(format!(
+                    "[procedure] the cost-target lever is sac-lagrangian's target cost rate, and the learner is {}: use --learner sac-lagrangian or another lever",
+                    self.learner
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// The levers a supervisor may move with this procedure: α, and those `levers` names (by
+    /// default all) that the learner has.
+    pub fn lever_set(&self) -> LeverSet {
+        let has = |l: &Lever| *l != Lever::CostTarget || self.learner == Learner::SacLagrangian;
+        match &self.levers {
+            Some(list) => LeverSet::of(list.iter().copied().filter(has)),
+            None => LeverSet::of(Lever::ALL.iter().copied().filter(has)),
+        }
+    }
+
     /// The plant's options of this procedure.
     pub fn plant(&self) -> PlantProcedure {
         PlantProcedure {
@@ -201,6 +240,8 @@ impl FileConfig {
         {
             bail!("[procedure] control_period_s = {t}: must be a positive number of seconds");
         }
+        child_args::lever::check_schedules(&self.procedure.schedule)
+            .map_err(|e| anyhow::anyhow!("[[procedure.schedule]] {e}"))?;
         Ok(())
     }
 }
@@ -253,6 +294,67 @@ mod tests {
         assert_eq!(cfg.control, LoopConfig::default());
         assert_eq!(cfg.reward, RewardConfig::default());
         assert_eq!(cfg.action, ActionMap::default());
+    }
+
+    #[test]
+    fn the_shipped_schedule_examples_parse_and_a_bad_or_unavailable_one_is_refused() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/controller.toml");
+        let text = std::fs::read_to_string(path).unwrap();
+        let uncommented: String = text
+            .lines()
+            .map(|l| {
+                let body = l.strip_prefix("# ").unwrap_or(l);
+                let example = [
+                    "[[procedure.schedule]]",
+                    "lever =",
+                    "piecewise =",
+                    "orbit =",
+                    "after_violations =",
+                ]
+                .iter()
+                .any(|k| body.starts_with(k));
+                if example { body } else { l }
+            })
+            .collect::<Vec<_>>()
+            .join("\n");
+        let cfg: FileConfig = toml::from_str(&uncommented).unwrap();
+        cfg.validate().unwrap();
+        let levers: Vec<Lever> = cfg.procedure.schedule.iter().map(|s| s.lever).collect();
+        assert_eq!(
+            levers,
+            [Lever::Alpha, Lever::SafetyWeight, Lever::UtilisationWeight]
+        );
+        assert_eq!(cfg.procedure.check_levers(), Ok(()));
+
+        let bad: FileConfig = toml::from_str(
+            "[[procedure.schedule]]\nlever = 'alpha'\npiecewise = { at_h = [0, 2], values = [0.3, 5.0] }",
+        )
+        .unwrap();
+        let e = bad.validate().unwrap_err().to_string();
+        assert!(
+            e.contains("[[procedure.schedule]]") && e.contains("bounds"),
+            "{e}"
+        );
+        let cost: FileConfig = toml::from_str(
+            "[[procedure.schedule]]\nlever = 'cost-target'\npiecewise = { at_h = [0], values = [0.05] }",
+        )
+        .unwrap();
+        let e = cost.procedure.check_levers().unwrap_err();
+        assert!(e.contains("sac-lagrangian"), "{e}");
+    }
+
+    #[test]
+    fn the_levers_a_supervisor_may_move_follow_the_learner_and_the_list() {
+        let mut p = ProcedureConfig::default();
+        let set = p.lever_set();
+        assert!(set.contains(Lever::SafetyWeight) && !set.contains(Lever::CostTarget));
+        p.learner = Learner::SacLagrangian;
+        assert!(p.lever_set().contains(Lever::CostTarget));
+        p.levers = Some(vec![]);
+        assert_eq!(p.lever_set(), LeverSet::ALPHA);
+        p.levers = Some(vec![Lever::CostTarget]);
+        assert!(p.lever_set().contains(Lever::CostTarget));
+        assert!(!p.lever_set().contains(Lever::UtilisationWeight));
     }
 
     #[test]

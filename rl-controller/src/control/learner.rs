@@ -209,6 +209,7 @@ pub fn settings(
 /// core and `bench sac --learner` run it.
 pub fn learned_reward(
     setup: &LearnerSetup,
+    cost_target: Option<f64>,
     variant: &mut LearnerVariantState,
     reward: f64,
     peak_c: f64,
@@ -218,7 +219,8 @@ pub fn learned_reward(
     match setup.kind {
         Learner::SacLagrangian => {
             let l = &setup.cfg;
-            variant.penalised(reward, cost(peak_c, limit_c, l.cost_margin_c, violation), l)
+            let c = cost(peak_c, limit_c, l.cost_margin_c, violation);
+            variant.penalised(reward, c, l, cost_target.unwrap_or(l.cost_target))
         }
         Learner::Sac | Learner::ResidualPid => reward,
     }
@@ -248,13 +250,13 @@ impl LearnerVariantState {
 
     /// `sac-lagrangian`: the reward SAC learns from for a step of cost `c` (with λ now), then
     /// the cost counted and, every `lambda_every_steps`, λ's dual-ascent step.
-    pub fn penalised(&mut self, reward: f64, c: f64, cfg: &LearnerConfig) -> f64 {
+    pub fn penalised(&mut self, reward: f64, c: f64, cfg: &LearnerConfig, cost_target: f64) -> f64 {
         let learned = reward - self.lambda * c;
         self.cost_sum += c;
         self.cost_steps += 1;
         if self.cost_steps >= cfg.lambda_every_steps {
             let mean = self.cost_sum / self.cost_steps as f64;
-            self.lambda = (self.lambda + cfg.lambda_lr * (mean - cfg.cost_target)).max(0.0);
+            self.lambda = (self.lambda + cfg.lambda_lr * (mean - cost_target)).max(0.0);
             self.cost_sum = 0.0;
             self.cost_steps = 0;
         }
@@ -278,7 +280,7 @@ mod tests {
         let mut last = s.lambda;
         for _ in 0..5 {
             for _ in 0..10 {
-                s.penalised(1.0, 0.5, &cfg); // cost rate 0.5 > 0.1
+                s.penalised(1.0, 0.5, &cfg, cfg.cost_target); // cost rate 0.5 > 0.1
             }
             assert!(s.lambda > last, "λ {} did not rise from {last}", s.lambda);
             last = s.lambda;
@@ -287,7 +289,7 @@ mod tests {
         let mut falls = 0;
         for _ in 0..20 {
             for _ in 0..10 {
-                s.penalised(1.0, 0.0, &cfg); // cost rate 0 < 0.1
+                s.penalised(1.0, 0.0, &cfg, cfg.cost_target); // cost rate 0 < 0.1
             }
             assert!(s.lambda >= 0.0);
             assert!(
@@ -302,7 +304,7 @@ mod tests {
         assert!(falls >= 19);
         // The learned reward is the penalty form: reward − λ·cost with λ before the update.
         s.lambda = 2.0;
-        assert_eq!(s.penalised(1.0, 0.25, &cfg), 0.5);
+        assert_eq!(s.penalised(1.0, 0.25, &cfg, cfg.cost_target), 0.5);
     }
 
     #[test]

@@ -6,6 +6,7 @@ pub mod config;
 mod deviation;
 pub mod latency;
 pub mod learner;
+pub mod levers;
 pub mod machine;
 mod pacing;
 mod pending;

@@ -1,7 +1,7 @@
-//! Accepted α decisions waiting for their mission time (`asked_at + modelled latency`).
+//! Accepted decisions waiting for their mission time (`asked_at + modelled latency`).
 
-use ipc_types::validate::AcceptedAlpha;
-use ipc_types::{AlphaDecision, AlphaTool};
+use ipc_types::validate::AcceptedDecision;
+use ipc_types::{LeverDecision, LeverTool};
 use serde::{Deserialize, Serialize};
 
 /// One accepted decision and when it applies: what the loop needs of it, as plain data so that
@@ -14,9 +14,9 @@ pub struct Pending {
     pub window: u64,
     /// The tool called.
     #[serde(with = "tool_by_name")]
-    pub tool: AlphaTool,
-    /// The α it sets (None for keep).
-    pub alpha: Option<f64>,
+    pub tool: LeverTool,
+    /// The value it sets (None for a keep, and for the resets of the levers other than α).
+    pub value: Option<f64>,
     /// Mission time it was asked at, s.
     pub asked_at_s: f64,
     /// The supervisor's measured wall latency, s.
@@ -25,12 +25,12 @@ pub struct Pending {
 
 impl Pending {
     /// The pending form of `decision`, checked into `accepted`, due at `due_s`.
-    pub fn new(due_s: f64, accepted: AcceptedAlpha, decision: &AlphaDecision) -> Self {
+    pub fn new(due_s: f64, accepted: AcceptedDecision, decision: &LeverDecision) -> Self {
         Self {
             due_s,
             window: accepted.window,
             tool: accepted.tool,
-            alpha: accepted.alpha,
+            value: accepted.value,
             asked_at_s: decision.asked_at_s,
             inference_s: decision.latency_s,
         }
@@ -39,17 +39,17 @@ impl Pending {
 
 /// Tools by their stable names (the wire codes stay in `ipc-types`).
 mod tool_by_name {
-    use ipc_types::AlphaTool;
+    use ipc_types::LeverTool;
     use serde::{Deserialize, Deserializer, Serializer, de::Error};
 
-    pub fn serialize<S: Serializer>(tool: &AlphaTool, s: S) -> Result<S::Ok, S::Error> {
+    pub fn serialize<S: Serializer>(tool: &LeverTool, s: S) -> Result<S::Ok, S::Error> {
         s.serialize_str(tool.name())
     }
 
-    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<AlphaTool, D::Error> {
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<LeverTool, D::Error> {
         // In place, not as an owned String (see `checkpoint::borrowed`).
         let name = <&str>::deserialize(d)?;
-        AlphaTool::from_name(name).ok_or_else(|| D::Error::custom(format!("unknown tool {name:?}")))
+        LeverTool::from_name(name).ok_or_else(|| D::Error::custom(format!("unknown tool {name:?}")))
     }
 }
 
@@ -88,10 +88,10 @@ mod tests {
     use super::*;
 
     fn p(due_s: f64, window: u64) -> Pending {
-        let d = AlphaDecision::new(AlphaTool::Moderate, 0.3, window, 0.0);
-        let accepted = AcceptedAlpha {
-            tool: AlphaTool::Moderate,
-            alpha: Some(0.3),
+        let d = LeverDecision::new(LeverTool::Moderate, 0.3, window, 0.0);
+        let accepted = AcceptedDecision {
+            tool: LeverTool::Moderate,
+            value: Some(0.3),
             window,
         };
         Pending::new(due_s, accepted, &d)
@@ -117,7 +117,7 @@ mod tests {
         assert!(json.contains("\"moderate_exploration\""), "{json}");
         let back: PendingQueue = serde_json::from_str(&json).unwrap();
         assert_eq!(back, q);
-        let bad = json.replace(AlphaTool::Moderate.name(), "explode");
+        let bad = json.replace(LeverTool::Moderate.name(), "explode");
         assert!(serde_json::from_str::<PendingQueue>(&bad).is_err());
     }
 }

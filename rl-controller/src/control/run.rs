@@ -165,6 +165,8 @@ fn start(
         speed_factor,
         alpha: cfg.file.procedure.alpha,
         learner: learner_setup(cfg, plant.as_ref())?,
+        levers: cfg.file.procedure.lever_set(),
+        schedules: cfg.file.procedure.schedule.clone(),
     };
     let mut durable = Vec::new();
     let core = match resumed {

@@ -31,13 +31,14 @@
 
 use std::collections::BTreeSet;
 
-use ipc_types::{AlphaDecision, AlphaTool, Telemetry};
+use ipc_types::{Lever, LeverDecision, Telemetry, ToolAction};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use tracing::{error, info, warn};
 
 use super::config::AlphaSemantics;
 use super::learner::{self, Learner, LearnerVariantState, ResidualPid};
+use super::levers::{self, LeverState};
 use super::pending::{Pending, PendingQueue};
 use super::record::{AlphaRow, episode_row};
 use crate::alpha_intake::{AlphaIntake, cause_name};
@@ -148,6 +149,7 @@ impl ControllerCore {
             worst_period_ms: 0.0,
             rng: ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x5eed),
             variant: LearnerVariantState::new(&cfg.learner),
+            levers: LeverState::default(),
         };
         Self::assemble(cfg, shape, sac, state)
     }
@@ -238,13 +240,13 @@ impl ControllerCore {
     /// Takes one decision from the supervisor, received at mission time `now_s`: in supervised
     /// mode it is checked and, if accepted, queued for `asked_at + latency`; a rejection is
     /// counted and returned as a row.
-    pub fn offer(&mut self, d: &AlphaDecision, now_s: f64) -> Offer {
+    pub fn offer(&mut self, d: &LeverDecision, now_s: f64) -> Offer {
         self.state.answered.insert(d.window_id);
         if !self.supervised() {
             info!(window = d.window_id, "alpha ignored: auto mode");
             return Offer::Ignored;
         }
-        match self.state.intake.offer(d, now_s) {
+        match self.state.intake.offer(d, now_s, self.cfg.levers) {
             Ok(accepted) => {
                 self.state.counters.alpha_accepted += 1;
                 let due_s = self
@@ -269,6 +271,8 @@ impl ControllerCore {
                     latency_s: None,
                     inference_s: d.latency_s,
                     status: format!("rejected:{}", cause_name(&err)),
+                    lever: d.tool().map(|t| t.lever().as_str().to_owned()),
+                    value: None,
                 })
             }
         }
@@ -313,10 +317,12 @@ impl ControllerCore {
         self.state.expected.remove(&window);
     }
 
-    /// The first half of a period: due decisions, then guard, act or cool down.
+    /// The first half of a period: due decisions and the schedules, then guard, act or cool
+    /// down.
     pub fn begin_period(&mut self, input: &PeriodStart<'_>) -> Begin {
         let now_s = input.now_s;
-        let applied = self.apply_due_decisions(now_s);
+        let mut applied = self.apply_due_decisions(now_s);
+        applied.extend(self.apply_schedules(now_s));
         let peak = peak_c(input.temps_c);
         let guard = self
             .cfg
@@ -343,27 +349,51 @@ impl ControllerCore {
         }
     }
 
-    /// Applies the decisions due at `now_s` to the learner's α, in order; their record rows.
+    /// The value of `lever` in force now.
+    pub fn lever_value(&self, lever: Lever) -> f64 {
+        let configured = match lever {
+            Lever::Alpha => return self.sac.alpha(),
+            Lever::CostTarget => self.cfg.learner.cfg.cost_target,
+            Lever::UtilisationWeight => self.cfg.reward.utilisation_weight,
+            Lever::SafetyWeight => self.cfg.reward.safety_weight,
+        };
+        self.state.levers.get(lever).unwrap_or(configured)
+    }
+
+    /// Applies the decisions due at `now_s` to their levers, in order; their record rows.
     fn apply_due_decisions(&mut self, now_s: f64) -> Vec<AlphaRow> {
         let mut applied = Vec::new();
         for p in self.state.pending.take_due(now_s) {
-            let alpha = match (p.tool, p.alpha) {
-                (AlphaTool::Reset, _) => Some(self.cfg.sac.reset_alpha),
-                (_, a) => a,
+            let lever = p.tool.lever();
+            let alpha = match (lever, p.tool.action()) {
+                (Lever::Alpha, ToolAction::Reset) => Some(self.cfg.sac.reset_alpha),
+                (Lever::Alpha, ToolAction::Set) => p.value,
+                (_, ToolAction::Keep) => None,
+                (_, ToolAction::Reset) => {
+                    self.state.levers.set(lever, None);
+                    None
+                }
+                (_, ToolAction::Set) => {
+                    self.state.levers.set(lever, p.value);
+                    None
+                }
             };
             match (alpha, self.cfg.alpha) {
                 (Some(a), AlphaSemantics::Tune) => self.sac.write_alpha(a),
                 (Some(a), _) => self.sac.set_alpha(a),
                 (None, _) => {}
             }
+            let value = self.lever_value(lever);
             info!(
                 window = p.window,
                 tool = p.tool.name(),
+                lever = lever.as_str(),
+                value,
                 alpha = self.sac.alpha(),
                 asked_at_s = p.asked_at_s,
                 applied_at_s = now_s,
                 latency_s = p.inference_s,
-                "alpha applied"
+                "decision applied"
             );
             applied.push(AlphaRow {
                 window: p.window,
@@ -374,9 +404,50 @@ impl ControllerCore {
                 latency_s: Some(now_s - p.asked_at_s),
                 inference_s: p.inference_s,
                 status: "applied".to_owned(),
+                lever: Some(lever.as_str().to_owned()),
+                value: Some(value),
             });
         }
         applied
+    }
+
+    /// Moves the scheduled levers whose schedule's value at `now_s` differs from the value in
+    /// force (α fixed there, automatic tuning off, as `fixed:A` does); a record row for each
+    /// move, with tool `schedule` and no window.
+    fn apply_schedules(&mut self, now_s: f64) -> Vec<AlphaRow> {
+        if self.cfg.schedules.is_empty() {
+            return Vec::new();
+        }
+        let moves = self
+            .state
+            .levers
+            .scheduled(&self.cfg.schedules, now_s, |l| self.lever_value(l));
+        moves
+            .into_iter()
+            .map(|(lever, v)| {
+                match lever {
+                    Lever::Alpha => self.sac.fix_alpha(v),
+                    _ => self.state.levers.set(lever, Some(v)),
+                }
+                let value = self.lever_value(lever);
+                info!(
+                    lever = lever.as_str(),
+                    value, now_s, "schedule moved a lever"
+                );
+                AlphaRow {
+                    window: 0,
+                    asked_at_s: now_s,
+                    applied_at_s: Some(now_s),
+                    tool: "schedule".to_owned(),
+                    alpha: Some(self.sac.alpha()),
+                    latency_s: Some(0.0),
+                    inference_s: 0.0,
+                    status: "applied".to_owned(),
+                    lever: Some(lever.as_str().to_owned()),
+                    value: Some(value),
+                }
+            })
+            .collect()
     }
 
     /// In an episode, under the guard: observes, then acts (uniformly at random during the
@@ -459,12 +530,15 @@ impl ControllerCore {
         let limit_c = self.shape.limit_c;
         let n_opps = self.shape.opp_table_khz.len();
         let st = &mut self.state;
-        let reward = self
-            .cfg
-            .reward
-            .reward(new_peak, limit_c, util, self.cfg.episode.violation);
+        let reward = st.levers.reward(&self.cfg.reward).reward(
+            new_peak,
+            limit_c,
+            util,
+            self.cfg.episode.violation,
+        );
         let learned = learner::learned_reward(
             &self.cfg.learner,
+            st.levers.cost_target,
             &mut st.variant,
             reward,
             new_peak,
@@ -511,6 +585,8 @@ impl ControllerCore {
         st.metrics.record_episode(s);
         if s.violated {
             st.counters.violations += 1;
+            st.levers
+                .note_violation(s.end_time_s, levers::memory_s(&self.cfg.schedules));
         }
         let alpha = self.sac.alpha();
         let row = episode_row(s, alpha, st.episode_reward);

@@ -7,7 +7,7 @@ use crate::checkpoint::{self, Loaded, Snapshot};
 use crate::control::{AlphaSemantics, AlphaTiming, LatencyModel};
 use crate::plant::{ActionMap, EpisodeConfig, Plant, RewardConfig, Scenario, SimConfig, SimPlant};
 use crate::sac::SacConfig;
-use ipc_types::MAX_SENSORS;
+use ipc_types::{LeverSet, LeverTool, MAX_SENSORS};
 
 fn config(mode: AlphaMode, speed_factor: f64) -> CoreConfig {
     CoreConfig {
@@ -32,6 +32,8 @@ fn config(mode: AlphaMode, speed_factor: f64) -> CoreConfig {
         },
         speed_factor,
         alpha: AlphaSemantics::Freeze,
+        levers: ipc_types::LeverSet::ALL,
+        schedules: Vec::new(),
         learner: Default::default(),
     }
 }
@@ -169,7 +171,7 @@ fn the_core_never_asks_to_wait_in_real_time_and_only_for_closed_windows_at_full_
                 asked.contains(&0),
                 "window 0 closed at 60 s with summaries: {asked:?}"
             );
-            let d = AlphaDecision::new(AlphaTool::Moderate, 0.3, 0, 60.0);
+            let d = LeverDecision::new(LeverTool::Moderate, 0.3, 0, 60.0);
             assert!(matches!(core.offer(&d, p.mission_time_s()), Offer::Queued));
             assert!(core.is_answered(0));
             assert!(!core.windows_to_await(p.mission_time_s()).contains(&0));
@@ -205,7 +207,7 @@ fn telemetry_during_the_decision_wait_carries_the_real_counters() {
         core.telemetry(&end, 2.5);
     }
     core.count_deadline_overrun();
-    let bad = AlphaDecision::new(AlphaTool::Increase, 5.0, 0, 1.0);
+    let bad = LeverDecision::new(LeverTool::Increase, 5.0, 0, 1.0);
     assert!(matches!(core.offer(&bad, 3.0), Offer::Rejected(_)));
     let t = core.waiting_telemetry();
     assert_eq!(t.step, 3);
@@ -320,12 +322,12 @@ fn one_decision_from_the_future_does_not_lock_the_real_ones_out() {
         period(&mut core, &mut p, &mut temps);
     }
     let now = p.mission_time_s();
-    let rogue = AlphaDecision::new(AlphaTool::Increase, 0.5, 1_000_000_000, now);
+    let rogue = LeverDecision::new(LeverTool::Increase, 0.5, 1_000_000_000, now);
     let Offer::Rejected(row) = core.offer(&rogue, now) else {
         panic!("a decision for window 10⁹ at {now} s was taken");
     };
     assert_eq!(row.status, "rejected:future_window");
-    let real = AlphaDecision::new(AlphaTool::Increase, 0.5, 0, 60.0);
+    let real = LeverDecision::new(LeverTool::Increase, 0.5, 0, 60.0);
     assert!(matches!(core.offer(&real, now), Offer::Queued));
     // Due 5 s after it was asked (fixed latency): applied at the next period.
     let begin = core.begin_period(&PeriodStart {
@@ -352,7 +354,7 @@ fn alpha_after_a_decision(semantics: AlphaSemantics) -> (f64, f64) {
         period(&mut core, &mut p, &mut temps);
     }
     let now = p.mission_time_s();
-    let d = AlphaDecision::new(AlphaTool::Increase, 0.5, 0, 60.0);
+    let d = LeverDecision::new(LeverTool::Increase, 0.5, 0, 60.0);
     assert!(matches!(core.offer(&d, now), Offer::Queued));
     period(&mut core, &mut p, &mut temps);
     let applied = core.sac().alpha();
@@ -541,4 +543,173 @@ fn residual_pid_with_a_zero_bound_is_the_pid_step_for_step() {
     }
     assert!(applied > 300, "{applied} steps acted");
     assert!(seen.len() > 1, "the PID regulated: settings {seen:?}");
+}
+
+/// Runs `core` on `p` until mission time `until_s`; the rows of the decisions and schedule
+/// moves applied on the way.
+fn run_until(
+    core: &mut ControllerCore,
+    p: &mut SimPlant,
+    temps: &mut Vec<f64>,
+    until_s: f64,
+) -> Vec<AlphaRow> {
+    let mut rows = Vec::new();
+    while p.mission_time_s() < until_s {
+        let now_s = p.mission_time_s();
+        let begin = core.begin_period(&PeriodStart {
+            now_s,
+            temps_c: temps,
+            settings: p.settings(),
+        });
+        rows.extend(begin.applied);
+        match &begin.actuation {
+            Actuation::Safe => p.enter_safe_state().unwrap(),
+            Actuation::Apply(s) => p.apply(s).unwrap(),
+        }
+        p.step().unwrap();
+        *temps = p.read_sensors_c().unwrap();
+        core.end_period(&PeriodEnd {
+            time_s: p.mission_time_s(),
+            temps_c: temps,
+            settings: p.settings(),
+        });
+    }
+    rows
+}
+
+#[test]
+fn each_levers_decision_is_applied_at_its_time_and_a_reset_restores_the_configured_value() {
+    let mut p = plant();
+    let mut cfg = config(AlphaMode::Supervised, f64::INFINITY);
+    cfg.learner.kind = Learner::SacLagrangian;
+    let mut core = ControllerCore::new(cfg, PlantShape::of(&p));
+    let mut temps = p.read_sensors_c().unwrap();
+    run_until(&mut core, &mut p, &mut temps, 61.0);
+    let moves = [
+        (LeverTool::RaiseSafetyWeight, 0.6, Lever::SafetyWeight),
+        (
+            LeverTool::LowerUtilisationWeight,
+            0.5,
+            Lever::UtilisationWeight,
+        ),
+        (LeverTool::RaiseCostTarget, 0.05, Lever::CostTarget),
+    ];
+    for (window, (tool, value, lever)) in moves.into_iter().enumerate() {
+        let now = p.mission_time_s();
+        let d = LeverDecision::new(tool, value, window as u64, now);
+        assert!(matches!(core.offer(&d, now), Offer::Queued), "{tool}");
+        assert_ne!(
+            core.lever_value(lever),
+            value,
+            "{tool} not before its latency"
+        );
+        let rows = run_until(&mut core, &mut p, &mut temps, now + 5.5);
+        assert_eq!(
+            core.lever_value(lever),
+            value,
+            "{tool} after its 5 s latency"
+        );
+        assert_eq!(rows.len(), 1);
+        assert_eq!(
+            (rows[0].lever.as_deref(), rows[0].value),
+            (Some(lever.as_str()), Some(value))
+        );
+        run_until(&mut core, &mut p, &mut temps, 61.0 * (window as f64 + 2.0));
+    }
+    // The reward SAC learns from uses the moved weights: 0.1 survival + 0.5·U + 0.6·S.
+    let r = core.state().levers.reward(&RewardConfig::default());
+    assert_eq!((r.utilisation_weight, r.safety_weight), (0.5, 0.6));
+    let now = p.mission_time_s();
+    let reset = LeverDecision::new(LeverTool::ResetSafetyWeight, 0.0, 3, now);
+    assert!(matches!(core.offer(&reset, now), Offer::Queued));
+    run_until(&mut core, &mut p, &mut temps, now + 5.5);
+    assert_eq!(
+        core.lever_value(Lever::SafetyWeight),
+        RewardConfig::default().safety_weight
+    );
+    assert_eq!(
+        core.lever_value(Lever::UtilisationWeight),
+        0.5,
+        "the other levers stay"
+    );
+}
+
+#[test]
+fn a_lever_the_controller_keeps_closed_or_a_value_out_of_bounds_is_refused_and_changes_nothing() {
+    let p = plant();
+    let mut cfg = config(AlphaMode::Supervised, f64::INFINITY);
+    cfg.levers = LeverSet::ALPHA;
+    let mut core = ControllerCore::new(cfg, PlantShape::of(&p));
+    let d = LeverDecision::new(LeverTool::RaiseSafetyWeight, 0.6, 0, 0.0);
+    let Offer::Rejected(row) = core.offer(&d, 0.0) else {
+        panic!("a closed lever was queued");
+    };
+    assert_eq!(row.status, "rejected:lever_unavailable");
+    assert_eq!(row.lever.as_deref(), Some("safety-weight"));
+    let mut cfg = config(AlphaMode::Supervised, f64::INFINITY);
+    cfg.levers = LeverSet::ALL;
+    let mut core = ControllerCore::new(cfg, PlantShape::of(&p));
+    for (tool, value) in [
+        (LeverTool::RaiseSafetyWeight, 1.5),
+        (LeverTool::LowerUtilisationWeight, 0.1),
+        (LeverTool::RaiseUtilisationWeight, 0.9),
+    ] {
+        let d = LeverDecision::new(tool, value, 0, 0.0);
+        assert!(
+            matches!(core.offer(&d, 0.0), Offer::Rejected(_)),
+            "{tool} {value}"
+        );
+    }
+    assert_eq!(core.state().levers, LeverState::default());
+    assert_eq!(core.state().counters.alpha_rejected, 3);
+}
+
+#[test]
+fn schedules_move_their_levers_at_the_mission_times_they_name() {
+    let mut p = plant();
+    let mut cfg = config(AlphaMode::Auto, f64::INFINITY);
+    cfg.schedules = vec![
+        toml::from_str("lever = 'alpha'\npiecewise = { at_h = [0, 0.05], values = [0.3, 0.07] }")
+            .unwrap(),
+        toml::from_str(
+            "lever = 'safety-weight'\norbit = { period_min = 2, phase_min = [0, 1], values = [0.2, 0.8] }",
+        )
+        .unwrap(),
+    ];
+    let mut core = ControllerCore::new(cfg, PlantShape::of(&p));
+    let mut temps = p.read_sensors_c().unwrap();
+    let first = run_until(&mut core, &mut p, &mut temps, 1.0);
+    assert_eq!(
+        first.len(),
+        1,
+        "only α differs from its schedule at first: {first:?}"
+    );
+    assert!(
+        (core.sac().alpha() - 0.3).abs() < 1e-6,
+        "α {}",
+        core.sac().alpha()
+    );
+    assert_eq!(first[0].tool, "schedule");
+    run_until(&mut core, &mut p, &mut temps, 60.0);
+    assert_eq!(core.lever_value(Lever::SafetyWeight), 0.2);
+    run_until(&mut core, &mut p, &mut temps, 61.0);
+    assert_eq!(
+        core.lever_value(Lever::SafetyWeight),
+        0.8,
+        "second minute of the 2-min orbit"
+    );
+    run_until(&mut core, &mut p, &mut temps, 121.0);
+    assert_eq!(core.lever_value(Lever::SafetyWeight), 0.2, "the next orbit");
+    let later = run_until(&mut core, &mut p, &mut temps, 181.0);
+    assert!(
+        (core.sac().alpha() - 0.07).abs() < 1e-6,
+        "α after 3 min: {}",
+        core.sac().alpha()
+    );
+    assert!(later.iter().any(|r| r.lever.as_deref() == Some("alpha")));
+    // Automatic tuning is off under a schedule: α stays while SAC updates.
+    let updates = core.sac().updates();
+    run_until(&mut core, &mut p, &mut temps, 300.0);
+    assert!(core.sac().updates() > updates);
+    assert!((core.sac().alpha() - 0.07).abs() < 1e-6);
 }

@@ -10,6 +10,7 @@ use crate::alpha_intake::AlphaIntake;
 use crate::checkpoint::CountersState;
 use crate::control::config::{AlphaSemantics, AlphaTiming};
 use crate::control::learner::{LearnerSetup, LearnerVariantState};
+use crate::control::levers::LeverState;
 use crate::control::pending::PendingQueue;
 use crate::control::record::{AlphaRow, EpisodeRow};
 use crate::plant::{
@@ -68,6 +69,11 @@ pub struct CoreConfig {
     pub alpha: AlphaSemantics,
     /// The learner (plain SAC by default) and its settings.
     pub learner: LearnerSetup,
+    /// The levers a supervisor may move (α always; the target cost rate only with
+    /// `sac-lagrangian`).
+    pub levers: ipc_types::LeverSet,
+    /// The levers moved by schedule (`[[procedure.schedule]]`, checked; auto mode only).
+    pub schedules: Vec<child_args::LeverSchedule>,
 }
 
 /// Everything that changes from one period to the next, besides the learner's tensors. It is
@@ -108,6 +114,11 @@ pub struct CoreState {
     /// heads written before it existed still load ([`crate::checkpoint`]).
     #[serde(skip)]
     pub variant: LearnerVariantState,
+    /// The levers other than α as moved (and the violations schedules read). Not in this
+    /// serialised form either: stored after the learner options' state, only when not the
+    /// default.
+    #[serde(skip)]
+    pub levers: LeverState,
 }
 
 impl CoreState {
@@ -129,6 +140,7 @@ impl CoreState {
             worst_period_ms,
             rng,
             variant,
+            levers,
         } = self;
         CoreState {
             step: *step,
@@ -145,6 +157,7 @@ impl CoreState {
             worst_period_ms: *worst_period_ms,
             rng: rng.clone(),
             variant: variant.clone(),
+            levers: levers.clone(),
         }
     }
 }

@@ -407,3 +407,84 @@ fn text_logs_into_a_pipe_have_no_colour_codes() {
         );
     }
 }
+
+/// A lever beyond α through the real processes: the mock supervisor moves the reward's safety
+/// weight; the controller refuses a value out of bounds and a lever it keeps closed (the target
+/// cost rate without `sac-lagrangian`), applies the move in bounds, and records each in
+/// `alpha.csv` with its lever.
+#[test]
+fn a_supervisor_moves_the_safety_weight_and_the_controller_checks_each_move() {
+    let dir = tempfile::tempdir().unwrap();
+    let prefix = unique_prefix("lever");
+    let record = dir.path().join("record");
+    let mut sup = Proc::start(
+        "llm-supervisor",
+        &[
+            "--prefix",
+            &prefix,
+            "--backend",
+            "mock",
+            "--lever",
+            "safety-weight",
+            "--window-min",
+            "5",
+            "--mock-script",
+            "raise_safety_weight:1.5,raise_cost_target:0.05,raise_safety_weight:0.7",
+        ],
+        dir.path(),
+    );
+    sup.wait_for("supervisor started", 1, PATIENCE);
+    let mut ctl = Proc::start(
+        "rl-controller",
+        &[
+            "--prefix",
+            &prefix,
+            "--plant",
+            "sim",
+            "--scenario",
+            "ground",
+            "--mode",
+            "supervised",
+            "--speed",
+            "max",
+            "--hours",
+            "0.7",
+            "--seed",
+            "3",
+            "--latency",
+            "fixed:30",
+            "--window-min",
+            "5",
+            "--record",
+            record.to_str().unwrap(),
+        ],
+        dir.path(),
+    );
+    assert!(ctl.wait_exit(PATIENCE).success(), "{}", ctl.log_text());
+    sup.stop();
+    let causes: Vec<String> = ctl
+        .events("alpha rejected")
+        .iter()
+        .map(|r| r["cause"].as_str().unwrap_or("?").to_owned())
+        .collect();
+    assert_eq!(
+        &causes[..2],
+        ["out_of_bounds", "lever_unavailable"],
+        "{}",
+        ctl.log_text()
+    );
+    let applied = ctl.events("lever applied");
+    assert!(!applied.is_empty(), "{}", ctl.log_text());
+    assert_eq!(applied[0]["lever"], "safety-weight");
+    assert_eq!(applied[0]["value"].as_f64(), Some(0.7));
+    assert!(ctl.events("alpha applied").is_empty(), "α was not moved");
+    let alpha_csv = std::fs::read_to_string(record.join("alpha.csv")).unwrap();
+    let rows: Vec<&str> = alpha_csv.lines().collect();
+    assert!(
+        rows[0].ends_with(",lever,value")
+            && rows[1].contains("rejected:out_of_bounds,safety-weight,")
+            && rows[2].contains("rejected:lever_unavailable,cost-target,")
+            && rows[3].contains(",applied,safety-weight,0.7"),
+        "{alpha_csv}"
+    );
+}

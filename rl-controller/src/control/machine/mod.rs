@@ -384,17 +384,33 @@ impl ControllerCore {
                 (None, _) => {}
             }
             let value = self.lever_value(lever);
-            info!(
-                window = p.window,
-                tool = p.tool.name(),
-                lever = lever.as_str(),
-                value,
-                alpha = self.sac.alpha(),
-                asked_at_s = p.asked_at_s,
-                applied_at_s = now_s,
-                latency_s = p.inference_s,
-                "decision applied"
-            );
+            let alpha = self.sac.alpha();
+            let (window, tool, asked_at_s) = (p.window, p.tool.name(), p.asked_at_s);
+            let latency_s = p.inference_s;
+            // α's message is the one the paper's supervisor has always had.
+            if lever == Lever::Alpha {
+                info!(
+                    window,
+                    tool,
+                    alpha,
+                    asked_at_s,
+                    applied_at_s = now_s,
+                    latency_s,
+                    "alpha applied"
+                );
+            } else {
+                info!(
+                    window,
+                    tool,
+                    lever = lever.as_str(),
+                    value,
+                    alpha,
+                    asked_at_s,
+                    applied_at_s = now_s,
+                    latency_s,
+                    "lever applied"
+                );
+            }
             applied.push(AlphaRow {
                 window: p.window,
                 asked_at_s: p.asked_at_s,

@@ -18,7 +18,7 @@ use tracing::info;
 
 use crate::collect;
 use crate::exec;
-use crate::spec::{Arm, ExpScenario, Plan, PlantProcedure, RunSpec, SupervisorKind};
+use crate::spec::{Arm, ExpScenario, Plan, PlantProcedure, RunSpec};
 
 /// `astrea calibrate` arguments.
 #[derive(Debug, Clone, clap::Args)]
@@ -186,21 +186,14 @@ pub fn score(rows: &[&CalRow], formula: Formula) -> Option<f64> {
 }
 
 fn plan_for(c: &Candidate, scenario: ExpScenario, seed: u64, hours: f64) -> Plan {
-    Plan {
-        kernels: child_args::Kernels::Portable,
-        learner: child_args::Learner::Sac,
+    crate::spec::baseline_plan(
         scenario,
+        child_args::Kernels::Portable,
+        child_args::Learner::Sac,
         hours,
-        repetitions: 1,
-        supervisor: SupervisorKind::Rules,
-        model: None,
-        latency: child_args::LatencyModel::Paper,
-        window_min: scenario.default_window_min(),
-        speed: child_args::Speed::Max,
         seed,
-        alpha_semantics: None,
-        procedure: c.procedure,
-    }
+        c.procedure,
+    )
 }
 
 /// Runs the calibration; see `astrea calibrate --help`.

@@ -46,6 +46,9 @@ pub enum Command {
     /// dose.md and a figure of each metric against α. Resumable with the same --out. Exit
     /// codes as `experiment`.
     DoseResponse(crate::dose::DoseArgs),
+    /// The levers' headroom map: each registered setting (levers moved by schedule, no
+    /// supervisor) against the default, paired by seed, per plant and learner (a TOML spec).
+    Headroom(crate::headroom::HeadroomArgs),
     /// The learners against each other and against the non-learning controllers, no
     /// supervisor: per plant × learner × seed a controller-alone run (the experiments' baseline
     /// arm, reused by its key), PID, bang-bang and the oracles in-process; each paired by seed
@@ -107,6 +110,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Experiment(args) => experiment::run(&args),
         Command::Calibrate(args) => crate::calibrate::run(&args),
         Command::DoseResponse(args) => crate::dose::run(&args),
+        Command::Headroom(args) => crate::headroom::run(&args),
         Command::Learners(args) => crate::learners::run(&args),
         Command::Sweep(cmd) => crate::sweep::run(&cmd),
         Command::Compare(args) => crate::compare::run(&args),

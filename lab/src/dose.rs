@@ -20,7 +20,7 @@ use crate::experiment::ProcedureArgs;
 use crate::figures::{self, Curve};
 use crate::paired;
 use crate::paired_table::{Pair, PairedRow, mean_ci_cell, p_holm, paired_stats, plain};
-use crate::spec::{Arm, ExpScenario, Plan, RunSpec, SupervisorKind, fmt_num};
+use crate::spec::{ExpScenario, RunSpec, fmt_num};
 
 /// `astrea dose-response` arguments.
 #[derive(Debug, Clone, clap::Args)]
@@ -105,26 +105,15 @@ fn spec_for(
     alpha: Option<f64>,
     store: &Path,
 ) -> anyhow::Result<RunSpec> {
-    let plan = Plan {
-        kernels: child_args::Kernels::Portable,
-        learner: child_args::Learner::Sac,
-        scenario: plant,
-        hours: a.hours,
-        repetitions: 1,
-        supervisor: SupervisorKind::Rules,
-        model: None,
-        latency: child_args::LatencyModel::Paper,
-        window_min: plant.default_window_min(),
-        speed: child_args::Speed::Max,
+    let mut s = crate::spec::baseline_run(
+        plant,
+        child_args::Kernels::Portable,
+        child_args::Learner::Sac,
+        a.hours,
         seed,
-        alpha_semantics: None,
-        procedure: a.procedure.resolve()?,
-    };
-    let mut s = plan
-        .runs(store)
-        .into_iter()
-        .find(|s| s.key.arm == Arm::Baseline)
-        .context("a plan has a baseline run")?;
+        a.procedure.resolve()?,
+        store,
+    )?;
     if let Some(x) = alpha {
         s.key.alpha_semantics = Some(child_args::AlphaSemantics::Fixed(x));
         s.dir = store.join(s.key.dir_name());
@@ -323,57 +312,70 @@ pub fn render(
 /// One metric's table on one plant: automatic α's mean, then per fixed α its runs, mean and
 /// paired difference to automatic α (nothing where no run recorded the metric).
 fn metric_table(s: &mut String, rows: &[DoseRow], plant: &str, (metric, value): Metric) {
-    let auto: Vec<(u64, f64)> = rows
-        .iter()
-        .filter(|r| r.plant == plant && r.alpha.is_none())
-        .filter_map(|r| Some((r.seed, value(r)?)))
-        .collect();
+    let of = |alpha: Option<f64>| -> Vec<(u64, f64)> {
+        rows.iter()
+            .filter(|r| r.plant == plant && r.alpha == alpha)
+            .filter_map(|r| Some((r.seed, value(r)?)))
+            .collect()
+    };
+    let auto = of(None);
     if auto.is_empty() && rows.iter().all(|r| value(r).is_none()) {
         return;
     }
-    let list = alphas(rows, plant);
-    let names: Vec<String> = list.iter().map(|&x| fmt_num(x)).collect();
-    let paired_rows: Vec<PairedRow<'_>> = list
+    let arms: Vec<(String, Vec<(u64, f64)>)> = alphas(rows, plant)
+        .into_iter()
+        .map(|x| (fmt_num(x), of(Some(x))))
+        .collect();
+    against_base_table(
+        s,
+        metric,
+        ("Automatic α", "α", "fixed − automatic"),
+        &auto,
+        &arms,
+    );
+}
+
+/// One metric's table of settings against a base, paired by seed: the base's mean, then per
+/// setting its runs, mean and paired difference to the base run of the same seed. `labels`:
+/// the base's name, the settings' column and the difference's column.
+pub fn against_base_table(
+    s: &mut String,
+    metric: &str,
+    (base_name, column, difference): (&str, &str, &str),
+    base: &[(u64, f64)],
+    arms: &[(String, Vec<(u64, f64)>)],
+) {
+    let paired_rows: Vec<PairedRow<'_>> = arms
         .iter()
-        .zip(&names)
-        .map(|(&x, name)| PairedRow {
+        .map(|(name, xs)| PairedRow {
             metric,
             duration: name,
-            pairs: rows
+            pairs: xs
                 .iter()
-                .filter(|r| r.plant == plant && r.alpha == Some(x))
-                .filter_map(|r| {
-                    let base = auto.iter().find(|(seed, _)| *seed == r.seed)?.1;
-                    Some(Pair {
-                        seed: r.seed,
-                        a: value(r)?,
-                        b: base,
-                    })
+                .filter_map(|&(seed, a)| {
+                    let b = base.iter().find(|(s, _)| *s == seed)?.1;
+                    Some(Pair { seed, a, b })
                 })
                 .collect(),
             paper: None,
         })
         .collect();
     let stats = paired_stats(&paired_rows);
-    let auto_mean = mean_ci(&auto.iter().map(|x| x.1).collect::<Vec<_>>());
+    let base_mean = mean_ci(&base.iter().map(|x| x.1).collect::<Vec<_>>());
     let _ = writeln!(
         s,
-        "### {metric}\n\nAutomatic α: {}.\n\n\
-         | α | runs | mean | fixed − automatic [95 % CI] | SD | MDE (80 %) | r | paired t p (Holm) | reading |\n|---|---|---|---|---|---|---|---|---|",
-        auto_mean.map_or_else(|| "no run".to_owned(), |(m, _, _)| format!("{m:.2}"))
+        "### {metric}\n\n{base_name}: {}.\n\n\
+         | {column} | runs | mean | {difference} [95 % CI] | SD | MDE (80 %) | r | paired t p (Holm) | reading |\n|---|---|---|---|---|---|---|---|---|",
+        base_mean.map_or_else(|| "no run".to_owned(), |(m, _, _)| format!("{m:.2}"))
     );
-    for ((&x, name), st) in list.iter().zip(&names).zip(&stats) {
-        let xs: Vec<f64> = rows
-            .iter()
-            .filter(|r| r.plant == plant && r.alpha == Some(x))
-            .filter_map(value)
-            .collect();
+    for ((name, xs), st) in arms.iter().zip(&stats) {
+        let values: Vec<f64> = xs.iter().map(|x| x.1).collect();
         let diff = mean_ci_cell(st.mean, st.ci_lo, st.ci_hi);
         let _ = writeln!(
             s,
             "| {name} | {} | {:.2} | {diff} | {} | {} | {} | {} | {} |",
-            xs.len(),
-            MeanStd::of(&xs).mean,
+            values.len(),
+            MeanStd::of(&values).mean,
             plain(st.sd_diff),
             plain(st.mde),
             plain(st.arms_r),
@@ -387,6 +389,7 @@ fn metric_table(s: &mut String, rows: &[DoseRow], plant: &str, (metric, value): 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::spec::{Plan, SupervisorKind};
 
     fn row(plant: &str, alpha: Option<f64>, seed: u64, violations: u64) -> DoseRow {
         DoseRow {

@@ -521,12 +521,15 @@ fn spawn_controller(
     names: &ServiceNames,
     bin: &Path,
 ) -> anyhow::Result<ManagedChild> {
-    let procedure = (!spec.key.procedure.is_v1())
+    let procedure = (!spec.key.procedure.is_v1() || !spec.key.schedule.is_empty())
         .then(|| -> anyhow::Result<PathBuf> {
             std::fs::create_dir_all(&spec.dir)?;
             let path = spec.dir.join("procedure.toml");
-            std::fs::write(&path, spec::controller_toml(&spec.key.procedure))
-                .with_context(|| format!("cannot write {}", path.display()))?;
+            std::fs::write(
+                &path,
+                spec::controller_toml(&spec.key.procedure, &spec.key.schedule),
+            )
+            .with_context(|| format!("cannot write {}", path.display()))?;
             Ok(path)
         })
         .transpose()?;

@@ -24,6 +24,7 @@ pub mod exec;
 pub mod experiment;
 pub mod family;
 pub mod figures;
+pub mod headroom;
 pub mod learners;
 pub mod paired;
 pub mod paired_table;

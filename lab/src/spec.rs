@@ -160,6 +160,56 @@ pub struct RunKey {
     /// are other runs; absent on x86-64, so older keys stay the same.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub arch: Option<String>,
+    /// Baseline arm: levers moved by schedule (`[[procedure.schedule]]` of the controller's
+    /// config; the headroom map's settings); absent when none, so older keys stay the same.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub schedule: Vec<child_args::LeverSchedule>,
+}
+
+/// The baseline-arm run (the controller alone, automatic α) of these options: the key the
+/// experiments' baseline of the same plant, learner, hours, seed and procedure has, so that
+/// the dose-response, the learners and the headroom map share those runs with them.
+pub fn baseline_run(
+    scenario: ExpScenario,
+    kernels: Kernels,
+    learner: Learner,
+    hours: f64,
+    seed: u64,
+    procedure: PlantProcedure,
+    store: &Path,
+) -> anyhow::Result<RunSpec> {
+    baseline_plan(scenario, kernels, learner, hours, seed, procedure)
+        .runs(store)
+        .into_iter()
+        .find(|s| s.key.arm == Arm::Baseline)
+        .ok_or_else(|| anyhow::anyhow!("a plan has a baseline run"))
+}
+
+/// The one-repetition plan whose baseline arm is [`baseline_run`] (its agentic arm, the rules
+/// at the scenario's window, is never run by the commands that use it).
+pub fn baseline_plan(
+    scenario: ExpScenario,
+    kernels: Kernels,
+    learner: Learner,
+    hours: f64,
+    seed: u64,
+    procedure: PlantProcedure,
+) -> Plan {
+    Plan {
+        kernels,
+        learner,
+        scenario,
+        hours,
+        repetitions: 1,
+        supervisor: SupervisorKind::Rules,
+        model: None,
+        latency: child_args::LatencyModel::Paper,
+        window_min: scenario.default_window_min(),
+        speed: child_args::Speed::Max,
+        seed,
+        alpha_semantics: None,
+        procedure,
+    }
 }
 
 /// [`RunKey::arch`] for the architecture this binary was built for.
@@ -169,14 +219,24 @@ pub fn key_arch() -> Option<String> {
 
 pub use thermal_plant::PlantProcedure;
 
-/// The controller's `[procedure]` table for a run's plant options (the controller's keys are
-/// the same names).
-pub fn controller_toml(p: &PlantProcedure) -> String {
+/// The controller's `[procedure]` table for a run's plant options and schedules (the
+/// controller's keys are the same names).
+pub fn controller_toml(p: &PlantProcedure, schedule: &[child_args::LeverSchedule]) -> String {
+    #[derive(Serialize)]
+    struct Procedure<'a> {
+        #[serde(flatten)]
+        plant: &'a PlantProcedure,
+        #[serde(skip_serializing_if = "<[_]>::is_empty")]
+        schedule: &'a [child_args::LeverSchedule],
+    }
     #[derive(Serialize)]
     struct File<'a> {
-        procedure: &'a PlantProcedure,
+        procedure: Procedure<'a>,
     }
-    toml::to_string(&File { procedure: p }).unwrap_or_default()
+    toml::to_string(&File {
+        procedure: Procedure { plant: p, schedule },
+    })
+    .unwrap_or_default()
 }
 
 impl RunKey {
@@ -312,6 +372,7 @@ impl Plan {
                 kernels: (self.kernels != Kernels::Portable).then_some(self.kernels),
                 learner: (self.learner != Learner::Sac).then_some(self.learner),
                 arch: key_arch(),
+                schedule: Vec::new(),
             };
             let agentic = RunKey {
                 arm: Arm::Agentic,
@@ -453,7 +514,7 @@ mod tests {
         let board = q.runs(store);
         assert_ne!(v1[0].dir, board[0].dir);
         assert_ne!(v1[1].dir, board[1].dir);
-        let toml = controller_toml(&board[0].key.procedure);
+        let toml = controller_toml(&board[0].key.procedure, &[]);
         assert_eq!(toml, "[procedure]\nsensors = \"board\"\n");
         // The controller reads it: its [procedure] keys are the same names.
         let all = PlantProcedure {
@@ -464,7 +525,7 @@ mod tests {
             control_period_s: Some(2.0),
         };
         let back: std::collections::BTreeMap<String, PlantProcedure> =
-            toml::from_str(&controller_toml(&all)).unwrap();
+            toml::from_str(&controller_toml(&all, &[])).unwrap();
         assert_eq!(back["procedure"], all);
         // α semantics only the agentic arm: the baseline is shared.
         let mut r = p.clone();
@@ -473,6 +534,33 @@ mod tests {
         assert_eq!(v1[0].dir, tune[0].dir);
         assert_ne!(v1[1].dir, tune[1].dir);
         assert!(tune[1].dir.to_string_lossy().contains("-tune-"));
+    }
+
+    #[test]
+    fn a_schedule_makes_another_baseline_run_and_reaches_the_controllers_procedure_table() {
+        let store = Path::new("/store");
+        let p = plan(ExpScenario::Ground, SupervisorKind::Rules);
+        let plain = p.runs(store);
+        let mut key = plain[0].key.clone();
+        let s = child_args::LeverSchedule::constant(child_args::Lever::SafetyWeight, 0.6);
+        key.schedule = vec![s.clone()];
+        assert_ne!(key.dir_name(), plain[0].key.dir_name());
+        let json = serde_json::to_string(&plain[0].key).unwrap();
+        assert!(
+            !json.contains("schedule"),
+            "a key without one gained it: {json}"
+        );
+        let text = controller_toml(&PlantProcedure::default(), &key.schedule);
+        #[derive(serde::Deserialize)]
+        struct File {
+            procedure: Procedure,
+        }
+        #[derive(serde::Deserialize)]
+        struct Procedure {
+            schedule: Vec<child_args::LeverSchedule>,
+        }
+        let back: File = toml::from_str(&text).unwrap();
+        assert_eq!(back.procedure.schedule, [s], "{text}");
     }
 
     #[test]

@@ -109,6 +109,14 @@ pub enum Command {
         #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
         args: Vec<String>,
     },
+    /// The levers' headroom map without a supervisor (handed to `astrea-lab headroom`):
+    /// `astrea headroom docs/headroom/map-v1.toml`.
+    #[command(disable_help_flag = true)]
+    Headroom {
+        /// Arguments for `astrea-lab headroom`; try `astrea headroom --help`.
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<String>,
+    },
     /// The learners against each other, PID and the oracle, no supervisor (handed to
     /// `astrea-lab learners`): `astrea learners --plants ground,iss --seeds 0,1,2 --hours 24`.
     #[command(disable_help_flag = true)]
@@ -189,6 +197,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Report { args } => hand_over_to_lab("report", &args, cli.log_format),
         Command::Calibrate { args } => hand_over_to_lab("calibrate", &args, cli.log_format),
         Command::DoseResponse { args } => hand_over_to_lab("dose-response", &args, cli.log_format),
+        Command::Headroom { args } => hand_over_to_lab("headroom", &args, cli.log_format),
         Command::Learners { args } => hand_over_to_lab("learners", &args, cli.log_format),
         Command::Sweep { args } => hand_over_to_lab("sweep", &args, cli.log_format),
         Command::Compare { args } => hand_over_to_lab("compare", &args, cli.log_format),

@@ -156,6 +156,7 @@ fn astrea_hands_its_subcommands_over_with_their_own_help() {
         ("plant", "--policy"),
         ("calibrate", "--seeds"),
         ("dose-response", "--alphas"),
+        ("headroom", "--report-only"),
         ("learners", "--oracle-margins-sd"),
         ("sweep", "run-one"),
         ("compare", "<A>"),
@@ -457,4 +458,66 @@ fn ctrl_c_keeps_the_finished_runs_and_the_next_invocation_does_the_rest() {
     let stdout = String::from_utf8_lossy(&rest.stdout);
     assert!(stdout.contains("2 of 2 runs finished (1 now)"), "{stdout}");
     assert_eq!(results(&out)["finished"]["agentic"], 1);
+}
+
+/// `astrea headroom` on a tiny spec: every setting and the default run once per seed as real
+/// controllers, the setting's schedule reaches its controller, and the report pairs them.
+#[test]
+fn a_headroom_map_runs_each_setting_against_the_default_and_reports_the_pairs() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let spec = dir.path().join("map.toml");
+    std::fs::write(
+        &spec,
+        r#"
+name = "tiny"
+runs_dir = "runs"
+out = "out"
+plants = ["iss"]
+learners = ["sac"]
+seeds = [0, 1]
+hours = 0.1
+[[setting]]
+name = "safety 0.6"
+schedule = [{ lever = "safety-weight", piecewise = { at_h = [0], values = [0.6] } }]
+"#,
+    )
+    .unwrap();
+    let args = |extra: &[&str]| -> Vec<String> {
+        ["headroom", spec.to_str().unwrap(), "--log-format", "json"]
+            .iter()
+            .chain(extra)
+            .map(|s| (*s).to_owned())
+            .collect()
+    };
+    run_experiment(&args(&["--jobs", "2"]));
+    let rows = csv_rows(&dir.path().join("out/headroom.csv"));
+    assert_eq!(rows.len(), 4, "2 seeds × (default + 1 setting)");
+    let settings: Vec<&str> = rows.iter().map(|r| &r[2]).collect();
+    assert_eq!(settings, ["default", "safety 0.6", "default", "safety 0.6"]);
+    let md = std::fs::read_to_string(dir.path().join("out/headroom.md")).unwrap();
+    assert!(
+        md.contains("## iss, sac") && md.contains("| safety 0.6 | safety-weight |"),
+        "{md}"
+    );
+    // The setting's runs got their schedule; the default's did not.
+    let runs: Vec<_> = std::fs::read_dir(dir.path().join("runs"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    let scheduled: Vec<_> = runs
+        .iter()
+        .filter(|r| {
+            std::fs::read_to_string(r.join("procedure.toml"))
+                .is_ok_and(|t| t.contains("safety-weight"))
+        })
+        .collect();
+    assert_eq!(scheduled.len(), 2, "{runs:?}");
+    for r in &scheduled {
+        let log = std::fs::read_to_string(r.join("controller.log")).unwrap();
+        assert!(log.contains("schedule moved a lever"), "{log}");
+    }
+    // Rendered again from the finished runs, without running anything: the same rows.
+    run_experiment(&args(&["--report-only"]));
+    assert_eq!(csv_rows(&dir.path().join("out/headroom.csv")), rows);
 }

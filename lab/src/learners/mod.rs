@@ -27,7 +27,7 @@ use tracing::info;
 use crate::collect::{self, Provenance};
 use crate::exec;
 use crate::experiment::ProcedureArgs;
-use crate::spec::{Arm, ExpScenario, Plan, PlantProcedure, RunSpec, SupervisorKind};
+use crate::spec::{ExpScenario, PlantProcedure, RunSpec};
 
 /// `astrea learners` arguments.
 #[derive(Debug, Clone, clap::Args)]
@@ -208,25 +208,15 @@ pub fn spec_for(
         Scenario::Ground => ExpScenario::Ground,
         Scenario::Iss => ExpScenario::IssOrbital,
     };
-    let plan = Plan {
-        kernels: a.kernels,
-        learner,
+    crate::spec::baseline_run(
         scenario,
-        hours: a.hours,
-        repetitions: 1,
-        supervisor: SupervisorKind::Rules,
-        model: None,
-        latency: child_args::LatencyModel::Paper,
-        window_min: scenario.default_window_min(),
-        speed: child_args::Speed::Max,
+        a.kernels,
+        learner,
+        a.hours,
         seed,
-        alpha_semantics: None,
-        procedure: a.procedure.resolve()?,
-    };
-    plan.runs(store)
-        .into_iter()
-        .find(|s| s.key.arm == Arm::Baseline)
-        .context("a plan has a baseline run")
+        a.procedure.resolve()?,
+        store,
+    )
 }
 
 /// One learner run: its plant, its learner and its spec.
@@ -338,6 +328,7 @@ pub fn run(a: &LearnersArgs) -> anyhow::Result<ExitCode> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::spec::{Arm, SupervisorKind};
     use crate::experiment::ExperimentArgs;
     use thermal_plant::ViolationTest;
 

@@ -113,6 +113,18 @@ fn the_python_structures_have_the_rust_layouts() {
         align_of::<FixedStr<192>>(),
         &[("len", 0), ("bytes", 4)],
     );
+    // The schema version and every tool: its code and the range of the values it sends.
+    assert_eq!(py["schema_version"], ipc_types::SCHEMA_VERSION);
+    let tools = py["tools"].as_object().unwrap();
+    assert_eq!(tools.len(), ipc_types::LeverTool::ALL.len());
+    for tool in ipc_types::LeverTool::ALL {
+        let t = &tools[tool.name()];
+        assert_eq!(t["code"], tool.code(), "{tool}");
+        let range = tool
+            .value_range()
+            .map(|(lo, hi)| serde_json::json!([lo, hi]));
+        assert_eq!(t["range"], range.unwrap_or(Value::Null), "{tool}");
+    }
 }
 
 #[test]

@@ -38,9 +38,19 @@ pub struct SupervisorArgs {
 
     /// GGUF model file for the llama backend (any model with a chat template; SmolLM2 here,
     /// Qwen2.5 on the board). Default: SmolLM2-135M-Instruct in the models directory
-    /// (`$ASTREA_MODELS_DIR`, else `models/` of the installation).
+    /// (`$ASTREA_MODELS_DIR`, else `models/` of the installation). For the openai backend:
+    /// the model's name on the server.
     #[arg(long)]
     pub model: Option<PathBuf>,
+
+    /// The openai backend's server: the base URL its `/v1/chat/completions` is under
+    /// (`http://127.0.0.1:8080`; plain HTTP: a loopback or a trusted lab network).
+    #[arg(long)]
+    pub url: Option<String>,
+
+    /// The openai backend's limit on one request (connecting, sending, the answer), s.
+    #[arg(long, default_value_t = 120.0)]
+    pub timeout_s: f64,
 
     /// Directory where the llama backend keeps the system prompt's computed state, one entry
     /// per model, prompt version and thermal limit (`prefix-<key>.kv` and `.json`); a start
@@ -70,6 +80,8 @@ impl Default for SupervisorArgs {
             window_s: None,
             recover_within_s: None,
             model: None,
+            url: None,
+            timeout_s: 120.0,
             prompt_cache: None,
             threads: 1,
             seed: 0,
@@ -106,6 +118,10 @@ impl SupervisorArgs {
         if let Some(m) = &self.model {
             put("model", true, &m.display());
         }
+        if let Some(u) = &self.url {
+            put("url", true, u);
+        }
+        put("timeout-s", self.timeout_s != d.timeout_s, &self.timeout_s);
         if let Some(c) = &self.prompt_cache {
             put("prompt-cache", true, &c.display());
         }

@@ -224,6 +224,9 @@ choice! {
         Mock => "mock",
         /// A uniformly random tool and α: the content-free control.
         Random => "random",
+        /// Any OpenAI-compatible chat-completions server (`--url`, `--model NAME`), the answer
+        /// forced by a JSON schema.
+        Openai => "openai",
     }
 }
 

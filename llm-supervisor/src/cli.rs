@@ -14,6 +14,7 @@ use crate::backend::BackendError;
 use crate::backend::llama::{LlamaConfig, LlamaEngine};
 use crate::backend::llama_runtime::model_file_problem;
 use crate::backend::mock::{DEFAULT_SCRIPT, MockBackend};
+use crate::backend::openai::{OpenAiBackend, OpenAiConfig};
 use crate::backend::random::RandomBackend;
 use crate::backend::rules::RulesBackend;
 use crate::eval::{self, EvalConfig};
@@ -307,6 +308,16 @@ fn mock_backend(cli: &Cli) -> anyhow::Result<MockBackend> {
 /// For the llama backend, the model file's presence and GGUF header (unavailable otherwise)
 /// and the prompts (a usage error otherwise); nothing is loaded.
 fn check_llama(cli: &Cli) -> anyhow::Result<()> {
+    if cli.run.backend == BackendKind::Openai {
+        if cli.run.lever != child_args::Lever::Alpha {
+            return Err(exit::usage(format!(
+                "--lever {}: the prompts the server is asked with are α's; move {} with --backend rules, random or mock",
+                cli.run.lever, cli.run.lever
+            )));
+        }
+        openai_config(&cli.run)?;
+        PromptSet::new(cli.llama.prompt_version).usage()?;
+    }
     if cli.run.backend == BackendKind::Llama {
         if cli.run.lever != child_args::Lever::Alpha {
             return Err(exit::usage(format!(
@@ -320,6 +331,37 @@ fn check_llama(cli: &Cli) -> anyhow::Result<()> {
         PromptSet::new(cli.llama.prompt_version).usage()?;
     }
     Ok(())
+}
+
+/// The openai backend's settings: `--url` and `--model NAME` given, a positive timeout.
+fn openai_config(run: &SupervisorArgs) -> anyhow::Result<OpenAiConfig> {
+    let url = run.url.clone().ok_or_else(|| {
+        exit::usage("--backend openai needs --url http://HOST:PORT (the server's base URL)")
+    })?;
+    let model = run
+        .model
+        .as_ref()
+        .map(|m| m.display().to_string())
+        .ok_or_else(|| {
+            exit::usage("--backend openai needs --model NAME (the model's name on the server)")
+        })?;
+    if !(run.timeout_s.is_finite() && run.timeout_s > 0.0) {
+        return Err(exit::usage(format!(
+            "--timeout-s must be a positive number of seconds (got {})",
+            run.timeout_s
+        )));
+    }
+    if !url.starts_with("http://") {
+        return Err(exit::usage(format!(
+            "--url {url:?}: give the server's base URL as http://HOST:PORT (plain HTTP only)"
+        )));
+    }
+    Ok(OpenAiConfig {
+        url,
+        model,
+        timeout: Duration::from_secs_f64(run.timeout_s),
+        seed: run.seed,
+    })
 }
 
 /// Starts the worker thread that builds the chosen backend and then serves it.
@@ -350,6 +392,18 @@ fn start_worker(cli: &Cli, mock: MockBackend) -> Result<DecisionWorker, WorkerEr
                 Ok(())
             })
         }
+        BackendKind::Openai => {
+            let cfg = openai_config(&cli.run)
+                .map_err(|e| WorkerError::Init(BackendError::Failed(format!("{e:#}"))))?;
+            let version = cli.llama.prompt_version;
+            DecisionWorker::start(move |serve| {
+                let prompts =
+                    PromptSet::new(version).map_err(|e| BackendError::Failed(e.to_string()))?;
+                let mut backend = OpenAiBackend::new(cfg, prompts)?;
+                serve.run(&mut backend);
+                Ok(())
+            })
+        }
         BackendKind::Llama => {
             let cfg = cli.llama.config(&cli.run);
             let version = cli.llama.prompt_version;
@@ -375,6 +429,7 @@ fn backend_name(kind: BackendKind) -> &'static str {
         BackendKind::Rules => "rules",
         BackendKind::Llama => "llama",
         BackendKind::Random => "random",
+        BackendKind::Openai => "openai",
     }
 }
 

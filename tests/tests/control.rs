@@ -488,3 +488,127 @@ fn a_supervisor_moves_the_safety_weight_and_the_controller_checks_each_move() {
         "{alpha_csv}"
     );
 }
+
+/// What the fault server on the loopback does with each connection.
+#[derive(Clone, Copy, Debug)]
+enum ServerFault {
+    /// Nothing listens on the port: the connection is refused.
+    Refuses,
+    /// Accepts the connection and never answers.
+    Hangs,
+    /// Answers HTTP 200 with a body that is not JSON.
+    Malformed,
+}
+
+/// A fault server for `fault` on a free loopback port; its base URL. The listener (and every
+/// connection it accepted) lives as long as the returned guard.
+fn fault_server(fault: ServerFault) -> (String, std::thread::JoinHandle<()>) {
+    use std::io::{Read, Write};
+    let listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let url = format!("http://{}", listener.local_addr().unwrap());
+    if let ServerFault::Refuses = fault {
+        drop(listener);
+        return (url, std::thread::spawn(|| {}));
+    }
+    let handle = std::thread::spawn(move || {
+        let mut held = Vec::new();
+        for conn in listener.incoming().take(16) {
+            let Ok(mut c) = conn else { break };
+            let mut buf = [0u8; 65536];
+            let _ = c.read(&mut buf);
+            if let ServerFault::Malformed = fault {
+                let body = b"{\"choices\": [ this is not json";
+                let head = format!(
+                    "HTTP/1.1 200 OK\r\ncontent-type: application/json\r\ncontent-length: {}\r\nconnection: close\r\n\r\n",
+                    body.len()
+                );
+                let _ = c.write_all(head.as_bytes());
+                let _ = c.write_all(body);
+            }
+            held.push(c);
+        }
+    });
+    (url, handle)
+}
+
+/// The openai backend against a server that refuses, hangs or answers malformed JSON: each
+/// window is a failed decision with an error that says which, the supervisor keeps running, and
+/// the controller runs its mission to the end with no decision applied.
+#[test]
+fn the_openai_backend_survives_a_server_that_refuses_hangs_or_answers_garbage() {
+    for (fault, says) in [
+        (ServerFault::Refuses, "cannot reach"),
+        (ServerFault::Hangs, "within 1 s"),
+        (ServerFault::Malformed, "not a chat completion"),
+    ] {
+        let (url, _server) = fault_server(fault);
+        let dir = tempfile::tempdir().unwrap();
+        let prefix = unique_prefix("openai");
+        let mut sup = Proc::start(
+            "llm-supervisor",
+            &[
+                "--prefix",
+                &prefix,
+                "--backend",
+                "openai",
+                "--url",
+                &url,
+                "--model",
+                "smollm2",
+                "--timeout-s",
+                "1",
+                "--window-min",
+                "5",
+            ],
+            dir.path(),
+        );
+        sup.wait_for("supervisor started", 1, PATIENCE);
+        // At full speed the controller waits (bounded) for a closed window's decision: 2 s here.
+        let config = dir.path().join("controller.toml");
+        std::fs::write(&config, "[control]\nalpha_wait_max_s = 2.0\n").unwrap();
+        let mut ctl = Proc::start(
+            "rl-controller",
+            &[
+                "--config",
+                config.to_str().unwrap(),
+                "--prefix",
+                &prefix,
+                "--plant",
+                "sim",
+                "--scenario",
+                "ground",
+                "--mode",
+                "supervised",
+                "--speed",
+                "max",
+                "--hours",
+                "0.5",
+                "--seed",
+                "3",
+                "--latency",
+                "fixed:30",
+                "--window-min",
+                "5",
+            ],
+            dir.path(),
+        );
+        assert!(
+            ctl.wait_exit(PATIENCE).success(),
+            "{fault:?}: {}",
+            ctl.log_text()
+        );
+        let failed = sup.events("no decision for this window");
+        assert!(!failed.is_empty(), "{fault:?}: {}", sup.log_text());
+        for f in &failed {
+            let e = f["error"].as_str().unwrap_or_default();
+            assert!(e.contains(says), "{fault:?}: {e}");
+        }
+        assert!(ctl.events("alpha applied").is_empty(), "{fault:?}");
+        let stopped = sup.stop().unwrap();
+        assert!(
+            stopped.success(),
+            "{fault:?}: the supervisor ran on: {}",
+            sup.log_text()
+        );
+    }
+}

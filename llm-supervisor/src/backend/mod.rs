@@ -5,13 +5,16 @@
 //!   [`crate::llama_check`]);
 //! - [`rules`]: the system prompt's rules as code;
 //! - [`mock`]: scripted decisions, for CI and fault tests;
-//! - [`random`]: the content-free control (uniform tool, uniform α in its range, seeded).
+//! - [`random`]: the content-free control (uniform tool, uniform α in its range, seeded);
+//! - [`openai`]: any OpenAI-compatible chat-completions server, the answer forced by a JSON
+//!   schema and checked as the local model's.
 //!
 //! Backends run on the supervisor's worker thread ([`crate::worker`]), never in its main loop.
 
 pub mod llama;
 pub mod llama_runtime;
 pub mod mock;
+pub mod openai;
 pub mod prompt_cache;
 pub mod random;
 pub mod rules;

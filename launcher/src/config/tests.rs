@@ -149,7 +149,7 @@ fn each_typed_setting_refuses_an_unknown_value_with_the_key_and_the_allowed_valu
         (
             "[supervisor]\nbackend = \"gpt\"",
             "supervisor.backend = \"gpt\"",
-            "llama, rules, mock, random",
+            "llama, rules, mock, random, openai",
         ),
     ];
     for (text, key_value, allowed) in cases {

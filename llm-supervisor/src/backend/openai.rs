@@ -4,8 +4,9 @@
 //!
 //! One request per decision: `POST {url}/v1/chat/completions` with the same system and user
 //! prompts the llama backend renders (`prompts/v2` by default), seeded by `--seed XOR window`,
-//! temperature 0.7, and the answer forced by a JSON-schema response format
-//! (`{"justification": …, "name": one of the five tools, "arguments": {"alpha": …}}`). The
+//! temperature 0.7, and the answer forced by a JSON-schema response format in the form
+//! llama.cpp's servers read (`{"type": "json_object", "schema": …}`: `{"justification": …,
+//! "name": one of the five tools, "arguments": its own}`). The
 //! answer then goes through the same parser and range check as the llama backend's
 //! ([`crate::tool_call::parse_answer`]), so the server is advisory like the local model: a
 //! refused connection, a request that outlasts `--timeout-s`, an HTTP error or an answer that
@@ -108,24 +109,30 @@ impl OpenAiBackend {
         })
     }
 
-    /// The JSON schema the answer is forced into: a short justification and one of the
-    /// prompts' tools with its own arguments (α inside the tool's range, none for keep and
-    /// reset), one alternative per tool, built from the tool definitions the prompts show.
+    /// The JSON schema the answer is forced into: a short justification and one of the five
+    /// tools with its own arguments, one alternative per tool. α is an enum of the two-decimal
+    /// values inside the tool's range (none for keep and reset): the servers that turn a schema
+    /// into a grammar (llama.cpp's) enforce an enum but not a number's bounds, and the local
+    /// backend's grammar allows the same values.
     pub fn answer_schema(&self) -> serde_json::Value {
-        let calls: Vec<serde_json::Value> = self
-            .prompts
-            .tools()
-            .as_array()
-            .into_iter()
-            .flatten()
+        let calls: Vec<serde_json::Value> = ipc_types::LeverTool::ALPHA
+            .iter()
             .map(|t| {
-                let f = &t["function"];
+                let arguments = match t.value_range() {
+                    Some((lo, hi)) if lo < hi => json!({
+                        "type": "object",
+                        "properties": { "alpha": { "enum": two_decimals(lo, hi) } },
+                        "required": ["alpha"],
+                        "additionalProperties": false
+                    }),
+                    _ => json!({ "type": "object", "additionalProperties": false }),
+                };
                 json!({
                     "type": "object",
                     "properties": {
                         "justification": { "type": "string", "maxLength": 80 },
-                        "name": { "const": f["name"] },
-                        "arguments": f["parameters"]
+                        "name": { "const": t.name() },
+                        "arguments": arguments
                     },
                     "required": ["justification", "name", "arguments"],
                     "additionalProperties": false
@@ -150,10 +157,9 @@ impl OpenAiBackend {
             "temperature": TEMPERATURE,
             "max_tokens": MAX_TOKENS,
             "seed": seed,
-            "response_format": {
-                "type": "json_schema",
-                "json_schema": { "name": "tool_call", "strict": true, "schema": self.answer_schema() }
-            }
+            // The form llama.cpp's server and llama-cpp-python's read (the JSON object, its
+            // schema beside it; llama-cpp-python refuses OpenAI's `json_schema` type).
+            "response_format": { "type": "json_object", "schema": self.answer_schema() }
         }))
     }
 
@@ -195,6 +201,12 @@ impl OpenAiBackend {
             .ok_or_else(|| BackendError::Failed(format!("{url} answered no message")))?;
         Ok((content, c.usage))
     }
+}
+
+/// Every value with two decimals in `[lo, hi]` (ends included).
+fn two_decimals(lo: f64, hi: f64) -> Vec<f64> {
+    let (a, b) = ((lo * 100.0).round() as i64, (hi * 100.0).round() as i64);
+    (a..=b).map(|k| k as f64 / 100.0).collect()
 }
 
 /// The forced answer as the llama backend's text form (`justification` line, then the call),
@@ -303,10 +315,16 @@ mod tests {
             .collect();
         let want: Vec<&str> = LeverTool::ALPHA.iter().map(|t| t.name()).collect();
         assert_eq!(names, want);
-        let inc = &calls[0]["properties"]["arguments"]["properties"]["alpha"];
-        assert_eq!(
-            (inc["minimum"].as_f64(), inc["maximum"].as_f64()),
-            (Some(0.4), Some(0.8))
-        );
+        // α is the enum of the tool's two-decimal values, each one the parser accepts.
+        let inc = calls[0]["properties"]["arguments"]["properties"]["alpha"]["enum"].clone();
+        let inc: Vec<f64> = serde_json::from_value(inc).unwrap();
+        assert_eq!((inc.len(), inc[0], inc[40]), (41, 0.4, 0.8));
+        for a in inc {
+            let text =
+                format!("x\n{{\"name\":\"increase_exploration\",\"arguments\":{{\"alpha\":{a}}}}}");
+            assert!(parse_answer(&text, 0.3).is_ok(), "{text}");
+        }
+        let keep = &calls[3]["properties"]["arguments"];
+        assert!(keep.get("properties").is_none(), "keep takes no α: {keep}");
     }
 }

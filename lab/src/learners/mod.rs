@@ -328,8 +328,8 @@ pub fn run(a: &LearnersArgs) -> anyhow::Result<ExitCode> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::spec::{Arm, SupervisorKind};
     use crate::experiment::ExperimentArgs;
+    use crate::spec::{Arm, SupervisorKind};
     use thermal_plant::ViolationTest;
 
     fn args(hours: f64) -> LearnersArgs {

@@ -348,7 +348,9 @@ fn the_random_control_supervisor_is_reproducible_for_a_seed() {
         csv_rows(&out.join("alpha.csv"))
             .iter()
             .map(|r| {
-                assert_eq!(&r[r.len() - 1], "applied", "{r:?}");
+                // arm, rep, seed, then the controller's row: window, asked_at_s, applied_at_s,
+                // tool, alpha, latency_s, inference_s, status, lever, value.
+                assert_eq!((&r[10], &r[11]), ("applied", "alpha"), "{r:?}");
                 // seed, window, asked_at_s, tool, alpha (the wall-clock columns left out).
                 [2usize, 3, 4, 6, 7].map(|i| r[i].to_owned()).to_vec()
             })

@@ -68,7 +68,7 @@ impl LeverState {
     }
 
     /// Each schedule's value at `now_s` with what it reads: `(lever, value)` for the schedules
-    /// whose lever's value differs from `current(lever)`.
+    /// whose lever's value differs from `current(lever)` by more than rounding.
     pub fn scheduled(
         &self,
         schedules: &[LeverSchedule],
@@ -78,7 +78,8 @@ impl LeverState {
         schedules
             .iter()
             .map(|s| (s.lever, s.value_at(now_s, &self.violations_s)))
-            .filter(|(lever, v)| current(*lever) != *v)
+            // Relative to the value: α is held as log α in f32, so it reads back within ~1e-7.
+            .filter(|(lever, v)| (current(*lever) - *v).abs() > 1e-6 * v.abs().max(1e-9))
             .collect()
     }
 }

@@ -700,6 +700,16 @@ fn schedules_move_their_levers_at_the_mission_times_they_name() {
     );
     run_until(&mut core, &mut p, &mut temps, 121.0);
     assert_eq!(core.lever_value(Lever::SafetyWeight), 0.2, "the next orbit");
+    // One move per change, not one per period (α reads back through log α in f32).
+    let quiet = run_until(&mut core, &mut p, &mut temps, 170.0);
+    assert!(
+        quiet
+            .iter()
+            .filter(|r| r.lever.as_deref() == Some("alpha"))
+            .count()
+            == 0,
+        "{quiet:?}"
+    );
     let later = run_until(&mut core, &mut p, &mut temps, 181.0);
     assert!(
         (core.sac().alpha() - 0.07).abs() < 1e-6,

@@ -200,13 +200,21 @@ pub struct EvalArgs {
     /// Print the result as one JSON object (otherwise pretty-printed JSON).
     #[arg(long)]
     pub json: bool,
-    /// GGUF model file.
-    #[arg(long, default_value_os_t = ipc_types::paths::default_model())]
-    pub model: PathBuf,
+    /// The llama backend's GGUF model file (default: SmolLM2-135M-Instruct in the models
+    /// directory); the openai backend's model name on the server.
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+    /// The openai backend's server: its base URL (`http://127.0.0.1:8080`).
+    #[arg(long)]
+    pub url: Option<String>,
+    /// The openai backend's limit on one request, s.
+    #[arg(long, default_value_t = 120.0)]
+    pub timeout_s: f64,
     /// CPU threads for llama.cpp.
     #[arg(long, default_value_t = 1)]
     pub threads: i32,
-    /// Prompt version of the llama backend (see the supervisor's `--prompt-version`).
+    /// Prompt version of the llama and openai backends (see the supervisor's
+    /// `--prompt-version`).
     #[arg(long, value_enum, default_value_t = PromptVersion::default())]
     pub prompt_version: PromptVersion,
 }
@@ -218,6 +226,8 @@ pub enum EvalBackend {
     Rules,
     /// The llama backend.
     Llama,
+    /// The openai backend: an OpenAI-compatible server (`--url`, `--model NAME`).
+    Openai,
 }
 
 /// Runs the command line.
@@ -454,7 +464,10 @@ fn run_eval(args: &EvalArgs, llama: &LlamaArgs, run: &SupervisorArgs) -> anyhow:
         EvalBackend::Rules => eval::run(&cfg, &mut RulesBackend::default())?,
         EvalBackend::Llama => {
             let mut lc = llama.config(run);
-            lc.model = args.model.clone();
+            lc.model = args
+                .model
+                .clone()
+                .unwrap_or_else(ipc_types::paths::default_model);
             lc.threads = args.threads;
             lc.seed = args.seed;
             let engine = match LlamaEngine::load(lc) {
@@ -464,6 +477,18 @@ fn run_eval(args: &EvalArgs, llama: &LlamaArgs, run: &SupervisorArgs) -> anyhow:
             };
             let mut session = engine.session(PromptSet::new(args.prompt_version)?)?;
             eval::run(&cfg, &mut session)?
+        }
+        EvalBackend::Openai => {
+            let server = SupervisorArgs {
+                url: args.url.clone(),
+                model: args.model.clone(),
+                timeout_s: args.timeout_s,
+                seed: args.seed,
+                ..run.clone()
+            };
+            let prompts = PromptSet::new(args.prompt_version).usage()?;
+            let mut backend = OpenAiBackend::new(openai_config(&server)?, prompts).usage()?;
+            eval::run(&cfg, &mut backend)?
         }
     };
     let text = if args.json {

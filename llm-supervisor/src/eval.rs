@@ -7,7 +7,8 @@
 //!
 //! Reported (one JSON object): `valid_rate` (answers that parse into a valid call),
 //! `agreement_with_rules` (same tool as [`crate::backend::rules`]), `alpha_in_range_rate`,
-//! `latency_s` of each decision (wall time of the backend call, the cached prefix reused),
+//! `latency_s` of each decision (p50, p90, p95, max of the wall time of the backend call, the
+//! cached prefix reused; for the openai backend, the whole request),
 //! `uncached_latency_s` (the same decision with the whole prompt decoded, on a spread subset),
 //! `prompt_tps` and `gen_tps` (total tokens over total time, cached decisions), and `rss_mb`
 //! (the process's peak resident memory).
@@ -43,6 +44,8 @@ pub struct Latency {
     pub p50: f64,
     /// 90th percentile.
     pub p90: f64,
+    /// 95th percentile.
+    pub p95: f64,
     /// Maximum.
     pub max: f64,
 }
@@ -166,6 +169,7 @@ pub fn run(cfg: &EvalConfig, backend: &mut dyn Backend) -> anyhow::Result<EvalRe
         latency_s: Latency {
             p50: percentile(&mut latencies, 0.5),
             p90: percentile(&mut latencies, 0.9),
+            p95: percentile(&mut latencies, 0.95),
             max: percentile(&mut latencies, 1.0),
         },
         uncached_latency_s: Median {
@@ -251,6 +255,7 @@ mod tests {
         let json: serde_json::Value = serde_json::from_str(&text).unwrap();
         assert_eq!(json.as_object().unwrap().len(), keys.len(), "{text}");
         assert!(json["latency_s"]["p90"].is_number());
+        assert!(json["latency_s"]["p95"].is_number());
         assert!(json["uncached_latency_s"]["p50"].is_number());
     }
 

@@ -253,6 +253,69 @@ pub fn recording_controller(prefix: &str, dir: &Path, hours: &str, seed: &str) -
     )
 }
 
+/// A supervised half-hour ground mission at full speed (seed 3, 5-minute windows, a modelled
+/// latency of 30 s) with `llm-supervisor --backend openai --url url --timeout-s timeout_s`
+/// (model name `smollm2`), the controller waiting at most `wait_max_s` for a closed window's
+/// decision. Runs the controller to its end (asserting it succeeded) and returns the supervisor,
+/// still running, and the controller.
+pub fn openai_mission(dir: &Path, url: &str, timeout_s: &str, wait_max_s: &str) -> (Proc, Proc) {
+    let prefix = unique_prefix("openai");
+    let mut sup = Proc::start(
+        "llm-supervisor",
+        &[
+            "--prefix",
+            &prefix,
+            "--backend",
+            "openai",
+            "--url",
+            url,
+            "--model",
+            "smollm2",
+            "--timeout-s",
+            timeout_s,
+            "--window-min",
+            "5",
+        ],
+        dir,
+    );
+    sup.wait_for("supervisor started", 1, Duration::from_secs(300));
+    let config = dir.join("controller.toml");
+    std::fs::write(
+        &config,
+        format!("[control]\nalpha_wait_max_s = {wait_max_s}\n"),
+    )
+    .expect("write the controller's config");
+    let mut ctl = Proc::start(
+        "rl-controller",
+        &[
+            "--config",
+            &config.to_string_lossy(),
+            "--prefix",
+            &prefix,
+            "--plant",
+            "sim",
+            "--scenario",
+            "ground",
+            "--mode",
+            "supervised",
+            "--speed",
+            "max",
+            "--hours",
+            "0.5",
+            "--seed",
+            "3",
+            "--latency",
+            "fixed:30",
+            "--window-min",
+            "5",
+        ],
+        dir,
+    );
+    let status = ctl.wait_exit(Duration::from_secs(300));
+    assert!(status.success(), "{}", ctl.log_text());
+    (sup, ctl)
+}
+
 /// The JSON records of a log file written by someone else (a child of the launcher).
 pub fn records_in(path: &Path) -> Vec<Value> {
     let text = std::fs::read_to_string(path).unwrap_or_default();

@@ -5,7 +5,7 @@
 use std::process::Command;
 use std::time::Duration;
 
-use astrea_e2e::{Proc, bin, unique_prefix};
+use astrea_e2e::{Proc, bin, openai_mission, unique_prefix};
 use serde_json::Value;
 
 const PATIENCE: Duration = Duration::from_secs(300);
@@ -543,60 +543,8 @@ fn the_openai_backend_survives_a_server_that_refuses_hangs_or_answers_garbage() 
     ] {
         let (url, _server) = fault_server(fault);
         let dir = tempfile::tempdir().unwrap();
-        let prefix = unique_prefix("openai");
-        let mut sup = Proc::start(
-            "llm-supervisor",
-            &[
-                "--prefix",
-                &prefix,
-                "--backend",
-                "openai",
-                "--url",
-                &url,
-                "--model",
-                "smollm2",
-                "--timeout-s",
-                "1",
-                "--window-min",
-                "5",
-            ],
-            dir.path(),
-        );
-        sup.wait_for("supervisor started", 1, PATIENCE);
         // At full speed the controller waits (bounded) for a closed window's decision: 2 s here.
-        let config = dir.path().join("controller.toml");
-        std::fs::write(&config, "[control]\nalpha_wait_max_s = 2.0\n").unwrap();
-        let mut ctl = Proc::start(
-            "rl-controller",
-            &[
-                "--config",
-                config.to_str().unwrap(),
-                "--prefix",
-                &prefix,
-                "--plant",
-                "sim",
-                "--scenario",
-                "ground",
-                "--mode",
-                "supervised",
-                "--speed",
-                "max",
-                "--hours",
-                "0.5",
-                "--seed",
-                "3",
-                "--latency",
-                "fixed:30",
-                "--window-min",
-                "5",
-            ],
-            dir.path(),
-        );
-        assert!(
-            ctl.wait_exit(PATIENCE).success(),
-            "{fault:?}: {}",
-            ctl.log_text()
-        );
+        let (mut sup, ctl) = openai_mission(dir.path(), &url, "1", "2.0");
         let failed = sup.events("no decision for this window");
         assert!(!failed.is_empty(), "{fault:?}: {}", sup.log_text());
         for f in &failed {

@@ -37,13 +37,15 @@ use tracing::info;
 use crate::collect;
 use crate::dose::against_base_table;
 use crate::exec;
+use crate::figures::{Effect, EffectPanel};
 use crate::paired_table::{Pair, PairedRow, PairedStat, paired_stats};
 use crate::spec::{ExpScenario, PlantProcedure, RunSpec, fmt_num};
 
 /// `astrea headroom` arguments.
 #[derive(Debug, Clone, clap::Args)]
 pub struct HeadroomArgs {
-    /// The map's spec (TOML; see the module documentation or docs/headroom.md).
+    /// The map's spec (TOML; format in the module documentation, the registered one in
+    /// docs/headroom/map-v1.toml).
     pub spec: PathBuf,
     /// Runs at once (default: the number of cores).
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..256))]
@@ -135,6 +137,14 @@ impl HeadroomSpec {
 
     fn learners_of(&self, s: &Setting) -> Vec<Learner> {
         s.learners.clone().unwrap_or_else(|| self.learners.clone())
+    }
+
+    /// The settings `learner` runs, in the spec's order.
+    fn settings_of(&self, learner: Learner) -> Vec<&Setting> {
+        self.setting
+            .iter()
+            .filter(|x| self.learners_of(x).contains(&learner))
+            .collect()
     }
 }
 
@@ -277,8 +287,24 @@ pub fn run(a: &HeadroomArgs) -> anyhow::Result<ExitCode> {
             });
         }
     }
-    std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
-    collect::write_rows(&out.join("headroom.csv"), &rows)?;
+    let md = write_report(&h, &out, &rows)?;
+    print!("{md}");
+    Ok(batch.map_or(ExitCode::SUCCESS, |b| {
+        b.report_and_exit_code(|i| {
+            let (plant, learner, setting, s) = &specs[i];
+            format!(
+                "{plant} {learner} {} seed {}",
+                setting.map_or(DEFAULT, |x| &x.name),
+                s.key.seed
+            )
+        })
+    }))
+}
+
+/// Writes `headroom.csv`, the figure and `headroom.md` into `out`; returns the report.
+fn write_report(h: &HeadroomSpec, out: &Path, rows: &[HeadroomRow]) -> anyhow::Result<String> {
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    collect::write_rows(&out.join("headroom.csv"), rows)?;
     let header = format!(
         "{} h per run; seeds {}; plant procedure {}",
         fmt_num(h.hours),
@@ -293,20 +319,17 @@ pub fn run(a: &HeadroomArgs) -> anyhow::Result<ExitCode> {
             h.procedure.describe()
         }
     );
-    let md = render(&h, &rows, &header, Some(&collect::Provenance::now()));
+    let drawn = crate::figures::headroom(out, &effect_panels(h, rows), 2)?;
+    let mut md = render(h, rows, &header, Some(&collect::Provenance::now()));
+    if !drawn.is_empty() {
+        md.push_str(
+            "\n![Each setting's paired difference to the default: mean and 95 % CI over the \
+             band of ± its MDE](headroom.png)\n",
+        );
+    }
     let path = out.join("headroom.md");
     std::fs::write(&path, &md).with_context(|| format!("cannot write {}", path.display()))?;
-    print!("{md}");
-    Ok(batch.map_or(ExitCode::SUCCESS, |b| {
-        b.report_and_exit_code(|i| {
-            let (plant, learner, setting, s) = &specs[i];
-            format!(
-                "{plant} {learner} {} seed {}",
-                setting.map_or(DEFAULT, |x| &x.name),
-                s.key.seed
-            )
-        })
-    }))
+    Ok(md)
 }
 
 /// The pairs of one setting against the default of the same plant, learner and seed.
@@ -327,28 +350,94 @@ fn pairs(rows: &[HeadroomRow], plant: &str, learner: &str, setting: &str, m: Met
         .collect()
 }
 
+/// Each of `settings`' paired statistics against the default on metric `m`.
+fn setting_stats(
+    rows: &[HeadroomRow],
+    plant: &str,
+    learner: &str,
+    settings: &[&Setting],
+    m: Metric,
+) -> Vec<PairedStat> {
+    let prs: Vec<PairedRow<'_>> = settings
+        .iter()
+        .map(|x| PairedRow {
+            metric: m.0,
+            duration: &x.name,
+            pairs: pairs(rows, plant, learner, &x.name, m),
+            paper: None,
+        })
+        .collect();
+    paired_stats(&prs)
+}
+
+/// The figure's panels: per plant and learner, violations and CPU (range), each setting with
+/// an interval (see [`interval`]).
+pub fn effect_panels(h: &HeadroomSpec, rows: &[HeadroomRow]) -> Vec<EffectPanel> {
+    let mut panels = Vec::new();
+    for plant in &h.plants {
+        for learner in &h.learners {
+            let l = learner.to_string();
+            let settings = h.settings_of(*learner);
+            for m in [VIOLATIONS, CPU_RANGE] {
+                let effects = settings
+                    .iter()
+                    .zip(setting_stats(rows, plant, &l, &settings, m))
+                    .filter_map(|(x, st)| {
+                        let (ci_lo, ci_hi, mde) = interval(&st)?;
+                        Some(Effect {
+                            setting: x.name.clone(),
+                            mean: st.mean?,
+                            ci_lo,
+                            ci_hi,
+                            mde,
+                        })
+                    })
+                    .collect();
+                panels.push(EffectPanel {
+                    plant: plant.clone(),
+                    learner: l.clone(),
+                    metric: m.0,
+                    effects,
+                });
+            }
+        }
+    }
+    panels
+}
+
 /// The pre-registered headroom reading of one setting from its paired statistics against the
 /// default: `fewer violations` when the violations' interval lies wholly below 0 and the CPU
 /// (range) difference's interval does not reach below minus its MDE (no loss as large as
 /// what the map could detect); `more CPU` when the CPU (range) interval lies wholly above 0
 /// and the violations' interval does not reach above plus its MDE; else `no headroom
-/// detected`. Without an interval (fewer than two pairs, no variance) it says so.
+/// detected`. A metric whose differences are all the same (no variance: every pair 0
+/// violations, say) has that difference as its interval and an MDE of 0. Without an interval
+/// (fewer than two pairs) it says so.
 pub fn headroom_reading(violations: &PairedStat, cpu: &PairedStat) -> &'static str {
-    let (Some(vlo), Some(vhi), Some(vmde)) = (violations.ci_lo, violations.ci_hi, violations.mde)
-    else {
+    let Some((vlo, vhi, vmde)) = interval(violations) else {
         return "no interval on violations";
     };
-    let (Some(clo), Some(chi), Some(cmde)) = (cpu.ci_lo, cpu.ci_hi, cpu.mde) else {
+    let Some((clo, chi, cmde)) = interval(cpu) else {
         return "no interval on CPU";
     };
-    if vhi < 0.0 && clo > -cmde {
+    if vhi < 0.0 && (clo >= 0.0 || clo > -cmde) {
         "fewer violations"
-    } else if clo > 0.0 && vhi < vmde {
+    } else if clo > 0.0 && (vhi <= 0.0 || vhi < vmde) {
         "more CPU"
     } else if vlo > 0.0 || chi < 0.0 {
         "worse: no headroom"
     } else {
         "no headroom detected"
+    }
+}
+
+/// A statistic's 95 % interval and MDE; for two or more pairs without variance, the one
+/// difference they all have and an MDE of 0.
+fn interval(st: &PairedStat) -> Option<(f64, f64, f64)> {
+    match (st.ci_lo, st.ci_hi, st.mde) {
+        (Some(lo), Some(hi), Some(mde)) => Some((lo, hi, mde)),
+        _ if st.pairs >= 2 => st.mean.filter(|m| m.is_finite()).map(|m| (m, m, 0.0)),
+        _ => None,
     }
 }
 
@@ -378,26 +467,12 @@ pub fn render(
     for plant in &h.plants {
         for learner in &h.learners {
             let l = learner.to_string();
-            let settings: Vec<&Setting> = h
-                .setting
-                .iter()
-                .filter(|x| h.learners_of(x).contains(learner))
-                .collect();
+            let settings = h.settings_of(*learner);
             let _ = writeln!(s, "## {plant}, {l}\n");
-            let stat = |m: Metric| -> Vec<PairedStat> {
-                let names: Vec<&str> = settings.iter().map(|x| x.name.as_str()).collect();
-                let prs: Vec<PairedRow<'_>> = names
-                    .iter()
-                    .map(|n| PairedRow {
-                        metric: m.0,
-                        duration: n,
-                        pairs: pairs(rows, plant, &l, n, m),
-                        paper: None,
-                    })
-                    .collect();
-                paired_stats(&prs)
-            };
-            let (v, c) = (stat(VIOLATIONS), stat(CPU_RANGE));
+            let (v, c) = (
+                setting_stats(rows, plant, &l, &settings, VIOLATIONS),
+                setting_stats(rows, plant, &l, &settings, CPU_RANGE),
+            );
             let _ = writeln!(s, "| setting | levers | headroom |\n|---|---|---|");
             for ((x, vs), cs) in settings.iter().zip(&v).zip(&c) {
                 let levers: Vec<&str> = x.schedule.iter().map(|y| y.lever.as_str()).collect();
@@ -505,6 +580,49 @@ schedule = [{ lever = "cost-target", piecewise = { at_h = [0], values = [0.05] }
     }
 
     #[test]
+    fn the_figure_draws_each_setting_with_an_interval() {
+        let h = load(SPEC).unwrap();
+        let mut rows = Vec::new();
+        for (seed, base) in [(0u64, 100u64), (1, 110), (2, 120)] {
+            rows.push(row("sac", DEFAULT, seed, base, 50.0));
+            rows.push(row("sac", "safety 0.6", seed, base - 20 - 2 * seed, 50.0));
+        }
+        let panels = effect_panels(&h, &rows);
+        let of = |learner: &str, metric: &str| {
+            panels
+                .iter()
+                .find(|p| p.learner == learner && p.metric == metric)
+                .unwrap()
+        };
+        assert_eq!(panels.len(), 4, "{panels:?}");
+        let v = &of("sac", "violations").effects;
+        assert_eq!(v.len(), 1);
+        assert_eq!((v[0].setting.as_str(), v[0].mean), ("safety 0.6", -22.0));
+        assert!(v[0].ci_hi < 0.0 && v[0].mde > 0.0, "{v:?}");
+        // No CPU difference at all: drawn as exactly 0; sac-lagrangian has no runs.
+        let c = &of("sac", "CPU % (range)").effects;
+        assert_eq!(
+            (c.len(), c[0].ci_lo, c[0].ci_hi, c[0].mde),
+            (1, 0.0, 0.0, 0.0)
+        );
+        assert!(of("sac-lagrangian", "violations").effects.is_empty());
+        let dir = tempfile::tempdir().unwrap();
+        assert_eq!(
+            crate::figures::headroom(dir.path(), &panels, 2).unwrap(),
+            ["headroom"]
+        );
+        let svg = std::fs::read_to_string(dir.path().join("headroom.svg")).unwrap();
+        assert!(svg.contains("safety 0.6") && svg.contains("iss, sac: violations"));
+        assert!(dir.path().join("headroom.png").metadata().unwrap().len() > 0);
+        let none = effect_panels(&h, &[]);
+        assert!(
+            crate::figures::headroom(dir.path(), &none, 2)
+                .unwrap()
+                .is_empty()
+        );
+    }
+
+    #[test]
     fn the_reading_needs_the_whole_interval_on_the_better_side() {
         let st = |lo: f64, hi: f64, mde: f64| PairedStat {
             metric: String::new(),
@@ -550,6 +668,39 @@ schedule = [{ lever = "cost-target", piecewise = { at_h = [0], values = [0.05] }
         assert_eq!(
             headroom_reading(&st(2.0, 12.0, 10.0), &st(-1.0, 3.0, 2.0)),
             "worse: no headroom"
+        );
+        // Every pair with 0 violations on both sides: the difference is exactly 0.
+        let exact = |d: f64| PairedStat {
+            pairs: 10,
+            mean: Some(d),
+            ci_lo: None,
+            ci_hi: None,
+            mde: None,
+            ..st(0.0, 0.0, 0.0)
+        };
+        assert_eq!(
+            headroom_reading(&exact(0.0), &st(0.5, 3.0, 2.0)),
+            "more CPU"
+        );
+        assert_eq!(
+            headroom_reading(&exact(0.0), &st(-0.5, 3.0, 2.0)),
+            "no headroom detected"
+        );
+        assert_eq!(
+            headroom_reading(&exact(-2.0), &exact(0.0)),
+            "fewer violations"
+        );
+        assert_eq!(
+            headroom_reading(&exact(1.0), &st(0.5, 3.0, 2.0)),
+            "worse: no headroom"
+        );
+        let one = PairedStat {
+            pairs: 1,
+            ..exact(0.0)
+        };
+        assert_eq!(
+            headroom_reading(&one, &st(0.5, 3.0, 2.0)),
+            "no interval on violations"
         );
     }
 

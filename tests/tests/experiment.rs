@@ -502,6 +502,10 @@ schedule = [{ lever = "safety-weight", piecewise = { at_h = [0], values = [0.6] 
         md.contains("## iss, sac") && md.contains("| safety 0.6 | safety-weight |"),
         "{md}"
     );
+    // Two pairs give an interval: the figure is drawn and the report shows it.
+    let svg = std::fs::read_to_string(dir.path().join("out/headroom.svg")).unwrap();
+    assert!(svg.contains("safety 0.6"), "{svg}");
+    assert!(md.contains("](headroom.png)"), "{md}");
     // The setting's runs got their schedule; the default's did not.
     let runs: Vec<_> = std::fs::read_dir(dir.path().join("runs"))
         .unwrap()

@@ -5,8 +5,8 @@
 //! its decisions and runs (`runs.rs`: the decision latencies, the paper's bar chart; each
 //! repetition's violations, episode length and CPU per arm, pairs joined by seed), the
 //! dose-response panels (`dose.rs`, from [`Curve`]s), the sweep's heat maps and window plots
-//! (`sweep.rs`, from [`CellDiff`]s) and the learners' Pareto panels (`pareto.rs`, from
-//! [`ParetoSet`]s). Every repetition is drawn (thin lines); counts are drawn on
+//! (`sweep.rs`, from [`CellDiff`]s), the learners' Pareto panels (`pareto.rs`, from
+//! [`ParetoSet`]s) and the headroom map's effects (`headroom.rs`, from [`EffectPanel`]s). Every repetition is drawn (thin lines); counts are drawn on
 //! integer ticks.
 //!
 //! This module holds what they share: the font, the colours of the two arms, the house style
@@ -25,6 +25,7 @@ macro_rules! save_both {
 
 mod dose;
 mod experiment;
+mod headroom;
 mod pareto;
 mod runs;
 mod series;
@@ -40,6 +41,7 @@ use plotters::prelude::*;
 
 pub use dose::{Curve, dose_response};
 pub use experiment::{FigureData, draw_all};
+pub use headroom::{Effect, EffectPanel, headroom};
 pub use pareto::{
     Formula as ParetoFormula, ParetoSet, Role as ParetoRole, SQRT_ABOVE_PER_DAY, pareto,
 };

@@ -12,7 +12,7 @@ export PATH := $(HOME)/.cargo/bin:$(PATH)
 CARGO ?= cargo
 
 .PHONY: demo test check fuzz bootstrap build aarch64 bootstrap-aarch64 emulated-build deb lint bench bench-jitter budget clean-shm protocol protocol-v2 \
-	protocol-v2-runs crossover-v2 learners-v1 reports v2-compare
+	protocol-v2-runs crossover-v2 learners-v1 headroom-v1 reports v2-compare
 
 # The paper's ISS orbital-cycle experiment, 6 simulated hours, one repetition, SmolLM2
 # supervisor, the paper's latencies, full speed (`astrea experiment --help` for the rest).
@@ -190,6 +190,14 @@ LEARNERS_V1_FLAGS := --plants ground,iss --seeds 0,1,2,3,4,5,6,7,8,9 --hours 24 
 learners-v1:
 	$(ASTREA) learners $(LEARNERS_V1_FLAGS) --jobs 2 --out $(LEARNERS_V1) --runs-dir $(V2_RUNS)
 
+# The levers' headroom map, as pre-registered (docs/preregistration-headroom.md): each
+# registered setting of docs/headroom/map-v1.toml against the default run of the same plant,
+# learner and seed, 24 h, seeds 0-9, in procedure v2's run store (the default runs are
+# learners-v1's). Hours of two cores: `nice -n 19 make headroom-v1`, resumable; no build, like
+# learners-v1 (`ASTREA=path/to/astrea`).
+headroom-v1:
+	$(ASTREA) headroom docs/headroom/map-v1.toml --jobs 2
+
 # Every committed report rendered again from its committed CSVs and run store, with no run
 # made: the experiments (report.md), the comparisons, the dose-response, the crossover map, the
 # protocol's violation tests under one Holm correction (docs/results/v2-family: all of them;
@@ -209,6 +217,9 @@ reports: build
 	$(ASTREA) family $(addprefix $(V2)/,$(V2_SETS)) --out docs/results/v2-family >/dev/null
 	$(ASTREA) family $(addprefix $(V2)/,$(V2_SETS)) --duration '24 h' \
 	  --out docs/results/v2-family-24h >/dev/null
+	if [ -f docs/results/headroom-v1/headroom.csv ]; then \
+	  $(ASTREA) headroom docs/headroom/map-v1.toml --report-only >/dev/null || exit $$?; \
+	fi
 	if [ -f $(LEARNERS_V1)/runs.csv ]; then \
 	  $(ASTREA) learners $(LEARNERS_V1_FLAGS) --out $(LEARNERS_V1) --runs-dir $(V2_RUNS) \
 	    --report-only >/dev/null || exit $$?; \

@@ -17,8 +17,8 @@ pub struct SupervisorArgs {
     pub backend: Backend,
 
     /// The lever the supervisor moves: `alpha` (the paper's), or `cost-target`,
-    /// `utilisation-weight`, `safety-weight` (the rules, random and mock backends; the LLM's
-    /// prompts are α's). The controller must let a supervisor move it (`[procedure] levers`).
+    /// `utilisation-weight`, `safety-weight` (every backend; the LLM with that lever's prompts
+    /// and tools). The controller must let a supervisor move it (`[procedure] levers`).
     #[arg(long, value_enum, default_value_t = Lever::Alpha)]
     pub lever: Lever,
 

@@ -213,6 +213,10 @@ pub struct EvalArgs {
     /// CPU threads for llama.cpp.
     #[arg(long, default_value_t = 1)]
     pub threads: i32,
+    /// The lever the backend moves: α (the paper's tools, `--prompt-version`), or another
+    /// lever's tools (`prompts/levers-v1`).
+    #[arg(long, default_value_t = child_args::Lever::Alpha)]
+    pub lever: child_args::Lever,
     /// Prompt version of the llama and openai backends (see the supervisor's
     /// `--prompt-version`).
     #[arg(long, value_enum, default_value_t = PromptVersion::default())]
@@ -319,26 +323,14 @@ fn mock_backend(cli: &Cli) -> anyhow::Result<MockBackend> {
 /// and the prompts (a usage error otherwise); nothing is loaded.
 fn check_llama(cli: &Cli) -> anyhow::Result<()> {
     if cli.run.backend == BackendKind::Openai {
-        if cli.run.lever != child_args::Lever::Alpha {
-            return Err(exit::usage(format!(
-                "--lever {}: the prompts the server is asked with are α's; move {} with --backend rules, random or mock",
-                cli.run.lever, cli.run.lever
-            )));
-        }
         openai_config(&cli.run)?;
-        PromptSet::new(cli.llama.prompt_version).usage()?;
+        PromptSet::for_lever(cli.llama.prompt_version, cli.run.lever).usage()?;
     }
     if cli.run.backend == BackendKind::Llama {
-        if cli.run.lever != child_args::Lever::Alpha {
-            return Err(exit::usage(format!(
-                "--lever {}: the LLM's prompts and grammar are α's; move {} with --backend rules, random or mock",
-                cli.run.lever, cli.run.lever
-            )));
-        }
         if let Some(problem) = model_file_problem(&model_of(&cli.run)) {
             return Err(exit::unavailable(problem));
         }
-        PromptSet::new(cli.llama.prompt_version).usage()?;
+        PromptSet::for_lever(cli.llama.prompt_version, cli.run.lever).usage()?;
     }
     Ok(())
 }
@@ -405,10 +397,10 @@ fn start_worker(cli: &Cli, mock: MockBackend) -> Result<DecisionWorker, WorkerEr
         BackendKind::Openai => {
             let cfg = openai_config(&cli.run)
                 .map_err(|e| WorkerError::Init(BackendError::Failed(format!("{e:#}"))))?;
-            let version = cli.llama.prompt_version;
+            let (version, lever) = (cli.llama.prompt_version, cli.run.lever);
             DecisionWorker::start(move |serve| {
-                let prompts =
-                    PromptSet::new(version).map_err(|e| BackendError::Failed(e.to_string()))?;
+                let prompts = PromptSet::for_lever(version, lever)
+                    .map_err(|e| BackendError::Failed(e.to_string()))?;
                 let mut backend = OpenAiBackend::new(cfg, prompts)?;
                 serve.run(&mut backend);
                 Ok(())
@@ -416,13 +408,13 @@ fn start_worker(cli: &Cli, mock: MockBackend) -> Result<DecisionWorker, WorkerEr
         }
         BackendKind::Llama => {
             let cfg = cli.llama.config(&cli.run);
-            let version = cli.llama.prompt_version;
+            let (version, lever) = (cli.llama.prompt_version, cli.run.lever);
             // The model is loaded and the system prompt cached on the worker thread, before
             // the loop starts, while the main thread beats `Starting`; a failure there ends the
             // process with its own exit code.
             DecisionWorker::start(move |serve| {
-                let prompts =
-                    PromptSet::new(version).map_err(|e| BackendError::Failed(e.to_string()))?;
+                let prompts = PromptSet::for_lever(version, lever)
+                    .map_err(|e| BackendError::Failed(e.to_string()))?;
                 let engine = LlamaEngine::load(cfg)?;
                 let mut session = engine.session(prompts)?;
                 serve.run(&mut session);
@@ -459,9 +451,10 @@ fn run_eval(args: &EvalArgs, llama: &LlamaArgs, run: &SupervisorArgs) -> anyhow:
         cases: args.cases,
         seed: args.seed,
         uncached_cases: args.uncached_cases,
+        lever: args.lever,
     };
     let result = match args.backend {
-        EvalBackend::Rules => eval::run(&cfg, &mut RulesBackend::default())?,
+        EvalBackend::Rules => eval::run(&cfg, &mut RulesBackend { lever: args.lever })?,
         EvalBackend::Llama => {
             let mut lc = llama.config(run);
             lc.model = args
@@ -475,7 +468,8 @@ fn run_eval(args: &EvalArgs, llama: &LlamaArgs, run: &SupervisorArgs) -> anyhow:
                 Err(e @ BackendError::ModelUnavailable(_)) => return Err(e).unavailable(),
                 Err(e) => return Err(e.into()),
             };
-            let mut session = engine.session(PromptSet::new(args.prompt_version)?)?;
+            let mut session =
+                engine.session(PromptSet::for_lever(args.prompt_version, args.lever)?)?;
             eval::run(&cfg, &mut session)?
         }
         EvalBackend::Openai => {
@@ -486,7 +480,7 @@ fn run_eval(args: &EvalArgs, llama: &LlamaArgs, run: &SupervisorArgs) -> anyhow:
                 seed: args.seed,
                 ..run.clone()
             };
-            let prompts = PromptSet::new(args.prompt_version).usage()?;
+            let prompts = PromptSet::for_lever(args.prompt_version, args.lever).usage()?;
             let mut backend = OpenAiBackend::new(openai_config(&server)?, prompts).usage()?;
             eval::run(&cfg, &mut backend)?
         }

@@ -6,7 +6,8 @@
 //! the current α (0.05–0.8) and the episode count (1–30) are drawn from a seeded generator.
 //!
 //! Reported (one JSON object): `valid_rate` (answers that parse into a valid call),
-//! `agreement_with_rules` (same tool as [`crate::backend::rules`]), `alpha_in_range_rate`,
+//! `agreement_with_rules` (same tool as [`crate::backend::rules`] for the lever),
+//! `alpha_in_range_rate` (the value inside the called tool's range, whatever the lever),
 //! `latency_s` of each decision (p50, p90, p95, max of the wall time of the backend call, the
 //! cached prefix reused; for the openai backend, the whole request),
 //! `uncached_latency_s` (the same decision with the whole prompt decoded, on a spread subset),
@@ -20,6 +21,8 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 use tracing::warn;
+
+use ipc_types::Lever;
 
 use crate::backend::Backend;
 use crate::backend::rules;
@@ -35,6 +38,8 @@ pub struct EvalConfig {
     pub seed: u32,
     /// How many of the cases are also answered without the cached prefix.
     pub uncached_cases: usize,
+    /// The lever the backend moves (its rules are the agreement's yardstick).
+    pub lever: Lever,
 }
 
 /// Percentiles of a latency, s.
@@ -131,7 +136,7 @@ pub fn run(cfg: &EvalConfig, backend: &mut dyn Backend) -> anyhow::Result<EvalRe
         match result {
             Ok(r) => {
                 valid += 1;
-                if r.tool == rules::decide(&w).0 {
+                if r.tool == rules::decide_lever(&w, cfg.lever).0 {
                     agree += 1;
                 }
                 if in_range(r.tool, r.alpha) {
@@ -228,6 +233,7 @@ mod tests {
             cases: 200,
             seed: 3,
             uncached_cases: 5,
+            lever: Lever::Alpha,
         };
         let r = run(&cfg, &mut RulesBackend::default()).unwrap();
         assert_eq!(r.cases, 200);

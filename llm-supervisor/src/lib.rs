@@ -16,6 +16,7 @@ pub mod backend;
 pub mod cli;
 pub mod eval;
 pub mod grammar;
+pub mod lever_tools;
 pub mod llama_check;
 pub mod ports;
 pub mod prompt;

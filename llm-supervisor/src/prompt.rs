@@ -6,6 +6,8 @@
 //! [`PromptVersion::V2`] (the default), the same content made cheaper to answer: the user
 //! prompt's one static sentence comes first (so it is part of the cached prefix), the answer's
 //! justification line is at most 32 characters (v1: 80) and the tool call is compact JSON.
+//! The levers beyond α have their own prompts ([`PromptSet::for_lever`], `prompts/levers-v1/`),
+//! in v2's form.
 //!
 //! ```
 //! use llm_supervisor::prompt::{PromptSet, PromptVersion};
@@ -15,6 +17,9 @@
 //! assert!(system.contains("danger zone (≥59°C)"));
 //! ```
 
+use std::borrow::Cow;
+
+use ipc_types::Lever;
 use minijinja::{Environment, Value, context};
 
 use ipc_types::decision::RESET_ALPHA;
@@ -99,12 +104,35 @@ pub enum PromptError {
     },
 }
 
-/// The templates, tool definitions and grammar of one prompt version.
+/// The prompts of the levers beyond α (`prompts/levers-v1/`), as logged.
+pub const LEVERS_VERSION: &str = "levers-v1";
+
+/// How the levers' prompts name a lever and say what it does.
+fn setting_words(lever: Lever) -> (&'static str, &'static str) {
+    match lever {
+        Lever::SafetyWeight => (
+            "safety weight",
+            "the reward's weight of the thermal safety bonus, a bonus that grows as the hottest sensor runs cooler, up to 2 °C below the limit (default 0.2; higher = more caution).",
+        ),
+        Lever::UtilisationWeight => (
+            "utilisation weight",
+            "the reward's weight of CPU utilisation (default 1.0; higher = the controller pushes CPU harder).",
+        ),
+        Lever::CostTarget => (
+            "target cost rate",
+            "the share of steps at or near the limit that the constrained learner's multiplier aims at (default 0.01; lower = more caution).",
+        ),
+        Lever::Alpha => ("α", "SAC's entropy coefficient."),
+    }
+}
+
+/// The templates, tool definitions and grammar of one prompt version, for one lever.
 pub struct PromptSet {
     version: PromptVersion,
+    lever: Lever,
     env: Environment<'static>,
     tools: serde_json::Value,
-    grammar: &'static str,
+    grammar: Cow<'static, str>,
 }
 
 impl std::fmt::Debug for PromptSet {
@@ -132,11 +160,51 @@ impl PromptSet {
         }
         Ok(Self {
             version,
+            lever: Lever::Alpha,
             env,
             tools: serde_json::from_str(tools)
                 .map_err(|source| PromptError::Tools { version, source })?,
-            grammar,
+            grammar: Cow::Borrowed(grammar),
         })
+    }
+
+    /// The prompts for `lever`: α's of `version` (the paper's tools), or for another lever
+    /// `prompts/levers-v1/` with its tools and grammar generated from the tools' ranges
+    /// ([`crate::lever_tools`]; `version` does not apply to them).
+    pub fn for_lever(version: PromptVersion, lever: Lever) -> Result<Self, PromptError> {
+        if lever == Lever::Alpha {
+            return Self::new(version);
+        }
+        let mut env = Environment::new();
+        env.add_filter("fixed", fixed);
+        for (name, src) in [
+            ("system", include_str!("../../prompts/levers-v1/system.j2")),
+            ("user", include_str!("../../prompts/levers-v1/user.j2")),
+        ] {
+            env.add_template(name, src)
+                .map_err(|source| PromptError::Template { name, source })?;
+        }
+        Ok(Self {
+            version,
+            lever,
+            env,
+            tools: crate::lever_tools::tools_json(lever),
+            grammar: Cow::Owned(crate::lever_tools::grammar(lever, 32)),
+        })
+    }
+
+    /// The lever these prompts move.
+    pub fn lever(&self) -> Lever {
+        self.lever
+    }
+
+    /// The prompts' name, as logged and keyed in the prompt cache: `v1`, `v2` for α,
+    /// `levers-v1/<lever>` for another lever.
+    pub fn name(&self) -> String {
+        match self.lever {
+            Lever::Alpha => self.version.name().to_owned(),
+            l => format!("{LEVERS_VERSION}/{l}"),
+        }
     }
 
     /// The `v1` prompts: the paper's.
@@ -164,6 +232,10 @@ impl PromptSet {
                 danger_c => limit_c - DANGER_MARGIN_C,
                 tools => Value::from_serialize(&self.tools),
                 reset_alpha => RESET_ALPHA,
+                lever => self.lever.as_str(),
+                setting => setting_words(self.lever).0,
+                what => setting_words(self.lever).1,
+                decimals => crate::lever_tools::decimals(self.lever),
             },
         )
     }
@@ -184,6 +256,7 @@ impl PromptSet {
                 avg_gradient => w.avg_gradient,
                 avg_danger_pct => w.avg_danger_pct,
                 current_alpha => w.current_alpha,
+                setting => setting_words(self.lever).0,
             },
         )
     }
@@ -216,8 +289,8 @@ impl PromptSet {
     }
 
     /// The GBNF grammar of the answer (root rule `root`).
-    pub fn grammar(&self) -> &'static str {
-        self.grammar
+    pub fn grammar(&self) -> &str {
+        &self.grammar
     }
 
     fn render(&self, name: &'static str, ctx: Value) -> Result<String, PromptError> {
@@ -274,6 +347,57 @@ mod tests {
                 "{v}"
             );
         }
+    }
+
+    /// The levers' prompts, rendered for 60 °C and the paper's window 4, against the
+    /// renderings read and committed with them (`prompts/levers-v1/expected/`).
+    #[test]
+    fn each_levers_prompts_match_their_snapshots_and_name_only_its_tools() {
+        let snapshots = [
+            (
+                Lever::SafetyWeight,
+                include_str!("../../prompts/levers-v1/expected/system_safety-weight_60c.txt"),
+                include_str!("../../prompts/levers-v1/expected/user_safety-weight_window4.txt"),
+            ),
+            (
+                Lever::UtilisationWeight,
+                include_str!("../../prompts/levers-v1/expected/system_utilisation-weight_60c.txt"),
+                include_str!(
+                    "../../prompts/levers-v1/expected/user_utilisation-weight_window4.txt"
+                ),
+            ),
+            (
+                Lever::CostTarget,
+                include_str!("../../prompts/levers-v1/expected/system_cost-target_60c.txt"),
+                include_str!("../../prompts/levers-v1/expected/user_cost-target_window4.txt"),
+            ),
+        ];
+        for (lever, system, user) in snapshots {
+            let p = PromptSet::for_lever(PromptVersion::V2, lever).unwrap();
+            assert_eq!(
+                p.system(60.0).unwrap().trim_end(),
+                system.trim_end(),
+                "{lever}"
+            );
+            assert_eq!(
+                p.user(&window4()).unwrap().trim_end(),
+                user.trim_end(),
+                "{lever}"
+            );
+            assert_eq!(p.name(), format!("levers-v1/{lever}"));
+            let text = p.system(60.0).unwrap();
+            for t in ipc_types::LeverTool::ALL {
+                assert_eq!(text.contains(t.name()), t.lever() == lever, "{lever}: {t}");
+            }
+            // The static lead is cached with the system prompt, as v2's.
+            assert!(p.user_static_lead().unwrap().starts_with("Optimize for"));
+        }
+        // α's prompts are the version's own.
+        let a = PromptSet::for_lever(PromptVersion::V1, Lever::Alpha).unwrap();
+        assert_eq!(
+            (a.name(), a.grammar()),
+            ("v1".to_owned(), PromptSet::v1().unwrap().grammar())
+        );
     }
 
     #[test]

@@ -13,8 +13,8 @@
 //! assert_eq!(a.justification, "Short episodes, explore more.");
 //! ```
 
-use ipc_types::LeverTool;
 use ipc_types::decision::RESET_ALPHA;
+use ipc_types::{Lever, LeverTool, ToolAction};
 use serde::Deserialize;
 
 /// One tool call, as the model writes it.
@@ -34,6 +34,8 @@ pub struct ToolCall {
 pub struct Arguments {
     /// The α to set (increase, moderate, decrease).
     pub alpha: Option<f64>,
+    /// Another lever's value to set (its `raise` and `lower` tools).
+    pub value: Option<f64>,
 }
 
 /// A parsed, checked answer.
@@ -43,7 +45,9 @@ pub struct Answer {
     pub justification: String,
     /// The tool called.
     pub tool: LeverTool,
-    /// The α: the argument, [`RESET_ALPHA`] for reset, the current α for keep.
+    /// The lever's value: the argument; for α [`RESET_ALPHA`] for reset and the current α for
+    /// keep; for another lever its default for keep and reset (the controller keeps or
+    /// restores its own value whatever the decision carries).
     pub alpha: f64,
 }
 
@@ -59,14 +63,14 @@ pub enum ToolCallError {
     /// The function name is not one of the five tools.
     #[error("unknown tool {0:?}")]
     UnknownTool(String),
-    /// A ranged tool without α.
-    #[error("{0} needs an alpha argument")]
+    /// A ranged tool without its value (`alpha` for α's tools, `value` for the others').
+    #[error("{0} needs its {arg} argument", arg = crate::lever_tools::argument(.0.lever()))]
     MissingAlpha(LeverTool),
-    /// Keep or reset with an α.
-    #[error("{0} takes no alpha argument")]
+    /// Keep or reset with a value, or a value under the other lever's name.
+    #[error("{0} takes no such argument")]
     UnexpectedAlpha(LeverTool),
-    /// α outside the tool's range.
-    #[error("alpha {alpha} is outside the range of {tool}")]
+    /// The value outside the tool's range.
+    #[error("{arg} {alpha} is outside the range of {tool}", arg = crate::lever_tools::argument(tool.lever()))]
     #[expect(missing_docs)]
     OutOfRange {
         tool: LeverTool,
@@ -75,29 +79,44 @@ pub enum ToolCallError {
     },
 }
 
-/// Parses `justification \n {call}`; `current_alpha` is what keep echoes.
+/// Parses `justification \n {call}` as an answer to α's prompts; `current_alpha` is what keep
+/// echoes.
 pub fn parse_answer(text: &str, current_alpha: f64) -> Result<Answer, ToolCallError> {
+    parse_answer_for(text, Lever::Alpha, current_alpha)
+}
+
+/// Parses `justification \n {call}` as an answer to `lever`'s prompts: a call of one of its
+/// tools, with its value in range; `current` is what α's keep echoes.
+pub fn parse_answer_for(text: &str, lever: Lever, current: f64) -> Result<Answer, ToolCallError> {
     let (justification, call) = text
         .trim()
         .split_once('\n')
         .ok_or_else(|| ToolCallError::NoCall(text.to_owned()))?;
     let call: ToolCall = serde_json::from_str(call.trim())?;
-    // The prompts and the grammar are α's: another lever's tool is not an answer to them.
+    // The prompts and the grammar are one lever's: another lever's tool is not an answer.
     let tool = LeverTool::from_name(&call.name)
-        .filter(|t| t.lever() == ipc_types::Lever::Alpha)
+        .filter(|t| t.lever() == lever)
         .ok_or_else(|| ToolCallError::UnknownTool(call.name.clone()))?;
-    let alpha = match (tool, call.arguments.alpha) {
-        (LeverTool::Keep, None) => current_alpha,
-        (LeverTool::Reset, None) => RESET_ALPHA,
-        (LeverTool::Keep | LeverTool::Reset, Some(_)) => {
+    let (given, other) = match lever {
+        Lever::Alpha => (call.arguments.alpha, call.arguments.value),
+        _ => (call.arguments.value, call.arguments.alpha),
+    };
+    if other.is_some() {
+        return Err(ToolCallError::UnexpectedAlpha(tool));
+    }
+    let alpha = match (tool.action(), given) {
+        (ToolAction::Keep, None) if lever == Lever::Alpha => current,
+        (ToolAction::Reset, None) if lever == Lever::Alpha => RESET_ALPHA,
+        (ToolAction::Keep | ToolAction::Reset, None) => lever.default_value(),
+        (ToolAction::Keep | ToolAction::Reset, Some(_)) => {
             return Err(ToolCallError::UnexpectedAlpha(tool));
         }
-        (_, None) => return Err(ToolCallError::MissingAlpha(tool)),
-        (_, Some(alpha)) => {
-            if !in_range(tool, alpha) {
-                return Err(ToolCallError::OutOfRange { tool, alpha });
+        (ToolAction::Set, None) => return Err(ToolCallError::MissingAlpha(tool)),
+        (ToolAction::Set, Some(v)) => {
+            if !in_range(tool, v) {
+                return Err(ToolCallError::OutOfRange { tool, alpha: v });
             }
-            alpha
+            v
         }
     };
     Ok(Answer {
@@ -107,9 +126,10 @@ pub fn parse_answer(text: &str, current_alpha: f64) -> Result<Answer, ToolCallEr
     })
 }
 
-/// Whether `alpha` is inside `tool`'s closed range (keep: any finite α).
+/// Whether `alpha` (the lever's value) is inside `tool`'s closed range (keep, and another
+/// lever's reset: any finite value).
 pub fn in_range(tool: LeverTool, alpha: f64) -> bool {
-    match tool.alpha_range() {
+    match tool.value_range() {
         Some((lo, hi)) => alpha.is_finite() && (lo..=hi).contains(&alpha),
         None => alpha.is_finite(),
     }
@@ -146,6 +166,57 @@ mod tests {
         assert_eq!((a.tool, a.alpha), (LeverTool::Decrease, 0.05));
         let keep = "Mixed.\n{\"name\":\"keep_alpha\",\"arguments\":{}}";
         assert_eq!(parse_answer(keep, 0.31).unwrap().alpha, 0.31);
+    }
+
+    #[test]
+    fn another_levers_tools_parse_with_their_value_and_only_for_that_lever() {
+        let p = |t: &str, lever| parse_answer_for(t, lever, 0.3);
+        let raise = call("raise_safety_weight", r#"{"value": 0.65}"#);
+        let a = p(&raise, Lever::SafetyWeight).unwrap();
+        assert_eq!((a.tool, a.alpha), (LeverTool::RaiseSafetyWeight, 0.65));
+        let keep = p(&call("keep_cost_target", "{}"), Lever::CostTarget).unwrap();
+        assert_eq!((keep.tool, keep.alpha), (LeverTool::KeepCostTarget, 0.01));
+        // Another lever's tool, α's tool for a lever, α's argument name, out of range: refused.
+        assert!(matches!(
+            p(&raise, Lever::UtilisationWeight),
+            Err(ToolCallError::UnknownTool(_))
+        ));
+        assert!(matches!(
+            p(&raise, Lever::Alpha),
+            Err(ToolCallError::UnknownTool(_))
+        ));
+        assert!(matches!(
+            p(
+                &call("increase_exploration", r#"{"alpha": 0.5}"#),
+                Lever::SafetyWeight
+            ),
+            Err(ToolCallError::UnknownTool(_))
+        ));
+        assert!(matches!(
+            p(
+                &call("raise_safety_weight", r#"{"alpha": 0.5}"#),
+                Lever::SafetyWeight
+            ),
+            Err(ToolCallError::UnexpectedAlpha(_))
+        ));
+        assert!(matches!(
+            p(
+                &call("increase_exploration", r#"{"value": 0.5}"#),
+                Lever::Alpha
+            ),
+            Err(ToolCallError::UnexpectedAlpha(_))
+        ));
+        let e = p(
+            &call("lower_safety_weight", r#"{"value": 0.5}"#),
+            Lever::SafetyWeight,
+        )
+        .unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "value 0.5 is outside the range of lower_safety_weight"
+        );
+        let e = p(&call("raise_cost_target", "{}"), Lever::CostTarget).unwrap_err();
+        assert_eq!(e.to_string(), "raise_cost_target needs its value argument");
     }
 
     #[test]

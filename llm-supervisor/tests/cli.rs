@@ -53,7 +53,7 @@ fn a_corrupt_model_exits_with_the_same_code() {
 }
 
 #[test]
-fn the_llm_moves_alpha_only_and_an_unknown_lever_lists_the_levers() {
+fn the_llm_moves_any_lever_and_an_unknown_lever_lists_the_levers() {
     let prefix = format!("cli-lever-{}", std::process::id());
     let out = bin()
         .args([
@@ -67,9 +67,7 @@ fn the_llm_moves_alpha_only_and_an_unknown_lever_lists_the_levers() {
         ])
         .output()
         .unwrap();
-    assert_eq!(out.status.code(), Some(2), "{out:?}");
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(stderr.contains("prompts and grammar are α's"), "{stderr}");
+    assert!(out.status.success(), "{out:?}");
     let out = bin()
         .args(["--prefix", &prefix, "--backend", "rules", "--lever", "gain"])
         .output()

@@ -157,6 +157,76 @@ fn the_grammar_rejects_everything_outside() {
     }
 }
 
+/// Each other lever's generated grammar: every value of each of its tools accepted (and
+/// parsed back to itself), the values just outside the range, the other decimals, α's tools
+/// and another lever's tools rejected.
+#[test]
+fn each_levers_grammar_accepts_exactly_its_tools_values() {
+    use ipc_types::Lever;
+    use llm_supervisor::lever_tools::{decimals, values};
+    use llm_supervisor::tool_call::parse_answer_for;
+    let _g = lock();
+    let model = engine().model();
+    let why = "Short episodes.";
+    let text =
+        |name: &str, args: &str| format!("{why}\n{{\"name\":\"{name}\",\"arguments\":{args}}}");
+    for lever in [
+        Lever::SafetyWeight,
+        Lever::UtilisationWeight,
+        Lever::CostTarget,
+    ] {
+        let p = PromptSet::for_lever(PromptVersion::V2, lever).unwrap();
+        let mut g = ToolGrammar::new(model, p.grammar()).unwrap();
+        let d = decimals(lever);
+        let step = 10f64.powi(-(d as i32));
+        for t in LeverTool::of(lever) {
+            let vs = values(t);
+            if vs.is_empty() {
+                let ok = text(t.name(), "{}");
+                assert!(g.accepts(model, &ok), "{lever}: {ok}");
+                let a = parse_answer_for(&ok, lever, 0.3).unwrap();
+                assert_eq!(a.tool, t);
+                let with = text(t.name(), "{\"value\":0.5}");
+                assert!(!g.accepts(model, &with), "{lever}: {with}");
+                continue;
+            }
+            for &v in &vs {
+                let ok = text(t.name(), &format!("{{\"value\":{v:.d$}}}"));
+                assert!(g.accepts(model, &ok), "{lever}: {ok}");
+                let a = parse_answer_for(&ok, lever, 0.3).unwrap();
+                assert_eq!((a.tool, a.alpha), (t, v), "{ok}");
+            }
+            let (lo, hi) = (vs[0], vs[vs.len() - 1]);
+            for v in [lo - step, hi + step] {
+                let out = text(t.name(), &format!("{{\"value\":{v:.d$}}}"));
+                assert!(!g.accepts(model, &out), "{lever}: {out}");
+            }
+            let more = text(t.name(), &format!("{{\"value\":{lo:.0$}}}", d + 1));
+            assert!(!g.accepts(model, &more), "{lever}: {more}");
+            let alpha = text(t.name(), &format!("{{\"alpha\":{lo:.d$}}}"));
+            assert!(!g.accepts(model, &alpha), "{lever}: {alpha}");
+        }
+        for t in LeverTool::ALL.into_iter().filter(|t| t.lever() != lever) {
+            let other = text(t.name(), "{}");
+            assert!(!g.accepts(model, &other), "{lever}: {other}");
+        }
+    }
+}
+
+/// SmolLM2 answers another lever's prompts with one of that lever's tools, in range, and
+/// reproducibly for a seed.
+#[test]
+fn a_levers_prompts_get_a_valid_decision_of_that_lever() {
+    let _g = lock();
+    let p = PromptSet::for_lever(PromptVersion::V2, ipc_types::Lever::SafetyWeight).unwrap();
+    let mut s = engine().session(p).unwrap();
+    let w = window_4();
+    let (text, r) = s.answer(&w, true).unwrap();
+    assert_eq!(r.tool.lever(), ipc_types::Lever::SafetyWeight, "{text}");
+    assert!(in_range(r.tool, r.alpha), "{text}");
+    assert_eq!(s.answer(&w, true).unwrap().0, text);
+}
+
 #[test]
 fn window_4_gets_a_valid_reproducible_decision_with_its_measurements() {
     let _g = lock();

@@ -255,29 +255,32 @@ pub fn recording_controller(prefix: &str, dir: &Path, hours: &str, seed: &str) -
 
 /// A supervised half-hour ground mission at full speed (seed 3, 5-minute windows, a modelled
 /// latency of 30 s) with `llm-supervisor --backend openai --url url --timeout-s timeout_s`
-/// (model name `smollm2`), the controller waiting at most `wait_max_s` for a closed window's
-/// decision. Runs the controller to its end (asserting it succeeded) and returns the supervisor,
-/// still running, and the controller.
-pub fn openai_mission(dir: &Path, url: &str, timeout_s: &str, wait_max_s: &str) -> (Proc, Proc) {
+/// (model name `smollm2`) and `extra` arguments, the controller waiting at most `wait_max_s`
+/// for a closed window's decision. Runs the controller to its end (asserting it succeeded) and
+/// returns the supervisor, still running, and the controller.
+pub fn openai_mission(
+    dir: &Path,
+    url: &str,
+    (timeout_s, wait_max_s): (&str, &str),
+    extra: &[&str],
+) -> (Proc, Proc) {
     let prefix = unique_prefix("openai");
-    let mut sup = Proc::start(
-        "llm-supervisor",
-        &[
-            "--prefix",
-            &prefix,
-            "--backend",
-            "openai",
-            "--url",
-            url,
-            "--model",
-            "smollm2",
-            "--timeout-s",
-            timeout_s,
-            "--window-min",
-            "5",
-        ],
-        dir,
-    );
+    let mut args = vec![
+        "--prefix",
+        &prefix,
+        "--backend",
+        "openai",
+        "--url",
+        url,
+        "--model",
+        "smollm2",
+        "--timeout-s",
+        timeout_s,
+        "--window-min",
+        "5",
+    ];
+    args.extend_from_slice(extra);
+    let mut sup = Proc::start("llm-supervisor", &args, dir);
     sup.wait_for("supervisor started", 1, Duration::from_secs(300));
     let config = dir.join("controller.toml");
     std::fs::write(

@@ -544,7 +544,7 @@ fn the_openai_backend_survives_a_server_that_refuses_hangs_or_answers_garbage() 
         let (url, _server) = fault_server(fault);
         let dir = tempfile::tempdir().unwrap();
         // At full speed the controller waits (bounded) for a closed window's decision: 2 s here.
-        let (mut sup, ctl) = openai_mission(dir.path(), &url, "1", "2.0");
+        let (mut sup, ctl) = openai_mission(dir.path(), &url, ("1", "2.0"), &[]);
         let failed = sup.events("no decision for this window");
         assert!(!failed.is_empty(), "{fault:?}: {}", sup.log_text());
         for f in &failed {

@@ -102,13 +102,13 @@ fn eval_asks_a_real_server_and_checks_its_answers() {
 
 /// A supervised mission with the openai backend against the real server: the supervisor's
 /// decisions come from SmolLM2 through the server, and the controller checks and applies them
-/// as it does the local model's.
+/// as it does the local model's; then the same for the safety weight.
 #[test]
 fn a_supervised_run_applies_the_servers_decisions() {
     let dir = tempfile::tempdir().unwrap();
     let (_server, url) = start_server(dir.path());
     // The controller waits up to 120 s for each closed window's decision.
-    let (mut sup, ctl) = openai_mission(dir.path(), &url, "120", "120.0");
+    let (mut sup, ctl) = openai_mission(dir.path(), &url, ("120", "120.0"), &[]);
     let published = sup.events("decision published");
     assert!(!published.is_empty(), "no decision: {}", sup.log_text());
     for d in &published {
@@ -134,5 +134,32 @@ fn a_supervised_run_applies_the_servers_decisions() {
         );
         assert!((got - sent).abs() < 1e-6, "window {w}: {got} vs {sent}");
     }
+    assert!(sup.stop().unwrap().success(), "{}", sup.log_text());
+
+    // Another lever through the same server: its prompts, its tools, checked and applied by
+    // the controller (keep included: it is recorded as applied, the value unchanged).
+    let lever = ["--lever", "safety-weight"];
+    let (mut sup, ctl) = openai_mission(dir.path(), &url, ("120", "120.0"), &lever);
+    let published = sup.events("decision published");
+    assert!(!published.is_empty(), "no decision: {}", sup.log_text());
+    assert!(
+        published.iter().all(|d| d["lever"] == "safety-weight"),
+        "{published:?}"
+    );
+    assert!(
+        ctl.events("alpha rejected").is_empty(),
+        "{}",
+        ctl.log_text()
+    );
+    let applied = ctl.events("lever applied");
+    assert!(!applied.is_empty(), "{}", ctl.log_text());
+    for a in &applied {
+        let v = a["value"].as_f64().unwrap();
+        assert!(
+            a["lever"] == "safety-weight" && (0.0..=1.0).contains(&v),
+            "{a}"
+        );
+    }
+    assert!(ctl.events("alpha applied").is_empty(), "α was not moved");
     assert!(sup.stop().unwrap().success(), "{}", sup.log_text());
 }

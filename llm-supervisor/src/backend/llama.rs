@@ -20,6 +20,7 @@ use std::num::NonZeroU32;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
+use ipc_types::Lever;
 use llama_cpp_2::context::LlamaContext;
 use llama_cpp_2::context::params::LlamaContextParams;
 use llama_cpp_2::llama_batch::LlamaBatch;
@@ -36,7 +37,7 @@ use super::prompt_cache::{self, Entry, Identity, Miss};
 use super::{Backend, BackendError, Recommendation};
 use crate::grammar::ToolGrammar;
 use crate::prompt::PromptSet;
-use crate::tool_call::parse_answer;
+use crate::tool_call::parse_answer_for;
 use crate::window::WindowStats;
 
 /// Settings of the llama backend.
@@ -166,7 +167,7 @@ impl LlamaEngine {
         s.ensure_prefix(self.cfg.limit_c)?;
         let n = s.prefix.as_ref().map_or(0, |p| p.tokens.len());
         info!(
-            prompt_version = s.prompts.version().name(),
+            prompt_version = s.prompts.name(),
             prefix_tokens = n,
             from_prompt_cache = s.prefix_loaded,
             elapsed_s = started.elapsed().as_secs_f64(),
@@ -285,7 +286,7 @@ impl LlamaSession<'_> {
             rejected = timing.rejected,
             "model answer"
         );
-        let r = recommendation(&text, w.current_alpha, &timing)?;
+        let r = recommendation(&text, self.prompts.lever(), w.current_alpha, &timing)?;
         Ok((text, r))
     }
 
@@ -433,7 +434,7 @@ impl LlamaSession<'_> {
             model_layers: model.n_layer(),
             model_embd: model.n_embd(),
             model_vocab: model.n_vocab(),
-            prompt_version: self.prompts.version().name().to_owned(),
+            prompt_version: self.prompts.name(),
             limit_c: p.limit_c,
             prefix_sha256: prompt_cache::sha256_hex(p.text.as_bytes()),
             prefix_tokens: p.tokens.len(),
@@ -630,14 +631,15 @@ impl LlamaSession<'_> {
     }
 }
 
-/// The recommendation in the model's answer `text` (`current_alpha` for keep), with the
-/// answer's token counts and rates.
+/// The recommendation in the model's answer `text` to `lever`'s prompts (`current_alpha` for
+/// α's keep), with the answer's token counts and rates.
 fn recommendation(
     text: &str,
+    lever: Lever,
     current_alpha: f64,
     timing: &Timing,
 ) -> Result<Recommendation, BackendError> {
-    let a = parse_answer(text, current_alpha).map_err(failed("the model's answer"))?;
+    let a = parse_answer_for(text, lever, current_alpha).map_err(failed("the model's answer"))?;
     let rate = |n: u32, d: Duration| {
         if d.is_zero() {
             0.0

@@ -3,12 +3,13 @@
 //! llama-server behind its agent framework.
 //!
 //! One request per decision: `POST {url}/v1/chat/completions` with the same system and user
-//! prompts the llama backend renders (`prompts/v2` by default), seeded by `--seed XOR window`,
-//! temperature 0.7, and the answer forced by a JSON-schema response format in the form
-//! llama.cpp's servers read (`{"type": "json_object", "schema": …}`: `{"justification": …,
-//! "name": one of the five tools, "arguments": its own}`). The
-//! answer then goes through the same parser and range check as the llama backend's
-//! ([`crate::tool_call::parse_answer`]), so the server is advisory like the local model: a
+//! prompts the llama backend renders (`prompts/v2` by default, `prompts/levers-v1` for another
+//! lever), seeded by `--seed XOR window`, temperature 0.7, and the answer forced by a
+//! JSON-schema response format in the form llama.cpp's servers read (`{"type": "json_object",
+//! "schema": …}`: `{"justification": …, "name": one of the lever's tools, "arguments": its
+//! own}`). The answer then goes through the same parser and range check as the llama
+//! backend's ([`crate::tool_call::parse_answer_for`]), so the server is advisory like the
+//! local model: a
 //! refused connection, a request that outlasts `--timeout-s`, an HTTP error or an answer that
 //! is not a valid call is a failed window (logged; the supervisor carries on, the controller
 //! is never asked to wait for it). Plain HTTP only: a loopback or a trusted lab network.
@@ -19,8 +20,9 @@ use serde::Deserialize;
 use serde_json::json;
 
 use super::{Backend, BackendError, Recommendation};
+use crate::lever_tools;
 use crate::prompt::PromptSet;
-use crate::tool_call::parse_answer;
+use crate::tool_call::parse_answer_for;
 use crate::window::WindowStats;
 
 /// Sampling temperature, as the llama backend's.
@@ -109,23 +111,26 @@ impl OpenAiBackend {
         })
     }
 
-    /// The JSON schema the answer is forced into: a short justification and one of the five
-    /// tools with its own arguments, one alternative per tool. α is an enum of the two-decimal
-    /// values inside the tool's range (none for keep and reset): the servers that turn a schema
-    /// into a grammar (llama.cpp's) enforce an enum but not a number's bounds, and the local
+    /// The JSON schema the answer is forced into: a short justification and one of the
+    /// lever's tools with its own arguments, one alternative per tool. The value is an enum of
+    /// [`lever_tools::values`] (none for keep and reset): the servers that turn a schema into
+    /// a grammar (llama.cpp's) enforce an enum but not a number's bounds, and the local
     /// backend's grammar allows the same values.
     pub fn answer_schema(&self) -> serde_json::Value {
-        let calls: Vec<serde_json::Value> = ipc_types::LeverTool::ALPHA
-            .iter()
+        let lever = self.prompts.lever();
+        let arg = lever_tools::argument(lever);
+        let calls: Vec<serde_json::Value> = ipc_types::LeverTool::of(lever)
             .map(|t| {
-                let arguments = match t.value_range() {
-                    Some((lo, hi)) if lo < hi => json!({
+                let values = lever_tools::values(t);
+                let arguments = if values.len() > 1 {
+                    json!({
                         "type": "object",
-                        "properties": { "alpha": { "enum": two_decimals(lo, hi) } },
-                        "required": ["alpha"],
+                        "properties": { arg: { "enum": values } },
+                        "required": [arg],
                         "additionalProperties": false
-                    }),
-                    _ => json!({ "type": "object", "additionalProperties": false }),
+                    })
+                } else {
+                    json!({ "type": "object", "additionalProperties": false })
                 };
                 json!({
                     "type": "object",
@@ -203,12 +208,6 @@ impl OpenAiBackend {
     }
 }
 
-/// Every value with two decimals in `[lo, hi]` (ends included).
-fn two_decimals(lo: f64, hi: f64) -> Vec<f64> {
-    let (a, b) = ((lo * 100.0).round() as i64, (hi * 100.0).round() as i64);
-    (a..=b).map(|k| k as f64 / 100.0).collect()
-}
-
 /// The forced answer as the llama backend's text form (`justification` line, then the call),
 /// for [`parse_answer`].
 fn as_answer_text(content: &str) -> Result<String, BackendError> {
@@ -248,7 +247,7 @@ impl Backend for OpenAiBackend {
         let (content, usage) = self.ask(&body)?;
         let secs = started.elapsed().as_secs_f64().max(1e-9);
         let text = as_answer_text(&content)?;
-        let a = parse_answer(&text, w.current_alpha)
+        let a = parse_answer_for(&text, self.prompts.lever(), w.current_alpha)
             .map_err(|e| BackendError::Failed(format!("the model's call is refused: {e}")))?;
         let (prompt, generated) = usage.map_or((0, 0), |u| (u.prompt_tokens, u.completion_tokens));
         Ok(Recommendation {
@@ -268,6 +267,7 @@ impl Backend for OpenAiBackend {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::tool_call::parse_answer;
     use ipc_types::LeverTool;
 
     #[test]
@@ -293,6 +293,45 @@ mod tests {
         .unwrap();
         assert!(parse_answer(&other, 0.3).is_err());
         assert!(as_answer_text("increase please").is_err());
+    }
+
+    #[test]
+    fn another_levers_schema_offers_its_tools_and_values() {
+        let cfg = OpenAiConfig {
+            url: "http://127.0.0.1:1".into(),
+            model: "m".into(),
+            timeout: Duration::from_secs(1),
+            seed: 0,
+        };
+        let prompts = PromptSet::for_lever(
+            crate::prompt::PromptVersion::V2,
+            ipc_types::Lever::SafetyWeight,
+        )
+        .unwrap();
+        let b = OpenAiBackend::new(cfg, prompts).unwrap();
+        let calls = b.answer_schema()["anyOf"].as_array().unwrap().clone();
+        let names: Vec<&str> = calls
+            .iter()
+            .map(|c| c["properties"]["name"]["const"].as_str().unwrap())
+            .collect();
+        assert_eq!(
+            names,
+            [
+                "raise_safety_weight",
+                "lower_safety_weight",
+                "keep_safety_weight",
+                "reset_safety_weight"
+            ]
+        );
+        let raise = &calls[0]["properties"]["arguments"]["properties"]["value"]["enum"];
+        let raise: Vec<f64> = serde_json::from_value(raise.clone()).unwrap();
+        assert_eq!((raise.len(), raise[0], raise[80]), (81, 0.2, 1.0));
+        let text = as_answer_text(
+            r#"{"justification":"x","name":"raise_safety_weight","arguments":{"value":0.6}}"#,
+        )
+        .unwrap();
+        let a = parse_answer_for(&text, ipc_types::Lever::SafetyWeight, 0.3).unwrap();
+        assert_eq!((a.tool, a.alpha), (LeverTool::RaiseSafetyWeight, 0.6));
     }
 
     #[test]

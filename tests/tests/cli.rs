@@ -497,3 +497,46 @@ fn the_shipped_configs_give_argvs_the_children_parse() {
         }
     }
 }
+
+/// A plan read through a pipe that closes early (`astrea headroom --plan | head -1`): the lab
+/// ends quietly, without a panic on the closed pipe. The plan (a spec of a thousand seeds, no
+/// run made) is larger than the pipe's buffer, so the lab is still writing when it closes.
+#[test]
+fn a_plan_read_by_head_ends_quietly() {
+    use std::io::{BufRead, BufReader};
+    use std::os::unix::process::ExitStatusExt;
+    use std::process::Stdio;
+    let dir = tempfile::tempdir().unwrap();
+    let seeds: Vec<String> = (0..1000).map(|s| s.to_string()).collect();
+    let spec = dir.path().join("map.toml");
+    std::fs::write(
+        &spec,
+        format!(
+            "name = \"t\"\nruns_dir = \"runs\"\nout = \"out\"\nplants = [\"ground\", \"iss\"]\n\
+             learners = [\"sac\"]\nseeds = [{}]\nhours = 24\n[[setting]]\nname = \"safety 0.6\"\n\
+             schedule = [{{ lever = \"safety-weight\", piecewise = {{ at_h = [0], values = [0.6] }} }}]\n",
+            seeds.join(", ")
+        ),
+    )
+    .unwrap();
+    let mut child = Command::new(bin("astrea"))
+        .args(["headroom", spec.to_str().unwrap(), "--plan"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut first = String::new();
+    BufReader::new(child.stdout.take().unwrap())
+        .read_line(&mut first)
+        .unwrap();
+    assert!(first.starts_with("ground sac default seed 0:"), "{first}");
+    // The reader is dropped here: the pipe is closed with most of the plan unwritten.
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert!(
+        out.status.success() || out.status.signal() == Some(13),
+        "{:?}: {stderr}",
+        out.status
+    );
+}

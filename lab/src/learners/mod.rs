@@ -399,7 +399,11 @@ mod tests {
         assert_eq!(baseline, residual);
         assert_eq!(residual.key.learner, Some(Learner::ResidualPid));
         assert_ne!(residual.dir, iss.dir);
-        assert!(!exec::finished(&residual));
+        // Where the store already holds that run (learners-v1 makes it), it is residual-pid's.
+        if let Ok(text) = std::fs::read_to_string(residual.dir.join("key.json")) {
+            let committed: crate::spec::RunKey = serde_json::from_str(&text).unwrap();
+            assert_eq!(committed, residual.key, "{}", residual.dir.display());
+        }
     }
 
     #[test]

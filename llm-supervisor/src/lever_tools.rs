@@ -68,7 +68,8 @@ fn description(tool: LeverTool) -> &'static str {
     }
 }
 
-/// `lever`'s tools in OpenAI's function-calling form (as `prompts/vN/tools.json` for α).
+/// `lever`'s tools in OpenAI's function-calling form, for a lever other than α (α's are
+/// `prompts/vN/tools.json`, with the paper's descriptions).
 pub fn tools_json(lever: Lever) -> serde_json::Value {
     let tools: Vec<serde_json::Value> = LeverTool::of(lever)
         .map(|t| {

@@ -191,3 +191,27 @@ fn prompt_cache_refuses_bad_limits_a_missing_model_and_an_unwritable_directory()
     assert!(stderr.contains("could not be written"), "{stderr}");
     assert!(out.stdout.is_empty());
 }
+
+#[test]
+fn eval_of_a_server_without_its_url_or_model_is_refused_naming_the_flag() {
+    for (args, says) in [
+        (&["--model", "smollm2"][..], "--backend openai needs --url"),
+        (
+            &["--url", "http://127.0.0.1:1"][..],
+            "--backend openai needs --model NAME",
+        ),
+        (
+            &["--url", "https://example.org", "--model", "m"][..],
+            "plain HTTP only",
+        ),
+    ] {
+        let out = bin()
+            .args(["eval", "--backend", "openai"])
+            .args(args)
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {out:?}");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(stderr.contains(says), "{args:?}: {stderr}");
+    }
+}

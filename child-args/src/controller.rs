@@ -75,7 +75,8 @@ pub struct ControllerArgs {
 
     /// The learner's numerical kernels: `portable` gives one run per seed on every x86-64 CPU
     /// with AVX2 and FMA (and refuses to start on one without); `native` is this CPU's fastest
-    /// (MKL and AVX-512 where it has them), reproducible on this CPU only.
+    /// (the AVX-512 loops where it has them, MKL's products on an Intel CPU with AVX-512),
+    /// reproducible on this CPU only.
     #[arg(long, value_enum, default_value_t = Kernels::Portable)]
     pub kernels: Kernels,
 

@@ -179,8 +179,8 @@ choice! {
         /// One choice for every x86-64 CPU with AVX2 and FMA (the `gemm` crate's products,
         /// libtorch held to its AVX2 kernels), so that a seed gives one run on all of them.
         Portable => "portable",
-        /// The fastest for this CPU (MKL's products and AVX-512 loops where it has AVX-512):
-        /// reproducible on this CPU only.
+        /// The fastest for this CPU (AVX-512 loops where it has AVX-512, MKL's products on an
+        /// Intel CPU with AVX-512): reproducible on this CPU only.
         Native => "native",
     }
 }

@@ -68,8 +68,9 @@ pub struct ExperimentArgs {
     #[command(flatten)]
     pub procedure: ProcedureArgs,
     /// Both arms: the controller's kernels. `portable` (default) computes alike on every
-    /// x86-64 machine with AVX2 and FMA; `native` takes the CPU's fastest (MKL and AVX-512
-    /// where it has them), whose runs repeat on that kind of CPU only and get keys of their own.
+    /// x86-64 machine with AVX2 and FMA; `native` takes the CPU's fastest (AVX-512 loops where
+    /// it has them, MKL's products on an Intel CPU with AVX-512), whose runs repeat on that kind
+    /// of CPU only and get keys of their own.
     #[arg(long, default_value_t = Kernels::Portable)]
     pub kernels: Kernels,
     /// Both arms: the controller's learner: `sac` (plain SAC, the paper's baseline),

@@ -16,8 +16,10 @@
 //!   (`ATEN_CPU_CAPABILITY=default`, no SVE), the same on every ARMv8 CPU; there is no MKL. An
 //!   aarch64 run and an x86-64 run of one seed differ (other kernels), so the lab's run key
 //!   names the architecture when it is not x86-64.
-//! - [`Kernels::Native`]: what is fastest here: MKL's products and the AVX-512 loops where the
-//!   CPU has AVX-512, `gemm` elsewhere, libtorch and MKL left to their own choice.
+//! - [`Kernels::Native`]: what is fastest here: the AVX-512 loops where the CPU has AVX-512;
+//!   MKL's products on an Intel CPU with AVX-512, `gemm`'s elsewhere (on an AMD Zen 5 with
+//!   AVX-512, MKL's products were slower than `gemm`'s AVX2 ones in every shape the update
+//!   computes); libtorch and MKL left to their own choice.
 //!
 //! The choice is process-wide, as libtorch's is: [`select`] it before the first tensor op.
 
@@ -45,6 +47,8 @@ pub struct Features {
     pub avx512f: bool,
     /// An aarch64 CPU (the x86 features are then all false).
     pub aarch64: bool,
+    /// An Intel CPU (vendor `GenuineIntel`), where MKL's AVX-512 products are the fastest.
+    pub intel: bool,
 }
 
 impl Features {
@@ -57,12 +61,22 @@ impl Features {
                 fma: std::is_x86_feature_detected!("fma"),
                 avx512f: std::is_x86_feature_detected!("avx512f"),
                 aarch64: false,
+                intel: vendor_is_intel(),
             }
         }
         #[cfg(not(target_arch = "x86_64"))]
         Features {
             aarch64: cfg!(target_arch = "aarch64"),
             ..Features::default()
+        }
+    }
+
+    /// What [`Kernels::Native`] computes the products with.
+    pub(crate) fn native_products(self) -> Backend {
+        if self.avx512f && self.intel {
+            Backend::Libtorch
+        } else {
+            Backend::Gemm
         }
     }
 
@@ -83,6 +97,18 @@ impl Features {
         }
         lacks
     }
+}
+
+/// Whether the CPU's vendor (CPUID leaf 0) is `GenuineIntel`.
+#[cfg(target_arch = "x86_64")]
+fn vendor_is_intel() -> bool {
+    #[allow(unused_unsafe)]
+    // SAFETY: CPUID leaf 0 exists on every x86-64 CPU.
+    let r = unsafe { std::arch::x86_64::__cpuid(0) };
+    [r.ebx, r.edx, r.ecx]
+        .iter()
+        .flat_map(|w| w.to_le_bytes())
+        .eq(*b"GenuineIntel")
 }
 
 /// `--kernels portable` on a CPU that cannot run it.
@@ -149,11 +175,7 @@ impl Selection {
             }
             Kernels::Native => Ok(Selection {
                 kernels,
-                products: if features.avx512f {
-                    Backend::Libtorch
-                } else {
-                    Backend::Gemm
-                },
+                products: features.native_products(),
                 avx512_loops: features.avx512f,
                 aten_cpu_capability: env("ATEN_CPU_CAPABILITY"),
                 mkl_cbwr: env("MKL_CBWR"),
@@ -292,18 +314,25 @@ mod tests {
         fma: true,
         avx512f: false,
         aarch64: false,
+        intel: true,
     };
     const AVX512: Features = Features {
         avx2: true,
         fma: true,
         avx512f: true,
         aarch64: false,
+        intel: true,
+    };
+    const AMD_AVX512: Features = Features {
+        intel: false,
+        ..AVX512
     };
     const AARCH64: Features = Features {
         avx2: false,
         fma: false,
         avx512f: false,
         aarch64: true,
+        intel: false,
     };
 
     #[test]
@@ -333,12 +362,32 @@ mod tests {
     }
 
     #[test]
-    fn native_is_mkl_and_avx512_where_the_cpu_has_avx512_and_gemm_elsewhere() {
+    fn native_is_mkl_and_avx512_on_intel_with_avx512_and_gemm_elsewhere() {
         let n = Selection::for_cpu(Kernels::Native, AVX512, none).unwrap();
         assert_eq!((n.products, n.avx512_loops), (Backend::Libtorch, true));
+        let n = Selection::for_cpu(Kernels::Native, AMD_AVX512, none).unwrap();
+        assert_eq!((n.products, n.avx512_loops), (Backend::Gemm, true));
+        let p = Selection::for_cpu(Kernels::Portable, AMD_AVX512, none).unwrap();
+        assert_eq!(
+            p,
+            Selection::for_cpu(Kernels::Portable, AVX2, none).unwrap()
+        );
         let n = Selection::for_cpu(Kernels::Native, AVX2, |_| Some("default".into())).unwrap();
         assert_eq!((n.products, n.avx512_loops), (Backend::Gemm, false));
         assert_eq!(n.aten_cpu_capability.as_deref(), Some("default"));
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn the_vendor_read_from_cpuid_is_the_one_linux_reports() {
+        let cpuinfo = std::fs::read_to_string("/proc/cpuinfo").unwrap();
+        let vendor = cpuinfo
+            .lines()
+            .find_map(|l| l.strip_prefix("vendor_id"))
+            .and_then(|l| l.split_once(':'))
+            .map(|(_, v)| v.trim().to_owned())
+            .expect("a vendor_id line");
+        assert_eq!(vendor_is_intel(), vendor == "GenuineIntel", "{vendor}");
     }
 
     #[test]

@@ -38,14 +38,10 @@ pub enum Backend {
 }
 
 impl Backend {
-    /// The backend `--kernels native` takes on this CPU: libtorch where it has AVX-512,
-    /// `gemm` elsewhere.
+    /// The backend `--kernels native` takes on this CPU: libtorch on an Intel CPU with
+    /// AVX-512, `gemm` elsewhere.
     pub fn for_this_cpu() -> Backend {
-        #[cfg(target_arch = "x86_64")]
-        if std::is_x86_feature_detected!("avx512f") {
-            return Backend::Libtorch;
-        }
-        Backend::Gemm
+        super::kernels::Features::this_cpu().native_products()
     }
 
     /// A short name for benchmarks' output.

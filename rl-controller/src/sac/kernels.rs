@@ -102,9 +102,7 @@ impl Features {
 /// Whether the CPU's vendor (CPUID leaf 0) is `GenuineIntel`.
 #[cfg(target_arch = "x86_64")]
 fn vendor_is_intel() -> bool {
-    #[allow(unused_unsafe)]
-    // SAFETY: CPUID leaf 0 exists on every x86-64 CPU.
-    let r = unsafe { std::arch::x86_64::__cpuid(0) };
+    let r = std::arch::x86_64::__cpuid(0);
     [r.ebx, r.edx, r.ecx]
         .iter()
         .flat_map(|w| w.to_le_bytes())

@@ -161,7 +161,7 @@ pub enum Command {
     /// Remove the iceoryx2 resources of dead ASTREA processes (after a crash or kill -9).
     Clean,
     /// Benchmarks of the learner (handed to `rl-controller bench`): `astrea bench sac --json`,
-    /// `astrea bench pendulum --steps 20000 --json`.
+    /// `astrea bench bound`, `astrea bench pendulum --steps 20000 --json`.
     #[command(disable_help_flag = true)]
     Bench {
         /// Arguments for `rl-controller bench`; try `astrea bench --help`.

@@ -132,6 +132,33 @@ pub enum BenchCommand {
         #[arg(long)]
         json: bool,
     },
+    /// How close training runs to the machine's limit: rounds of the update's products timed
+    /// alone (the bound: no update of these shapes trains faster than 1e6 / their µs steps/s),
+    /// each followed by a training run as `bench sac` times it; prints each round's share of
+    /// its bound and the mean share with a 95 % Student-t interval.
+    Bound {
+        /// Observation dimensions.
+        #[arg(long, default_value_t = 48)]
+        obs: usize,
+        /// Action dimensions.
+        #[arg(long, default_value_t = 15)]
+        act: usize,
+        /// Rounds (pairs of a bound and a training speed).
+        #[arg(long, default_value_t = 10)]
+        rounds: usize,
+        /// Training steps timed per round.
+        #[arg(long, default_value_t = 300)]
+        updates: usize,
+        /// Products per timing of one shape; each shape is timed five times, the best kept.
+        #[arg(long, default_value_t = 100)]
+        reps: usize,
+        /// The learner option timed with each update.
+        #[arg(long, default_value_t = crate::control::learner::Learner::Sac)]
+        learner: crate::control::learner::Learner,
+        /// Print one JSON object (the rounds, the mean share and its interval).
+        #[arg(long)]
+        json: bool,
+    },
     /// Bytes and time per checkpoint as the replay buffer fills (the whole ring, then hourly
     /// checkpoints of 3600 new transitions), and the control period's deviation in real time
     /// while checkpoints are written: `bench checkpoint --real-time-s 600 --json`.
@@ -424,6 +451,15 @@ fn run_bench(b: BenchCommand) -> anyhow::Result<()> {
             }
             Ok(())
         }
+        BenchCommand::Bound {
+            obs,
+            act,
+            rounds,
+            updates,
+            reps,
+            learner,
+            json,
+        } => bench_bound(obs, act, learner, &cfg, rounds, updates, reps, json),
         BenchCommand::Checkpoint {
             transitions,
             reps,
@@ -460,6 +496,61 @@ fn run_bench(b: BenchCommand) -> anyhow::Result<()> {
             Ok(())
         }
     }
+}
+
+/// `bench bound`: each round on stderr as it ends, then the report.
+#[allow(clippy::too_many_arguments)] // the subcommand's own flags, passed through
+fn bench_bound(
+    obs: usize,
+    act: usize,
+    learner: crate::control::learner::Learner,
+    cfg: &crate::sac::SacConfig,
+    rounds: usize,
+    updates: usize,
+    reps: usize,
+    json: bool,
+) -> anyhow::Result<()> {
+    if rounds == 0 || updates == 0 || reps == 0 {
+        return Err(exit::usage(
+            "--rounds, --updates and --reps need at least 1 each",
+        ));
+    }
+    let plan = crate::bench::bound::Plan {
+        rounds,
+        updates,
+        sittings: 5,
+        reps,
+    };
+    let mut i = 0;
+    let r = crate::bench::bound::run(obs, act, learner, cfg, plan, |round| {
+        i += 1;
+        eprintln!(
+            "bench bound: round {i}/{rounds}: products {:.0} µs (bound {:.1} steps/s), trained {:.1} steps/s: {:.1} % of the bound",
+            round.products_us,
+            round.bound_steps_per_s,
+            round.train_steps_per_s,
+            100.0 * round.share
+        );
+    })?;
+    if json {
+        println!("{}", serde_json::to_string(&r)?);
+    } else {
+        let ci = r.share_ci95.map_or_else(String::new, |[lo, hi]| {
+            format!(" (95 % CI {:.1} to {:.1} %)", 100.0 * lo, 100.0 * hi)
+        });
+        println!(
+            "SAC obs {} act {} batch {}, learner {}, products by {}: training at {:.1} % of the products' bound{ci}, mean of {} rounds of {} steps",
+            r.obs,
+            r.act,
+            r.batch,
+            r.learner,
+            r.products,
+            100.0 * r.share_mean,
+            r.rounds.len(),
+            r.updates
+        );
+    }
+    Ok(())
 }
 
 /// `bench pendulum`, with a progress bar while it trains.

@@ -4,9 +4,12 @@
 //! - `sac`: training steps per second and batch-1 decision latency on one thread at given
 //!   shapes, with the GFLOP/s the update achieves; `--learner` adds a learner option's work
 //!   per step ([`learner`]).
+//! - `bound`: the training speed as a share of the update's products alone, measured in
+//!   alternation ([`bound`]).
 //! - `checkpoint`: bytes and time per checkpoint as the replay buffer fills, and the control
 //!   period's deviation in real time while checkpoints are written ([`checkpoint`]).
 
+pub mod bound;
 pub mod checkpoint;
 pub mod learner;
 
@@ -107,6 +110,81 @@ pub fn percentile(sorted: &[f64], p: f64) -> f64 {
     sorted[i]
 }
 
+/// A learner ready to train at the benchmark's shapes, on a replay buffer of constant
+/// transitions (the speed of a step does not depend on the values).
+pub struct TrainBench {
+    sac: Sac,
+    step: learner::LearnerStep,
+    replay: crate::sac::ReplayBuffer,
+    rng: ChaCha8Rng,
+    obs: Vec<f32>,
+    batch_size: usize,
+}
+
+impl TrainBench {
+    /// A seeded learner at these shapes, its allocator and kernels warmed up by five updates.
+    pub fn new(obs: usize, act: usize, learner: Learner, cfg: &SacConfig) -> Self {
+        tch::set_num_threads(cfg.threads as i32);
+        tch::manual_seed(0);
+        let mut sac = Sac::new(cfg, obs, act, AlphaMode::Auto);
+        let b = cfg.batch_size as i64;
+        let opts = (Kind::Float, Device::Cpu);
+        let batch = Batch {
+            obs: Tensor::randn([b, obs as i64], opts),
+            act: Tensor::rand([b, act as i64], opts) * 2.0 - 1.0,
+            reward: Tensor::randn([b, 1], opts),
+            next_obs: Tensor::randn([b, obs as i64], opts),
+            terminated: Tensor::zeros([b, 1], opts),
+        };
+        let mut replay = crate::sac::ReplayBuffer::new(cfg.buffer_size.min(100_000), obs, act);
+        let o = vec![0.1f32; obs];
+        let a = vec![0.0f32; act];
+        for _ in 0..(cfg.batch_size * 4) {
+            replay.push(&o, &a, 0.0, &o, false, false);
+        }
+        for _ in 0..5 {
+            sac.update(&batch);
+        }
+        Self {
+            sac,
+            step: learner::LearnerStep::new(learner, act),
+            replay,
+            rng: ChaCha8Rng::seed_from_u64(0),
+            obs: o,
+            batch_size: cfg.batch_size,
+        }
+    }
+
+    /// Times `updates` training steps as the control loop runs them (decide, map the action
+    /// to settings and reward the step as the learner does, store, sample a batch, update):
+    /// steps per second.
+    pub fn time(&mut self, updates: usize) -> f64 {
+        let o = &self.obs;
+        let started = Instant::now();
+        for _ in 0..updates {
+            let action = self.sac.act(o, false);
+            let reward = self.step.step(&action);
+            self.replay.push(o, &action, reward, o, false, false);
+            self.sac
+                .update_from(&self.replay, self.batch_size, &mut self.rng);
+        }
+        updates as f64 / started.elapsed().as_secs_f64()
+    }
+
+    /// Times `n` batch-1 decisions, µs each, ascending.
+    pub fn decisions_us(&mut self, n: usize) -> Vec<f64> {
+        let mut lat: Vec<f64> = (0..n)
+            .map(|_| {
+                let t = Instant::now();
+                let _ = self.sac.act(&self.obs, false);
+                t.elapsed().as_secs_f64() * 1e6
+            })
+            .collect();
+        lat.sort_by(f64::total_cmp);
+        lat
+    }
+}
+
 /// Times `updates` training steps of `learner` and `decisions` batch-1 decisions at the given
 /// shapes.
 pub fn sac(
@@ -117,49 +195,9 @@ pub fn sac(
     updates: usize,
     decisions: usize,
 ) -> SacBenchReport {
-    tch::set_num_threads(cfg.threads as i32);
-    tch::manual_seed(0);
-    let mut sac = Sac::new(cfg, obs, act, AlphaMode::Auto);
-    let b = cfg.batch_size as i64;
-    let opts = (Kind::Float, Device::Cpu);
-    let batch = Batch {
-        obs: Tensor::randn([b, obs as i64], opts),
-        act: Tensor::rand([b, act as i64], opts) * 2.0 - 1.0,
-        reward: Tensor::randn([b, 1], opts),
-        next_obs: Tensor::randn([b, obs as i64], opts),
-        terminated: Tensor::zeros([b, 1], opts),
-    };
-    let mut rng = ChaCha8Rng::seed_from_u64(0);
-    let mut replay = crate::sac::ReplayBuffer::new(cfg.buffer_size.min(100_000), obs, act);
-    let o = vec![0.1f32; obs];
-    let a = vec![0.0f32; act];
-    for _ in 0..(cfg.batch_size * 4) {
-        replay.push(&o, &a, 0.0, &o, false, false);
-    }
-    // Warm up allocator and kernels.
-    for _ in 0..5 {
-        sac.update(&batch);
-    }
-    let mut step = learner::LearnerStep::new(learner, act);
-    // A training step as the control loop runs it: decide, map the action to settings and
-    // reward the step as the learner does, store, sample a batch, update.
-    let started = Instant::now();
-    for _ in 0..updates {
-        let action = sac.act(&o, false);
-        let reward = step.step(&action);
-        replay.push(&o, &action, reward, &o, false, false);
-        sac.update_from(&replay, cfg.batch_size, &mut rng);
-    }
-    let train_s = started.elapsed().as_secs_f64();
-    let mut lat: Vec<f64> = (0..decisions)
-        .map(|_| {
-            let t = Instant::now();
-            let _ = sac.act(&o, false);
-            t.elapsed().as_secs_f64() * 1e6
-        })
-        .collect();
-    lat.sort_by(f64::total_cmp);
-    let train_steps_per_s = updates as f64 / train_s;
+    let mut bench = TrainBench::new(obs, act, learner, cfg);
+    let train_steps_per_s = bench.time(updates);
+    let lat = bench.decisions_us(decisions);
     let gflop = update_flop(obs, act, &cfg.hidden, cfg.batch_size) / 1e9;
     SacBenchReport {
         obs,

@@ -154,6 +154,24 @@ fn check_results_and_report(out: &Path, rows: &[Row]) {
         );
     }
     assert_eq!(results.secondary_goals.len(), 2);
+    // The violations by block, read from each run's episodes.csv, add up to what its run.json
+    // counted (rows' violations).
+    assert_eq!(results.violation_blocks.len(), 2);
+    for b in &results.violation_blocks {
+        assert_eq!(
+            (b.seeds.as_slice(), b.unread.len()),
+            (&[0, 1][..], 0),
+            "{b:?}"
+        );
+        let counted: Vec<f64> = rows
+            .iter()
+            .filter(|r| r.kind == Kind::Learner && r.controller == b.controller)
+            .map(|r| r.violations as f64)
+            .collect();
+        let by_block: f64 = b.per_block.iter().map(|m| m.mean).sum();
+        let mean = counted.iter().sum::<f64>() / counted.len() as f64;
+        assert!((by_block - mean).abs() < 1e-9, "{b:?} against {counted:?}");
+    }
     let paired: Vec<lab::learners::analysis::PairedLine> =
         run_record::read_csv(&out.join("paired.csv")).unwrap();
     assert_eq!(paired, results.paired);
@@ -170,6 +188,8 @@ fn check_results_and_report(out: &Path, rows: &[Row]) {
         "| oracle-0sd | 0 |",
         "| oracle-range-0sd | 0 |",
         "![pareto](pareto.png)",
+        "### When the learners' violations fall",
+        "| learner | seeds | 0–0.05 h | whole run |",
         "--learners sac,residual-pid",
     ] {
         assert!(report.contains(s), "report.md lacks {s:?}:\n{report}");

@@ -13,6 +13,7 @@
 pub mod analysis;
 pub mod controllers;
 pub mod report;
+pub mod timing;
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;

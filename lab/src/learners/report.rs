@@ -14,7 +14,7 @@ use super::analysis::{
     self, AGAINST_PID, CPU_RANGE, CPU_RATIO, FrontierPoint, Goal, Interval, Means, ORACLE,
     ORACLE_RANGE, PID, PairedLine, Verdict,
 };
-use super::{Kind, LearnersArgs, Row, procedure_text};
+use super::{Kind, LearnersArgs, Row, procedure_text, timing};
 use crate::collect::{MeanStd, Provenance};
 use crate::figures::{self, ParetoFormula, ParetoRole, ParetoSet};
 use crate::paired_table::{mean_ci_cell, p_holm, plain};
@@ -84,6 +84,9 @@ pub struct LearnersResults {
     pub machines: Vec<MachineCount>,
     /// Learner runs recorded before run.json held a machine.
     pub runs_without_machine: usize,
+    /// The learners' violations by block of mission time (descriptive).
+    #[serde(default)]
+    pub violation_blocks: Vec<timing::Blocks>,
     /// Every row of `runs.csv`.
     pub runs: Vec<Row>,
     pub provenance: Provenance,
@@ -134,6 +137,9 @@ pub fn results(
     let means = analysis::means(rows);
     let goals = analysis::goals(rows, Objective::Range);
     let (machines, runs_without_machine) = machines(rows)?;
+    // The run directories in runs.csv are relative to where the runs were made from, the
+    // directory `astrea learners` runs in.
+    let violation_blocks = timing::blocks(rows, Path::new("."), timing::BLOCK_H);
     Ok(LearnersResults {
         plants: a.plants.iter().map(ToString::to_string).collect(),
         seeds: a.seeds.clone(),
@@ -152,6 +158,7 @@ pub fn results(
         secondary_goals: analysis::goals(rows, Objective::Ratio),
         machines,
         runs_without_machine,
+        violation_blocks,
         runs: rows.to_vec(),
         provenance,
     })
@@ -255,6 +262,20 @@ struct PlantView {
     against_pid: Vec<TableView>,
     against_oracles: Vec<OracleTable>,
     frontiers: Vec<FrontierTable>,
+    /// The learners' violations by block of mission time (none without readable recordings).
+    blocks: Option<BlocksTable>,
+}
+
+/// The learners' violations by block of mission time on one plant.
+#[derive(Serialize)]
+struct BlocksTable {
+    block_h: String,
+    /// The blocks' column heads (`0–4 h`, …).
+    heads: Vec<String>,
+    /// Controller, seeds read, each block's mean ± SD, the whole run's.
+    rows: Vec<Vec<String>>,
+    /// The runs whose recording could not be read.
+    unread: Vec<String>,
 }
 
 /// One goal table: by which formula against which oracle, its rows.
@@ -661,7 +682,59 @@ fn plant_view(r: &LearnersResults, plant: &str) -> PlantView {
         })
         .filter(|t| !t.rows.is_empty())
         .collect(),
+        blocks: blocks_table(r, plant),
     }
+}
+
+/// The learners' violations by block on `plant`: a row per learner with a recording read.
+fn blocks_table(r: &LearnersResults, plant: &str) -> Option<BlocksTable> {
+    let of_plant: Vec<&timing::Blocks> = r
+        .violation_blocks
+        .iter()
+        .filter(|b| b.plant == plant)
+        .collect();
+    let n = of_plant.iter().map(|b| b.per_block.len()).max()?;
+    let block_h = of_plant.first()?.block_h;
+    if n == 0 {
+        return None;
+    }
+    let heads = (0..n)
+        .map(|i| {
+            format!(
+                "{}–{} h",
+                fmt_num(i as f64 * block_h),
+                fmt_num(((i + 1) as f64 * block_h).min(r.hours))
+            )
+        })
+        .collect();
+    let rows = of_plant
+        .iter()
+        .filter(|b| !b.seeds.is_empty())
+        .map(|b| {
+            let k = b.seeds.len();
+            let mut row = vec![b.controller.clone(), k.to_string()];
+            row.extend(b.per_block.iter().map(|m| pm(*m, k)));
+            row.push(format!(
+                "{:.1}",
+                b.per_block.iter().map(|m| m.mean).sum::<f64>()
+            ));
+            row
+        })
+        .collect();
+    let unread = of_plant
+        .iter()
+        .flat_map(|b| {
+            b.unread
+                .iter()
+                .map(move |u| format!("{} {u}", b.controller))
+        })
+        .collect();
+    Some(BlocksTable {
+        block_h: fmt_num(block_h),
+        heads,
+        rows,
+        unread,
+    })
 }
 
 /// A frontier point's row: controller, margin, both CPU formulas, violations a day, and the

@@ -16,7 +16,9 @@ fn experiments() -> Vec<PathBuf> {
         .filter(|d| d.is_dir())
         .flat_map(|d| std::fs::read_dir(d).unwrap())
         .map(|e| e.unwrap().path())
-        .filter(|p| p.join("results.json").is_file())
+        // An experiment's directory has its merged episodes beside results.json; the learners'
+        // comparison (learners-v1) has a results.json of another kind and its own test.
+        .filter(|p| p.join("results.json").is_file() && p.join(run_record::EPISODES_CSV).is_file())
         .collect();
     dirs.sort();
     dirs

@@ -127,19 +127,19 @@ fn machines(rows: &[Row]) -> anyhow::Result<(Vec<MachineCount>, usize)> {
     Ok((out, missing))
 }
 
-/// The results of `rows` under `a`'s settings.
+/// The results of `rows` under `a`'s settings; the learner runs' directories in `rows` are
+/// read relative to `root` (where the runs were made from).
 pub fn results(
     a: &LearnersArgs,
     rows: &[Row],
     provenance: Provenance,
+    root: &Path,
 ) -> anyhow::Result<LearnersResults> {
     let procedure = a.procedure.resolve()?;
     let means = analysis::means(rows);
     let goals = analysis::goals(rows, Objective::Range);
     let (machines, runs_without_machine) = machines(rows)?;
-    // The run directories in runs.csv are relative to where the runs were made from, the
-    // directory `astrea learners` runs in.
-    let violation_blocks = timing::blocks(rows, Path::new("."), timing::BLOCK_H);
+    let violation_blocks = timing::blocks(rows, root, timing::BLOCK_H);
     Ok(LearnersResults {
         plants: a.plants.iter().map(ToString::to_string).collect(),
         seeds: a.seeds.clone(),
@@ -168,7 +168,9 @@ pub fn results(
 pub fn write_all(a: &LearnersArgs, rows: &[Row], provenance: Provenance) -> anyhow::Result<()> {
     std::fs::create_dir_all(&a.out)
         .with_context(|| format!("cannot create {}", a.out.display()))?;
-    let r = results(a, rows, provenance)?;
+    // The run directories in runs.csv are relative to where the runs were made from, the
+    // directory `astrea learners` runs in.
+    let r = results(a, rows, provenance, Path::new("."))?;
     crate::collect::write_rows(&a.out.join("paired.csv"), &r.paired)?;
     let path = a.out.join("results.json");
     std::fs::write(&path, serde_json::to_string_pretty(&r)? + "\n")

@@ -52,23 +52,28 @@ pub struct Features {
 }
 
 impl Features {
-    /// This CPU's.
+    /// This CPU's, read once: the vendor takes a CPUID instruction, which in a virtual
+    /// machine traps to the hypervisor, and the targets' Polyak step asks for every layer of
+    /// every update ([`lerp_is_fused`]).
     pub fn this_cpu() -> Self {
-        #[cfg(target_arch = "x86_64")]
-        {
-            Features {
-                avx2: std::is_x86_feature_detected!("avx2"),
-                fma: std::is_x86_feature_detected!("fma"),
-                avx512f: std::is_x86_feature_detected!("avx512f"),
-                aarch64: false,
-                intel: vendor_is_intel(),
+        static THIS_CPU: OnceLock<Features> = OnceLock::new();
+        *THIS_CPU.get_or_init(|| {
+            #[cfg(target_arch = "x86_64")]
+            {
+                Features {
+                    avx2: std::is_x86_feature_detected!("avx2"),
+                    fma: std::is_x86_feature_detected!("fma"),
+                    avx512f: std::is_x86_feature_detected!("avx512f"),
+                    aarch64: false,
+                    intel: vendor_is_intel(),
+                }
             }
-        }
-        #[cfg(not(target_arch = "x86_64"))]
-        Features {
-            aarch64: cfg!(target_arch = "aarch64"),
-            ..Features::default()
-        }
+            #[cfg(not(target_arch = "x86_64"))]
+            Features {
+                aarch64: cfg!(target_arch = "aarch64"),
+                ..Features::default()
+            }
+        })
     }
 
     /// What [`Kernels::Native`] computes the products with.

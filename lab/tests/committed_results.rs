@@ -7,21 +7,28 @@ use std::path::{Path, PathBuf};
 
 use lab::collect::{self, MergedAlpha, MergedEpisode, MergedTelemetry, Results};
 
-/// The experiments' output directories: procedure v1's in `docs/results/`, procedure v2's in
-/// `docs/results/v2/`.
-fn experiments() -> Vec<PathBuf> {
+/// The directories under `docs/results/` and `docs/results/<sub>` (each of `subs`) that `keep`
+/// keeps, sorted.
+fn result_dirs(subs: &[&str], keep: impl Fn(&Path) -> bool) -> Vec<PathBuf> {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/results");
-    let mut dirs: Vec<PathBuf> = [root.clone(), root.join("v2")]
-        .iter()
+    let mut dirs: Vec<PathBuf> = std::iter::once(root.clone())
+        .chain(subs.iter().map(|s| root.join(s)))
         .filter(|d| d.is_dir())
         .flat_map(|d| std::fs::read_dir(d).unwrap())
         .map(|e| e.unwrap().path())
-        // An experiment's directory has its merged episodes beside results.json; the learners'
-        // comparison (learners-v1) has a results.json of another kind and its own test.
-        .filter(|p| p.join("results.json").is_file() && p.join(run_record::EPISODES_CSV).is_file())
+        .filter(|p| keep(p))
         .collect();
     dirs.sort();
     dirs
+}
+
+/// The experiments' output directories: procedure v1's in `docs/results/`, procedure v2's in
+/// `docs/results/v2/`. An experiment's directory has its merged episodes beside results.json;
+/// a learners' comparison has a results.json of another kind and its own test.
+fn experiments() -> Vec<PathBuf> {
+    result_dirs(&["v2"], |p| {
+        p.join("results.json").is_file() && p.join(run_record::EPISODES_CSV).is_file()
+    })
 }
 
 #[test]
@@ -166,4 +173,65 @@ fn a_launcher_config_and_a_lab_run_of_the_same_settings_give_the_same_argv() {
         (l.plant, l.scenario, l.mode, l.speed, l.seed, l.latency),
         (c.plant, c.scenario, c.mode, c.speed, c.seed, c.latency)
     );
+}
+
+/// `astrea learners`' arguments, as its command line gives them.
+#[derive(clap::Parser)]
+struct LearnersCommand {
+    #[command(flatten)]
+    args: lab::learners::LearnersArgs,
+}
+
+/// The learners' comparisons under `docs/results/`: a `runs.csv` and a `results.json`, no
+/// merged episodes.
+fn learners_comparisons() -> Vec<PathBuf> {
+    result_dirs(&[], |p| {
+        p.join("results.json").is_file()
+            && p.join(lab::learners::RUNS_CSV).is_file()
+            && !p.join(run_record::EPISODES_CSV).is_file()
+    })
+}
+
+/// Each committed learners' comparison is what its rows give today: `results.json` and
+/// `report.md` computed from its `runs.csv` (and, for the violations by block of mission time,
+/// the committed run store's `episodes.csv`), under the settings of the command that made it.
+#[test]
+fn the_committed_learners_comparisons_are_reproduced_from_their_rows() {
+    use clap::Parser;
+    use lab::learners::report::{self, LearnersResults};
+
+    let dirs = learners_comparisons();
+    assert!(!dirs.is_empty(), "no committed learners' comparison found");
+    // The run directories in runs.csv are relative to the repository's root.
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    for dir in dirs {
+        let name = dir.display();
+        let read = |f: &str| std::fs::read_to_string(dir.join(f)).unwrap();
+        let committed: LearnersResults = serde_json::from_str(&read("results.json")).unwrap();
+        let rows: Vec<lab::learners::Row> =
+            run_record::read_csv(&dir.join(lab::learners::RUNS_CSV)).unwrap();
+        // The command: the program, `learners`, then its options.
+        let argv = &committed.provenance.command;
+        let a = LearnersCommand::try_parse_from(
+            std::iter::once("learners").chain(argv.iter().skip(2).map(String::as_str)),
+        )
+        .unwrap_or_else(|e| panic!("{name}: {argv:?}: {e}"))
+        .args;
+        let results = report::results(&a, &rows, committed.provenance.clone(), &root).unwrap();
+        assert!(
+            results.violation_blocks.iter().all(|b| b.unread.is_empty()),
+            "{name}: a learner run's episodes.csv is missing"
+        );
+        assert_eq!(results, committed, "{name}: results.json");
+        let figures: Vec<String> = ["pareto"]
+            .into_iter()
+            .filter(|f| dir.join(format!("{f}.png")).is_file())
+            .map(str::to_owned)
+            .collect();
+        assert_eq!(
+            report::render(&results, &figures).unwrap(),
+            read("report.md"),
+            "{name}: report.md"
+        );
+    }
 }

@@ -102,11 +102,18 @@ impl Operands {
     }
 
     /// The best of `sittings` timings of `reps` products by `backend`, µs per product.
+    ///
+    /// # Panics
+    /// If `sittings` or `reps` is 0 (there would be nothing to time).
     pub fn best_us(&self, backend: Backend, sittings: usize, reps: usize) -> f64 {
+        assert!(
+            sittings > 0 && reps > 0,
+            "best_us needs a timing of a product"
+        );
         let mut best = f64::INFINITY;
-        for _ in 0..sittings.max(1) {
+        for _ in 0..sittings {
             let t = Instant::now();
-            for _ in 0..reps.max(1) {
+            for _ in 0..reps {
                 // SAFETY: three separate allocations owned by `self`, one thread.
                 unsafe {
                     mm(
@@ -120,7 +127,7 @@ impl Operands {
                     );
                 }
             }
-            best = best.min(t.elapsed().as_secs_f64() / reps.max(1) as f64 * 1e6);
+            best = best.min(t.elapsed().as_secs_f64() / reps as f64 * 1e6);
         }
         best
     }
@@ -213,6 +220,10 @@ pub fn run(
     plan: Plan,
     mut progress: impl FnMut(&Round),
 ) -> anyhow::Result<BoundReport> {
+    anyhow::ensure!(
+        plan.rounds > 0 && plan.updates > 0 && plan.sittings > 0 && plan.reps > 0,
+        "bench bound needs at least one round, update, sitting and rep each (got {plan:?})"
+    );
     let [h0, h1] = cfg.hidden[..] else {
         anyhow::bail!(
             "bench bound times the products of two hidden layers; this configuration has {:?}",
@@ -229,9 +240,9 @@ pub fn run(
         .into_iter()
         .map(Operands::new)
         .collect();
-    let updates = plan.updates.max(1);
+    let updates = plan.updates;
     let mut done = Vec::with_capacity(plan.rounds);
-    for _ in 0..plan.rounds.max(1) {
+    for _ in 0..plan.rounds {
         let products_us = products_us(&operands, backend, plan.sittings, plan.reps);
         let bound = 1e6 / products_us;
         let steps = train.time(updates);
@@ -312,5 +323,8 @@ mod tests {
         };
         let err = run(3, 2, Learner::Sac, &odd, plan, |_| {}).unwrap_err();
         assert!(err.to_string().contains("8 and 16"), "{err}");
+        let none = Plan { rounds: 0, ..plan };
+        let err = run(3, 2, Learner::Sac, &cfg, none, |_| {}).unwrap_err();
+        assert!(err.to_string().contains("at least one round"), "{err}");
     }
 }

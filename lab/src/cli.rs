@@ -130,6 +130,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             hours: 6.0,
             repetitions: 1,
             supervisor: SupervisorKind::Llm,
+            lever: child_args::Lever::Alpha,
             model,
             latency: child_args::LatencyModel::Paper,
             window: None,

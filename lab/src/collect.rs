@@ -346,6 +346,12 @@ pub struct Results<S = Stats> {
     /// The agentic arm's α semantics (absent: `freeze`, procedure v1).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub alpha_semantics: Option<String>,
+    /// The lever the agentic arm's supervisor moves when it is not α (absent: α, the paper's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lever: Option<String>,
+    /// Both arms' learner when it is not plain SAC (absent: `sac`, the paper's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub learner: Option<String>,
     /// The plant's procedure options that differ from procedure v1's (absent: none).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub procedure: Option<String>,
@@ -485,6 +491,8 @@ impl<S> Results<S> {
             model: self.model,
             seed: self.seed,
             alpha_semantics: self.alpha_semantics,
+            lever: self.lever,
+            learner: self.learner,
             procedure: self.procedure,
             procedure_options: self.procedure_options,
             provenance: self.provenance,
@@ -595,6 +603,7 @@ mod tests {
             hours: 0.1,
             repetitions: 1,
             supervisor: SupervisorKind::Mock,
+            lever: child_args::Lever::Alpha,
             model: None,
             latency: child_args::LatencyModel::Paper,
             window_min: 1.0,

@@ -3,8 +3,9 @@
 //! supervisor's, the same seed meaning the same plant noise and the same initial networks), or
 //! one supervisor under two α semantics.
 //!
-//! Both experiments must be of the same scenario, length and procedure (else the comparison is
-//! refused, exit 2); other differences (supervisor, window, latency, α semantics) are what is
+//! Both experiments must be of the same scenario, length, procedure and learner (else the
+//! comparison is refused, exit 2); other differences (supervisor, lever, window, latency, α
+//! semantics) are what is
 //! compared and are listed in the report. The analysis is the experiments' own paired analysis
 //! (per-seed differences A − B, mean with a 95 % CI, paired t-test, exact sign-flip test, Holm
 //! across the rows); seeds whose two agentic runs are the same step for step are named and
@@ -120,12 +121,20 @@ fn check_comparable(a: &Results, b: &Results) -> anyhow::Result<()> {
             name(&b.procedure_options)
         ));
     }
+    if a.learner != b.learner {
+        let name = |l: &Option<String>| l.clone().unwrap_or_else(|| "sac".into());
+        differ.push(format!(
+            "learner {} vs {}",
+            name(&a.learner),
+            name(&b.learner)
+        ));
+    }
     if differ.is_empty() {
         Ok(())
     } else {
         Err(ipc_types::exit::usage(format!(
             "the two experiments cannot be paired: {} (compare experiments of one scenario, \
-             length and procedure)",
+             length, procedure and learner)",
             differ.join(", ")
         )))
     }
@@ -140,6 +149,11 @@ fn differences(a: &Results, b: &Results) -> Vec<String> {
         }
     };
     one("supervisor", a.supervisor.clone(), b.supervisor.clone());
+    one(
+        "lever",
+        a.lever.clone().unwrap_or_else(|| "alpha".into()),
+        b.lever.clone().unwrap_or_else(|| "alpha".into()),
+    );
     one(
         "α semantics",
         a.alpha_semantics.clone().unwrap_or_else(|| "freeze".into()),
@@ -361,13 +375,19 @@ mod tests {
                 format!("latency: {} (A) vs fixed:0 (B)", a.latency_model)
             ]
         );
+        b.lever = Some("safety-weight".into());
+        assert!(check_comparable(&a, &b).is_ok());
+        assert!(differences(&a, &b).contains(&"lever: alpha (A) vs safety-weight (B)".to_owned()));
         b.scenario = "iss-orbital".into();
         b.hours = 12.0;
+        b.learner = Some("residual-pid".into());
         let e = check_comparable(&a, &b).unwrap_err();
         assert_eq!(ipc_types::exit::code_of(&e), ipc_types::exit::USAGE);
         let msg = format!("{e:#}");
         assert!(
-            msg.contains("scenario ground vs iss-orbital") && msg.contains("24 h vs 12 h"),
+            msg.contains("scenario ground vs iss-orbital")
+                && msg.contains("24 h vs 12 h")
+                && msg.contains("learner sac vs residual-pid"),
             "{msg}"
         );
     }

@@ -472,6 +472,7 @@ mod tests {
             hours: 12.0,
             repetitions: 1,
             supervisor: SupervisorKind::Llm,
+            lever: child_args::Lever::Alpha,
             model: None,
             latency: child_args::LatencyModel::Paper,
             window_min: 15.0,

@@ -464,6 +464,7 @@ pub fn supervisor_args(
 ) -> anyhow::Result<child_args::SupervisorArgs> {
     Ok(child_args::SupervisorArgs {
         backend: kind.backend(),
+        lever: spec.key.lever.unwrap_or(child_args::Lever::Alpha),
         window_min: spec
             .key
             .window_min

@@ -14,7 +14,7 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 use anyhow::{Context, bail};
-use child_args::{AlphaSemantics, Kernels, LatencyModel, Learner, Speed};
+use child_args::{AlphaSemantics, Kernels, LatencyModel, Learner, Lever, Speed};
 use ipc_types::exit::Classify;
 use tracing::{info, warn};
 
@@ -42,6 +42,13 @@ pub struct ExperimentArgs {
     /// The agentic arm's supervisor: the LLM, the prompt's rules as code, or scripted (CI).
     #[arg(long, value_enum, default_value_t = SupervisorKind::Llm)]
     pub supervisor: SupervisorKind,
+    /// The lever the agentic arm's supervisor moves (`llm-supervisor --lever`): `alpha` (the
+    /// paper's), `safety-weight` or `utilisation-weight` (the reward's weights), or
+    /// `cost-target` (`sac-lagrangian`'s target cost rate; with `--learner sac-lagrangian`).
+    /// Each has its own tools, prompts and bounds (ipc-types/README.md); another lever makes
+    /// other agentic runs on the same baselines.
+    #[arg(long, default_value_t = Lever::Alpha)]
+    pub lever: Lever,
     /// GGUF model for `--supervisor llm`.
     #[arg(long, default_value_os_t = ipc_types::paths::default_model())]
     pub model: PathBuf,
@@ -175,6 +182,28 @@ pub fn procedure_suffix(p: &PlantProcedure) -> String {
 
 pub use crate::exec::EXIT_INTERRUPTED;
 
+/// Refuses a lever the learner does not have (the target cost rate is `sac-lagrangian`'s),
+/// and α semantics other than `freeze` for a supervisor that sends no α.
+fn check_lever(
+    lever: Lever,
+    learner: Learner,
+    alpha_semantics: Option<AlphaSemantics>,
+) -> anyhow::Result<()> {
+    if lever == Lever::CostTarget && learner != Learner::SacLagrangian {
+        bail!(
+            "--lever cost-target is sac-lagrangian's target cost rate, and the learner is \
+             {learner}: add --learner sac-lagrangian, or choose another --lever"
+        );
+    }
+    if let (Some(s), false) = (alpha_semantics, lever == Lever::Alpha) {
+        bail!(
+            "--alpha-semantics {s} says what an accepted α does, and the supervisor moves \
+             {lever}, not α: leave --alpha-semantics out"
+        );
+    }
+    Ok(())
+}
+
 /// Checks an experiment's arguments and resolves them into its plan, output directory and run
 /// store.
 pub fn check(a: &ExperimentArgs) -> anyhow::Result<(Plan, PathBuf, PathBuf)> {
@@ -204,6 +233,7 @@ pub fn check(a: &ExperimentArgs) -> anyhow::Result<(Plan, PathBuf, PathBuf)> {
         ),
     };
     let procedure = a.procedure.resolve()?;
+    check_lever(a.lever, a.learner, alpha_semantics)?;
     let model = if a.supervisor == SupervisorKind::Llm {
         if !a.model.is_file() {
             return Err(ipc_types::exit::unavailable(format!(
@@ -219,9 +249,10 @@ pub fn check(a: &ExperimentArgs) -> anyhow::Result<(Plan, PathBuf, PathBuf)> {
     let out = a.out.clone().unwrap_or_else(|| {
         let sem = alpha_semantics.map(|s| format!("-{s}")).unwrap_or_default();
         PathBuf::from("results").join(format!(
-            "{}-{}{sem}{}",
+            "{}-{}{}{sem}{}",
             a.scenario.name(),
             a.supervisor.name(),
+            spec::beyond_the_paper(a.lever, a.learner, "-"),
             procedure_suffix(&procedure)
         ))
     });
@@ -232,6 +263,7 @@ pub fn check(a: &ExperimentArgs) -> anyhow::Result<(Plan, PathBuf, PathBuf)> {
             hours: a.hours,
             repetitions: a.repetitions,
             supervisor: a.supervisor,
+            lever: a.lever,
             model,
             latency,
             window_min,
@@ -296,6 +328,8 @@ pub fn run(a: &ExperimentArgs) -> anyhow::Result<ExitCode> {
             model: plan.model.as_deref().map(model_id),
             seed: plan.seed,
             alpha_semantics: plan.alpha_semantics.map(|a| a.to_string()),
+            lever: (plan.lever != Lever::Alpha).then(|| plan.lever.to_string()),
+            learner: (plan.learner != Learner::Sac).then(|| plan.learner.to_string()),
             procedure: (!plan.procedure.is_v1()).then(|| plan.procedure.describe()),
             procedure_options: plan.procedure,
             provenance: Some(collect::Provenance::now()),
@@ -332,6 +366,8 @@ fn refuse_another_experiment(out: &Path, plan: &Plan) -> anyhow::Result<()> {
         plan.latency.to_string(),
         plan.alpha_semantics.map(|a| a.to_string()),
     );
+    let lever = (plan.lever != Lever::Alpha).then(|| plan.lever.to_string());
+    let learner = (plan.learner != Learner::Sac).then(|| plan.learner.to_string());
     let ours = (
         plan.scenario.name(),
         plan.hours,
@@ -341,6 +377,8 @@ fn refuse_another_experiment(out: &Path, plan: &Plan) -> anyhow::Result<()> {
         plan.seed,
         semantics.as_deref(),
         plan.procedure,
+        lever.as_deref(),
+        learner.as_deref(),
     );
     let theirs = (
         old.scenario.as_str(),
@@ -351,18 +389,22 @@ fn refuse_another_experiment(out: &Path, plan: &Plan) -> anyhow::Result<()> {
         old.seed,
         old.alpha_semantics.as_deref(),
         old.procedure_options,
+        old.lever.as_deref(),
+        old.learner.as_deref(),
     );
     if ours == theirs {
         return Ok(());
     }
     bail!(
-        "--out {} holds another experiment (scenario {}, {} h, supervisor {}, latency {}, \
-         window {} min, seed {}): choose another --out, or pass --replace to overwrite its \
-         results",
+        "--out {} holds another experiment (scenario {}, {} h, supervisor {} moving {}, \
+         learner {}, latency {}, window {} min, seed {}): choose another --out, or pass \
+         --replace to overwrite its results",
         out.display(),
         old.scenario,
         old.hours,
         old.supervisor,
+        old.lever.as_deref().unwrap_or("alpha"),
+        old.learner.as_deref().unwrap_or("sac"),
         old.latency_model,
         old.window_min,
         old.seed
@@ -424,6 +466,12 @@ pub fn render(out: &Path, meta: Meta, fresh_policies: bool) -> anyhow::Result<Pa
             alpha: &alpha,
             telemetry: &telemetry,
             runs: &runs,
+            lever: results
+                .lever
+                .as_deref()
+                .map(str::parse::<Lever>)
+                .transpose()
+                .map_err(|e| anyhow::anyhow!("results.json's lever: {e}"))?,
         },
     )?;
     let md = report::render(&results, &runs, &alpha, &episodes, &policy_rows, &figs)?;

@@ -194,6 +194,10 @@ struct View<'a> {
     model: Option<&'a str>,
     /// The agentic arm's α semantics; `freeze` where the results name none (procedure v1).
     alpha_semantics: &'a str,
+    /// The learner; None, and not mentioned, for plain SAC.
+    learner: Option<&'a str>,
+    /// The lever the supervisor moves; None, and not mentioned, for α.
+    lever: Option<&'a str>,
     /// The plant's procedure; v1's own description where the results name none.
     procedure: &'a str,
     /// The table of means: metric, duration, baseline, agentic, change, p.
@@ -264,6 +268,8 @@ pub fn render(
         limit: fmt_num(r.limit_c),
         model: r.model.as_deref(),
         alpha_semantics: r.alpha_semantics.as_deref().unwrap_or("freeze"),
+        learner: r.learner.as_deref(),
+        lever: r.lever.as_deref(),
         procedure: r
             .procedure
             .as_deref()

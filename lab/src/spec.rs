@@ -164,6 +164,10 @@ pub struct RunKey {
     /// config; the headroom map's settings); absent when none, so older keys stay the same.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub schedule: Vec<child_args::LeverSchedule>,
+    /// Agentic only: the lever the supervisor moves (`llm-supervisor --lever`) when it is not
+    /// α, the paper's; absent for α, so older keys stay the same.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lever: Option<child_args::Lever>,
 }
 
 /// The baseline-arm run (the controller alone, automatic α) of these options: the key the
@@ -202,6 +206,7 @@ pub fn baseline_plan(
         hours,
         repetitions: 1,
         supervisor: SupervisorKind::Rules,
+        lever: child_args::Lever::Alpha,
         model: None,
         latency: child_args::LatencyModel::Paper,
         window_min: scenario.default_window_min(),
@@ -247,10 +252,11 @@ impl RunKey {
         let hours = fmt_num(self.hours);
         match (self.arm, self.supervisor) {
             (Arm::Agentic, Some(s)) => format!(
-                "{}-{hours}h-seed{}-{}-w{}{}-{hash:08x}",
+                "{}-{hours}h-seed{}-{}{}-w{}{}-{hash:08x}",
                 self.plant,
                 self.seed,
                 s.name(),
+                self.lever.map(|l| format!("-{l}")).unwrap_or_default(),
                 fmt_num(self.window_min.unwrap_or_default()),
                 self.alpha_semantics
                     .map(|a| format!("-{a}"))
@@ -266,6 +272,19 @@ impl RunKey {
             ),
         }
     }
+}
+
+/// The lever and the learner, each after `sep`, where they are not the paper's (α, `sac`):
+/// what names an experiment's output directory and a sweep's cell beyond the paper's settings.
+pub fn beyond_the_paper(lever: child_args::Lever, learner: Learner, sep: &str) -> String {
+    let mut s = String::new();
+    if lever != child_args::Lever::Alpha {
+        s += &format!("{sep}{lever}");
+    }
+    if learner != Learner::Sac {
+        s += &format!("{sep}{learner}");
+    }
+    s
 }
 
 /// A number without a trailing `.0`.
@@ -318,6 +337,8 @@ pub struct Plan {
     pub repetitions: u32,
     /// The supervisor of the agentic arm.
     pub supervisor: SupervisorKind,
+    /// The lever the agentic arm's supervisor moves (α: the paper's).
+    pub lever: child_args::Lever,
     /// The model (LLM only).
     pub model: Option<PathBuf>,
     /// Latency model (`rl-controller --latency`).
@@ -373,6 +394,7 @@ impl Plan {
                 learner: (self.learner != Learner::Sac).then_some(self.learner),
                 arch: key_arch(),
                 schedule: Vec::new(),
+                lever: None,
             };
             let agentic = RunKey {
                 arm: Arm::Agentic,
@@ -383,6 +405,7 @@ impl Plan {
                 latency: Some(self.latency),
                 window_min: Some(self.window_min),
                 alpha_semantics: self.alpha_semantics,
+                lever: (self.lever != child_args::Lever::Alpha).then_some(self.lever),
                 ..base.clone()
             };
             for key in [base, agentic] {
@@ -407,6 +430,7 @@ mod tests {
             hours: 24.0,
             repetitions: 3,
             supervisor,
+            lever: child_args::Lever::Alpha,
             model: None,
             latency: LatencyModel::Paper,
             window_min: scenario.default_window_min(),
@@ -440,6 +464,35 @@ mod tests {
             for (o, s) in other.iter().zip(&sac) {
                 assert_eq!(o.key.learner, Some(learner));
                 assert_ne!(o.dir, s.dir, "{learner} would share a sac run's directory");
+            }
+        }
+    }
+
+    #[test]
+    fn another_lever_makes_other_agentic_runs_on_the_same_baselines() {
+        let store = Path::new("/store");
+        let p = plan(ExpScenario::Ground, SupervisorKind::Random);
+        let alpha = p.runs(store);
+        for r in &alpha {
+            let json = serde_json::to_string(&r.key).unwrap();
+            assert!(!json.contains("lever"), "an α key gained a field: {json}");
+        }
+        let safety = Plan {
+            lever: child_args::Lever::SafetyWeight,
+            ..p.clone()
+        }
+        .runs(store);
+        for (s, a) in safety.iter().zip(&alpha) {
+            match s.key.arm {
+                Arm::Baseline => {
+                    assert_eq!(s.dir, a.dir, "the baseline does not depend on the lever")
+                }
+                Arm::Agentic => {
+                    assert_eq!(s.key.lever, Some(child_args::Lever::SafetyWeight));
+                    assert_ne!(s.dir, a.dir);
+                    let name = s.dir.file_name().unwrap().to_string_lossy().into_owned();
+                    assert!(name.contains("random-safety-weight-w60"), "{name}");
+                }
             }
         }
     }

@@ -131,6 +131,7 @@ fn a_launcher_config_and_a_lab_run_of_the_same_settings_give_the_same_argv() {
         hours: 24.0,
         repetitions: 1,
         supervisor: lab::spec::SupervisorKind::Rules,
+        lever: child_args::Lever::Alpha,
         model: None,
         latency: "paper:3".parse().unwrap(),
         window_min: 60.0,

@@ -362,6 +362,73 @@ fn the_random_control_supervisor_is_reproducible_for_a_seed() {
     assert_eq!(a, b);
 }
 
+/// `--lever`: the supervisor moves another lever (here the reward's safety weight, by the
+/// random control supervisor), the controller applies its decisions within that lever's
+/// bounds, the agentic runs are other runs than α's on the same baselines, and the results,
+/// the report and a figure of its own say which lever it was.
+#[test]
+fn an_experiment_on_another_lever_moves_that_lever_in_the_agentic_arm() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let root = tempfile::tempdir().unwrap();
+    let out = root.path().join("out");
+    let mut args = experiment_args(&out, &["--repetitions", "1", "--lever", "safety-weight"]);
+    for (flag, value) in [("--supervisor", "random"), ("--hours", "1")] {
+        let at = args.iter().position(|a| a == flag).unwrap();
+        args[at + 1] = value.to_owned();
+    }
+    run_experiment(&args);
+    let r = results(&out);
+    assert_eq!(r["lever"], "safety-weight");
+    assert!(r.get("learner").is_none(), "plain SAC is not named: {r}");
+    let rows = csv_rows(&out.join("alpha.csv"));
+    assert_eq!(rows.len(), 3, "one decision per 15-minute window: {rows:?}");
+    let mut moved = false;
+    for row in &rows {
+        // arm, rep, seed, window, asked_at_s, applied_at_s, tool, alpha, latency_s,
+        // inference_s, status, lever, value.
+        assert_eq!(
+            (&row[10], &row[11]),
+            ("applied", "safety-weight"),
+            "{row:?}"
+        );
+        let value: f64 = row[12].parse().unwrap();
+        assert!((0.0..=1.0).contains(&value), "{row:?}");
+        moved |= value != 0.2;
+    }
+    assert!(moved, "the random supervisor moved the weight: {rows:?}");
+    let runs: Vec<String> = std::fs::read_dir(root.path().join("runs"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert!(
+        runs.iter()
+            .any(|n| n.contains("-random-safety-weight-w15-")),
+        "{runs:?}"
+    );
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(
+        report.contains("the supervisor moves `safety-weight`")
+            && report.contains("No pair is identical step for step.")
+            && report.contains("![lever](lever.png)"),
+        "{report}"
+    );
+    assert!(out.join("lever.svg").metadata().unwrap().len() > 0);
+
+    // A lever the learner does not have is refused before anything runs.
+    let mut args = experiment_args(&root.path().join("cost"), &["--lever", "cost-target"]);
+    let at = args.iter().position(|a| a == "--supervisor").unwrap();
+    args[at + 1] = "random".to_owned();
+    let refused = Command::new(bin("astrea"))
+        .args(&args)
+        .stdin(Stdio::null())
+        .output()
+        .unwrap();
+    assert_eq!(refused.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&refused.stderr);
+    assert!(stderr.contains("--learner sac-lagrangian"), "{stderr}");
+    assert!(!root.path().join("cost").exists(), "nothing was written");
+}
+
 /// The plant's procedure options reach both arms' controllers (through a `[procedure]` config
 /// each run directory keeps) and the results say which were used.
 #[test]

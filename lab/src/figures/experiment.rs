@@ -5,7 +5,7 @@ use std::path::Path;
 use crate::collect::{MergedAlpha, MergedEpisode, MergedTelemetry, RunRow};
 
 use super::runs::{latency, repetitions};
-use super::series::{alpha_over_time, episode_length, temperature};
+use super::series::{alpha_over_time, episode_length, lever_over_time, temperature};
 use super::{SIZE, ensure_font};
 
 /// What the figures are drawn from.
@@ -25,11 +25,13 @@ pub struct FigureData<'a> {
     pub telemetry: &'a [MergedTelemetry],
     /// One row per finished run.
     pub runs: &'a [RunRow],
+    /// The lever the supervisor moved when it is not α (its own figure).
+    pub lever: Option<child_args::Lever>,
 }
 
-/// Draws every figure of an experiment into `dir` (the decision latencies only when a decision
-/// was applied, the repetitions only with a finished run); returns their names (without
-/// extension).
+/// Draws every figure of an experiment into `dir` (the lever's own only when it is not α, the
+/// decision latencies only when a decision was applied, the repetitions only with a finished
+/// run); returns their names (without extension).
 pub fn draw_all(dir: &Path, d: &FigureData) -> anyhow::Result<Vec<String>> {
     ensure_font()?;
     save_both!(dir, "episode_length", SIZE, |r| episode_length(r, d))?;
@@ -40,6 +42,10 @@ pub fn draw_all(dir: &Path, d: &FigureData) -> anyhow::Result<Vec<String>> {
         "temperature".to_owned(),
         "alpha".to_owned(),
     ];
+    if let Some(lever) = d.lever.filter(|&l| l != child_args::Lever::Alpha) {
+        save_both!(dir, "lever", SIZE, |r| lever_over_time(r, d, lever))?;
+        names.push("lever".to_owned());
+    }
     if d.alpha.iter().any(|a| a.row.latency_s.is_some()) {
         save_both!(dir, "latency", SIZE, |r| latency(r, d))?;
         names.push("latency".to_owned());

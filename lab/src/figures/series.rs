@@ -250,15 +250,19 @@ fn peaks<DB: DrawingBackend>(
     Ok(())
 }
 
+/// The last mission time of the telemetry, h (at least 0.1): the time axis's end.
+fn telemetry_end_h(d: &FigureData) -> f64 {
+    d.telemetry
+        .iter()
+        .map(|t| t.row.time_s / 3600.0)
+        .fold(0.1, f64::max)
+}
+
 pub(super) fn alpha_over_time<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     d: &FigureData,
 ) -> anyhow::Result<()> {
-    let x_max = d
-        .telemetry
-        .iter()
-        .map(|t| t.row.time_s / 3600.0)
-        .fold(0.1, f64::max);
+    let x_max = telemetry_end_h(d);
     let y_max = d.telemetry.iter().map(|t| t.row.alpha).fold(0.1, f64::max) * 1.05;
     let mut chart = chart(
         root,
@@ -286,6 +290,77 @@ pub(super) fn alpha_over_time<DB: DrawingBackend>(
                 s.label(name)
                     .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], colour));
             }
+        }
+    }
+    finish(&mut chart, root)
+}
+
+/// The value of `lever` in force over mission time (h) in each agentic repetition, as steps:
+/// the default until the first applied decision of that lever, each applied value from the
+/// time it took effect, held to `end_h`. Repetitions without a decision hold the default.
+pub fn lever_steps(
+    alpha: &[MergedAlpha],
+    reps: &[u32],
+    lever: child_args::Lever,
+    end_h: f64,
+) -> Vec<(u32, Vec<(f64, f64)>)> {
+    let name = lever.to_string();
+    reps.iter()
+        .map(|&rep| {
+            let mut v = lever.default_value();
+            let mut points = vec![(0.0, v)];
+            let mut applied: Vec<(f64, f64)> = alpha
+                .iter()
+                .filter(|a| a.arm == Arm::Agentic && a.rep == rep && a.row.applied())
+                .filter(|a| a.row.lever.as_deref() == Some(name.as_str()))
+                .filter_map(|a| Some((a.row.applied_at_s? / 3600.0, a.row.value?)))
+                .collect();
+            applied.sort_by(|x, y| x.0.total_cmp(&y.0));
+            for (t, value) in applied {
+                points.push((t, v));
+                points.push((t, value));
+                v = value;
+            }
+            points.push((end_h.max(points[points.len() - 1].0), v));
+            (rep, points)
+        })
+        .collect()
+}
+
+/// The lever the supervisor moved (not α) over mission time, each agentic repetition, beside
+/// its default, at which the baseline arm holds it.
+pub(super) fn lever_over_time<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    d: &FigureData,
+    lever: child_args::Lever,
+) -> anyhow::Result<()> {
+    let x_max = telemetry_end_h(d);
+    let reps = reps_of(d.telemetry.iter().map(|t| t.rep));
+    let steps = lever_steps(d.alpha, &reps, lever, x_max);
+    let (lo, hi) = lever.bounds();
+    let mut chart = chart(
+        root,
+        format!("{}: the supervisor's lever, {lever}", d.scenario),
+        0.0..x_max,
+        lo..hi * 1.05,
+        ("mission time, h", &lever.to_string()),
+    )?;
+    let default = lever.default_value();
+    chart
+        .draw_series(LineSeries::new(
+            [(0.0, default), (x_max, default)],
+            BASELINE.stroke_width(2),
+        ))
+        .map_err(err)?
+        .label("baseline (the default, never moved)")
+        .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], BASELINE));
+    for (k, (_, points)) in steps.into_iter().enumerate() {
+        let s = chart
+            .draw_series(LineSeries::new(points, AGENTIC.stroke_width(1)))
+            .map_err(err)?;
+        if k == 0 {
+            s.label("agentic (supervisor), each repetition")
+                .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], AGENTIC));
         }
     }
     finish(&mut chart, root)
@@ -364,5 +439,58 @@ mod tests {
             },
         };
         assert_eq!(alpha_update_indices(&e, &[a]), vec![2.0]);
+    }
+
+    fn decision(rep: u32, applied_h: Option<f64>, lever: &str, value: f64) -> MergedAlpha {
+        Merged {
+            arm: Arm::Agentic,
+            rep,
+            seed: u64::from(rep),
+            row: run_record::AlphaRow {
+                window: 0,
+                asked_at_s: 0.0,
+                applied_at_s: applied_h.map(|h| h * 3600.0),
+                tool: "raise".into(),
+                alpha: None,
+                latency_s: None,
+                inference_s: 0.1,
+                status: if applied_h.is_some() {
+                    "applied".into()
+                } else {
+                    "rejected:out_of_bounds".into()
+                },
+                lever: Some(lever.into()),
+                value: applied_h.map(|_| value),
+            },
+        }
+    }
+
+    #[test]
+    fn a_levers_steps_hold_each_applied_value_and_skip_the_rest() {
+        use child_args::Lever;
+        let a = [
+            decision(0, Some(2.0), "safety-weight", 0.6),
+            decision(0, None, "safety-weight", 5.0),
+            decision(0, Some(1.0), "safety-weight", 0.4),
+            decision(0, Some(3.0), "alpha", 0.05),
+        ];
+        let steps = lever_steps(&a, &[0, 1], Lever::SafetyWeight, 4.0);
+        assert_eq!(
+            steps,
+            vec![
+                (
+                    0,
+                    vec![
+                        (0.0, 0.2),
+                        (1.0, 0.2),
+                        (1.0, 0.4),
+                        (2.0, 0.4),
+                        (2.0, 0.6),
+                        (4.0, 0.6)
+                    ]
+                ),
+                (1, vec![(0.0, 0.2), (4.0, 0.2)]),
+            ]
+        );
     }
 }

@@ -379,6 +379,7 @@ mod tests {
             hours: 24.0,
             repetitions: 1,
             supervisor: SupervisorKind::Random,
+            lever: child_args::Lever::Alpha,
             model: "none".into(),
             latency: child_args::LatencyModel::Paper,
             window: None,

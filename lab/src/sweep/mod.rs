@@ -1,7 +1,8 @@
 //! `astrea sweep`: a grid of experiments, from a TOML spec, run on this machine or as a Slurm
 //! job array, all writing the one run store.
 //!
-//! A spec's axes (scenario, supervisor, α semantics, procedure, hours, window, latency, seeds)
+//! A spec's axes (scenario, supervisor, lever, α semantics, procedure, hours, window, latency,
+//! seeds)
 //! expand to points; each point is one repetition of an experiment, and so two runs (its
 //! baseline and its agentic run) with the run keys `astrea experiment` uses: a run made by an
 //! experiment is found again by a sweep and never run twice, and the baseline of a seed is
@@ -14,7 +15,7 @@
 pub mod report;
 pub mod slurm;
 
-use child_args::{AlphaSemantics, LatencyModel, Speed};
+use child_args::{AlphaSemantics, LatencyModel, Learner, Lever, Speed};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
@@ -110,6 +111,8 @@ pub struct Fixed {
     pub model: Option<PathBuf>,
     /// The plant's procedure options when the `procedure` axis is not given.
     pub procedure: PlantProcedure,
+    /// Both arms' learner (`sac`, `sac-lagrangian`, `residual-pid`).
+    pub learner: Learner,
 }
 
 impl Default for Fixed {
@@ -118,6 +121,7 @@ impl Default for Fixed {
             speed: Speed::Max,
             model: None,
             procedure: PlantProcedure::default(),
+            learner: Learner::Sac,
         }
     }
 }
@@ -131,6 +135,9 @@ pub struct Axes {
     /// Supervisors of the agentic arm.
     #[serde(default = "default_supervisor")]
     pub supervisor: Vec<SupervisorKind>,
+    /// The levers the agentic arm's supervisor moves (default: α alone).
+    #[serde(default = "default_lever")]
+    pub lever: Vec<Lever>,
     /// α semantics of the agentic arm (`freeze`, `tune`).
     #[serde(default = "default_alpha_semantics")]
     pub alpha_semantics: Vec<AlphaSemantics>,
@@ -154,6 +161,10 @@ fn default_supervisor() -> Vec<SupervisorKind> {
     vec![SupervisorKind::Rules]
 }
 
+fn default_lever() -> Vec<Lever> {
+    vec![Lever::Alpha]
+}
+
 fn default_alpha_semantics() -> Vec<AlphaSemantics> {
     vec![AlphaSemantics::Freeze]
 }
@@ -172,6 +183,10 @@ fn default_latency() -> Vec<LatencyModel> {
 pub struct Point {
     pub scenario: ExpScenario,
     pub supervisor: SupervisorKind,
+    /// The lever the supervisor moves.
+    pub lever: Lever,
+    /// Both arms' learner.
+    pub learner: Learner,
     /// α semantics.
     pub alpha_semantics: AlphaSemantics,
     pub procedure: PlantProcedure,
@@ -188,12 +203,14 @@ pub struct Point {
 }
 
 impl Point {
-    /// The point's cell: everything but the seed, as text (for grouping and tables).
+    /// The point's cell: everything but the seed, as text (for grouping and tables); the lever
+    /// and the learner are named when they are not the paper's (α, `sac`).
     pub fn cell(&self) -> String {
         format!(
-            "{} · {} · {} · {} · {} h · w{} · {}",
+            "{} · {}{} · {} · {} · {} h · w{} · {}",
             self.scenario.name(),
             self.supervisor.name(),
+            crate::spec::beyond_the_paper(self.lever, self.learner, " · "),
             self.alpha_semantics,
             if self.procedure.is_v1() {
                 "v1".to_owned()
@@ -285,6 +302,7 @@ fn check_axes(a: &Axes) -> anyhow::Result<()> {
     for (name, empty) in [
         ("axes.scenario", a.scenario.is_empty()),
         ("axes.supervisor", a.supervisor.is_empty()),
+        ("axes.lever", a.lever.is_empty()),
         ("axes.alpha_semantics", a.alpha_semantics.is_empty()),
         ("axes.hours", a.hours.is_empty()),
         ("axes.latency", a.latency.is_empty()),
@@ -318,7 +336,11 @@ fn experiments(
         } else {
             a.window_min.clone()
         };
-        for &supervisor in &a.supervisor {
+        let arms = a
+            .supervisor
+            .iter()
+            .flat_map(|&s| a.lever.iter().map(move |&l| (s, l)));
+        for (supervisor, lever) in arms {
             for &alpha_semantics in &a.alpha_semantics {
                 for procedure in &procedures {
                     for &hours in &a.hours {
@@ -327,11 +349,12 @@ fn experiments(
                                 for &seed in &a.seeds {
                                     out.push(ExperimentArgs {
                                         kernels: child_args::Kernels::Portable,
-                                        learner: child_args::Learner::Sac,
+                                        learner: spec.fixed.learner,
                                         scenario,
                                         hours,
                                         repetitions: 1,
                                         supervisor,
+                                        lever,
                                         model: model.map(Path::to_path_buf).unwrap_or_default(),
                                         latency,
                                         window: Some(window_min),
@@ -376,6 +399,8 @@ fn point(args: &ExperimentArgs, runs_dir: &Path, runs: &mut Vec<RunSpec>) -> any
     Ok(Point {
         scenario: args.scenario,
         supervisor: args.supervisor,
+        lever: args.lever,
+        learner: args.learner,
         alpha_semantics: args.alpha_semantics,
         procedure: plan.procedure,
         hours: args.hours,
@@ -599,6 +624,7 @@ hours = [12]
             hours: 12.0,
             repetitions: 1,
             supervisor: SupervisorKind::Rules,
+            lever: child_args::Lever::Alpha,
             model: None,
             latency: child_args::LatencyModel::Fixed(0.0),
             window_min: 15.0,
@@ -618,6 +644,46 @@ hours = [12]
         assert_eq!(
             p.cell(),
             "iss-orbital · rules · freeze · v1 · 12 h · w15 · fixed:0"
+        );
+    }
+
+    #[test]
+    fn a_lever_axis_makes_agentic_runs_of_each_lever_on_the_learners_baselines() {
+        let s = spec(
+            r#"
+name = "x"
+[fixed]
+learner = "residual-pid"
+[axes]
+scenario = ["ground"]
+supervisor = ["random"]
+lever = ["alpha", "safety-weight"]
+seeds = [0, 1]
+"#,
+        )
+        .unwrap();
+        // 2 levers × 2 seeds = 4 points: 4 agentic runs, 2 baselines shared by both levers.
+        assert_eq!((s.points.len(), s.runs.len()), (4, 6));
+        for p in &s.points {
+            let (b, g) = (&s.runs[p.baseline].key, &s.runs[p.agentic].key);
+            assert_eq!(b.learner, Some(child_args::Learner::ResidualPid));
+            assert_eq!((b.lever, g.learner), (None, b.learner));
+            assert_eq!(g.lever, Some(p.lever).filter(|&l| l != Lever::Alpha));
+        }
+        let cells: std::collections::BTreeSet<String> = s.points.iter().map(Point::cell).collect();
+        assert_eq!(
+            cells.into_iter().collect::<Vec<_>>(),
+            [
+                "ground · random · residual-pid · freeze · v1 · 24 h · w60 · paper",
+                "ground · random · safety-weight · residual-pid · freeze · v1 · 24 h · w60 · paper"
+            ]
+        );
+        let refused = spec(
+            "name = \"x\"\n[axes]\nscenario = [\"ground\"]\nlever = [\"cost-target\"]\nseeds = [0]\n",
+        );
+        assert!(
+            format!("{:#}", refused.unwrap_err()).contains("--learner sac-lagrangian"),
+            "a lever plain SAC lacks is refused"
         );
     }
 

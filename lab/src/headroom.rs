@@ -50,7 +50,8 @@ pub struct HeadroomArgs {
     /// Runs at once (default: the number of cores).
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..256))]
     pub jobs: Option<u64>,
-    /// Make no run: only print the runs and how many are done.
+    /// Make no run: only print the runs (done or to do), how many are done, and the CPU time
+    /// the rest should take (the median wall time per simulated hour of the finished ones).
     #[arg(long)]
     pub plan: bool,
     /// Make no run: render the report again from what has finished.
@@ -248,16 +249,35 @@ pub fn run(a: &HeadroomArgs) -> anyhow::Result<ExitCode> {
     let (store, out) = (base.join(&h.runs_dir), base.join(&h.out));
     let specs = expand(&h, &store)?;
     if a.plan {
-        let done = specs.iter().filter(|(.., s)| exec::finished(s)).count();
-        for (plant, learner, setting, s) in &specs {
+        let finished: Vec<bool> = specs.iter().map(|(.., s)| exec::finished(s)).collect();
+        for ((plant, learner, setting, s), &f) in specs.iter().zip(&finished) {
             println!(
-                "{plant} {learner} {} seed {}: {}",
+                "{} | {plant} {learner} {} seed {}: {}",
+                if f { "done " } else { "to do" },
                 setting.map_or(DEFAULT, |x| &x.name),
                 s.key.seed,
                 s.dir.display()
             );
         }
-        println!("{} runs, {done} done", specs.len());
+        let todo_h: f64 = specs
+            .iter()
+            .zip(&finished)
+            .filter(|(_, f)| !**f)
+            .map(|((.., s), _)| s.key.hours)
+            .sum();
+        let (rate, source) = crate::sweep::measured_s_per_hour(specs.iter().map(|(.., s)| s))
+            .map_or((crate::sweep::DEFAULT_S_PER_SIM_HOUR, "default"), |r| {
+                (r, "measured on the map's finished runs")
+            });
+        println!(
+            "{} runs, {} done; expected CPU time for the runs to do: {:.1} h ({} simulated \
+             hours at {rate:.1} s per simulated hour, {source}; one core per run, so about \
+             that over --jobs of wall time)",
+            specs.len(),
+            finished.iter().filter(|f| **f).count(),
+            todo_h * rate / 3600.0,
+            crate::spec::fmt_num(todo_h)
+        );
         return Ok(ExitCode::SUCCESS);
     }
     info!(spec = %a.spec.display(), out = %out.display(), runs = specs.len(), "headroom map");

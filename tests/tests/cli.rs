@@ -529,7 +529,10 @@ fn a_plan_read_by_head_ends_quietly() {
     BufReader::new(child.stdout.take().unwrap())
         .read_line(&mut first)
         .unwrap();
-    assert!(first.starts_with("ground sac default seed 0:"), "{first}");
+    assert!(
+        first.starts_with("to do | ground sac default seed 0:"),
+        "{first}"
+    );
     // The reader is dropped here: the pipe is closed with most of the plan unwritten.
     let out = child.wait_with_output().unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);

@@ -444,17 +444,19 @@ impl Status {
     }
 }
 
-/// Wall seconds per simulated hour, measured from the sweep's finished runs (None if none).
-fn measured_s_per_hour(sweep: &Sweep) -> Option<f64> {
-    let rates: Vec<f64> = sweep
-        .runs
-        .iter()
+/// Wall seconds per simulated hour, the median over the finished runs of `runs` (None: none
+/// finished): the median, because runs made while the machine was busy with a build or a test
+/// take several times as long and would pull a mean far from what a run takes on its own.
+pub fn measured_s_per_hour<'a>(runs: impl IntoIterator<Item = &'a RunSpec>) -> Option<f64> {
+    use statrs::statistics::{Data, Median};
+    let rates: Vec<f64> = runs
+        .into_iter()
         .filter(|r| exec::finished(r))
         .filter_map(|r| run_record::read_report(&r.dir).ok())
         .filter(|r| r.mission_time_s > 0.0)
         .map(|r| r.wall_s / (r.mission_time_s / 3600.0))
         .collect();
-    (!rates.is_empty()).then(|| rates.iter().sum::<f64>() / rates.len() as f64)
+    (!rates.is_empty()).then(|| Data::new(rates).median())
 }
 
 fn plan(c: &Common) -> anyhow::Result<ExitCode> {
@@ -501,7 +503,7 @@ fn plan(c: &Common) -> anyhow::Result<ExitCode> {
             r.dir.display()
         );
     }
-    let (rate, source) = measured_s_per_hour(&sweep)
+    let (rate, source) = measured_s_per_hour(&sweep.runs)
         .map_or((DEFAULT_S_PER_SIM_HOUR, "default"), |r| {
             (r, "measured on this sweep's finished runs")
         });

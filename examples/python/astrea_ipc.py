@@ -12,7 +12,7 @@ Requires the iceoryx2 Python package of the version the Rust crates use (require
 
 import ctypes
 
-SCHEMA_VERSION = 3
+SCHEMA_VERSION = 4
 MAX_SENSORS = 16
 MAX_CORES = 16
 JUSTIFICATION_BYTES = 192
@@ -107,7 +107,13 @@ class EpisodeSummary(ctypes.Structure):
         ("limit_c", ctypes.c_double),
         ("alpha", ctypes.c_double),
         ("reward_sum", ctypes.c_double),
+        ("cost_target", ctypes.c_double),
+        ("utilisation_weight", ctypes.c_double),
+        ("safety_weight", ctypes.c_double),
     ]
+    FLAG_TERMINATED = 1
+    FLAG_TRUNCATED = 2
+    FLAG_COST_TARGET = 4  # the learner has a target cost rate: cost_target is its value
 
     @staticmethod
     def type_name() -> str:

@@ -52,4 +52,4 @@ pub use validate::{DecisionCheck, DecisionError, LeverSet, SchemaError};
 
 /// Version of every message layout in this crate. Bump it on any change to a field's meaning,
 /// type, order or size; receivers drop messages with another version.
-pub const SCHEMA_VERSION: u32 = 3;
+pub const SCHEMA_VERSION: u32 = 4;

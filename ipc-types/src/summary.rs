@@ -6,12 +6,12 @@ use crate::SCHEMA_VERSION;
 
 /// One finished episode, controller → supervisor. Service `<prefix>/episode-summary`.
 ///
-/// Layout (`#[repr(C)]`, 96 bytes, no padding):
+/// Layout (`#[repr(C)]`, 120 bytes, no padding):
 ///
 /// | offset | field | type | unit / meaning |
 /// |---|---|---|---|
 /// | 0 | `schema_version` | u32 | [`SCHEMA_VERSION`] |
-/// | 4 | `flags` | u32 | bit 0: terminated by a violation; bit 1: truncated at the step cap |
+/// | 4 | `flags` | u32 | bit 0: terminated by a violation; bit 1: truncated at the step cap; bit 2: the learner has a target cost rate |
 /// | 8 | `seq` | u64 | episode sequence number, strictly increasing over the mission |
 /// | 16 | `mission_time_start_s` | f64 | mission time of the episode's first step, s |
 /// | 24 | `mission_time_end_s` | f64 | mission time of its last step, s |
@@ -24,6 +24,9 @@ use crate::SCHEMA_VERSION;
 /// | 72 | `limit_c` | f64 | thermal limit in force, °C |
 /// | 80 | `alpha` | f64 | SAC α in use at the episode's end |
 /// | 88 | `reward_sum` | f64 | sum of rewards over the episode |
+/// | 96 | `cost_target` | f64 | `sac-lagrangian`'s target cost rate in force at the end (0 without flag bit 2) |
+/// | 104 | `utilisation_weight` | f64 | the reward's utilisation weight in force at the end |
+/// | 112 | `safety_weight` | f64 | the reward's safety weight in force at the end |
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[type_name("astrea.EpisodeSummary")]
 #[repr(C)]
@@ -56,6 +59,14 @@ pub struct EpisodeSummary {
     /// α in use when the episode ended.
     pub alpha: f64,
     pub reward_sum: f64,
+    /// The target cost rate in force when the episode ended (0 when the learner has none:
+    /// [`EpisodeSummary::FLAG_COST_TARGET`] unset), so that a supervisor of that lever sees
+    /// what it moves.
+    pub cost_target: f64,
+    /// The reward's utilisation weight in force when the episode ended.
+    pub utilisation_weight: f64,
+    /// The reward's safety weight in force when the episode ended.
+    pub safety_weight: f64,
 }
 
 impl EpisodeSummary {
@@ -63,6 +74,8 @@ impl EpisodeSummary {
     pub const FLAG_TERMINATED: u32 = 1;
     /// The episode reached the step cap.
     pub const FLAG_TRUNCATED: u32 = 2;
+    /// The learner has a target cost rate (`sac-lagrangian`): `cost_target` is its value.
+    pub const FLAG_COST_TARGET: u32 = 4;
 
     /// An all-zero summary with the current schema version, for filling in.
     pub fn empty(seq: u64) -> Self {
@@ -81,6 +94,9 @@ impl EpisodeSummary {
             limit_c: 0.0,
             alpha: 0.0,
             reward_sum: 0.0,
+            cost_target: 0.0,
+            utilisation_weight: 0.0,
+            safety_weight: 0.0,
         }
     }
 
@@ -93,6 +109,19 @@ impl EpisodeSummary {
     pub fn truncated(&self) -> bool {
         self.flags & Self::FLAG_TRUNCATED != 0
     }
+
+    /// The value in force at the episode's end of a lever beyond α (None: α, which is
+    /// [`EpisodeSummary::alpha`], or a target cost rate the learner does not have).
+    pub fn lever_value(&self, lever: crate::Lever) -> Option<f64> {
+        match lever {
+            crate::Lever::Alpha => None,
+            crate::Lever::CostTarget => {
+                (self.flags & Self::FLAG_COST_TARGET != 0).then_some(self.cost_target)
+            }
+            crate::Lever::UtilisationWeight => Some(self.utilisation_weight),
+            crate::Lever::SafetyWeight => Some(self.safety_weight),
+        }
+    }
 }
 
 #[cfg(test)]
@@ -102,7 +131,7 @@ mod tests {
 
     #[test]
     fn layout_is_pinned() {
-        assert_eq!(size_of::<EpisodeSummary>(), 96);
+        assert_eq!(size_of::<EpisodeSummary>(), 120);
         assert_eq!(align_of::<EpisodeSummary>(), 8);
         assert_eq!(offset_of!(EpisodeSummary, schema_version), 0);
         assert_eq!(offset_of!(EpisodeSummary, flags), 4);
@@ -118,6 +147,9 @@ mod tests {
         assert_eq!(offset_of!(EpisodeSummary, limit_c), 72);
         assert_eq!(offset_of!(EpisodeSummary, alpha), 80);
         assert_eq!(offset_of!(EpisodeSummary, reward_sum), 88);
+        assert_eq!(offset_of!(EpisodeSummary, cost_target), 96);
+        assert_eq!(offset_of!(EpisodeSummary, utilisation_weight), 104);
+        assert_eq!(offset_of!(EpisodeSummary, safety_weight), 112);
     }
 
     #[test]
@@ -128,5 +160,18 @@ mod tests {
         assert!(s.terminated() && !s.truncated());
         s.flags = EpisodeSummary::FLAG_TRUNCATED;
         assert!(!s.terminated() && s.truncated());
+    }
+
+    #[test]
+    fn a_target_cost_rate_is_read_only_where_the_flag_says_the_learner_has_one() {
+        use crate::Lever;
+        let mut s = EpisodeSummary::empty(1);
+        (s.cost_target, s.utilisation_weight, s.safety_weight) = (0.02, 1.5, 0.6);
+        assert_eq!(s.lever_value(Lever::CostTarget), None);
+        s.flags |= EpisodeSummary::FLAG_COST_TARGET;
+        assert_eq!(s.lever_value(Lever::CostTarget), Some(0.02));
+        assert_eq!(s.lever_value(Lever::UtilisationWeight), Some(1.5));
+        assert_eq!(s.lever_value(Lever::SafetyWeight), Some(0.6));
+        assert_eq!(s.lever_value(Lever::Alpha), None);
     }
 }

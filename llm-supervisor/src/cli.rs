@@ -214,7 +214,7 @@ pub struct EvalArgs {
     #[arg(long, default_value_t = 1)]
     pub threads: i32,
     /// The lever the backend moves: α (the paper's tools, `--prompt-version`), or another
-    /// lever's tools (`prompts/levers-v1`).
+    /// lever's tools (`prompts/levers-v2`).
     #[arg(long, default_value_t = child_args::Lever::Alpha)]
     pub lever: child_args::Lever,
     /// Prompt version of the llama and openai backends (see the supervisor's

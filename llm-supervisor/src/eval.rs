@@ -106,6 +106,7 @@ pub fn case(i: usize, rng: &mut ChaCha8Rng) -> WindowStats {
         avg_gradient: round(rng.random_range(0.01..0.3), 4),
         avg_danger_pct: round(danger, 1),
         current_alpha: round(rng.random_range(0.05..0.8), 3),
+        current_levers: crate::window::CurrentLevers::DEFAULTS,
         limit_c: 60.0,
     }
 }

@@ -6,7 +6,7 @@
 //! [`PromptVersion::V2`] (the default), the same content made cheaper to answer: the user
 //! prompt's one static sentence comes first (so it is part of the cached prefix), the answer's
 //! justification line is at most 32 characters (v1: 80) and the tool call is compact JSON.
-//! The levers beyond α have their own prompts ([`PromptSet::for_lever`], `prompts/levers-v1/`),
+//! The levers beyond α have their own prompts ([`PromptSet::for_lever`], `prompts/levers-v2/`),
 //! in v2's form.
 //!
 //! ```
@@ -102,10 +102,19 @@ pub enum PromptError {
         what: &'static str,
         value: f64,
     },
+    /// The controller's summaries do not report the lever the prompts move.
+    #[error(
+        "cannot render the prompt: the controller's summaries report no {what} (a target cost \
+         rate only with `rl-controller --learner sac-lagrangian`)"
+    )]
+    LeverUnknown {
+        /// The lever, in the prompts' words.
+        what: &'static str,
+    },
 }
 
-/// The prompts of the levers beyond α (`prompts/levers-v1/`), as logged.
-pub const LEVERS_VERSION: &str = "levers-v1";
+/// The prompts of the levers beyond α (`prompts/levers-v2/`), as logged.
+pub const LEVERS_VERSION: &str = "levers-v2";
 
 /// How the levers' prompts name a lever and say what it does.
 fn setting_words(lever: Lever) -> (&'static str, &'static str) {
@@ -169,7 +178,7 @@ impl PromptSet {
     }
 
     /// The prompts for `lever`: α's of `version` (the paper's tools), or for another lever
-    /// `prompts/levers-v1/` with its tools and grammar generated from the tools' ranges
+    /// `prompts/levers-v2/` with its tools and grammar generated from the tools' ranges
     /// ([`crate::lever_tools`]; `version` does not apply to them).
     pub fn for_lever(version: PromptVersion, lever: Lever) -> Result<Self, PromptError> {
         if lever == Lever::Alpha {
@@ -178,8 +187,8 @@ impl PromptSet {
         let mut env = Environment::new();
         env.add_filter("fixed", fixed);
         for (name, src) in [
-            ("system", include_str!("../../prompts/levers-v1/system.j2")),
-            ("user", include_str!("../../prompts/levers-v1/user.j2")),
+            ("system", include_str!("../../prompts/levers-v2/system.j2")),
+            ("user", include_str!("../../prompts/levers-v2/user.j2")),
         ] {
             env.add_template(name, src)
                 .map_err(|source| PromptError::Template { name, source })?;
@@ -199,7 +208,7 @@ impl PromptSet {
     }
 
     /// The prompts' name, as logged and keyed in the prompt cache: `v1`, `v2` for α,
-    /// `levers-v1/<lever>` for another lever.
+    /// `levers-v2/<lever>` for another lever.
     pub fn name(&self) -> String {
         match self.lever {
             Lever::Alpha => self.version.name().to_owned(),
@@ -247,6 +256,14 @@ impl PromptSet {
         finite("the average gradient", w.avg_gradient)?;
         finite("the danger-zone percentage", w.avg_danger_pct)?;
         finite("the current α", w.current_alpha)?;
+        // The lever's own value (α's prompts show only α): the controller's summaries carry
+        // it; a target cost rate the learner does not have cannot be asked about.
+        let current_value = match self.lever {
+            Lever::Alpha => w.current_alpha,
+            l => w.current(l).ok_or(PromptError::LeverUnknown {
+                what: setting_words(l).0,
+            })?,
+        };
         self.render(
             "user",
             context! {
@@ -256,6 +273,8 @@ impl PromptSet {
                 avg_gradient => w.avg_gradient,
                 avg_danger_pct => w.avg_danger_pct,
                 current_alpha => w.current_alpha,
+                current_value,
+                decimals => crate::lever_tools::decimals(self.lever),
                 setting => setting_words(self.lever).0,
             },
         )
@@ -275,6 +294,11 @@ impl PromptSet {
             avg_gradient: 0.1 * f64::from(k + 1),
             avg_danger_pct: f64::from(k + 1),
             current_alpha: 0.1 * f64::from(k + 1),
+            current_levers: crate::window::CurrentLevers {
+                cost_target: Some(0.001 * f64::from(k + 1)),
+                utilisation_weight: 0.5 * f64::from(k + 1),
+                safety_weight: 0.1 * f64::from(k + 1),
+            },
             limit_c: 60.0,
         };
         let (a, b) = (self.user(&probe(0))?, self.user(&probe(1))?);
@@ -350,26 +374,26 @@ mod tests {
     }
 
     /// The levers' prompts, rendered for 60 °C and the paper's window 4, against the
-    /// renderings read and committed with them (`prompts/levers-v1/expected/`).
+    /// renderings read and committed with them (`prompts/levers-v2/expected/`).
     #[test]
     fn each_levers_prompts_match_their_snapshots_and_name_only_its_tools() {
         let snapshots = [
             (
                 Lever::SafetyWeight,
-                include_str!("../../prompts/levers-v1/expected/system_safety-weight_60c.txt"),
-                include_str!("../../prompts/levers-v1/expected/user_safety-weight_window4.txt"),
+                include_str!("../../prompts/levers-v2/expected/system_safety-weight_60c.txt"),
+                include_str!("../../prompts/levers-v2/expected/user_safety-weight_window4.txt"),
             ),
             (
                 Lever::UtilisationWeight,
-                include_str!("../../prompts/levers-v1/expected/system_utilisation-weight_60c.txt"),
+                include_str!("../../prompts/levers-v2/expected/system_utilisation-weight_60c.txt"),
                 include_str!(
-                    "../../prompts/levers-v1/expected/user_utilisation-weight_window4.txt"
+                    "../../prompts/levers-v2/expected/user_utilisation-weight_window4.txt"
                 ),
             ),
             (
                 Lever::CostTarget,
-                include_str!("../../prompts/levers-v1/expected/system_cost-target_60c.txt"),
-                include_str!("../../prompts/levers-v1/expected/user_cost-target_window4.txt"),
+                include_str!("../../prompts/levers-v2/expected/system_cost-target_60c.txt"),
+                include_str!("../../prompts/levers-v2/expected/user_cost-target_window4.txt"),
             ),
         ];
         for (lever, system, user) in snapshots {
@@ -384,7 +408,12 @@ mod tests {
                 user.trim_end(),
                 "{lever}"
             );
-            assert_eq!(p.name(), format!("levers-v1/{lever}"));
+            assert_eq!(p.name(), format!("levers-v2/{lever}"));
+            // The lever's own value is shown, and a value the summaries lack is refused.
+            let mut w = window4();
+            w.current_levers = crate::window::CurrentLevers::UNKNOWN;
+            let e = p.user(&w).unwrap_err().to_string();
+            assert!(e.contains(setting_words(lever).0), "{lever}: {e}");
             let text = p.system(60.0).unwrap();
             for t in ipc_types::LeverTool::ALL {
                 assert_eq!(text.contains(t.name()), t.lever() == lever, "{lever}: {t}");

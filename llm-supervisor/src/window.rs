@@ -6,8 +6,45 @@
 //! window arrives (or [`WindowCollector::advance_to`] passes its end). Closing it yields its
 //! [`WindowStats`]; windows in between that saw no summary close as empty.
 
-use ipc_types::EpisodeSummary;
 use ipc_types::validate::{SchemaError, check_summary};
+use ipc_types::{EpisodeSummary, Lever};
+
+/// The levers beyond α as the newest summary of a window reports them (NaN before any
+/// summary; no target cost rate where the learner has none).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CurrentLevers {
+    /// `sac-lagrangian`'s target cost rate.
+    pub cost_target: Option<f64>,
+    /// The reward's utilisation weight.
+    pub utilisation_weight: f64,
+    /// The reward's safety weight.
+    pub safety_weight: f64,
+}
+
+impl CurrentLevers {
+    /// Before any summary.
+    pub const UNKNOWN: Self = Self {
+        cost_target: None,
+        utilisation_weight: f64::NAN,
+        safety_weight: f64::NAN,
+    };
+
+    /// Every lever at its default (the paper's sample window, tests).
+    pub const DEFAULTS: Self = Self {
+        cost_target: Some(Lever::CostTarget.default_value()),
+        utilisation_weight: Lever::UtilisationWeight.default_value(),
+        safety_weight: Lever::SafetyWeight.default_value(),
+    };
+
+    /// As one summary reports them.
+    pub fn of(s: &EpisodeSummary) -> Self {
+        Self {
+            cost_target: s.lever_value(Lever::CostTarget),
+            utilisation_weight: s.utilisation_weight,
+            safety_weight: s.safety_weight,
+        }
+    }
+}
 
 /// The aggregated metrics of one window, as the paper's user prompt shows them.
 #[derive(Debug, Clone, PartialEq)]
@@ -26,6 +63,8 @@ pub struct WindowStats {
     pub avg_danger_pct: f64,
     /// α reported by the newest summary of the window.
     pub current_alpha: f64,
+    /// The other levers as the newest summary reports them.
+    pub current_levers: CurrentLevers,
     /// Thermal limit reported by the newest summary, °C.
     pub limit_c: f64,
 }
@@ -34,6 +73,19 @@ impl WindowStats {
     /// Whether no episode ended in the window.
     pub fn is_empty(&self) -> bool {
         self.episodes == 0
+    }
+
+    /// The value in force of `lever` as the controller last reported it (None: unknown, or a
+    /// target cost rate the learner does not have).
+    pub fn current(&self, lever: Lever) -> Option<f64> {
+        let l = &self.current_levers;
+        match lever {
+            Lever::Alpha => Some(self.current_alpha),
+            Lever::CostTarget => l.cost_target,
+            Lever::UtilisationWeight => Some(l.utilisation_weight),
+            Lever::SafetyWeight => Some(l.safety_weight),
+        }
+        .filter(|v| v.is_finite())
     }
 
     /// The paper's user-prompt sample ("Window #4": 5 episodes of 5.6 steps, α 0.56, 60 °C),
@@ -47,6 +99,7 @@ impl WindowStats {
             avg_gradient: 0.1553,
             avg_danger_pct: 0.7,
             current_alpha: 0.56,
+            current_levers: CurrentLevers::DEFAULTS,
             limit_c: 60.0,
         }
     }
@@ -75,6 +128,7 @@ pub struct WindowCollector {
     summaries: Vec<EpisodeSummary>,
     last_seq: Option<u64>,
     last_alpha: f64,
+    last_levers: CurrentLevers,
     last_limit_c: f64,
     /// Summaries dropped as duplicates.
     pub duplicates: u64,
@@ -96,6 +150,7 @@ impl WindowCollector {
             summaries: Vec::new(),
             last_seq: None,
             last_alpha: f64::NAN,
+            last_levers: CurrentLevers::UNKNOWN,
             last_limit_c: f64::NAN,
             duplicates: 0,
             wrong_schema: 0,
@@ -138,6 +193,7 @@ impl WindowCollector {
         self.last_seq = Some(s.seq);
         let closed = self.close_before(w);
         self.last_alpha = s.alpha;
+        self.last_levers = CurrentLevers::of(&s);
         self.last_limit_c = s.limit_c;
         self.summaries.push(s);
         if closed.is_empty() {
@@ -188,6 +244,7 @@ impl WindowCollector {
             avg_gradient: mean(|s| s.avg_gradient_c_per_step),
             avg_danger_pct: mean(|s| s.danger_zone_pct),
             current_alpha: self.last_alpha,
+            current_levers: self.last_levers,
             limit_c: self.last_limit_c,
         }
     }
@@ -224,6 +281,37 @@ mod tests {
         assert_eq!(w.end_s, 60.0);
         assert_eq!(c.current_window(), 1);
         assert_eq!(c.pending(), 1);
+    }
+
+    #[test]
+    fn a_window_reports_the_levers_its_newest_summary_carries() {
+        let mut c = WindowCollector::new(60.0);
+        let mut a = summary(0, 10.0, 4, 0.0);
+        (a.utilisation_weight, a.safety_weight) = (1.0, 0.2);
+        let mut b = summary(1, 20.0, 4, 0.0);
+        (b.utilisation_weight, b.safety_weight, b.cost_target) = (0.5, 0.6, 0.02);
+        assert_eq!(c.offer(a), Offer::Added);
+        assert_eq!(c.offer(b), Offer::Added);
+        let w = c.advance_to(60.0).remove(0);
+        assert_eq!(w.current(Lever::SafetyWeight), Some(0.6));
+        assert_eq!(w.current(Lever::UtilisationWeight), Some(0.5));
+        assert_eq!(w.current(Lever::Alpha), Some(0.3));
+        assert_eq!(
+            w.current(Lever::CostTarget),
+            None,
+            "a learner without a target cost rate does not flag one"
+        );
+        b.seq = 2;
+        b.mission_time_end_s = 70.0;
+        b.flags |= EpisodeSummary::FLAG_COST_TARGET;
+        assert_eq!(c.offer(b), Offer::Added);
+        let w = c.advance_to(120.0).remove(0);
+        assert_eq!(w.current(Lever::CostTarget), Some(0.02));
+        assert_eq!(
+            WindowCollector::new(60.0).advance_to(60.0)[0].current(Lever::SafetyWeight),
+            None,
+            "nothing is known before the first summary"
+        );
     }
 
     #[test]

@@ -180,6 +180,8 @@ fn synthetic_summary(seq: u64, start_s: f64, end_s: f64, alpha: f64) -> EpisodeS
     s.cpu_util_pct = 50.0;
     s.limit_c = 60.0;
     s.alpha = alpha;
+    s.utilisation_weight = ipc_types::Lever::UtilisationWeight.default_value();
+    s.safety_weight = ipc_types::Lever::SafetyWeight.default_value();
     s.flags = EpisodeSummary::FLAG_TERMINATED;
     s
 }

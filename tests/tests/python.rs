@@ -90,7 +90,8 @@ fn the_python_structures_have_the_rust_layouts() {
         align_of::<EpisodeSummary>(),
         &fields!(EpisodeSummary: schema_version, flags, seq, mission_time_start_s,
             mission_time_end_s, iterations, near_limit_iterations, danger_zone_pct,
-            avg_gradient_c_per_step, peak_temp_c, cpu_util_pct, limit_c, alpha, reward_sum),
+            avg_gradient_c_per_step, peak_temp_c, cpu_util_pct, limit_c, alpha, reward_sum,
+            cost_target, utilisation_weight, safety_weight),
     );
     check(
         "LeverDecision",

@@ -158,6 +158,7 @@ mod tests {
             avg_gradient: 0.1,
             avg_danger_pct: 1.0,
             current_alpha: alpha,
+            current_levers: crate::window::CurrentLevers::DEFAULTS,
             limit_c: 60.0,
         }
     }

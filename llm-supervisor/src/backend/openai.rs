@@ -3,7 +3,7 @@
 //! llama-server behind its agent framework.
 //!
 //! One request per decision: `POST {url}/v1/chat/completions` with the same system and user
-//! prompts the llama backend renders (`prompts/v2` by default, `prompts/levers-v1` for another
+//! prompts the llama backend renders (`prompts/v2` by default, `prompts/levers-v2` for another
 //! lever), seeded by `--seed XOR window`, temperature 0.7, and the answer forced by a
 //! JSON-schema response format in the form llama.cpp's servers read (`{"type": "json_object",
 //! "schema": …}`: `{"justification": …, "name": one of the lever's tools, "arguments": its

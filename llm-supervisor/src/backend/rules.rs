@@ -186,6 +186,7 @@ mod tests {
             avg_gradient: gradient,
             avg_danger_pct: danger,
             current_alpha: 0.33,
+            current_levers: crate::window::CurrentLevers::DEFAULTS,
             limit_c: 60.0,
         }
     }

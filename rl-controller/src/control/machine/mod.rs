@@ -597,6 +597,12 @@ impl ControllerCore {
     /// expected) and makes its record row and wire summary.
     fn episode_ended(&mut self, s: &EpisodeSummary) -> EndedEpisode {
         let limit_c = self.shape.limit_c;
+        let levers = outputs::WireLevers {
+            cost_target: (self.cfg.learner.kind == Learner::SacLagrangian)
+                .then(|| self.lever_value(Lever::CostTarget)),
+            utilisation_weight: self.lever_value(Lever::UtilisationWeight),
+            safety_weight: self.lever_value(Lever::SafetyWeight),
+        };
         let st = &mut self.state;
         st.metrics.record_episode(s);
         if s.violated {
@@ -606,7 +612,7 @@ impl ControllerCore {
         }
         let alpha = self.sac.alpha();
         let row = episode_row(s, alpha, st.episode_reward);
-        let wire = outputs::wire_summary(s, limit_c, alpha, st.episode_reward);
+        let wire = outputs::wire_summary(s, limit_c, alpha, st.episode_reward, levers);
         st.counters.summaries_published += 1;
         if let Some(window_s) = self.cfg.timing.window_s {
             st.expected.insert((s.end_time_s / window_s).floor() as u64);

@@ -142,11 +142,23 @@ fn wire_counters(c: &CountersState) -> ipc_types::telemetry::Counters {
     }
 }
 
+/// The levers beyond α in force at an episode's end, for its wire summary.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct WireLevers {
+    /// The target cost rate, where the learner has one.
+    pub cost_target: Option<f64>,
+    /// The reward's utilisation weight.
+    pub utilisation_weight: f64,
+    /// The reward's safety weight.
+    pub safety_weight: f64,
+}
+
 pub(super) fn wire_summary(
     s: &EpisodeSummary,
     limit_c: f64,
     alpha: f64,
     reward_sum: f64,
+    levers: WireLevers,
 ) -> WireSummary {
     let mut w = WireSummary::empty(s.index);
     w.flags = match s.end {
@@ -165,5 +177,11 @@ pub(super) fn wire_summary(
     w.limit_c = limit_c;
     w.alpha = alpha;
     w.reward_sum = reward_sum;
+    if let Some(c) = levers.cost_target {
+        w.flags |= WireSummary::FLAG_COST_TARGET;
+        w.cost_target = c;
+    }
+    w.utilisation_weight = levers.utilisation_weight;
+    w.safety_weight = levers.safety_weight;
     w
 }

@@ -288,6 +288,15 @@ fn a_resumed_episode_reward_sum_counts_the_steps_before_the_checkpoint() {
         ended.row.reward
     );
     assert_eq!(ended.wire.reward_sum, ended.row.reward);
+    assert_eq!(
+        ended.wire.lever_value(Lever::CostTarget),
+        None,
+        "plain SAC has no target cost rate"
+    );
+    assert_eq!(
+        ended.wire.lever_value(Lever::SafetyWeight),
+        Some(core.lever_value(Lever::SafetyWeight))
+    );
 }
 
 #[test]
@@ -619,6 +628,21 @@ fn each_levers_decision_is_applied_at_its_time_and_a_reset_restores_the_configur
     // The reward SAC learns from uses the moved weights: 0.1 survival + 0.5·U + 0.6·S.
     let r = core.state().levers.reward(&RewardConfig::default());
     assert_eq!((r.utilisation_weight, r.safety_weight), (0.5, 0.6));
+    // The next episode's summary tells the supervisor what is in force.
+    let ended = loop {
+        if let (_, Some(e)) = period(&mut core, &mut p, &mut temps) {
+            break e;
+        }
+    };
+    let w = ended.wire;
+    assert_eq!(
+        (
+            w.lever_value(Lever::CostTarget),
+            w.utilisation_weight,
+            w.safety_weight
+        ),
+        (Some(0.05), 0.5, 0.6)
+    );
     let now = p.mission_time_s();
     let reset = LeverDecision::new(LeverTool::ResetSafetyWeight, 0.0, 3, now);
     assert!(matches!(core.offer(&reset, now), Offer::Queued));

@@ -573,6 +573,15 @@ schedule = [{ lever = "safety-weight", piecewise = { at_h = [0], values = [0.6] 
     let svg = std::fs::read_to_string(dir.path().join("out/headroom.svg")).unwrap();
     assert!(svg.contains("safety 0.6"), "{svg}");
     assert!(md.contains("](headroom.png)"), "{md}");
+    // Every run in: the lever gets its verdict (whichever it is), not `incomplete`.
+    let levers = csv_rows(&dir.path().join("out/levers.csv"));
+    assert_eq!(levers.len(), 1, "{levers:?}");
+    assert_eq!((&levers[0][0], &levers[0][2]), ("iss", "safety-weight"));
+    assert!(
+        ["headroom", "no headroom detected"].contains(&&levers[0][3]),
+        "{levers:?}"
+    );
+    assert!(md.contains("| iss | sac | safety-weight |"), "{md}");
     // The setting's runs got their schedule; the default's did not.
     let runs: Vec<_> = std::fs::read_dir(dir.path().join("runs"))
         .unwrap()

@@ -4,7 +4,8 @@
 //! against the default (nothing moved), same seeds, same procedure, per plant and learner; per
 //! setting and metric the paired difference to the default with its 95 % interval, SD, minimum
 //! detectable effect and Holm-corrected paired t-test (`dose::against_base_table`), and the
-//! headroom reading of [`headroom_reading`]. The runs go through the run store (resumable; the
+//! headroom reading of [`headroom_reading`], and each lever's verdict ([`lever_verdicts`];
+//! the analysis is `reading.rs`). The runs go through the run store (resumable; the
 //! default runs are the learners' and the experiments' baseline runs where keys meet).
 //!
 //! The spec (TOML):
@@ -24,7 +25,8 @@
 //! schedule = [{ lever = "safety-weight", piecewise = { at_h = [0], values = [0.6] } }]
 //! ```
 
-use std::fmt::Write as _;
+mod reading;
+
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
@@ -34,11 +36,10 @@ use ipc_types::exit::Classify;
 use serde::{Deserialize, Serialize};
 use tracing::info;
 
+pub use reading::{LeverVerdict, effect_panels, headroom_reading, lever_verdicts, missing, render};
+
 use crate::collect;
-use crate::dose::against_base_table;
 use crate::exec;
-use crate::figures::{Effect, EffectPanel};
-use crate::paired_table::{Pair, PairedRow, PairedStat, paired_stats};
 use crate::spec::{ExpScenario, PlantProcedure, RunSpec, fmt_num};
 
 /// `astrea headroom` arguments.
@@ -205,19 +206,6 @@ pub struct HeadroomRow {
 /// The default's name in the rows.
 pub const DEFAULT: &str = "default";
 
-/// The metrics of the analysis: name and value.
-type Metric = (&'static str, fn(&HeadroomRow) -> Option<f64>);
-
-const VIOLATIONS: Metric = ("violations", |r| Some(r.violations as f64));
-const CPU: Metric = ("CPU % (f/f_max)", |r| Some(r.cpu_util_pct));
-const CPU_RANGE: Metric = ("CPU % (range)", |r| r.cpu_util_range_pct);
-const METRICS: [Metric; 4] = [
-    VIOLATIONS,
-    CPU,
-    CPU_RANGE,
-    ("episode steps", |r| Some(r.episode_steps)),
-];
-
 /// One run of the map: plant, learner, setting (None: the default), and its spec.
 type MapRun<'a> = (String, String, Option<&'a Setting>, RunSpec);
 
@@ -321,10 +309,12 @@ pub fn run(a: &HeadroomArgs) -> anyhow::Result<ExitCode> {
     }))
 }
 
-/// Writes `headroom.csv`, the figure and `headroom.md` into `out`; returns the report.
+/// Writes `headroom.csv`, `levers.csv` (the verdict per plant, learner and lever), the figure
+/// and `headroom.md` into `out`; returns the report.
 fn write_report(h: &HeadroomSpec, out: &Path, rows: &[HeadroomRow]) -> anyhow::Result<String> {
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     collect::write_rows(&out.join("headroom.csv"), rows)?;
+    collect::write_rows(&out.join("levers.csv"), &lever_verdicts(h, rows))?;
     let header = format!(
         "{} h per run; seeds {}; plant procedure {}",
         fmt_num(h.hours),
@@ -352,188 +342,11 @@ fn write_report(h: &HeadroomSpec, out: &Path, rows: &[HeadroomRow]) -> anyhow::R
     Ok(md)
 }
 
-/// The pairs of one setting against the default of the same plant, learner and seed.
-fn pairs(rows: &[HeadroomRow], plant: &str, learner: &str, setting: &str, m: Metric) -> Vec<Pair> {
-    let of = |name: &str| -> Vec<(u64, f64)> {
-        rows.iter()
-            .filter(|r| r.plant == plant && r.learner == learner && r.setting == name)
-            .filter_map(|r| Some((r.seed, (m.1)(r)?)))
-            .collect()
-    };
-    let base = of(DEFAULT);
-    of(setting)
-        .into_iter()
-        .filter_map(|(seed, a)| {
-            let b = base.iter().find(|(s, _)| *s == seed)?.1;
-            Some(Pair { seed, a, b })
-        })
-        .collect()
-}
-
-/// Each of `settings`' paired statistics against the default on metric `m`.
-fn setting_stats(
-    rows: &[HeadroomRow],
-    plant: &str,
-    learner: &str,
-    settings: &[&Setting],
-    m: Metric,
-) -> Vec<PairedStat> {
-    let prs: Vec<PairedRow<'_>> = settings
-        .iter()
-        .map(|x| PairedRow {
-            metric: m.0,
-            duration: &x.name,
-            pairs: pairs(rows, plant, learner, &x.name, m),
-            paper: None,
-        })
-        .collect();
-    paired_stats(&prs)
-}
-
-/// The figure's panels: per plant and learner, violations and CPU (range), each setting with
-/// an interval (see [`interval`]).
-pub fn effect_panels(h: &HeadroomSpec, rows: &[HeadroomRow]) -> Vec<EffectPanel> {
-    let mut panels = Vec::new();
-    for plant in &h.plants {
-        for learner in &h.learners {
-            let l = learner.to_string();
-            let settings = h.settings_of(*learner);
-            for m in [VIOLATIONS, CPU_RANGE] {
-                let effects = settings
-                    .iter()
-                    .zip(setting_stats(rows, plant, &l, &settings, m))
-                    .filter_map(|(x, st)| {
-                        let (ci_lo, ci_hi, mde) = interval(&st)?;
-                        Some(Effect {
-                            setting: x.name.clone(),
-                            mean: st.mean?,
-                            ci_lo,
-                            ci_hi,
-                            mde,
-                        })
-                    })
-                    .collect();
-                panels.push(EffectPanel {
-                    plant: plant.clone(),
-                    learner: l.clone(),
-                    metric: m.0,
-                    effects,
-                });
-            }
-        }
-    }
-    panels
-}
-
-/// The pre-registered headroom reading of one setting from its paired statistics against the
-/// default: `fewer violations` when the violations' interval lies wholly below 0 and the CPU
-/// (range) difference's interval does not reach below minus its MDE (no loss as large as
-/// what the map could detect); `more CPU` when the CPU (range) interval lies wholly above 0
-/// and the violations' interval does not reach above plus its MDE; else `no headroom
-/// detected`. A metric whose differences are all the same (no variance: every pair 0
-/// violations, say) has that difference as its interval and an MDE of 0. Without an interval
-/// (fewer than two pairs) it says so.
-pub fn headroom_reading(violations: &PairedStat, cpu: &PairedStat) -> &'static str {
-    let Some((vlo, vhi, vmde)) = interval(violations) else {
-        return "no interval on violations";
-    };
-    let Some((clo, chi, cmde)) = interval(cpu) else {
-        return "no interval on CPU";
-    };
-    if vhi < 0.0 && (clo >= 0.0 || clo > -cmde) {
-        "fewer violations"
-    } else if clo > 0.0 && (vhi <= 0.0 || vhi < vmde) {
-        "more CPU"
-    } else if vlo > 0.0 || chi < 0.0 {
-        "worse: no headroom"
-    } else {
-        "no headroom detected"
-    }
-}
-
-/// A statistic's 95 % interval and MDE; for two or more pairs without variance, the one
-/// difference they all have and an MDE of 0.
-fn interval(st: &PairedStat) -> Option<(f64, f64, f64)> {
-    match (st.ci_lo, st.ci_hi, st.mde) {
-        (Some(lo), Some(hi), Some(mde)) => Some((lo, hi, mde)),
-        _ if st.pairs >= 2 => st.mean.filter(|m| m.is_finite()).map(|m| (m, m, 0.0)),
-        _ => None,
-    }
-}
-
-/// `headroom.md`: per plant and learner, each setting's headroom reading and its paired tables.
-pub fn render(
-    h: &HeadroomSpec,
-    rows: &[HeadroomRow],
-    header: &str,
-    provenance: Option<&collect::Provenance>,
-) -> String {
-    let mut s = format!("# {}: the levers' headroom\n\n", h.name);
-    if let Some(p) = provenance {
-        let _ = writeln!(s, "{}\n", p.line());
-    }
-    let _ = writeln!(
-        s,
-        "The controller alone, no supervisor; {header}. Each setting moves levers by schedule \
-         from the first step; each seed's run minus the default run of the same seed (nothing \
-         moved: same plant noise, same initial networks), with a 95 % interval, SD, the \
-         minimum detectable effect (MDE, {}) and a paired t-test, Holm's correction across the \
-         settings of one table. Headroom: `fewer violations` when the violations' interval lies \
-         wholly below 0 and CPU (range) loses less than its MDE at the interval's end; `more \
-         CPU` the other way round; otherwise `no headroom detected` (or `worse` when an \
-         interval lies wholly on the worse side).\n",
-        crate::paired::MDE_FORMULA
-    );
-    for plant in &h.plants {
-        for learner in &h.learners {
-            let l = learner.to_string();
-            let settings = h.settings_of(*learner);
-            let _ = writeln!(s, "## {plant}, {l}\n");
-            let (v, c) = (
-                setting_stats(rows, plant, &l, &settings, VIOLATIONS),
-                setting_stats(rows, plant, &l, &settings, CPU_RANGE),
-            );
-            let _ = writeln!(s, "| setting | levers | headroom |\n|---|---|---|");
-            for ((x, vs), cs) in settings.iter().zip(&v).zip(&c) {
-                let levers: Vec<&str> = x.schedule.iter().map(|y| y.lever.as_str()).collect();
-                let _ = writeln!(
-                    s,
-                    "| {} | {} | {} |",
-                    x.name,
-                    levers.join(", "),
-                    headroom_reading(vs, cs)
-                );
-            }
-            let _ = writeln!(s);
-            for m in METRICS {
-                let of = |name: &str| -> Vec<(u64, f64)> {
-                    rows.iter()
-                        .filter(|r| r.plant == *plant && r.learner == l && r.setting == name)
-                        .filter_map(|r| Some((r.seed, (m.1)(r)?)))
-                        .collect()
-                };
-                let arms: Vec<(String, Vec<(u64, f64)>)> = settings
-                    .iter()
-                    .map(|x| (x.name.clone(), of(&x.name)))
-                    .collect();
-                against_base_table(
-                    &mut s,
-                    m.0,
-                    ("Default", "setting", "setting − default"),
-                    &of(DEFAULT),
-                    &arms,
-                );
-            }
-        }
-    }
-    s
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    const SPEC: &str = r#"
+    pub(super) const SPEC: &str = r#"
 name = "t"
 runs_dir = "runs"
 out = "out"
@@ -550,178 +363,11 @@ learners = ["sac-lagrangian"]
 schedule = [{ lever = "cost-target", piecewise = { at_h = [0], values = [0.05] } }]
 "#;
 
-    fn load(text: &str) -> anyhow::Result<HeadroomSpec> {
+    pub(super) fn load(text: &str) -> anyhow::Result<HeadroomSpec> {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("map.toml");
         std::fs::write(&path, text).unwrap();
         HeadroomSpec::load(&path)
-    }
-
-    fn row(learner: &str, setting: &str, seed: u64, violations: u64, cpu: f64) -> HeadroomRow {
-        HeadroomRow {
-            plant: "iss".into(),
-            learner: learner.into(),
-            setting: setting.into(),
-            seed,
-            violations,
-            cpu_util_pct: cpu,
-            cpu_util_range_pct: Some(cpu),
-            episode_steps: 100.0,
-            wall_s: 1.0,
-        }
-    }
-
-    #[test]
-    fn a_setting_is_paired_with_the_default_of_its_seed_and_read_against_its_mde() {
-        let h = load(SPEC).unwrap();
-        let mut rows = Vec::new();
-        for (seed, base) in [(0u64, 100u64), (1, 110), (2, 120)] {
-            rows.push(row("sac", DEFAULT, seed, base, 50.0));
-            // Fewer violations (−20, −22, −24); CPU +0.1, 0, −0.1: its interval (±0.25) ends
-            // above minus its MDE (0.31).
-            let cpu = 50.1 - 0.1 * seed as f64;
-            rows.push(row("sac", "safety 0.6", seed, base - 20 - 2 * seed, cpu));
-        }
-        let md = render(&h, &rows, "test", None);
-        assert!(
-            md.contains("| safety 0.6 | safety-weight | fewer violations |"),
-            "{md}"
-        );
-        assert!(
-            md.contains("| safety 0.6 | 3 | 88.00 | −22.00")
-                || md.contains("| safety 0.6 | 3 | 88.00 | -22.00"),
-            "{md}"
-        );
-        assert!(md.contains("## iss, sac-lagrangian"), "{md}");
-        assert!(
-            md.contains("| cost 0.05 | cost-target | no interval on violations |"),
-            "{md}"
-        );
-    }
-
-    #[test]
-    fn the_figure_draws_each_setting_with_an_interval() {
-        let h = load(SPEC).unwrap();
-        let mut rows = Vec::new();
-        for (seed, base) in [(0u64, 100u64), (1, 110), (2, 120)] {
-            rows.push(row("sac", DEFAULT, seed, base, 50.0));
-            rows.push(row("sac", "safety 0.6", seed, base - 20 - 2 * seed, 50.0));
-        }
-        let panels = effect_panels(&h, &rows);
-        let of = |learner: &str, metric: &str| {
-            panels
-                .iter()
-                .find(|p| p.learner == learner && p.metric == metric)
-                .unwrap()
-        };
-        assert_eq!(panels.len(), 4, "{panels:?}");
-        let v = &of("sac", "violations").effects;
-        assert_eq!(v.len(), 1);
-        assert_eq!((v[0].setting.as_str(), v[0].mean), ("safety 0.6", -22.0));
-        assert!(v[0].ci_hi < 0.0 && v[0].mde > 0.0, "{v:?}");
-        // No CPU difference at all: drawn as exactly 0; sac-lagrangian has no runs.
-        let c = &of("sac", "CPU % (range)").effects;
-        assert_eq!(
-            (c.len(), c[0].ci_lo, c[0].ci_hi, c[0].mde),
-            (1, 0.0, 0.0, 0.0)
-        );
-        assert!(of("sac-lagrangian", "violations").effects.is_empty());
-        let dir = tempfile::tempdir().unwrap();
-        assert_eq!(
-            crate::figures::headroom(dir.path(), &panels, 2).unwrap(),
-            ["headroom"]
-        );
-        let svg = std::fs::read_to_string(dir.path().join("headroom.svg")).unwrap();
-        assert!(svg.contains("safety 0.6") && svg.contains("iss, sac: violations"));
-        assert!(dir.path().join("headroom.png").metadata().unwrap().len() > 0);
-        let none = effect_panels(&h, &[]);
-        assert!(
-            crate::figures::headroom(dir.path(), &none, 2)
-                .unwrap()
-                .is_empty()
-        );
-    }
-
-    #[test]
-    fn the_reading_needs_the_whole_interval_on_the_better_side() {
-        let st = |lo: f64, hi: f64, mde: f64| PairedStat {
-            metric: String::new(),
-            duration: String::new(),
-            pairs: 10,
-            mean: Some((lo + hi) / 2.0),
-            ci_lo: Some(lo),
-            ci_hi: Some(hi),
-            sd_diff: None,
-            mde: Some(mde),
-            arms_r: None,
-            b_mean: None,
-            paper_effect: None,
-            paper_effect_vs_ci: None,
-            paper_effect_scaled: None,
-            paper_effect_scaled_vs_ci: None,
-            t_p: None,
-            t_p_holm: None,
-            sign_flip_p: None,
-            sign_flip_p_holm: None,
-            reading: String::new(),
-        };
-        assert_eq!(
-            headroom_reading(&st(-30.0, -5.0, 10.0), &st(-1.0, 1.0, 2.0)),
-            "fewer violations"
-        );
-        assert_eq!(
-            headroom_reading(&st(-30.0, -5.0, 10.0), &st(-3.0, 1.0, 2.0)),
-            "no headroom detected"
-        );
-        assert_eq!(
-            headroom_reading(&st(-30.0, 5.0, 10.0), &st(-1.0, 1.0, 2.0)),
-            "no headroom detected"
-        );
-        assert_eq!(
-            headroom_reading(&st(-5.0, 5.0, 10.0), &st(0.5, 3.0, 2.0)),
-            "more CPU"
-        );
-        assert_eq!(
-            headroom_reading(&st(-5.0, 12.0, 10.0), &st(0.5, 3.0, 2.0)),
-            "no headroom detected"
-        );
-        assert_eq!(
-            headroom_reading(&st(2.0, 12.0, 10.0), &st(-1.0, 3.0, 2.0)),
-            "worse: no headroom"
-        );
-        // Every pair with 0 violations on both sides: the difference is exactly 0.
-        let exact = |d: f64| PairedStat {
-            pairs: 10,
-            mean: Some(d),
-            ci_lo: None,
-            ci_hi: None,
-            mde: None,
-            ..st(0.0, 0.0, 0.0)
-        };
-        assert_eq!(
-            headroom_reading(&exact(0.0), &st(0.5, 3.0, 2.0)),
-            "more CPU"
-        );
-        assert_eq!(
-            headroom_reading(&exact(0.0), &st(-0.5, 3.0, 2.0)),
-            "no headroom detected"
-        );
-        assert_eq!(
-            headroom_reading(&exact(-2.0), &exact(0.0)),
-            "fewer violations"
-        );
-        assert_eq!(
-            headroom_reading(&exact(1.0), &st(0.5, 3.0, 2.0)),
-            "worse: no headroom"
-        );
-        let one = PairedStat {
-            pairs: 1,
-            ..exact(0.0)
-        };
-        assert_eq!(
-            headroom_reading(&one, &st(0.5, 3.0, 2.0)),
-            "no interval on violations"
-        );
     }
 
     #[test]

@@ -145,7 +145,36 @@ mod tests {
 
     #[test]
     fn the_polyak_step_on_memory_is_libtorchs_lerp_where_that_is_fused() {
+        const NAME: &str = "the_polyak_step_on_memory_is_libtorchs_lerp_where_that_is_fused";
         if !crate::sac::kernels::lerp_is_fused() {
+            let f = crate::sac::kernels::Features::this_cpu();
+            assert!(
+                std::env::var_os("ATEN_CPU_CAPABILITY").is_none(),
+                "libtorch held to kernels whose lerp is not fused: unset ATEN_CPU_CAPABILITY"
+            );
+            if !(f.avx2 && f.fma) {
+                eprintln!("{NAME}: not checked, the CPU has no AVX2 and FMA (no fused lerp)");
+                return;
+            }
+            // libtorch would take its AVX-512 kernels here: check the step where it is held to
+            // AVX2, as `--kernels portable` holds it, in a process of its own (libtorch reads
+            // the variable once).
+            let path = format!(
+                "{}::{NAME}",
+                module_path!().trim_start_matches("rl_controller::")
+            );
+            let out = std::process::Command::new(std::env::current_exe().unwrap())
+                .args(["--exact", &path, "--test-threads", "1"])
+                .env("ATEN_CPU_CAPABILITY", "avx2")
+                .output()
+                .unwrap();
+            let stdout = String::from_utf8_lossy(&out.stdout);
+            assert!(
+                out.status.success() && stdout.contains("1 passed"),
+                "{}\n{stdout}\n{}",
+                out.status,
+                String::from_utf8_lossy(&out.stderr)
+            );
             return;
         }
         // Lengths around libtorch's 16-value vector steps: its scalar tails too.

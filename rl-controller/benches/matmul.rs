@@ -4,6 +4,7 @@
 #![allow(missing_docs, clippy::unwrap_used)]
 
 use rl_controller::bench::bound::{Operands, update_products};
+use rl_controller::sac::kernels::Features;
 use rl_controller::sac::matmul::{Backend, Op};
 
 fn main() {
@@ -27,7 +28,7 @@ fn main() {
         "per update: gemm {:.0} us, libtorch {:.0} us (this CPU's choice: {})",
         totals[0],
         totals[1],
-        Backend::for_this_cpu().name()
+        Features::this_cpu().native_products().name()
     );
 }
 

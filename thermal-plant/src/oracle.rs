@@ -299,12 +299,12 @@ impl Oracle {
         let margin = self.cfg.margin_c(plant.config().sensors.noise_sd_c);
         let hold = self.cfg.hold_steps.max(1);
         self.rung_settings(rung, scratch);
-        sim.apply(scratch).map_err(super::runner::sim_error)?;
+        sim.apply(scratch).map_err(SimError::of_plant)?;
         for k in 0..hold + self.cfg.fallback_steps {
             if k == hold {
-                sim.enter_safe_state().map_err(super::runner::sim_error)?;
+                sim.enter_safe_state().map_err(SimError::of_plant)?;
             }
-            sim.step().map_err(super::runner::sim_error)?;
+            sim.step().map_err(SimError::of_plant)?;
             if !reading_clear(&sim, margin) {
                 return Ok(false);
             }

@@ -24,7 +24,7 @@ use super::metrics::{RunMetrics, cpu_utilisation, cpu_utilisation_range};
 use super::oracle::{Oracle, OracleConfig};
 use super::power::PowerModel;
 use super::sim::{SimError, SimPlant};
-use super::{CoreSetting, Plant, PlantError, peak_c};
+use super::{CoreSetting, Plant, peak_c};
 
 /// The one-line result of a baseline run (what `astrea plant --json` prints).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -196,7 +196,7 @@ pub fn simulate_with(
     let mut metrics = RunMetrics::new();
     let mut settings = vec![CoreSetting::SAFE; plant.num_managed_cores()];
     let table = plant.opp_table_khz().to_vec();
-    let mut temps = plant.read_sensors_c().map_err(sim_error)?;
+    let mut temps = plant.read_sensors_c().map_err(SimError::of_plant)?;
     for _ in 0..steps {
         let was_running = tracker.is_running();
         if tracker.try_start(peak_c(&temps), plant.mission_time_s()) {
@@ -204,13 +204,13 @@ pub fn simulate_with(
                 controller.reset();
             }
             controller.act(&plant, &temps, &mut settings)?;
-            plant.apply(&settings).map_err(sim_error)?;
+            plant.apply(&settings).map_err(SimError::of_plant)?;
         } else {
-            plant.enter_safe_state().map_err(sim_error)?;
+            plant.enter_safe_state().map_err(SimError::of_plant)?;
         }
         let util = cpu_utilisation(plant.settings(), &table);
-        plant.step().map_err(sim_error)?;
-        temps = plant.read_sensors_c().map_err(sim_error)?;
+        plant.step().map_err(SimError::of_plant)?;
+        temps = plant.read_sensors_c().map_err(SimError::of_plant)?;
         let (t, peak) = (plant.mission_time_s(), peak_c(&temps));
         let util_range = cpu_utilisation_range(plant.settings(), &table);
         metrics.record_step(t, util, util_range, peak);
@@ -222,15 +222,6 @@ pub fn simulate_with(
         metrics.record_episode(&summary);
     }
     Ok(metrics)
-}
-
-/// A [`PlantError`] of a [`SimPlant`] as the simulator's own error.
-pub(crate) fn sim_error(e: PlantError) -> SimError {
-    match e {
-        PlantError::Sim(e) => e,
-        // A SimPlant only ever returns simulator errors.
-        other => SimError::BadState(other.to_string()),
-    }
 }
 
 #[cfg(test)]

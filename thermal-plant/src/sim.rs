@@ -57,6 +57,17 @@ pub enum SimError {
     BadState(String),
 }
 
+impl SimError {
+    /// A [`PlantError`] of a [`SimPlant`] as the simulator's own error (a `SimPlant` only
+    /// ever returns simulator errors; anything else is kept as its message).
+    pub(crate) fn of_plant(e: PlantError) -> SimError {
+        match e {
+            PlantError::Sim(e) => e,
+            other => SimError::BadState(other.to_string()),
+        }
+    }
+}
+
 /// The mutable state of the simulator: everything a checkpoint needs besides the config.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SimState {

@@ -76,8 +76,9 @@ impl Features {
         })
     }
 
-    /// What [`Kernels::Native`] computes the products with.
-    pub(crate) fn native_products(self) -> Backend {
+    /// What [`Kernels::Native`] computes the products with: libtorch on an Intel CPU with
+    /// AVX-512, `gemm` elsewhere.
+    pub fn native_products(self) -> Backend {
         if self.avx512f && self.intel {
             Backend::Libtorch
         } else {

@@ -38,12 +38,6 @@ pub enum Backend {
 }
 
 impl Backend {
-    /// The backend `--kernels native` takes on this CPU: libtorch on an Intel CPU with
-    /// AVX-512, `gemm` elsewhere.
-    pub fn for_this_cpu() -> Backend {
-        super::kernels::Features::this_cpu().native_products()
-    }
-
     /// A short name for benchmarks' output.
     pub fn name(self) -> &'static str {
         match self {

@@ -45,7 +45,8 @@ impl ExitClass {
     }
 }
 
-/// An error with the class that decides its exit code. Its message is the wrapped error's.
+/// An error with the class that decides its exit code. Its message is the wrapped error's, and
+/// its causes are the wrapped error's causes, so that `{:#}` of anything above it prints them all.
 #[derive(Debug)]
 #[expect(missing_docs)]
 pub struct ExitError {
@@ -56,15 +57,15 @@ pub struct ExitError {
 
 impl std::fmt::Display for ExitError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        if f.alternate() {
-            write!(f, "{:#}", self.error)
-        } else {
-            write!(f, "{}", self.error)
-        }
+        write!(f, "{}", self.error)
     }
 }
 
-impl std::error::Error for ExitError {}
+impl std::error::Error for ExitError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        self.error.chain().nth(1)
+    }
+}
 
 /// Marks an error (or the error of a result) with its class.
 pub trait Classify<T> {
@@ -138,5 +139,23 @@ mod tests {
         assert_eq!(code_of(&anyhow::anyhow!("the run died")), FAILED);
         let kept: anyhow::Result<()> = Err(unavailable("no model")).usage();
         assert_eq!(code_of(&kept.unwrap_err()), UNAVAILABLE);
+    }
+
+    /// Regression: a classified error printed only its own top line, so `bad spec f.toml`
+    /// came without the parser's line, key and reason beneath it.
+    #[test]
+    fn a_classified_error_keeps_the_causes_beneath_it() {
+        let parse: anyhow::Result<()> = Err(anyhow::anyhow!("unknown field `hourz`"));
+        let e = parse
+            .context("bad spec f.toml")
+            .usage()
+            .context("astrea headroom")
+            .unwrap_err();
+        assert_eq!(code_of(&e), USAGE);
+        assert_eq!(
+            format!("{e:#}"),
+            "astrea headroom: bad spec f.toml: unknown field `hourz`"
+        );
+        assert_eq!(e.chain().count(), 3, "{e:?}");
     }
 }

@@ -2,6 +2,7 @@
 //! supervisor as a separate process.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Duration;
 
@@ -260,31 +261,34 @@ fn a_kill_during_a_checkpoint_write_resumes_from_the_last_complete_checkpoint() 
     );
 }
 
+/// A 0.01 h simulated run at full speed on the checkpoint directory `ckpt`, ended cleanly.
+fn short_run_on(ckpt: &Path, name: &str, extra: &[&str], logs: &Path) -> Proc {
+    let prefix = unique_prefix(name);
+    let args = [
+        "--prefix",
+        &prefix,
+        "--plant",
+        "sim",
+        "--speed",
+        "max",
+        "--hours",
+        "0.01",
+        "--checkpoint-dir",
+        ckpt.to_str().unwrap(),
+    ];
+    let mut p = Proc::start("rl-controller", &[&args[..], extra].concat(), logs);
+    let status = p.wait_exit(PATIENCE);
+    assert!(status.success(), "{status}\n{}", p.log_text());
+    p
+}
+
 #[test]
 fn a_corrupt_checkpoint_is_set_aside_and_the_controller_starts_fresh() {
     let dir = tempfile::tempdir().unwrap();
     let ckpt = dir.path().join("ckpt");
     std::fs::create_dir_all(&ckpt).unwrap();
     std::fs::write(ckpt.join("controller.ckpt"), b"ASTRCKPT not really").unwrap();
-    let prefix = unique_prefix("corrupt");
-    let mut p = Proc::start(
-        "rl-controller",
-        &[
-            "--prefix",
-            &prefix,
-            "--plant",
-            "sim",
-            "--speed",
-            "max",
-            "--hours",
-            "0.01",
-            "--checkpoint-dir",
-            ckpt.to_str().unwrap(),
-        ],
-        dir.path(),
-    );
-    let status = p.wait_exit(PATIENCE);
-    assert!(status.success(), "{status}\n{}", p.log_text());
+    let p = short_run_on(&ckpt, "corrupt", &[], dir.path());
     assert_eq!(
         p.events("corrupt checkpoint set aside: fresh start").len(),
         1,
@@ -299,6 +303,63 @@ fn a_corrupt_checkpoint_is_set_aside_and_the_controller_starts_fresh() {
     assert_eq!(aside.len(), 1, "{aside:?}");
     // A fresh, valid checkpoint was written at the end.
     assert!(ckpt.join("controller.ckpt").is_file());
+}
+
+/// A valid checkpoint made for other shapes (an update that changed `[sac] hidden`) cannot be
+/// resumed: it is set aside whole, the head and its segments as they were, and the controller
+/// starts fresh. Regression: the fresh run's checkpoints replaced the head and deleted its
+/// segments, so going back to the old build lost the learning.
+#[test]
+fn a_checkpoint_of_other_shapes_is_set_aside_whole_and_the_controller_starts_fresh() {
+    let dir = tempfile::tempdir().unwrap();
+    let ckpt = dir.path().join("ckpt");
+    let run = |name: &str, config: &str| -> Proc {
+        let path = dir.path().join(format!("{name}.toml"));
+        std::fs::write(&path, config).unwrap();
+        let logs = dir.path().join(name);
+        std::fs::create_dir_all(&logs).unwrap();
+        short_run_on(&ckpt, name, &["--config", path.to_str().unwrap()], &logs)
+    };
+    let files = |d: &Path| -> Vec<(String, Vec<u8>)> {
+        let mut v: Vec<_> = std::fs::read_dir(d)
+            .unwrap()
+            .map(|e| {
+                let e = e.unwrap();
+                let name = e.file_name().to_string_lossy().into_owned();
+                (name, std::fs::read(e.path()).unwrap())
+            })
+            .collect();
+        v.sort();
+        v
+    };
+    run("wide", "[control]\ncheckpoint_every_steps = 10\n");
+    let head = std::fs::read(ckpt.join("controller.ckpt")).unwrap();
+    let segments = files(&ckpt.join("replay"));
+    assert!(!segments.is_empty(), "the first run wrote no segment");
+
+    let p = run(
+        "narrow",
+        "[control]\ncheckpoint_every_steps = 10\n[sac]\nhidden = [32]\n",
+    );
+    let refused = p.events("checkpoint does not fit this controller: fresh start");
+    assert_eq!(refused.len(), 1, "{}", p.log_text());
+    let moved_to = PathBuf::from(refused[0]["moved_to"].as_str().unwrap());
+    assert_eq!(std::fs::read(&moved_to).unwrap(), head, "the head changed");
+    let aside: Vec<PathBuf> = std::fs::read_dir(&ckpt)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| {
+            p.file_name()
+                .unwrap()
+                .to_string_lossy()
+                .starts_with("replay.corrupt-")
+        })
+        .collect();
+    assert_eq!(aside.len(), 1, "{aside:?}");
+    assert!(files(&aside[0]) == segments, "the segments changed");
+    // The fresh run checkpointed beside them.
+    assert_ne!(std::fs::read(ckpt.join("controller.ckpt")).unwrap(), head);
+    assert!(!files(&ckpt.join("replay")).is_empty());
 }
 
 /// With a modelled latency at full speed, each α applies exactly at the first step at or after

@@ -21,8 +21,10 @@
 //! File format (head and segment): a magic (`b"ASTRCKPT"`, `b"ASTRRPLY"`), a format version (u32
 //! LE), payload length (u64 LE), CRC-32 of the payload (u32 LE), payload (bincode 2, standard
 //! config). A head that is short, has another magic or version, fails its CRC or does not
-//! decode is *corrupt*: it is moved aside (`<name>.corrupt-<unix time>`), reported, and the
-//! controller starts fresh. A segment that is missing or corrupt (or is not the one the head
+//! decode is *corrupt*: it is moved aside (`<name>.corrupt-<unix time>`) with the segments'
+//! directory (`replay.corrupt-<unix time>`), reported, and the controller starts fresh; so is
+//! a valid head made for other shapes, which the controller cannot resume
+//! ([`set_aside_checkpoint`]). A segment that is missing or corrupt (or is not the one the head
 //! names: size and CRC are in the head) costs only the transitions it held: the bad file is
 //! moved aside, the learner resumes with the transitions that are intact, and the next
 //! checkpoint writes the whole ring again.
@@ -364,7 +366,8 @@ fn unframe<'a>(
     let version = u32::from_le_bytes(word(8..12));
     if version != version_expected {
         return Err(corrupt(format!(
-            "{what} format version {version}, this build reads {version_expected}"
+            "{what} format version {version}, this build reads {version_expected} (a \
+             checkpoint of another build resumes only with a build of its version)"
         )));
     }
     let len = u64::from_le_bytes(bytes[12..20].try_into().unwrap_or([0; 8])) as usize;
@@ -495,9 +498,10 @@ pub enum Loaded {
         /// writes it whole).
         replay_loss: Option<String>,
     },
-    /// A corrupt head, moved to the given path: start fresh.
+    /// A corrupt head, moved to the given path with its segments (see
+    /// [`set_aside_checkpoint`]): start fresh.
     SetAside {
-        /// Where the bad file went.
+        /// Where the bad head went.
         moved_to: PathBuf,
         /// Why it was rejected.
         error: CheckpointError,
@@ -510,14 +514,33 @@ fn unix_stamp() -> u64 {
         .map_or(0, |d| d.as_secs())
 }
 
-/// Moves a bad file aside as `<name>.corrupt-<unix time>`.
+/// Moves a bad file (or directory) aside as `<name>.corrupt-<unix time>`, with `.1`, `.2`, …
+/// after it where that name is taken, so that nothing set aside before is replaced.
 fn set_aside(path: &Path) -> Result<PathBuf, CheckpointError> {
     let name = path
         .file_name()
         .map_or_else(Default::default, |n| n.to_string_lossy());
-    let moved_to = path.with_file_name(format!("{name}.corrupt-{}", unix_stamp()));
+    let base = format!("{name}.corrupt-{}", unix_stamp());
+    let moved_to = std::iter::once(base.clone())
+        .chain((1..).map(|k| format!("{base}.{k}")))
+        .map(|n| path.with_file_name(n))
+        .find(|p| !p.exists())
+        .unwrap_or_else(|| path.with_file_name(base));
     fs::rename(path, &moved_to).map_err(io(path))?;
     Ok(moved_to)
+}
+
+/// Moves a checkpoint that will not be resumed aside whole, so that the fresh run's
+/// checkpoints neither replace nor delete any of it: the head as `controller.ckpt.corrupt-<t>`
+/// and the segments' directory as `replay.corrupt-<t>` (the writer removes the segments no
+/// head names from `replay/`, so segments left there would go with the first new
+/// checkpoint). Returns where the head went.
+pub fn set_aside_checkpoint(dir: &Path) -> Result<PathBuf, CheckpointError> {
+    let segments = dir.join(SEGMENT_DIR);
+    if segments.is_dir() {
+        set_aside(&segments)?;
+    }
+    set_aside(&path_in(dir))
 }
 
 /// Reads one segment the head names, checked against the head's size and CRC.
@@ -560,7 +583,7 @@ pub fn load(dir: &Path) -> Result<Loaded, CheckpointError> {
     let mut ckpt = match decode(&bytes, &path) {
         Ok(c) => c,
         Err(error) => {
-            let moved_to = set_aside(&path)?;
+            let moved_to = set_aside_checkpoint(dir)?;
             return Ok(Loaded::SetAside { moved_to, error });
         }
     };

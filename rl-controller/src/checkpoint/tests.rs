@@ -323,8 +323,34 @@ fn truncated_or_flipped_heads_are_set_aside() {
     ] {
         let dir = tempfile::tempdir().unwrap();
         std::fs::write(path_in(dir.path()), &bad).unwrap();
+        // A segment the head may name goes aside with it, as it was.
+        std::fs::create_dir_all(dir.path().join(SEGMENT_DIR)).unwrap();
+        std::fs::write(dir.path().join(SEGMENT_DIR).join("0-4.seg"), b"seg").unwrap();
+        // What an earlier start set aside is not replaced.
+        let earlier = dir
+            .path()
+            .join(format!("controller.ckpt.corrupt-{}", unix_stamp()));
+        std::fs::write(&earlier, b"earlier").unwrap();
         match load(dir.path()).unwrap() {
             Loaded::SetAside { moved_to, error } => {
+                assert_ne!(moved_to, earlier, "{name}");
+                assert_eq!(std::fs::read(&earlier).unwrap(), b"earlier", "{name}");
+                assert!(
+                    !dir.path().join(SEGMENT_DIR).exists(),
+                    "{name}: segments left"
+                );
+                let segments: Vec<_> = std::fs::read_dir(dir.path())
+                    .unwrap()
+                    .map(|e| e.unwrap().path())
+                    .filter(|p| {
+                        p.file_name()
+                            .unwrap()
+                            .to_string_lossy()
+                            .starts_with("replay.corrupt-")
+                    })
+                    .collect();
+                assert_eq!(segments.len(), 1, "{name}: {segments:?}");
+                assert_eq!(std::fs::read(segments[0].join("0-4.seg")).unwrap(), b"seg");
                 assert!(moved_to.exists(), "{name}: not kept aside");
                 assert!(!path_in(dir.path()).exists(), "{name}: still in place");
                 assert!(

@@ -112,7 +112,7 @@ fn learner_setup(cfg: &ControlConfig, plant: &dyn Plant) -> anyhow::Result<Learn
 
 /// The plant and the core, fresh or from the checkpoint in `cfg.checkpoint_dir`, and the
 /// segments that checkpoint names, for a loop paced at `speed_factor`. A corrupt checkpoint is
-/// set aside and the run starts fresh; so does one made for other shapes.
+/// set aside with its segments and the run starts fresh; so is one made for other shapes.
 fn start(
     cfg: &ControlConfig,
     spec: &PlantSpec,
@@ -168,34 +168,46 @@ fn start(
         levers: cfg.file.procedure.lever_set(),
         schedules: cfg.file.procedure.schedule.clone(),
     };
-    let mut durable = Vec::new();
-    let core = match resumed {
-        Some(c) => {
-            let c = *c;
-            match ControllerCore::resume(core_cfg.clone(), shape.clone(), &c.learner, c.core) {
-                Ok(core) => {
-                    durable = c.segments;
-                    info!(
-                        step = core.step(),
-                        updates = core.sac().updates(),
-                        alpha = core.sac().alpha(),
-                        "resumed from checkpoint"
-                    );
-                    core
-                }
-                Err(e) => {
-                    let reason = e.to_string();
-                    warn!(
-                        reason,
-                        "checkpoint does not fit this controller: fresh start"
-                    );
-                    ControllerCore::new(core_cfg, shape)
-                }
-            }
-        }
-        None => ControllerCore::new(core_cfg, shape),
-    };
+    let (core, durable) = resume_or_fresh(cfg, core_cfg, shape, resumed)?;
     Ok((plant, core, durable))
+}
+
+/// The core resumed from `resumed` where it fits this controller's shapes, with the segments
+/// its checkpoint names; else a fresh core, the checkpoint set aside whole.
+fn resume_or_fresh(
+    cfg: &ControlConfig,
+    core_cfg: CoreConfig,
+    shape: PlantShape,
+    resumed: Option<Box<checkpoint::Checkpoint>>,
+) -> anyhow::Result<(ControllerCore, Vec<SegmentRef>)> {
+    let Some(c) = resumed else {
+        return Ok((ControllerCore::new(core_cfg, shape), Vec::new()));
+    };
+    match ControllerCore::resume(core_cfg.clone(), shape.clone(), &c.learner, c.core) {
+        Ok(core) => {
+            info!(
+                step = core.step(),
+                updates = core.sac().updates(),
+                alpha = core.sac().alpha(),
+                "resumed from checkpoint"
+            );
+            Ok((core, c.segments))
+        }
+        Err(e) => {
+            // Kept whole, beside the fresh run's checkpoints (a controller of its shapes
+            // resumes it once it is moved back).
+            let moved_to = match &cfg.checkpoint_dir {
+                Some(dir) => checkpoint::set_aside_checkpoint(dir)?.display().to_string(),
+                None => String::new(),
+            };
+            warn!(
+                reason = %e,
+                moved_to,
+                "checkpoint does not fit this controller: fresh start"
+            );
+            Ok((ControllerCore::new(core_cfg, shape), Vec::new()))
+        }
+    }
 }
 
 /// The loop's I/O: ports, plant, recorder, and where it stands in wall time.

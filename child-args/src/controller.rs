@@ -59,7 +59,8 @@ pub struct ControllerArgs {
     pub config: Option<PathBuf>,
 
     /// Record the run for an experiment in this directory: episodes.csv, alpha.csv,
-    /// telemetry.csv and, when it stops, run.json (see `astrea experiment`).
+    /// telemetry.csv and, when it stops, run.json (see `astrea experiment`). A directory that
+    /// holds a finished run (a run.json) is refused; an unfinished recording is replaced.
     #[arg(long)]
     pub record: Option<PathBuf>,
 

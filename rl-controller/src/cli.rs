@@ -227,7 +227,10 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         }
         Prepared::Loop(cfg, spec) => {
             if let Some(dir) = &cfg.checkpoint_dir {
-                prove_writable(dir, true).unavailable()?;
+                prove_writable("--checkpoint-dir", dir, true).unavailable()?;
+            }
+            if let Some(r) = &cfg.record {
+                prove_writable("--record", &r.dir, true).unavailable()?;
             }
             let report = control::run(&cfg, &spec)?;
             if cli.json {
@@ -251,7 +254,19 @@ fn prepare(cli: &Cli) -> anyhow::Result<Prepared> {
     let names = ServiceNames::new(&cli.prefix).usage()?;
     let file = file_config(cli)?;
     if let Some(dir) = &cli.run.checkpoint_dir {
-        prove_writable(dir, false).unavailable()?;
+        prove_writable("--checkpoint-dir", dir, false).unavailable()?;
+    }
+    if let Some(dir) = &cli.run.record {
+        prove_writable("--record", dir, false).unavailable()?;
+        let done = dir.join(run_record::RUN_JSON);
+        if done.exists() {
+            return Err(ipc_types::exit::usage(format!(
+                "--record {}: it holds a finished run ({}); record into another directory, or \
+                 remove that one first",
+                dir.display(),
+                done.display()
+            )));
+        }
     }
     if cli.skeleton {
         return Ok(Prepared::Skeleton(skeleton::SkeletonConfig {
@@ -320,6 +335,16 @@ fn file_config(cli: &Cli) -> anyhow::Result<FileConfig> {
         ));
     }
     file.procedure.check_levers().map_err(exit::usage)?;
+    if let AlphaSemantics::Fixed(a) = file.procedure.alpha {
+        let (min, max) = (file.sac.alpha_min, file.sac.alpha_max);
+        if !(min..=max).contains(&a) {
+            return Err(exit::usage(format!(
+                "α fixed at {a} (--alpha-semantics or [procedure] alpha) is outside [sac] \
+                 alpha_min..alpha_max [{min}, {max}]: a fixed α is held inside the bounds a \
+                 supervisor's is"
+            )));
+        }
+    }
     if !file.procedure.schedule.is_empty() && cli.run.mode == AlphaMode::Supervised {
         return Err(exit::usage(
             "[[procedure.schedule]] moves levers without a supervisor, so there is none to take decisions from: use --mode auto",
@@ -374,18 +399,14 @@ fn check_positive_flags(cli: &Cli) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Proves that checkpoints can be written under `dir` before the first step, so that a run
-/// does not learn for an hour and then die at its first checkpoint. With `create`, `dir` is
-/// created and a probe file written and removed in it; without, the directory (or, if it does
-/// not exist yet, its nearest existing parent) is probed, and nothing is left behind.
-fn prove_writable(dir: &std::path::Path, create: bool) -> anyhow::Result<()> {
+/// Proves that `flag`'s directory `dir` can be written before the first step, so that a run
+/// does not learn for an hour and then die at its first checkpoint or record. With `create`,
+/// `dir` is created and a probe file written and removed in it; without, the directory (or, if
+/// it does not exist yet, its nearest existing parent) is probed, and nothing is left behind.
+fn prove_writable(flag: &str, dir: &std::path::Path, create: bool) -> anyhow::Result<()> {
     let target = if create {
-        std::fs::create_dir_all(dir).with_context(|| {
-            format!(
-                "--checkpoint-dir {}: cannot create the directory",
-                dir.display()
-            )
-        })?;
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("{flag} {}: cannot create the directory", dir.display()))?;
         dir.to_path_buf()
     } else {
         let mut d = dir.to_path_buf();
@@ -400,7 +421,7 @@ fn prove_writable(dir: &std::path::Path, create: bool) -> anyhow::Result<()> {
         }
         if !d.is_dir() {
             bail!(
-                "--checkpoint-dir {}: {} is not a directory",
+                "{flag} {}: {} is not a directory",
                 dir.display(),
                 d.display()
             );
@@ -411,7 +432,7 @@ fn prove_writable(dir: &std::path::Path, create: bool) -> anyhow::Result<()> {
         .map(drop)
         .with_context(|| {
             format!(
-                "--checkpoint-dir {}: cannot write in {} (checkpoints need a writable directory)",
+                "{flag} {}: cannot write in {} (it needs a writable directory)",
                 dir.display(),
                 target.display()
             )

@@ -152,6 +152,27 @@ fn a_bad_setting_is_2_in_every_binary_in_the_unit_its_flag_names() {
         2,
         &["ctl.toml", "offline_below = 5", "[-1, 1)"],
     );
+    // Regression: α fixed at 1e30 was accepted and the learner stopped on a non-finite loss.
+    expect(
+        "rl-controller --alpha-semantics fixed:1e30",
+        run_in(
+            d,
+            "rl-controller",
+            &["--alpha-semantics", "fixed:1e30", "--check-config"],
+        ),
+        2,
+        &["α fixed at 1000000000000000000000000000000", "[0.01, 1]"],
+    );
+    // Regression: a second run recorded over a finished one without a word.
+    std::fs::create_dir_all(d.join("rec")).unwrap();
+    std::fs::write(d.join("rec/run.json"), b"{}").unwrap();
+    expect(
+        "rl-controller --record over a finished run",
+        run_in(d, "rl-controller", &["--hours", "0.01", "--record", "rec"]),
+        2,
+        &["--record rec: it holds a finished run"],
+    );
+    assert_eq!(std::fs::read(d.join("rec/run.json")).unwrap(), b"{}");
     expect(
         "llm-supervisor --window-min",
         run_in(d, "llm-supervisor", &["--window-min=-3"]),
@@ -286,6 +307,18 @@ fn an_unavailable_resource_is_3_in_every_binary() {
         ),
         3,
         &["--checkpoint-dir /proc/astrea", "cannot write in /proc"],
+    );
+    // Regression: a recording under a regular file failed the run (1) after it started.
+    std::fs::write(d.join("file"), b"").unwrap();
+    expect(
+        "rl-controller --record under a file",
+        run_in(
+            d,
+            "rl-controller",
+            &["--hours", "0.01", "--record", "file/rec", "--check-config"],
+        ),
+        3,
+        &["--record file/rec", "file is not a directory"],
     );
     expect(
         "llm-supervisor --model DIR",

@@ -11,6 +11,7 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use iceoryx2::prelude::*;
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
+use ipc_types::exit::Classify;
 use ipc_types::services::{FULL_BUFFER, HEARTBEAT, TELEMETRY};
 use ipc_types::{Heartbeat, Inbox, ProcessRole, ProcessState, ServiceNames, Telemetry};
 use tracing::{info, warn};
@@ -138,7 +139,36 @@ impl Batch {
     }
 }
 
-/// Creates `dirs`, stops on SIGINT/SIGTERM (the runs under way are stopped, finished ones
+/// That `d` exists as a directory or can be made: its nearest existing ancestor is a directory
+/// this process may write in. Nothing is created.
+fn check_creatable(d: &Path) -> anyhow::Result<()> {
+    let mut at = d;
+    while !at.exists() {
+        match at.parent() {
+            Some(p) if !p.as_os_str().is_empty() => at = p,
+            _ => return Ok(()),
+        }
+    }
+    anyhow::ensure!(
+        at.is_dir(),
+        "cannot create {}: {} is not a directory",
+        d.display(),
+        at.display()
+    );
+    if at != d {
+        use nix::unistd::{AccessFlags, access};
+        access(at, AccessFlags::W_OK | AccessFlags::X_OK).with_context(|| {
+            format!(
+                "cannot create {}: {} is not writable",
+                d.display(),
+                at.display()
+            )
+        })?;
+    }
+    Ok(())
+}
+
+/// Creates `dirs` (exit 3 if one cannot be), stops on SIGINT/SIGTERM (the runs under way are stopped, finished ones
 /// kept), and runs `specs`, `jobs` at once (default: the number of cores).
 pub fn run_batch(
     model: Option<&Path>,
@@ -146,8 +176,14 @@ pub fn run_batch(
     jobs: Option<u64>,
     dirs: &[&Path],
 ) -> anyhow::Result<Batch> {
+    // Every directory checked before any is made, so that a bad one leaves no other behind.
     for d in dirs {
-        std::fs::create_dir_all(d).with_context(|| format!("cannot create {}", d.display()))?;
+        check_creatable(d).unavailable()?;
+    }
+    for d in dirs {
+        std::fs::create_dir_all(d)
+            .with_context(|| format!("cannot create {}", d.display()))
+            .unavailable()?;
     }
     let stop = Arc::new(AtomicBool::new(false));
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {

@@ -152,6 +152,23 @@ fn a_bad_setting_is_2_in_every_binary_in_the_unit_its_flag_names() {
         2,
         &["ctl.toml", "offline_below = 5", "[-1, 1)"],
     );
+    // Regression: a spec's error came without the parser's line and reason.
+    let spec = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../docs/headroom/map-v1.toml"
+    ))
+    .unwrap();
+    std::fs::write(d.join("map.toml"), spec.replace("hours = 24", "hourz = 24")).unwrap();
+    expect(
+        "astrea headroom, an unknown key",
+        run_in(d, "astrea", &["headroom", "map.toml", "--plan"]),
+        2,
+        &[
+            "bad headroom spec map.toml",
+            "line 13",
+            "unknown field `hourz`",
+        ],
+    );
     // Regression: α fixed at 1e30 was accepted and the learner stopped on a non-finite loss.
     expect(
         "rl-controller --alpha-semantics fixed:1e30",
@@ -320,6 +337,36 @@ fn an_unavailable_resource_is_3_in_every_binary() {
         3,
         &["--record file/rec", "file is not a directory"],
     );
+    // Regression: the lab's directories were 1, and a bad --runs-dir left --out made.
+    let exp = |out: &str, runs: &str| {
+        let args = [
+            "experiment",
+            "--scenario",
+            "ground",
+            "--supervisor",
+            "rules",
+            "--hours",
+            "0.01",
+            "--out",
+            out,
+            "--runs-dir",
+            runs,
+        ];
+        run_in(d, "astrea", &args)
+    };
+    expect(
+        "astrea experiment --out under a file",
+        exp("file/out", "runs"),
+        3,
+        &["cannot create file/out: file is not a directory"],
+    );
+    expect(
+        "astrea experiment --runs-dir under a file",
+        exp("out", "file/runs"),
+        3,
+        &["cannot create file/runs: file is not a directory"],
+    );
+    assert!(!d.join("out").exists() && !d.join("runs").exists());
     expect(
         "llm-supervisor --model DIR",
         run_in(

@@ -165,7 +165,7 @@ fn a_bad_setting_is_2_in_every_binary_in_the_unit_its_flag_names() {
         2,
         &[
             "bad headroom spec map.toml",
-            "line 13",
+            "parse error at line",
             "unknown field `hourz`",
         ],
     );

@@ -152,44 +152,6 @@ fn a_bad_setting_is_2_in_every_binary_in_the_unit_its_flag_names() {
         2,
         &["ctl.toml", "offline_below = 5", "[-1, 1)"],
     );
-    // Regression: a spec's error came without the parser's line and reason.
-    let spec = std::fs::read_to_string(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../docs/headroom/map-v1.toml"
-    ))
-    .unwrap();
-    std::fs::write(d.join("map.toml"), spec.replace("hours = 24", "hourz = 24")).unwrap();
-    expect(
-        "astrea headroom, an unknown key",
-        run_in(d, "astrea", &["headroom", "map.toml", "--plan"]),
-        2,
-        &[
-            "bad headroom spec map.toml",
-            "parse error at line",
-            "unknown field `hourz`",
-        ],
-    );
-    // Regression: α fixed at 1e30 was accepted and the learner stopped on a non-finite loss.
-    expect(
-        "rl-controller --alpha-semantics fixed:1e30",
-        run_in(
-            d,
-            "rl-controller",
-            &["--alpha-semantics", "fixed:1e30", "--check-config"],
-        ),
-        2,
-        &["α fixed at 1000000000000000000000000000000", "[0.01, 1]"],
-    );
-    // Regression: a second run recorded over a finished one without a word.
-    std::fs::create_dir_all(d.join("rec")).unwrap();
-    std::fs::write(d.join("rec/run.json"), b"{}").unwrap();
-    expect(
-        "rl-controller --record over a finished run",
-        run_in(d, "rl-controller", &["--hours", "0.01", "--record", "rec"]),
-        2,
-        &["--record rec: it holds a finished run"],
-    );
-    assert_eq!(std::fs::read(d.join("rec/run.json")).unwrap(), b"{}");
     expect(
         "llm-supervisor --window-min",
         run_in(d, "llm-supervisor", &["--window-min=-3"]),
@@ -230,6 +192,90 @@ fn a_bad_setting_is_2_in_every_binary_in_the_unit_its_flag_names() {
         2,
         &["--window-min must be a positive number of minutes"],
     );
+}
+
+/// What the controller refuses of its own files: a recording over a finished run, an α fixed
+/// outside its bounds (2); and the lab's spec errors come with the parser's cause.
+#[test]
+fn a_bad_file_setting_is_2_with_its_cause() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    // Regression: a spec's error came without the parser's line and reason.
+    let spec = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../docs/headroom/map-v1.toml"
+    ))
+    .unwrap();
+    std::fs::write(d.join("map.toml"), spec.replace("hours = 24", "hourz = 24")).unwrap();
+    expect(
+        "astrea headroom, an unknown key",
+        run_in(d, "astrea", &["headroom", "map.toml", "--plan"]),
+        2,
+        &[
+            "bad headroom spec map.toml",
+            "parse error at line",
+            "unknown field `hourz`",
+        ],
+    );
+    // Regression: α fixed at 1e30 was accepted and the learner stopped on a non-finite loss.
+    expect(
+        "rl-controller --alpha-semantics fixed:1e30",
+        run_in(
+            d,
+            "rl-controller",
+            &["--alpha-semantics", "fixed:1e30", "--check-config"],
+        ),
+        2,
+        &["α fixed at 1000000000000000000000000000000", "[0.01, 1]"],
+    );
+    // Regression: a second run recorded over a finished one without a word.
+    std::fs::create_dir_all(d.join("rec")).unwrap();
+    std::fs::write(d.join("rec/run.json"), b"{}").unwrap();
+    expect(
+        "rl-controller --record over a finished run",
+        run_in(d, "rl-controller", &["--hours", "0.01", "--record", "rec"]),
+        2,
+        &["--record rec: it holds a finished run"],
+    );
+    assert_eq!(std::fs::read(d.join("rec/run.json")).unwrap(), b"{}");
+}
+
+/// The lab's directories are checked before any is made: 3, and nothing left behind.
+#[test]
+fn a_directory_the_lab_cannot_make_is_3_and_leaves_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    std::fs::write(d.join("file"), b"").unwrap();
+    // Regression: the lab's directories were 1, and a bad --runs-dir left --out made.
+    let exp = |out: &str, runs: &str| {
+        let args = [
+            "experiment",
+            "--scenario",
+            "ground",
+            "--supervisor",
+            "rules",
+            "--hours",
+            "0.01",
+            "--out",
+            out,
+            "--runs-dir",
+            runs,
+        ];
+        run_in(d, "astrea", &args)
+    };
+    expect(
+        "astrea experiment --out under a file",
+        exp("file/out", "runs"),
+        3,
+        &["cannot create file/out: file is not a directory"],
+    );
+    expect(
+        "astrea experiment --runs-dir under a file",
+        exp("out", "file/runs"),
+        3,
+        &["cannot create file/runs: file is not a directory"],
+    );
+    assert!(!d.join("out").exists() && !d.join("runs").exists());
 }
 
 /// `astrea run --check` asks each child to check what it will be given: the controller's own
@@ -337,36 +383,6 @@ fn an_unavailable_resource_is_3_in_every_binary() {
         3,
         &["--record file/rec", "file is not a directory"],
     );
-    // Regression: the lab's directories were 1, and a bad --runs-dir left --out made.
-    let exp = |out: &str, runs: &str| {
-        let args = [
-            "experiment",
-            "--scenario",
-            "ground",
-            "--supervisor",
-            "rules",
-            "--hours",
-            "0.01",
-            "--out",
-            out,
-            "--runs-dir",
-            runs,
-        ];
-        run_in(d, "astrea", &args)
-    };
-    expect(
-        "astrea experiment --out under a file",
-        exp("file/out", "runs"),
-        3,
-        &["cannot create file/out: file is not a directory"],
-    );
-    expect(
-        "astrea experiment --runs-dir under a file",
-        exp("out", "file/runs"),
-        3,
-        &["cannot create file/runs: file is not a directory"],
-    );
-    assert!(!d.join("out").exists() && !d.join("runs").exists());
     expect(
         "llm-supervisor --model DIR",
         run_in(

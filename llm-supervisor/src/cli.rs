@@ -126,6 +126,30 @@ pub fn model_of(run: &SupervisorArgs) -> PathBuf {
 }
 
 impl LlamaArgs {
+    /// Refuses settings no model can run with (a usage error): a temperature that is not a
+    /// number ≥ 0, an empty context or answer, a limit that is not a temperature.
+    pub fn check(&self) -> anyhow::Result<()> {
+        if !(self.temperature.is_finite() && self.temperature >= 0.0) {
+            return Err(exit::usage(format!(
+                "--temperature must be a number ≥ 0 (0: always the likeliest token; got {})",
+                self.temperature
+            )));
+        }
+        if self.ctx_size == 0 || self.max_tokens == 0 {
+            return Err(exit::usage(format!(
+                "--ctx-size and --max-tokens must be at least 1 token (got {} and {})",
+                self.ctx_size, self.max_tokens
+            )));
+        }
+        if !(self.limit_c.is_finite() && self.limit_c > -273.15) {
+            return Err(exit::usage(format!(
+                "--limit-c must be a temperature in °C above absolute zero (got {})",
+                self.limit_c
+            )));
+        }
+        Ok(())
+    }
+
     /// The backend configuration, with the run's model, threads and seed.
     pub fn config(&self, run: &SupervisorArgs) -> LlamaConfig {
         LlamaConfig {
@@ -237,6 +261,7 @@ pub enum EvalBackend {
 /// Runs the command line.
 pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     ipc_types::logging::init(cli.log_format);
+    cli.llama.check()?;
     match &cli.command {
         Some(Command::SelfTest {
             model,

@@ -111,7 +111,8 @@ pub fn case(i: usize, rng: &mut ChaCha8Rng) -> WindowStats {
     }
 }
 
-/// Runs the evaluation.
+/// Runs the evaluation; an error when no case was answered (a server out of reach, say),
+/// with the first case's error.
 pub fn run(cfg: &EvalConfig, backend: &mut dyn Backend) -> anyhow::Result<EvalResult> {
     anyhow::ensure!(cfg.cases > 0, "--cases must be at least 1");
     let mut rng = ChaCha8Rng::seed_from_u64(u64::from(cfg.seed));
@@ -126,6 +127,7 @@ pub fn run(cfg: &EvalConfig, backend: &mut dyn Backend) -> anyhow::Result<EvalRe
         .checked_div(cfg.uncached_cases)
         .map_or(usize::MAX, |k| k.max(1));
     let (mut valid, mut agree, mut in_range_n) = (0_usize, 0_usize, 0_usize);
+    let mut first_error: Option<String> = None;
     let mut latencies = Vec::with_capacity(cfg.cases);
     let mut uncached = Vec::new();
     let (mut p_tok, mut p_time, mut g_tok, mut g_time) = (0.0, 0.0, 0.0, 0.0);
@@ -153,7 +155,10 @@ pub fn run(cfg: &EvalConfig, backend: &mut dyn Backend) -> anyhow::Result<EvalRe
                 }
                 bar.set_message(format!("{} {:.2}", r.tool, r.alpha));
             }
-            Err(e) => warn!(case = i, error = %e, "invalid answer"),
+            Err(e) => {
+                warn!(case = i, error = %e, "invalid answer");
+                first_error.get_or_insert_with(|| e.to_string());
+            }
         }
         if i % uncached_every == 0 && uncached.len() < cfg.uncached_cases {
             let started = Instant::now();
@@ -165,6 +170,12 @@ pub fn run(cfg: &EvalConfig, backend: &mut dyn Backend) -> anyhow::Result<EvalRe
         bar.inc(1);
     }
     bar.finish_and_clear();
+    if let (0, Some(e)) = (valid, &first_error) {
+        anyhow::bail!(
+            "no case of {} was answered, so there is nothing to evaluate; the first error: {e}",
+            cfg.cases
+        );
+    }
     let n = cfg.cases as f64;
     let rate = |tok: f64, time: f64| if time > 0.0 { tok / time } else { 0.0 };
     Ok(EvalResult {
@@ -213,6 +224,7 @@ pub fn peak_rss_mb() -> f64 {
 mod tests {
     use super::*;
     use crate::backend::rules::{RulesBackend, Utilisation, classify};
+    use crate::backend::{BackendError, Recommendation};
 
     #[test]
     fn cases_span_every_regime() {
@@ -226,6 +238,51 @@ mod tests {
         ] {
             assert!(classes.contains(&c), "{c:?} missing: {classes:?}");
         }
+    }
+
+    /// Answers as the rules every `every`-th case, else fails as a server out of reach does.
+    struct Flaky {
+        every: usize,
+        seen: usize,
+    }
+
+    impl Backend for Flaky {
+        fn name(&self) -> &'static str {
+            "flaky"
+        }
+        fn recommend(&mut self, w: &WindowStats) -> Result<Recommendation, BackendError> {
+            self.seen += 1;
+            if self.seen % self.every == 0 {
+                RulesBackend::default().recommend(w)
+            } else {
+                Err(BackendError::Failed(
+                    "cannot reach http://127.0.0.1:1".into(),
+                ))
+            }
+        }
+    }
+
+    /// Regression: an evaluation of a server out of reach reported a valid rate of 0 and
+    /// ended as a success.
+    #[test]
+    fn an_evaluation_with_no_answer_fails_with_the_first_error() {
+        let cfg = EvalConfig {
+            cases: 6,
+            seed: 1,
+            uncached_cases: 0,
+            lever: Lever::Alpha,
+        };
+        let mut never = Flaky {
+            every: usize::MAX,
+            seen: 0,
+        };
+        let e = run(&cfg, &mut never).unwrap_err().to_string();
+        assert!(
+            e.contains("no case of 6 was answered") && e.contains("cannot reach"),
+            "{e}"
+        );
+        let half = run(&cfg, &mut Flaky { every: 2, seen: 0 }).unwrap();
+        assert!((half.valid_rate - 0.5).abs() < 1e-12, "{half:?}");
     }
 
     #[test]

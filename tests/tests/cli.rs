@@ -240,6 +240,44 @@ fn a_bad_file_setting_is_2_with_its_cause() {
     assert_eq!(std::fs::read(d.join("rec/run.json")).unwrap(), b"{}");
 }
 
+/// The supervisor's model settings are checked before anything loads, whatever the backend
+/// (regression: a NaN temperature or an empty context passed `--check-config`).
+#[test]
+fn the_supervisors_model_settings_are_2_before_anything_loads() {
+    let dir = tempfile::tempdir().unwrap();
+    for (flag, needle) in [
+        ("--temperature=nan", "--temperature must be a number ≥ 0"),
+        ("--temperature=-1", "--temperature must be a number ≥ 0"),
+        (
+            "--ctx-size=0",
+            "--ctx-size and --max-tokens must be at least 1",
+        ),
+        (
+            "--max-tokens=0",
+            "--ctx-size and --max-tokens must be at least 1",
+        ),
+        ("--limit-c=-300", "--limit-c must be a temperature"),
+        ("--limit-c=nan", "--limit-c must be a temperature"),
+    ] {
+        expect(
+            flag,
+            run_in(
+                dir.path(),
+                "llm-supervisor",
+                &["--backend", "rules", flag, "--check-config"],
+            ),
+            2,
+            &[needle],
+        );
+    }
+    let ok = run_in(
+        dir.path(),
+        "llm-supervisor",
+        &["--backend", "rules", "--temperature=0", "--check-config"],
+    );
+    assert_eq!(ok.0, Some(0), "{}", ok.1);
+}
+
 /// The lab's directories are checked before any is made: 3, and nothing left behind.
 #[test]
 fn a_directory_the_lab_cannot_make_is_3_and_leaves_nothing() {

@@ -130,7 +130,7 @@ pub fn run(cfg: &EvalConfig, backend: &mut dyn Backend) -> anyhow::Result<EvalRe
     let mut first_error: Option<String> = None;
     let mut latencies = Vec::with_capacity(cfg.cases);
     let mut uncached = Vec::new();
-    let (mut p_tok, mut p_time, mut g_tok, mut g_time) = (0.0, 0.0, 0.0, 0.0);
+    let mut speed = Speed::default();
     for i in 0..cfg.cases {
         let w = case(i, &mut rng);
         let started = Instant::now();
@@ -145,14 +145,7 @@ pub fn run(cfg: &EvalConfig, backend: &mut dyn Backend) -> anyhow::Result<EvalRe
                 if in_range(r.tool, r.alpha) {
                     in_range_n += 1;
                 }
-                if r.prompt_tokens_per_s > 0.0 {
-                    p_tok += f64::from(r.prompt_tokens);
-                    p_time += f64::from(r.prompt_tokens) / f64::from(r.prompt_tokens_per_s);
-                }
-                if r.gen_tokens_per_s > 0.0 {
-                    g_tok += f64::from(r.generated_tokens);
-                    g_time += f64::from(r.generated_tokens) / f64::from(r.gen_tokens_per_s);
-                }
+                speed.add(&r);
                 bar.set_message(format!("{} {:.2}", r.tool, r.alpha));
             }
             Err(e) => {
@@ -177,7 +170,6 @@ pub fn run(cfg: &EvalConfig, backend: &mut dyn Backend) -> anyhow::Result<EvalRe
         );
     }
     let n = cfg.cases as f64;
-    let rate = |tok: f64, time: f64| if time > 0.0 { tok / time } else { 0.0 };
     Ok(EvalResult {
         cases: cfg.cases,
         valid_rate: valid as f64 / n,
@@ -192,10 +184,36 @@ pub fn run(cfg: &EvalConfig, backend: &mut dyn Backend) -> anyhow::Result<EvalRe
         uncached_latency_s: Median {
             p50: percentile(&mut uncached, 0.5),
         },
-        prompt_tps: rate(p_tok, p_time),
-        gen_tps: rate(g_tok, g_time),
+        prompt_tps: Speed::rate(speed.prompt),
+        gen_tps: Speed::rate(speed.generated),
         rss_mb: peak_rss_mb(),
     })
+}
+
+/// Tokens and the seconds they took, prompt and generation, over the answers that report them.
+#[derive(Default)]
+struct Speed {
+    prompt: (f64, f64),
+    generated: (f64, f64),
+}
+
+impl Speed {
+    fn add(&mut self, r: &crate::backend::Recommendation) {
+        for (acc, tokens, per_s) in [
+            (&mut self.prompt, r.prompt_tokens, r.prompt_tokens_per_s),
+            (&mut self.generated, r.generated_tokens, r.gen_tokens_per_s),
+        ] {
+            if per_s > 0.0 {
+                acc.0 += f64::from(tokens);
+                acc.1 += f64::from(tokens) / f64::from(per_s);
+            }
+        }
+    }
+
+    /// Tokens per second, 0 where none were timed.
+    fn rate((tokens, s): (f64, f64)) -> f64 {
+        if s > 0.0 { tokens / s } else { 0.0 }
+    }
 }
 
 /// The `q` quantile (nearest rank) of `xs`; 0 for none.

@@ -279,6 +279,9 @@ fn prepare(cli: &Cli) -> anyhow::Result<Prepared> {
         }));
     }
     let spec = plant_spec(cli, &file)?;
+    if let PlantSpec::Sysfs(c) = &spec {
+        c.check_root().unavailable()?;
+    }
     let period_s = match &spec {
         PlantSpec::Sim(c) => c.control_period_s,
         PlantSpec::Sysfs(c) => c.control_period_s,

@@ -278,6 +278,53 @@ fn the_supervisors_model_settings_are_2_before_anything_loads() {
     assert_eq!(ok.0, Some(0), "{}", ok.1);
 }
 
+/// A sysfs root with no CPU tree under it is 3 before anything starts, naming the root, in
+/// the controller and the launcher alike (regression: the controller's check passed it and the
+/// run then blamed the first CPU's files; the launcher said CPU 1 was not available).
+#[test]
+fn a_sysfs_root_without_cpus_is_3_naming_the_root() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let root = d.join("no-such-root");
+    std::fs::write(
+        d.join("sys.toml"),
+        format!(
+            "[sysfs]\nroot = \"{}\"\nmanaged_cpus = [1]\n",
+            root.display()
+        ),
+    )
+    .unwrap();
+    expect(
+        "rl-controller --plant sysfs",
+        run_in(
+            d,
+            "rl-controller",
+            &["--plant", "sysfs", "--config", "sys.toml", "--check-config"],
+        ),
+        3,
+        &[
+            &format!("[sysfs] root {}", root.display()),
+            "is not a directory",
+        ],
+    );
+    let cfg = launcher_config(
+        d,
+        "run.toml",
+        &format!(
+            "[controller]\nplant = \"sysfs\"\ncpus = \"any\"\nconfig = \"sys.toml\"\n\
+             [supervisor]\nenabled = false\n\
+             [failsafe]\nsysfs_root = \"{}\"\nmanaged_cpus = [1]\n",
+            root.display()
+        ),
+    );
+    expect(
+        "astrea run --check, the fail-safe's root",
+        run_in(d, "astrea", &["run", "--config", &cfg, "--check"]),
+        3,
+        &[&format!("failsafe.sysfs_root {}", root.display())],
+    );
+}
+
 /// The lab's directories are checked before any is made: 3, and nothing left behind.
 #[test]
 fn a_directory_the_lab_cannot_make_is_3_and_leaves_nothing() {

@@ -68,9 +68,35 @@ impl Default for SysfsConfig {
     }
 }
 
+impl SysfsConfig {
+    /// Refuses a `root` with no CPU tree under it (a mistyped or unmounted root), so that the
+    /// error names the root rather than the first CPU file it lacks. Reads nothing else.
+    pub fn check_root(&self) -> Result<(), SysfsError> {
+        let cpus = self.root.join(CPU_DIR);
+        if cpus.is_dir() {
+            Ok(())
+        } else {
+            Err(SysfsError::NoCpuTree {
+                root: self.root.clone(),
+                cpus,
+            })
+        }
+    }
+}
+
+/// Where the CPUs are under a sysfs root.
+pub const CPU_DIR: &str = "sys/devices/system/cpu";
+
 /// Errors of the sysfs backend; each names the file involved.
 #[derive(Debug, thiserror::Error)]
 pub enum SysfsError {
+    /// The root holds no CPU tree.
+    #[error(
+        "[sysfs] root {root}: {cpus} is not a directory (the root is the directory that holds sys/: \
+         / on the payload, a twin's or a test's tree elsewhere)"
+    )]
+    #[expect(missing_docs)]
+    NoCpuTree { root: PathBuf, cpus: PathBuf },
     /// A file the backend needs does not exist.
     #[error("{path}: missing (is this kernel built with cpufreq, CPU hotplug and thermal zones?)")]
     #[expect(missing_docs)]
@@ -183,6 +209,7 @@ impl SysfsPlant {
     /// ([`write_safe_state`] with the configured table, if any); its own errors are logged, and
     /// the one returned is the one that made `open` fail.
     pub fn open(cfg: SysfsConfig) -> Result<SysfsPlant, SysfsError> {
+        cfg.check_root()?;
         match Self::discover(cfg.clone()) {
             Ok(mut plant) => {
                 plant.safe_state()?;
@@ -208,7 +235,7 @@ impl SysfsPlant {
                 "limit_c must be finite and control_period_s > 0".into(),
             ));
         }
-        let cpu_root = cfg.root.join("sys/devices/system/cpu");
+        let cpu_root = cfg.root.join(CPU_DIR);
         let mut cpus = Vec::new();
         let mut related = Vec::new();
         let mut available = Vec::new();

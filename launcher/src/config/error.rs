@@ -59,6 +59,14 @@ pub enum ConfigError {
         /// 1-based column of the value.
         column: usize,
     },
+    /// The fail-safe's sysfs root holds no CPU tree.
+    #[error(
+        "failsafe.sysfs_root {root}: {root}/{} is not a directory (the root holds sys/: / on \
+         the payload)",
+        thermal_plant::sysfs::CPU_DIR
+    )]
+    #[expect(missing_docs)]
+    NoSysfsTree { root: std::path::PathBuf },
     /// A pinned or managed CPU this launcher may not run on (or that does not exist).
     #[error(
         "{field}: CPU {cpu} is not available on this machine (available: {available:?}); \
@@ -107,9 +115,10 @@ impl ConfigError {
     /// is unavailable (3), everything else a bad configuration (2).
     pub fn exit_code(&self) -> u8 {
         match self {
-            Self::NoSuchCpu { .. } | Self::MissingModel { .. } | Self::MissingBinary { .. } => {
-                ipc_types::exit::UNAVAILABLE
-            }
+            Self::NoSuchCpu { .. }
+            | Self::NoSysfsTree { .. }
+            | Self::MissingModel { .. }
+            | Self::MissingBinary { .. } => ipc_types::exit::UNAVAILABLE,
             _ => ipc_types::exit::USAGE,
         }
     }

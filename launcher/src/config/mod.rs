@@ -327,7 +327,11 @@ impl Config {
         if self.controller.plant == PlantKind::Sysfs {
             // The fail-safe writes under its sysfs root: the CPUs must exist in that tree (this
             // machine's own under `/`, a twin's or a test's elsewhere).
-            let present = cpus_under(&self.failsafe.sysfs_root);
+            let root = &self.failsafe.sysfs_root;
+            if !root.join(thermal_plant::sysfs::CPU_DIR).is_dir() {
+                return Err(ConfigError::NoSysfsTree { root: root.clone() });
+            }
+            let present = cpus_under(root);
             if let Some(&cpu) = self
                 .failsafe
                 .managed_cpus
@@ -531,7 +535,7 @@ impl SupervisorConfig {
 
 /// The CPUs `root/sys/devices/system/cpu/cpuN` holds, ascending.
 fn cpus_under(root: &Path) -> Vec<usize> {
-    let mut cpus: Vec<usize> = std::fs::read_dir(root.join("sys/devices/system/cpu"))
+    let mut cpus: Vec<usize> = std::fs::read_dir(root.join(thermal_plant::sysfs::CPU_DIR))
         .map(|entries| {
             entries
                 .filter_map(Result::ok)

@@ -93,25 +93,37 @@ pub struct SacConfigError {
 }
 
 impl SacConfig {
-    /// Checks ranges, so a bad config fails at start with the field's name.
+    /// Checks ranges, so a bad config fails at start with the field's name and value.
     pub fn validate(&self) -> Result<(), SacConfigError> {
-        let bad = |field, reason: &str| {
-            Err(SacConfigError {
-                field,
-                reason: reason.to_owned(),
-            })
-        };
+        self.check_training()?;
+        self.check_policy()
+    }
+
+    /// The learning's settings: rates, sizes, widths, steps, threads.
+    fn check_training(&self) -> Result<(), SacConfigError> {
+        let bad = |field, reason: String| Err(SacConfigError { field, reason });
         if !(self.learning_rate.is_finite() && self.learning_rate > 0.0) {
-            return bad("learning_rate", "must be a positive number");
+            return bad(
+                "learning_rate",
+                format!("must be a positive number (got {})", self.learning_rate),
+            );
         }
         if self.batch_size == 0 || self.buffer_size < self.batch_size {
-            return bad("batch_size", "must be at least 1 and at most buffer_size");
+            return bad(
+                "batch_size",
+                format!(
+                    "must be at least 1 and at most buffer_size (got {}, buffer_size {})",
+                    self.batch_size, self.buffer_size
+                ),
+            );
         }
-        if !(0.0..=1.0).contains(&self.tau) || !(0.0..=1.0).contains(&self.gamma) {
-            return bad("tau/gamma", "must lie in [0, 1]");
+        for (field, v) in [("tau", self.tau), ("gamma", self.gamma)] {
+            if !(0.0..=1.0).contains(&v) {
+                return bad(field, format!("must lie in [0, 1] (got {v})"));
+            }
         }
         if self.train_freq == 0 {
-            return bad("train_freq", "must be at least 1");
+            return bad("train_freq", "must be at least 1 (got 0)".to_owned());
         }
         if self.hidden.is_empty()
             || self.hidden.len() > MAX_HIDDEN_LAYERS
@@ -137,18 +149,46 @@ impl SacConfig {
                 ),
             });
         }
+        // libtorch takes the count as a C int.
+        if self.threads == 0 || i32::try_from(self.threads).is_err() {
+            return bad(
+                "threads",
+                format!(
+                    "must be at least 1 and at most 2147483647 (got {})",
+                    self.threads
+                ),
+            );
+        }
+        Ok(())
+    }
+
+    /// The policy's settings: α's start, bounds and reset, the target entropy, log σ's range.
+    fn check_policy(&self) -> Result<(), SacConfigError> {
+        let bad = |field, reason: String| Err(SacConfigError { field, reason });
         if !(self.initial_alpha.is_finite() && self.initial_alpha > 0.0) {
-            return bad("initial_alpha", "must be a positive number");
+            return bad(
+                "initial_alpha",
+                format!("must be a positive number (got {})", self.initial_alpha),
+            );
         }
-        if !(self.alpha_min > 0.0 && self.alpha_min < self.alpha_max && self.alpha_max.is_finite())
-        {
-            return bad("alpha_min/alpha_max", "need 0 < alpha_min < alpha_max");
+        let (lo, hi) = (self.alpha_min, self.alpha_max);
+        if !(lo > 0.0 && lo < hi && hi.is_finite()) {
+            return bad(
+                "alpha_min/alpha_max",
+                format!("need 0 < alpha_min < alpha_max (got {lo} and {hi})"),
+            );
         }
-        if !(self.alpha_min..=self.alpha_max).contains(&self.reset_alpha) {
-            return bad("reset_alpha", "must lie inside [alpha_min, alpha_max]");
+        if !(lo..=hi).contains(&self.reset_alpha) {
+            return bad(
+                "reset_alpha",
+                format!("must lie inside [{lo}, {hi}] (got {})", self.reset_alpha),
+            );
         }
-        if self.target_entropy.is_some_and(|t| !t.is_finite()) {
-            return bad("target_entropy", "must be a finite number");
+        if let Some(t) = self.target_entropy.filter(|t| !t.is_finite()) {
+            return bad(
+                "target_entropy",
+                format!("must be a finite number (got {t})"),
+            );
         }
         // Written so that NaN fails (a NaN compares false).
         if !(self.log_std_min.is_finite()
@@ -157,12 +197,11 @@ impl SacConfig {
         {
             return bad(
                 "log_std_min",
-                "must be finite numbers with log_std_min below log_std_max",
+                format!(
+                    "must be finite numbers with log_std_min below log_std_max (got {} and {})",
+                    self.log_std_min, self.log_std_max
+                ),
             );
-        }
-        // libtorch takes the count as a C int.
-        if self.threads == 0 || i32::try_from(self.threads).is_err() {
-            return bad("threads", "must be at least 1 and at most 2147483647");
         }
         Ok(())
     }
@@ -245,12 +284,26 @@ mod tests {
             tau: 2.0,
             ..SacConfig::default()
         };
-        assert_eq!(c.validate().unwrap_err().field, "tau/gamma");
+        assert_eq!(
+            c.validate().unwrap_err().to_string(),
+            "[sac] tau: must lie in [0, 1] (got 2)"
+        );
+        let c = SacConfig {
+            gamma: f64::NAN,
+            ..SacConfig::default()
+        };
+        assert_eq!(
+            c.validate().unwrap_err().to_string(),
+            "[sac] gamma: must lie in [0, 1] (got NaN)"
+        );
         let c = SacConfig {
             reset_alpha: 5.0,
             ..SacConfig::default()
         };
-        assert_eq!(c.validate().unwrap_err().field, "reset_alpha");
+        assert_eq!(
+            c.validate().unwrap_err().to_string(),
+            "[sac] reset_alpha: must lie inside [0.01, 1] (got 5)"
+        );
         for hidden in [
             vec![],
             vec![100_000_000, 100_000_000],

@@ -235,6 +235,12 @@ pub fn check(a: &ExperimentArgs) -> anyhow::Result<(Plan, PathBuf, PathBuf)> {
     let procedure = a.procedure.resolve()?;
     check_lever(a.lever, a.learner, alpha_semantics)?;
     let model = if a.supervisor == SupervisorKind::Llm {
+        if a.model.is_dir() {
+            return Err(ipc_types::exit::unavailable(format!(
+                "model {} is a directory, not a GGUF file: pass --model PATH/TO/FILE.gguf",
+                a.model.display()
+            )));
+        }
         if !a.model.is_file() {
             return Err(ipc_types::exit::unavailable(format!(
                 "model {} not found: run `make bootstrap` (it downloads SmolLM2-135M), set \

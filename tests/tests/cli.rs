@@ -494,6 +494,16 @@ fn an_unavailable_resource_is_3_in_every_binary() {
         3,
         &["/nonexistent/m.gguf not found"],
     );
+    expect(
+        "astrea experiment --model DIR",
+        run_in(
+            d,
+            "astrea",
+            &["experiment", "--scenario", "ground", "--model", "/tmp"],
+        ),
+        3,
+        &["model /tmp is a directory, not a GGUF file"],
+    );
     let cpu = launcher_config(d, "cpu.toml", "[controller]\ncpus = [4000]\n");
     expect(
         "astrea run cpus",

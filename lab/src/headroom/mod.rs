@@ -115,7 +115,15 @@ impl HeadroomSpec {
         );
         anyhow::ensure!(!spec.seeds.is_empty(), "{}: no seeds", path.display());
         for p in &spec.plants {
-            scenario(p)?;
+            scenario(p).with_context(|| format!("{}: plants", path.display()))?;
+        }
+        for (i, s) in spec.setting.iter().enumerate() {
+            anyhow::ensure!(
+                spec.setting[..i].iter().all(|x| x.name != s.name),
+                "{}: two settings are named {:?}: each needs a name of its own (it names its rows)",
+                path.display(),
+                s.name
+            );
         }
         for s in &spec.setting {
             child_args::lever::check_schedules(&s.schedule)
@@ -378,6 +386,16 @@ schedule = [{ lever = "cost-target", piecewise = { at_h = [0], values = [0.05] }
         assert!(format!("{e:#}").contains("safety 0.6"), "{e:#}");
         let e = load(&SPEC.replace("hours = 12", "hours = 0")).unwrap_err();
         assert!(format!("{e:#}").contains("hours"), "{e:#}");
+        let e = load(&SPEC.replace("plants = [\"iss\"]", "plants = [\"mars\"]")).unwrap_err();
+        assert!(
+            format!("{e:#}").contains("map.toml: plants: bad plant \"mars\""),
+            "{e:#}"
+        );
+        let e = load(&SPEC.replace("name = \"cost 0.05\"", "name = \"safety 0.6\"")).unwrap_err();
+        assert!(
+            format!("{e:#}").contains("two settings are named \"safety 0.6\""),
+            "{e:#}"
+        );
     }
 
     #[test]

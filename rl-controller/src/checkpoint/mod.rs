@@ -551,12 +551,18 @@ fn read_segment(dir: &Path, seg: &SegmentRef) -> Result<Transitions, CheckpointE
         path: path.clone(),
         reason,
     };
-    if bytes.len() as u64 != seg.bytes || crc32fast::hash(&bytes) != seg.crc {
+    if bytes.len() as u64 != seg.bytes {
         return Err(corrupt(format!(
             "{} bytes, not the {}-byte segment the head names",
             bytes.len(),
             seg.bytes
         )));
+    }
+    if crc32fast::hash(&bytes) != seg.crc {
+        return Err(corrupt(
+            "its CRC is not the one the head names (the segment changed after it was written)"
+                .to_owned(),
+        ));
     }
     let run = decode_segment(&bytes, &path)?;
     if (run.first, run.end()) != (seg.first, seg.end) {

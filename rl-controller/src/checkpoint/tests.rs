@@ -277,6 +277,14 @@ fn a_bad_segment_costs_its_transitions_not_the_learner() {
         let (back, loss) = found(dir.path());
         let loss = loss.unwrap_or_else(|| panic!("{damage}: no loss reported"));
         assert!(loss.contains(&old.file_name()), "{damage}: {loss}");
+        if damage == "flipped" {
+            // Its size is right: the message says what is wrong (regression: "N bytes, not the
+            // N-byte segment").
+            assert!(
+                loss.contains("its CRC is not the one the head names"),
+                "{loss}"
+            );
+        }
         assert_eq!(back.learner, LearnerState::capture(&sac), "{damage}");
         assert_eq!(back.core.step, core.step, "{damage}");
         // The intact segment's transitions are kept, in order; the next checkpoint writes all.

@@ -489,13 +489,15 @@ pub fn render(out: &Path, meta: Meta, fresh_policies: bool) -> anyhow::Result<Pa
 /// `astrea report DIR`: re-renders results.json, report.md and the figures from DIR's CSVs.
 pub fn report_dir(dir: &Path) -> anyhow::Result<()> {
     let path = dir.join("results.json");
-    let text = std::fs::read_to_string(&path).with_context(|| {
-        format!(
-            "cannot read {} (is {} the --out of an `astrea experiment`?)",
-            path.display(),
-            dir.display()
-        )
-    })?;
+    let text = std::fs::read_to_string(&path)
+        .with_context(|| {
+            format!(
+                "cannot read {} (is {} the --out of an `astrea experiment`?)",
+                path.display(),
+                dir.display()
+            )
+        })
+        .usage()?;
     let old: Results =
         serde_json::from_str(&text).with_context(|| format!("malformed {}", path.display()))?;
     let report = render(dir, old.meta(), false)?;

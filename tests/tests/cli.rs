@@ -217,6 +217,13 @@ fn a_bad_file_setting_is_2_with_its_cause() {
             "unknown field `hourz`",
         ],
     );
+    // Regression: `report` on what is not an experiment's --out was a failed run (1).
+    expect(
+        "astrea report on an empty directory",
+        run_in(d, "astrea", &["report", "."]),
+        2,
+        &["is . the --out of an `astrea experiment`?"],
+    );
     // Regression: α fixed at 1e30 was accepted and the learner stopped on a non-finite loss.
     expect(
         "rl-controller --alpha-semantics fixed:1e30",

@@ -559,7 +559,13 @@ schedule = [{ lever = "safety-weight", piecewise = { at_h = [0], values = [0.6] 
             .map(|s| (*s).to_owned())
             .collect()
     };
+    let before = run_experiment(&args(&["--plan"]));
+    let before = String::from_utf8_lossy(&before.stdout);
+    assert!(before.contains("iss sac: 0 of 4 runs done"), "{before}");
     run_experiment(&args(&["--jobs", "2"]));
+    let after = run_experiment(&args(&["--plan"]));
+    let after = String::from_utf8_lossy(&after.stdout);
+    assert!(after.contains("iss sac: 4 of 4 runs done"), "{after}");
     let rows = csv_rows(&dir.path().join("out/headroom.csv"));
     assert_eq!(rows.len(), 4, "2 seeds × (default + 1 setting)");
     let settings: Vec<&str> = rows.iter().map(|r| &r[2]).collect();

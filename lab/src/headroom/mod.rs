@@ -245,35 +245,7 @@ pub fn run(a: &HeadroomArgs) -> anyhow::Result<ExitCode> {
     let (store, out) = (base.join(&h.runs_dir), base.join(&h.out));
     let specs = expand(&h, &store)?;
     if a.plan {
-        let finished: Vec<bool> = specs.iter().map(|(.., s)| exec::finished(s)).collect();
-        for ((plant, learner, setting, s), &f) in specs.iter().zip(&finished) {
-            println!(
-                "{} | {plant} {learner} {} seed {}: {}",
-                if f { "done " } else { "to do" },
-                setting.map_or(DEFAULT, |x| &x.name),
-                s.key.seed,
-                s.dir.display()
-            );
-        }
-        let todo_h: f64 = specs
-            .iter()
-            .zip(&finished)
-            .filter(|(_, f)| !**f)
-            .map(|((.., s), _)| s.key.hours)
-            .sum();
-        let (rate, source) = crate::sweep::measured_s_per_hour(specs.iter().map(|(.., s)| s))
-            .map_or((crate::sweep::DEFAULT_S_PER_SIM_HOUR, "default"), |r| {
-                (r, "measured on the map's finished runs")
-            });
-        println!(
-            "{} runs, {} done; expected CPU time for the runs to do: {:.1} h ({} simulated \
-             hours at {rate:.1} s per simulated hour, {source}; one core per run, so about \
-             that over --jobs of wall time)",
-            specs.len(),
-            finished.iter().filter(|f| **f).count(),
-            todo_h * rate / 3600.0,
-            crate::spec::fmt_num(todo_h)
-        );
+        print_plan(&specs);
         return Ok(ExitCode::SUCCESS);
     }
     info!(spec = %a.spec.display(), out = %out.display(), runs = specs.len(), "headroom map");
@@ -315,6 +287,53 @@ pub fn run(a: &HeadroomArgs) -> anyhow::Result<ExitCode> {
             )
         })
     }))
+}
+
+/// `--plan`: each run, done or to do; how many are done per plant and learner (a learner's
+/// map is read when its runs are all in); the CPU time the rest should take.
+fn print_plan(specs: &[MapRun<'_>]) {
+    let finished: Vec<bool> = specs.iter().map(|(.., s)| exec::finished(s)).collect();
+    for ((plant, learner, setting, s), &f) in specs.iter().zip(&finished) {
+        println!(
+            "{} | {plant} {learner} {} seed {}: {}",
+            if f { "done " } else { "to do" },
+            setting.map_or(DEFAULT, |x| &x.name),
+            s.key.seed,
+            s.dir.display()
+        );
+    }
+    let mut sections: Vec<(&str, &str, usize, usize)> = Vec::new();
+    for ((plant, learner, ..), &f) in specs.iter().zip(&finished) {
+        match sections.last_mut() {
+            Some(x) if (x.0, x.1) == (plant.as_str(), learner.as_str()) => {
+                x.2 += usize::from(f);
+                x.3 += 1;
+            }
+            _ => sections.push((plant, learner, usize::from(f), 1)),
+        }
+    }
+    for (plant, learner, done, all) in sections {
+        println!("{plant} {learner}: {done} of {all} runs done");
+    }
+    let todo_h: f64 = specs
+        .iter()
+        .zip(&finished)
+        .filter(|(_, f)| !**f)
+        .map(|((.., s), _)| s.key.hours)
+        .sum();
+    let (rate, source) = crate::sweep::measured_s_per_hour(specs.iter().map(|(.., s)| s))
+        .map_or((crate::sweep::DEFAULT_S_PER_SIM_HOUR, "default"), |r| {
+            (r, "measured on the map's finished runs")
+        });
+    println!(
+        "{} runs, {} done; expected CPU time for the runs to do: {:.1} h ({} simulated \
+         hours at {rate:.1} s per simulated hour, {source}; one core per run, so about \
+         that over --jobs of wall time)",
+        specs.len(),
+        finished.iter().filter(|f| **f).count(),
+        todo_h * rate / 3600.0,
+        crate::spec::fmt_num(todo_h)
+    );
 }
 
 /// Writes `headroom.csv`, `levers.csv` (the verdict per plant, learner and lever), the figure

@@ -427,6 +427,12 @@ fn start_worker(cli: &Cli, mock: MockBackend) -> Result<DecisionWorker, WorkerEr
                 let prompts = PromptSet::for_lever(version, lever)
                     .map_err(|e| BackendError::Failed(e.to_string()))?;
                 let mut backend = OpenAiBackend::new(cfg, prompts)?;
+                if let Err(reason) = backend.probe() {
+                    tracing::warn!(
+                        reason,
+                        "openai server not reachable at start: decisions fail until it answers"
+                    );
+                }
                 serve.run(&mut backend);
                 Ok(())
             })

@@ -613,6 +613,15 @@ fn the_openai_backend_survives_a_server_that_refuses_hangs_or_answers_garbage() 
             assert!(e.contains(says), "{fault:?}: {e}");
         }
         assert!(ctl.events("alpha applied").is_empty(), "{fault:?}");
+        // Said once at start, where the server does not answer at all.
+        let warned =
+            sup.events("openai server not reachable at start: decisions fail until it answers");
+        assert_eq!(
+            warned.len(),
+            usize::from(!matches!(fault, ServerFault::Malformed)),
+            "{fault:?}: {}",
+            sup.log_text()
+        );
         let stopped = sup.stop().unwrap();
         assert!(
             stopped.success(),

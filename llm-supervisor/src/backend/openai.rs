@@ -111,6 +111,22 @@ impl OpenAiBackend {
         })
     }
 
+    /// Whether the server answers at all (`GET /v1/models`, any HTTP status): the reason when
+    /// it does not. Only for a warning at start: a server may come up after the supervisor,
+    /// and every decision reports its own failure.
+    pub fn probe(&self) -> Result<(), String> {
+        let url = self.endpoint.replace("/chat/completions", "/models");
+        match self.agent.get(&url).call() {
+            Ok(_) => Ok(()),
+            Err(ureq::Error::Timeout(_)) => Err(format!(
+                "no answer from {url} within {} s (--timeout-s)",
+                self.cfg.timeout.as_secs_f64()
+            )),
+            Err(ureq::Error::Io(io)) => Err(format!("cannot reach {url}: {io}")),
+            Err(other) => Err(format!("request to {url} failed: {other}")),
+        }
+    }
+
     /// The JSON schema the answer is forced into: a short justification and one of the
     /// lever's tools with its own arguments, one alternative per tool. The value is an enum of
     /// [`lever_tools::values`] (none for keep and reset): the servers that turn a schema into

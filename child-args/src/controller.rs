@@ -60,7 +60,8 @@ pub struct ControllerArgs {
 
     /// Record the run for an experiment in this directory: episodes.csv, alpha.csv,
     /// telemetry.csv and, when it stops, run.json (see `astrea experiment`). A directory that
-    /// holds a finished run (a run.json) is refused; an unfinished recording is replaced.
+    /// holds a finished run (its run.json says completed) is refused; the recording of a run
+    /// that did not finish (stopped, killed) is replaced.
     #[arg(long)]
     pub record: Option<PathBuf>,
 

@@ -113,15 +113,33 @@ pub fn code_of(error: &anyhow::Error) -> u8 {
 }
 
 /// What every `main` ends with: the code of `Ok`, or `program: error: <message>` on stderr
-/// (once, with its causes) and the error's code.
+/// (once, with its causes: [`message`]) and the error's code.
 pub fn finish(program: &str, result: anyhow::Result<ExitCode>) -> ExitCode {
     match result {
         Ok(code) => code,
         Err(err) => {
-            eprintln!("{program}: error: {err:#}");
+            eprintln!("{program}: error: {}", message(&err));
             ExitCode::from(code_of(&err))
         }
     }
+}
+
+/// An error and its causes, `: ` between them, each once: a cause whose text the message
+/// already holds (an error that prints its source in its own message, as thiserror's
+/// `{source}` does) is not repeated.
+pub fn message(err: &anyhow::Error) -> String {
+    let mut out = String::new();
+    for cause in err.chain() {
+        let text = cause.to_string();
+        if out.contains(&text) {
+            continue;
+        }
+        if !out.is_empty() {
+            out.push_str(": ");
+        }
+        out.push_str(&text);
+    }
+    out
 }
 
 #[cfg(test)]
@@ -153,9 +171,27 @@ mod tests {
             .unwrap_err();
         assert_eq!(code_of(&e), USAGE);
         assert_eq!(
-            format!("{e:#}"),
+            message(&e),
             "astrea headroom: bad spec f.toml: unknown field `hourz`"
         );
         assert_eq!(e.chain().count(), 3, "{e:?}");
+    }
+
+    /// An error whose message already holds its source's (thiserror's `{source}`) prints it
+    /// once, classified or not.
+    #[test]
+    fn a_cause_the_message_already_holds_is_printed_once() {
+        #[derive(Debug, thiserror::Error)]
+        #[error("cannot read plant config p.toml: {source}")]
+        struct Read {
+            source: std::io::Error,
+        }
+        let read = || Read {
+            source: std::io::Error::other("No such file or directory"),
+        };
+        let want = "cannot read plant config p.toml: No such file or directory";
+        assert_eq!(message(&anyhow::Error::new(read())), want);
+        let classified: anyhow::Result<()> = Err(read()).usage();
+        assert_eq!(message(&classified.unwrap_err()), want);
     }
 }

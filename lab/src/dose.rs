@@ -129,9 +129,10 @@ pub fn run(a: &DoseArgs) -> anyhow::Result<ExitCode> {
             a.hours
         )));
     }
-    if let Some(x) = a.alphas.iter().find(|x| !(x.is_finite() && **x > 0.0)) {
+    let (lo, hi) = child_args::Lever::Alpha.bounds();
+    if let Some(x) = a.alphas.iter().find(|x| !(lo..=hi).contains(*x)) {
         return Err(ipc_types::exit::usage(format!(
-            "--alphas must be positive numbers (got {x})"
+            "--alphas must lie in the controller's bounds on α [{lo}, {hi}] (got {x})"
         )));
     }
     if a.report_only {

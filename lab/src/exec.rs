@@ -139,14 +139,20 @@ impl Batch {
     }
 }
 
-/// That `d` exists as a directory or can be made: its nearest existing ancestor is a directory
-/// this process may write in. Nothing is created.
+/// That `d` is a directory this process may write in, or can be made: its nearest existing
+/// ancestor (the working directory for a relative path) is a directory it may write in.
+/// Nothing is created.
 fn check_creatable(d: &Path) -> anyhow::Result<()> {
+    use nix::unistd::{AccessFlags, access};
     let mut at = d;
     while !at.exists() {
         match at.parent() {
             Some(p) if !p.as_os_str().is_empty() => at = p,
-            _ => return Ok(()),
+            // A relative path none of whose parts exist: it goes in the working directory.
+            _ => {
+                at = Path::new(".");
+                break;
+            }
         }
     }
     anyhow::ensure!(
@@ -155,16 +161,13 @@ fn check_creatable(d: &Path) -> anyhow::Result<()> {
         d.display(),
         at.display()
     );
-    if at != d {
-        use nix::unistd::{AccessFlags, access};
-        access(at, AccessFlags::W_OK | AccessFlags::X_OK).with_context(|| {
-            format!(
-                "cannot create {}: {} is not writable",
-                d.display(),
-                at.display()
-            )
-        })?;
-    }
+    access(at, AccessFlags::W_OK | AccessFlags::X_OK).with_context(|| {
+        format!(
+            "cannot write in {}: {} is not writable",
+            d.display(),
+            at.display()
+        )
+    })?;
     Ok(())
 }
 
@@ -336,9 +339,9 @@ impl<'a> Runner<'a> {
             }
             Err(e) => {
                 self.multi.suspend(
-                    || warn!(run = %spec.label(), error = %format!("{e:#}"), "run could not start"),
+                    || warn!(run = %spec.label(), error = %ipc_types::exit::message(&e), "run could not start"),
                 );
-                self.outcomes[i] = Some(Outcome::Failed(format!("{e:#}")));
+                self.outcomes[i] = Some(Outcome::Failed(ipc_types::exit::message(&e)));
             }
         }
     }
@@ -359,10 +362,10 @@ impl<'a> Runner<'a> {
                     let (i, a) = self.active.swap_remove(k);
                     a.bar.abandon_with_message("failed");
                     self.multi.suspend(
-                        || warn!(run = %a.spec.label(), error = %format!("{e:#}"), "run failed"),
+                        || warn!(run = %a.spec.label(), error = %ipc_types::exit::message(&e), "run failed"),
                     );
                     stop_children(a);
-                    self.outcomes[i] = Some(Outcome::Failed(format!("{e:#}")));
+                    self.outcomes[i] = Some(Outcome::Failed(ipc_types::exit::message(&e)));
                 }
             }
         }

@@ -9,7 +9,7 @@ fn main() -> ExitCode {
     match launcher::cli::run(cli) {
         Ok(code) => code,
         Err(err) => {
-            eprintln!("astrea: error: {err:#}");
+            eprintln!("astrea: error: {}", ipc_types::exit::message(&err));
             ExitCode::FAILURE
         }
     }

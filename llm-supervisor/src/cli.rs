@@ -421,7 +421,7 @@ fn start_worker(cli: &Cli, mock: MockBackend) -> Result<DecisionWorker, WorkerEr
         }
         BackendKind::Openai => {
             let cfg = openai_config(&cli.run)
-                .map_err(|e| WorkerError::Init(BackendError::Failed(format!("{e:#}"))))?;
+                .map_err(|e| WorkerError::Init(BackendError::Failed(exit::message(&e))))?;
             let (version, lever) = (cli.llama.prompt_version, cli.run.lever);
             DecisionWorker::start(move |serve| {
                 let prompts = PromptSet::for_lever(version, lever)

@@ -111,8 +111,8 @@ pub fn case(i: usize, rng: &mut ChaCha8Rng) -> WindowStats {
     }
 }
 
-/// Runs the evaluation; an error when no case was answered (a server out of reach, say),
-/// with the first case's error.
+/// Runs the evaluation; an error when no case gave a valid answer (a server out of reach,
+/// say), with the first case's error.
 pub fn run(cfg: &EvalConfig, backend: &mut dyn Backend) -> anyhow::Result<EvalResult> {
     anyhow::ensure!(cfg.cases > 0, "--cases must be at least 1");
     let mut rng = ChaCha8Rng::seed_from_u64(u64::from(cfg.seed));
@@ -165,7 +165,8 @@ pub fn run(cfg: &EvalConfig, backend: &mut dyn Backend) -> anyhow::Result<EvalRe
     bar.finish_and_clear();
     if let (0, Some(e)) = (valid, &first_error) {
         anyhow::bail!(
-            "no case of {} was answered, so there is nothing to evaluate; the first error: {e}",
+            "no case of {} gave a valid answer (a server out of reach, say), so there is \
+             nothing to evaluate; the first error: {e}",
             cfg.cases
         );
     }
@@ -296,7 +297,7 @@ mod tests {
         };
         let e = run(&cfg, &mut never).unwrap_err().to_string();
         assert!(
-            e.contains("no case of 6 was answered") && e.contains("cannot reach"),
+            e.contains("no case of 6 gave a valid answer") && e.contains("cannot reach"),
             "{e}"
         );
         let half = run(&cfg, &mut Flaky { every: 2, seen: 0 }).unwrap();

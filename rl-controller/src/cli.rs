@@ -258,13 +258,12 @@ fn prepare(cli: &Cli) -> anyhow::Result<Prepared> {
     }
     if let Some(dir) = &cli.run.record {
         prove_writable("--record", dir, false).unavailable()?;
-        let done = dir.join(run_record::RUN_JSON);
-        if done.exists() {
+        if run_record::is_completed(dir) {
             return Err(ipc_types::exit::usage(format!(
-                "--record {}: it holds a finished run ({}); record into another directory, or \
-                 remove that one first",
+                "--record {}: it holds a finished run ({} says completed); record into another \
+                 directory, or remove that one first",
                 dir.display(),
-                done.display()
+                dir.join(run_record::RUN_JSON).display()
             )));
         }
     }

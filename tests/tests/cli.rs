@@ -235,16 +235,30 @@ fn a_bad_file_setting_is_2_with_its_cause() {
         2,
         &["α fixed at 1000000000000000000000000000000", "[0.01, 1]"],
     );
-    // Regression: a second run recorded over a finished one without a word.
-    std::fs::create_dir_all(d.join("rec")).unwrap();
-    std::fs::write(d.join("rec/run.json"), b"{}").unwrap();
+    // Regression: a second run recorded over a finished one without a word; the recording of
+    // a run that did not finish (a stopped one's run.json says so) is still replaced.
+    let prefix = format!("cli-record-{}", std::process::id());
+    let record = [
+        "--prefix", &prefix, "--hours", "0.01", "--speed", "max", "--record", "rec",
+    ];
+    let first = run_in(d, "rl-controller", &record);
+    assert_eq!(first.0, Some(0), "{}", first.1);
+    let finished = std::fs::read_to_string(d.join("rec/run.json")).unwrap();
     expect(
         "rl-controller --record over a finished run",
-        run_in(d, "rl-controller", &["--hours", "0.01", "--record", "rec"]),
+        run_in(d, "rl-controller", &record),
         2,
         &["--record rec: it holds a finished run"],
     );
-    assert_eq!(std::fs::read(d.join("rec/run.json")).unwrap(), b"{}");
+    assert_eq!(
+        std::fs::read_to_string(d.join("rec/run.json")).unwrap(),
+        finished
+    );
+    let stopped = finished.replace("\"completed\": true", "\"completed\": false");
+    assert_ne!(stopped, finished);
+    std::fs::write(d.join("rec/run.json"), &stopped).unwrap();
+    let again = run_in(d, "rl-controller", &record);
+    assert_eq!(again.0, Some(0), "{}", again.1);
 }
 
 /// The supervisor's model settings are checked before anything loads, whatever the backend

@@ -117,7 +117,19 @@ impl HeadroomSpec {
         for p in &spec.plants {
             scenario(p).with_context(|| format!("{}: plants", path.display()))?;
         }
+        for (i, seed) in spec.seeds.iter().enumerate() {
+            anyhow::ensure!(
+                !spec.seeds[..i].contains(seed),
+                "{}: seed {seed} is listed twice (each seed is one pair)",
+                path.display()
+            );
+        }
         for (i, s) in spec.setting.iter().enumerate() {
+            anyhow::ensure!(
+                s.name != DEFAULT,
+                "{}: a setting may not be named {DEFAULT:?}: that is the runs that move nothing",
+                path.display()
+            );
             anyhow::ensure!(
                 spec.setting[..i].iter().all(|x| x.name != s.name),
                 "{}: two settings are named {:?}: each needs a name of its own (it names its rows)",
@@ -413,6 +425,13 @@ schedule = [{ lever = "cost-target", piecewise = { at_h = [0], values = [0.05] }
         let e = load(&SPEC.replace("name = \"cost 0.05\"", "name = \"safety 0.6\"")).unwrap_err();
         assert!(
             format!("{e:#}").contains("two settings are named \"safety 0.6\""),
+            "{e:#}"
+        );
+        let e = load(&SPEC.replace("seeds = [0, 1, 2]", "seeds = [0, 1, 1]")).unwrap_err();
+        assert!(format!("{e:#}").contains("seed 1 is listed twice"), "{e:#}");
+        let e = load(&SPEC.replace("name = \"cost 0.05\"", "name = \"default\"")).unwrap_err();
+        assert!(
+            format!("{e:#}").contains("may not be named \"default\""),
             "{e:#}"
         );
     }

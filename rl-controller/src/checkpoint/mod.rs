@@ -514,33 +514,53 @@ fn unix_stamp() -> u64 {
         .map_or(0, |d| d.as_secs())
 }
 
-/// Moves a bad file (or directory) aside as `<name>.corrupt-<unix time>`, with `.1`, `.2`, …
-/// after it where that name is taken, so that nothing set aside before is replaced.
-fn set_aside(path: &Path) -> Result<PathBuf, CheckpointError> {
+/// The first `.corrupt-<unix time>` suffix (then `.1`, `.2`, …) under which none of `paths`
+/// has a set-aside copy yet, so that nothing set aside before is replaced.
+fn free_suffix(paths: &[&Path]) -> String {
+    let base = format!("corrupt-{}", unix_stamp());
+    let taken = |suffix: &str| paths.iter().any(|p| aside(p, suffix).exists());
+    std::iter::once(base.clone())
+        .chain((1..).map(|k| format!("{base}.{k}")))
+        .find(|s| !taken(s))
+        .unwrap_or(base)
+}
+
+/// `path`'s set-aside name: `<name>.<suffix>` beside it.
+fn aside(path: &Path, suffix: &str) -> PathBuf {
     let name = path
         .file_name()
         .map_or_else(Default::default, |n| n.to_string_lossy());
-    let base = format!("{name}.corrupt-{}", unix_stamp());
-    let moved_to = std::iter::once(base.clone())
-        .chain((1..).map(|k| format!("{base}.{k}")))
-        .map(|n| path.with_file_name(n))
-        .find(|p| !p.exists())
-        .unwrap_or_else(|| path.with_file_name(base));
+    path.with_file_name(format!("{name}.{suffix}"))
+}
+
+/// Moves a bad file aside as `<name>.corrupt-<unix time>` (see [`free_suffix`]).
+fn set_aside(path: &Path) -> Result<PathBuf, CheckpointError> {
+    let moved_to = aside(path, &free_suffix(&[path]));
     fs::rename(path, &moved_to).map_err(io(path))?;
     Ok(moved_to)
 }
 
 /// Moves a checkpoint that will not be resumed aside whole, so that the fresh run's
 /// checkpoints neither replace nor delete any of it: the head as `controller.ckpt.corrupt-<t>`
-/// and the segments' directory as `replay.corrupt-<t>` (the writer removes the segments no
-/// head names from `replay/`, so segments left there would go with the first new
-/// checkpoint). Returns where the head went.
+/// and the segments' directory as `replay.corrupt-<t>`, under one suffix so that they stay a
+/// pair (the writer removes the segments no head names from `replay/`, so segments left there
+/// would go with the first new checkpoint). If the head cannot be moved, the segments are put
+/// back. Returns where the head went.
 pub fn set_aside_checkpoint(dir: &Path) -> Result<PathBuf, CheckpointError> {
-    let segments = dir.join(SEGMENT_DIR);
-    if segments.is_dir() {
-        set_aside(&segments)?;
+    let (head, segments) = (path_in(dir), dir.join(SEGMENT_DIR));
+    let suffix = free_suffix(&[&head, &segments]);
+    let moved = segments.is_dir();
+    if moved {
+        fs::rename(&segments, aside(&segments, &suffix)).map_err(io(&segments))?;
     }
-    set_aside(&path_in(dir))
+    let to = aside(&head, &suffix);
+    if let Err(e) = fs::rename(&head, &to) {
+        if moved {
+            let _ = fs::rename(aside(&segments, &suffix), &segments);
+        }
+        return Err(io(&head)(e));
+    }
+    Ok(to)
 }
 
 /// Reads one segment the head names, checked against the head's size and CRC.

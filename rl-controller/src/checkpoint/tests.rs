@@ -334,31 +334,34 @@ fn truncated_or_flipped_heads_are_set_aside() {
         // A segment the head may name goes aside with it, as it was.
         std::fs::create_dir_all(dir.path().join(SEGMENT_DIR)).unwrap();
         std::fs::write(dir.path().join(SEGMENT_DIR).join("0-4.seg"), b"seg").unwrap();
-        // What an earlier start set aside is not replaced.
-        let earlier = dir
-            .path()
-            .join(format!("controller.ckpt.corrupt-{}", unix_stamp()));
-        std::fs::write(&earlier, b"earlier").unwrap();
+        // What an earlier start set aside is not replaced (one for each of the next seconds,
+        // so that the set-aside below meets one whenever it runs).
+        let now = unix_stamp();
+        let earlier: Vec<PathBuf> = (now..now + 3)
+            .map(|t| dir.path().join(format!("controller.ckpt.corrupt-{t}")))
+            .collect();
+        for e in &earlier {
+            std::fs::write(e, b"earlier").unwrap();
+        }
         match load(dir.path()).unwrap() {
             Loaded::SetAside { moved_to, error } => {
-                assert_ne!(moved_to, earlier, "{name}");
-                assert_eq!(std::fs::read(&earlier).unwrap(), b"earlier", "{name}");
+                for e in &earlier {
+                    assert_eq!(std::fs::read(e).unwrap(), b"earlier", "{name}");
+                }
+                let head = moved_to.file_name().unwrap().to_string_lossy().into_owned();
+                assert!(head.ends_with(".1"), "{name}: {head}");
+                // The segments went under the same suffix: the pair is found again.
+                let suffix = head.strip_prefix("controller.ckpt.").unwrap();
+                let pair = dir.path().join(format!("replay.{suffix}"));
+                assert_eq!(
+                    std::fs::read(pair.join("0-4.seg")).unwrap(),
+                    b"seg",
+                    "{name}"
+                );
                 assert!(
                     !dir.path().join(SEGMENT_DIR).exists(),
                     "{name}: segments left"
                 );
-                let segments: Vec<_> = std::fs::read_dir(dir.path())
-                    .unwrap()
-                    .map(|e| e.unwrap().path())
-                    .filter(|p| {
-                        p.file_name()
-                            .unwrap()
-                            .to_string_lossy()
-                            .starts_with("replay.corrupt-")
-                    })
-                    .collect();
-                assert_eq!(segments.len(), 1, "{name}: {segments:?}");
-                assert_eq!(std::fs::read(segments[0].join("0-4.seg")).unwrap(), b"seg");
                 assert!(moved_to.exists(), "{name}: not kept aside");
                 assert!(!path_in(dir.path()).exists(), "{name}: still in place");
                 assert!(

@@ -7,6 +7,7 @@
 
 use ipc_types::validate::{ALPHA_EPSILON, ASKED_AT_TOLERANCE_S, DecisionError, check_decision};
 use ipc_types::{DecisionCheck, Lever, LeverDecision, LeverSet, LeverTool, SCHEMA_VERSION};
+use prop_inputs::Reached;
 use proptest::prelude::*;
 
 /// The generators: each mixes the whole domain (every bit pattern) with the values where the
@@ -173,12 +174,61 @@ mod strategy {
         check().prop_flat_map(|c| (decision(c.now_s, c.window_s), Just(c)))
     }
 
-    /// A decision that passes the schema and tool checks, for the later checks to see more.
+    /// A decision that passes the schema and tool checks, for the later checks to see more:
+    /// half of them shaped around the receiver's whole domain, half around an ordinary
+    /// receiver ([`likely_case`]).
     pub fn plausible_case() -> impl Strategy<Value = (LeverDecision, DecisionCheck)> {
-        (case(), prop::sample::select(LeverTool::ALL.to_vec())).prop_map(|((mut d, c), tool)| {
-            d.schema_version = SCHEMA_VERSION;
-            d.tool = tool.code();
-            (d, c)
+        let shaped = (case(), prop::sample::select(LeverTool::ALL.to_vec())).prop_map(
+            |((mut d, c), tool)| {
+                d.schema_version = SCHEMA_VERSION;
+                d.tool = tool.code();
+                (d, c)
+            },
+        );
+        prop_oneof![shaped, likely_case()]
+    }
+
+    /// An ordinary receiver (ordered bounds, every lever open, a clock and windows as a run
+    /// has them) and a decision of a known tool for the window open now or next to it, asked
+    /// around the clock, with a value near a range end or inside the lever's bounds: about half
+    /// are accepted, so the properties of accepted decisions see many, each near a boundary.
+    pub fn likely_case() -> impl Strategy<Value = (LeverDecision, DecisionCheck)> {
+        let check = (
+            prop::sample::select(vec![(0.01, 1.0), (0.05, 0.8), (0.0, 3.0), (0.2, 0.4)]),
+            prop::sample::select(vec![900.0, 3600.0, 5400.0]),
+            0.0..200_000.0f64,
+            any::<bool>(),
+        )
+            .prop_map(|((min, max), w, now_s, answered)| {
+                let open = ((now_s + ASKED_AT_TOLERANCE_S) / w).floor() as u64;
+                DecisionCheck {
+                    min,
+                    max,
+                    levers: LeverSet::ALL,
+                    last_applied_window: answered.then(|| open.saturating_sub(2)),
+                    now_s,
+                    window_s: Some(w),
+                }
+            });
+        check.prop_flat_map(|c| {
+            let w = c.window_s.unwrap_or(1.0);
+            let open = ((c.now_s + ASKED_AT_TOLERANCE_S) / w).floor() as u64;
+            let window = (0u64..=2).prop_map(move |k| open.saturating_sub(1).saturating_add(k));
+            let asked = (-30.0..5.0f64).prop_map(move |d| c.now_s + ASKED_AT_TOLERANCE_S + d);
+            let tool = prop::sample::select(LeverTool::ALL.to_vec());
+            let value = tool.prop_flat_map(|tool| {
+                let (lo, hi) = tool.value_range().unwrap_or_else(|| tool.lever().bounds());
+                let range = if lo < hi {
+                    (lo..=hi).boxed()
+                } else {
+                    Just(lo).boxed()
+                };
+                let inside = prop_oneof![3 => alpha(), 2 => range];
+                (Just(tool), inside)
+            });
+            (value, window, asked).prop_map(move |((tool, value), window, asked)| {
+                (LeverDecision::new(tool, value, window, asked), c)
+            })
         })
     }
 }
@@ -191,10 +241,19 @@ fn bounds(lever: Lever, c: &DecisionCheck) -> (f64, f64) {
     }
 }
 
-/// What an accepted decision must satisfy, whatever the input.
-fn assert_accepted_is_sound(d: &LeverDecision, c: &DecisionCheck) -> Result<(), TestCaseError> {
+/// The share of cases that must reach each branch of the properties over any input and over
+/// plausible decisions: about half of what the generators give (7% and 16% accepted).
+const MIN_SHARE_ANY: f64 = 0.03;
+/// See [`MIN_SHARE_ANY`].
+const MIN_SHARE_PLAUSIBLE: f64 = 0.08;
+
+/// What an accepted decision must satisfy, whatever the input. Returns the branch checked.
+fn assert_accepted_is_sound(
+    d: &LeverDecision,
+    c: &DecisionCheck,
+) -> Result<Reached, TestCaseError> {
     let Ok(a) = check_decision(d, c) else {
-        return Ok(());
+        return Ok(Reached::Refused);
     };
     let tool = LeverTool::from_code(d.tool);
     prop_assert_eq!(d.schema_version, SCHEMA_VERSION);
@@ -260,7 +319,7 @@ fn assert_accepted_is_sound(d: &LeverDecision, c: &DecisionCheck) -> Result<(), 
     if let Some(last) = c.last_applied_window {
         prop_assert!(d.window_id > last, "accepted window {} again", d.window_id);
     }
-    Ok(())
+    Ok(Reached::Accepted)
 }
 
 /// What a refusal must say: its cause, with the values of the input.
@@ -320,23 +379,32 @@ fn assert_refusal_is_typed(d: &LeverDecision, c: &DecisionCheck) -> Result<(), T
     Ok(())
 }
 
-proptest! {
-    #![proptest_config(prop_inputs::config(0xA57_0001))]
-
-    /// Any input: no panic, the same answer twice, and an accepted decision is sound.
-    #[test]
-    fn any_decision_against_any_receiver((d, c) in strategy::case()) {
+/// Any input (a fifth of them around an ordinary receiver, where most acceptances are): no
+/// panic, the same answer twice, and an accepted decision is sound; each branch reached by
+/// [`MIN_SHARE_ANY`] of the cases at least.
+#[test]
+fn any_decision_against_any_receiver() {
+    let cases = prop_oneof![4 => strategy::case(), 1 => strategy::likely_case()];
+    prop_inputs::run_reaching(0xA57_0001, &cases, MIN_SHARE_ANY, |(d, c)| {
         let first = format!("{:?}", check_decision(&d, &c));
         let again = format!("{:?}", check_decision(&d, &c));
         prop_assert_eq!(first, again);
-        assert_accepted_is_sound(&d, &c)?;
-    }
+        assert_accepted_is_sound(&d, &c)
+    });
+}
 
-    /// Past the schema and tool checks: an accepted decision is sound.
-    #[test]
-    fn a_known_tool_is_accepted_only_when_sound((d, c) in strategy::plausible_case()) {
-        assert_accepted_is_sound(&d, &c)?;
-    }
+/// Past the schema and tool checks: an accepted decision is sound; each branch reached by
+/// [`MIN_SHARE_PLAUSIBLE`] of the cases at least.
+#[test]
+fn a_known_tool_is_accepted_only_when_sound() {
+    let cases = strategy::plausible_case();
+    prop_inputs::run_reaching(0xA57_0001, &cases, MIN_SHARE_PLAUSIBLE, |(d, c)| {
+        assert_accepted_is_sound(&d, &c)
+    });
+}
+
+proptest! {
+    #![proptest_config(prop_inputs::config(0xA57_0001))]
 
     /// Every refusal is its own variant, carrying the input's values.
     #[test]

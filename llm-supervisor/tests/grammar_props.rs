@@ -13,6 +13,7 @@ use llm_supervisor::backend::llama::{LlamaConfig, LlamaEngine};
 use llm_supervisor::grammar::ToolGrammar;
 use llm_supervisor::prompt::{PromptSet, PromptVersion};
 use llm_supervisor::tool_call::{in_range, parse_answer};
+use prop_inputs::Reached;
 use proptest::prelude::*;
 
 /// The generators of answers (shared with `tool_call_props.rs`).
@@ -84,32 +85,49 @@ fn detokenized(text: &str) -> Vec<u8> {
         .collect()
 }
 
+/// Whatever the grammar accepts, the parser accepts: a known tool, α inside its range, one
+/// line of justification no longer than the version allows. What the grammar judges is the
+/// text's tokens, and what the supervisor parses is their pieces put back together
+/// (`backend/llama.rs`), which for a few inputs (an unassigned code point) is not the text.
+/// Both the accepted and the refused branch must be reached by one case in twenty (about 12%
+/// are accepted), so the property cannot pass on a grammar, or a generator, that accepts nothing.
+#[test]
+fn what_the_grammar_accepts_is_a_valid_answer() {
+    let cases = version().prop_flat_map(|v| {
+        let why = answers::tokenizable_justification(max_line(v));
+        // α as the grammar writes it, on both sides of the ranges' ends, or anything.
+        let alpha = prop_oneof![4 => "0\\.[0-9]{1,2}", 1 => answers::any_alpha_text()];
+        let probe = answers::any_alpha_call_in(why, alpha, v == PromptVersion::V2);
+        (
+            Just(v),
+            prop_oneof![2 => answers::any_answer(), 2 => mutated_valid(v), 4 => probe],
+        )
+    });
+    prop_inputs::run_reaching(0xA57_0003, &cases, 0.05, |(v, text)| {
+        if !grammar(v).accepts(engine().model(), &text) {
+            return Ok(Reached::Refused);
+        }
+        let seen = String::from_utf8(detokenized(&text));
+        prop_assert!(
+            seen.is_ok(),
+            "{v} accepts {text:?}, whose pieces are not UTF-8"
+        );
+        let seen = seen.unwrap();
+        let a = parse_answer(&seen, 0.3);
+        prop_assert!(
+            a.is_ok(),
+            "{v} accepts {seen:?}, the parser refuses it: {a:?}"
+        );
+        let a = a.unwrap();
+        prop_assert!(in_range(a.tool, a.alpha), "{v} accepts {seen:?}");
+        let line = seen.split_once('\n').unwrap().0;
+        prop_assert!(line.chars().count() <= max_line(v), "{v} accepts {seen:?}");
+        Ok(Reached::Accepted)
+    });
+}
+
 proptest! {
     #![proptest_config(prop_inputs::config(0xA57_0003))]
-
-    /// Whatever the grammar accepts, the parser accepts: a known tool, α inside its range,
-    /// one line of justification no longer than the version allows. What the grammar judges
-    /// is the text's tokens, and what the supervisor parses is their pieces put back together
-    /// (`backend/llama.rs`), which for a few inputs (an unassigned code point) is not the text.
-    #[test]
-    fn what_the_grammar_accepts_is_a_valid_answer(
-        (v, text) in version().prop_flat_map(|v| {
-            (Just(v), prop_oneof![2 => answers::any_answer(), 3 => mutated_valid(v)])
-        }),
-    ) {
-        if grammar(v).accepts(engine().model(), &text) {
-            let seen = detokenized(&text);
-            let seen = String::from_utf8(seen);
-            prop_assert!(seen.is_ok(), "{v} accepts {text:?}, whose pieces are not UTF-8");
-            let seen = seen.unwrap();
-            let a = parse_answer(&seen, 0.3);
-            prop_assert!(a.is_ok(), "{v} accepts {seen:?}, the parser refuses it: {a:?}");
-            let a = a.unwrap();
-            prop_assert!(in_range(a.tool, a.alpha), "{v} accepts {seen:?}");
-            let line = seen.split_once('\n').unwrap().0;
-            prop_assert!(line.chars().count() <= max_line(v), "{v} accepts {seen:?}");
-        }
-    }
 
     /// Every valid answer of a version is accepted by its grammar (with a line the tokenizer
     /// takes as written, see `tokenizable_justification`).

@@ -8,6 +8,7 @@
 use ipc_types::LeverTool;
 use ipc_types::decision::RESET_ALPHA;
 use llm_supervisor::tool_call::{ToolCallError, in_range, parse_answer};
+use prop_inputs::Reached;
 use proptest::prelude::*;
 
 /// The generators of answers (shared with `grammar_props.rs`).
@@ -16,8 +17,8 @@ use proptest::prelude::*;
 mod answers;
 
 /// What an accepted answer must be, whatever the text: a known tool with α inside its range
-/// (keep echoes the current α as it is), one justification line.
-fn assert_sound(text: &str, current: f64) -> Result<(), TestCaseError> {
+/// (keep echoes the current α as it is), one justification line. Returns the branch checked.
+fn assert_sound(text: &str, current: f64) -> Result<Reached, TestCaseError> {
     let first = parse_answer(text, current);
     let again = parse_answer(text, current);
     prop_assert_eq!(format!("{first:?}"), format!("{again:?}"));
@@ -41,15 +42,16 @@ fn assert_sound(text: &str, current: f64) -> Result<(), TestCaseError> {
             if let Some((lo, hi)) = a.tool.alpha_range() {
                 prop_assert!(lo <= a.alpha && a.alpha <= hi);
             }
+            Ok(Reached::Accepted)
         }
         Err(e) => {
             // Each refusal is typed; the ranged ones carry an α outside the range.
             if let ToolCallError::OutOfRange { tool, alpha } = e {
                 prop_assert!(!in_range(tool, alpha));
             }
+            Ok(Reached::Refused)
         }
     }
-    Ok(())
 }
 
 /// The α keep would echo: the usual, or anything.
@@ -57,17 +59,18 @@ fn current_alpha() -> impl Strategy<Value = f64> {
     prop_oneof![3 => 0.01..=1.0f64, 1 => any::<f64>()]
 }
 
+/// Any text: no panic, the same answer twice, and only sound answers accepted; both branches
+/// reached by one case in twenty at least.
+#[test]
+fn any_text_is_a_sound_answer_or_a_typed_error() {
+    let cases = (answers::any_answer(), current_alpha());
+    prop_inputs::run_reaching(0xA57_0002, &cases, 0.05, |(text, current)| {
+        assert_sound(&text, current)
+    });
+}
+
 proptest! {
     #![proptest_config(prop_inputs::config(0xA57_0002))]
-
-    /// Any text: no panic, the same answer twice, and only sound answers accepted.
-    #[test]
-    fn any_text_is_a_sound_answer_or_a_typed_error(
-        text in answers::any_answer(),
-        current in current_alpha(),
-    ) {
-        assert_sound(&text, current)?;
-    }
 
     /// Every valid answer of either prompt version parses, to the tool and α it names.
     #[test]

@@ -36,6 +36,59 @@ pub fn config(seed: u64) -> Config {
     c
 }
 
+/// Which branch of a property a case reached, for [`run_reaching`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Reached {
+    /// The input was accepted and the property checked what was accepted.
+    Accepted,
+    /// The input was refused and the property checked the refusal.
+    Refused,
+}
+
+/// Runs a property over `strategy` as `proptest!` does (the [`config`] of `seed`), and then
+/// fails unless at least `min_share` of the cases reached each branch: a property of the form
+/// "whatever is accepted is sound" passes by accepting nothing, so a generator that stops
+/// producing acceptable inputs (or a parser that refuses everything) must show up.
+///
+/// `test` returns the branch it checked. `min_share` is a fraction of the cases run, set well
+/// below what the generator gives (about half of it), so that `make fuzz`'s other seeds pass.
+///
+/// # Panics
+/// When the property fails (with proptest's shrunk input) or a branch is reached too rarely.
+pub fn run_reaching<S: Strategy>(
+    seed: u64,
+    strategy: &S,
+    min_share: f64,
+    test: impl Fn(S::Value) -> Result<Reached, TestCaseError>,
+) {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    let accepted = AtomicU64::new(0);
+    let refused = AtomicU64::new(0);
+    let mut runner = proptest::test_runner::TestRunner::new(config(seed));
+    let result = runner.run(strategy, |v| {
+        let counter = match test(v)? {
+            Reached::Accepted => &accepted,
+            Reached::Refused => &refused,
+        };
+        counter.fetch_add(1, Ordering::Relaxed);
+        Ok(())
+    });
+    if let Err(e) = result {
+        panic!("{e}");
+    }
+    let (a, r) = (accepted.into_inner(), refused.into_inner());
+    let total = (a + r).max(1) as f64;
+    eprintln!("{a} cases accepted, {r} refused");
+    for (what, n) in [("accepted", a), ("refused", r)] {
+        assert!(
+            n as f64 >= min_share * total,
+            "only {n} of {total} cases {what} (at least {:.0}% expected): the generator no \
+             longer reaches that branch, so the property checks little there",
+            min_share * 100.0
+        );
+    }
+}
+
 /// One edit of a byte string.
 #[derive(Debug, Clone)]
 pub enum Edit {
@@ -163,6 +216,38 @@ pub fn deep(open: &str, close: &str, depth: usize) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn run_reaching_counts_each_branch() {
+        // Half the numbers are even: both branches at about 50%, so 30% passes...
+        run_reaching(7, &(0u32..1000), 0.3, |n| {
+            Ok(if n % 2 == 0 {
+                Reached::Accepted
+            } else {
+                Reached::Refused
+            })
+        });
+        // ...and a branch never reached fails.
+        let never = std::panic::catch_unwind(|| {
+            run_reaching(7, &(0u32..1000), 0.01, |_| Ok(Reached::Refused));
+        });
+        let msg = never.unwrap_err();
+        let msg = msg.downcast_ref::<String>().unwrap();
+        assert!(msg.contains("only 0 of 256 cases accepted"), "{msg}");
+    }
+
+    #[test]
+    fn run_reaching_reports_a_failing_case() {
+        let failed = std::panic::catch_unwind(|| {
+            run_reaching(7, &(0u32..1000), 0.0, |n| {
+                prop_assert!(n < 500);
+                Ok(Reached::Accepted)
+            });
+        });
+        let msg = failed.unwrap_err();
+        let msg = msg.downcast_ref::<String>().unwrap();
+        assert!(msg.contains("500"), "{msg}");
+    }
 
     proptest! {
         #![proptest_config(config(1))]

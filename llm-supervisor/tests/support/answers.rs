@@ -99,26 +99,32 @@ pub fn answer(why: impl Strategy<Value = String>, compact: bool) -> impl Strateg
                 .prop_map(|a| format!("{{\"alpha\": {a}}}"))
                 .boxed(),
         };
-        args.prop_map(move |args| {
-            let json = format!("{{\"name\": \"{}\", \"arguments\": {args}}}", tool.name());
-            let json = if compact {
-                json.replace(": ", ":").replace(", ", ",")
-            } else {
-                json
-            };
-            format!("{why}\n{json}")
-        })
+        args.prop_map(move |args| written(&why, tool, &args, compact))
     })
 }
 
-/// A call line with any α written in any way a float (or not) can be.
-pub fn any_alpha_call() -> impl Strategy<Value = String> {
-    let number = prop_oneof![
-        any::<f64>().prop_map(|a| format!("{a}")),
-        any::<f64>().prop_map(|a| format!("{a:e}")),
-        any::<u64>().prop_map(|b| format!("{}", f64::from_bits(b))),
-        "-?[0-9]{0,3}(\\.[0-9]{0,20})?([eE][+-]?[0-9]{1,4})?",
-        prop::sample::select(vec![
+/// The answer: the line `why`, then the call of `tool` with `args`, in v2's compact JSON or
+/// v1's (a space after `:` and `,`).
+fn written(why: &str, tool: LeverTool, args: &str, compact: bool) -> String {
+    let json = format!("{{\"name\": \"{}\", \"arguments\": {args}}}", tool.name());
+    let json = if compact {
+        json.replace(": ", ":").replace(", ", ",")
+    } else {
+        json
+    };
+    format!("{why}\n{json}")
+}
+
+/// α written in any way a float (or not) can be, most often as the model would: a short
+/// decimal near the ranges' ends, on either side.
+pub fn any_alpha_text() -> impl Strategy<Value = String> {
+    prop_oneof![
+        3 => "0\\.[0-9]{1,3}",
+        1 => any::<f64>().prop_map(|a| format!("{a}")),
+        1 => any::<f64>().prop_map(|a| format!("{a:e}")),
+        1 => any::<u64>().prop_map(|b| format!("{}", f64::from_bits(b))),
+        1 => "-?[0-9]{0,3}(\\.[0-9]{0,20})?([eE][+-]?[0-9]{1,4})?",
+        1 => prop::sample::select(vec![
             "0.4000000000000000001",
             "0.39999999999999999999",
             "1e400",
@@ -132,17 +138,34 @@ pub fn any_alpha_call() -> impl Strategy<Value = String> {
             "{}",
         ])
         .prop_map(str::to_owned),
-    ];
+    ]
+}
+
+/// A call line with any α ([`any_alpha_text`]), after a v1 line of at most 40 characters.
+pub fn any_alpha_call() -> impl Strategy<Value = String> {
+    any_alpha_call_in(justification(40), any_alpha_text(), false)
+}
+
+/// A call line of any of the five tools with the α `alpha` writes (keep and reset, which take
+/// none, get one half the time), after the line `why`, in v2's compact JSON or v1's.
+pub fn any_alpha_call_in(
+    why: impl Strategy<Value = String>,
+    alpha: impl Strategy<Value = String>,
+    compact: bool,
+) -> impl Strategy<Value = String> {
     (
-        justification(40),
+        why,
         prop::sample::select(LeverTool::ALPHA.to_vec()),
-        number,
+        alpha,
+        any::<bool>(),
     )
-        .prop_map(|(why, tool, a)| {
-            format!(
-                "{why}\n{{\"name\": \"{}\", \"arguments\": {{\"alpha\": {a}}}}}",
-                tool.name()
-            )
+        .prop_map(move |(why, tool, a, bare)| {
+            let args = if bare && tool.alpha_range().is_none() {
+                "{}".to_owned()
+            } else {
+                format!("{{\"alpha\": {a}}}")
+            };
+            written(&why, tool, &args, compact)
         })
 }
 

@@ -44,7 +44,9 @@ pub enum Command {
         /// Only check the config (every key and value, then this machine's CPUs and the
         /// binaries, then each child's own `--check-config` of the settings it would get: its
         /// config file, the model file, the checkpoint directory) and exit: 0 if usable, 2 or 3
-        /// as above, with a message naming the file, the key and what is allowed.
+        /// as above, with a message naming the file, the key and what is allowed. Prints `ok`,
+        /// then what each child's check said: whether the controller would resume the
+        /// checkpoint there or set it aside and start fresh.
         #[arg(long)]
         check: bool,
     },

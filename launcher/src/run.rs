@@ -116,7 +116,9 @@ impl RunError {
 /// value its child would refuse (`controller.mode = "supervized" is not one of: auto,
 /// supervised`), the check what does not fit this machine, the child what it refuses itself
 /// (its own config file, the model file).
-fn load(config_path: &Path) -> Result<(Config, PathBuf), RunError> {
+/// Also returns what the children's checks printed (what the controller would do with its
+/// checkpoint, among others).
+fn load(config_path: &Path) -> Result<(Config, PathBuf, Vec<String>), RunError> {
     let cfg = Config::load(config_path)?;
     let bin_dir = cfg.bin_dir.clone().unwrap_or_else(crate::child::bin_dir);
     cfg.validate(&affinity::available_cpus(), &bin_dir)
@@ -124,10 +126,11 @@ fn load(config_path: &Path) -> Result<(Config, PathBuf), RunError> {
             path: config_path.to_path_buf(),
             source: Box::new(e),
         })?;
+    let mut said = Vec::new();
     for child in children(&cfg, &bin_dir) {
-        check_child(&child, config_path)?;
+        said.extend(check_child(&child, config_path)?);
     }
-    Ok((cfg, bin_dir))
+    Ok((cfg, bin_dir, said))
 }
 
 /// The children the config starts, with their command lines as spawned.
@@ -176,8 +179,8 @@ fn children(cfg: &Config, bin_dir: &Path) -> Vec<ChildSpec> {
 }
 
 /// Runs `child --check-config` with the arguments and environment it would be started with;
-/// a refusal carries the child's own error lines.
-fn check_child(child: &ChildSpec, config_path: &Path) -> Result<(), RunError> {
+/// returns the lines it printed; a refusal carries the child's own error lines.
+fn check_child(child: &ChildSpec, config_path: &Path) -> Result<Vec<String>, RunError> {
     let out = std::process::Command::new(&child.program)
         .args(&child.args)
         .arg("--check-config")
@@ -192,7 +195,8 @@ fn check_child(child: &ChildSpec, config_path: &Path) -> Result<(), RunError> {
             message: format!("cannot run {}: {e}", child.program.display()),
         })?;
     if out.status.success() {
-        return Ok(());
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        return Ok(stdout.lines().map(str::to_owned).collect());
     }
     let stderr = String::from_utf8_lossy(&out.stderr);
     Err(RunError::ChildCheck {
@@ -206,14 +210,17 @@ fn check_child(child: &ChildSpec, config_path: &Path) -> Result<(), RunError> {
 
 /// `astrea run --check`: loads and checks the config, starts nothing.
 pub fn check(config_path: &Path) -> Result<u8, RunError> {
-    load(config_path)?;
+    let (_, _, said) = load(config_path)?;
     println!("{}: ok", config_path.display());
+    for line in said {
+        println!("  {line}");
+    }
     Ok(EXIT_OK)
 }
 
 /// Loads and checks the config, then supervises until a signal. Returns the exit code.
 pub fn run(config_path: &Path) -> Result<u8, RunError> {
-    let (cfg, bin_dir) = load(config_path)?;
+    let (cfg, bin_dir, _) = load(config_path)?;
     let names = ServiceNames::new(&cfg.prefix).map_err(ConfigError::from)?;
     std::fs::create_dir_all(&cfg.log_dir).map_err(|source| RunError::LogDir {
         path: cfg.log_dir.clone(),

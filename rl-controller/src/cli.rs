@@ -75,8 +75,11 @@ pub struct Cli {
     pub exit_after_decisions: Option<u64>,
 
     /// Check the command line and the config files (every key and value, the checkpoint
-    /// directory's writability) as a run would, print `ok` and exit: 0 usable, 2 bad
-    /// setting, 3 unavailable directory. Nothing starts. `astrea run --check` asks this.
+    /// directory's writability) as a run would, print `ok` and what the run would do with the
+    /// checkpoint there (resume it at step N, or set it aside and start fresh: corrupt, or
+    /// made for other settings), and exit: 0 usable, 2 bad setting, 3 unavailable directory.
+    /// Nothing starts, nothing is moved, the machine is not written. `astrea run --check` asks
+    /// this.
     #[arg(long)]
     pub check_config: bool,
 
@@ -219,6 +222,9 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     let prepared = prepare(&cli)?;
     if cli.check_config {
         println!("rl-controller: configuration ok");
+        if let Prepared::Loop(cfg, spec) = &prepared {
+            check_checkpoint(cfg, spec)?;
+        }
         return Ok(ExitCode::SUCCESS);
     }
     match prepared {
@@ -239,6 +245,22 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         }
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// `--check-config`: prints what the start would do with the checkpoint directory's checkpoint
+/// (resume it, or set it aside and start fresh), with a warning when it would not be resumed.
+/// A checkpoint that cannot be read at all (no permission) is unavailable, as at a start.
+fn check_checkpoint(cfg: &ControlConfig, spec: &PlantSpec) -> anyhow::Result<()> {
+    let Some(verdict) = control::check_checkpoint(cfg, spec).unavailable()? else {
+        return Ok(());
+    };
+    if let control::CheckpointVerdict::SetAside(reason) = &verdict {
+        tracing::warn!(reason, "the checkpoint will not be resumed");
+    }
+    if let Some(dir) = &cfg.checkpoint_dir {
+        println!("rl-controller: checkpoint in {}: {verdict}", dir.display());
+    }
+    Ok(())
 }
 
 /// What the command line asks for, checked.

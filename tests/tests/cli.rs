@@ -457,10 +457,27 @@ fn astrea_run_check_refuses_what_its_children_would_refuse() {
         expect(case, started, *code, needles);
         assert!(!d.join("logs").exists(), "{case}: something was started");
     }
-    let ok = launcher_config(d, "ok.toml", mock);
+}
+
+/// A usable config: `astrea run --check` prints `ok`, then what each child's check said.
+#[test]
+fn astrea_run_check_prints_ok_and_what_the_children_said() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let ckpt = d.join("ckpt");
+    let body = format!(
+        "[controller]\ncheckpoint_dir = \"{}\"\n[supervisor]\nbackend = \"mock\"\n",
+        ckpt.display()
+    );
+    let ok = launcher_config(d, "ok.toml", &body);
     let (code, stderr, out) = run_in(d, "astrea", &["run", "--config", &ok, "--check"]);
     assert_eq!(code, Some(0), "{stderr}");
-    assert!(String::from_utf8_lossy(&out.stdout).contains("ok"));
+    let out = String::from_utf8_lossy(&out.stdout);
+    assert!(out.starts_with(&format!("{ok}: ok\n")), "{out}");
+    // The children's own checks, the controller's verdict on its checkpoint among them.
+    assert!(out.contains("  rl-controller: configuration ok"), "{out}");
+    assert!(out.contains("  rl-controller: checkpoint in "), "{out}");
+    assert!(out.contains(": none: the run starts fresh"), "{out}");
 }
 
 #[test]

@@ -305,6 +305,22 @@ fn a_corrupt_checkpoint_is_set_aside_and_the_controller_starts_fresh() {
     assert!(ckpt.join("controller.ckpt").is_file());
 }
 
+/// The files under `d`, with their bytes, by path relative to `d`, sorted.
+fn files(d: &Path) -> Vec<(PathBuf, Vec<u8>)> {
+    let mut v = Vec::new();
+    for e in std::fs::read_dir(d).unwrap() {
+        let path = e.unwrap().path();
+        let name = PathBuf::from(path.file_name().unwrap());
+        if path.is_dir() {
+            v.extend(files(&path).into_iter().map(|(p, b)| (name.join(p), b)));
+        } else {
+            v.push((name, std::fs::read(&path).unwrap()));
+        }
+    }
+    v.sort();
+    v
+}
+
 /// A valid checkpoint made for other shapes (an update that changed `[sac] hidden`) cannot be
 /// resumed: it is set aside whole, the head and its segments as they were, and the controller
 /// starts fresh. Regression: the fresh run's checkpoints replaced the head and deleted its
@@ -319,18 +335,6 @@ fn a_checkpoint_of_other_shapes_is_set_aside_whole_and_the_controller_starts_fre
         let logs = dir.path().join(name);
         std::fs::create_dir_all(&logs).unwrap();
         short_run_on(&ckpt, name, &["--config", path.to_str().unwrap()], &logs)
-    };
-    let files = |d: &Path| -> Vec<(String, Vec<u8>)> {
-        let mut v: Vec<_> = std::fs::read_dir(d)
-            .unwrap()
-            .map(|e| {
-                let e = e.unwrap();
-                let name = e.file_name().to_string_lossy().into_owned();
-                (name, std::fs::read(e.path()).unwrap())
-            })
-            .collect();
-        v.sort();
-        v
     };
     run("wide", "[control]\ncheckpoint_every_steps = 10\n");
     let head = std::fs::read(ckpt.join("controller.ckpt")).unwrap();
@@ -360,6 +364,66 @@ fn a_checkpoint_of_other_shapes_is_set_aside_whole_and_the_controller_starts_fre
     // The fresh run checkpointed beside them.
     assert_ne!(std::fs::read(ckpt.join("controller.ckpt")).unwrap(), head);
     assert!(!files(&ckpt.join("replay")).is_empty());
+}
+
+/// `--check-config` says what a start would do with the checkpoint, and changes nothing: one
+/// of the same settings resumes at the step it was made, one of other shapes (`[sac] hidden`)
+/// and a corrupt one would be set aside, with the reason; every file stays as it was.
+#[test]
+fn check_config_says_whether_the_checkpoint_would_resume_and_moves_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let ckpt = dir.path().join("ckpt");
+    let config = |name: &str, text: &str| -> PathBuf {
+        let path = dir.path().join(format!("{name}.toml"));
+        std::fs::write(&path, text).unwrap();
+        path
+    };
+    let wide = config("wide", "[control]\ncheckpoint_every_steps = 10\n");
+    let narrow = config("narrow", "[sac]\nhidden = [32]\n");
+    let p = short_run_on(
+        &ckpt,
+        "check",
+        &["--config", wide.to_str().unwrap()],
+        dir.path(),
+    );
+    let steps = p.events("controller stopped")[0]["steps"].as_u64().unwrap();
+    let check = |config: &Path| -> String {
+        let prefix = unique_prefix("check");
+        let out = Command::new(bin("rl-controller"))
+            .args(["--prefix", &prefix, "--plant", "sim", "--checkpoint-dir"])
+            .arg(&ckpt)
+            .arg("--config")
+            .arg(config)
+            .arg("--check-config")
+            .output()
+            .unwrap();
+        let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
+        assert!(out.status.success(), "{}\n{stdout}", out.status);
+        stdout
+    };
+    let before = files(&ckpt);
+    let same = check(&wide);
+    assert!(
+        same.contains(&format!("resumes at step {steps} (")),
+        "{same}"
+    );
+    let other = check(&narrow);
+    assert!(other.contains("will NOT be resumed"), "{other}");
+    assert!(other.contains("does not fit"), "{other}");
+    assert!(
+        files(&ckpt) == before,
+        "a check changed the checkpoint directory"
+    );
+
+    std::fs::write(ckpt.join("controller.ckpt"), b"ASTRCKPT not really").unwrap();
+    let before = files(&ckpt);
+    let corrupt = check(&wide);
+    assert!(corrupt.contains("will NOT be resumed"), "{corrupt}");
+    assert!(corrupt.contains("corrupt"), "{corrupt}");
+    assert!(
+        files(&ckpt) == before,
+        "a check moved the corrupt checkpoint"
+    );
 }
 
 /// With a modelled latency at full speed, each α applies exactly at the first step at or after

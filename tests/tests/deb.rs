@@ -205,7 +205,11 @@ fn runs_from_the_installed_paths(root: &Root) {
         "/etc/astrea/sim.toml",
     ]);
     assert_eq!(code, Some(0), "{out}{err}");
-    assert_eq!(out.trim(), "/etc/astrea/sim.toml: ok");
+    assert_eq!(
+        out.lines().next(),
+        Some("/etc/astrea/sim.toml: ok"),
+        "{out}"
+    );
     // The payload's config is read from /etc/astrea and judged against this machine.
     let (code, out, err) = root.run(&[
         "astrea",

@@ -226,6 +226,14 @@ impl SysfsPlant {
         }
     }
 
+    /// The machine as [`open`](Self::open) finds it (the files discovered and checked), with
+    /// nothing written: for a shape and a check before a run (`--check-config`). Not to be
+    /// driven: the cores are as they were, not in the safe state.
+    pub fn probe(cfg: SysfsConfig) -> Result<SysfsPlant, SysfsError> {
+        cfg.check_root()?;
+        Self::discover(cfg)
+    }
+
     fn discover(cfg: SysfsConfig) -> Result<SysfsPlant, SysfsError> {
         if cfg.managed_cpus.is_empty() {
             return Err(SysfsError::Config("managed_cpus is empty".into()));

@@ -597,21 +597,35 @@ fn read_segment(dir: &Path, seg: &SegmentRef) -> Result<Transitions, CheckpointE
     Ok(run)
 }
 
-/// Reads the checkpoint in `dir`; a corrupt head is renamed aside, never loaded; a bad
-/// segment costs its transitions (see the module's documentation).
-pub fn load(dir: &Path) -> Result<Loaded, CheckpointError> {
+/// What [`inspect`] finds in a checkpoint directory, nothing moved: what [`load`] would do.
+#[derive(Debug)]
+pub enum Inspected {
+    /// No checkpoint.
+    None,
+    /// A valid head, its ring rebuilt from the segments that are intact.
+    Found {
+        /// The checkpoint, transitions included.
+        ckpt: Box<Checkpoint>,
+        /// Why some transitions could not be restored (see [`Loaded::Found`]).
+        replay_loss: Option<String>,
+        /// The segment files [`load`] sets aside (present, but bad).
+        bad_segments: Vec<PathBuf>,
+    },
+    /// A corrupt head, which [`load`] sets aside with its segments.
+    Corrupt(CheckpointError),
+}
+
+/// Reads the checkpoint in `dir` as [`load`] does, changing nothing (`--check-config`).
+pub fn inspect(dir: &Path) -> Result<Inspected, CheckpointError> {
     let path = path_in(dir);
     let bytes = match fs::read(&path) {
         Ok(b) => b,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Loaded::None),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Inspected::None),
         Err(e) => return Err(io(&path)(e)),
     };
     let mut ckpt = match decode(&bytes, &path) {
         Ok(c) => c,
-        Err(error) => {
-            let moved_to = set_aside_checkpoint(dir)?;
-            return Ok(Loaded::SetAside { moved_to, error });
-        }
+        Err(error) => return Ok(Inspected::Corrupt(error)),
     };
     let oldest = ckpt
         .replay
@@ -619,13 +633,14 @@ pub fn load(dir: &Path) -> Result<Loaded, CheckpointError> {
         .saturating_sub(ckpt.replay.capacity as u64);
     let mut runs = Vec::new();
     let mut problems = Vec::new();
+    let mut bad_segments = Vec::new();
     for seg in ckpt.segments.iter().filter(|s| s.end > oldest) {
         match read_segment(dir, seg) {
             Ok(run) => runs.push(run),
             Err(e) => {
                 let file = dir.join(SEGMENT_DIR).join(seg.file_name());
                 if file.exists() {
-                    set_aside(&file)?;
+                    bad_segments.push(file);
                 }
                 problems.push(e.to_string());
             }
@@ -650,9 +665,32 @@ pub fn load(dir: &Path) -> Result<Loaded, CheckpointError> {
             Some(problems.join("; "))
         }
     };
-    Ok(Loaded::Found {
+    Ok(Inspected::Found {
         ckpt: Box::new(ckpt),
         replay_loss,
+        bad_segments,
+    })
+}
+
+/// Reads the checkpoint in `dir`; a corrupt head is renamed aside, never loaded; a bad
+/// segment costs its transitions and is renamed aside (see the module's documentation).
+pub fn load(dir: &Path) -> Result<Loaded, CheckpointError> {
+    Ok(match inspect(dir)? {
+        Inspected::None => Loaded::None,
+        Inspected::Corrupt(error) => {
+            let moved_to = set_aside_checkpoint(dir)?;
+            Loaded::SetAside { moved_to, error }
+        }
+        Inspected::Found {
+            ckpt,
+            replay_loss,
+            bad_segments,
+        } => {
+            for file in &bad_segments {
+                set_aside(file)?;
+            }
+            Loaded::Found { ckpt, replay_loss }
+        }
     })
 }
 

@@ -12,9 +12,11 @@ mod pacing;
 mod pending;
 pub mod record;
 mod run;
+mod start;
 
 pub use config::{AlphaSemantics, AlphaTiming, FileConfig, LoopConfig, ProcedureConfig, Speed};
 pub use latency::LatencyModel;
 pub use machine::{ControllerCore, CoreState, ResumeError};
 pub use record::{FirstHours, RunReport};
 pub use run::{ControlConfig, PlantSpec, RecordConfig, run};
+pub use start::{CheckpointVerdict, check_checkpoint};

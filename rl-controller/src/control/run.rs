@@ -24,14 +24,12 @@ use tracing::{info, info_span, warn};
 
 use super::RunReport;
 use super::config::{AlphaTiming, FileConfig, Speed};
-use super::learner::{Learner, LearnerSetup};
-use super::machine::{
-    Actuation, ControllerCore, CoreConfig, Offer, PeriodEnd, PeriodStart, PlantShape,
-};
+use super::machine::{Actuation, ControllerCore, Offer, PeriodEnd, PeriodStart};
 use super::pacing::{self, Pacer};
 use super::record::Recorder;
-use crate::checkpoint::{self, LearnerState, Loaded, SegmentRef, Snapshot, Writer, Written};
-use crate::plant::{EpisodeConfig, Plant, SimConfig, SimPlant, SysfsConfig, SysfsPlant};
+use super::start::start;
+use crate::checkpoint::{self, LearnerState, SegmentRef, Snapshot, Writer, Written};
+use crate::plant::{Plant, SimConfig, SimPlant, SysfsConfig};
 use crate::ports::ControllerPorts;
 use crate::sac::AlphaMode;
 
@@ -74,140 +72,6 @@ pub struct RecordConfig {
     pub dir: PathBuf,
     /// Seconds of mission time between telemetry rows.
     pub telemetry_every_s: f64,
-}
-
-/// Builds the plant, from a checkpoint's snapshot when there is one.
-fn make_plant(
-    spec: &PlantSpec,
-    seed: u64,
-    resumed: Option<SimPlant>,
-) -> anyhow::Result<Box<dyn Plant>> {
-    Ok(match spec {
-        PlantSpec::Sim(cfg) => match resumed {
-            Some(p) => Box::new(p),
-            None => Box::new(
-                SimPlant::new((**cfg).clone(), seed).context("building the simulated plant")?,
-            ),
-        },
-        PlantSpec::Sysfs(cfg) => {
-            Box::new(SysfsPlant::open(cfg.clone()).context("opening the sysfs plant")?)
-        }
-    })
-}
-
-/// The learner of `cfg` for `plant`; `residual-pid` needs a simulated plant (the PID's power
-/// table comes from its configuration).
-fn learner_setup(cfg: &ControlConfig, plant: &dyn Plant) -> anyhow::Result<LearnerSetup> {
-    let kind = cfg.file.procedure.learner;
-    let pid_plant = plant.as_sim().map(|s| Box::new(s.config().clone()));
-    if kind == Learner::ResidualPid && pid_plant.is_none() {
-        anyhow::bail!("--learner residual-pid needs the simulated plant (--plant sim)");
-    }
-    Ok(LearnerSetup {
-        kind,
-        cfg: cfg.file.learner.clone(),
-        pid_plant: pid_plant.filter(|_| kind == Learner::ResidualPid),
-    })
-}
-
-/// The plant and the core, fresh or from the checkpoint in `cfg.checkpoint_dir`, and the
-/// segments that checkpoint names, for a loop paced at `speed_factor`. A corrupt checkpoint is
-/// set aside with its segments and the run starts fresh; so is one made for other shapes.
-fn start(
-    cfg: &ControlConfig,
-    spec: &PlantSpec,
-    speed_factor: f64,
-) -> anyhow::Result<(Box<dyn Plant>, ControllerCore, Vec<SegmentRef>)> {
-    let mut resumed = None;
-    if let Some(dir) = &cfg.checkpoint_dir {
-        match checkpoint::load(dir)? {
-            Loaded::None => info!(dir = %dir.display(), "no checkpoint: fresh start"),
-            Loaded::Found { ckpt, replay_loss } => {
-                if let Some(loss) = replay_loss {
-                    warn!(
-                        reason = loss,
-                        kept = ckpt.core.replay.len(),
-                        "replay transitions lost with a bad segment: resuming with the rest"
-                    );
-                }
-                resumed = Some(ckpt);
-            }
-            Loaded::SetAside { moved_to, error } => warn!(
-                error = %error,
-                moved_to = %moved_to.display(),
-                "corrupt checkpoint set aside: fresh start"
-            ),
-        }
-    }
-    let resumed_plant = match (&resumed, spec) {
-        (Some(c), PlantSpec::Sim(_)) => match &c.plant_json {
-            Some(j) => Some(checkpoint::plant_from_json(
-                j,
-                &PathBuf::from("checkpoint"),
-            )?),
-            None => None,
-        },
-        _ => None,
-    };
-    let plant = make_plant(spec, cfg.seed, resumed_plant)?;
-    let shape = PlantShape::of(plant.as_ref());
-    let core_cfg = CoreConfig {
-        mode: cfg.mode,
-        seed: cfg.seed,
-        sac: cfg.file.sac.clone(),
-        reward: cfg.file.reward.clone(),
-        action: cfg.file.action.clone(),
-        episode: plant.as_sim().map_or_else(
-            || cfg.file.procedure.plant().episode(EpisodeConfig::default()),
-            |s| s.config().episode.clone(),
-        ),
-        timing: cfg.timing,
-        speed_factor,
-        alpha: cfg.file.procedure.alpha,
-        learner: learner_setup(cfg, plant.as_ref())?,
-        levers: cfg.file.procedure.lever_set(),
-        schedules: cfg.file.procedure.schedule.clone(),
-    };
-    let (core, durable) = resume_or_fresh(cfg, core_cfg, shape, resumed)?;
-    Ok((plant, core, durable))
-}
-
-/// The core resumed from `resumed` where it fits this controller's shapes, with the segments
-/// its checkpoint names; else a fresh core, the checkpoint set aside whole.
-fn resume_or_fresh(
-    cfg: &ControlConfig,
-    core_cfg: CoreConfig,
-    shape: PlantShape,
-    resumed: Option<Box<checkpoint::Checkpoint>>,
-) -> anyhow::Result<(ControllerCore, Vec<SegmentRef>)> {
-    let Some(c) = resumed else {
-        return Ok((ControllerCore::new(core_cfg, shape), Vec::new()));
-    };
-    match ControllerCore::resume(core_cfg.clone(), shape.clone(), &c.learner, c.core) {
-        Ok(core) => {
-            info!(
-                step = core.step(),
-                updates = core.sac().updates(),
-                alpha = core.sac().alpha(),
-                "resumed from checkpoint"
-            );
-            Ok((core, c.segments))
-        }
-        Err(e) => {
-            // Kept whole, beside the fresh run's checkpoints (a controller of its shapes
-            // resumes it once it is moved back).
-            let moved_to = match &cfg.checkpoint_dir {
-                Some(dir) => checkpoint::set_aside_checkpoint(dir)?.display().to_string(),
-                None => String::new(),
-            };
-            warn!(
-                reason = %e,
-                moved_to,
-                "checkpoint does not fit this controller: fresh start"
-            );
-            Ok((ControllerCore::new(core_cfg, shape), Vec::new()))
-        }
-    }
 }
 
 /// The loop's I/O: ports, plant, recorder, and where it stands in wall time.

@@ -32,6 +32,24 @@ fn opens_in_the_safe_state_and_applies_settings() {
     plant.step().unwrap();
 }
 
+/// `probe` (for `--check-config`) finds the machine as `open` does but writes nothing: the caps
+/// stay at the top and an offline core offline, where `open` puts every core in the safe state.
+#[test]
+fn probe_finds_the_shape_and_writes_nothing() {
+    let fake = Fake::new();
+    fake.put("sys/devices/system/cpu/cpu4/online", "0");
+    let plant = SysfsPlant::probe(fake.config()).unwrap();
+    assert_eq!(plant.num_managed_cores(), 15);
+    assert_eq!(plant.num_sensors(), 2);
+    assert_eq!(plant.opp_table_khz(), &FREQS);
+    assert_eq!(fake.cpu(4, "online"), "0");
+    fake.assert_online_at((1..16).filter(|&c| c != 4), 2_000_000);
+    drop(plant);
+    // The contrast: opening writes the safe state.
+    let _plant = SysfsPlant::open(fake.config()).unwrap();
+    fake.assert_safe(&[]);
+}
+
 #[test]
 fn missing_thermal_zone_is_an_error_with_its_path_and_leaves_the_safe_state() {
     let fake = Fake::new();

@@ -477,7 +477,7 @@ fn astrea_run_check_prints_ok_and_what_the_children_said() {
     // The children's own checks, the controller's verdict on its checkpoint among them.
     assert!(out.contains("  rl-controller: configuration ok"), "{out}");
     assert!(out.contains("  rl-controller: checkpoint in "), "{out}");
-    assert!(out.contains(": none: the run starts fresh"), "{out}");
+    assert!(out.contains(": none, the run starts fresh"), "{out}");
 }
 
 #[test]

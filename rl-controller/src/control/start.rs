@@ -203,7 +203,7 @@ pub enum CheckpointVerdict {
 impl fmt::Display for CheckpointVerdict {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            Self::None => f.write_str("none: the run starts fresh"),
+            Self::None => f.write_str("none, the run starts fresh"),
             Self::Resumes {
                 step,
                 updates,

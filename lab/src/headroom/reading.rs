@@ -1,9 +1,9 @@
 //! The headroom map's analysis: each setting paired with the default of its seed, its
 //! pre-registered reading ([`headroom_reading`]), the verdict on each lever ([`lever_verdicts`]:
 //! a reading backed by the Holm-corrected test on the metric it improves), the figure's
-//! panels, and `headroom.md`. A plant and learner whose runs are not all in is not read: the
-//! registration reads a learner's map only when it is complete, so its readings and verdicts say
-//! `incomplete` and name how many runs are missing, and the figure leaves it out.
+//! panels, and `headroom.md`. A learner whose runs are not all in, on every plant, is not read:
+//! the registration reads a learner's map only when it is complete, so its readings and
+//! verdicts say `incomplete` and name how many runs are missing, and the figure leaves it out.
 
 use std::fmt::Write as _;
 
@@ -78,7 +78,7 @@ pub fn effect_panels(h: &HeadroomSpec, rows: &[HeadroomRow]) -> Vec<EffectPanel>
         for learner in &h.learners {
             let l = learner.to_string();
             let settings = h.settings_of(*learner);
-            let complete = missing(h, rows, plant, *learner) == 0;
+            let complete = learner_missing(h, rows, *learner) == 0;
             for m in [VIOLATIONS, CPU_RANGE] {
                 let effects = settings
                     .iter()
@@ -111,10 +111,13 @@ pub fn effect_panels(h: &HeadroomSpec, rows: &[HeadroomRow]) -> Vec<EffectPanel>
 /// default: `fewer violations` when the violations' interval lies wholly below 0 and the CPU
 /// (range) difference's interval does not reach below minus its MDE (no loss as large as
 /// what the map could detect); `more CPU` when the CPU (range) interval lies wholly above 0
-/// and the violations' interval does not reach above plus its MDE; else `no headroom
-/// detected`. A metric whose differences are all the same (no variance: every pair 0
-/// violations, say) has that difference as its interval and an MDE of 0. Without an interval
-/// (fewer than two pairs) it says so.
+/// and the violations' interval does not reach above plus its MDE; `fewer violations, more
+/// CPU` when both hold (each is then backed by its own test, see [`backed`]); else `worse: no
+/// headroom` when an interval lies wholly on the worse side, or `no headroom detected`. A
+/// metric whose differences are all the same (no variance: every pair 0 violations, say) has
+/// that difference as its interval and an MDE of 0, and a difference of exactly 0 there counts
+/// as no loss (`docs/results/headroom-v1/DEVIATIONS.md`). Without an interval (fewer than two
+/// pairs) it says so.
 pub fn headroom_reading(violations: &PairedStat, cpu: &PairedStat) -> &'static str {
     let Some((vlo, vhi, vmde)) = interval(violations) else {
         return "no interval on violations";
@@ -122,16 +125,21 @@ pub fn headroom_reading(violations: &PairedStat, cpu: &PairedStat) -> &'static s
     let Some((clo, chi, cmde)) = interval(cpu) else {
         return "no interval on CPU";
     };
-    if vhi < 0.0 && (clo >= 0.0 || clo > -cmde) {
-        "fewer violations"
-    } else if clo > 0.0 && (vhi <= 0.0 || vhi < vmde) {
-        "more CPU"
-    } else if vlo > 0.0 || chi < 0.0 {
-        "worse: no headroom"
-    } else {
-        "no headroom detected"
+    let fewer = vhi < 0.0 && (clo >= 0.0 || clo > -cmde);
+    let more = clo > 0.0 && (vhi <= 0.0 || vhi < vmde);
+    match (fewer, more) {
+        (true, true) => BOTH,
+        (true, false) => FEWER,
+        (false, true) => MORE,
+        _ if vlo > 0.0 || chi < 0.0 => "worse: no headroom",
+        _ => "no headroom detected",
     }
 }
+
+/// The readings of [`headroom_reading`] that claim headroom.
+const FEWER: &str = "fewer violations";
+const MORE: &str = "more CPU";
+const BOTH: &str = "fewer violations, more CPU";
 
 /// A statistic's 95 % interval and MDE; for two or more pairs without variance, the one
 /// difference they all have and an MDE of 0.
@@ -163,8 +171,8 @@ pub fn render(
          minimum detectable effect (MDE, {}) and a paired t-test, Holm's correction across the \
          settings of one table. Headroom: `fewer violations` when the violations' interval lies \
          wholly below 0 and CPU (range) loses less than its MDE at the interval's end; `more \
-         CPU` the other way round; otherwise `no headroom detected` (or `worse` when an \
-         interval lies wholly on the worse side).\n",
+         CPU` the other way round (both when both hold); otherwise `no headroom detected` (or \
+         `worse` when an interval lies wholly on the worse side).\n",
         crate::paired::MDE_FORMULA
     );
     levers_section(&mut s, h, rows);
@@ -173,12 +181,15 @@ pub fn render(
             let l = learner.to_string();
             let settings = h.settings_of(*learner);
             let _ = writeln!(s, "## {plant}, {l}\n");
-            let gap = missing(h, rows, plant, *learner);
+            let gap = learner_missing(h, rows, *learner);
             if gap > 0 {
                 let _ = writeln!(
                     s,
-                    "**Incomplete**: {gap} of {} runs missing; the readings and tables wait for them.\n",
-                    h.seeds.len() * (settings.len() + 1)
+                    "**Incomplete**: {} of {} runs missing here, {gap} of {} for {l} on every \
+                     plant; the readings and tables wait for all of them.\n",
+                    missing(h, rows, plant, *learner),
+                    h.seeds.len() * (settings.len() + 1),
+                    h.plants.len() * h.seeds.len() * (settings.len() + 1)
                 );
             }
             let (v, c) = (
@@ -235,8 +246,8 @@ fn levers_section(s: &mut String, h: &HeadroomSpec, rows: &[HeadroomRow]) {
         "## The levers\n\nA lever has headroom for a learner on a plant when one of its \
          settings reads `fewer violations` or `more CPU` and the paired t-test on the metric it \
          improves has a Holm-adjusted p < {ALPHA_TEST} in its table (or, where that metric's \
-         differences have no variance, every one is on the better side). A plant and learner \
-         with runs missing is not read: a partial map is not a result.\n\n\
+         differences have no variance, every one is on the better side). A learner with runs \
+         missing on any plant is not read: a partial map is not a result.\n\n\
          | plant | learner | lever | headroom | its settings |\n|---|---|---|---|---|"
     );
     for x in lever_verdicts(h, rows) {
@@ -249,8 +260,17 @@ fn levers_section(s: &mut String, h: &HeadroomSpec, rows: &[HeadroomRow]) {
     let _ = writeln!(*s);
 }
 
+/// How many of the map's runs of `learner` on every plant are missing: the registration reads
+/// a learner's map when all of its runs are in.
+pub fn learner_missing(h: &HeadroomSpec, rows: &[HeadroomRow], learner: Learner) -> usize {
+    h.plants
+        .iter()
+        .map(|plant| missing(h, rows, plant, learner))
+        .sum()
+}
+
 /// How many of the map's runs for `plant` and `learner` (the default and each of the learner's
-/// settings on every registered seed) have not finished.
+/// settings on every registered seed) have not finished, or lack a metric of the analysis.
 pub fn missing(h: &HeadroomSpec, rows: &[HeadroomRow], plant: &str, learner: Learner) -> usize {
     let l = learner.to_string();
     let names =
@@ -261,7 +281,11 @@ pub fn missing(h: &HeadroomSpec, rows: &[HeadroomRow], plant: &str, learner: Lea
                 .iter()
                 .filter(|&&seed| {
                     !rows.iter().any(|r| {
-                        r.plant == plant && r.learner == l && r.setting == name && r.seed == seed
+                        r.plant == plant
+                            && r.learner == l
+                            && r.setting == name
+                            && r.seed == seed
+                            && METRICS.iter().all(|m| (m.1)(r).is_some())
                     })
                 })
                 .count()
@@ -285,19 +309,25 @@ pub struct LeverVerdict {
 }
 
 /// Whether a setting's reading is backed by the registered test: the paired t-test on the
-/// metric it improves has a Holm-adjusted p below 0.05 in its table or, where that metric's
-/// differences have no variance (no test), the reading itself (every difference the same, on
-/// the better side) stands.
-fn backed(reading: &str, violations: &PairedStat, cpu: &PairedStat) -> Option<Option<f64>> {
-    let st = match reading {
-        "fewer violations" => violations,
-        "more CPU" => cpu,
+/// metric it improves (either one, for a setting that improves both) has a Holm-adjusted p
+/// below 0.05 in its table or, where that metric's differences have no variance (no test), the
+/// reading itself (every difference the same, on the better side) stands. Returns the metric
+/// that backs it and its Holm p (`None`: no variance).
+fn backed(
+    reading: &str,
+    violations: &PairedStat,
+    cpu: &PairedStat,
+) -> Option<(&'static str, Option<f64>)> {
+    let improved: &[(&'static str, &PairedStat)] = match reading {
+        FEWER => &[(VIOLATIONS.0, violations)],
+        MORE => &[(CPU_RANGE.0, cpu)],
+        BOTH => &[(VIOLATIONS.0, violations), (CPU_RANGE.0, cpu)],
         _ => return None,
     };
-    match st.t_p_holm {
-        Some(p) => (p < ALPHA_TEST).then_some(Some(p)),
-        None => (st.pairs >= 2 && st.ci_lo.is_none()).then_some(None),
-    }
+    improved.iter().find_map(|&(metric, st)| match st.t_p_holm {
+        Some(p) => (p < ALPHA_TEST).then_some((metric, Some(p))),
+        None => (st.pairs >= 2 && st.ci_lo.is_none()).then_some((metric, None)),
+    })
 }
 
 /// The levers the map's settings move, in the spec's order.
@@ -311,9 +341,81 @@ fn levers_of(settings: &[&Setting]) -> Vec<Lever> {
     out
 }
 
+/// The same statistics with Holm's family counted whole: a setting without a t-test (no
+/// variance) counted as p = 1 (`docs/results/headroom-v1/DEVIATIONS.md`, 4). `None` when every
+/// setting with two pairs or more has a test, so the family is whole already.
+fn whole_family(stats: &[PairedStat]) -> Option<Vec<PairedStat>> {
+    if !stats
+        .iter()
+        .any(|st| st.t_p.is_none() && st.pairs >= 2 && st.ci_lo.is_none())
+    {
+        return None;
+    }
+    let ps: Vec<Option<f64>> = stats.iter().map(|st| st.t_p.or(Some(1.0))).collect();
+    let adjusted = crate::paired::holm(&ps);
+    Some(
+        stats
+            .iter()
+            .zip(adjusted)
+            .map(|(st, p)| PairedStat {
+                t_p_holm: st.t_p.and(p),
+                ..st.clone()
+            })
+            .collect(),
+    )
+}
+
+/// One table's statistics: violations and CPU (range), per setting.
+struct Table<'a> {
+    v: &'a [PairedStat],
+    c: &'a [PairedStat],
+}
+
+/// The verdict on `lever` and each of its settings' words, from a complete table; `whole`, the
+/// table with Holm's family counted whole, where it differs (see [`whole_family`]).
+fn lever_verdict(
+    settings: &[&Setting],
+    lever: Lever,
+    table: &Table<'_>,
+    whole: &Table<'_>,
+) -> (String, String) {
+    let (mut found, mut found_whole) = (false, false);
+    let mut words = Vec::new();
+    for (k, x) in settings.iter().enumerate() {
+        if !x.schedule.iter().any(|y| y.lever == lever) {
+            continue;
+        }
+        let (vs, cs) = (&table.v[k], &table.c[k]);
+        let reading = headroom_reading(vs, cs);
+        found_whole |= backed(reading, &whole.v[k], &whole.c[k]).is_some();
+        words.push(match backed(reading, vs, cs) {
+            Some((metric, p)) => {
+                found = true;
+                let p = p.map_or_else(
+                    || "no variance".to_owned(),
+                    |p| format!("Holm p {}", crate::paired_table::p_text(Some(p))),
+                );
+                let on = if reading == BOTH {
+                    format!(" on {metric}")
+                } else {
+                    String::new()
+                };
+                format!("{}: {reading} ({p}{on})", x.name)
+            }
+            None => format!("{}: {reading}", x.name),
+        });
+    }
+    let verdict = match (found, found_whole) {
+        (true, true) => "headroom",
+        (true, false) => "headroom, but not with Holm's family counted whole (DEVIATIONS.md, 4)",
+        _ => "no headroom detected",
+    };
+    (verdict.to_owned(), words.join("; "))
+}
+
 /// The pre-registered verdict per plant, learner and lever: the lever has headroom when one of
 /// its settings reads `fewer violations` or `more CPU` and is [`backed`] by its test; a setting
-/// that moves several levers counts for each. A plant and learner with runs missing is
+/// that moves several levers counts for each. A learner with runs missing on any plant is
 /// `incomplete`.
 pub fn lever_verdicts(h: &HeadroomSpec, rows: &[HeadroomRow]) -> Vec<LeverVerdict> {
     let mut out = Vec::new();
@@ -325,49 +427,36 @@ pub fn lever_verdicts(h: &HeadroomSpec, rows: &[HeadroomRow]) -> Vec<LeverVerdic
                 setting_stats(rows, plant, &l, &settings, VIOLATIONS),
                 setting_stats(rows, plant, &l, &settings, CPU_RANGE),
             );
-            let gap = missing(h, rows, plant, *learner);
+            let (v_whole, c_whole) = (whole_family(&v), whole_family(&c));
+            let table = Table { v: &v, c: &c };
+            let whole = Table {
+                v: v_whole.as_deref().unwrap_or(&v),
+                c: c_whole.as_deref().unwrap_or(&c),
+            };
+            let gap = learner_missing(h, rows, *learner);
             for lever in levers_of(&settings) {
-                let mut found = false;
-                let mut words = Vec::new();
-                for ((x, vs), cs) in settings.iter().zip(&v).zip(&c) {
-                    if !x.schedule.iter().any(|y| y.lever == lever) {
-                        continue;
-                    }
-                    if gap > 0 {
-                        words.push(format!(
-                            "{}: {} of {} pairs",
-                            x.name,
-                            vs.pairs,
-                            h.seeds.len()
-                        ));
-                        continue;
-                    }
-                    let reading = headroom_reading(vs, cs);
-                    words.push(match backed(reading, vs, cs) {
-                        Some(p) => {
-                            found = true;
-                            let p = p.map_or_else(
-                                || "no variance".to_owned(),
-                                |p| format!("Holm p {}", crate::paired_table::p_text(Some(p))),
-                            );
-                            format!("{}: {reading} ({p})", x.name)
-                        }
-                        None => format!("{}: {reading}", x.name),
-                    });
-                }
-                let verdict = if gap > 0 {
-                    format!("incomplete (runs missing: {gap})")
-                } else if found {
-                    "headroom".to_owned()
+                let (verdict, settings) = if gap > 0 {
+                    let words: Vec<String> = settings
+                        .iter()
+                        .zip(&v)
+                        .filter(|(x, _)| x.schedule.iter().any(|y| y.lever == lever))
+                        .map(|(x, vs)| {
+                            format!("{}: {} of {} pairs", x.name, vs.pairs, h.seeds.len())
+                        })
+                        .collect();
+                    (
+                        format!("incomplete (runs missing: {gap})"),
+                        words.join("; "),
+                    )
                 } else {
-                    "no headroom detected".to_owned()
+                    lever_verdict(&settings, lever, &table, &whole)
                 };
                 out.push(LeverVerdict {
                     plant: plant.clone(),
                     learner: l.clone(),
                     lever: lever.as_str().to_owned(),
                     verdict,
-                    settings: words.join("; "),
+                    settings,
                 });
             }
         }
@@ -426,6 +515,11 @@ mod tests {
     /// `sac_d`), `sac-lagrangian` with safety 0.6 and cost 0.05 (both `lag_d`); CPU the same
     /// everywhere.
     fn complete_rows(sac_d: [i64; 3], lag_d: [i64; 3]) -> Vec<HeadroomRow> {
+        complete_rows_cpu(sac_d, lag_d, [0.0; 3])
+    }
+
+    /// [`complete_rows`] with CPU differences `lag_cpu` in both of sac-lagrangian's settings.
+    fn complete_rows_cpu(sac_d: [i64; 3], lag_d: [i64; 3], lag_cpu: [f64; 3]) -> Vec<HeadroomRow> {
         let mut rows = Vec::new();
         for seed in 0..3u64 {
             let base = 100 + 10 * seed as i64;
@@ -434,14 +528,9 @@ mod tests {
             rows.push(row("sac", DEFAULT, seed, at(0), 50.0));
             rows.push(row("sac", "safety 0.6", seed, at(sac_d[k]), 50.0));
             rows.push(row("sac-lagrangian", DEFAULT, seed, at(0), 50.0));
-            rows.push(row(
-                "sac-lagrangian",
-                "safety 0.6",
-                seed,
-                at(lag_d[k]),
-                50.0,
-            ));
-            rows.push(row("sac-lagrangian", "cost 0.05", seed, at(lag_d[k]), 50.0));
+            let cpu = 50.0 + lag_cpu[k];
+            rows.push(row("sac-lagrangian", "safety 0.6", seed, at(lag_d[k]), cpu));
+            rows.push(row("sac-lagrangian", "cost 0.05", seed, at(lag_d[k]), cpu));
         }
         rows
     }
@@ -493,6 +582,62 @@ mod tests {
         );
     }
 
+    /// A setting better on both metrics is backed by either test: here violations do not
+    /// survive Holm (0.057, as above) but CPU does (+1.0, +1.1, +0.9: t ≈ 17, p ≈ 0.003 each).
+    #[test]
+    fn a_setting_better_on_both_metrics_is_backed_by_either_test() {
+        let h = load(SPEC).unwrap();
+        let rows = complete_rows_cpu([-20, -22, -24], [-10, -7, -13], [1.0, 1.1, 0.9]);
+        let v = lever_verdicts(&h, &rows);
+        for lever in ["safety-weight", "cost-target"] {
+            let x = verdict(&v, "sac-lagrangian", lever);
+            assert_eq!(x.verdict, "headroom", "{x:?}");
+            assert!(
+                x.settings
+                    .contains(": fewer violations, more CPU (Holm p 0.0")
+                    && x.settings.contains(" on CPU % (range))"),
+                "{x:?}"
+            );
+        }
+        // CPU better, violations' interval holding 0 (but below its MDE): only `more CPU`,
+        // backed by the CPU test alone.
+        let rows = complete_rows_cpu([-20, -22, -24], [-10, 7, -13], [1.0, 1.1, 0.9]);
+        let x = verdict(&lever_verdicts(&h, &rows), "sac-lagrangian", "cost-target").clone();
+        assert_eq!(x.settings, "cost 0.05: more CPU (Holm p 0.007)", "{x:?}");
+    }
+
+    /// The registration reads a learner's map when all of its runs are in, on every plant: a
+    /// plant complete for a learner still missing runs on the other is not read; a run without
+    /// CPU by range counts as missing.
+    #[test]
+    fn a_learner_is_read_only_when_complete_on_every_plant() {
+        let h =
+            load(&SPEC.replace(r#"plants = ["iss"]"#, r#"plants = ["iss", "ground"]"#)).unwrap();
+        let mut rows = complete_rows([-20, -22, -24], [-10, -7, -13]);
+        assert_eq!(learner_missing(&h, &rows, Learner::Sac), 6);
+        let v = lever_verdicts(&h, &rows);
+        let iss = v
+            .iter()
+            .find(|x| x.plant == "iss" && x.learner == "sac")
+            .unwrap();
+        assert_eq!(iss.verdict, "incomplete (runs missing: 6)", "{iss:?}");
+        let md = render(&h, &rows, "test", None);
+        assert!(
+            md.contains("**Incomplete**: 0 of 6 runs missing here, 6 of 12 for sac"),
+            "{md}"
+        );
+        for r in rows.clone() {
+            rows.push(HeadroomRow {
+                plant: "ground".into(),
+                ..r
+            });
+        }
+        assert_eq!(learner_missing(&h, &rows, Learner::Sac), 0);
+        rows[0].cpu_util_range_pct = None;
+        assert_eq!(missing(&h, &rows, "iss", Learner::Sac), 1);
+        assert_eq!(missing(&h, &rows, "ground", Learner::Sac), 0);
+    }
+
     #[test]
     fn a_learner_with_runs_missing_is_not_read() {
         let h = load(SPEC).unwrap();
@@ -506,7 +651,10 @@ mod tests {
         assert_eq!(sac.verdict, "incomplete (runs missing: 1)");
         assert_eq!(sac.settings, "safety 0.6: 2 of 3 pairs");
         let md = render(&h, &rows, "test", None);
-        assert!(md.contains("**Incomplete**: 1 of 6 runs missing"), "{md}");
+        assert!(
+            md.contains("**Incomplete**: 1 of 6 runs missing here"),
+            "{md}"
+        );
         assert!(
             md.contains("| safety 0.6 | safety-weight | incomplete |"),
             "{md}"
@@ -568,9 +716,9 @@ mod tests {
         );
     }
 
-    #[test]
-    fn the_reading_needs_the_whole_interval_on_the_better_side() {
-        let st = |lo: f64, hi: f64, mde: f64| PairedStat {
+    /// Ten pairs with this interval and MDE, no test.
+    fn stat(lo: f64, hi: f64, mde: f64) -> PairedStat {
+        PairedStat {
             metric: String::new(),
             duration: String::new(),
             pairs: 10,
@@ -590,7 +738,53 @@ mod tests {
             sign_flip_p: None,
             sign_flip_p_holm: None,
             reading: String::new(),
+        }
+    }
+
+    /// A setting without a t-test (no variance) leaves Holm's family smaller; the verdict says
+    /// when it rests on that (DEVIATIONS.md, 4).
+    #[test]
+    fn a_verdict_that_needs_the_smaller_family_says_so() {
+        let h = load(SPEC).unwrap();
+        let settings = h.settings_of(Learner::SacLagrangian);
+        let tested = |p: f64| PairedStat {
+            t_p: Some(p),
+            t_p_holm: Some(p),
+            ..stat(-30.0, -5.0, 10.0)
         };
+        // safety 0.6 tested (p 0.03, alone in its family); cost 0.05 every difference +3.
+        let untested = PairedStat {
+            mean: Some(3.0),
+            ci_lo: None,
+            ci_hi: None,
+            mde: None,
+            ..stat(0.0, 0.0, 0.0)
+        };
+        let v = vec![tested(0.03), untested.clone()];
+        let c = vec![stat(-1.0, 1.0, 2.0), stat(-1.0, 1.0, 2.0)];
+        let whole_v = whole_family(&v).unwrap();
+        assert_eq!(whole_v[0].t_p_holm, Some(0.06));
+        assert_eq!(whole_v[1].t_p_holm, None);
+        assert!(whole_family(&c).is_none());
+        let table = Table { v: &v, c: &c };
+        let whole = Table { v: &whole_v, c: &c };
+        let (verdict, words) = lever_verdict(&settings, Lever::SafetyWeight, &table, &whole);
+        assert_eq!(
+            verdict,
+            "headroom, but not with Holm's family counted whole (DEVIATIONS.md, 4)"
+        );
+        assert_eq!(words, "safety 0.6: fewer violations (Holm p 0.030)");
+        // With p 0.01 it survives either way.
+        let v = vec![tested(0.01), untested];
+        let whole_v = whole_family(&v).unwrap();
+        let (table, whole) = (Table { v: &v, c: &c }, Table { v: &whole_v, c: &c });
+        let (verdict, _) = lever_verdict(&settings, Lever::SafetyWeight, &table, &whole);
+        assert_eq!(verdict, "headroom");
+    }
+
+    #[test]
+    fn the_reading_needs_the_whole_interval_on_the_better_side() {
+        let st = stat;
         assert_eq!(
             headroom_reading(&st(-30.0, -5.0, 10.0), &st(-1.0, 1.0, 2.0)),
             "fewer violations"

@@ -229,12 +229,14 @@ pub const DEFAULT: &str = "default";
 /// One run of the map: plant, learner, setting (None: the default), and its spec.
 type MapRun<'a> = (String, String, Option<&'a Setting>, RunSpec);
 
-/// Every run of the map, in the order plant, learner, seed, then the default and the settings.
+/// Every run of the map, in the order learner, plant, seed, then the default and the settings:
+/// a learner's map is read when all of its runs are in, so each learner's are made together
+/// (`docs/results/headroom-v1/DEVIATIONS.md`, 6).
 fn expand<'a>(h: &'a HeadroomSpec, store: &Path) -> anyhow::Result<Vec<MapRun<'a>>> {
     let mut specs = Vec::new();
-    for plant in &h.plants {
-        let p = scenario(plant).usage()?;
-        for &learner in &h.learners {
+    for &learner in &h.learners {
+        for plant in &h.plants {
+            let p = scenario(plant).usage()?;
             for &seed in &h.seeds {
                 let settings = h
                     .setting

@@ -17,6 +17,7 @@ use std::path::Path;
 use std::sync::OnceLock;
 
 use ipc_types::{LeverDecision, LeverTool};
+use prop_inputs::Reached;
 use proptest::prelude::*;
 use rl_controller::checkpoint::{
     CheckpointError, CheckpointRef, FORMAT_VERSION, LearnerState, MAGIC, SEGMENT_MAGIC,
@@ -282,9 +283,27 @@ mod files {
         })
     }
 
-    /// A random payload behind a valid header.
+    /// A random payload behind a valid header: random bytes (which never decode), or in one
+    /// case of four the real payload with random bytes written over a stretch of it.
     pub fn random_payload() -> impl Strategy<Value = Vec<u8>> {
-        prop::collection::vec(any::<u8>(), 0..4096).prop_map(|p| framed(&p))
+        prop_oneof![
+            3 => prop::collection::vec(any::<u8>(), 0..4096),
+            1 => overwritten(&real_head()[HEADER_BYTES..]),
+        ]
+        .prop_map(|p| framed(&p))
+    }
+
+    /// `valid` with one to 64 of its bytes in a row overwritten by random ones, its length
+    /// kept: where they fall in numbers (weights, observations) the rest still decodes.
+    pub fn overwritten(valid: &'static [u8]) -> impl Strategy<Value = Vec<u8>> {
+        let stretch = prop::collection::vec(any::<u8>(), 1..=64);
+        (any::<prop::sample::Index>(), stretch).prop_map(move |(at, new)| {
+            let mut b = valid.to_vec();
+            let n = new.len().min(b.len());
+            let start = at.index(b.len() - n + 1);
+            b[start..start + n].copy_from_slice(&new[..n]);
+            b
+        })
     }
 
     /// Lengths in bincode's varint form (a byte < 251, or 251/252/253 then 2/4/8 bytes LE).
@@ -377,7 +396,8 @@ mod files {
     }
 
     /// The real segment cut short, or with one or two bits flipped, or edited behind a valid
-    /// header (CRC recomputed).
+    /// header (CRC recomputed; half of these [`overwritten`], the others' edits mostly
+    /// change its length and are refused).
     pub fn damaged_segment() -> impl Strategy<Value = (Vec<u8>, bool)> {
         let seg = real_segment();
         let cut = any::<prop::sample::Index>()
@@ -389,8 +409,12 @@ mod files {
             }
             (b, true)
         });
-        let edited = prop_inputs::mutated_bytes(Just(seg[HEADER_BYTES..].to_vec()), TOKENS)
-            .prop_map(|p| (framed_as(SEGMENT_MAGIC, SEGMENT_VERSION, &p), false));
+        let body = &seg[HEADER_BYTES..];
+        let edited = prop_oneof![
+            prop_inputs::mutated_bytes(Just(body.to_vec()), TOKENS),
+            overwritten(body),
+        ]
+        .prop_map(|p| (framed_as(SEGMENT_MAGIC, SEGMENT_VERSION, &p), false));
         prop_oneof![cut, flip, edited]
     }
 
@@ -426,36 +450,56 @@ fn allowed(bytes: &[u8]) -> usize {
     (2 << 20) + 16 * bytes.len()
 }
 
-/// Decoding `bytes` gives a checkpoint or a typed refusal, within [`allowed`] memory; a
-/// checkpoint is resumed from, or refused with a reason.
-fn assert_typed(bytes: &[u8], must_refuse: bool) -> Result<(), TestCaseError> {
-    let (r, largest) = decode_recorded(bytes);
+/// What a decoder (`what`) answered for `bytes`, with the largest allocation it made: what
+/// it decoded (unless the input is damaged, `must_refuse`), or `None` for a refusal as corrupt
+/// that gives its reason; any other error, or more memory than [`allowed`], fails the case.
+fn decoded<T>(
+    (r, largest): (Result<T, CheckpointError>, usize),
+    bytes: &[u8],
+    what: &str,
+    must_refuse: bool,
+) -> Result<Option<T>, TestCaseError> {
     prop_assert!(
         largest <= allowed(bytes),
-        "decoding {} bytes allocated {largest} bytes at once",
+        "{what} of {} bytes allocated {largest} bytes at once",
         bytes.len()
     );
     match r {
-        Err(CheckpointError::Corrupt { reason, .. }) => prop_assert!(!reason.is_empty()),
-        Err(other) => prop_assert!(false, "decode gave {other:?}"),
-        Ok(ckpt) => {
-            prop_assert!(!must_refuse, "decoded a damaged file");
-            if let Some(json) = &ckpt.plant_json {
-                match plant_from_json(json, Path::new("fuzz.ckpt")) {
-                    Ok(_) | Err(CheckpointError::Mismatch { .. }) => {}
-                    Err(other) => prop_assert!(false, "plant_from_json gave {other:?}"),
-                }
-            }
-            let (cfg, shape) = core_config();
-            let _: Result<ControllerCore, ResumeError> =
-                ControllerCore::resume(cfg, shape, &ckpt.learner, ckpt.core);
+        Ok(v) => {
+            prop_assert!(!must_refuse, "{what} accepted a damaged input");
+            Ok(Some(v))
         }
+        Err(CheckpointError::Corrupt { reason, .. }) => {
+            prop_assert!(!reason.is_empty());
+            Ok(None)
+        }
+        Err(other) => Err(TestCaseError::fail(format!("{what} gave {other:?}"))),
     }
-    Ok(())
 }
 
+/// Decoding `bytes` gives a checkpoint or a typed refusal, within [`allowed`] memory; a
+/// checkpoint is resumed from, or refused with a reason. Returns the branch checked.
+fn assert_typed(bytes: &[u8], must_refuse: bool) -> Result<Reached, TestCaseError> {
+    let Some(ckpt) = decoded(decode_recorded(bytes), bytes, "decode", must_refuse)? else {
+        return Ok(Reached::Refused);
+    };
+    if let Some(json) = &ckpt.plant_json {
+        match plant_from_json(json, Path::new("fuzz.ckpt")) {
+            Ok(_) | Err(CheckpointError::Mismatch { .. }) => {}
+            Err(other) => prop_assert!(false, "plant_from_json gave {other:?}"),
+        }
+    }
+    let (cfg, shape) = core_config();
+    let _: Result<ControllerCore, ResumeError> =
+        ControllerCore::resume(cfg, shape, &ckpt.learner, ckpt.core);
+    Ok(Reached::Accepted)
+}
+
+/// The seed of this file's properties (unless `PROPTEST_RNG_SEED` is set).
+const SEED: u64 = 0xA57_0006;
+
 proptest! {
-    #![proptest_config(prop_inputs::config(0xA57_0006))]
+    #![proptest_config(prop_inputs::config(SEED))]
 
     #[test]
     fn a_truncated_checkpoint_is_corrupt(bytes in files::truncated()) {
@@ -484,40 +528,54 @@ proptest! {
         assert_typed(&bytes, true)?;
     }
 
-    #[test]
-    fn a_random_payload_behind_a_valid_header_is_typed(bytes in files::random_payload()) {
-        assert_typed(&bytes, false)?;
-    }
-
-    #[test]
-    fn an_edited_payload_behind_a_valid_header_is_typed(bytes in files::edited_payload()) {
-        assert_typed(&bytes, false)?;
-    }
-
-    /// A damaged segment is refused (what the CRC protects) or decodes to transitions whose
-    /// arrays fit their count, within the memory the input justifies; a ring is rebuilt from
-    /// it or refused, without a panic.
-    #[test]
-    fn a_damaged_segment_is_typed((bytes, must_refuse) in files::damaged_segment()) {
-        let (r, largest) = decode_segment_recorded(&bytes);
-        prop_assert!(largest <= allowed(&bytes), "{largest} bytes allocated for {} bytes", bytes.len());
-        match r {
-            Err(CheckpointError::Corrupt { reason, .. }) => prop_assert!(!reason.is_empty()),
-            Err(other) => prop_assert!(false, "decode_segment gave {other:?}"),
-            Ok(run) => {
-                prop_assert!(!must_refuse, "decoded a damaged segment");
-                prop_assert!(run.check(run.obs_dim as usize, run.act_dim as usize).is_ok());
-                let head = decode(real_head(), Path::new("real")).unwrap();
-                let _ = ReplayBuffer::rebuild(&head.replay, &[run]);
-            }
-        }
-    }
-
     /// A string claiming a length far above the payload is refused before it is allocated.
     #[test]
     fn a_string_claiming_another_length_is_typed(bytes in files::inner_length_claims()) {
         assert_typed(&bytes, false)?;
     }
+}
+
+/// A random payload behind a valid header decodes or is refused; each branch reached by 6%
+/// of the cases at least (12% to 16% decode, all of them from [`files::overwritten`]: of
+/// random bytes alone none did, in 2000 cases at each of three seeds).
+#[test]
+fn a_random_payload_behind_a_valid_header_is_typed() {
+    let cases = files::random_payload();
+    prop_inputs::run_reaching(SEED, &cases, 0.06, |bytes| assert_typed(&bytes, false));
+}
+
+/// The real payload after edits decodes or is refused; each branch reached by 2.5% of the
+/// cases at least (5% to 6% decode).
+#[test]
+fn an_edited_payload_behind_a_valid_header_is_typed() {
+    let cases = files::edited_payload();
+    prop_inputs::run_reaching(SEED, &cases, 0.025, |bytes| assert_typed(&bytes, false));
+}
+
+/// A damaged segment is refused (what the CRC protects) or decodes to transitions whose
+/// arrays fit their count, within the memory the input justifies; a ring is rebuilt from it
+/// or refused, without a panic. Each branch reached by 6% of the cases at least (13% to 16%
+/// decode; 2% before [`files::overwritten`] was mixed in).
+#[test]
+fn a_damaged_segment_is_typed() {
+    let cases = files::damaged_segment();
+    prop_inputs::run_reaching(SEED, &cases, 0.06, |(bytes, must_refuse)| {
+        assert_segment_typed(&bytes, must_refuse)
+    });
+}
+
+/// Decoding segment `bytes` gives transitions that fit their count or a typed refusal, within
+/// [`allowed`] memory; a ring is rebuilt from the transitions or refused.
+fn assert_segment_typed(bytes: &[u8], must_refuse: bool) -> Result<Reached, TestCaseError> {
+    let recorded = decode_segment_recorded(bytes);
+    let Some(run) = decoded(recorded, bytes, "decode_segment", must_refuse)? else {
+        return Ok(Reached::Refused);
+    };
+    let (obs_dim, act_dim) = (run.obs_dim as usize, run.act_dim as usize);
+    prop_assert!(run.check(obs_dim, act_dim).is_ok());
+    let head = decode(real_head(), Path::new("real")).unwrap();
+    let _ = ReplayBuffer::rebuild(&head.replay, &[run]);
+    Ok(Reached::Accepted)
 }
 
 /// A regression found by `a_string_claiming_another_length_is_typed`: a checkpoint with a valid

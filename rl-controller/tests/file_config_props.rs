@@ -1,14 +1,15 @@
 //! Property tests of the controller's config file ([`FileConfig`] through `toml::from_str`,
 //! then [`SacConfig::validate`], as `FileConfig::load` does): arbitrary text, the shipped
 //! `config/controller.toml` after random edits, and documents of the file's own tables and keys
-//! with values of every TOML type. Parsing never panics and refuses with toml's error; what
-//! parses validates to `Ok` or a [`SacConfigError`] naming a field, and what validates holds
-//! every range the check promises. `make test` runs 256 cases per property with a fixed seed,
+//! with values of every TOML type or near the shipped ones. Parsing never panics and refuses
+//! with toml's error; what parses validates to `Ok` or a [`SacConfigError`] naming a field, and
+//! what validates holds every range the check promises. `make test` runs 256 cases per property with a fixed seed,
 //! `make fuzz` the same properties with `PROPTEST_CASES` raised.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::sync::OnceLock;
 
+use prop_inputs::Reached;
 use proptest::prelude::*;
 use rl_controller::control::FileConfig;
 use rl_controller::sac::SacConfig;
@@ -107,6 +108,72 @@ mod texts {
         prop_inputs::toml::document(TABLES, WORDS)
     }
 
+    /// A [`document`], and one case in three a document of the keys the shipped file sets
+    /// ([`shipped_keys_near`]).
+    pub fn document_or_near() -> impl Strategy<Value = String> {
+        prop_oneof![2 => document(), 1 => shipped_keys_near()]
+    }
+
+    /// The keys the shipped file sets (its tables' keys, in order) and their values.
+    fn shipped_keys() -> &'static [(String, String, toml::Value)] {
+        static KEYS: OnceLock<Vec<(String, String, toml::Value)>> = OnceLock::new();
+        KEYS.get_or_init(|| {
+            let file: toml::Table = SHIPPED.parse().unwrap();
+            let tables = file.into_iter().filter_map(|(name, t)| match t {
+                toml::Value::Table(t) => Some((name, t)),
+                _ => None,
+            });
+            tables
+                .flat_map(|(name, t)| t.into_iter().map(move |(k, v)| (name.clone(), k, v)))
+                .collect()
+        })
+    }
+
+    /// `v`, or a number of its type between 0 and twice it (inside its range or past it).
+    fn near(v: &toml::Value) -> BoxedStrategy<String> {
+        let other = match *v {
+            toml::Value::Integer(i) => (0..=2 * i.max(1)).prop_map(|i| i.to_string()).boxed(),
+            toml::Value::Float(x) => (0.0..=2.0f64)
+                .prop_map(move |k| format!("{:?}", x * k))
+                .boxed(),
+            _ => Just(v.to_string()).boxed(),
+        };
+        prop_oneof![2 => Just(v.to_string()), 1 => other].boxed()
+    }
+
+    /// A document of the keys the shipped file sets, each kept in nine cases of ten (the
+    /// reward and action tables refuse a key left out) with its value or one [`near`] it, and
+    /// in three documents of ten one key with a value of any type: a quarter validate (of
+    /// [`document`]'s, 1% to 3%).
+    pub fn shipped_keys_near() -> impl Strategy<Value = String> {
+        let keys = shipped_keys();
+        let values: Vec<_> = keys
+            .iter()
+            .map(|(_, _, v)| prop::option::weighted(0.9, near(v)))
+            .collect();
+        let odd = (
+            any::<prop::sample::Index>(),
+            prop_inputs::toml::value(WORDS),
+        );
+        let odd = prop::option::weighted(0.3, odd);
+        (values, odd).prop_map(move |(mut values, odd)| {
+            if let Some((at, v)) = odd {
+                values[at.index(keys.len())] = Some(v);
+            }
+            let mut out = String::new();
+            let mut table = "";
+            for ((name, key, _), v) in keys.iter().zip(values) {
+                let Some(v) = v else { continue };
+                if name != table {
+                    table = name;
+                    out.push_str(&format!("[{name}]\n"));
+                }
+                out.push_str(&format!("{key} = {v}\n"));
+            }
+            out
+        })
+    }
+
     /// The shipped file with some of its values (commented out or not) replaced.
     pub fn shipped_with_other_values() -> impl Strategy<Value = String> {
         prop_inputs::toml::with_values_replaced(SHIPPED, WORDS)
@@ -122,7 +189,7 @@ mod texts {
         prop_oneof![
             2 => prop_inputs::any_text(tokens()),
             3 => mutated_shipped(),
-            3 => document(),
+            3 => document_or_near(),
             3 => shipped_with_other_values(),
             1 => (1usize..3000, prop::sample::select(vec![("[", "]"), ("{a=", "}")]))
                 .prop_map(|(n, (open, close))| {
@@ -174,70 +241,72 @@ fn assert_valid_is_in_range(c: &SacConfig) -> Result<(), TestCaseError> {
 }
 
 /// Parsing `text` gives a config or toml's error; a config validates to `Ok` (and then holds
-/// its ranges) or an error naming a field.
-fn assert_typed(text: &str) -> Result<(), TestCaseError> {
+/// its ranges) or an error naming a field. Accepted is a config that validates.
+fn assert_typed(text: &str) -> Result<Reached, TestCaseError> {
     let parsed = toml::from_str::<FileConfig>(text);
     let again = toml::from_str::<FileConfig>(text);
     prop_assert_eq!(format!("{parsed:?}"), format!("{again:?}"));
-    match parsed {
-        Err(e) => prop_assert!(!e.to_string().is_empty()),
-        Ok(cfg) => {
-            // Every reward weight that parsed is finite (checked where it is deserialised).
-            let r = &cfg.reward;
-            let weights = [
-                r.survival,
-                r.utilisation_weight,
-                r.safety_weight,
-                r.safety_band_c,
-                r.violation_penalty,
-            ];
-            prop_assert!(
-                weights.iter().all(|x| x.is_finite()) && r.safety_band_c >= 0.0,
-                "{r:?}"
-            );
-            match cfg.sac.validate() {
-                Ok(()) => assert_valid_is_in_range(&cfg.sac)?,
-                Err(SacConfigError { field, reason }) => {
-                    prop_assert!(!field.is_empty() && !reason.is_empty());
-                }
-            }
+    let cfg = match parsed {
+        Err(e) => {
+            prop_assert!(!e.to_string().is_empty());
+            return Ok(Reached::Refused);
+        }
+        Ok(cfg) => cfg,
+    };
+    // Every reward weight that parsed is finite (checked where it is deserialised).
+    let r = &cfg.reward;
+    let weights = [
+        r.survival,
+        r.utilisation_weight,
+        r.safety_weight,
+        r.safety_band_c,
+        r.violation_penalty,
+    ];
+    prop_assert!(
+        weights.iter().all(|x| x.is_finite()) && r.safety_band_c >= 0.0,
+        "{r:?}"
+    );
+    match cfg.sac.validate() {
+        Ok(()) => {
+            assert_valid_is_in_range(&cfg.sac)?;
+            Ok(Reached::Accepted)
+        }
+        Err(SacConfigError { field, reason }) => {
+            prop_assert!(!field.is_empty() && !reason.is_empty());
+            Ok(Reached::Refused)
         }
     }
-    Ok(())
 }
 
-proptest! {
-    #![proptest_config(prop_inputs::config(0xA57_0005))]
+/// Runs [`assert_typed`] over `texts`, each branch (validates; is refused) reached by
+/// `min_share` of the cases at least: about half of the share validating at the seeds tried.
+fn validates_or_is_a_typed_error(texts: impl Strategy<Value = String>, min_share: f64) {
+    prop_inputs::run_reaching(0xA57_0005, &texts, min_share, |text| assert_typed(&text));
+}
 
-    /// Any text at all.
-    #[test]
-    fn any_text_parses_and_validates_or_is_a_typed_error(text in texts::any_config()) {
-        assert_typed(&text)?;
-    }
+/// Any text at all (14% to 16% validate).
+#[test]
+fn any_text_parses_and_validates_or_is_a_typed_error() {
+    validates_or_is_a_typed_error(texts::any_config(), 0.07);
+}
 
-    /// The shipped file after random edits.
-    #[test]
-    fn an_edited_shipped_file_parses_and_validates_or_is_a_typed_error(
-        text in texts::mutated_shipped(),
-    ) {
-        assert_typed(&text)?;
-    }
+/// The shipped file after random edits (34% to 39% validate).
+#[test]
+fn an_edited_shipped_file_parses_and_validates_or_is_a_typed_error() {
+    validates_or_is_a_typed_error(texts::mutated_shipped(), 0.15);
+}
 
-    /// The shipped file with other values in its keys.
-    #[test]
-    fn the_shipped_file_with_other_values_parses_and_validates_or_is_a_typed_error(
-        text in texts::shipped_with_other_values(),
-    ) {
-        assert_typed(&text)?;
-    }
+/// The shipped file with other values in its keys (12% to 13% validate).
+#[test]
+fn the_shipped_file_with_other_values_parses_and_validates_or_is_a_typed_error() {
+    validates_or_is_a_typed_error(texts::shipped_with_other_values(), 0.06);
+}
 
-    /// The file's own tables and keys with values of any type.
-    #[test]
-    fn any_document_of_the_schema_parses_and_validates_or_is_a_typed_error(
-        text in texts::document(),
-    ) {
-        assert_typed(&text)?;
-    }
+/// The file's own tables and keys with values of any type, or near the shipped ones (9% to
+/// 11% validate; of [`texts::document`] alone, 1% to 3%).
+#[test]
+fn any_document_of_the_schema_parses_and_validates_or_is_a_typed_error() {
+    validates_or_is_a_typed_error(texts::document_or_near(), 0.045);
 }
 
 fn sac_error(text: &str) -> Option<&'static str> {

@@ -9,8 +9,8 @@
 use std::fmt::Debug;
 use std::path::{Path, PathBuf};
 
+use prop_inputs::Reached;
 use proptest::prelude::*;
-use proptest::test_runner::TestCaseResult;
 use run_record::{
     ALPHA_CSV, AlphaRow, EPISODES_CSV, EpisodeEnd, EpisodeRow, FirstHours, RUN_JSON, RecordError,
     RunReport, TELEMETRY_CSV, TelemetryRow, is_completed, read_alpha, read_episodes,
@@ -172,6 +172,21 @@ mod files {
     }
 
     pub fn report() -> impl Strategy<Value = RunReport> {
+        report_of(number)
+    }
+
+    /// A report as the loop writes it: every number finite (`serde_json` writes NaN and the
+    /// infinities as `null`, which reads back as no number).
+    pub fn written_report() -> impl Strategy<Value = Vec<u8>> {
+        use prop::num::f64::{NEGATIVE, NORMAL, POSITIVE, SUBNORMAL, ZERO};
+        report_of(|| POSITIVE | NEGATIVE | NORMAL | SUBNORMAL | ZERO)
+            .prop_map(|r| serde_json::to_vec_pretty(&r).unwrap())
+    }
+
+    /// A report whose numbers come from `number`.
+    fn report_of<S: Strategy<Value = f64>>(
+        number: impl Fn() -> S,
+    ) -> impl Strategy<Value = RunReport> {
         (
             (any::<u64>(), number(), any::<u64>(), any::<u64>()),
             (number(), number()),
@@ -240,6 +255,18 @@ mod files {
         })
     }
 
+    /// A file of one to five `row`s, as the controller writes it.
+    pub fn rows<T: Serialize>(row: impl Strategy<Value = T>) -> impl Strategy<Value = Vec<u8>> {
+        prop::collection::vec(row, 1..6).prop_map(|r| csv(&r))
+    }
+
+    /// A merged CSV of one to five `row`s, as the lab writes it.
+    pub fn keyed_rows<T: Serialize>(
+        row: impl Strategy<Value = T>,
+    ) -> impl Strategy<Value = Vec<u8>> {
+        prop::collection::vec((key(), row), 1..6).prop_map(|r| keyed_csv(&r))
+    }
+
     /// Valid contents of the four files, and of a merged CSV of each row type.
     pub fn valid() -> impl Strategy<Value = Vec<u8>> {
         let n = 0..6;
@@ -265,6 +292,20 @@ mod files {
                 .prop_map(|(n, (open, close))| prop_inputs::deep(open, close, n).into_bytes()),
         ]
     }
+
+    /// [`contents`], and in one case of four a file of the reader's own kind (`own`, with
+    /// something to read), as written or after edits: of [`contents`] alone a reader reads
+    /// rows from 3% of the cases at most (it refuses the rest or reads no rows from them).
+    pub fn contents_for(
+        own: impl Strategy<Value = Vec<u8>> + 'static,
+    ) -> impl Strategy<Value = Vec<u8>> {
+        let own = own.boxed();
+        prop_oneof![
+            6 => contents(),
+            1 => own.clone(),
+            1 => prop_inputs::mutated_bytes(own, TOKENS),
+        ]
+    }
 }
 
 /// A directory of this thread's, where each case writes its files: in memory where there is
@@ -282,7 +323,9 @@ fn dir() -> PathBuf {
 }
 
 /// The reader's answer is rows or an error naming `path`; rows write back and read the same.
-fn assert_typed<T>(read: std::result::Result<Vec<T>, RecordError>, path: &Path) -> TestCaseResult
+/// Accepted is at least one row read: no rows (an empty file, a header alone) leave the round
+/// trip nothing to check, and count with the refusals.
+fn assert_typed<T>(read: Result<Vec<T>, RecordError>, path: &Path) -> Result<Reached, TestCaseError>
 where
     T: Debug + Serialize + DeserializeOwned,
 {
@@ -290,67 +333,126 @@ where
         Err(e) => {
             prop_assert_eq!(e.path.as_path(), path);
             prop_assert!(!e.to_string().is_empty());
+            Ok(Reached::Refused)
         }
         Ok(rows) => {
             let again = dir().join("again.csv");
             std::fs::write(&again, files::csv(&rows)).unwrap();
             let back: Vec<T> = run_record::read_csv(&again).unwrap();
             prop_assert_eq!(format!("{rows:?}"), format!("{back:?}"));
+            Ok(read_any(&rows))
         }
     }
-    Ok(())
+}
+
+/// Accepted where `rows` holds a row, else (nothing read) with the refusals.
+fn read_any<T>(rows: &[T]) -> Reached {
+    if rows.is_empty() {
+        Reached::Refused
+    } else {
+        Reached::Accepted
+    }
 }
 
 /// The same for a merged CSV.
-fn assert_keyed_typed<T>(path: &Path) -> TestCaseResult
+fn assert_keyed_typed<T>(path: &Path) -> Result<Reached, TestCaseError>
 where
     T: Debug + Serialize + DeserializeOwned,
 {
     match read_keyed_csv::<Key, T>(path) {
-        Err(e) => prop_assert_eq!(e.path.as_path(), path),
+        Err(e) => {
+            prop_assert_eq!(e.path.as_path(), path);
+            Ok(Reached::Refused)
+        }
         Ok(rows) => {
             let again = dir().join("again.csv");
             std::fs::write(&again, files::keyed_csv(&rows)).unwrap();
             let back = read_keyed_csv::<Key, T>(&again).unwrap();
             prop_assert_eq!(format!("{rows:?}"), format!("{back:?}"));
+            Ok(read_any(&rows))
         }
     }
-    Ok(())
+}
+
+/// What `read_report` gives for the run directory `d`: a report that writes back and reads
+/// the same, and agrees with `is_completed`, or an error naming the file.
+fn assert_report_typed(d: &Path) -> Result<Reached, TestCaseError> {
+    match read_report(d) {
+        Err(e) => {
+            prop_assert_eq!(e.path, d.join(RUN_JSON));
+            Ok(Reached::Refused)
+        }
+        Ok(r) => {
+            let text = serde_json::to_string(&r).unwrap();
+            let back: RunReport = serde_json::from_str(&text).unwrap();
+            prop_assert_eq!(format!("{r:?}"), format!("{back:?}"));
+            prop_assert_eq!(is_completed(d), r.completed);
+            Ok(Reached::Accepted)
+        }
+    }
+}
+
+/// The seed of this file's properties (unless `PROPTEST_RNG_SEED` is set).
+const SEED: u64 = 0xA57_0007;
+
+/// The share of cases that must reach each branch of each reader: about half of what
+/// [`files::contents_for`] gives (12% to 16% of the cases read rows; of [`files::contents`]
+/// alone, 0 to 3%).
+const MIN_SHARE: f64 = 0.06;
+
+/// Runs `check` on each of `contents` written to the file `name` of this thread's directory,
+/// each branch reached by `min_share` of the cases at least.
+fn reads_or_names(
+    name: &str,
+    contents: impl Strategy<Value = Vec<u8>>,
+    min_share: f64,
+    check: impl Fn(&Path) -> Result<Reached, TestCaseError>,
+) {
+    prop_inputs::run_reaching(SEED, &contents, min_share, |contents| {
+        let path = dir().join(name);
+        std::fs::write(&path, &contents).unwrap();
+        check(&path)
+    });
+}
+
+/// Whatever the run directory's files hold, each reader gives rows or a typed error; each
+/// reader sees [`files::contents_for`] its own kind of file, and reads rows from
+/// [`MIN_SHARE`] of the cases at least.
+#[test]
+fn every_reader_reads_any_file_or_names_it() {
+    use files::{contents_for, rows};
+    let d = dir();
+    let episodes = contents_for(rows(files::episode()));
+    reads_or_names(EPISODES_CSV, episodes, MIN_SHARE, |p| {
+        assert_typed(read_episodes(&d), p)
+    });
+    let alpha = contents_for(rows(files::alpha()));
+    reads_or_names(ALPHA_CSV, alpha, MIN_SHARE, |p| {
+        assert_typed(read_alpha(&d), p)
+    });
+    let telemetry = contents_for(rows(files::telemetry()));
+    reads_or_names(TELEMETRY_CSV, telemetry, MIN_SHARE, |p| {
+        assert_typed(read_telemetry(&d), p)
+    });
+    let report = contents_for(files::written_report());
+    reads_or_names(RUN_JSON, report, MIN_SHARE, |_| assert_report_typed(&d));
+}
+
+/// The same for a merged CSV, keyed by the lab's columns, of each row type.
+#[test]
+fn the_keyed_reader_reads_any_file_or_names_it() {
+    use files::{contents_for, keyed_rows};
+    let (merged, min) = ("merged.csv", MIN_SHARE);
+    let episodes = contents_for(keyed_rows(files::episode()));
+    reads_or_names(merged, episodes, min, assert_keyed_typed::<EpisodeRow>);
+    let alpha = contents_for(keyed_rows(files::alpha()));
+    reads_or_names(merged, alpha, min, assert_keyed_typed::<AlphaRow>);
+    let telemetry = contents_for(keyed_rows(files::telemetry()));
+    reads_or_names(merged, telemetry, min, assert_keyed_typed::<TelemetryRow>);
 }
 
 proptest! {
-    #![proptest_config(prop_inputs::config(0xA57_0007))]
-
-    /// Whatever the run directory's files hold, each reader gives rows or a typed error.
-    #[test]
-    fn every_reader_reads_any_file_or_names_it(contents in files::contents()) {
-        let d = dir();
-        for name in [EPISODES_CSV, ALPHA_CSV, TELEMETRY_CSV, RUN_JSON] {
-            std::fs::write(d.join(name), &contents).unwrap();
-        }
-        assert_typed(read_episodes(&d), &d.join(EPISODES_CSV))?;
-        assert_typed(read_alpha(&d), &d.join(ALPHA_CSV))?;
-        assert_typed(read_telemetry(&d), &d.join(TELEMETRY_CSV))?;
-        match read_report(&d) {
-            Err(e) => prop_assert_eq!(e.path, d.join(RUN_JSON)),
-            Ok(r) => {
-                let text = serde_json::to_string(&r).unwrap();
-                let back: RunReport = serde_json::from_str(&text).unwrap();
-                prop_assert_eq!(format!("{r:?}"), format!("{back:?}"));
-                prop_assert_eq!(is_completed(&d), r.completed);
-            }
-        }
-    }
-
-    /// The same for a merged CSV, keyed by the lab's columns, of each row type.
-    #[test]
-    fn the_keyed_reader_reads_any_file_or_names_it(contents in files::contents()) {
-        let path = dir().join("merged.csv");
-        std::fs::write(&path, &contents).unwrap();
-        assert_keyed_typed::<EpisodeRow>(&path)?;
-        assert_keyed_typed::<AlphaRow>(&path)?;
-        assert_keyed_typed::<TelemetryRow>(&path)?;
-    }
+    #![proptest_config(prop_inputs::config(SEED))]
 
     /// What the controller writes reads back as written.
     #[test]

@@ -141,10 +141,9 @@ mod texts {
         prop_oneof![2 => Just(v.to_string()), 1 => other].boxed()
     }
 
-    /// A document of the keys the shipped file sets, each kept in nine cases of ten (the
-    /// reward and action tables refuse a key left out) with its value or one [`near`] it, and
-    /// in three documents of ten one key with a value of any type: a quarter validate (of
-    /// [`document`]'s, 1% to 3%).
+    /// A document of the keys the shipped file sets, each kept in nine cases of ten with its
+    /// value or one [`near`] it, and in three documents of ten one key with a value of any
+    /// type.
     pub fn shipped_keys_near() -> impl Strategy<Value = String> {
         let keys = shipped_keys();
         let values: Vec<_> = keys
@@ -284,26 +283,26 @@ fn validates_or_is_a_typed_error(texts: impl Strategy<Value = String>, min_share
     prop_inputs::run_reaching(0xA57_0005, &texts, min_share, |text| assert_typed(&text));
 }
 
-/// Any text at all (14% to 16% validate).
+/// Any text at all (about 16% validate).
 #[test]
 fn any_text_parses_and_validates_or_is_a_typed_error() {
     validates_or_is_a_typed_error(texts::any_config(), 0.07);
 }
 
-/// The shipped file after random edits (34% to 39% validate).
+/// The shipped file after random edits (about 38% validate).
 #[test]
 fn an_edited_shipped_file_parses_and_validates_or_is_a_typed_error() {
     validates_or_is_a_typed_error(texts::mutated_shipped(), 0.15);
 }
 
-/// The shipped file with other values in its keys (12% to 13% validate).
+/// The shipped file with other values in its keys (about 12% validate).
 #[test]
 fn the_shipped_file_with_other_values_parses_and_validates_or_is_a_typed_error() {
     validates_or_is_a_typed_error(texts::shipped_with_other_values(), 0.06);
 }
 
-/// The file's own tables and keys with values of any type, or near the shipped ones (9% to
-/// 11% validate; of [`texts::document`] alone, 1% to 3%).
+/// The file's own tables and keys with values of any type, or near the shipped ones (about 18%
+/// validate; of [`texts::document`] alone, a few percent).
 #[test]
 fn any_document_of_the_schema_parses_and_validates_or_is_a_typed_error() {
     validates_or_is_a_typed_error(texts::document_or_near(), 0.045);

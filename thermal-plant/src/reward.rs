@@ -17,7 +17,7 @@ use crate::episode::ViolationTest;
 
 /// Reward weights.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct RewardConfig {
     /// Reward for every step survived without violation. Default 0.1.
     #[serde(deserialize_with = "crate::checked::finite")]

@@ -419,6 +419,26 @@ mod tests {
         assert_eq!(ok.control.checkpoint_every_steps, 3600);
     }
 
+    /// Every key is optional, as the shipped file says: a table with one key takes the
+    /// defaults for the others. Regression: `[reward]` or `[action]` with a key left out was
+    /// refused ("missing field `survival`").
+    #[test]
+    fn a_table_with_some_keys_takes_the_defaults_for_the_others() {
+        let c: FileConfig = toml::from_str("[reward]\nsafety_weight = 0.3\n").unwrap();
+        let want = RewardConfig {
+            safety_weight: 0.3,
+            ..RewardConfig::default()
+        };
+        assert_eq!(c.reward, want);
+        let c: FileConfig = toml::from_str("[action]\n[reward]\n").unwrap();
+        assert_eq!(
+            (c.action, c.reward),
+            (ActionMap::default(), RewardConfig::default())
+        );
+        let e = toml::from_str::<FileConfig>("[reward]\nsafety = 0.3\n").unwrap_err();
+        assert!(e.to_string().contains("unknown field `safety`"), "{e}");
+    }
+
     #[test]
     fn a_non_finite_reward_or_an_impossible_width_is_refused_with_its_key() {
         let dir = tempfile::tempdir().unwrap();

@@ -75,10 +75,12 @@ emulated-build: bootstrap-aarch64
 #   launcher-config    launcher / config_props                4      8 800       19 min
 #   controller-config  rl-controller / file_config_props      4     12 800       13 min
 #   checkpoint         rl-controller / checkpoint_props       8    286 000         35 s
-#   records            run-record / readers_props             3      8 400       20 min
+#   records            run-record / readers_props             8      8 400       20 min
 #   All seven: about 2 h 15 min, plus the build; grammar (llama.cpp's sampler on every token)
 #   dominates. An earlier run under a lighter load was up to twice as fast for the CPU-bound
-#   targets (validate 111 000/s, grammar 3 000/s, launcher-config 16 000/s).
+#   targets (validate 111 000/s, grammar 3 000/s, launcher-config 16 000/s). The rates predate
+#   the generators that reach each property's accepted branch (run_reaching); `records` counts
+#   each reader's run as a property (4 + 3, and the written rows).
 FUZZ_INPUTS ?= 10000000
 FUZZ_SEED ?= $(shell date +%s)
 FUZZ_TARGETS ?= validate tool-call grammar launcher-config controller-config checkpoint records
@@ -91,7 +93,7 @@ fuzz: bootstrap
 	    launcher-config)   pkg=launcher;       test=config_props;      n=4;; \
 	    controller-config) pkg=rl-controller;  test=file_config_props; n=4;; \
 	    checkpoint)        pkg=rl-controller;  test=checkpoint_props;  n=8;; \
-	    records)           pkg=run-record;     test=readers_props;     n=3;; \
+	    records)           pkg=run-record;     test=readers_props;     n=8;; \
 	    *) echo "unknown fuzz target $$t"; exit 2;; \
 	  esac; \
 	  cases=$$(( ($(FUZZ_INPUTS) + n - 1) / n )); \

@@ -51,8 +51,9 @@ pub struct HeadroomArgs {
     /// Runs at once (default: the number of cores).
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..256))]
     pub jobs: Option<u64>,
-    /// Make no run: only print the runs (done or to do), how many are done, and the CPU time
-    /// the rest should take (the median wall time per simulated hour of the finished ones).
+    /// Make no run: only print the runs (done or to do), how many are done, the CPU time the
+    /// rest should take (the median wall time per simulated hour of the finished ones), and
+    /// how many runs, and how much of that time, each learner's reading waits for.
     #[arg(long)]
     pub plan: bool,
     /// Make no run: render the report again from what has finished.
@@ -348,6 +349,35 @@ fn print_plan(specs: &[MapRun<'_>]) {
         todo_h * rate / 3600.0,
         crate::spec::fmt_num(todo_h)
     );
+    for (learner, runs, hours) in until_read(specs, &finished) {
+        println!(
+            "{learner}: read when complete, after {runs} more runs in the map's order, about \
+             {:.1} h of CPU time from now",
+            hours * rate / 3600.0
+        );
+    }
+}
+
+/// Per learner whose map is not complete: the runs to do, in the map's order, until its last
+/// one is done (a learner is read when all of its runs are in), and their simulated hours.
+fn until_read<'a>(specs: &'a [MapRun<'_>], finished: &[bool]) -> Vec<(&'a str, usize, f64)> {
+    let mut out: Vec<(&str, usize, f64)> = Vec::new();
+    let (mut runs, mut hours) = (0, 0.0);
+    for (i, ((_, learner, _, s), &f)) in specs.iter().zip(finished).enumerate() {
+        if !f {
+            runs += 1;
+            hours += s.key.hours;
+        }
+        let last_of_learner = specs.get(i + 1).is_none_or(|next| next.1 != *learner);
+        let incomplete = specs
+            .iter()
+            .zip(finished)
+            .any(|((_, l, ..), &f)| l == learner && !f);
+        if last_of_learner && incomplete {
+            out.push((learner.as_str(), runs, hours));
+        }
+    }
+    out
 }
 
 /// Writes `headroom.csv`, `levers.csv` (the verdict per plant, learner and lever), the figure
@@ -456,5 +486,36 @@ schedule = [{ lever = "cost-target", piecewise = { at_h = [0], values = [0.05] }
         assert!(d.key.schedule.is_empty());
         assert_eq!(x.key.schedule, h.setting[0].schedule);
         assert_eq!(x.key.learner, None, "plain SAC keeps the experiments' keys");
+    }
+
+    /// The map runs learner by learner; `--plan` says how many runs each learner's reading
+    /// waits for, counted in that order.
+    #[test]
+    fn the_plan_counts_the_runs_each_learner_waits_for() {
+        let h = load(SPEC).unwrap();
+        let specs = expand(&h, Path::new("/s")).unwrap();
+        // sac: default and safety 0.6 on 3 seeds; sac-lagrangian: default and 2 settings.
+        let learners: Vec<&str> = specs.iter().map(|x| x.1.as_str()).collect();
+        assert_eq!(
+            learners,
+            [&["sac"; 6][..], &["sac-lagrangian"; 9][..]].concat()
+        );
+        let mut finished = vec![false; specs.len()];
+        let all = until_read(&specs, &finished);
+        assert_eq!(
+            all,
+            [("sac", 6, 72.0), ("sac-lagrangian", 15, 180.0)],
+            "{all:?}"
+        );
+        // sac done but for one run; sac-lagrangian has two runs done.
+        finished[..5].fill(true);
+        finished[7] = true;
+        finished[10] = true;
+        assert_eq!(
+            until_read(&specs, &finished),
+            [("sac", 1, 12.0), ("sac-lagrangian", 8, 96.0)]
+        );
+        finished[5] = true;
+        assert_eq!(until_read(&specs, &finished), [("sac-lagrangian", 7, 84.0)]);
     }
 }

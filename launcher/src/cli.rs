@@ -7,6 +7,7 @@ use std::time::Duration;
 
 use anyhow::Context;
 use clap::{Parser, Subcommand, ValueEnum};
+use ipc_types::exit::Classify;
 use ipc_types::logging::LogFormat;
 
 use crate::child::sibling;
@@ -205,7 +206,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Compare { args } => hand_over_to_lab("compare", &args, cli.log_format),
         Command::Family { args } => hand_over_to_lab("family", &args, cli.log_format),
         Command::Top { args } => {
-            let path = sibling("astrea-top")?;
+            let path = sibling("astrea-top").unavailable()?;
             exec(Process::new(&path).arg0("astrea top").args(&args), &path)
         }
         Command::Demo { args } => hand_over_to_lab("demo", &args, cli.log_format),
@@ -237,7 +238,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
 /// The child runs under this process's own name (`argv[0]`), so that its usage lines and
 /// errors read `astrea bench …` as typed.
 fn hand_over(program: &str, subcommand: &str, args: &[String]) -> anyhow::Result<ExitCode> {
-    let path = sibling(program)?;
+    let path = sibling(program).unavailable()?;
     let mut cmd = Process::new(&path);
     cmd.arg0(
         std::env::args_os()
@@ -258,7 +259,7 @@ fn hand_over_to_lab(
     log_format: LogFormat,
 ) -> anyhow::Result<ExitCode> {
     const ENV: &str = "ASTREA_LOG_FORMAT";
-    let path = sibling("astrea-lab")?;
+    let path = sibling("astrea-lab").unavailable()?;
     let mut cmd = Process::new(&path);
     cmd.arg0(
         std::env::args_os()
@@ -280,5 +281,7 @@ fn hand_over_to_lab(
 /// `exec`s `cmd`; returns only if that failed.
 fn exec(cmd: &mut Process, path: &std::path::Path) -> anyhow::Result<ExitCode> {
     let err = cmd.exec();
-    Err(err).with_context(|| format!("cannot run {}", path.display()))
+    Err(err)
+        .with_context(|| format!("cannot run {}", path.display()))
+        .unavailable()
 }

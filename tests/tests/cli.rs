@@ -480,6 +480,36 @@ fn astrea_run_check_prints_ok_and_what_the_children_said() {
     assert!(out.contains(": none, the run starts fresh"), "{out}");
 }
 
+/// A subcommand whose binary is missing is unavailable (3), as the exit-code table says, and
+/// names the binary and where it was looked for. Regression: it was 1.
+#[test]
+fn a_missing_binary_behind_a_subcommand_is_3() {
+    let empty = tempfile::tempdir().unwrap();
+    for (args, name) in [
+        (&["experiment", "--help"][..], "astrea-lab"),
+        (&["bench", "sac"][..], "rl-controller"),
+        (&["top"][..], "astrea-top"),
+    ] {
+        let out = Command::new(bin("astrea"))
+            .args(args)
+            .env("ASTREA_BIN_DIR", empty.path())
+            .output()
+            .unwrap();
+        let got = (
+            out.status.code(),
+            String::from_utf8_lossy(&out.stderr).into_owned(),
+            out,
+        );
+        let at = format!("{name} not found at {}", empty.path().join(name).display());
+        expect(
+            &format!("astrea {}", args[0]),
+            got,
+            3,
+            &[&at, "ASTREA_BIN_DIR"],
+        );
+    }
+}
+
 #[test]
 fn an_unavailable_resource_is_3_in_every_binary() {
     let dir = tempfile::tempdir().unwrap();

@@ -221,9 +221,13 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     }
     let prepared = prepare(&cli)?;
     if cli.check_config {
+        let verdict = match &prepared {
+            Prepared::Loop(cfg, spec) => checkpoint_verdict(cfg, spec)?,
+            Prepared::Skeleton(_) => None,
+        };
         println!("rl-controller: configuration ok");
-        if let Prepared::Loop(cfg, spec) = &prepared {
-            check_checkpoint(cfg, spec)?;
+        if let Some(line) = verdict {
+            println!("{line}");
         }
         return Ok(ExitCode::SUCCESS);
     }
@@ -247,20 +251,24 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-/// `--check-config`: prints what the start would do with the checkpoint directory's checkpoint
-/// (resume it, or set it aside and start fresh), with a warning when it would not be resumed.
-/// A checkpoint that cannot be read at all (no permission) is unavailable, as at a start.
-fn check_checkpoint(cfg: &ControlConfig, spec: &PlantSpec) -> anyhow::Result<()> {
-    let Some(verdict) = control::check_checkpoint(cfg, spec).unavailable()? else {
-        return Ok(());
+/// `--check-config`: the line saying what the start would do with the checkpoint directory's
+/// checkpoint (resume it, or set it aside and start fresh), with a warning logged when it would
+/// not be resumed; `None` without a checkpoint directory. A checkpoint that cannot be read at
+/// all (a directory in its place, say) is unavailable, as at a start.
+fn checkpoint_verdict(cfg: &ControlConfig, spec: &PlantSpec) -> anyhow::Result<Option<String>> {
+    let (Some(verdict), Some(dir)) = (
+        control::check_checkpoint(cfg, spec).unavailable()?,
+        &cfg.checkpoint_dir,
+    ) else {
+        return Ok(None);
     };
     if let control::CheckpointVerdict::SetAside(reason) = &verdict {
         tracing::warn!(reason, "the checkpoint will not be resumed");
     }
-    if let Some(dir) = &cfg.checkpoint_dir {
-        println!("rl-controller: checkpoint in {}: {verdict}", dir.display());
-    }
-    Ok(())
+    Ok(Some(format!(
+        "rl-controller: checkpoint in {}: {verdict}",
+        dir.display()
+    )))
 }
 
 /// What the command line asks for, checked.

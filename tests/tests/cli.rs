@@ -536,6 +536,20 @@ fn an_unavailable_resource_is_3_in_every_binary() {
         3,
         &["--record file/rec", "file is not a directory"],
     );
+    // A checkpoint that cannot be read at all: `--check-config` says so as a start would.
+    std::fs::create_dir_all(d.join("ckpt/controller.ckpt")).unwrap();
+    let got = run_in(
+        d,
+        "rl-controller",
+        &["--checkpoint-dir", "ckpt", "--check-config"],
+    );
+    assert!(got.2.stdout.is_empty(), "printed ok");
+    expect(
+        "rl-controller --check-config, a directory for the head",
+        got,
+        3,
+        &["ckpt/controller.ckpt: Is a directory"],
+    );
     expect(
         "llm-supervisor --model DIR",
         run_in(

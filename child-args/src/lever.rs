@@ -181,6 +181,21 @@ impl LeverSchedule {
         }
     }
 
+    /// Every value the schedule can set the lever to (of each shape it has).
+    pub fn values(&self) -> Vec<f64> {
+        let mut v = Vec::new();
+        if let Some(p) = &self.piecewise {
+            v.extend(&p.values);
+        }
+        if let Some(o) = &self.orbit {
+            v.extend(&o.values);
+        }
+        if let Some(a) = &self.after_violations {
+            v.extend([a.base, a.raised]);
+        }
+        v
+    }
+
     /// Checks the schedule: exactly one shape, starts at 0 and strictly increasing, as many
     /// values as pieces, every value finite and inside the lever's [`Lever::bounds`].
     pub fn check(&self) -> Result<(), ScheduleError> {

@@ -11,7 +11,7 @@ use ipc_types::logging::LogFormat;
 
 use std::path::PathBuf;
 
-use child_args::{ControllerArgs, PlantKind};
+use child_args::{ControllerArgs, Lever, PlantKind};
 
 use crate::control::{
     self, AlphaSemantics, AlphaTiming, ControlConfig, FileConfig, PlantSpec, RecordConfig,
@@ -308,8 +308,16 @@ fn prepare(cli: &Cli) -> anyhow::Result<Prepared> {
         }));
     }
     let spec = plant_spec(cli, &file)?;
-    if let PlantSpec::Sysfs(c) = &spec {
-        c.check_root().unavailable()?;
+    // The plant's own checks, which building it would make only after the start.
+    match &spec {
+        PlantSpec::Sysfs(c) => {
+            c.check_root().unavailable()?;
+            c.check_values().usage()?;
+        }
+        PlantSpec::Sim(c) => c
+            .validate()
+            .context("the simulated plant ([procedure] and plant_config)")
+            .usage()?,
     }
     let period_s = match &spec {
         PlantSpec::Sim(c) => c.control_period_s,
@@ -373,6 +381,21 @@ fn file_config(cli: &Cli) -> anyhow::Result<FileConfig> {
             return Err(exit::usage(format!(
                 "α fixed at {a} (--alpha-semantics or [procedure] alpha) is outside [sac] \
                  alpha_min..alpha_max [{min}, {max}]: a fixed α is held inside the bounds a \
+                 supervisor's is"
+            )));
+        }
+    }
+    let (min, max) = (file.sac.alpha_min, file.sac.alpha_max);
+    for sch in file
+        .procedure
+        .schedule
+        .iter()
+        .filter(|s| s.lever == Lever::Alpha)
+    {
+        if let Some(v) = sch.values().into_iter().find(|v| !(min..=max).contains(v)) {
+            return Err(exit::usage(format!(
+                "[[procedure.schedule]] of alpha: value {v} is outside [sac] \
+                 alpha_min..alpha_max [{min}, {max}]: a scheduled α is held inside the bounds a \
                  supervisor's is"
             )));
         }

@@ -194,6 +194,50 @@ fn a_bad_setting_is_2_in_every_binary_in_the_unit_its_flag_names() {
     );
 }
 
+/// `--check-config` refuses what would stop the run once the plant is built: a control period
+/// the simulator's sub-step does not divide, a sysfs section no machine can be driven with, a
+/// scheduled α outside `[sac]`'s bounds. Regression: each passed the check, then the run
+/// failed (1) or ran α outside the bounds a supervisor's is held to.
+#[test]
+fn the_plants_own_settings_are_checked_before_the_start() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let alpha = "[sac]\nalpha_min = 0.1\n[procedure]\n[[procedure.schedule]]\nlever = \"alpha\"\n\
+                 piecewise = { at_h = [0], values = [0.05] }\n";
+    for (case, text, plant, needles) in [
+        (
+            "a period the sub-step does not divide",
+            "[procedure]\ncontrol_period_s = 0.25\n",
+            "sim",
+            &["the simulated plant", "substep_s"][..],
+        ),
+        (
+            "no managed CPU",
+            "[sysfs]\nroot = \"/\"\nmanaged_cpus = []\n",
+            "sysfs",
+            &["[sysfs] managed_cpus is empty"][..],
+        ),
+        (
+            "an infinite sysfs period",
+            "[sysfs]\nroot = \"/\"\ncontrol_period_s = inf\n",
+            "sysfs",
+            &["[sysfs] control_period_s = inf"][..],
+        ),
+        (
+            "a scheduled α under alpha_min",
+            alpha,
+            "sim",
+            &["value 0.05 is outside [sac] alpha_min..alpha_max [0.1, 1]"][..],
+        ),
+    ] {
+        std::fs::write(d.join("c.toml"), text).unwrap();
+        let args = ["--plant", plant, "--config", "c.toml", "--check-config"];
+        let got = run_in(d, "rl-controller", &args);
+        assert!(got.2.stdout.is_empty(), "{case}: printed ok");
+        expect(case, got, 2, needles);
+    }
+}
+
 /// What the controller refuses of its own files: a recording over a finished run, an α fixed
 /// outside its bounds (2); and the lab's spec errors come with the parser's cause.
 #[test]

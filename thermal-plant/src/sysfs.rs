@@ -82,6 +82,27 @@ impl SysfsConfig {
             })
         }
     }
+
+    /// Refuses values no machine could be driven with: no managed CPU, a limit that is not a
+    /// number, a control period that is not a positive number of seconds. Reads no file.
+    pub fn check_values(&self) -> Result<(), SysfsError> {
+        if self.managed_cpus.is_empty() {
+            return Err(SysfsError::Config("[sysfs] managed_cpus is empty".into()));
+        }
+        if !self.limit_c.is_finite() {
+            return Err(SysfsError::Config(format!(
+                "[sysfs] limit_c = {}: must be a finite temperature in °C",
+                self.limit_c
+            )));
+        }
+        if !(self.control_period_s.is_finite() && self.control_period_s > 0.0) {
+            return Err(SysfsError::Config(format!(
+                "[sysfs] control_period_s = {}: must be a positive number of seconds",
+                self.control_period_s
+            )));
+        }
+        Ok(())
+    }
 }
 
 /// Where the CPUs are under a sysfs root.
@@ -235,14 +256,7 @@ impl SysfsPlant {
     }
 
     fn discover(cfg: SysfsConfig) -> Result<SysfsPlant, SysfsError> {
-        if cfg.managed_cpus.is_empty() {
-            return Err(SysfsError::Config("managed_cpus is empty".into()));
-        }
-        if !(cfg.limit_c.is_finite() && cfg.control_period_s > 0.0) {
-            return Err(SysfsError::Config(
-                "limit_c must be finite and control_period_s > 0".into(),
-            ));
-        }
+        cfg.check_values()?;
         let cpu_root = cfg.root.join(CPU_DIR);
         let mut cpus = Vec::new();
         let mut related = Vec::new();

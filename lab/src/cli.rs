@@ -34,7 +34,9 @@ pub enum Command {
     /// --out; writes results.json, CSVs, report.md and figures.
     ///
     /// Exit codes: 0 every run finished; 1 a run failed (the others are reported); 2 bad
-    /// command line; 130 interrupted (finished runs kept: run the same command to resume).
+    /// command line; 3 something it needs is unavailable (the model, a binary, a directory
+    /// that cannot be written; nothing was started); 130 interrupted (finished runs kept: run
+    /// the same command to resume).
     Experiment(ExperimentArgs),
     /// Procedure v2's calibration (docs/preregistration.md): the baseline arm of every
     /// candidate procedure on the ground and the ISS plant, scored against the paper's

@@ -37,7 +37,8 @@ pub enum Command {
     ///
     /// Exit codes: 0 stopped on SIGTERM/SIGINT, every child stopped and reaped; 1 runtime error
     /// (message on stderr); 2 bad command line or config (nothing was started); 3 something the
-    /// config names is unavailable: a CPU, a binary, the model (nothing was started).
+    /// config names is unavailable: a CPU, a binary, the model, a directory that cannot be
+    /// written (nothing was started).
     Run {
         /// The TOML config file (examples: launcher/config/sim.toml, launcher/config/payload.toml).
         #[arg(long)]
@@ -57,7 +58,9 @@ pub enum Command {
     /// experiment`; try `astrea experiment --help`).
     ///
     /// Exit codes: 0 every run finished; 1 a run failed (the others are reported); 2 bad
-    /// command line; 130 interrupted (finished runs kept: run the same command to resume).
+    /// command line; 3 something it needs is unavailable (the model, a binary, a directory
+    /// that cannot be written; nothing was started); 130 interrupted (finished runs kept: run
+    /// the same command to resume).
     #[command(disable_help_flag = true)]
     Experiment {
         /// Arguments for `astrea-lab experiment`; try `astrea experiment --help`.
@@ -65,7 +68,7 @@ pub enum Command {
         args: Vec<String>,
     },
     /// Procedure v2's calibration on the baseline arm (handed to `astrea-lab calibrate`):
-    /// `astrea calibrate --out docs/results/calibration-v2`; see docs/preregistration.md.
+    /// `astrea calibrate --out docs/results/calibration-v2 --runs-dir docs/results/runs-v2`; see docs/preregistration.md.
     #[command(disable_help_flag = true)]
     Calibrate {
         /// Arguments for `astrea-lab calibrate`; try `astrea calibrate --help`.
@@ -89,7 +92,7 @@ pub enum Command {
         args: Vec<String>,
     },
     /// Two experiments' agentic arms against each other, paired by seed (handed to
-    /// `astrea-lab compare`): `astrea compare docs/results/ground-llm docs/results/ground-random`.
+    /// `astrea-lab compare`): `astrea compare docs/results/v2/ground-llm docs/results/v2/ground-random`.
     #[command(disable_help_flag = true)]
     Compare {
         /// Arguments for `astrea-lab compare`; try `astrea compare --help`.
@@ -97,7 +100,8 @@ pub enum Command {
         args: Vec<String>,
     },
     /// One metric's tests of several experiments under one Holm correction (handed to
-    /// `astrea-lab family`): `astrea family docs/results/v2/* --out docs/results/v2-family`.
+    /// `astrea-lab family`): `astrea family docs/results/v2/ground-rules docs/results/v2/ground-llm … --out
+    /// docs/results/v2-family` (the experiments' directories; `make reports` lists them).
     #[command(disable_help_flag = true)]
     Family {
         /// Arguments for `astrea-lab family`; try `astrea family --help`.

@@ -32,7 +32,8 @@ use crate::skeleton;
 ///
 /// On SIGTERM or SIGINT it finishes the current period, writes a checkpoint and exits 0.
 /// Exit codes: 0 stopped cleanly (or --hours done), 1 the run failed (message on stderr),
-/// 2 bad command line or config, 3 a directory it needs cannot be written.
+/// 2 bad command line or config, 3 something it needs is unavailable: a directory that cannot
+/// be written, a checkpoint that cannot be read, the sysfs tree, a CPU without AVX2 and FMA.
 #[derive(Debug, Parser)]
 #[command(
     name = "rl-controller",

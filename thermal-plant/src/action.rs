@@ -16,7 +16,7 @@ use super::CoreSetting;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ActionMap {
-    /// Threshold below which a core goes offline, in [−1, 1]. Default −0.8: the bottom 10 % of the
+    /// Threshold below which a core goes offline, in [−1, 1). Default −0.8: the bottom 10 % of the
     /// range, so offlining is a deliberate choice, not where exploration noise around 0 lands.
     pub offline_below: f64,
 }

@@ -335,7 +335,7 @@ fn print_plan(specs: &[MapRun<'_>]) {
         .zip(&finished)
         .filter(|(_, f)| !**f)
         .map(|((.., s), _)| s.key.hours)
-        .sum();
+        .fold(0.0, |a, h| a + h); // not `sum`: an empty f64 sum is -0.0
     let (rate, source) = crate::sweep::measured_s_per_hour(specs.iter().map(|(.., s)| s))
         .map_or((crate::sweep::DEFAULT_S_PER_SIM_HOUR, "default"), |r| {
             (r, "measured on the map's finished runs")

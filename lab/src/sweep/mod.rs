@@ -513,7 +513,7 @@ fn plan(c: &Common) -> anyhow::Result<ExitCode> {
         .zip(&status)
         .filter(|(_, s)| **s == Status::Todo)
         .map(|(r, _)| r.key.hours)
-        .sum();
+        .fold(0.0, |a, h| a + h); // not `sum`: an empty f64 sum is -0.0, printed "-0.0 h"
     println!(
         "\n{} done, {} running elsewhere, {} to do; expected CPU time for the runs to do: {:.1} h \
          ({} simulated hours at {rate:.1} s per simulated hour, {source}; one core per run)",

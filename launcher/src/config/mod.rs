@@ -159,10 +159,11 @@ impl Default for ControllerConfig {
 pub struct SupervisorConfig {
     /// Start the supervisor at all (false: the RL-only baseline). Default true.
     pub enabled: bool,
-    /// `"llama"`, `"rules"` or `"mock"`. Default `"llama"`.
+    /// `"llama"`, `"openai"`, `"rules"`, `"random"` or `"mock"`. Default `"llama"`.
     pub backend: Backend,
     /// The lever it moves: `"alpha"` (default), `"cost-target"`, `"utilisation-weight"`,
-    /// `"safety-weight"` (not with `"llama"`: the LLM's prompts are α's).
+    /// `"safety-weight"` (every backend moves every lever; the LLM with the lever's own
+    /// prompts, `prompts/levers-v2`).
     pub lever: child_args::Lever,
     /// GGUF file (llama only; checked by `llm-supervisor --check-config`: present, GGUF).
     /// Default: `$ASTREA_MODELS_DIR/SmolLM2-135M-Instruct.Q4_1.gguf`, else that file under

@@ -375,6 +375,22 @@ fn file_config(cli: &Cli) -> anyhow::Result<FileConfig> {
             "[procedure] control_period_s is for the simulated plant; on --plant sysfs set [sysfs] control_period_s",
         ));
     }
+    // Simulation settings would be ignored on the machine: refused rather than ignored.
+    if cli.run.plant == PlantKind::Sysfs {
+        if file.procedure.sensors.is_some() {
+            return Err(exit::usage(
+                "[procedure] sensors chooses the simulated sensors' node; on --plant sysfs the \
+                 sensors are [sysfs] zones: remove it",
+            ));
+        }
+        if let Some(p) = &file.plant_config {
+            return Err(exit::usage(format!(
+                "plant_config = {:?} is the simulator's configuration; on --plant sysfs the \
+                 plant is the machine ([sysfs]): remove it",
+                p.display().to_string()
+            )));
+        }
+    }
     file.procedure.check_levers().map_err(exit::usage)?;
     if let AlphaSemantics::Fixed(a) = file.procedure.alpha {
         let (min, max) = (file.sac.alpha_min, file.sac.alpha_max);

@@ -196,8 +196,9 @@ fn a_bad_setting_is_2_in_every_binary_in_the_unit_its_flag_names() {
 
 /// `--check-config` refuses what would stop the run once the plant is built: a control period
 /// the simulator's sub-step does not divide, a sysfs section no machine can be driven with, a
-/// scheduled α outside `[sac]`'s bounds. Regression: each passed the check, then the run
-/// failed (1) or ran α outside the bounds a supervisor's is held to.
+/// scheduled α outside `[sac]`'s bounds; and simulation settings on the machine, which it
+/// would ignore. Regression: each passed the check, then the run failed (1), ran α outside the
+/// bounds a supervisor's is held to, or ignored the setting.
 #[test]
 fn the_plants_own_settings_are_checked_before_the_start() {
     let dir = tempfile::tempdir().unwrap();
@@ -222,6 +223,18 @@ fn the_plants_own_settings_are_checked_before_the_start() {
             "[sysfs]\nroot = \"/\"\ncontrol_period_s = inf\n",
             "sysfs",
             &["[sysfs] control_period_s = inf"][..],
+        ),
+        (
+            "simulated sensors on the machine",
+            "[procedure]\nsensors = \"die\"\n[sysfs]\nroot = \"/\"\n",
+            "sysfs",
+            &["[procedure] sensors chooses the simulated sensors' node"][..],
+        ),
+        (
+            "a simulator file on the machine",
+            "plant_config = \"p.toml\"\n[sysfs]\nroot = \"/\"\n",
+            "sysfs",
+            &["plant_config = \"p.toml\" is the simulator's configuration"][..],
         ),
         (
             "a scheduled α under alpha_min",

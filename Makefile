@@ -65,22 +65,23 @@ emulated-build: bootstrap-aarch64
 # printed: `PROPTEST_RNG_SEED=<seed> PROPTEST_CASES=<cases> cargo test --release -p <crate>
 # --test <test>` replays a failure. `make fuzz FUZZ_TARGETS="validate checkpoint"` runs some.
 #
-# Inputs per second as measured with FUZZ_INPUTS=100000 on the 2-core development machine
-# (both test threads, under `nice -n 15`, beside another test loop: load average about 3.5),
-# and the time 10^7 inputs take at that rate:
+# Inputs per second on the 2-core development machine (AMD EPYC Zen 5, AVX-512; 2026-12-25;
+# both test threads at normal priority beside two `nice -n 19` controller runs), with the
+# generators that reach each property's accepted branch (run_reaching), measured over 10^6
+# inputs (validate, tool-call, checkpoint) or 10^5 (the rest), seed 20261225, and the time
+# 10^7 inputs take at that rate:
 #   target             crate / test                       props   inputs/s  10^7 inputs
-#   validate           ipc-types / validate_props             4     61 000      2.7 min
-#   tool-call          llm-supervisor / tool_call_props       2     99 000      1.7 min
-#   grammar            llm-supervisor / grammar_props         2      2 100       78 min
-#   launcher-config    launcher / config_props                4      8 800       19 min
-#   controller-config  rl-controller / file_config_props      4     12 800       13 min
-#   checkpoint         rl-controller / checkpoint_props       8    286 000         35 s
-#   records            run-record / readers_props             8      8 400       20 min
-#   All seven: about 2 h 15 min, plus the build; grammar (llama.cpp's sampler on every token)
-#   dominates. An earlier run under a lighter load was up to twice as fast for the CPU-bound
-#   targets (validate 111 000/s, grammar 3 000/s, launcher-config 16 000/s). The rates predate
-#   the generators that reach each property's accepted branch (run_reaching); `records` counts
-#   each reader's run as a property (4 + 3, and the written rows).
+#   validate           ipc-types / validate_props             4    172 000        58 s
+#   tool-call          llm-supervisor / tool_call_props       2    134 000        75 s
+#   grammar            llm-supervisor / grammar_props         2      3 500        48 min
+#   launcher-config    launcher / config_props                4     16 100        10 min
+#   controller-config  rl-controller / file_config_props      4     16 000        10 min
+#   checkpoint         rl-controller / checkpoint_props       8    214 000        47 s
+#   records            run-record / readers_props             8     13 900        12 min
+#   All seven: about 1 h 25 min, plus the build; grammar (llama.cpp's sampler on every token)
+#   dominates. `records` counts each reader's run as a property (4 + 3, and the written rows).
+#   An earlier measurement, before those generators and under a heavier load (nice 15 beside
+#   another test loop), was 1.25-2.8x slower for six targets and faster for checkpoint (286 000).
 FUZZ_INPUTS ?= 10000000
 FUZZ_SEED ?= $(shell date +%s)
 FUZZ_TARGETS ?= validate tool-call grammar launcher-config controller-config checkpoint records

@@ -477,6 +477,12 @@ impl Results {
 }
 
 impl<S> Results<S> {
+    /// Whether both arms run the paper's learner (plain SAC) and the supervisor moves the
+    /// paper's lever (α): the only experiments the paper's figures are figures of.
+    pub fn papers_controller(&self) -> bool {
+        self.lever.is_none() && self.learner.is_none()
+    }
+
     /// The same settings with `stats`.
     fn with_stats<T>(self, stats: T) -> Results<T> {
         Results {

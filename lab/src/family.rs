@@ -74,6 +74,10 @@ pub struct FamilyRow {
     pub report_tests: usize,
     /// Holm-adjusted across every test of this family.
     pub t_p_holm_family: Option<f64>,
+    /// The lever the agentic arm's supervisor moves (`alpha`, the paper's, or another).
+    pub lever: String,
+    /// Both arms' learner (`sac`, the paper's, or another).
+    pub learner: String,
 }
 
 /// The family's rows from experiments already read.
@@ -110,6 +114,8 @@ pub(crate) fn rows(sides: &[Side], metric: &str, durations: &[String]) -> Vec<Fa
                 t_p_holm_report: st.t_p_holm,
                 report_tests,
                 t_p_holm_family: None,
+                lever: r.lever.clone().unwrap_or_else(|| "alpha".to_owned()),
+                learner: r.learner.clone().unwrap_or_else(|| "sac".to_owned()),
             });
         }
     }

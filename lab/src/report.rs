@@ -104,16 +104,20 @@ pub(crate) fn figure_links(s: &mut String, figures: &[String]) {
 
 /// The paper's figure for a row of an experiment of `scenario` with window `window_min` and
 /// `hours` per run: its table's means for the metric (both CPU formulas compare against the
-/// paper's one CPU %) over the duration. None when the experiment is not one the paper ran
-/// (another scenario or window) or the duration is not one of its table's (the paper's runs
-/// were 24 h, so a row over another length has no paper figure).
+/// paper's one CPU %) over the duration. None when the experiment is not one the paper ran:
+/// another scenario or window, a duration not in its table (the paper's runs were 24 h, so a
+/// row over another length has no paper figure), or not `papers_controller` (the paper's
+/// learner, plain SAC, with the supervisor moving the paper's lever, α).
 pub fn paper_figure(
     scenario: &str,
     window_min: f64,
     hours: f64,
-    metric: &str,
-    duration: &str,
+    papers_controller: bool,
+    (metric, duration): (&str, &str),
 ) -> Option<PaperFigure> {
+    if !papers_controller {
+        return None;
+    }
     let paper_window = match scenario {
         "ground" => 60.0,
         "iss-short" => 15.0,
@@ -166,7 +170,13 @@ pub fn experiment_rows<'a>(
                 metric: name,
                 duration: dur,
                 pairs,
-                paper: paper_figure(&r.scenario, r.window_min, r.hours, name, dur),
+                paper: paper_figure(
+                    &r.scenario,
+                    r.window_min,
+                    r.hours,
+                    r.papers_controller(),
+                    (name, dur),
+                ),
             });
         }
     }
@@ -275,9 +285,13 @@ pub fn render(
             .as_deref()
             .unwrap_or("v1 (sensors hotspot, violation >=)"),
         means: mean_rows(r, runs, &durations),
-        paper: paper_rows(&r.scenario),
+        paper: if r.papers_controller() {
+            paper_rows(&r.scenario)
+        } else {
+            Vec::new()
+        },
         policy_seeds: policies.iter().map(|p| p.seed).collect(),
-        policies: policy_rows(policies, &baseline, &durations),
+        policies: policy_rows(policies, &baseline, r.learner.as_deref(), &durations),
         identical: same,
         // The template ends the table's last line.
         paired_table: paired.strip_suffix('\n').unwrap_or(&paired).to_owned(),
@@ -361,12 +375,13 @@ fn paper_rows(scenario: &str) -> Vec<[String; 5]> {
         .collect()
 }
 
-/// The non-learning baselines beside the learner's baseline arm (`sac`), same plant,
-/// procedure and seeds: per duration a row for SAC and one per policy. None without policy
-/// runs.
+/// The non-learning baselines beside the learner's baseline arm (`learner`, absent for plain
+/// SAC), same plant, procedure and seeds: per duration a row for the learner and one per
+/// policy. None without policy runs.
 fn policy_rows(
     policies: &[PolicyRow],
-    sac: &[&RunRow],
+    baseline: &[&RunRow],
+    learner: Option<&str>,
     durations: &[(&str, bool)],
 ) -> Vec<[String; 6]> {
     if policies.is_empty() {
@@ -374,8 +389,9 @@ fn policy_rows(
     }
     let mut rows = Vec::new();
     for &(dur, h4) in durations {
-        let values: Vec<[Option<f64>; 4]> = sac.iter().map(|x| run_values(x, h4)).collect();
-        rows.push(controller_row("SAC (baseline arm)", dur, &values));
+        let values: Vec<[Option<f64>; 4]> = baseline.iter().map(|x| run_values(x, h4)).collect();
+        let name = format!("{} (baseline arm)", learner.unwrap_or("SAC"));
+        rows.push(controller_row(&name, dur, &values));
         for fixed in shown() {
             let name = fixed.name();
             let values: Vec<[Option<f64>; 4]> = policies

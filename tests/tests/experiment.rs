@@ -409,7 +409,9 @@ fn an_experiment_on_another_lever_moves_that_lever_in_the_agentic_arm() {
     assert!(
         report.contains("the supervisor moves `safety-weight`")
             && report.contains("No pair is identical step for step.")
-            && report.contains("![lever](lever.png)"),
+            && report.contains("![lever](lever.png)")
+            // The paper moved α only: its figures are not this experiment's.
+            && !report.contains("The paper's figures"),
         "{report}"
     );
     assert!(out.join("lever.svg").metadata().unwrap().len() > 0);

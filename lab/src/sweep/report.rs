@@ -22,6 +22,7 @@ use crate::collect::{self, RunRow};
 use crate::figures::CellDiff;
 use crate::paired_table::{Pair, PairedRow, PairedStat, p_text, paired_stats, paper_column, plain};
 use crate::spec::fmt_num;
+use child_args::{Learner, Lever};
 
 /// A metric of the analysis: name, file-name stem, value in a run.
 pub type Metric = (&'static str, &'static str, fn(&RunRow) -> Option<f64>);
@@ -64,6 +65,10 @@ pub struct PointRow {
     pub agentic_cpu_util_range_pct: Option<f64>,
     /// Whether the two runs are the same step for step.
     pub identical: bool,
+    /// The lever the agentic arm's supervisor moves (`alpha`, the paper's, or another).
+    pub lever: String,
+    /// Both arms' learner (`sac`, the paper's, or another).
+    pub learner: String,
 }
 
 /// One cell and metric (a row of `cells.csv`): its paired statistics and where the cell lies
@@ -204,8 +209,8 @@ pub fn cells(points: &[FinishedPoint<'_>]) -> Vec<CellRow> {
                     point.scenario.name(),
                     point.window_min,
                     point.hours,
-                    metric,
-                    &format!("{} h", fmt_num(point.hours)),
+                    point.lever == Lever::Alpha && point.learner == Learner::Sac,
+                    (metric, &format!("{} h", fmt_num(point.hours))),
                 ),
             });
         }
@@ -222,12 +227,14 @@ pub fn cells(points: &[FinishedPoint<'_>]) -> Vec<CellRow> {
         .collect()
 }
 
-/// The group of a cell: every axis but window and latency (one heat map each).
+/// The group of a cell: every axis but window and latency (one heat map each); the lever and
+/// the learner are named when they are not the paper's (α, `sac`), as in [`Point::cell`].
 pub fn group_of(p: &Point) -> String {
     format!(
-        "{} · {} · {} · {} · {} h",
+        "{} · {}{} · {} · {} · {} h",
         p.scenario.name(),
         p.supervisor.name(),
+        crate::spec::beyond_the_paper(p.lever, p.learner, " · "),
         p.alpha_semantics,
         if p.procedure.is_v1() {
             "v1".to_owned()
@@ -264,6 +271,8 @@ impl PointRow {
             baseline_cpu_util_range_pct: b.cpu_util_range_pct,
             agentic_cpu_util_range_pct: g.cpu_util_range_pct,
             identical: done.identical,
+            lever: p.lever.to_string(),
+            learner: p.learner.to_string(),
         }
     }
 }
@@ -600,6 +609,52 @@ fn crossover_section(s: &mut String, done: &[FinishedPoint<'_>], cells: &[CellRo
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::spec::{ExpScenario, PlantProcedure, SupervisorKind};
+    use child_args::{AlphaSemantics, LatencyModel};
+
+    /// A point of the paper's ground experiment (60 min, 24 h) with this lever and learner.
+    fn point(lever: Lever, learner: Learner) -> Point {
+        Point {
+            scenario: ExpScenario::Ground,
+            supervisor: SupervisorKind::Rules,
+            lever,
+            learner,
+            alpha_semantics: AlphaSemantics::Freeze,
+            procedure: PlantProcedure::default(),
+            hours: 24.0,
+            window_min: 60.0,
+            latency: LatencyModel::Paper,
+            seed: 0,
+            baseline: 0,
+            agentic: 1,
+        }
+    }
+
+    #[test]
+    fn cells_of_another_lever_or_learner_are_another_group() {
+        let paper = group_of(&point(Lever::Alpha, Learner::Sac));
+        let weight = group_of(&point(Lever::SafetyWeight, Learner::Sac));
+        let learner = group_of(&point(Lever::Alpha, Learner::ResidualPid));
+        assert_eq!(paper, "ground · rules · freeze · v1 · 24 h");
+        assert_eq!(
+            weight,
+            "ground · rules · safety-weight · freeze · v1 · 24 h"
+        );
+        assert_eq!(
+            learner,
+            "ground · rules · residual-pid · freeze · v1 · 24 h"
+        );
+    }
+
+    #[test]
+    fn only_the_papers_lever_and_learner_have_the_papers_figures() {
+        let figure = |papers| {
+            crate::report::paper_figure("ground", 60.0, 24.0, papers, ("violations", "24 h"))
+        };
+        let f = figure(true).expect("the paper's ground table has 24 h violations");
+        assert_eq!((f.baseline, f.agentic), (88.67, 51.33));
+        assert!(figure(false).is_none());
+    }
 
     /// A cell at window `w` whose CI is `mean ± half`.
     fn cell(window: f64, mean: f64, half: f64) -> WindowCell {

@@ -8,7 +8,7 @@
 //! the analysis is `reading.rs`). The runs go through the run store (resumable; the
 //! default runs are the learners' and the experiments' baseline runs where keys meet).
 //!
-//! The spec (TOML):
+//! The spec (TOML; every key, the checks and the reading in `docs/headroom/README.md`):
 //!
 //! ```toml
 //! name = "headroom-v1"
@@ -45,7 +45,7 @@ use crate::spec::{ExpScenario, PlantProcedure, RunSpec, fmt_num};
 /// `astrea headroom` arguments.
 #[derive(Debug, Clone, clap::Args)]
 pub struct HeadroomArgs {
-    /// The map's spec (TOML; format in the module documentation, the registered one in
+    /// The map's spec (TOML; format in docs/headroom/README.md, the registered one in
     /// docs/headroom/map-v1.toml).
     pub spec: PathBuf,
     /// Runs at once (default: the number of cores).
@@ -115,6 +115,7 @@ impl HeadroomSpec {
             spec.hours
         );
         anyhow::ensure!(!spec.seeds.is_empty(), "{}: no seeds", path.display());
+        spec.check_not_empty(path)?;
         for p in &spec.plants {
             scenario(p).with_context(|| format!("{}: plants", path.display()))?;
         }
@@ -156,6 +157,31 @@ impl HeadroomSpec {
             }
         }
         Ok(spec)
+    }
+
+    /// Refuses a map that would read nothing: no plant, learner or setting, a setting that
+    /// moves no lever (its runs would be the default's own) or runs on no learner.
+    fn check_not_empty(&self, path: &Path) -> anyhow::Result<()> {
+        let p = path.display();
+        anyhow::ensure!(!self.plants.is_empty(), "{p}: no plants (ground, iss)");
+        anyhow::ensure!(!self.learners.is_empty(), "{p}: no learners");
+        anyhow::ensure!(
+            !self.setting.is_empty(),
+            "{p}: no [[setting]]: a map compares registered settings against the default"
+        );
+        for s in &self.setting {
+            anyhow::ensure!(
+                !s.schedule.is_empty(),
+                "{p}: setting {:?} moves no lever: its runs would be the default's own (give it a schedule)",
+                s.name
+            );
+            anyhow::ensure!(
+                s.learners.as_ref().is_none_or(|l| !l.is_empty()),
+                "{p}: setting {:?} has learners = []: it would run on none (leave learners out for all)",
+                s.name
+            );
+        }
+        Ok(())
     }
 
     fn learners_of(&self, s: &Setting) -> Vec<Learner> {
@@ -466,6 +492,36 @@ schedule = [{ lever = "cost-target", piecewise = { at_h = [0], values = [0.05] }
             format!("{e:#}").contains("may not be named \"default\""),
             "{e:#}"
         );
+    }
+
+    #[test]
+    fn a_spec_that_would_read_nothing_is_refused() {
+        let safety = "schedule = [{ lever = \"safety-weight\", piecewise = { at_h = [0], values = [0.6] } }]";
+        for (from, to, says) in [
+            (
+                safety,
+                "schedule = []",
+                "setting \"safety 0.6\" moves no lever",
+            ),
+            (
+                "learners = [\"sac-lagrangian\"]\n",
+                "learners = []\n",
+                "setting \"cost 0.05\" has learners = []",
+            ),
+            ("plants = [\"iss\"]", "plants = []", "no plants"),
+            (
+                "learners = [\"sac\", \"sac-lagrangian\"]",
+                "learners = []",
+                "no learners",
+            ),
+        ] {
+            assert!(SPEC.contains(from), "{from}");
+            let e = load(&SPEC.replace(from, to)).unwrap_err();
+            assert!(format!("{e:#}").contains(says), "{to}: {e:#}");
+        }
+        let head = SPEC.split("[[setting]]").next().unwrap();
+        let e = load(&format!("{head}setting = []\n")).unwrap_err();
+        assert!(format!("{e:#}").contains("no [[setting]]"), "{e:#}");
     }
 
     #[test]

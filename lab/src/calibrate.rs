@@ -204,6 +204,11 @@ pub fn run(a: &CalibrateArgs) -> anyhow::Result<ExitCode> {
             a.hours
         )));
     }
+    if let Some(seed) = crate::spec::first_repeat(&a.seeds) {
+        return Err(ipc_types::exit::usage(format!(
+            "--seeds lists {seed} twice: its runs would count twice; list each seed once"
+        )));
+    }
     let runs_dir = exec::runs_dir_for(&a.out, a.runs_dir.as_deref());
     let mut specs: Vec<(String, RunSpec)> = Vec::new();
     for c in grid() {
@@ -387,6 +392,25 @@ mod tests {
             cpu_range_pct_4h: t(plant, "4h", Metric::Cpu),
             wall_s: 1.0,
         }
+    }
+
+    #[test]
+    fn a_seed_listed_twice_is_refused_before_any_run() {
+        let dir = tempfile::tempdir().unwrap();
+        let a = CalibrateArgs {
+            hours: 1.0,
+            seeds: vec![1000, 1000],
+            jobs: None,
+            out: dir.path().join("calibration"),
+            runs_dir: None,
+        };
+        let e = run(&a).unwrap_err();
+        assert_eq!(ipc_types::exit::code_of(&e), ipc_types::exit::USAGE);
+        assert!(
+            format!("{e:#}").contains("--seeds lists 1000 twice"),
+            "{e:#}"
+        );
+        assert!(std::fs::read_dir(dir.path()).unwrap().next().is_none());
     }
 
     #[test]

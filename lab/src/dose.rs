@@ -20,7 +20,7 @@ use crate::experiment::ProcedureArgs;
 use crate::figures::{self, Curve};
 use crate::paired;
 use crate::paired_table::{Pair, PairedRow, mean_ci_cell, p_holm, paired_stats, plain};
-use crate::spec::{ExpScenario, RunSpec, fmt_num};
+use crate::spec::{ExpScenario, RunSpec, first_repeat, fmt_num};
 
 /// `astrea dose-response` arguments.
 #[derive(Debug, Clone, clap::Args)]
@@ -133,6 +133,16 @@ pub fn run(a: &DoseArgs) -> anyhow::Result<ExitCode> {
     if let Some(x) = a.alphas.iter().find(|x| !(lo..=hi).contains(*x)) {
         return Err(ipc_types::exit::usage(format!(
             "--alphas must lie in the controller's bounds on α [{lo}, {hi}] (got {x})"
+        )));
+    }
+    let twice = [
+        ("--plants", first_repeat(&a.plants).cloned()),
+        ("--alphas", first_repeat(&a.alphas).map(f64::to_string)),
+        ("--seeds", first_repeat(&a.seeds).map(u64::to_string)),
+    ];
+    if let Some((flag, Some(x))) = twice.into_iter().find(|(_, x)| x.is_some()) {
+        return Err(ipc_types::exit::usage(format!(
+            "{flag} lists {x} twice: its runs would count twice; list each value once"
         )));
     }
     if a.report_only {
@@ -433,6 +443,31 @@ mod tests {
         assert_eq!(v.points.len(), 2);
         assert_eq!(v.points[1].0, 0.8);
         assert_eq!(v.auto.map(|a| a.0), Some(110.0));
+    }
+
+    #[test]
+    fn a_value_listed_twice_is_refused_before_any_run() {
+        let out = tempfile::tempdir().unwrap();
+        for (alphas, seeds, says) in [
+            (vec![0.1, 0.2, 0.1], vec![0], "--alphas lists 0.1 twice"),
+            (vec![0.1], vec![3, 3], "--seeds lists 3 twice"),
+        ] {
+            let a = DoseArgs {
+                plants: vec!["iss".into()],
+                alphas,
+                seeds,
+                hours: 1.0,
+                procedure: ProcedureArgs::default(),
+                jobs: None,
+                out: out.path().join("dose"),
+                runs_dir: None,
+                report_only: false,
+            };
+            let e = run(&a).unwrap_err();
+            assert_eq!(ipc_types::exit::code_of(&e), ipc_types::exit::USAGE);
+            assert!(format!("{e:#}").contains(says), "{e:#}");
+            assert!(!out.path().join("dose").exists() && !out.path().join("runs").exists());
+        }
     }
 
     #[test]

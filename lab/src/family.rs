@@ -167,6 +167,18 @@ pub fn run(args: &FamilyArgs) -> anyhow::Result<std::process::ExitCode> {
         .iter()
         .map(|d| Side::read(d))
         .collect::<anyhow::Result<Vec<_>>>()?;
+    let same: Vec<PathBuf> = args
+        .dirs
+        .iter()
+        .map(|d| std::fs::canonicalize(d).unwrap_or_else(|_| d.clone()))
+        .collect();
+    if let Some(dir) = crate::spec::first_repeat(&same) {
+        return Err(ipc_types::exit::usage(format!(
+            "{} is listed twice: its tests would count twice in the family; list each \
+             experiment once",
+            dir.display()
+        )));
+    }
     let rows = rows(&sides, &args.metric, &args.duration);
     if rows.is_empty() {
         return Err(ipc_types::exit::usage(format!(
@@ -244,6 +256,26 @@ mod tests {
         assert_eq!(ipc_types::exit::code_of(&e), ipc_types::exit::USAGE);
         assert!(
             format!("{e:#}").contains("no paired test of violations over first 4 h"),
+            "{e:#}"
+        );
+        assert!(!out.exists());
+    }
+
+    #[test]
+    fn an_experiment_listed_twice_is_refused_and_nothing_is_written() {
+        let out = tempfile::tempdir().unwrap().path().join("family");
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/results/v2");
+        let args = FamilyArgs {
+            // The same directory by two paths.
+            dirs: vec![dir.join("iss-short-llm"), dir.join("../v2/iss-short-llm")],
+            metric: "violations".to_owned(),
+            duration: Vec::new(),
+            out: out.clone(),
+        };
+        let e = run(&args).unwrap_err();
+        assert_eq!(ipc_types::exit::code_of(&e), ipc_types::exit::USAGE);
+        assert!(
+            format!("{e:#}").contains("iss-short-llm is listed twice"),
             "{e:#}"
         );
         assert!(!out.exists());

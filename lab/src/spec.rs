@@ -287,6 +287,16 @@ pub fn beyond_the_paper(lever: child_args::Lever, learner: Learner, sep: &str) -
     s
 }
 
+/// The first entry of `values` that an earlier one equals: a list of seeds, arms or
+/// directories naming one twice would count its runs twice.
+pub fn first_repeat<T: PartialEq>(values: &[T]) -> Option<&T> {
+    values
+        .iter()
+        .enumerate()
+        .find(|(i, v)| values[..*i].contains(v))
+        .map(|(_, v)| v)
+}
+
 /// A number without a trailing `.0`.
 pub fn fmt_num(x: f64) -> String {
     if x.fract() == 0.0 && x.abs() < 1e15 {

@@ -119,9 +119,8 @@ impl HeadroomSpec {
         for p in &spec.plants {
             scenario(p).with_context(|| format!("{}: plants", path.display()))?;
         }
-        for (i, seed) in spec.seeds.iter().enumerate() {
-            anyhow::ensure!(
-                !spec.seeds[..i].contains(seed),
+        if let Some(seed) = crate::spec::first_repeat(&spec.seeds) {
+            anyhow::bail!(
                 "{}: seed {seed} is listed twice (each seed is one pair)",
                 path.display()
             );

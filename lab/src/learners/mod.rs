@@ -28,7 +28,7 @@ use tracing::info;
 use crate::collect::{self, Provenance};
 use crate::exec;
 use crate::experiment::ProcedureArgs;
-use crate::spec::{ExpScenario, PlantProcedure, RunSpec};
+use crate::spec::{ExpScenario, PlantProcedure, RunSpec, first_repeat};
 
 /// `astrea learners` arguments.
 #[derive(Debug, Clone, clap::Args)]
@@ -178,21 +178,13 @@ fn check(a: &LearnersArgs) -> anyhow::Result<()> {
         anyhow::bail!("--oracle-margins-sd must be numbers >= 0 (got {m})");
     }
     anyhow::ensure!(
-        !repeats(&a.plants)
-            && !repeats(&a.seeds)
-            && !repeats(&a.learners)
-            && !repeats(&a.oracle_margins_sd),
+        first_repeat(&a.plants).is_none()
+            && first_repeat(&a.seeds).is_none()
+            && first_repeat(&a.learners).is_none()
+            && first_repeat(&a.oracle_margins_sd).is_none(),
         "--plants, --seeds, --learners and --oracle-margins-sd must not repeat an entry"
     );
     a.procedure.resolve().map(|_| ())
-}
-
-/// Whether an entry of `v` appears twice (as written).
-fn repeats<T: ToString>(v: &[T]) -> bool {
-    let mut words: Vec<String> = v.iter().map(T::to_string).collect();
-    words.sort();
-    words.dedup();
-    words.len() != v.len()
 }
 
 /// The run of `learner` on `plant` with `seed`: the baseline arm `astrea experiment` gives the

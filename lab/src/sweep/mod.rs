@@ -25,7 +25,7 @@ use serde::Deserialize;
 use crate::claim;
 use crate::exec;
 use crate::experiment::{self, ExperimentArgs, ProcedureArgs};
-use crate::spec::{ExpScenario, PlantProcedure, RunSpec, SupervisorKind, fmt_num};
+use crate::spec::{ExpScenario, PlantProcedure, RunSpec, SupervisorKind, first_repeat, fmt_num};
 
 /// Wall seconds per simulated hour of one run on one core, when the store has no finished run
 /// to measure it from (a 24 h run of the controller alone took 8.0–9.0 min on one core of the
@@ -312,7 +312,39 @@ fn check_axes(a: &Axes) -> anyhow::Result<()> {
             bail!("{name} is empty: give at least one value");
         }
     }
+    for (name, repeated) in [
+        ("axes.scenario", first_repeat(&a.scenario).map(as_written)),
+        (
+            "axes.supervisor",
+            first_repeat(&a.supervisor).map(as_written),
+        ),
+        ("axes.lever", first_repeat(&a.lever).map(as_written)),
+        (
+            "axes.alpha_semantics",
+            first_repeat(&a.alpha_semantics).map(as_written),
+        ),
+        ("axes.procedure", first_repeat(&a.procedure).map(as_written)),
+        ("axes.hours", first_repeat(&a.hours).map(as_written)),
+        (
+            "axes.window_min",
+            first_repeat(&a.window_min).map(as_written),
+        ),
+        ("axes.latency", first_repeat(&a.latency).map(as_written)),
+        ("axes.seeds", first_repeat(&a.seeds).map(as_written)),
+    ] {
+        if let Some(value) = repeated {
+            bail!(
+                "{name} lists {value} twice: that is every point of it twice, the same runs \
+                 counted as two pairs; list each value once"
+            );
+        }
+    }
     Ok(())
+}
+
+/// A value as the spec writes it (TOML).
+fn as_written<T: serde::Serialize + std::fmt::Debug>(v: &T) -> String {
+    toml::Value::try_from(v).map_or_else(|_| format!("{v:?}"), |t| t.to_string())
 }
 
 /// Every combination of the axes, as the one-repetition experiment it is, in the order of the
@@ -697,6 +729,27 @@ seeds = [0, 1]
             err("name = \"x\"\n[axes]\nscenario = [\"ground\"]\nseeds = []\n")
                 .contains("axes.seeds is empty")
         );
+        for (axis, values, says) in [
+            ("seeds", "[0, 1, 0]", "axes.seeds lists 0 twice"),
+            (
+                "window_min",
+                "[15, 30, 15.0]",
+                "axes.window_min lists 15.0 twice",
+            ),
+            (
+                "supervisor",
+                "[\"rules\", \"rules\"]",
+                "axes.supervisor lists \"rules\" twice",
+            ),
+        ] {
+            let text = "name = \"x\"\n[axes]\nscenario = [\"ground\"]\nseeds = [0]\n".to_owned();
+            let text = if axis == "seeds" {
+                text.replace("seeds = [0]", &format!("seeds = {values}"))
+            } else {
+                format!("{text}{axis} = {values}\n")
+            };
+            assert!(err(&text).contains(says), "{text}: {}", err(&text));
+        }
         assert!(
             err(
                 "name = \"x\"\n[axes]\nscenario = [\"ground\"]\nseeds = [0]\nlatency = [\"soon\"]\n"

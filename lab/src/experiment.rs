@@ -64,7 +64,8 @@ pub struct ExperimentArgs {
     /// Simulation speed: max, or simulated seconds per wall second.
     #[arg(long, default_value_t = Speed::Max)]
     pub speed: Speed,
-    /// First seed.
+    /// First seed (the repetitions take it and the next ones; each below 2³², the width of
+    /// the supervisor sampler's seed).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// What an accepted α does in the agentic arm: `freeze` replaces α and stops automatic
@@ -204,19 +205,37 @@ fn check_lever(
     Ok(())
 }
 
-/// Checks an experiment's arguments and resolves them into its plan, output directory and run
-/// store.
-pub fn check(a: &ExperimentArgs) -> anyhow::Result<(Plan, PathBuf, PathBuf)> {
+/// Refuses hours, seeds and a window no run can have; returns the window, minutes.
+fn check_numbers(a: &ExperimentArgs) -> anyhow::Result<f64> {
     if !(a.hours.is_finite() && a.hours > 0.0) {
         bail!(
             "--hours must be a positive number of simulated hours (got {})",
             a.hours
         );
     }
+    let last_seed = a
+        .seed
+        .checked_add(u64::from(a.repetitions).saturating_sub(1));
+    if last_seed.is_none_or(|s| u32::try_from(s).is_err()) {
+        bail!(
+            "--seed {} with --repetitions {} goes past {}: the supervisor's sampler takes a \
+             32-bit seed; give a smaller --seed",
+            a.seed,
+            a.repetitions,
+            u32::MAX
+        );
+    }
     let window_min = a.window.unwrap_or_else(|| a.scenario.default_window_min());
     if !(window_min.is_finite() && window_min > 0.0) {
         bail!("--window-min must be a positive number of minutes (got {window_min})");
     }
+    Ok(window_min)
+}
+
+/// Checks an experiment's arguments and resolves them into its plan, output directory and run
+/// store.
+pub fn check(a: &ExperimentArgs) -> anyhow::Result<(Plan, PathBuf, PathBuf)> {
+    let window_min = check_numbers(a)?;
     let latency = a.latency;
     if latency == LatencyModel::Real && a.speed == Speed::Max {
         bail!(

@@ -729,6 +729,10 @@ seeds = [0, 1]
             err("name = \"x\"\n[axes]\nscenario = [\"ground\"]\nseeds = []\n")
                 .contains("axes.seeds is empty")
         );
+        let seed =
+            |s: u64| format!("name = \"x\"\n[axes]\nscenario = [\"ground\"]\nseeds = [{s}]\n");
+        assert!(spec(&seed(u64::from(u32::MAX))).is_ok());
+        assert!(err(&seed(u64::from(u32::MAX) + 1)).contains("32-bit seed"));
         for (axis, values, says) in [
             ("seeds", "[0, 1, 0]", "axes.seeds lists 0 twice"),
             (

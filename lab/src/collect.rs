@@ -153,9 +153,70 @@ pub fn write_csvs(out: &Path, finished: &[&RunSpec]) -> anyhow::Result<Vec<RunRo
     Ok(rows)
 }
 
-/// Reads `runs.csv`.
+/// Reads `runs.csv`, each row checked ([`check_read_back`]).
 pub fn read_runs(dir: &Path) -> anyhow::Result<Vec<RunRow>> {
-    Ok(run_record::read_csv(&dir.join("runs.csv"))?)
+    let path = dir.join("runs.csv");
+    let rows: Vec<RunRow> = run_record::read_csv(&path)?;
+    check_read_back(&path, &rows)?;
+    Ok(rows)
+}
+
+/// A row of a table a report is rendered again from (`runs.csv`, `dose.csv`, the learners'
+/// `runs.csv`): what makes it one run, and its measurements.
+pub trait ReadBack {
+    /// The run the row is (two rows of one run would count it twice).
+    fn run(&self) -> String;
+    /// The row's measurements, named; each must be a number where present.
+    fn numbers(&self) -> Vec<(&'static str, Option<f64>)>;
+}
+
+impl ReadBack for RunRow {
+    fn run(&self) -> String {
+        format!("{} seed {}", self.arm.name(), self.seed)
+    }
+
+    fn numbers(&self) -> Vec<(&'static str, Option<f64>)> {
+        vec![
+            ("episode_steps", Some(self.episode_steps)),
+            ("cpu_util_pct", Some(self.cpu_util_pct)),
+            ("cpu_util_range_pct", self.cpu_util_range_pct),
+            ("episode_steps_4h", Some(self.episode_steps_4h)),
+            ("cpu_util_pct_4h", Some(self.cpu_util_pct_4h)),
+            ("cpu_util_range_pct_4h", self.cpu_util_range_pct_4h),
+            ("wall_s", Some(self.wall_s)),
+        ]
+    }
+}
+
+/// Refuses (2) a table whose rows the tools could not have written: a run in two rows (its
+/// pairs counted twice) or a measurement that is not a finite number (a NaN made a sign-flip
+/// p of 0). The table is made from the run store: running the command that made it again
+/// writes it afresh.
+pub fn check_read_back<T: ReadBack>(path: &Path, rows: &[T]) -> anyhow::Result<()> {
+    let runs: Vec<String> = rows.iter().map(ReadBack::run).collect();
+    if let Some(run) = crate::spec::first_repeat(&runs) {
+        return Err(ipc_types::exit::usage(format!(
+            "{}: {run} is in two rows: each run is one row; run the command that made the \
+             table again to write it afresh from the run store",
+            path.display()
+        )));
+    }
+    for (i, row) in rows.iter().enumerate() {
+        if let Some((name, x)) = row
+            .numbers()
+            .into_iter()
+            .find_map(|(n, x)| x.filter(|x| !x.is_finite()).map(|x| (n, x)))
+        {
+            return Err(ipc_types::exit::usage(format!(
+                "{}: row {} ({}): {name} is {x}, not a number a run records; run the command \
+                 that made the table again to write it afresh from the run store",
+                path.display(),
+                i + 1,
+                runs[i]
+            )));
+        }
+    }
+    Ok(())
 }
 
 /// A row of a merged CSV: the run it comes from (the `arm,rep,seed` columns in front) and the
@@ -533,6 +594,36 @@ mod tests {
     use super::*;
     use crate::spec::{ExpScenario, Plan, SupervisorKind};
     use run_record::{EpisodeEnd, FirstHours, Recorder, RunReport};
+
+    #[test]
+    fn a_runs_csv_with_a_run_twice_or_a_metric_not_a_number_is_refused() {
+        let committed =
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/results/v2/ground-rules");
+        let text = std::fs::read_to_string(committed.join("runs.csv")).unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let write = |t: &str| std::fs::write(dir.path().join("runs.csv"), t).unwrap();
+        write(&text);
+        let rows = read_runs(dir.path()).unwrap();
+        assert_eq!(rows.len(), 10);
+        // The first baseline row again, at the end.
+        let second = text.lines().nth(1).unwrap();
+        write(&format!("{text}{second}\n"));
+        let e = read_runs(dir.path()).unwrap_err();
+        assert_eq!(ipc_types::exit::code_of(&e), ipc_types::exit::USAGE);
+        assert!(
+            format!("{e:#}").contains("baseline seed 0 is in two rows"),
+            "{e:#}"
+        );
+        // Its CPU (f/f_max) made NaN.
+        let cpu = format!("{}", rows[0].cpu_util_pct);
+        assert!(second.contains(&cpu), "{second}");
+        write(&text.replacen(&cpu, "NaN", 1));
+        let e = read_runs(dir.path()).unwrap_err();
+        assert!(
+            format!("{e:#}").contains("row 1 (baseline seed 0): cpu_util_pct is NaN"),
+            "{e:#}"
+        );
+    }
 
     /// Records a small run into `spec.dir` as the controller does.
     fn record(

@@ -79,6 +79,25 @@ pub struct DoseRow {
     pub wall_s: f64,
 }
 
+impl collect::ReadBack for DoseRow {
+    fn run(&self) -> String {
+        match self.alpha {
+            Some(a) => format!("{} α {a} seed {}", self.plant, self.seed),
+            None => format!("{} automatic α seed {}", self.plant, self.seed),
+        }
+    }
+
+    fn numbers(&self) -> Vec<(&'static str, Option<f64>)> {
+        vec![
+            ("alpha", self.alpha),
+            ("episode_steps", Some(self.episode_steps)),
+            ("cpu_util_pct", Some(self.cpu_util_pct)),
+            ("cpu_util_range_pct", self.cpu_util_range_pct),
+            ("wall_s", Some(self.wall_s)),
+        ]
+    }
+}
+
 /// The metrics of the analysis: name and value.
 type Metric = (&'static str, fn(&DoseRow) -> Option<f64>);
 
@@ -156,6 +175,7 @@ pub fn run(a: &DoseArgs) -> anyhow::Result<ExitCode> {
                 )
             })
             .usage()?;
+        collect::check_read_back(&path, &rows)?;
         write_report(a, &rows)?;
         return Ok(ExitCode::SUCCESS);
     }

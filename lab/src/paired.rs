@@ -180,10 +180,15 @@ pub const SIGN_FLIP_MAX_PAIRS: usize = 20;
 /// The exact two-sided sign-flip permutation test of differences `d`: the share of the 2ⁿ
 /// sign patterns whose mean is at least as far from 0 as the observed one. Its smallest
 /// possible value is 2/2ⁿ (0.25 with 3 pairs, 0.0625 with 5). None without differences, when
-/// all are 0, or beyond [`SIGN_FLIP_MAX_PAIRS`].
+/// all are 0, when one is not a number (no sum is then "at least as far"), or beyond
+/// [`SIGN_FLIP_MAX_PAIRS`].
 pub fn sign_flip_p(d: &[f64]) -> Option<f64> {
     let n = d.len();
-    if n == 0 || n > SIGN_FLIP_MAX_PAIRS || d.iter().all(|x| *x == 0.0) {
+    if n == 0
+        || n > SIGN_FLIP_MAX_PAIRS
+        || d.iter().all(|x| *x == 0.0)
+        || d.iter().any(|x| !x.is_finite())
+    {
         return None;
     }
     let observed = d.iter().sum::<f64>().abs();
@@ -315,6 +320,8 @@ mod tests {
         // 1, 1, 4 (sum 6): |sum| = 6 for (+,+,+) and (−,−,−); 1 − 1 + 4 = 4 < 6: 2 of 8.
         assert_eq!(sign_flip_p(&[1.0, 1.0, 4.0]), Some(0.25));
         assert_eq!(sign_flip_p(&[]), None);
+        // A difference that is not a number is no test (it made every pattern "not extreme": p 0).
+        assert_eq!(sign_flip_p(&[1.0, f64::NAN, 3.0]), None);
         assert_eq!(sign_flip_p(&[0.0, 0.0]), None);
     }
 

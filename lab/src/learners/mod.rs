@@ -98,6 +98,24 @@ pub enum Kind {
     OracleFuture,
 }
 
+impl collect::ReadBack for Row {
+    fn run(&self) -> String {
+        format!("{} {} seed {}", self.plant, self.controller, self.seed)
+    }
+
+    fn numbers(&self) -> Vec<(&'static str, Option<f64>)> {
+        vec![
+            ("margin_sd", self.margin_sd),
+            ("hours", Some(self.hours)),
+            ("violations_per_day", Some(self.violations_per_day)),
+            ("episode_steps", Some(self.episode_steps)),
+            ("cpu_util_pct", Some(self.cpu_util_pct)),
+            ("cpu_util_range_pct", self.cpu_util_range_pct),
+            ("wall_s", self.wall_s),
+        ]
+    }
+}
+
 /// One run of one controller on one plant with one seed (a row of `runs.csv` and, for the
 /// non-learning controllers, of the cache `policies.csv`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -273,6 +291,7 @@ pub fn run(a: &LearnersArgs) -> anyhow::Result<ExitCode> {
                 )
             })
             .usage()?;
+        collect::check_read_back(&path, &rows)?;
         let provenance = report::stored_provenance(&a.out);
         report::write_all(a, &rows, provenance.unwrap_or_else(Provenance::now))?;
         return Ok(ExitCode::SUCCESS);

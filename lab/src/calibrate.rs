@@ -204,6 +204,9 @@ pub fn run(a: &CalibrateArgs) -> anyhow::Result<ExitCode> {
             a.hours
         )));
     }
+    for c in grid() {
+        crate::spec::check_one_step(a.hours, &c.procedure).map_err(ipc_types::exit::usage)?;
+    }
     if let Some(seed) = crate::spec::first_repeat(&a.seeds) {
         return Err(ipc_types::exit::usage(format!(
             "--seeds lists {seed} twice: its runs would count twice; list each seed once"

@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
+use ipc_types::exit::Classify;
 use ipc_types::logging::LogFormat;
 
 use crate::experiment::{self, ExperimentArgs};
@@ -122,6 +123,13 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Plant(args) => {
+            thermal_plant::cli::check(&args).usage()?;
+            if let Some(t) = args.twin.as_ref().filter(|t| t.exists() && !t.is_dir()) {
+                return Err(ipc_types::exit::unavailable(format!(
+                    "--twin {} is not a directory: the twin writes its sysfs tree there",
+                    t.display()
+                )));
+            }
             thermal_plant::cli::run(args)?;
             Ok(ExitCode::SUCCESS)
         }

@@ -154,6 +154,7 @@ pub fn run(a: &DoseArgs) -> anyhow::Result<ExitCode> {
             "--alphas must lie in the controller's bounds on α [{lo}, {hi}] (got {x})"
         )));
     }
+    crate::spec::check_one_step(a.hours, &a.procedure.resolve().usage()?).usage()?;
     let twice = [
         ("--plants", first_repeat(&a.plants).cloned()),
         ("--alphas", first_repeat(&a.alphas).map(f64::to_string)),
@@ -477,7 +478,10 @@ mod tests {
                 alphas,
                 seeds,
                 hours: 1.0,
-                procedure: ProcedureArgs::default(),
+                procedure: ProcedureArgs {
+                    control_period_s: 1.0,
+                    ..Default::default()
+                },
                 jobs: None,
                 out: out.path().join("dose"),
                 runs_dir: None,

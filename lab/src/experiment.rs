@@ -252,6 +252,7 @@ pub fn check(a: &ExperimentArgs) -> anyhow::Result<(Plan, PathBuf, PathBuf)> {
         ),
     };
     let procedure = a.procedure.resolve()?;
+    crate::spec::check_one_step(a.hours, &procedure)?;
     check_lever(a.lever, a.learner, alpha_semantics)?;
     let model = if a.supervisor == SupervisorKind::Llm {
         if a.model.is_dir() {

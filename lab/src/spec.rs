@@ -287,6 +287,20 @@ pub fn beyond_the_paper(lever: child_args::Lever, learner: Learner, sep: &str) -
     s
 }
 
+/// Refuses a run length shorter than one control period of `procedure` (1 s unless it says
+/// otherwise): such a run has no step, and would read as finished with nothing measured.
+pub fn check_one_step(hours: f64, procedure: &PlantProcedure) -> anyhow::Result<()> {
+    let period = procedure.control_period_s.unwrap_or(1.0);
+    anyhow::ensure!(
+        hours * 3600.0 >= period,
+        "{} h is {} s, shorter than one control period ({period} s): a run needs at least one \
+         step; give more hours",
+        fmt_num(hours),
+        fmt_num((hours * 3600.0 * 1000.0).round() / 1000.0)
+    );
+    Ok(())
+}
+
 /// The first entry of `values` that an earlier one equals: a list of seeds, arms or
 /// directories naming one twice would count its runs twice.
 pub fn first_repeat<T: PartialEq>(values: &[T]) -> Option<&T> {

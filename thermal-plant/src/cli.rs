@@ -56,12 +56,46 @@ pub struct Args {
     pub speed: f64,
 }
 
-/// Runs the command, printing to stdout.
-pub fn run(args: Args) -> anyhow::Result<()> {
+/// Checks the command line and reads the plant's configuration: every error here is the
+/// command line's or the config file's (a caller reports it as bad usage).
+pub fn check(args: &Args) -> anyhow::Result<SimConfig> {
     let cfg = match &args.config {
         Some(path) => SimConfig::from_toml_file(path, args.scenario)?,
         None => SimConfig::preset(args.scenario),
     };
+    if args.print_config {
+        return Ok(cfg);
+    }
+    if !(args.hours.is_finite() && args.hours > 0.0) {
+        bail!(
+            "--hours must be a positive number of hours, got {}",
+            args.hours
+        );
+    }
+    if args.hours * 3600.0 < cfg.control_period_s {
+        bail!(
+            "--hours {} is shorter than one control period ({} s): a run needs at least one \
+             step",
+            args.hours,
+            cfg.control_period_s
+        );
+    }
+    let oracle = matches!(args.policy, PolicyKind::Oracle | PolicyKind::OracleFuture);
+    if !oracle && args.objective == Objective::Range {
+        bail!(
+            "--objective is the oracles' option; `{}` does not maximise anything",
+            args.policy.name()
+        );
+    }
+    if args.twin.is_some() && !(args.speed.is_finite() && args.speed > 0.0) {
+        bail!("--speed must be a positive number, got {}", args.speed);
+    }
+    Ok(cfg)
+}
+
+/// Runs the command, printing to stdout.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let cfg = check(&args)?;
     if args.print_config {
         print!(
             "{}",
@@ -69,12 +103,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 .context("serialising the plant configuration")?
         );
         return Ok(());
-    }
-    if !(args.hours.is_finite() && args.hours > 0.0) {
-        bail!(
-            "--hours must be a positive number of hours, got {}",
-            args.hours
-        );
     }
     if let Some(root) = &args.twin {
         return run_twin(root, cfg, &args);
@@ -92,14 +120,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             let m = simulate_oracle(cfg, oracle, args.hours, args.seed);
             (m.context("running the plant simulation")?, name)
         }
-        (policy, Objective::Ratio) => {
+        // `check` refused --objective range for a policy that maximises nothing.
+        (policy, _) => {
             let m = simulate(cfg, policy, args.hours, args.seed);
             (m.context("running the plant simulation")?, policy.name())
         }
-        (policy, Objective::Range) => bail!(
-            "--objective is the oracles' option; `{}` does not maximise anything",
-            policy.name()
-        ),
     };
     let mut report = PolicyReport::from_metrics(scenario, args.policy, args.hours, &metrics);
     report.policy = name.to_string();
@@ -140,9 +165,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 
 /// `--twin DIR`: the sysfs twin, stepped in wall time until `--hours` of mission time.
 fn run_twin(root: &std::path::Path, cfg: SimConfig, args: &Args) -> anyhow::Result<()> {
-    if !(args.speed.is_finite() && args.speed > 0.0) {
-        bail!("--speed must be a positive number, got {}", args.speed);
-    }
     let sim = crate::SimPlant::new(cfg, args.seed).context("building the simulated plant")?;
     let mut twin = crate::twin::SysfsTwin::create(root, sim)?;
     let mut sysfs = twin.sysfs_config();
@@ -210,6 +232,30 @@ mod tests {
         }
         assert!(
             Args::try_parse_from(["plant", "--scenario", "iss", "--policy", "oracle2"]).is_err()
+        );
+    }
+
+    #[test]
+    fn the_check_refuses_a_run_of_no_step_and_an_objective_of_a_policy_that_has_none() {
+        let check_of = |extra: &[&str]| {
+            let mut argv = vec!["plant", "--scenario", "ground"];
+            argv.extend_from_slice(extra);
+            check(&Args::try_parse_from(argv).unwrap()).map(|_| ())
+        };
+        assert!(check_of(&["--hours", "0.001"]).is_ok()); // 3.6 s: three steps of 1 s
+        let e = check_of(&["--hours", "0.0001"]).unwrap_err();
+        assert!(
+            e.to_string()
+                .contains("shorter than one control period (1 s)"),
+            "{e}"
+        );
+        let e = check_of(&["--objective", "range"]).unwrap_err();
+        assert!(e.to_string().contains("`all-max` does not maximise"), "{e}");
+        assert!(check_of(&["--policy", "oracle", "--objective", "range"]).is_ok());
+        let e = check_of(&["--twin", "/t", "--speed", "NaN"]).unwrap_err();
+        assert!(
+            e.to_string().contains("--speed must be a positive number"),
+            "{e}"
         );
     }
 

@@ -114,6 +114,8 @@ impl HeadroomSpec {
             path.display(),
             spec.hours
         );
+        crate::spec::check_one_step(spec.hours, &spec.procedure)
+            .with_context(|| format!("{}: hours", path.display()))?;
         anyhow::ensure!(!spec.seeds.is_empty(), "{}: no seeds", path.display());
         spec.check_not_empty(path)?;
         for p in &spec.plants {
@@ -474,6 +476,12 @@ schedule = [{ lever = "cost-target", piecewise = { at_h = [0], values = [0.05] }
         assert!(format!("{e:#}").contains("safety 0.6"), "{e:#}");
         let e = load(&SPEC.replace("hours = 12", "hours = 0")).unwrap_err();
         assert!(format!("{e:#}").contains("hours"), "{e:#}");
+        let e = load(&SPEC.replace("hours = 12", "hours = 0.0001")).unwrap_err();
+        assert!(
+            format!("{e:#}")
+                .contains("map.toml: hours: 0.0001 h is 0.36 s, shorter than one control period"),
+            "{e:#}"
+        );
         let e = load(&SPEC.replace("plants = [\"iss\"]", "plants = [\"mars\"]")).unwrap_err();
         assert!(
             format!("{e:#}").contains("map.toml: plants: bad plant \"mars\""),

@@ -202,7 +202,7 @@ fn check(a: &LearnersArgs) -> anyhow::Result<()> {
             && first_repeat(&a.oracle_margins_sd).is_none(),
         "--plants, --seeds, --learners and --oracle-margins-sd must not repeat an entry"
     );
-    a.procedure.resolve().map(|_| ())
+    crate::spec::check_one_step(a.hours, &a.procedure.resolve()?)
 }
 
 /// The run of `learner` on `plant` with `seed`: the baseline arm `astrea experiment` gives the

@@ -732,6 +732,13 @@ seeds = [0, 1]
         let seed =
             |s: u64| format!("name = \"x\"\n[axes]\nscenario = [\"ground\"]\nseeds = [{s}]\n");
         assert!(spec(&seed(u64::from(u32::MAX))).is_ok());
+        // 0.36 s: no step of 1 s.
+        let short = format!("{}hours = [0.0001]\n", seed(0));
+        assert!(
+            err(&short).contains("shorter than one control period (1 s)"),
+            "{}",
+            err(&short)
+        );
         assert!(err(&seed(u64::from(u32::MAX) + 1)).contains("32-bit seed"));
         for (axis, values, says) in [
             ("seeds", "[0, 1, 0]", "axes.seeds lists 0 twice"),

@@ -413,6 +413,10 @@ pub struct Results<S = Stats> {
     /// Both arms' learner when it is not plain SAC (absent: `sac`, the paper's).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub learner: Option<String>,
+    /// Both arms' kernels when they are not `portable` (absent: portable, the one choice
+    /// every AVX2+FMA machine computes alike).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub kernels: Option<String>,
     /// The plant's procedure options that differ from procedure v1's (absent: none).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub procedure: Option<String>,
@@ -560,6 +564,7 @@ impl<S> Results<S> {
             alpha_semantics: self.alpha_semantics,
             lever: self.lever,
             learner: self.learner,
+            kernels: self.kernels,
             procedure: self.procedure,
             procedure_options: self.procedure_options,
             provenance: self.provenance,

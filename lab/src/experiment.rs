@@ -356,6 +356,7 @@ pub fn run(a: &ExperimentArgs) -> anyhow::Result<ExitCode> {
             alpha_semantics: plan.alpha_semantics.map(|a| a.to_string()),
             lever: (plan.lever != Lever::Alpha).then(|| plan.lever.to_string()),
             learner: (plan.learner != Learner::Sac).then(|| plan.learner.to_string()),
+            kernels: (plan.kernels != Kernels::Portable).then(|| plan.kernels.to_string()),
             procedure: (!plan.procedure.is_v1()).then(|| plan.procedure.describe()),
             procedure_options: plan.procedure,
             provenance: Some(collect::Provenance::now()),
@@ -379,22 +380,29 @@ pub fn run(a: &ExperimentArgs) -> anyhow::Result<ExitCode> {
 
 /// Refuses an `out` whose `results.json` was made with other settings than `plan`'s (the
 /// same settings are a resume, and more or fewer repetitions of them the same experiment
-/// grown or cut). A `results.json` that cannot be read is left for the report to overwrite.
+/// grown or cut). A `results.json` that is not an experiment's (another command's, or
+/// damaged) is refused too: it is not this experiment's to overwrite.
 fn refuse_another_experiment(out: &Path, plan: &Plan) -> anyhow::Result<()> {
     let path = out.join("results.json");
-    let Some(old) = std::fs::read_to_string(&path)
-        .ok()
-        .and_then(|t| serde_json::from_str::<Results>(&t).ok())
-    else {
+    let Ok(text) = std::fs::read_to_string(&path) else {
         return Ok(());
     };
+    let old = serde_json::from_str::<Results>(&text).map_err(|e| {
+        anyhow::anyhow!(
+            "--out {} holds a results.json that is not an experiment's ({e}): choose another \
+             --out, or pass --replace to overwrite it",
+            out.display()
+        )
+    })?;
     let (latency, semantics) = (
         plan.latency.to_string(),
         plan.alpha_semantics.map(|a| a.to_string()),
     );
     let lever = (plan.lever != Lever::Alpha).then(|| plan.lever.to_string());
     let learner = (plan.learner != Learner::Sac).then(|| plan.learner.to_string());
+    let kernels = (plan.kernels != Kernels::Portable).then(|| plan.kernels.to_string());
     let ours = (
+        kernels.as_deref(),
         plan.scenario.name(),
         plan.hours,
         plan.supervisor.name(),
@@ -407,6 +415,7 @@ fn refuse_another_experiment(out: &Path, plan: &Plan) -> anyhow::Result<()> {
         learner.as_deref(),
     );
     let theirs = (
+        old.kernels.as_deref(),
         old.scenario.as_str(),
         old.hours,
         old.supervisor.as_str(),
@@ -423,14 +432,15 @@ fn refuse_another_experiment(out: &Path, plan: &Plan) -> anyhow::Result<()> {
     }
     bail!(
         "--out {} holds another experiment (scenario {}, {} h, supervisor {} moving {}, \
-         learner {}, latency {}, window {} min, seed {}): choose another --out, or pass \
-         --replace to overwrite its results",
+         learner {}, kernels {}, latency {}, window {} min, seed {}): choose another --out, \
+         or pass --replace to overwrite its results",
         out.display(),
         old.scenario,
         old.hours,
         old.supervisor,
         old.lever.as_deref().unwrap_or("alpha"),
         old.learner.as_deref().unwrap_or("sac"),
+        old.kernels.as_deref().unwrap_or("portable"),
         old.latency_model,
         old.window_min,
         old.seed
@@ -522,4 +532,47 @@ pub fn report_dir(dir: &Path) -> anyhow::Result<()> {
         serde_json::from_str(&text).with_context(|| format!("malformed {}", path.display()))?;
     let report = render(dir, old.meta(), false)?;
     print_summary(dir, &report)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    /// The plan and output directory of `astrea experiment` (the ground, the rules) with
+    /// `extra` flags.
+    fn checked(out: &Path, extra: &[&str]) -> (Plan, PathBuf) {
+        let mut argv = vec!["astrea", "experiment", "--scenario", "ground"];
+        argv.extend_from_slice(&["--supervisor", "rules", "--out", out.to_str().unwrap()]);
+        argv.extend_from_slice(extra);
+        let cli = crate::cli::Cli::try_parse_from(argv).unwrap();
+        let crate::cli::Command::Experiment(a) = cli.command else {
+            unreachable!("parsed as an experiment")
+        };
+        let (plan, out, _) = check(&a).unwrap();
+        (plan, out)
+    }
+
+    #[test]
+    fn an_out_holding_what_is_not_this_experiment_is_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let (plan, out) = checked(dir.path(), &["--hours", "1"]);
+        // Nothing there yet: a fresh experiment.
+        refuse_another_experiment(&out, &plan).unwrap();
+        // Another command's results.json (or a damaged one) is not overwritten.
+        std::fs::write(out.join("results.json"), r#"{"not": "an experiment"}"#).unwrap();
+        let e = refuse_another_experiment(&out, &plan).unwrap_err();
+        assert!(format!("{e:#}").contains("not an experiment's"), "{e:#}");
+        // A committed experiment (v2's ground rules, portable kernels) is this one resumed,
+        // and another one for the native kernels.
+        let committed = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../docs/results/v2/ground-rules/results.json");
+        std::fs::copy(committed, out.join("results.json")).unwrap();
+        let v2 = ["--hours", "24", "--repetitions", "5", "--violation", ">"];
+        let (same, _) = checked(dir.path(), &v2);
+        refuse_another_experiment(&out, &same).unwrap();
+        let (native, _) = checked(dir.path(), &[&v2[..], &["--kernels", "native"]].concat());
+        let e = refuse_another_experiment(&out, &native).unwrap_err();
+        assert!(format!("{e:#}").contains("kernels portable"), "{e:#}");
+    }
 }

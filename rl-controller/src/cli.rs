@@ -16,7 +16,8 @@ use child_args::{ControllerArgs, Lever, PlantKind};
 use crate::control::{
     self, AlphaSemantics, AlphaTiming, ControlConfig, FileConfig, PlantSpec, RecordConfig,
 };
-use crate::plant::SimConfig;
+use crate::plant::sysfs::write_safe_state;
+use crate::plant::{SimConfig, SysfsConfig, SysfsPlant};
 use crate::sac::AlphaMode;
 use crate::skeleton;
 
@@ -76,11 +77,11 @@ pub struct Cli {
     pub exit_after_decisions: Option<u64>,
 
     /// Check the command line and the config files (every key and value, the checkpoint
-    /// directory's writability) as a run would, print `ok` and what the run would do with the
-    /// checkpoint there (resume it at step N, or set it aside and start fresh: corrupt, or
-    /// made for other settings), and exit: 0 usable, 2 bad setting, 3 unavailable directory.
-    /// Nothing starts, nothing is moved, the machine is not written. `astrea run --check` asks
-    /// this.
+    /// directory's writability, with --plant sysfs the machine's files) as a run would, print
+    /// `ok` and what the run would do with the checkpoint there (resume it at step N, or set it
+    /// aside and start fresh: corrupt, or made for other settings), and exit: 0 usable, 2 bad
+    /// setting, 3 unavailable directory or sysfs file. Nothing starts, nothing is moved, the
+    /// machine is not written. `astrea run --check` asks this.
     #[arg(long)]
     pub check_config: bool,
 
@@ -221,6 +222,9 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         None => {}
     }
     let prepared = prepare(&cli)?;
+    if let Prepared::Loop(_, PlantSpec::Sysfs(c)) = &prepared {
+        probe_sysfs(c, cli.check_config).unavailable()?;
+    }
     if cli.check_config {
         let verdict = match &prepared {
             Prepared::Loop(cfg, spec) => checkpoint_verdict(cfg, spec)?,
@@ -252,6 +256,29 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+/// The sysfs files the run drives, found as its start would find them (each managed CPU's
+/// hotplug and cpufreq files, the operating points, the thermal zones), with nothing written:
+/// what is missing is unavailable (3) before anything starts, naming the file, rather than the
+/// run failing (1) once it has started. `--check-config` (`check_only`) stops there; a run
+/// that cannot start then puts the managed cores in the safe state as far as the files allow,
+/// as a failed open of the plant does.
+fn probe_sysfs(c: &SysfsConfig, check_only: bool) -> anyhow::Result<()> {
+    let Err(e) = SysfsPlant::probe(c.clone()) else {
+        return Ok(());
+    };
+    if !check_only {
+        let report = write_safe_state(&c.root, &c.managed_cpus, &c.opp_khz);
+        for err in &report.errors {
+            tracing::error!(error = %err, "safe state not fully written");
+        }
+    }
+    Err(anyhow::Error::new(e).context(format!(
+        "--plant sysfs: the machine under [sysfs] root {} lacks what the run needs (nothing \
+         started); fix [sysfs] managed_cpus, opp_khz or thermal_zones to match it",
+        c.root.display()
+    )))
+}
+
 /// `--check-config`: the line saying what the start would do with the checkpoint directory's
 /// checkpoint (resume it, or set it aside and start fresh), with a warning logged when it would
 /// not be resumed; `None` without a checkpoint directory. A checkpoint that cannot be read at
@@ -280,7 +307,8 @@ enum Prepared {
 
 /// Every check of the command line and the config files, before anything starts: errors of
 /// the settings are [`ExitClass::Usage`](ipc_types::exit::ExitClass), a checkpoint directory
-/// that cannot be written is unavailable. `--check-config` stops after this.
+/// that cannot be written is unavailable. `--check-config` stops after this and, on sysfs,
+/// the probe of the machine's files ([`probe_sysfs`]).
 fn prepare(cli: &Cli) -> anyhow::Result<Prepared> {
     let names = ServiceNames::new(&cli.prefix).usage()?;
     let file = file_config(cli)?;
@@ -314,6 +342,11 @@ fn prepare(cli: &Cli) -> anyhow::Result<Prepared> {
         PlantSpec::Sysfs(c) => {
             c.check_root().unavailable()?;
             c.check_values().usage()?;
+            if let Some(cpu) = first_repeat(&c.managed_cpus) {
+                return Err(exit::usage(format!(
+                    "[sysfs] managed_cpus lists CPU {cpu} more than once: list each CPU once"
+                )));
+            }
         }
         PlantSpec::Sim(c) => c
             .validate()
@@ -325,6 +358,10 @@ fn prepare(cli: &Cli) -> anyhow::Result<Prepared> {
         PlantSpec::Sysfs(c) => c.control_period_s,
     };
     check_positive_flags(cli)?;
+    let max_steps = match cli.run.hours {
+        Some(h) => Some(control_steps(h, period_s)?),
+        None => None,
+    };
     Ok(Prepared::Loop(
         Box::new(ControlConfig {
             names,
@@ -332,10 +369,7 @@ fn prepare(cli: &Cli) -> anyhow::Result<Prepared> {
             speed: cli.run.speed,
             seed: cli.run.seed,
             checkpoint_dir: cli.run.checkpoint_dir.clone(),
-            max_steps: cli
-                .run
-                .hours
-                .map(|h| (h * 3600.0 / period_s).round() as u64),
+            max_steps,
             timing: AlphaTiming {
                 latency: cli.run.latency,
                 window_s: cli.run.window_min.map(|m| m * 60.0),
@@ -417,6 +451,7 @@ fn file_config(cli: &Cli) -> anyhow::Result<FileConfig> {
             )));
         }
     }
+    check_alpha_sources(cli, &file)?;
     if !file.procedure.schedule.is_empty() && cli.run.mode == AlphaMode::Supervised {
         return Err(exit::usage(
             "[[procedure.schedule]] moves levers without a supervisor, so there is none to take decisions from: use --mode auto",
@@ -429,6 +464,30 @@ fn file_config(cli: &Cli) -> anyhow::Result<FileConfig> {
         )));
     }
     Ok(file)
+}
+
+/// A fixed α and an α schedule both set α for the whole run: the schedule's would win and
+/// the fixed value be ignored, so the pair is refused, naming where each comes from.
+fn check_alpha_sources(cli: &Cli, file: &FileConfig) -> anyhow::Result<()> {
+    let AlphaSemantics::Fixed(a) = file.procedure.alpha else {
+        return Ok(());
+    };
+    if !file
+        .procedure
+        .schedule
+        .iter()
+        .any(|s| s.lever == Lever::Alpha)
+    {
+        return Ok(());
+    }
+    let fixed = match cli.run.alpha_semantics {
+        Some(AlphaSemantics::Fixed(_)) => format!("--alpha-semantics fixed:{a}"),
+        _ => format!("[procedure] alpha = \"fixed:{a}\""),
+    };
+    Err(exit::usage(format!(
+        "{fixed} and an alpha [[procedure.schedule]] in --config both set α, and the schedule \
+         would override the fixed value: keep one (drop the schedule of alpha, or the fixed α)"
+    )))
 }
 
 /// The plant `--plant` asks for: the simulator (its preset or `plant_config`, with the
@@ -469,6 +528,30 @@ fn check_positive_flags(cli: &Cli) -> anyhow::Result<()> {
         positive("--window-min", "minutes", w)?;
     }
     Ok(())
+}
+
+/// The control steps `--hours hours` makes with a control period of `period_s` seconds;
+/// refused when that is none (a run shorter than half a period would "complete" at once).
+fn control_steps(hours: f64, period_s: f64) -> anyhow::Result<u64> {
+    let steps = (hours * 3600.0 / period_s).round();
+    if steps >= 1.0 {
+        // Saturates past u64::MAX: a run that long stops only on a signal anyway.
+        return Ok(steps as u64);
+    }
+    let one_period_h = period_s / 3600.0;
+    Err(exit::usage(format!(
+        "--hours {hours} is shorter than one control period ({period_s} s, {one_period_h} h): \
+         the run would make no control step; give --hours {one_period_h} or more, or leave \
+         --hours out to run until stopped"
+    )))
+}
+
+/// The first value `values` holds more than once.
+fn first_repeat<T: PartialEq>(values: &[T]) -> Option<&T> {
+    values
+        .iter()
+        .enumerate()
+        .find_map(|(i, v)| values[..i].contains(v).then_some(v))
 }
 
 /// Proves that `flag`'s directory `dir` can be written before the first step, so that a run
@@ -706,5 +789,42 @@ fn print_checkpoint_bench(r: &crate::bench::checkpoint::CheckpointBenchReport) {
             ),
             None => println!("real time: no period measured"),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `--hours` becomes whole control steps, rounded; none at all is refused (2), naming the
+    /// hours, the period and the least hours of one step. Regression: 0 steps ran and
+    /// "completed".
+    #[test]
+    fn hours_are_whole_control_steps_and_none_is_refused() {
+        assert_eq!(control_steps(24.0, 1.0).unwrap(), 86_400);
+        assert_eq!(control_steps(1.0 / 3600.0, 1.0).unwrap(), 1);
+        assert_eq!(control_steps(0.6 / 3600.0, 1.0).unwrap(), 1);
+        assert_eq!(control_steps(1e300, 1.0).unwrap(), u64::MAX);
+        for (hours, period_s) in [(0.0001, 1.0), (0.002, 1e9), (f64::MIN_POSITIVE, 0.5)] {
+            let e = control_steps(hours, period_s).unwrap_err();
+            assert_eq!(exit::code_of(&e), exit::USAGE, "{e:#}");
+            let text = format!("{e:#}");
+            let one = (period_s / 3600.0).to_string();
+            for needle in [
+                &format!("--hours {hours} "),
+                &format!("({period_s} s"),
+                &one,
+            ] {
+                assert!(text.contains(needle.as_str()), "{needle:?} in {text}");
+            }
+        }
+    }
+
+    #[test]
+    fn first_repeat_finds_the_first_value_listed_again() {
+        assert_eq!(first_repeat(&[1, 2, 3]), None);
+        assert_eq!(first_repeat(&[1, 2, 1, 2]), Some(&1));
+        assert_eq!(first_repeat(&[3, 2, 2, 3]), Some(&2));
+        assert_eq!(first_repeat::<usize>(&[]), None);
     }
 }

@@ -653,8 +653,8 @@ fn an_unavailable_resource_is_3_in_every_binary() {
 }
 
 /// A run that gets past its checks and then fails is 1, with the cause: the controller on a
-/// sysfs tree whose thermal zone is missing; the launcher logs that child's own error line at
-/// error level.
+/// sysfs tree whose CPU 1 the kernel will not bring online; the launcher logs that child's own
+/// error line at error level.
 #[test]
 fn a_run_that_fails_is_1_and_the_launcher_logs_the_childs_reason() {
     let dir = tempfile::tempdir().unwrap();
@@ -668,6 +668,13 @@ fn a_run_that_fails_is_1_and_the_launcher_logs_the_childs_reason() {
         "2000000 1000000\n",
     )
     .unwrap();
+    // Every file the checks look for is there (a missing one is 3 before the start); the
+    // kernel's online mask says only CPU 0 is up, so bringing CPU 1 online fails once the
+    // run has started.
+    let zone = d.join("fake/sys/class/thermal/thermal_zone0");
+    std::fs::create_dir_all(&zone).unwrap();
+    std::fs::write(zone.join("temp"), "50000\n").unwrap();
+    std::fs::write(d.join("fake/sys/devices/system/cpu/online"), "0\n").unwrap();
     std::fs::write(
         d.join("sys.toml"),
         format!(
@@ -677,7 +684,7 @@ fn a_run_that_fails_is_1_and_the_launcher_logs_the_childs_reason() {
     )
     .unwrap();
     expect(
-        "rl-controller on a tree without its zone",
+        "rl-controller on a tree whose CPU 1 stays offline",
         run_in(
             d,
             "rl-controller",
@@ -686,7 +693,7 @@ fn a_run_that_fails_is_1_and_the_launcher_logs_the_childs_reason() {
             ],
         ),
         1,
-        &["thermal_zone0"],
+        &["cpu1/online", "core refused to go online"],
     );
     let config = launcher_config(
         d,
@@ -705,7 +712,7 @@ fn a_run_that_fails_is_1_and_the_launcher_logs_the_childs_reason() {
     assert_eq!(exited["code"], 1, "{exited}");
     let why = exited["child_error"].as_str().unwrap_or_default();
     assert!(
-        why.contains("opening the sysfs plant") && why.contains("thermal_zone0"),
+        why.contains("opening the sysfs plant") && why.contains("cpu1/online"),
         "{exited}"
     );
     assert!(status.success(), "{status}");

@@ -407,6 +407,39 @@ mod tests {
         );
     }
 
+    /// Regression: `--check` said ok to a `log_dir` that is a file; the start then exited 3.
+    #[test]
+    fn check_refuses_a_log_dir_that_is_a_file_as_unavailable() {
+        let dir = tempfile::tempdir().unwrap();
+        let (path, logs, bins) = (
+            dir.path().join("astrea.toml"),
+            dir.path().join("logs"),
+            dir.path().join("bin"),
+        );
+        std::fs::write(&logs, "").unwrap();
+        std::fs::create_dir(&bins).unwrap();
+        for b in ["rl-controller", "llm-supervisor"] {
+            std::fs::write(bins.join(b), "").unwrap();
+        }
+        std::fs::write(
+            &path,
+            format!(
+                "log_dir = {:?}\nbin_dir = {:?}\n[controller]\ncpus = \"any\"\n\
+                 [supervisor]\ncpus = \"any\"\nbackend = \"mock\"\n",
+                logs.display().to_string(),
+                bins.display().to_string()
+            ),
+        )
+        .unwrap();
+        let err = check(&path).unwrap_err();
+        assert_eq!(err.exit_code(), EXIT_UNAVAILABLE, "{err}");
+        assert!(
+            err.to_string()
+                .contains(&format!("log_dir {}: ", logs.display())),
+            "{err}"
+        );
+    }
+
     #[test]
     fn check_names_the_file_and_the_key_of_a_value_out_of_range() {
         let dir = tempfile::tempdir().unwrap();

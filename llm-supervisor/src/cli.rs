@@ -212,8 +212,9 @@ pub struct EvalArgs {
     /// Backend to evaluate.
     #[arg(long, value_enum, default_value_t = EvalBackend::Llama)]
     pub backend: EvalBackend,
-    /// Windows to generate.
-    #[arg(long, default_value_t = 200)]
+    /// Windows to generate (at least 1).
+    #[arg(long, default_value_t = 200,
+          value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
     pub cases: usize,
     /// Seed of the generator and the sampler.
     #[arg(long, default_value_t = 0)]
@@ -565,4 +566,27 @@ fn run_prompt_cache(
         println!("{line}");
     }
     Ok(ExitCode::SUCCESS)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Regression: `eval --cases 0` was accepted and then failed as a run (exit 1).
+    #[test]
+    fn eval_refuses_zero_cases_as_a_usage_error() {
+        let parse = |cases: &str| {
+            Cli::try_parse_from(["llm-supervisor", "eval", &format!("--cases={cases}")])
+        };
+        for bad in ["0", "-1", "x"] {
+            let e = parse(bad).unwrap_err();
+            assert_eq!(e.exit_code(), 2, "--cases {bad}");
+            assert!(e.to_string().contains("--cases"), "{e}");
+        }
+        let cli = parse("1").unwrap();
+        assert!(matches!(
+            cli.command,
+            Some(Command::Eval(EvalArgs { cases: 1, .. }))
+        ));
+    }
 }

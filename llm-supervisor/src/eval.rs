@@ -114,7 +114,11 @@ pub fn case(i: usize, rng: &mut ChaCha8Rng) -> WindowStats {
 /// Runs the evaluation; an error when no case gave a valid answer (a server out of reach,
 /// say), with the first case's error.
 pub fn run(cfg: &EvalConfig, backend: &mut dyn Backend) -> anyhow::Result<EvalResult> {
-    anyhow::ensure!(cfg.cases > 0, "--cases must be at least 1");
+    if cfg.cases == 0 {
+        return Err(ipc_types::exit::usage(
+            "--cases must be at least 1 (the number of windows to evaluate)",
+        ));
+    }
     let mut rng = ChaCha8Rng::seed_from_u64(u64::from(cfg.seed));
     let bar = ProgressBar::new(cfg.cases as u64);
     bar.set_style(
@@ -279,6 +283,20 @@ mod tests {
                 ))
             }
         }
+    }
+
+    /// Regression: no case at all was a failed run (exit 1), not a bad command line (2).
+    #[test]
+    fn an_evaluation_of_no_case_is_a_usage_error() {
+        let cfg = EvalConfig {
+            cases: 0,
+            seed: 1,
+            uncached_cases: 0,
+            lever: Lever::Alpha,
+        };
+        let e = run(&cfg, &mut RulesBackend::default()).unwrap_err();
+        assert_eq!(ipc_types::exit::code_of(&e), ipc_types::exit::USAGE);
+        assert!(e.to_string().contains("--cases must be at least 1"), "{e}");
     }
 
     /// Regression: an evaluation of a server out of reach reported a valid rate of 0 and

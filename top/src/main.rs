@@ -42,24 +42,63 @@ struct Cli {
     /// With --once: JSON (the only format for now; kept for scripts that say so).
     #[arg(long, requires = "once")]
     json: bool,
-    /// With --once: give up (exit 3) when no telemetry arrives within this many seconds.
-    #[arg(long, default_value_t = 30.0)]
+    /// With --once: give up (exit 3) when no telemetry arrives within this many seconds
+    /// (0 to 86400).
+    #[arg(long, default_value_t = 30.0, value_parser = seconds)]
     wait_s: f64,
     /// With --once: after the first telemetry, keep collecting for this many seconds (so that
-    /// heartbeats and decisions are in the snapshot too).
-    #[arg(long, default_value_t = 1.0)]
+    /// heartbeats and decisions are in the snapshot too; 0 to 86400).
+    #[arg(long, default_value_t = 1.0, value_parser = seconds)]
     settle_s: f64,
     /// A process whose last heartbeat is older than this is shown as stale, s (the launcher's
-    /// default heartbeat_timeout_s).
-    #[arg(long, default_value_t = 5.0)]
+    /// default heartbeat_timeout_s; above 0, at most 86400).
+    #[arg(long, default_value_t = 5.0, value_parser = positive_seconds)]
     stale_s: f64,
     /// The supervisor's window, minutes, if known (used to re-derive why the controller
-    /// rejected a decision, as the controller's own check does).
-    #[arg(long)]
+    /// rejected a decision, as the controller's own check does; a positive number).
+    #[arg(long, value_parser = positive_minutes)]
     window_min: Option<f64>,
     /// Refresh interval of the screen, ms.
     #[arg(long, default_value_t = 200)]
     refresh_ms: u64,
+}
+
+/// The longest wait, settle or staleness `astrea top` takes, s (a day): more is a typo, and
+/// `Duration` cannot hold every `f64`.
+const MAX_SECONDS: f64 = 86_400.0;
+
+/// A number of seconds, 0 to [`MAX_SECONDS`] (clap's value parser: a bad one is exit 2).
+fn seconds(s: &str) -> Result<f64, String> {
+    let v: f64 = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("{s:?} is not a number of seconds"))?;
+    if !(0.0..=MAX_SECONDS).contains(&v) {
+        return Err(format!(
+            "{s} is not a number of seconds from 0 to {MAX_SECONDS} (a day)"
+        ));
+    }
+    Ok(v)
+}
+
+/// A number of seconds above 0, at most [`MAX_SECONDS`].
+fn positive_seconds(s: &str) -> Result<f64, String> {
+    let v = seconds(s)?;
+    if v > 0.0 {
+        Ok(v)
+    } else {
+        Err(format!(
+            "{s} is not a number of seconds above 0 and at most {MAX_SECONDS} (a day)"
+        ))
+    }
+}
+
+/// A finite number of minutes above 0.
+fn positive_minutes(s: &str) -> Result<f64, String> {
+    match s.trim().parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
+        _ => Err(format!("{s:?} is not a positive number of minutes")),
+    }
 }
 
 /// The four subscriptions.
@@ -190,4 +229,44 @@ fn main() -> ExitCode {
         }
     };
     ipc_types::exit::finish("astrea top", run())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(args: &[&str]) -> Result<Cli, clap::Error> {
+        Cli::try_parse_from(std::iter::once("astrea-top").chain(args.iter().copied()))
+    }
+
+    /// Regression: `--wait-s nan`, `inf` or `1e20` panicked in `Duration::from_secs_f64`
+    /// (exit 101), and `--settle-s nan` never ended `--once`.
+    #[test]
+    fn non_finite_negative_or_absurd_seconds_are_a_usage_error() {
+        for flag in ["--wait-s", "--settle-s", "--stale-s"] {
+            for bad in [
+                "nan", "NaN", "inf", "-inf", "1e20", "1e300", "-1", "86401", "x",
+            ] {
+                let e = parse(&["--once", &format!("{flag}={bad}")]).unwrap_err();
+                assert_eq!(e.exit_code(), 2, "{flag} {bad}");
+                assert!(e.to_string().contains(flag), "{flag} {bad}: {e}");
+            }
+        }
+        let e = parse(&["--stale-s", "0"]).unwrap_err();
+        assert!(e.to_string().contains("above 0"), "{e}");
+        for bad in ["nan", "inf", "0", "-5"] {
+            let e = parse(&[&format!("--window-min={bad}")]).unwrap_err();
+            assert_eq!(e.exit_code(), 2, "--window-min {bad}");
+        }
+    }
+
+    #[test]
+    fn sensible_seconds_are_taken() {
+        let cli = parse(&["--once", "--wait-s", "0", "--settle-s", "86400"]).unwrap();
+        assert_eq!((cli.wait_s, cli.settle_s), (0.0, 86_400.0));
+        let cli = parse(&["--stale-s", "0.5", "--window-min", "60"]).unwrap();
+        assert_eq!((cli.stale_s, cli.window_min), (0.5, Some(60.0)));
+        let d = parse(&[]).unwrap();
+        assert_eq!((d.wait_s, d.settle_s, d.stale_s), (30.0, 1.0, 5.0));
+    }
 }

@@ -97,6 +97,15 @@ pub enum ConfigError {
         /// Where it was looked for.
         path: PathBuf,
     },
+    /// The log directory cannot be created or written: `at`, the directory itself or its
+    /// nearest existing ancestor, is not a directory, or this process may not write in it.
+    #[error("log_dir {path}: {reason}; point log_dir at a directory the launcher may create")]
+    LogDir {
+        /// The path as configured.
+        path: PathBuf,
+        /// What is wrong, naming the path at fault.
+        reason: String,
+    },
     /// A value out of its range.
     #[error("{field}: {message}")]
     Invalid {
@@ -111,14 +120,15 @@ pub enum ConfigError {
 }
 
 impl ConfigError {
-    /// The exit code (`ipc_types::exit`): what the machine lacks (a CPU, a binary, the model)
-    /// is unavailable (3), everything else a bad configuration (2).
+    /// The exit code (`ipc_types::exit`): what the machine lacks (a CPU, a binary, the model,
+    /// a log directory it can create) is unavailable (3), everything else a bad configuration (2).
     pub fn exit_code(&self) -> u8 {
         match self {
             Self::NoSuchCpu { .. }
             | Self::NoSysfsTree { .. }
             | Self::MissingModel { .. }
-            | Self::MissingBinary { .. } => ipc_types::exit::UNAVAILABLE,
+            | Self::MissingBinary { .. }
+            | Self::LogDir { .. } => ipc_types::exit::UNAVAILABLE,
             _ => ipc_types::exit::USAGE,
         }
     }

@@ -3,7 +3,7 @@
 //! `launcher/config/payload.toml` (the sysfs plant on the payload).
 //!
 //! [`Config::load`] parses the file and [`Config::validate`] checks it against this machine (the
-//! pinned CPUs exist, the model file and the binaries are there), so a bad file gives one clear
+//! pinned CPUs exist, the binaries are there, the log directory can be made), so a bad file gives one clear
 //! error before anything is spawned. The settings the children take as words (`plant`, `mode`,
 //! `scenario`, `speed`, `latency`, `backend`) are typed and checked while parsing: a value the
 //! child would refuse is refused here, with the file, the key, the value and what is allowed.
@@ -384,8 +384,35 @@ impl Config {
         if !(r.model_unavailable_delay_s.is_finite() && r.model_unavailable_delay_s >= 0.0) {
             return Err(invalid("restart.model_unavailable_delay_s", "must be ≥ 0"));
         }
-        Ok(())
+        check_log_dir(&self.log_dir)
     }
+}
+
+/// That `log_dir` is a directory this process may write in, or can be made: its nearest
+/// existing ancestor (the working directory for a relative path) is a directory it may write
+/// in. Nothing is created (`astrea run` creates it after every check has passed).
+fn check_log_dir(log_dir: &Path) -> Result<(), ConfigError> {
+    use nix::unistd::{AccessFlags, access};
+    let mut at = log_dir;
+    while !at.exists() {
+        match at.parent() {
+            Some(p) if !p.as_os_str().is_empty() => at = p,
+            // A relative path none of whose parts exist: it goes in the working directory.
+            _ => {
+                at = Path::new(".");
+                break;
+            }
+        }
+    }
+    let refuse = |reason: String| ConfigError::LogDir {
+        path: log_dir.to_path_buf(),
+        reason,
+    };
+    if !at.is_dir() {
+        return Err(refuse(format!("{} is not a directory", at.display())));
+    }
+    access(at, AccessFlags::W_OK | AccessFlags::X_OK)
+        .map_err(|e| refuse(format!("cannot write in {}: {e}", at.display())))
 }
 
 fn invalid(field: impl Into<String>, message: &str) -> ConfigError {

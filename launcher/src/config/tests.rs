@@ -282,6 +282,36 @@ fn a_cpu_that_does_not_exist_is_refused() {
     );
 }
 
+/// Regression: `astrea run --check` said ok to a `log_dir` that cannot be created (an
+/// existing file, or a path under one), and `astrea run` then exited 3.
+#[test]
+fn a_log_dir_that_cannot_be_created_is_unavailable_and_nothing_is_created() {
+    let b = bins();
+    let tmp = tempfile::tempdir().unwrap();
+    let file = tmp.path().join("logs");
+    std::fs::write(&file, "").unwrap();
+    for (log_dir, at) in [(file.clone(), &file), (file.join("run/a"), &file)] {
+        let mut c = parse("[supervisor]\nbackend = \"mock\"\n").unwrap();
+        c.log_dir.clone_from(&log_dir);
+        let err = c.validate(&[0], b.path()).unwrap_err();
+        assert_eq!(err.exit_code(), ipc_types::exit::UNAVAILABLE, "{err}");
+        assert_eq!(
+            err.to_string(),
+            format!(
+                "log_dir {}: {} is not a directory; point log_dir at a directory the launcher \
+                 may create",
+                log_dir.display(),
+                at.display()
+            )
+        );
+    }
+    // A directory that does not exist yet, under one that does, is fine, and is not made.
+    let mut c = parse("[supervisor]\nbackend = \"mock\"\n").unwrap();
+    c.log_dir = tmp.path().join("new/logs");
+    c.validate(&[0], b.path()).unwrap();
+    assert!(!tmp.path().join("new").exists());
+}
+
 #[test]
 fn a_mock_supervisor_needs_no_model_and_a_bad_nice_is_refused() {
     let b = bins();

@@ -244,7 +244,7 @@ pub fn run(args: &CompareArgs) -> anyhow::Result<std::process::ExitCode> {
             .map_or_else(|| "b".into(), |n| n.to_string_lossy().into_owned());
         a.dir.join(format!("compare-{name}"))
     });
-    std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
+    crate::exec::create_out(&out)?;
     let whole = format!("{} h", fmt_num(a.results.hours));
     let (rows, identical, other_baseline) = analyse(&a, &b, &whole);
     let stats = paired_stats(&rows);

@@ -171,6 +171,15 @@ fn check_creatable(d: &Path) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Creates the output directory `d` (exit 3, unavailable, when it cannot be: a file in the
+/// way, no permission), as every command that writes a report does.
+pub fn create_out(d: &Path) -> anyhow::Result<()> {
+    check_creatable(d).unavailable()?;
+    std::fs::create_dir_all(d)
+        .with_context(|| format!("cannot create {}", d.display()))
+        .unavailable()
+}
+
 /// Creates `dirs` (exit 3 if one cannot be), stops on SIGINT/SIGTERM (the runs under way are stopped, finished ones
 /// kept), and runs `specs`, `jobs` at once (default: the number of cores).
 pub fn run_batch(
@@ -656,5 +665,31 @@ fn stop_children(a: Active) {
             Ok(_) => {}
             Err(e) => warn!(child = name, error = %e, "could not be stopped"),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Regression: compare, family, sweep report, learners and sweep slurm made their output
+    /// directory themselves, and a file in its way was 1, not 3.
+    #[test]
+    fn an_output_directory_a_file_is_in_the_way_of_is_unavailable() {
+        let dir = tempfile::tempdir().unwrap();
+        let file = dir.path().join("out");
+        std::fs::write(&file, "").unwrap();
+        for d in [file.clone(), file.join("below")] {
+            let e = create_out(&d).unwrap_err();
+            assert_eq!(
+                ipc_types::exit::code_of(&e),
+                ipc_types::exit::UNAVAILABLE,
+                "{e:#}"
+            );
+            assert!(format!("{e:#}").contains("is not a directory"), "{e:#}");
+        }
+        let fresh = dir.path().join("a/b");
+        create_out(&fresh).unwrap();
+        assert!(fresh.is_dir());
     }
 }

@@ -192,8 +192,7 @@ pub fn run(args: &FamilyArgs) -> anyhow::Result<std::process::ExitCode> {
             }
         )));
     }
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("cannot create {}", args.out.display()))?;
+    crate::exec::create_out(&args.out)?;
     crate::collect::write_rows(&args.out.join("family.csv"), &rows)?;
     let md = render(
         &rows,

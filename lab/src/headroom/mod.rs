@@ -177,6 +177,10 @@ impl HeadroomSpec {
                 s.name
             );
             anyhow::ensure!(
+                !s.name.trim().is_empty(),
+                "{p}: a setting has an empty name: give each a name (it names its rows)"
+            );
+            anyhow::ensure!(
                 s.learners.as_ref().is_none_or(|l| !l.is_empty()),
                 "{p}: setting {:?} has learners = []: it would run on none (leave learners out for all)",
                 s.name
@@ -516,6 +520,11 @@ schedule = [{ lever = "cost-target", piecewise = { at_h = [0], values = [0.05] }
                 "setting \"cost 0.05\" has learners = []",
             ),
             ("plants = [\"iss\"]", "plants = []", "no plants"),
+            (
+                "name = \"cost 0.05\"",
+                "name = \" \"",
+                "a setting has an empty name",
+            ),
             (
                 "learners = [\"sac\", \"sac-lagrangian\"]",
                 "learners = []",

@@ -297,8 +297,7 @@ pub fn run(a: &LearnersArgs) -> anyhow::Result<ExitCode> {
         return Ok(ExitCode::SUCCESS);
     }
     let runs_dir = exec::runs_dir_for(&a.out, a.runs_dir.as_deref());
-    std::fs::create_dir_all(&a.out)
-        .with_context(|| format!("cannot create {}", a.out.display()))?;
+    exec::create_out(&a.out)?;
     info!(out = %a.out.display(), runs_dir = %runs_dir.display(), "learners");
     // The non-learning controllers first, while a signal still ends the process: they are
     // cached plant by plant, and the batch below takes over SIGINT/SIGTERM.

@@ -587,11 +587,11 @@ pub fn run(cmd: &SweepCommand) -> anyhow::Result<ExitCode> {
                 common.runs_dir.as_deref(),
             ))?;
             let Some(run) = sweep.runs.get(*index) else {
-                bail!(
+                return Err(ipc_types::exit::usage(format!(
                     "--index {index} is out of range: the sweep has {} runs (0 to {})",
                     sweep.runs.len(),
                     sweep.runs.len().saturating_sub(1)
-                );
+                )));
             };
             let batch = exec::run_batch(
                 sweep.model.as_deref(),

@@ -279,7 +279,7 @@ impl PointRow {
 
 /// Writes the report of `sweep` into `out`.
 pub fn write(sweep: &Sweep, out: &Path) -> anyhow::Result<()> {
-    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    crate::exec::create_out(out)?;
     let done = finished_points(sweep)?;
     let point_rows: Vec<PointRow> = done.iter().map(PointRow::of).collect();
     collect::write_rows(&out.join("points.csv"), &point_rows)?;

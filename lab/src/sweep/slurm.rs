@@ -28,8 +28,8 @@ pub struct SlurmArgs {
     /// expected wall time of the longest run, at least 10 min).
     #[arg(long)]
     pub time: Option<String>,
-    /// At most this many tasks at once (`--array=…%N`).
-    #[arg(long)]
+    /// At most this many tasks at once (`--array=…%N`, at least 1).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
     pub max_parallel: Option<u32>,
     /// One more `#SBATCH` line, e.g. `--sbatch-arg=--account=thermal` (repeatable).
     #[arg(long = "sbatch-arg")]
@@ -156,7 +156,7 @@ pub fn run(a: &SlurmArgs) -> anyhow::Result<ExitCode> {
         .clone()
         .unwrap_or_else(|| sweep.runs_dir.join("slurm"));
     let logs = absolute(&dir.join("logs"))?;
-    std::fs::create_dir_all(&logs).with_context(|| format!("cannot create {}", logs.display()))?;
+    crate::exec::create_out(&logs)?;
     let text = script(&sweep, &a.common.spec, &todo, a, &logs)?;
     let path = dir.join(format!("{}.sbatch", sweep.spec.name));
     std::fs::write(&path, &text).with_context(|| format!("cannot write {}", path.display()))?;

@@ -162,3 +162,24 @@ fn the_live_screen_shows_the_system_and_follows_a_supervisor_restart() {
         (!tmux(&["list-sessions"]).contains(&session)).then_some(())
     });
 }
+
+/// Without a terminal, the live screen is unavailable (3) with a way out, instead of a panic
+/// (101) inside the terminal library. `setsid` takes the controlling terminal away, so that the
+/// test means the same under a developer's terminal as in CI.
+#[test]
+fn the_live_screen_without_a_terminal_is_unavailable() {
+    let out = Command::new("setsid")
+        .arg("--wait")
+        .arg(bin("astrea"))
+        .args(["top", "--prefix", &unique_prefix("top-no-tty")])
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(3), "{err}");
+    assert!(
+        err.contains("found none") && err.contains("--once"),
+        "{err}"
+    );
+}

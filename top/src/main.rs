@@ -58,8 +58,8 @@ struct Cli {
     /// rejected a decision, as the controller's own check does; a positive number).
     #[arg(long, value_parser = positive_minutes)]
     window_min: Option<f64>,
-    /// Refresh interval of the screen, ms.
-    #[arg(long, default_value_t = 200)]
+    /// Refresh interval of the screen, ms (10 to 60000).
+    #[arg(long, default_value_t = 200, value_parser = clap::value_parser!(u64).range(10..=60_000))]
     refresh_ms: u64,
 }
 
@@ -183,7 +183,12 @@ fn live(
         signal_hook::flag::register(sig, Arc::clone(&stop))
             .context("installing signal handlers")?;
     }
-    let mut terminal = ratatui::init();
+    let mut terminal = ratatui::try_init().map_err(|e| {
+        ipc_types::exit::unavailable(format!(
+            "astrea top draws on a terminal and found none ({e}): run it in one, or pass \
+             --once for a JSON snapshot"
+        ))
+    })?;
     let result = (|| -> anyhow::Result<()> {
         while !stop.load(Ordering::Relaxed) {
             inboxes.drain(state, started.elapsed().as_secs_f64())?;
@@ -251,6 +256,14 @@ mod tests {
                 assert_eq!(e.exit_code(), 2, "{flag} {bad}");
                 assert!(e.to_string().contains(flag), "{flag} {bad}: {e}");
             }
+        }
+        for bad in ["0", "9", "60001"] {
+            let e = parse(&[&format!("--refresh-ms={bad}")]).unwrap_err();
+            assert_eq!(
+                e.exit_code(),
+                2,
+                "--refresh-ms {bad}: a busy loop or a frozen screen"
+            );
         }
         let e = parse(&["--stale-s", "0"]).unwrap_err();
         assert!(e.to_string().contains("above 0"), "{e}");

@@ -467,3 +467,39 @@ fn a_sweep_runs_as_a_job_array_on_a_private_slurm_and_a_resubmission_runs_nothin
     assert!(stderr.contains("finished earlier: skipped"), "{stderr}");
     assert_eq!(counts(&spec), (6, 0, 0));
 }
+
+/// What goes on an #SBATCH line can hold no blank (sbatch stops there): a --dir with a space is
+/// refused (2) with nothing written, and the paths on the script's command line are quoted for
+/// bash, so a spec under a directory with a space runs.
+#[test]
+fn a_slurm_script_quotes_its_paths_and_refuses_a_blank_on_an_sbatch_line() {
+    let tmp = tempfile::tempdir().unwrap();
+    let spaced = tmp.path().join("with space");
+    std::fs::create_dir(&spaced).unwrap();
+    let spec = spec(&spaced, "spaced");
+    let dir = tmp.path().join("script");
+    let args = |extra: &[&str]| -> Output {
+        let mut a = vec!["sweep", "slurm", spec.to_str().unwrap(), "--dry-run"];
+        a.extend_from_slice(extra);
+        astrea(&a, &[])
+    };
+    let refused = args(&[]);
+    let err = String::from_utf8_lossy(&refused.stderr);
+    assert_eq!(refused.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("give --dir a directory whose path has no spaces"),
+        "{err}"
+    );
+    assert!(!spaced.join("runs/slurm/spaced.sbatch").exists());
+    for bad in [&["--max-parallel", "0"][..], &["--partition", ""]] {
+        let out = args(&[&["--dir", dir.to_str().unwrap()], bad].concat());
+        assert_eq!(out.status.code(), Some(2), "{bad:?}");
+    }
+    ok(
+        args(&["--dir", dir.to_str().unwrap()]),
+        "sweep slurm --dry-run --dir",
+    );
+    let script = std::fs::read_to_string(dir.join("spaced.sbatch")).unwrap();
+    let quoted = format!("'{}'", spec.display());
+    assert!(script.contains(&quoted), "{script}");
+}

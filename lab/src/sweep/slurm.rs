@@ -93,6 +93,33 @@ pub fn script(
         .time
         .clone()
         .unwrap_or_else(|| slurm_time((2.0 * longest_h * DEFAULT_S_PER_SIM_HOUR).max(600.0)));
+    // sbatch reads an #SBATCH line up to its first blank: what goes there has none.
+    let one_word = |what: &str, v: &str| {
+        anyhow::ensure!(
+            !v.is_empty() && !v.chars().any(char::is_whitespace),
+            "{what} {v:?} goes on an #SBATCH line, which takes no blank and no empty value: {}",
+            match what {
+                "--sbatch-arg" => "give one option per --sbatch-arg",
+                "the log directory" => "give --dir a directory whose path has no spaces",
+                _ => "use one without spaces",
+            }
+        );
+        Ok(())
+    };
+    one_word("the log directory", &logs.display().to_string())?;
+    one_word("--time", &time)?;
+    if let Some(p) = &a.partition {
+        one_word("--partition", p)?;
+    }
+    for extra in &a.sbatch_args {
+        one_word("--sbatch-arg", extra)?;
+    }
+    let quoted = |p: &Path| -> anyhow::Result<String> {
+        let p = absolute(p)?.display().to_string();
+        shlex::try_quote(&p)
+            .map(|q| q.into_owned())
+            .map_err(|e| anyhow::anyhow!("cannot quote {p:?} for the script: {e}"))
+    };
     let mut s = String::from("#!/bin/bash\n");
     let _ = writeln!(s, "#SBATCH --job-name=astrea-{}", sweep.spec.name);
     let _ = writeln!(
@@ -117,9 +144,9 @@ pub fn script(
          exec {} sweep run-one {} --runs-dir {} --index \"$SLURM_ARRAY_TASK_ID\"",
         indices.len(),
         sweep.spec.name,
-        absolute(&lab)?.display(),
-        absolute(spec)?.display(),
-        absolute(&sweep.runs_dir)?.display()
+        quoted(&lab)?,
+        quoted(spec)?,
+        quoted(&sweep.runs_dir)?
     );
     Ok(s)
 }
@@ -157,7 +184,7 @@ pub fn run(a: &SlurmArgs) -> anyhow::Result<ExitCode> {
         .unwrap_or_else(|| sweep.runs_dir.join("slurm"));
     let logs = absolute(&dir.join("logs"))?;
     crate::exec::create_out(&logs)?;
-    let text = script(&sweep, &a.common.spec, &todo, a, &logs)?;
+    let text = ipc_types::exit::Classify::usage(script(&sweep, &a.common.spec, &todo, a, &logs))?;
     let path = dir.join(format!("{}.sbatch", sweep.spec.name));
     std::fs::write(&path, &text).with_context(|| format!("cannot write {}", path.display()))?;
     println!(

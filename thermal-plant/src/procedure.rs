@@ -54,6 +54,18 @@ impl PlantProcedure {
         }
     }
 
+    /// The same procedure on the presets with every option that equals procedure v1's left
+    /// out (`violation = ">="` is no option at all there): two that are equal here run alike.
+    pub fn on_the_presets(&self) -> Self {
+        Self {
+            sensors: self.sensors.filter(|&s| s != SensorPlacement::default()),
+            violation: self.violation.filter(|&v| v != ViolationTest::default()),
+            cooldown_min_s: self.cooldown_min_s.filter(|&t| t != 0.0),
+            cooldown_end: self.cooldown_end.filter(|&c| c != CooldownEnd::default()),
+            control_period_s: self.control_period_s.filter(|&t| t != 1.0),
+        }
+    }
+
     /// Whether every option is procedure v1's (on the presets).
     pub fn is_v1(&self) -> bool {
         self.sensors.is_none_or(|s| s == SensorPlacement::default())

@@ -312,6 +312,12 @@ fn check_axes(a: &Axes) -> anyhow::Result<()> {
             bail!("{name} is empty: give at least one value");
         }
     }
+    // Options equal to procedure v1's are v1's: `{}` and `{ violation = ">=" }` are one.
+    let on_the_presets: Vec<PlantProcedure> = a
+        .procedure
+        .iter()
+        .map(PlantProcedure::on_the_presets)
+        .collect();
     for (name, repeated) in [
         ("axes.scenario", first_repeat(&a.scenario).map(as_written)),
         (
@@ -323,7 +329,13 @@ fn check_axes(a: &Axes) -> anyhow::Result<()> {
             "axes.alpha_semantics",
             first_repeat(&a.alpha_semantics).map(as_written),
         ),
-        ("axes.procedure", first_repeat(&a.procedure).map(as_written)),
+        (
+            "axes.procedure",
+            first_repeat(&on_the_presets).map(|p| match p.describe() {
+                d if d.is_empty() => "procedure v1 (written two ways)".to_owned(),
+                d => d,
+            }),
+        ),
         ("axes.hours", first_repeat(&a.hours).map(as_written)),
         (
             "axes.window_min",
@@ -751,6 +763,16 @@ seeds = [0, 1]
                 "supervisor",
                 "[\"rules\", \"rules\"]",
                 "axes.supervisor lists \"rules\" twice",
+            ),
+            (
+                "procedure",
+                "[{}, { violation = \">=\" }]",
+                "axes.procedure lists procedure v1 (written two ways) twice",
+            ),
+            (
+                "procedure",
+                "[{ violation = \">\" }, { violation = \">\", sensors = \"hotspot\" }]",
+                "axes.procedure lists violation > twice",
             ),
         ] {
             let text = "name = \"x\"\n[axes]\nscenario = [\"ground\"]\nseeds = [0]\n".to_owned();

@@ -645,9 +645,9 @@ fn sigterm_stops_every_child_and_leaves_no_shared_memory() {
     );
 }
 
-/// The controller dies on the sysfs plant (here: a fake tree without thermal zones, so it exits
-/// at start): before each restart the launcher puts the managed cores online at their lowest
-/// frequency.
+/// The controller dies on the sysfs plant (here: SIGKILL while it drives a fake tree; a tree
+/// that lacks a file it needs is refused by the checks before any start): before the restart
+/// the launcher puts the managed cores online at their lowest frequency.
 #[test]
 fn a_dead_sysfs_controller_gets_the_failsafe_state_before_its_restart() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
@@ -662,6 +662,9 @@ fn a_dead_sysfs_controller_gets_the_failsafe_state_before_its_restart() {
         "2000000 1500000 1000000\n",
     )
     .unwrap();
+    let zone = fake.join("sys/class/thermal/thermal_zone0");
+    std::fs::create_dir_all(&zone).unwrap();
+    std::fs::write(zone.join("temp"), "50000\n").unwrap();
     // The controller itself is pointed at the fake tree too: it must never touch this machine.
     let controller_file = format!(
         "[sysfs]\nroot = \"{}\"\nmanaged_cpus = [1]\nthermal_zones = [0]\n",
@@ -681,12 +684,16 @@ fn a_dead_sysfs_controller_gets_the_failsafe_state_before_its_restart() {
         &[],
     );
     let ctl = "rl-controller";
+    run.wait_child(ctl, "controller started", 1);
+    kill9(run.pid(ctl));
     run.wait_about("child started", ctl, 2);
     let applied = run.launcher.events("failsafe applied");
     assert!(!applied.is_empty(), "{}", run.launcher.log_text());
     assert_eq!(applied[0]["errors"], 0, "{}", applied[0]);
-    assert_eq!(
-        applied[0]["set"], r#"["capped at 1000000 kHz"]"#,
+    assert!(
+        applied[0]["set"]
+            .as_str()
+            .is_some_and(|s| s.contains("capped at 1000000 kHz")),
         "{}",
         applied[0]
     );

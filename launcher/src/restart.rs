@@ -7,12 +7,15 @@
 //!   instead. Unlike OTP the launcher never gives up: the controller is the payload's thermal
 //!   safety, so the answer to a crash loop is a slower retry, never a busy loop and never none.
 //! - A supervisor that exits with [`EXIT_MODEL_UNAVAILABLE`] waits at least
-//!   `model_unavailable` (retrying at once cannot make a missing model appear).
+//!   `model_unavailable` (retrying at once cannot make a missing model appear); the
+//!   controller's 3 (a sysfs file the machine lacks) waits the backoff.
 //!
 //! Time is passed in (`now` since any fixed origin), so the policy is tested with a fake clock.
 
 use std::collections::VecDeque;
 use std::time::Duration;
+
+use ipc_types::ProcessRole;
 
 use crate::config::RestartConfig;
 
@@ -56,6 +59,9 @@ pub struct Delay {
 #[derive(Debug, Clone)]
 pub struct RestartTracker {
     cfg: RestartConfig,
+    /// Whose deaths: only the supervisor's exit 3 is its model missing (the controller's is
+    /// a sysfs file the machine lacks, and waits the ordinary backoff).
+    role: ProcessRole,
     /// When restarts were scheduled, oldest first, within `period` of the latest.
     recent: VecDeque<Duration>,
     /// Consecutive quick deaths.
@@ -64,9 +70,10 @@ pub struct RestartTracker {
 
 impl RestartTracker {
     /// A tracker with no history.
-    pub fn new(cfg: RestartConfig) -> Self {
+    pub fn new(cfg: RestartConfig, role: ProcessRole) -> Self {
         Self {
             cfg,
+            role,
             recent: VecDeque::new(),
             consecutive: 0,
         }
@@ -93,7 +100,8 @@ impl RestartTracker {
         let restarts_in_period = self.recent.len();
         let (delay_s, reason) = if restarts_in_period > self.cfg.intensity as usize {
             (self.cfg.slow_delay_s.max(backoff), DelayReason::Intensity)
-        } else if code == Some(EXIT_MODEL_UNAVAILABLE)
+        } else if self.role == ProcessRole::Supervisor
+            && code == Some(EXIT_MODEL_UNAVAILABLE)
             && self.cfg.model_unavailable_delay_s > backoff
         {
             (
@@ -144,7 +152,7 @@ mod tests {
     fn quick_deaths_double_the_delay_up_to_the_cap() {
         let mut c = cfg();
         c.intensity = 100;
-        let mut t = RestartTracker::new(c);
+        let mut t = RestartTracker::new(c, ProcessRole::Supervisor);
         let delays: Vec<f64> = (0..6)
             .map(|i| t.on_death(at(i * 10), QUICK, Some(1)).delay.as_secs_f64())
             .collect();
@@ -153,7 +161,7 @@ mod tests {
 
     #[test]
     fn a_stable_run_resets_the_backoff() {
-        let mut t = RestartTracker::new(cfg());
+        let mut t = RestartTracker::new(cfg(), ProcessRole::Supervisor);
         t.on_death(at(0), QUICK, None);
         assert_eq!(t.on_death(at(5), QUICK, None).delay, at(2));
         let d = t.on_death(at(50), Duration::from_secs(40), None);
@@ -163,7 +171,7 @@ mod tests {
 
     #[test]
     fn more_than_intensity_restarts_in_the_period_slow_down() {
-        let mut t = RestartTracker::new(cfg());
+        let mut t = RestartTracker::new(cfg(), ProcessRole::Supervisor);
         for i in 0..3 {
             assert_eq!(
                 t.on_death(at(i), QUICK, None).reason,
@@ -183,16 +191,21 @@ mod tests {
 
     #[test]
     fn model_unavailable_waits_at_least_its_delay() {
-        let mut t = RestartTracker::new(cfg());
+        let mut t = RestartTracker::new(cfg(), ProcessRole::Supervisor);
         let d = t.on_death(at(0), QUICK, Some(EXIT_MODEL_UNAVAILABLE));
         assert_eq!(d.reason, DelayReason::ModelUnavailable);
         assert_eq!(d.delay, at(20));
         assert_eq!(t.on_death(at(30), QUICK, Some(1)).delay, at(2));
+        // The controller's 3 (a sysfs file the machine lacks) is no model: the backoff.
+        let mut c = RestartTracker::new(cfg(), ProcessRole::Controller);
+        let d = c.on_death(at(0), QUICK, Some(EXIT_MODEL_UNAVAILABLE));
+        assert_eq!(d.reason, DelayReason::Backoff);
+        assert_eq!(d.delay, at(1));
     }
 
     #[test]
     fn never_a_busy_loop_whatever_the_history() {
-        let mut t = RestartTracker::new(cfg());
+        let mut t = RestartTracker::new(cfg(), ProcessRole::Supervisor);
         let mut now = Duration::ZERO;
         let mut total = Duration::ZERO;
         for _ in 0..100 {

@@ -54,6 +54,7 @@ pub(crate) struct Slot {
 impl Slot {
     /// A slot whose first start is due at once.
     pub fn new(spec: ChildSpec, restart: RestartConfig) -> Self {
+        let tracker = RestartTracker::new(restart, spec.role);
         Self {
             spec,
             log_from: 0,
@@ -61,7 +62,7 @@ impl Slot {
             watch: None,
             started_at: Duration::ZERO,
             restart_at: Some(Duration::ZERO),
-            tracker: RestartTracker::new(restart),
+            tracker,
             starts: 0,
             running: false,
         }

@@ -490,7 +490,7 @@ fn a_slurm_script_quotes_its_paths_and_refuses_a_blank_on_an_sbatch_line() {
         err.contains("give --dir a directory whose path has no spaces"),
         "{err}"
     );
-    assert!(!spaced.join("runs/slurm/spaced.sbatch").exists());
+    assert!(!spaced.join("runs/slurm").exists());
     for bad in [&["--max-parallel", "0"][..], &["--partition", ""]] {
         let out = args(&[&["--dir", dir.to_str().unwrap()], bad].concat());
         assert_eq!(out.status.code(), Some(2), "{bad:?}");

@@ -121,6 +121,18 @@ impl HeadroomSpec {
         for p in &spec.plants {
             scenario(p).with_context(|| format!("{}: plants", path.display()))?;
         }
+        if let Some(p) = crate::spec::first_repeat(&spec.plants) {
+            anyhow::bail!(
+                "{}: plant {p} is listed twice (its runs would count twice)",
+                path.display()
+            );
+        }
+        if let Some(l) = crate::spec::first_repeat(&spec.learners) {
+            anyhow::bail!(
+                "{}: learner {l} is listed twice (its runs would count twice)",
+                path.display()
+            );
+        }
         if let Some(seed) = crate::spec::first_repeat(&spec.seeds) {
             anyhow::bail!(
                 "{}: seed {seed} is listed twice (each seed is one pair)",
@@ -498,6 +510,18 @@ schedule = [{ lever = "cost-target", piecewise = { at_h = [0], values = [0.05] }
         );
         let e = load(&SPEC.replace("seeds = [0, 1, 2]", "seeds = [0, 1, 1]")).unwrap_err();
         assert!(format!("{e:#}").contains("seed 1 is listed twice"), "{e:#}");
+        let e =
+            load(&SPEC.replace("plants = [\"iss\"]", "plants = [\"iss\", \"iss\"]")).unwrap_err();
+        assert!(
+            format!("{e:#}").contains("plant iss is listed twice"),
+            "{e:#}"
+        );
+        let twice = "learners = [\"sac\", \"sac-lagrangian\", \"sac\"]";
+        let e = load(&SPEC.replace("learners = [\"sac\", \"sac-lagrangian\"]", twice)).unwrap_err();
+        assert!(
+            format!("{e:#}").contains("learner sac is listed twice"),
+            "{e:#}"
+        );
         let e = load(&SPEC.replace("name = \"cost 0.05\"", "name = \"default\"")).unwrap_err();
         assert!(
             format!("{e:#}").contains("may not be named \"default\""),

@@ -183,8 +183,9 @@ pub fn run(a: &SlurmArgs) -> anyhow::Result<ExitCode> {
         .clone()
         .unwrap_or_else(|| sweep.runs_dir.join("slurm"));
     let logs = absolute(&dir.join("logs"))?;
-    crate::exec::create_out(&logs)?;
+    // The script first: a refused one leaves no directory behind.
     let text = ipc_types::exit::Classify::usage(script(&sweep, &a.common.spec, &todo, a, &logs))?;
+    crate::exec::create_out(&logs)?;
     let path = dir.join(format!("{}.sbatch", sweep.spec.name));
     std::fs::write(&path, &text).with_context(|| format!("cannot write {}", path.display()))?;
     println!(

@@ -378,6 +378,27 @@ pub fn run(a: &ExperimentArgs) -> anyhow::Result<ExitCode> {
     Ok(batch.report_and_exit_code(|i| specs[i].label()))
 }
 
+/// The settings an experiment's `results.json` records (its statistics left out).
+#[derive(Debug, serde::Deserialize)]
+struct Made {
+    scenario: String,
+    hours: f64,
+    supervisor: String,
+    latency_model: String,
+    window_min: f64,
+    seed: u64,
+    #[serde(default)]
+    alpha_semantics: Option<String>,
+    #[serde(default)]
+    procedure_options: thermal_plant::PlantProcedure,
+    #[serde(default)]
+    lever: Option<String>,
+    #[serde(default)]
+    learner: Option<String>,
+    #[serde(default)]
+    kernels: Option<String>,
+}
+
 /// Refuses an `out` whose `results.json` was made with other settings than `plan`'s (the
 /// same settings are a resume, and more or fewer repetitions of them the same experiment
 /// grown or cut). A `results.json` that is not an experiment's (another command's, or
@@ -387,7 +408,9 @@ fn refuse_another_experiment(out: &Path, plan: &Plan) -> anyhow::Result<()> {
     let Ok(text) = std::fs::read_to_string(&path) else {
         return Ok(());
     };
-    let old = serde_json::from_str::<Results>(&text).map_err(|e| {
+    // The settings alone: an interrupted experiment's results.json may lack statistics (an
+    // arm with no run writes its means as null) and is still this experiment's to resume.
+    let old = serde_json::from_str::<Made>(&text).map_err(|e| {
         anyhow::anyhow!(
             "--out {} holds a results.json that is not an experiment's ({e}): choose another \
              --out, or pass --replace to overwrite it",

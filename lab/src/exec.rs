@@ -144,17 +144,7 @@ impl Batch {
 /// Nothing is created.
 fn check_creatable(d: &Path) -> anyhow::Result<()> {
     use nix::unistd::{AccessFlags, access};
-    let mut at = d;
-    while !at.exists() {
-        match at.parent() {
-            Some(p) if !p.as_os_str().is_empty() => at = p,
-            // A relative path none of whose parts exist: it goes in the working directory.
-            _ => {
-                at = Path::new(".");
-                break;
-            }
-        }
-    }
+    let at = launcher::config::nearest_existing(d);
     anyhow::ensure!(
         at.is_dir(),
         "cannot create {}: {} is not a directory",

@@ -62,7 +62,7 @@ fn a_run_shorter_than_one_control_step_is_2_in_the_check_and_the_run() {
     expect("sim run", controller(d, &run), 2, &why);
     let check = [&short[..], &["--check-config"]].concat();
     expect("sim --check-config", controller(d, &check), 2, &why);
-    // One period exactly is a run of one step.
+    // One period (1 s, to the hours' six significant figures) is a run of one step.
     let one = controller(d, &["--hours", "0.000277778", "--check-config"]);
     assert_eq!(one.0, Some(0), "{}", one.2);
 

@@ -393,17 +393,7 @@ impl Config {
 /// in. Nothing is created (`astrea run` creates it after every check has passed).
 fn check_log_dir(log_dir: &Path) -> Result<(), ConfigError> {
     use nix::unistd::{AccessFlags, access};
-    let mut at = log_dir;
-    while !at.exists() {
-        match at.parent() {
-            Some(p) if !p.as_os_str().is_empty() => at = p,
-            // A relative path none of whose parts exist: it goes in the working directory.
-            _ => {
-                at = Path::new(".");
-                break;
-            }
-        }
-    }
+    let at = nearest_existing(log_dir);
     let refuse = |reason: String| ConfigError::LogDir {
         path: log_dir.to_path_buf(),
         reason,
@@ -413,6 +403,20 @@ fn check_log_dir(log_dir: &Path) -> Result<(), ConfigError> {
     }
     access(at, AccessFlags::W_OK | AccessFlags::X_OK)
         .map_err(|e| refuse(format!("cannot write in {}: {e}", at.display())))
+}
+
+/// Where a directory `d` would be made: `d` itself when it exists, else its nearest existing
+/// ancestor (the working directory for a relative path none of whose parts exist). What a
+/// check of "can this directory be made" looks at (here and in the lab's run store).
+pub fn nearest_existing(d: &Path) -> &Path {
+    let mut at = d;
+    while !at.exists() {
+        match at.parent() {
+            Some(p) if !p.as_os_str().is_empty() => at = p,
+            _ => return Path::new("."),
+        }
+    }
+    at
 }
 
 fn invalid(field: impl Into<String>, message: &str) -> ConfigError {

@@ -469,8 +469,8 @@ fn a_sweep_runs_as_a_job_array_on_a_private_slurm_and_a_resubmission_runs_nothin
 }
 
 /// What goes on an #SBATCH line can hold no blank (sbatch stops there): a --dir with a space is
-/// refused (2) with nothing written, and the paths on the script's command line are quoted for
-/// bash, so a spec under a directory with a space runs.
+/// refused (2) with nothing written, as is a time limit not in Slurm's forms, and the paths on
+/// the script's command line are quoted for bash, so a spec under a directory with a space runs.
 #[test]
 fn a_slurm_script_quotes_its_paths_and_refuses_a_blank_on_an_sbatch_line() {
     let tmp = tempfile::tempdir().unwrap();
@@ -491,7 +491,11 @@ fn a_slurm_script_quotes_its_paths_and_refuses_a_blank_on_an_sbatch_line() {
         "{err}"
     );
     assert!(!spaced.join("runs/slurm").exists());
-    for bad in [&["--max-parallel", "0"][..], &["--partition", ""]] {
+    for bad in [
+        &["--max-parallel", "0"][..],
+        &["--partition", ""],
+        &["--time", "2h"],
+    ] {
         let out = args(&[&["--dir", dir.to_str().unwrap()], bad].concat());
         assert_eq!(out.status.code(), Some(2), "{bad:?}");
     }

@@ -24,9 +24,10 @@ pub struct SlurmArgs {
     /// The partition (`#SBATCH --partition`; default: the cluster's default partition).
     #[arg(long)]
     pub partition: Option<String>,
-    /// Time limit per task, Slurm's format (`HH:MM:SS`, `D-HH:MM:SS`; default: twice the
-    /// expected wall time of the longest run, at least 10 min).
-    #[arg(long)]
+    /// Time limit per task, in one of Slurm's forms: `M`, `M:S`, `H:M:S`, `D-H`, `D-H:M`,
+    /// `D-H:M:S` (or `UNLIMITED`); default: twice the expected wall time of the longest run, at
+    /// least 10 min.
+    #[arg(long, value_parser = time_limit)]
     pub time: Option<String>,
     /// At most this many tasks at once (`--array=…%N`, at least 1).
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
@@ -64,6 +65,32 @@ pub fn array_list(indices: &[usize]) -> String {
         k += 1;
     }
     parts.join(",")
+}
+
+/// `--time` as Slurm reads a time limit (`sbatch --time`): minutes, or `D-` days followed by
+/// hours, with `:`-separated smaller units; refused here rather than by sbatch on the cluster,
+/// after the script was written.
+pub fn time_limit(v: &str) -> Result<String, String> {
+    if ["UNLIMITED", "INFINITE"].contains(&v.to_ascii_uppercase().as_str()) {
+        return Ok(v.to_owned());
+    }
+    let (days, rest) = match v.split_once('-') {
+        Some((d, rest)) => (Some(d), rest),
+        None => (None, v),
+    };
+    let fields: Vec<&str> = rest.split(':').collect();
+    let numbers = days
+        .into_iter()
+        .chain(fields.iter().copied())
+        .all(|f| !f.is_empty() && f.bytes().all(|b| b.is_ascii_digit()));
+    // Without days: M, M:S or H:M:S; with days: D-H, D-H:M or D-H:M:S.
+    if numbers && (1..=3).contains(&fields.len()) {
+        return Ok(v.to_owned());
+    }
+    Err(format!(
+        "{v:?} is not a Slurm time limit: give minutes (`90`), `M:S`, `H:M:S` (`02:30:00`), \
+         `D-H`, `D-H:M` or `D-H:M:S` (`1-12:00:00`), or UNLIMITED"
+    ))
 }
 
 /// `HH:MM:SS` for a number of seconds, rounded up to whole minutes.
@@ -107,7 +134,6 @@ pub fn script(
         Ok(())
     };
     one_word("the log directory", &logs.display().to_string())?;
-    one_word("--time", &time)?;
     if let Some(p) = &a.partition {
         one_word("--partition", p)?;
     }
@@ -238,5 +264,36 @@ mod tests {
         assert_eq!(array_list(&[]), "");
         assert_eq!(slurm_time(61.0), "00:02:00");
         assert_eq!(slurm_time(2.0 * 24.0 * 21.0 * 60.0), "16:48:00");
+    }
+
+    #[test]
+    fn time_limits_are_taken_in_slurms_forms_only() {
+        for ok in [
+            "90",
+            "30:00",
+            "02:30:00",
+            "1-12",
+            "1-12:30",
+            "1-12:30:00",
+            "unlimited",
+        ] {
+            assert_eq!(time_limit(ok).as_deref(), Ok(ok), "{ok}");
+        }
+        for bad in [
+            "",
+            "1h",
+            "2:30:00:00",
+            "1-",
+            "-12",
+            "1-2-3",
+            "1:",
+            ":30",
+            "1.5",
+            "1-12:30:00:00",
+            "12 00",
+        ] {
+            let e = time_limit(bad).expect_err(bad);
+            assert!(e.contains("not a Slurm time limit"), "{bad}: {e}");
+        }
     }
 }

@@ -30,7 +30,8 @@ pub struct ControllerArgs {
     #[arg(long, default_value_t = Speed::REAL_TIME)]
     pub speed: Speed,
 
-    /// Simulated hours to run, then stop (default: until SIGTERM).
+    /// Mission hours to run, then stop (default: until SIGTERM). Counted from step 0: a run
+    /// resumed from a checkpoint stops at the same mission time, not this many hours later.
     #[arg(long)]
     pub hours: Option<f64>,
 

@@ -261,7 +261,8 @@ fn a_kill_during_a_checkpoint_write_resumes_from_the_last_complete_checkpoint() 
     );
 }
 
-/// A 0.01 h simulated run at full speed on the checkpoint directory `ckpt`, ended cleanly.
+/// A simulated run at full speed on the checkpoint directory `ckpt` (0.01 h unless `extra`
+/// gives --hours), ended cleanly.
 fn short_run_on(ckpt: &Path, name: &str, extra: &[&str], logs: &Path) -> Proc {
     let prefix = unique_prefix(name);
     let args = [
@@ -271,15 +272,43 @@ fn short_run_on(ckpt: &Path, name: &str, extra: &[&str], logs: &Path) -> Proc {
         "sim",
         "--speed",
         "max",
-        "--hours",
-        "0.01",
         "--checkpoint-dir",
         ckpt.to_str().unwrap(),
     ];
-    let mut p = Proc::start("rl-controller", &[&args[..], extra].concat(), logs);
+    let hours: &[&str] = if extra.contains(&"--hours") {
+        &[]
+    } else {
+        &["--hours", "0.01"]
+    };
+    let mut p = Proc::start("rl-controller", &[&args[..], hours, extra].concat(), logs);
     let status = p.wait_exit(PATIENCE);
     assert!(status.success(), "{status}\n{}", p.log_text());
     p
+}
+
+/// --hours is the mission's length from step 0: a run resumed from a checkpoint that is
+/// already there makes no step and says so, and a longer --hours goes on from it.
+#[test]
+fn a_resumed_run_past_its_hours_says_it_has_no_step_to_make() {
+    let dir = tempfile::tempdir().unwrap();
+    let ckpt = dir.path().join("ckpt");
+    let done = "resumed at or past the run's last step: no step to make (--hours is the whole \
+                mission's length, counted from step 0); give a longer --hours to go on";
+    let first = short_run_on(&ckpt, "pasthours1", &[], dir.path());
+    assert!(first.events(done).is_empty(), "{}", first.log_text());
+    let again = short_run_on(&ckpt, "pasthours2", &[], dir.path());
+    let said = again.events(done);
+    assert_eq!(said.len(), 1, "{}", again.log_text());
+    assert_eq!(
+        said[0]["step"],
+        said[0]["max_steps"],
+        "{}",
+        again.log_text()
+    );
+    let longer = short_run_on(&ckpt, "pasthours3", &["--hours", "0.02"], dir.path());
+    assert!(longer.events(done).is_empty(), "{}", longer.log_text());
+    let resumed = longer.events("resumed from checkpoint");
+    assert_eq!(resumed[0]["step"], said[0]["step"], "{}", longer.log_text());
 }
 
 #[test]

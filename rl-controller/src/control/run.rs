@@ -220,6 +220,15 @@ pub fn run(cfg: &ControlConfig, spec: &PlantSpec) -> anyhow::Result<RunReport> {
     let span = info_span!("control", prefix = cfg.names.prefix(), mode = ?cfg.mode);
     let _enter = span.enter();
     log_started(cfg, &core);
+    if shell.all_steps_done(&core) {
+        // --hours counts mission time from step 0, so a resumed run can be done already.
+        warn!(
+            step = core.step(),
+            max_steps = cfg.max_steps,
+            "resumed at or past the run's last step: no step to make (--hours is the whole \
+             mission's length, counted from step 0); give a longer --hours to go on"
+        );
+    }
     while !shell.all_steps_done(&core) {
         if shell.period(&mut core)?.is_break() {
             break;

@@ -205,6 +205,21 @@ impl HeadroomSpec {
         s.learners.clone().unwrap_or_else(|| self.learners.clone())
     }
 
+    /// The settings for learners only that the map does not run (the registered map's
+    /// target cost rates, for `sac-lagrangian`): kept in the spec, not run, named in the plan
+    /// and the report.
+    pub fn settings_not_run(&self) -> Vec<&Setting> {
+        self.setting
+            .iter()
+            .filter(|x| {
+                !self
+                    .learners_of(x)
+                    .iter()
+                    .any(|l| self.learners.contains(l))
+            })
+            .collect()
+    }
+
     /// The settings `learner` runs, in the spec's order.
     fn settings_of(&self, learner: Learner) -> Vec<&Setting> {
         self.setting
@@ -304,6 +319,9 @@ pub fn run(a: &HeadroomArgs) -> anyhow::Result<ExitCode> {
     let specs = expand(&h, &store)?;
     if a.plan {
         print_plan(&specs);
+        for line in not_run_lines(&h) {
+            println!("{line}");
+        }
         return Ok(ExitCode::SUCCESS);
     }
     info!(spec = %a.spec.display(), out = %out.display(), runs = specs.len(), "headroom map");
@@ -399,6 +417,26 @@ fn print_plan(specs: &[MapRun<'_>]) {
             hours * rate / 3600.0
         );
     }
+}
+
+/// A line per setting the map keeps and does not run: for which learners it is.
+pub fn not_run_lines(h: &HeadroomSpec) -> Vec<String> {
+    h.settings_not_run()
+        .iter()
+        .map(|x| {
+            let only: Vec<String> = h.learners_of(x).iter().map(ToString::to_string).collect();
+            format!(
+                "not run: setting {:?}, for {} only, which the map's learners ({}) do not include",
+                x.name,
+                only.join(", "),
+                h.learners
+                    .iter()
+                    .map(ToString::to_string)
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )
+        })
+        .collect()
 }
 
 /// Per learner whose map is not complete: the runs to do, in the map's order, until its last
@@ -582,6 +620,38 @@ schedule = [{ lever = "cost-target", piecewise = { at_h = [0], values = [0.05] }
         assert!(d.key.schedule.is_empty());
         assert_eq!(x.key.schedule, h.setting[0].schedule);
         assert_eq!(x.key.learner, None, "plain SAC keeps the experiments' keys");
+    }
+
+    /// A setting for a learner the map does not run is kept, not expanded into runs, and
+    /// named as not run in the plan and the report.
+    #[test]
+    fn a_setting_for_a_learner_the_map_does_not_run_is_named_not_run() {
+        let both = load(SPEC).unwrap();
+        assert!(both.settings_not_run().is_empty());
+        assert!(not_run_lines(&both).is_empty());
+        let h = load(&SPEC.replace(
+            "learners = [\"sac\", \"sac-lagrangian\"]",
+            "learners = [\"sac\"]",
+        ))
+        .unwrap();
+        let not_run: Vec<&str> = h
+            .settings_not_run()
+            .iter()
+            .map(|x| x.name.as_str())
+            .collect();
+        let runs = expand(&h, Path::new("/s")).unwrap();
+        assert!(!not_run.is_empty());
+        assert!(
+            runs.iter()
+                .all(|r| r.2.is_none_or(|x| !not_run.contains(&x.name.as_str())))
+        );
+        let lines = not_run_lines(&h);
+        assert_eq!(lines.len(), not_run.len(), "{lines:?}");
+        let md = reading::render(&h, &[], "h", None);
+        for (name, line) in not_run.iter().zip(&lines) {
+            assert!(line.contains(&format!("{name:?}")) && line.contains("sac-lagrangian only"));
+            assert!(md.contains(line.as_str()), "{md}");
+        }
     }
 
     /// The map runs learner by learner; `--plan` says how many runs each learner's reading

@@ -151,6 +151,20 @@ fn interval(st: &PairedStat) -> Option<(f64, f64, f64)> {
     }
 }
 
+/// The settings the map keeps and does not run, as a list (empty when it runs them all).
+fn not_run_list(h: &HeadroomSpec) -> String {
+    let lines = super::not_run_lines(h);
+    if lines.is_empty() {
+        return String::new();
+    }
+    format!(
+        "- {}
+
+",
+        lines.join("\n- ")
+    )
+}
+
 /// `headroom.md`: the verdict on each lever, then per plant and learner each setting's headroom
 /// reading and its paired tables.
 pub fn render(
@@ -175,6 +189,7 @@ pub fn render(
          `worse` when an interval lies wholly on the worse side).\n",
         crate::paired::MDE_FORMULA
     );
+    s.push_str(&not_run_list(h));
     levers_section(&mut s, h, rows);
     for plant in &h.plants {
         for learner in &h.learners {

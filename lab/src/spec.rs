@@ -274,6 +274,12 @@ impl RunKey {
     }
 }
 
+/// Whether `lever` and `learner` are the paper's (α on plain SAC): the only controller the
+/// paper's figures are figures of.
+pub fn papers_controller(lever: child_args::Lever, learner: Learner) -> bool {
+    lever == child_args::Lever::Alpha && learner.is_sac()
+}
+
 /// The lever and the learner, each after `sep`, where they are not the paper's (α, `sac`):
 /// what names an experiment's output directory and a sweep's cell beyond the paper's settings.
 pub fn beyond_the_paper(lever: child_args::Lever, learner: Learner, sep: &str) -> String {

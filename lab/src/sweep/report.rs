@@ -22,7 +22,6 @@ use crate::collect::{self, RunRow};
 use crate::figures::CellDiff;
 use crate::paired_table::{Pair, PairedRow, PairedStat, p_text, paired_stats, paper_column, plain};
 use crate::spec::fmt_num;
-use child_args::{Learner, Lever};
 
 /// A metric of the analysis: name, file-name stem, value in a run.
 pub type Metric = (&'static str, &'static str, fn(&RunRow) -> Option<f64>);
@@ -209,7 +208,7 @@ pub fn cells(points: &[FinishedPoint<'_>]) -> Vec<CellRow> {
                     point.scenario.name(),
                     point.window_min,
                     point.hours,
-                    point.lever == Lever::Alpha && point.learner == Learner::Sac,
+                    crate::spec::papers_controller(point.lever, point.learner),
                     (metric, &format!("{} h", fmt_num(point.hours))),
                 ),
             });
@@ -609,8 +608,8 @@ fn crossover_section(s: &mut String, done: &[FinishedPoint<'_>], cells: &[CellRo
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::spec::{ExpScenario, PlantProcedure, SupervisorKind};
-    use child_args::{AlphaSemantics, LatencyModel};
+    use crate::spec::{Arm, ExpScenario, PlantProcedure, SupervisorKind};
+    use child_args::{AlphaSemantics, LatencyModel, Learner, Lever};
 
     /// A point of the paper's ground experiment (60 min, 24 h) with this lever and learner.
     fn point(lever: Lever, learner: Learner) -> Point {
@@ -646,14 +645,68 @@ mod tests {
         );
     }
 
+    /// A finished point of `p` whose agentic run has `fewer` violations fewer than its baseline.
+    fn finished(p: &Point, fewer: u64) -> FinishedPoint<'_> {
+        let row = |arm, violations| RunRow {
+            arm,
+            rep: 0,
+            seed: p.seed,
+            violations,
+            episodes: 10,
+            episode_steps: 100.0,
+            cpu_util_pct: 50.0,
+            cpu_util_range_pct: Some(40.0),
+            violations_4h: violations / 6,
+            episode_steps_4h: 100.0,
+            cpu_util_pct_4h: 50.0,
+            cpu_util_range_pct_4h: Some(40.0),
+            alpha_accepted: 1,
+            alpha_rejected: 0,
+            steps: 86_400,
+            wall_s: 1.0,
+            run_dir: String::new(),
+        };
+        FinishedPoint {
+            point: p,
+            baseline: row(Arm::Baseline, 200),
+            agentic: row(Arm::Agentic, 200 - fewer),
+            identical: false,
+        }
+    }
+
+    /// The cells' rows carry the paper's figures for α on plain SAC only: another lever or
+    /// learner is not the controller the paper measured.
     #[test]
     fn only_the_papers_lever_and_learner_have_the_papers_figures() {
-        let figure = |papers| {
-            crate::report::paper_figure("ground", 60.0, 24.0, papers, ("violations", "24 h"))
-        };
-        let f = figure(true).expect("the paper's ground table has 24 h violations");
-        assert_eq!((f.baseline, f.agentic), (88.67, 51.33));
-        assert!(figure(false).is_none());
+        for (lever, learner, papers) in [
+            (Lever::Alpha, Learner::Sac, true),
+            (Lever::SafetyWeight, Learner::Sac, false),
+            (Lever::Alpha, Learner::ResidualPid, false),
+        ] {
+            let points: Vec<Point> = (0..3)
+                .map(|seed| Point {
+                    seed,
+                    ..point(lever, learner)
+                })
+                .collect();
+            let done: Vec<FinishedPoint<'_>> = points
+                .iter()
+                .zip([5, 9, 14])
+                .map(|(p, d)| finished(p, d))
+                .collect();
+            let rows = cells(&done);
+            let violations = rows
+                .iter()
+                .find(|r| r.stat.metric == "violations")
+                .expect("a violations row");
+            assert!((violations.stat.mean.unwrap() + 28.0 / 3.0).abs() < 1e-9);
+            assert_eq!(
+                violations.stat.paper_effect.is_some(),
+                papers,
+                "{lever} on {learner}: {:?}",
+                violations.stat
+            );
+        }
     }
 
     /// A cell at window `w` whose CI is `mean ± half`.

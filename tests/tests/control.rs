@@ -287,7 +287,8 @@ fn short_run_on(ckpt: &Path, name: &str, extra: &[&str], logs: &Path) -> Proc {
 }
 
 /// --hours is the mission's length from step 0: a run resumed from a checkpoint that is
-/// already there makes no step and says so, and a longer --hours goes on from it.
+/// already there makes no step and says so (as does --check-config), and a longer --hours
+/// goes on from it.
 #[test]
 fn a_resumed_run_past_its_hours_says_it_has_no_step_to_make() {
     let dir = tempfile::tempdir().unwrap();
@@ -304,6 +305,22 @@ fn a_resumed_run_past_its_hours_says_it_has_no_step_to_make() {
         said[0]["max_steps"],
         "{}",
         again.log_text()
+    );
+    let check = |hours: &str| -> String {
+        let out = Command::new(bin("rl-controller"))
+            .args(["--prefix", &unique_prefix("pasthours"), "--plant", "sim"])
+            .args(["--hours", hours, "--check-config", "--checkpoint-dir"])
+            .arg(&ckpt)
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{}", out.status);
+        String::from_utf8_lossy(&out.stdout).into_owned()
+    };
+    let (same, more) = (check("0.01"), check("0.02"));
+    assert!(same.contains("it would make no step"), "{same}");
+    assert!(
+        more.contains("resumes at step") && !more.contains("no step"),
+        "{more}"
     );
     let longer = short_run_on(&ckpt, "pasthours3", &["--hours", "0.02"], dir.path());
     assert!(longer.events(done).is_empty(), "{}", longer.log_text());

@@ -194,6 +194,8 @@ pub enum CheckpointVerdict {
         replay: usize,
         /// Why some transitions would be lost (a segment missing or corrupt).
         replay_loss: Option<String>,
+        /// Steps left before `--hours` ends the run (`None`: it runs until stopped).
+        steps_left: Option<u64>,
     },
     /// The run sets it aside whole (head and segments, see
     /// [`checkpoint::set_aside_checkpoint`]) and starts fresh, for this reason.
@@ -210,15 +212,22 @@ impl fmt::Display for CheckpointVerdict {
                 alpha,
                 replay,
                 replay_loss,
+                steps_left,
             } => {
                 write!(
                     f,
                     "resumes at step {step} ({updates} updates, alpha {alpha:.4}, {replay} \
                      transitions in the replay buffer)"
                 )?;
-                match replay_loss {
-                    Some(why) => write!(f, "; some transitions are lost: {why}"),
-                    None => Ok(()),
+                if let Some(why) = replay_loss {
+                    write!(f, "; some transitions are lost: {why}")?;
+                }
+                match steps_left {
+                    Some(0) => f.write_str(
+                        "; --hours ends the run there, so it would make no step (--hours is \
+                         the mission's length from step 0: give a longer one to go on)",
+                    ),
+                    _ => Ok(()),
                 }
             }
             Self::SetAside(why) => write!(
@@ -259,6 +268,7 @@ pub fn check_checkpoint(
                 alpha: core.sac().alpha(),
                 replay: core.state().replay.len(),
                 replay_loss,
+                steps_left: cfg.max_steps.map(|m| m.saturating_sub(core.step())),
             },
             Err(e) => CheckpointVerdict::SetAside(format!(
                 "it does not fit this controller, made for other shapes: {e}"

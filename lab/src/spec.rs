@@ -275,7 +275,8 @@ impl RunKey {
 }
 
 /// Whether `lever` and `learner` are the paper's (α on plain SAC): the only controller the
-/// paper's figures are figures of.
+/// paper's figures are figures of. `collect::Results::papers_controller` is the same rule on
+/// a recorded result, where the paper's lever and learner are left out (`None`).
 pub fn papers_controller(lever: child_args::Lever, learner: Learner) -> bool {
     lever == child_args::Lever::Alpha && learner.is_sac()
 }

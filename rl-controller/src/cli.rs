@@ -290,8 +290,22 @@ fn checkpoint_verdict(cfg: &ControlConfig, spec: &PlantSpec) -> anyhow::Result<O
     ) else {
         return Ok(None);
     };
-    if let control::CheckpointVerdict::SetAside(reason) = &verdict {
-        tracing::warn!(reason, "the checkpoint will not be resumed");
+    match &verdict {
+        control::CheckpointVerdict::SetAside(reason) => {
+            tracing::warn!(reason, "the checkpoint will not be resumed");
+        }
+        control::CheckpointVerdict::Resumes {
+            step,
+            last_step: Some(last),
+            ..
+        } if last <= step => {
+            tracing::warn!(
+                step,
+                last_step = last,
+                "the run would make no step: give a longer --hours"
+            );
+        }
+        _ => {}
     }
     Ok(Some(format!(
         "rl-controller: checkpoint in {}: {verdict}",

@@ -325,7 +325,15 @@ fn a_resumed_run_past_its_hours_says_it_has_no_step_to_make() {
     let longer = short_run_on(&ckpt, "pasthours3", &["--hours", "0.02"], dir.path());
     assert!(longer.events(done).is_empty(), "{}", longer.log_text());
     let resumed = longer.events("resumed from checkpoint");
+    assert_eq!(resumed.len(), 1, "{}", longer.log_text());
     assert_eq!(resumed[0]["step"], said[0]["step"], "{}", longer.log_text());
+    let stopped = longer.events("controller stopped");
+    assert_eq!(
+        stopped[0]["steps"],
+        72,
+        "0.02 h of 1 s steps: {}",
+        longer.log_text()
+    );
 }
 
 #[test]

@@ -25,8 +25,9 @@ pub struct SlurmArgs {
     #[arg(long)]
     pub partition: Option<String>,
     /// Time limit per task, in one of Slurm's forms: `M`, `M:S`, `H:M:S`, `D-H`, `D-H:M`,
-    /// `D-H:M:S` (or `UNLIMITED`); default: twice the expected wall time of the longest run, at
-    /// least 10 min.
+    /// `D-H:M:S` (two fields are minutes and seconds, not hours and minutes; `0`, `-1`,
+    /// `UNLIMITED` or `INFINITE`: no limit); default: twice the expected wall time of the
+    /// longest run, at least 10 min.
     #[arg(long, value_parser = time_limit)]
     pub time: Option<String>,
     /// At most this many tasks at once (`--array=…%N`, at least 1).
@@ -71,7 +72,7 @@ pub fn array_list(indices: &[usize]) -> String {
 /// hours, with `:`-separated smaller units; refused here rather than by sbatch on the cluster,
 /// after the script was written.
 pub fn time_limit(v: &str) -> Result<String, String> {
-    if ["UNLIMITED", "INFINITE"].contains(&v.to_ascii_uppercase().as_str()) {
+    if ["UNLIMITED", "INFINITE", "-1"].contains(&v.to_ascii_uppercase().as_str()) {
         return Ok(v.to_owned());
     }
     let (days, rest) = match v.split_once('-') {
@@ -89,7 +90,7 @@ pub fn time_limit(v: &str) -> Result<String, String> {
     }
     Err(format!(
         "{v:?} is not a Slurm time limit: give minutes (`90`), `M:S`, `H:M:S` (`02:30:00`), \
-         `D-H`, `D-H:M` or `D-H:M:S` (`1-12:00:00`), or UNLIMITED"
+         `D-H`, `D-H:M` or `D-H:M:S` (`1-12:00:00`), or UNLIMITED (also 0 or -1)"
     ))
 }
 
@@ -270,6 +271,10 @@ mod tests {
     fn time_limits_are_taken_in_slurms_forms_only() {
         for ok in [
             "90",
+            "0",
+            "00:30",
+            "INFINITE",
+            "-1",
             "30:00",
             "02:30:00",
             "1-12",

@@ -194,8 +194,8 @@ pub enum CheckpointVerdict {
         replay: usize,
         /// Why some transitions would be lost (a segment missing or corrupt).
         replay_loss: Option<String>,
-        /// Steps left before `--hours` ends the run (`None`: it runs until stopped).
-        steps_left: Option<u64>,
+        /// The step at which `--hours` ends the run (`None`: it runs until stopped).
+        last_step: Option<u64>,
     },
     /// The run sets it aside whole (head and segments, see
     /// [`checkpoint::set_aside_checkpoint`]) and starts fresh, for this reason.
@@ -212,7 +212,7 @@ impl fmt::Display for CheckpointVerdict {
                 alpha,
                 replay,
                 replay_loss,
-                steps_left,
+                last_step,
             } => {
                 write!(
                     f,
@@ -222,10 +222,12 @@ impl fmt::Display for CheckpointVerdict {
                 if let Some(why) = replay_loss {
                     write!(f, "; some transitions are lost: {why}")?;
                 }
-                match steps_left {
-                    Some(0) => f.write_str(
-                        "; --hours ends the run there, so it would make no step (--hours is \
-                         the mission's length from step 0: give a longer one to go on)",
+                match last_step {
+                    Some(last) if last <= step => write!(
+                        f,
+                        "; --hours ends the run at step {last}, so it would make no step \
+                         (--hours is the mission's length from step 0: give a longer one to go \
+                         on)"
                     ),
                     _ => Ok(()),
                 }
@@ -268,7 +270,7 @@ pub fn check_checkpoint(
                 alpha: core.sac().alpha(),
                 replay: core.state().replay.len(),
                 replay_loss,
-                steps_left: cfg.max_steps.map(|m| m.saturating_sub(core.step())),
+                last_step: cfg.max_steps,
             },
             Err(e) => CheckpointVerdict::SetAside(format!(
                 "it does not fit this controller, made for other shapes: {e}"

@@ -295,13 +295,11 @@ fn checkpoint_verdict(cfg: &ControlConfig, spec: &PlantSpec) -> anyhow::Result<O
             tracing::warn!(reason, "the checkpoint will not be resumed");
         }
         control::CheckpointVerdict::Resumes {
-            step,
-            last_step: Some(last),
-            ..
-        } if last <= step => {
+            step, last_step, ..
+        } if verdict.makes_no_step() => {
             tracing::warn!(
                 step,
-                last_step = last,
+                last_step,
                 "the run would make no step: give a longer --hours"
             );
         }

@@ -202,6 +202,13 @@ pub enum CheckpointVerdict {
     SetAside(String),
 }
 
+impl CheckpointVerdict {
+    /// Whether the run would resume at or past the step `--hours` ends it at: no step to make.
+    pub fn makes_no_step(&self) -> bool {
+        matches!(self, Self::Resumes { step, last_step: Some(last), .. } if last <= step)
+    }
+}
+
 impl fmt::Display for CheckpointVerdict {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
@@ -223,7 +230,7 @@ impl fmt::Display for CheckpointVerdict {
                     write!(f, "; some transitions are lost: {why}")?;
                 }
                 match last_step {
-                    Some(last) if last <= step => write!(
+                    Some(last) if self.makes_no_step() => write!(
                         f,
                         "; --hours ends the run at step {last}, so it would make no step \
                          (--hours is the mission's length from step 0: give a longer one to go \

@@ -402,14 +402,16 @@ pub fn against_base_table(
     );
     for ((name, xs), st) in arms.iter().zip(&stats) {
         let values: Vec<f64> = xs.iter().map(|x| x.1).collect();
-        let diff = mean_ci_cell(st.mean, st.ci_lo, st.ci_hi);
+        // A row without variance shows its one difference as the interval, SD and MDE 0.
+        let i = st.interval();
+        let diff = mean_ci_cell(st.mean, i.map(|i| i.lo), i.map(|i| i.hi));
         let _ = writeln!(
             s,
             "| {name} | {} | {:.2} | {diff} | {} | {} | {} | {} | {} |",
             values.len(),
             MeanStd::of(&values).mean,
-            plain(st.sd_diff),
-            plain(st.mde),
+            plain(i.and_then(|i| i.sd)),
+            plain(i.map(|i| i.mde)),
             plain(st.arms_r),
             p_holm(st.t_p, st.t_p_holm),
             st.reading
@@ -439,7 +441,7 @@ mod tests {
     #[test]
     fn each_fixed_alpha_is_paired_with_the_automatic_run_of_its_seed() {
         // Automatic: 100, 110, 120 violations; α 0.1: +10, +12, +14; α 0.8: exactly +50 each
-        // (no variance: no test).
+        // (no variance: no test; that difference is its interval, SD and MDE 0).
         let mut rows = Vec::new();
         for (seed, base) in [(0, 100), (1, 110), (2, 120)] {
             rows.push(row("iss", None, seed, base));
@@ -455,7 +457,9 @@ mod tests {
             "{md}"
         );
         assert!(
-            md.contains("| 0.8 | 3 | 160.00 | +50.00 | – | – | 1.00 | – | no variance: no test |"),
+            md.contains(
+                "| 0.8 | 3 | 160.00 | +50.00 [+50.00, +50.00] | 0.00 | 0.00 | 1.00 | – | no variance: no test |"
+            ),
             "{md}"
         );
         assert!(md.contains("Automatic α: 110.00."), "{md}");

@@ -109,6 +109,43 @@ pub struct PairedStat {
     pub reading: String,
 }
 
+impl PairedStat {
+    /// The difference's 95 % interval, SD and MDE; for two or more pairs without variance
+    /// (every difference the same: every pair 0 violations, say), that one difference as the
+    /// interval and an SD and MDE of 0, as the headroom map's registration reads such a row.
+    /// `None` for fewer than two pairs.
+    pub fn interval(&self) -> Option<Interval> {
+        match (self.ci_lo, self.ci_hi, self.mde) {
+            (Some(lo), Some(hi), Some(mde)) => Some(Interval {
+                lo,
+                hi,
+                sd: self.sd_diff,
+                mde,
+            }),
+            _ if self.pairs >= 2 => self.mean.filter(|m| m.is_finite()).map(|m| Interval {
+                lo: m,
+                hi: m,
+                sd: Some(0.0),
+                mde: 0.0,
+            }),
+            _ => None,
+        }
+    }
+}
+
+/// A paired difference's 95 % interval, the SD of the differences and the MDE.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Interval {
+    /// 95 % interval, low.
+    pub lo: f64,
+    /// 95 % interval, high.
+    pub hi: f64,
+    /// Sample standard deviation of the differences.
+    pub sd: Option<f64>,
+    /// Minimum detectable effect at 80 % power, two-sided 5 %.
+    pub mde: f64,
+}
+
 /// The statistics of each row, Holm across the rows (t-tests and sign-flip tests as two
 /// families).
 pub fn paired_stats(rows: &[PairedRow<'_>]) -> Vec<PairedStat> {

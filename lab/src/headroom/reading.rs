@@ -141,14 +141,10 @@ const FEWER: &str = "fewer violations";
 const MORE: &str = "more CPU";
 const BOTH: &str = "fewer violations, more CPU";
 
-/// A statistic's 95 % interval and MDE; for two or more pairs without variance, the one
-/// difference they all have and an MDE of 0.
+/// A statistic's 95 % interval and MDE ([`PairedStat::interval`]: for two or more pairs
+/// without variance, the one difference they all have and an MDE of 0).
 fn interval(st: &PairedStat) -> Option<(f64, f64, f64)> {
-    match (st.ci_lo, st.ci_hi, st.mde) {
-        (Some(lo), Some(hi), Some(mde)) => Some((lo, hi, mde)),
-        _ if st.pairs >= 2 => st.mean.filter(|m| m.is_finite()).map(|m| (m, m, 0.0)),
-        _ => None,
-    }
+    st.interval().map(|i| (i.lo, i.hi, i.mde))
 }
 
 /// The settings the map keeps and does not run, as a list (empty when it runs them all).
@@ -584,8 +580,19 @@ mod tests {
         );
         assert!(!md.contains("Incomplete"), "{md}");
 
-        // The same differences every seed: no test, every difference on the better side.
-        let v = lever_verdicts(&h, &complete_rows([-2, -2, -2], [3, 3, 3]));
+        // The same differences every seed: no test, every difference on the better side. Its
+        // table row has that difference as its interval, and an SD and MDE of 0.
+        let rows = complete_rows([-2, -2, -2], [3, 3, 3]);
+        let md = render(&h, &rows, "test", None);
+        assert!(
+            md.contains("| -2.00 [-2.00, -2.00] | 0.00 | 0.00 |"),
+            "{md}"
+        );
+        assert!(
+            md.contains("| +0.00 [+0.00, +0.00] | 0.00 | 0.00 |"),
+            "{md}"
+        );
+        let v = lever_verdicts(&h, &rows);
         let sac = verdict(&v, "sac", "safety-weight");
         assert_eq!(
             (sac.verdict.as_str(), sac.settings.as_str()),

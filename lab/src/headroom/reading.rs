@@ -85,13 +85,13 @@ pub fn effect_panels(h: &HeadroomSpec, rows: &[HeadroomRow]) -> Vec<EffectPanel>
                     .zip(setting_stats(rows, plant, &l, &settings, m))
                     .filter(|_| complete)
                     .filter_map(|(x, st)| {
-                        let (ci_lo, ci_hi, mde) = interval(&st)?;
+                        let i = st.interval()?;
                         Some(Effect {
                             setting: x.name.clone(),
                             mean: st.mean?,
-                            ci_lo,
-                            ci_hi,
-                            mde,
+                            ci_lo: i.lo,
+                            ci_hi: i.hi,
+                            mde: i.mde,
                         })
                     })
                     .collect();
@@ -119,19 +119,19 @@ pub fn effect_panels(h: &HeadroomSpec, rows: &[HeadroomRow]) -> Vec<EffectPanel>
 /// as no loss (`docs/results/headroom-v1/DEVIATIONS.md`). Without an interval (fewer than two
 /// pairs) it says so.
 pub fn headroom_reading(violations: &PairedStat, cpu: &PairedStat) -> &'static str {
-    let Some((vlo, vhi, vmde)) = interval(violations) else {
+    let Some(v) = violations.interval() else {
         return "no interval on violations";
     };
-    let Some((clo, chi, cmde)) = interval(cpu) else {
+    let Some(c) = cpu.interval() else {
         return "no interval on CPU";
     };
-    let fewer = vhi < 0.0 && (clo >= 0.0 || clo > -cmde);
-    let more = clo > 0.0 && (vhi <= 0.0 || vhi < vmde);
+    let fewer = v.hi < 0.0 && (c.lo >= 0.0 || c.lo > -c.mde);
+    let more = c.lo > 0.0 && (v.hi <= 0.0 || v.hi < v.mde);
     match (fewer, more) {
         (true, true) => BOTH,
         (true, false) => FEWER,
         (false, true) => MORE,
-        _ if vlo > 0.0 || chi < 0.0 => "worse: no headroom",
+        _ if v.lo > 0.0 || c.hi < 0.0 => "worse: no headroom",
         _ => "no headroom detected",
     }
 }
@@ -140,12 +140,6 @@ pub fn headroom_reading(violations: &PairedStat, cpu: &PairedStat) -> &'static s
 const FEWER: &str = "fewer violations";
 const MORE: &str = "more CPU";
 const BOTH: &str = "fewer violations, more CPU";
-
-/// A statistic's 95 % interval and MDE ([`PairedStat::interval`]: for two or more pairs
-/// without variance, the one difference they all have and an MDE of 0).
-fn interval(st: &PairedStat) -> Option<(f64, f64, f64)> {
-    st.interval().map(|i| (i.lo, i.hi, i.mde))
-}
 
 /// The settings the map keeps and does not run, as a list (empty when it runs them all).
 fn not_run_list(h: &HeadroomSpec) -> String {
